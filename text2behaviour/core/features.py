@@ -1,0 +1,211 @@
+"""The one mel-spectrogram convention (MelSpec) and frame/second helpers.
+
+MelSpec follows the HiFi-GAN convention shared by Tacotron 2, HiFi-GAN, Matcha-TTS and
+Diff-TTSG: 22 050 Hz, n_fft 1024, hop 256, win 1024, 80 Slaney mel bands 0-8000 Hz, STFT
+magnitude (not power), natural log clamped at 1e-5. The signal is reflect-padded by
+(n_fft - hop) / 2 on both sides and framed without centring, so a signal of N samples gives
+N // hop frames and frame k covers the samples around k * hop + hop / 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from text2behaviour.core.errors import IncompatibleError, InputError
+
+__all__ = [
+    "MelSpec",
+    "frames_to_seconds",
+    "seconds_to_frames",
+    "frame_times",
+    "num_frames",
+]
+
+
+def frames_to_seconds(frames: float | np.ndarray, fps: float) -> float | np.ndarray:
+    """Frame index (or count) at `fps` frames per second -> seconds."""
+    if fps <= 0:
+        raise InputError(f"fps must be positive, got {fps}")
+    return frames / fps
+
+
+def seconds_to_frames(seconds: float | np.ndarray, fps: float) -> int | np.ndarray:
+    """Seconds -> nearest frame index at `fps` (round half to even, as numpy does)."""
+    if fps <= 0:
+        raise InputError(f"fps must be positive, got {fps}")
+    out = np.rint(np.asarray(seconds, dtype=np.float64) * fps).astype(np.int64)
+    return int(out) if out.ndim == 0 else out
+
+
+def num_frames(duration_s: float, fps: float) -> int:
+    """Frames that cover an utterance of `duration_s` seconds: round(D * fps) (DESIGN synchrony)."""
+    return int(round(duration_s * fps))
+
+
+def frame_times(n: int, fps: float) -> np.ndarray:
+    """(n,) timestamps t_k = k / fps in seconds."""
+    return np.arange(n, dtype=np.float64) / fps
+
+
+@dataclass(frozen=True)
+class MelSpec:
+    """Mel-spectrogram analysis settings; stored in every artifact that makes or eats mels."""
+
+    sample_rate: int = 22050
+    n_fft: int = 1024
+    hop_length: int = 256
+    win_length: int = 1024
+    n_mels: int = 80
+    fmin: float = 0.0
+    fmax: float = 8000.0
+    power: float = 1.0  # 1 = magnitude (HiFi-GAN), 2 = power
+    log_floor: float = 1e-5
+    mel_scale: str = "slaney"  # "slaney" or "htk"
+    mel_norm: str | None = "slaney"
+
+    def __post_init__(self) -> None:
+        if self.win_length > self.n_fft:
+            raise InputError(f"MelSpec: win_length {self.win_length} > n_fft {self.n_fft}")
+        if self.fmax > self.sample_rate / 2:
+            raise InputError(
+                f"MelSpec: fmax {self.fmax} is above the Nyquist frequency {self.sample_rate / 2}"
+            )
+        if self.mel_scale not in ("slaney", "htk"):
+            raise InputError(f"MelSpec: mel_scale must be 'slaney' or 'htk', got {self.mel_scale!r}")
+        for name in ("sample_rate", "n_fft", "hop_length", "win_length", "n_mels"):
+            if getattr(self, name) <= 0:
+                raise InputError(f"MelSpec: {name} must be positive")
+
+    # ----------------------------------------------------------------- description
+    @property
+    def fps(self) -> float:
+        """Mel frames per second (86.13 for the default)."""
+        return self.sample_rate / self.hop_length
+
+    @property
+    def pad(self) -> int:
+        return (self.n_fft - self.hop_length) // 2
+
+    def num_frames(self, n_samples: int) -> int:
+        """Frames produced for a signal of `n_samples` samples."""
+        return (n_samples + 2 * self.pad - self.n_fft) // self.hop_length + 1
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> MelSpec:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise InputError(f"MelSpec: unknown field(s) {', '.join(unknown)}")
+        return cls(**d)
+
+    def diff(self, other: MelSpec) -> list[str]:
+        """Names of fields that differ, each as 'name: mine != theirs'."""
+        out = []
+        for f in dataclasses.fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if a != b and not (isinstance(a, float) and isinstance(b, float) and math.isclose(a, b)):
+                out.append(f"{f.name}: {a!r} != {b!r}")
+        return out
+
+    def check_compatible(self, other: MelSpec, mine: str = "this", theirs: str = "other") -> None:
+        """Raise IncompatibleError naming every differing field."""
+        d = self.diff(other)
+        if d:
+            raise IncompatibleError(f"MelSpec of {mine} and {theirs} differ: " + "; ".join(d))
+
+    # ----------------------------------------------------------------- maths
+    def mel_basis(self) -> np.ndarray:
+        """(n_mels, n_fft // 2 + 1) float32 mel filter bank (librosa)."""
+        import librosa
+
+        return librosa.filters.mel(
+            sr=self.sample_rate,
+            n_fft=self.n_fft,
+            n_mels=self.n_mels,
+            fmin=self.fmin,
+            fmax=self.fmax,
+            htk=self.mel_scale == "htk",
+            norm=self.mel_norm,
+        ).astype(np.float32)
+
+    def _basis_tensor(self, device, dtype):
+        import torch
+
+        key = (str(device), str(dtype))
+        cache = _BASIS_CACHE.setdefault(self, {})
+        if key not in cache:
+            cache[key] = torch.from_numpy(self.mel_basis()).to(device=device, dtype=dtype)
+        return cache[key]
+
+    def _window(self, device, dtype):
+        import torch
+
+        key = ("win", str(device), str(dtype))
+        cache = _BASIS_CACHE.setdefault(self, {})
+        if key not in cache:
+            cache[key] = torch.hann_window(self.win_length, device=device, dtype=dtype)
+        return cache[key]
+
+    def magnitude(self, wav):
+        """(B, samples) or (samples,) waveform tensor -> (B, n_fft//2+1, T) STFT magnitude**power."""
+        import torch
+
+        x = torch.as_tensor(wav)
+        if not x.is_floating_point():
+            x = x.float()
+        squeeze = x.dim() == 1
+        if squeeze:
+            x = x.unsqueeze(0)
+        if x.dim() != 2:
+            raise InputError(f"MelSpec: expected (B, samples) waveform, got shape {tuple(x.shape)}")
+        if x.shape[-1] <= self.pad:
+            # reflect padding needs more samples than the pad; zero-pad very short inputs.
+            x = torch.nn.functional.pad(x, (0, self.pad + 1 - x.shape[-1]))
+        x = torch.nn.functional.pad(x.unsqueeze(1), (self.pad, self.pad), mode="reflect").squeeze(1)
+        spec = torch.stft(
+            x,
+            n_fft=self.n_fft,
+            hop_length=self.hop_length,
+            win_length=self.win_length,
+            window=self._window(x.device, x.dtype),
+            center=False,
+            return_complex=True,
+        )
+        # sqrt(re^2 + im^2 + eps) as in HiFi-GAN keeps the gradient finite at zero magnitude.
+        mag = torch.sqrt(spec.real.square() + spec.imag.square() + 1e-9)
+        if self.power != 1.0:
+            mag = mag.pow(self.power)
+        return mag.squeeze(0) if squeeze else mag
+
+    def mel(self, wav):
+        """(B, samples) float waveform in [-1, 1] at `sample_rate` -> (B, n_mels, T) natural-log mel.
+
+        Works on any device/dtype; a 1-D input gives (n_mels, T). T = num_frames(samples).
+        """
+        mag = self.magnitude(wav)
+        mel = self._basis_tensor(mag.device, mag.dtype) @ mag
+        return self.log(mel)
+
+    def log(self, x):
+        import torch
+
+        return torch.log(torch.clamp(x, min=self.log_floor))
+
+    def mel_numpy(self, wav: np.ndarray) -> np.ndarray:
+        """Convenience: (samples,) numpy -> (n_mels, T) float32 numpy."""
+        import torch
+
+        with torch.no_grad():
+            return self.mel(torch.from_numpy(np.ascontiguousarray(wav, dtype=np.float32))).numpy()
+
+
+# Filter banks and windows keyed by the (frozen, hashable) MelSpec; built on first use.
+_BASIS_CACHE: dict[MelSpec, dict[tuple, Any]] = {}

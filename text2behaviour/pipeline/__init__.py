@@ -1,0 +1,1 @@
+"""Wires TTS, vocoder and gesture stages into the product (Synthesizer, outputs, batch)."""

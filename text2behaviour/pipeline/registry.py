@@ -1,0 +1,77 @@
+"""Where models live and which module exports each checkpoint kind."""
+
+from __future__ import annotations
+
+import importlib
+import os
+from pathlib import Path
+
+from text2behaviour.core.artifacts import latest_checkpoint, load_checkpoint, read_artifact_metadata
+from text2behaviour.core.errors import ArtifactError, InputError
+
+# kind -> "module:function(state: dict, out: Path) -> Path"
+EXPORTERS = {
+    "tts": "text2behaviour.tts.train:export_checkpoint",
+    "vocoder": "text2behaviour.vocoder.train:export_checkpoint",
+    "gesture": "text2behaviour.gesture.train:export_checkpoint",
+}
+
+PACKAGE_MODELS = Path(__file__).resolve().parent.parent / "assets" / "models"
+
+
+def model_dirs(extra: str | os.PathLike | None = None) -> list[Path]:
+    """Folders searched for models: `extra`, then $T2B_MODELS, then the shipped defaults."""
+    dirs = []
+    if extra is not None:
+        dirs.append(Path(extra))
+    if os.environ.get("T2B_MODELS"):
+        dirs.append(Path(os.environ["T2B_MODELS"]))
+    dirs.append(PACKAGE_MODELS)
+    return dirs
+
+
+def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
+    """One dict per readable artifact found in model_dirs(): path, kind, name, size."""
+    out = []
+    for d in model_dirs(extra):
+        if not d.is_dir():
+            continue
+        for p in sorted(d.glob("*.safetensors")):
+            try:
+                meta = read_artifact_metadata(p)
+            except ArtifactError as e:
+                out.append({"path": str(p), "error": str(e)})
+                continue
+            out.append(
+                {
+                    "path": str(p),
+                    "kind": meta["kind"],
+                    "name": meta.get("name", p.stem),
+                    "size_mb": round(p.stat().st_size / 1e6, 2),
+                    "package_version": meta["package_version"],
+                }
+            )
+    return out
+
+
+def _resolve(spec: str):
+    mod, fn = spec.split(":")
+    return getattr(importlib.import_module(mod), fn)
+
+
+def export_checkpoint(checkpoint: str | os.PathLike, output: str | os.PathLike) -> Path:
+    """Checkpoint file (or a run folder: its newest checkpoint) -> release artifact."""
+    ck = Path(checkpoint)
+    if ck.is_dir():
+        found = latest_checkpoint(ck)
+        if found is None:
+            raise InputError(f"{ck}: no ckpt-*.pt checkpoint in this folder")
+        ck = found
+    out = Path(output)
+    if out.suffix != ".safetensors":
+        raise InputError(f"{out}: release artifacts must end in .safetensors")
+    state = load_checkpoint(ck)
+    kind = state.get("kind")
+    if kind not in EXPORTERS:
+        raise ArtifactError(f"{ck}: checkpoint of unknown kind {kind!r}")
+    return _resolve(EXPORTERS[kind])(state, out)
