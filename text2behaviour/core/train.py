@@ -89,7 +89,7 @@ def lr_lambda(cfg: TrainConfig) -> Callable[[int], float]:
             ww = max(w, 1)
             return min(s1 / ww, math.sqrt(ww / s1))
         if cfg.schedule == "exponential":
-            return warm * cfg.decay_rate ** (s / max(cfg.decay_every, 1))
+            return warm * cfg.decay_rate ** (max(s1 - w, 0) / max(cfg.decay_every, 1))
         # cosine from end of warm-up to max_steps, floored at min_lr_ratio
         span = max(cfg.max_steps - w, 1)
         prog = min(max(s1 - w, 0) / span, 1.0)
@@ -393,7 +393,7 @@ class Trainer:
                     if gn is not None:
                         losses = {**losses, "grad_norm": gn}
                 self.step = step
-                last = {k: float(v) for k, v in losses.items()}
+                last = {k: float(v.detach()) if hasattr(v, 'detach') else float(v) for k, v in losses.items()}
                 if step % self.cfg.log_every == 0 or step == self.cfg.max_steps:
                     lr = next(iter(self.optimizers.values())).param_groups[0]["lr"]
                     self._log({"step": step, **last, "lr": lr, "step_time_s": time.monotonic() - t0})

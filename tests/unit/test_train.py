@@ -1,0 +1,104 @@
+import json
+import signal
+
+import pytest
+import torch
+
+from text2behaviour.core.artifacts import list_checkpoints, load_checkpoint
+from text2behaviour.core.errors import ArtifactError
+from text2behaviour.core.train import TrainConfig, Trainer, TrainTask, lr_lambda
+
+
+class TinyTask(TrainTask):
+    kind = "tiny"
+
+    def __init__(self, stop_at=None):
+        super().__init__()
+        torch.manual_seed(0)
+        self.modules["net"] = torch.nn.Sequential(
+            torch.nn.Linear(4, 16), torch.nn.Dropout(0.3), torch.nn.Tanh(), torch.nn.Linear(16, 1)
+        )
+        self.w = torch.tensor([[1.0], [-2.0], [0.5], [3.0]])
+        self.stop_at = stop_at
+
+    def batch(self, step, generator):
+        x = torch.randn(8, 4, generator=generator)
+        return x, x @ self.w
+
+    def training_step(self, batch, step):
+        if self.stop_at is not None and step == self.stop_at:
+            self.trainer.stop_requested = True  # as a SIGTERM handler would
+        x, y = batch
+        return {"loss": torch.nn.functional.mse_loss(self.modules["net"](x), y)}
+
+
+def _losses(run_dir):
+    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+    return [json.loads(x)["loss"] for x in lines if "loss" in json.loads(x)]
+
+
+def _cfg(**kw):
+    base = dict(max_steps=20, log_every=1, ckpt_every=5, eval_every=1000, lr=1e-2, schedule="noam", warmup_steps=5)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_resume_is_exact(tmp_path):
+    a = Trainer(TinyTask(), _cfg(), tmp_path / "a", progress=False).fit()
+    assert a.status == "finished" and a.step == 20
+    r1 = Trainer(TinyTask(), _cfg(max_steps=10), tmp_path / "b", progress=False).fit()
+    assert r1.step == 10
+    r2 = Trainer(TinyTask(), _cfg(), tmp_path / "b", progress=False).fit()
+    assert r2.step == 20
+    la, lb = _losses(tmp_path / "a"), _losses(tmp_path / "b")
+    assert len(la) == len(lb) == 20
+    assert la == lb  # bit-exact, step for step
+    assert la[-1] < la[0]
+
+
+def test_interrupt_saves_and_resumes_exactly(tmp_path):
+    full = Trainer(TinyTask(), _cfg(), tmp_path / "a", progress=False).fit()
+    res = Trainer(TinyTask(stop_at=7), _cfg(), tmp_path / "b", progress=False).fit()
+    assert res.status == "interrupted" and res.step == 7
+    assert res.checkpoint is not None and res.checkpoint.name == "ckpt-00000007.pt"
+    Trainer(TinyTask(), _cfg(), tmp_path / "b", progress=False).fit()
+    assert _losses(tmp_path / "a") == _losses(tmp_path / "b")
+    assert full.step == 20
+
+
+def test_sigterm_handler_requests_stop(tmp_path):
+    t = Trainer(TinyTask(), _cfg(), tmp_path, progress=False)
+    t._handle_signal(signal.SIGTERM, None)
+    assert t.stop_requested
+    with pytest.raises(KeyboardInterrupt):
+        t._handle_signal(signal.SIGTERM, None)
+
+
+def test_checkpoint_rotation_and_contents(tmp_path):
+    Trainer(TinyTask(), _cfg(keep_last=2), tmp_path, progress=False).fit()
+    steps = [s for s, _ in list_checkpoints(tmp_path)]
+    assert steps == [15, 20]
+    state = load_checkpoint(tmp_path / "ckpt-00000020.pt")
+    assert {"modules", "optimizers", "schedulers", "rng", "step", "kind"} <= set(state)
+    assert state["step"] == 20
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_wrong_kind_checkpoint_is_refused(tmp_path):
+    Trainer(TinyTask(), _cfg(max_steps=5), tmp_path, progress=False).fit()
+    other = TinyTask()
+    other.kind = "other"
+    with pytest.raises(ArtifactError, match="'tiny' model"):
+        Trainer(other, _cfg(), tmp_path, progress=False).fit()
+
+
+@pytest.mark.parametrize("schedule", ["constant", "noam", "exponential", "cosine"])
+def test_lr_schedules(schedule):
+    cfg = TrainConfig(max_steps=100, schedule=schedule, warmup_steps=10, decay_every=10, decay_rate=0.5)
+    f = lr_lambda(cfg)
+    assert f(0) == pytest.approx(0.1)  # warm-up starts at 1/10
+    assert f(9) == pytest.approx(1.0)
+    if schedule == "constant":
+        assert f(99) == pytest.approx(1.0)
+    else:
+        assert f(99) < 0.5
