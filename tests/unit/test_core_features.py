@@ -1,0 +1,101 @@
+import librosa
+import numpy as np
+import pytest
+import torch
+
+from text2behaviour.core.errors import IncompatibleError, InputError
+from text2behaviour.core.features import MelSpec, frame_times, frames_to_seconds, num_frames, seconds_to_frames
+
+TOL = 1e-3  # max |log-mel difference|; see test_tolerance_is_sharp for what it rejects
+
+
+def _signal(sr=22050, seconds=1.0, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(sr * seconds)) / sr
+    x = 0.3 * np.sin(2 * np.pi * 220 * t) + 0.2 * np.sin(2 * np.pi * (300 + 2000 * t) * t)
+    x += 0.05 * rng.standard_normal(t.shape)
+    x[int(0.4 * sr) : int(0.6 * sr)] = 0.0  # silence exercises the log floor
+    return x.astype(np.float32)
+
+
+def _reference(x, window="hann", hop=256, n_fft=1024, floor=1e-5, htk=False, fmax=8000.0):
+    """HiFi-GAN-convention log-mel computed with librosa only."""
+    pad = (n_fft - hop) // 2
+    xp = np.pad(x, (pad, pad), mode="reflect")
+    S = np.abs(librosa.stft(xp, n_fft=n_fft, hop_length=hop, win_length=1024, window=window, center=False))
+    fb = librosa.filters.mel(sr=22050, n_fft=n_fft, n_mels=80, fmin=0.0, fmax=fmax, htk=htk, norm="slaney")
+    return np.log(np.maximum(fb @ S, floor))
+
+
+def test_mel_matches_librosa_reference():
+    x = _signal()
+    ours = MelSpec().mel_numpy(x)
+    ref = _reference(x)
+    assert ours.shape == ref.shape == (80, len(x) // 256)
+    assert np.max(np.abs(ours - ref)) < TOL
+
+
+@pytest.mark.parametrize(
+    "wrong",
+    [dict(window="hamming"), dict(hop=200), dict(floor=1e-4), dict(htk=True), dict(fmax=7600.0)],
+)
+def test_tolerance_is_sharp(wrong):
+    """A wrong window, hop, log floor or filter bank is far outside TOL."""
+    x = _signal()
+    ours = MelSpec().mel_numpy(x)
+    ref = _reference(x, **wrong)
+    n = min(ours.shape[1], ref.shape[1])
+    assert np.max(np.abs(ours[:, :n] - ref[:, :n])) > 50 * TOL
+
+
+def test_batched_equals_single_and_dtype():
+    spec = MelSpec()
+    x = torch.from_numpy(np.stack([_signal(seed=0), _signal(seed=1)]))
+    batch = spec.mel(x)
+    assert batch.shape == (2, 80, x.shape[1] // 256)
+    for i in range(2):
+        assert torch.allclose(batch[i], spec.mel(x[i]), atol=1e-5)
+    assert spec.mel(x.double()).dtype == torch.float64
+
+
+def test_silence_is_floored_not_minus_inf():
+    m = MelSpec().mel_numpy(np.zeros(22050, dtype=np.float32))
+    assert np.isfinite(m).all()
+    assert np.allclose(m, np.log(1e-5), atol=1e-3)
+
+
+def test_num_frames_matches_output():
+    spec = MelSpec()
+    for n in (300, 1000, 22050, 22050 + 17):
+        assert spec.mel_numpy(np.zeros(n, np.float32) + 0.1).shape[1] == spec.num_frames(n)
+
+
+def test_dict_round_trip_and_diff():
+    a = MelSpec()
+    assert MelSpec.from_dict(a.to_dict()) == a
+    b = MelSpec(hop_length=200, n_mels=64)
+    d = a.diff(b)
+    assert len(d) == 2 and d[0].startswith("hop_length") and d[1].startswith("n_mels")
+    with pytest.raises(IncompatibleError, match="hop_length: 256 != 200; n_mels: 80 != 64"):
+        a.check_compatible(b, "tts", "vocoder")
+    a.check_compatible(MelSpec())
+    with pytest.raises(InputError, match="unknown field"):
+        MelSpec.from_dict({**a.to_dict(), "nfft": 3})
+
+
+def test_invalid_melspec():
+    with pytest.raises(InputError, match="Nyquist"):
+        MelSpec(sample_rate=16000, fmax=8001.0)
+    with pytest.raises(InputError, match="win_length"):
+        MelSpec(win_length=2048)
+
+
+def test_frame_second_helpers():
+    assert MelSpec().fps == pytest.approx(86.1328125)
+    assert frames_to_seconds(40, 20) == 2.0
+    assert seconds_to_frames(2.02, 20) == 40
+    assert list(seconds_to_frames(np.array([0.0, 0.049, 0.051]), 20)) == [0, 1, 1]
+    assert num_frames(3.0, 20) == 60 and num_frames(3.03, 20) == 61
+    assert np.allclose(frame_times(3, 20), [0.0, 0.05, 0.1])
+    with pytest.raises(InputError):
+        frames_to_seconds(1, 0)

@@ -1,0 +1,137 @@
+import json
+
+import numpy as np
+import pytest
+import soundfile as sf
+import torch
+
+from text2behaviour.core.artifacts import (
+    FORMAT_VERSION,
+    load_artifact,
+    load_checkpoint,
+    save_artifact,
+    save_checkpoint,
+)
+from text2behaviour.core.audio import audio_info, read_audio, resample, write_wav
+from text2behaviour.core.errors import ArtifactError, AudioError
+from text2behaviour.core.io import atomic_path, write_json_atomic
+
+
+# ------------------------------------------------------------------ audio
+@pytest.mark.parametrize("fmt", ["wav", "flac", "ogg"])
+def test_read_formats_mix_to_mono(tmp_path, fmt):
+    sr = 16000
+    t = np.arange(sr) / sr
+    stereo = np.stack([np.sin(2 * np.pi * 440 * t), np.zeros_like(t)], axis=1) * 0.5
+    p = tmp_path / f"x.{fmt}"
+    sf.write(p, stereo, sr)
+    wav, got_sr = read_audio(p)
+    assert got_sr == sr and wav.dtype == np.float32 and wav.ndim == 1
+    tol = 0.05 if fmt == "ogg" else 1e-3
+    assert np.max(np.abs(wav - 0.25 * np.sin(2 * np.pi * 440 * t))) < tol
+
+
+def test_resample_keeps_frequency():
+    sr = 48000
+    t = np.arange(sr) / sr
+    y = resample(np.sin(2 * np.pi * 1000 * t).astype(np.float32), sr, 22050)
+    assert abs(len(y) - 22050) <= 1
+    spec = np.abs(np.fft.rfft(y))
+    assert abs(np.argmax(spec) * 22050 / len(y) - 1000) < 2
+
+
+def test_read_with_resample(tmp_path):
+    p = tmp_path / "a.wav"
+    sf.write(p, np.zeros(48000, np.float32) + 0.1, 48000)
+    wav, sr = read_audio(p, sample_rate=22050)
+    assert sr == 22050 and abs(len(wav) - 22050) <= 1
+
+
+def test_bad_audio_files(tmp_path):
+    (tmp_path / "empty.wav").write_bytes(b"")
+    (tmp_path / "text.wav").write_text("hello, not audio")
+    sf.write(tmp_path / "zero.wav", np.zeros((0,), np.float32), 16000)
+    with pytest.raises(AudioError, match="missing.wav: file not found"):
+        read_audio(tmp_path / "missing.wav")
+    with pytest.raises(AudioError, match="empty.wav: file is empty"):
+        read_audio(tmp_path / "empty.wav")
+    with pytest.raises(AudioError, match="text.wav: not a readable audio file"):
+        read_audio(tmp_path / "text.wav")
+    with pytest.raises(AudioError, match="0 samples"):
+        read_audio(tmp_path / "zero.wav")
+    with pytest.raises(AudioError, match="is a folder"):
+        read_audio(tmp_path)
+
+
+def test_write_wav_atomic_and_round_trip(tmp_path):
+    x = (0.5 * np.sin(np.linspace(0, 100, 8000))).astype(np.float32)
+    p = write_wav(tmp_path / "o.wav", x, 8000)
+    y, sr = read_audio(p)
+    assert sr == 8000 and np.max(np.abs(x - y)) < 1e-4
+    assert audio_info(p)["frames"] == 8000
+    assert [q.name for q in tmp_path.iterdir()] == ["o.wav"]
+    with pytest.raises(AudioError, match="NaN"):
+        write_wav(tmp_path / "n.wav", np.array([np.nan], np.float32), 8000)
+    assert not (tmp_path / "n.wav").exists()
+
+
+def test_atomic_path_leaves_target_on_failure(tmp_path):
+    target = tmp_path / "keep.json"
+    write_json_atomic(target, {"a": 1})
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("partial")
+            raise RuntimeError("crash mid-write")
+    assert json.loads(target.read_text()) == {"a": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.json"]
+
+
+# ------------------------------------------------------------------ artifacts
+def _save(path, **kw):
+    t = {"w": torch.arange(6, dtype=torch.float32).reshape(2, 3), "b": torch.ones(3)}
+    return save_artifact(path, t, kind=kw.pop("kind", "tts"), config={"hidden": 8}, symbols=["a", "b"], **kw)
+
+
+def test_artifact_round_trip(tmp_path):
+    p = _save(tmp_path / "m.safetensors")
+    art = load_artifact(p, kind="tts")
+    assert art.kind == "tts" and art.config == {"hidden": 8} and art.meta["symbols"] == ["a", "b"]
+    assert art.meta["format_version"] == FORMAT_VERSION
+    assert torch.equal(art.tensors["w"], torch.arange(6, dtype=torch.float32).reshape(2, 3))
+
+
+def test_artifact_errors(tmp_path):
+    p = _save(tmp_path / "m.safetensors")
+    with pytest.raises(ArtifactError, match="expected a 'gesture' artifact, got a 'tts' artifact"):
+        load_artifact(p, kind="gesture")
+    trunc = tmp_path / "t.safetensors"
+    trunc.write_bytes(p.read_bytes()[:-10])
+    with pytest.raises(ArtifactError, match="truncated"):
+        load_artifact(trunc)
+    trunc.write_bytes(p.read_bytes()[:5])
+    with pytest.raises(ArtifactError, match="truncated"):
+        load_artifact(trunc)
+    newer = tmp_path / "n.safetensors"
+    from safetensors.torch import save_file
+
+    meta = {"format_version": FORMAT_VERSION + 1, "kind": "tts", "config": {}, "package_version": "9"}
+    save_file({"x": torch.zeros(1)}, str(newer), metadata={"t2b": json.dumps(meta)})
+    with pytest.raises(ArtifactError, match="newer than this text2behaviour supports"):
+        load_artifact(newer)
+    foreign = tmp_path / "f.safetensors"
+    save_file({"x": torch.zeros(1)}, str(foreign))
+    with pytest.raises(ArtifactError, match="not a text2behaviour artifact"):
+        load_artifact(foreign)
+    with pytest.raises(ArtifactError, match="file not found"):
+        load_artifact(tmp_path / "none.safetensors")
+
+
+def test_checkpoint_round_trip_and_truncation(tmp_path):
+    state = {"step": 3, "w": torch.randn(4), "nested": {"a": [1, 2]}}
+    p = save_checkpoint(tmp_path / "ckpt-00000003.pt", state)
+    back = load_checkpoint(p)
+    assert back["step"] == 3 and torch.equal(back["w"], state["w"]) and back["nested"] == {"a": [1, 2]}
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2])
+    with pytest.raises(ArtifactError, match="unreadable or truncated checkpoint"):
+        load_checkpoint(bad)
