@@ -1,0 +1,104 @@
+"""The one vocoder interface: a MelSpec-aware mel -> waveform callable.
+
+Every vocoder (Griffin-Lim, HiFi-GAN) knows the MelSpec its input was analysed with and
+turns (B, n_mels, T) natural-log mels into (B, T * hop) float waveforms in [-1, 1] at
+`melspec.sample_rate`. The pipeline checks `vocoder.melspec` against the TTS model's MelSpec
+before joining them (MelSpec.check_compatible names the differing fields).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from text2behaviour.core.errors import InputError
+from text2behaviour.core.features import MelSpec
+
+__all__ = ["Vocoder", "copy_synthesis"]
+
+
+class Vocoder:
+    """Base class. Subclasses set `melspec`, `name` and implement `_generate`."""
+
+    melspec: MelSpec
+    name: str = "vocoder"
+
+    def __init__(self, melspec: MelSpec, name: str, device: str = "cpu") -> None:
+        self.melspec = melspec
+        self.name = name
+        self.device = str(device)
+
+    @property
+    def sample_rate(self) -> int:
+        """Output sample rate in Hz (= melspec.sample_rate)."""
+        return self.melspec.sample_rate
+
+    @property
+    def hop_length(self) -> int:
+        return self.melspec.hop_length
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-able summary for reports and `t2b info`."""
+        return {"name": self.name, "type": type(self).__name__, "melspec": self.melspec.to_dict()}
+
+    def to(self, device: str) -> Vocoder:
+        self.device = str(device)
+        return self
+
+    # ------------------------------------------------------------------ synthesis
+    def _generate(self, mel):  # pragma: no cover - abstract
+        """(B, n_mels, T) log-mel on self.device -> (B, T * hop) waveform."""
+        raise NotImplementedError
+
+    def check_mel(self, mel) -> Any:
+        """Validate and move a mel batch; returns a float32 (B, n_mels, T) tensor on self.device."""
+        import torch
+
+        x = torch.as_tensor(mel)
+        if x.dim() != 3:
+            raise InputError(f"vocoder {self.name}: expected a (B, n_mels, T) mel, got shape {tuple(x.shape)}")
+        if x.shape[1] != self.melspec.n_mels:
+            raise InputError(
+                f"vocoder {self.name}: mel has {x.shape[1]} bands, this vocoder expects {self.melspec.n_mels}"
+            )
+        if x.shape[2] < 1:
+            raise InputError(f"vocoder {self.name}: mel has no frames")
+        x = x.to(device=self.device, dtype=torch.float32)
+        if not torch.isfinite(x).all():
+            raise InputError(f"vocoder {self.name}: mel contains NaN or infinite values")
+        return x
+
+    def __call__(self, mel):
+        """(B, n_mels, T) natural-log mel tensor -> (B, T * hop) float waveform in [-1, 1] (no grad)."""
+        import torch
+
+        x = self.check_mel(mel)
+        with torch.no_grad():
+            wav = self._generate(x)
+        t = x.shape[-1] * self.hop_length
+        if wav.shape[-1] != t:  # every vocoder here is exact; guard the contract anyway
+            wav = torch.nn.functional.pad(wav, (0, max(t - wav.shape[-1], 0)))[..., :t]
+        return wav.clamp(-1.0, 1.0)
+
+    def vocode_numpy(self, mel: np.ndarray) -> np.ndarray:
+        """(n_mels, T) numpy log-mel -> (T * hop,) float32 numpy waveform."""
+        import torch
+
+        m = np.asarray(mel, dtype=np.float32)
+        if m.ndim != 2:
+            raise InputError(f"vocoder {self.name}: expected a (n_mels, T) mel, got shape {m.shape}")
+        return self(torch.from_numpy(np.ascontiguousarray(m))[None])[0].cpu().numpy()
+
+
+def copy_synthesis(vocoder: Vocoder, wav: np.ndarray, sample_rate: int) -> np.ndarray:
+    """Analyse `wav` (any rate) with the vocoder's MelSpec and resynthesise it.
+
+    (samples,) float32 at `sample_rate` -> (T * hop,) float32 at vocoder.sample_rate.
+    """
+    from text2behaviour.core.audio import resample
+
+    x = resample(np.asarray(wav, dtype=np.float32), sample_rate, vocoder.sample_rate)
+    if x.shape[0] < vocoder.hop_length:
+        raise InputError(f"audio is too short to vocode ({x.shape[0]} samples < one hop)")
+    return vocoder.vocode_numpy(vocoder.melspec.mel_numpy(x))
