@@ -113,6 +113,311 @@ def export(
     typer.echo(f"wrote {out}")
 
 
+# ---- pipeline
+
+
+def _synth_options(breaths: str, fillers: str, vocoder: str, style_units: str) -> None:
+    from text2behaviour.core.errors import InputError
+
+    for flag, v, ok in (("--breaths", breaths, _MODES), ("--fillers", fillers, _MODES),
+                        ("--style-units", style_units, ("quantile", "physical"))):
+        if v not in ok:
+            raise InputError(f"{flag} must be one of {', '.join(ok)}, got {v!r}")
+    if vocoder not in ("griffinlim", "hifigan") and not Path(vocoder).is_file():
+        raise InputError(f"--vocoder must be griffinlim, hifigan or an artifact path; {vocoder!r} is none of these")
+
+
+_MODES = ("marked", "auto", "none")
+
+
+@app.command()
+def synth(
+    text: Optional[str] = typer.Argument(None, help="Text to speak (markup: [breath], uh, um, [pause=0.5])."),
+    output: Path = typer.Option(Path("out"), "-o", "--output", help="Output folder."),
+    text_file: Optional[Path] = typer.Option(None, "--text-file", help="Read the text from this file."),
+    name: str = typer.Option("utt", "--name", help="Base name of the output files."),
+    style: Optional[str] = typer.Option(None, "--style", help="e.g. height=0.8,speed=0.3,radius=0.5,symmetry=0.5"),
+    style_units: str = typer.Option("quantile", "--style-units", help="quantile (0-1 of training data) or physical."),
+    style_curve: Optional[Path] = typer.Option(None, "--style-curve", help="CSV: time,<control>... (time-varying style)."),
+    temperature: float = typer.Option(1.0, "--temperature", help="Gesture sampling temperature (0 = zero latent)."),
+    seed: int = typer.Option(0, "--seed"),
+    samples: int = typer.Option(1, "--samples", help="Number of gesture samples for the one speech."),
+    breaths: str = typer.Option("marked", "--breaths", help="marked | auto | none"),
+    fillers: str = typer.Option("marked", "--fillers", help="marked | auto | none"),
+    vocoder: str = typer.Option("griffinlim", "--vocoder", help="griffinlim | hifigan | PATH"),
+    models: Optional[Path] = typer.Option(None, "--models", help="Folder with tts/vocoder/gesture artifacts."),
+    pace: float = typer.Option(1.0, "--pace", help="Speaking-rate factor (>1 faster)."),
+    no_video: bool = typer.Option(False, "--no-video", help="Skip the mp4 preview."),
+) -> None:
+    """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture)."""
+    from text2behaviour.core.io import ensure_dir
+    from text2behaviour.pipeline.outputs import safe_name, write_outputs
+    from text2behaviour.pipeline.style import parse_style
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    text = _read_text(text, text_file)
+    _synth_options(breaths, fillers, vocoder, style_units)
+    safe_name(name)
+    ensure_dir(output)
+    style_values = parse_style(style)
+    synth_ = Synthesizer.load(models, vocoder=vocoder)
+    res = synth_.synthesize(
+        text, breaths=breaths, fillers=fillers, pace=pace, style=style_values, style_units=style_units,
+        style_curve_path=style_curve, temperature=temperature, seed=seed, n_samples=samples,
+    )
+    rec = write_outputs(res, synth_, output, name, video=not no_video,
+                        extra={"temperature": temperature, "pace": pace, "breaths": breaths, "fillers": fillers, "vocoder": vocoder})
+    files = [rec["files"]["wav"], *rec["files"]["bvh"], f"{name}.json"] + ([rec["files"]["mp4"]] if rec["files"]["mp4"] else [])
+    typer.echo(f"wrote {', '.join(str(output / f) for f in files)} ({rec['durations']['audio_s']:.2f} s)")
+
+
+def _read_text(text: Optional[str], text_file: Optional[Path]) -> str:
+    from text2behaviour.core.errors import InputError
+
+    if text is not None and text_file is not None:
+        raise InputError("give either TEXT or --text-file, not both")
+    if text_file is not None:
+        if not text_file.is_file():
+            raise InputError(f"{text_file}: text file not found")
+        try:
+            text = text_file.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise InputError(f"{text_file}: not UTF-8 text") from None
+    if text is None or not text.strip():
+        raise InputError("text is empty: give TEXT or --text-file")
+    return text
+
+
+@app.command()
+def tts(
+    text: Optional[str] = typer.Argument(None, help="Text to speak."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output .wav (timings go beside it as .json)."),
+    text_file: Optional[Path] = typer.Option(None, "--text-file"),
+    breaths: str = typer.Option("marked", "--breaths"),
+    fillers: str = typer.Option("marked", "--fillers"),
+    vocoder: str = typer.Option("griffinlim", "--vocoder"),
+    models: Optional[Path] = typer.Option(None, "--models"),
+    pace: float = typer.Option(1.0, "--pace"),
+    seed: int = typer.Option(0, "--seed"),
+) -> None:
+    """Text -> speech (.wav) and token/word timings (.json) only."""
+    from text2behaviour.core.audio import write_wav
+    from text2behaviour.core.errors import InputError
+    from text2behaviour.core.io import write_json_atomic
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    text = _read_text(text, text_file)
+    _synth_options(breaths, fillers, vocoder, "quantile")
+    if output.suffix.lower() != ".wav":
+        raise InputError(f"{output}: output must end in .wav")
+    s = Synthesizer.load(models, vocoder=vocoder, need=("tts", "vocoder"))
+    sp = s.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
+    write_wav(output, sp.wav, sp.sample_rate)
+    write_json_atomic(output.with_suffix(".json"), {
+        "text": text, "normalized": sp.normalized, "tokens": sp.tokens, "words": sp.words,
+        "duration_s": sp.duration_s, "sample_rate": sp.sample_rate, "finished": sp.finished, "models": s.describe(),
+    })
+    typer.echo(f"wrote {output} and {output.with_suffix('.json')} ({sp.duration_s:.2f} s)")
+
+
+@app.command("gesture")
+def gesture_cmd(
+    speech: Path = typer.Argument(..., help="A speech recording (wav/flac/ogg, any sample rate)."),
+    output: Path = typer.Option(Path("out"), "-o", "--output", help="Output folder."),
+    name: Optional[str] = typer.Option(None, "--name", help="Base name (default: the audio file's stem)."),
+    style: Optional[str] = typer.Option(None, "--style"),
+    style_units: str = typer.Option("quantile", "--style-units"),
+    style_curve: Optional[Path] = typer.Option(None, "--style-curve"),
+    temperature: float = typer.Option(1.0, "--temperature"),
+    seed: int = typer.Option(0, "--seed"),
+    samples: int = typer.Option(1, "--samples"),
+    models: Optional[Path] = typer.Option(None, "--models"),
+    no_video: bool = typer.Option(False, "--no-video"),
+) -> None:
+    """Gesture for a natural recording: NAME.bvh (+ NAME.mp4 with the audio, NAME.json)."""
+    from text2behaviour.core.audio import read_audio
+    from text2behaviour.core.features import num_frames
+    from text2behaviour.core.io import ensure_dir, write_json_atomic
+    from text2behaviour.pipeline.outputs import render_motion, safe_name, write_motion
+    from text2behaviour.pipeline.style import parse_style, read_style_curve
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    wav, sr = read_audio(speech)
+    name = safe_name(name or speech.stem)
+    _synth_options("marked", "marked", "griffinlim", style_units)
+    out = ensure_dir(output)
+    s = Synthesizer.load(models, need=("gesture",))
+    g = s.gesture_model
+    curve = read_style_curve(style_curve, num_frames(len(wav) / sr, g.fps), g.fps) if style_curve else None
+    motions = s.gesture(wav, sr, style=parse_style(style), style_units=style_units, style_curve=curve,
+                        temperature=temperature, seed=seed, n_samples=samples)
+    bvhs = write_motion(g, motions, out, name)
+    mp4 = None if no_video else render_motion(g, motions[0], out / f"{name}.mp4", speech, title=name)
+    write_json_atomic(out / f"{name}.json", {
+        "audio": str(speech), "audio_s": len(wav) / sr, "motion_frames": int(motions.shape[1]), "fps": g.fps,
+        "style": {"values": parse_style(style), "units": style_units, "curve": str(style_curve) if style_curve else None},
+        "temperature": temperature, "seed": seed, "files": {"bvh": [p.name for p in bvhs], "mp4": mp4.name if mp4 else None},
+        "models": s.describe(),
+    })
+    typer.echo(f"wrote {', '.join(str(p) for p in bvhs)}" + (f", {mp4}" if mp4 else ""))
+
+
+@app.command()
+def render(
+    motion: Path = typer.Argument(..., help="A .bvh file."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output .mp4."),
+    audio: Optional[Path] = typer.Option(None, "--audio", help="Audio to mux in."),
+) -> None:
+    """Stick-figure mp4 of a BVH (with audio if given)."""
+    from text2behaviour.core.audio import audio_info
+    from text2behaviour.core.errors import InputError
+    from text2behaviour.gesture.bvh import read_bvh
+    from text2behaviour.pipeline.render import render_stick_figure
+
+    if output.suffix.lower() != ".mp4":
+        raise InputError(f"{output}: output must end in .mp4")
+    if audio is not None:
+        audio_info(audio)  # one-line error for a missing or non-audio file
+    bvh = read_bvh(motion)
+    render_stick_figure(bvh.positions(), bvh.skeleton.parents, bvh.fps, output, audio, title=motion.stem)
+    typer.echo(f"wrote {output}")
+
+
+@app.command()
+def batch(
+    prompts: Path = typer.Argument(..., help="Prompts: .txt (one per line), .jsonl or .csv (id, text, options)."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output folder (resumable: done items are skipped)."),
+    vocoder: str = typer.Option("griffinlim", "--vocoder"),
+    models: Optional[Path] = typer.Option(None, "--models"),
+    no_video: bool = typer.Option(False, "--no-video"),
+    seed: int = typer.Option(0, "--seed", help="Default seed for items that set none."),
+) -> None:
+    """Synthesise every prompt of a file; failures are reported in summary.json, not fatal."""
+    from text2behaviour.pipeline.batch import read_prompts, run_batch
+    from text2behaviour.pipeline.outputs import write_outputs
+    from text2behaviour.pipeline.style import parse_style
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    items = read_prompts(prompts)
+    _synth_options("marked", "marked", vocoder, "quantile")
+    s = Synthesizer.load(models, vocoder=vocoder)
+
+    def one(item, out):
+        o = item["options"]
+        kw = dict(breaths=o.get("breaths", "marked"), fillers=o.get("fillers", "marked"), pace=o.get("pace", 1.0),
+                  style_units=o.get("style_units", "quantile"), temperature=o.get("temperature", 1.0),
+                  seed=o.get("seed", seed), n_samples=o.get("samples", 1))
+        _synth_options(kw["breaths"], kw["fillers"], vocoder, kw["style_units"])
+        res = s.synthesize(item["text"], style=parse_style(o.get("style")), **kw)
+        write_outputs(res, s, out, item["id"], video=not no_video, extra={**o, "vocoder": vocoder})
+
+    summary = run_batch(items, output, one)
+    typer.echo(f"{len(summary['done'])} done, {len(summary['skipped'])} skipped, {len(summary['failed'])} failed; see {output / 'summary.json'}")
+    for f in summary["failed"]:
+        typer.echo(f"failed {f['id']}: {f['error']}", err=True)
+    if summary["failed"]:
+        raise typer.Exit(1)
+
+
+@app.command()
+def models(
+    models_dir: Optional[Path] = typer.Option(None, "--models", help="Extra folder to search."),
+    json_out: bool = typer.Option(False, "--json"),
+) -> None:
+    """Installed and default models, with their cards."""
+    import json
+
+    from text2behaviour.pipeline.registry import installed_models
+
+    found = installed_models(models_dir)
+    if json_out:
+        typer.echo(json.dumps(found, indent=2))
+        return
+    if not found:
+        typer.echo("no models installed")
+    for m in found:
+        typer.echo(m.get("error") or f"{m['kind']:8s} {m['name']:24s} {m['size_mb']:7.2f} MB  {m['path']}")
+        if m.get("card"):
+            typer.echo(f"         card: {m['card']}")
+
+
+@app.command()
+def demo(output: Path = typer.Option(Path("demo_out"), "-o", "--output")) -> None:
+    """The main job on the shipped default models: one sentence with a breath and fillers."""
+    from text2behaviour.pipeline.registry import installed_models
+
+    kinds = {m.get("kind") for m in installed_models()}
+    if not {"tts", "gesture"} <= kinds:
+        info(json_out=False)
+        typer.echo("default models are not installed yet: see recipes/demo/README.md")
+        return
+    synth(text=DEMO_TEXT, output=output, text_file=None, name="demo", style=None, style_units="quantile",
+          style_curve=None, temperature=0.8, seed=0, samples=1, breaths="marked", fillers="marked",
+          vocoder="griffinlim", models=None, pace=1.0, no_video=False)
+
+
+DEMO_TEXT = "So, uh, I was thinking about this the other day. [breath] And, um, it really is quite simple, you know."
+
+
+# ---- tts
+
+
+@app.command("text")
+def text_cmd(
+    text: str = typer.Argument(..., help="Text to read; markup: [breath] [uh] [um] [pause] [pause=0.6]."),
+    json_out: bool = typer.Option(False, "--json", help="Print {normalized, tokens} as JSON."),
+    breaths: str = typer.Option("marked", help="marked | auto | none"),
+    fillers: str = typer.Option("marked", help="marked | auto | none"),
+    seed: int = typer.Option(0, help="Seed for automatic breath/filler planning."),
+    voice: str = typer.Option("en-us", help="espeak-ng voice."),
+) -> None:
+    """Show how TEXT will be read: normalised text and tokens (phones, breaths, fillers, pauses)."""
+    import json
+    import warnings
+
+    from text2behaviour.tts.text.frontend import analyze, format_reading
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=voice)
+    for w in utt.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    typer.echo(json.dumps(utt.to_json(), ensure_ascii=False) if json_out else format_reading(utt))
+
+
+@prepare_app.command("tts")
+def prepare_tts_cmd(
+    corpus: Path = typer.Argument(..., help="LJSpeech-style folder: metadata.csv (id|text[|text]) + wavs/."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output folder (manifest.jsonl, mels/, stats.json, symbols.json)."),
+    text_column: int = typer.Option(1, help="Column of metadata.csv holding the text (0 = id)."),
+    breaths: str = typer.Option("marked", help="marked | auto | none"),
+    fillers: str = typer.Option("marked", help="marked | auto | none"),
+    voice: str = typer.Option("en-us", help="espeak-ng voice."),
+    limit: Optional[int] = typer.Option(None, help="Only the first N utterances."),
+) -> None:
+    """Preprocess a TTS corpus once: tokens, cached log-mels and statistics."""
+    from text2behaviour.tts.data import prepare
+
+    summary = prepare(corpus, out, text_column=text_column, breaths=breaths, fillers=fillers, voice=voice, limit=limit)
+    typer.echo(
+        f"wrote {summary['utterances']} utterances ({summary['hours']:.2f} h, {summary['skipped']} skipped) to {out}"
+    )
+
+
+@train_app.command("tts")
+def train_tts_cmd(
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML config (model, train, data sections)."),
+    data: Path = typer.Option(..., "--data", help="Folder written by `t2b prepare tts`."),
+    run: Path = typer.Option(..., "--run", help="Run folder (checkpoints, metrics, eval); resumes if it has checkpoints."),
+    overrides: Optional[list[str]] = typer.Option(None, "--set", help="Config override, e.g. train.max_steps=100."),
+) -> None:
+    """Train the Tacotron-style acoustic model on the core training loop."""
+    from text2behaviour.tts.train import train
+
+    res = train(config, data, run, overrides or [])
+    typer.echo(f"{res.status} at step {res.step}; checkpoint {res.checkpoint}")
+
+
 def main() -> None:
     """Console-script entry point."""
     if "--debug" in sys.argv[1:2]:

@@ -1,0 +1,129 @@
+"""Batch synthesis over a prompt file (txt, jsonl or csv), resumable and failure-tolerant.
+
+An item is done when its NAME.json exists (written last, atomically): a rerun skips it. A
+failing item is recorded in the summary and the run goes on.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from text2behaviour.core.errors import InputError, T2BError
+from text2behaviour.core.io import ensure_dir, write_json_atomic
+from text2behaviour.pipeline.outputs import safe_name
+
+__all__ = ["read_prompts", "run_batch", "ITEM_OPTIONS"]
+
+# per-item options a prompt file may set, with their types
+ITEM_OPTIONS: dict[str, type] = {
+    "breaths": str,
+    "fillers": str,
+    "pace": float,
+    "style": str,
+    "style_units": str,
+    "temperature": float,
+    "seed": int,
+    "samples": int,
+}
+
+
+def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
+    text = raw.get("text")
+    if not isinstance(text, str) or not text.strip():
+        raise InputError(f"{where}: item {index} has no 'text'")
+    item_id = str(raw.get("id") or f"{index:04d}")
+    safe_name(item_id)
+    opts = {}
+    for k, v in raw.items():
+        if k in ("id", "text") or v in (None, ""):
+            continue
+        if k not in ITEM_OPTIONS:
+            raise InputError(f"{where}: item {item_id}: unknown option '{k}' (valid: {', '.join(ITEM_OPTIONS)})")
+        try:
+            opts[k] = ITEM_OPTIONS[k](v)
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: item {item_id}: option '{k}' has a bad value {v!r}") from None
+    return {"id": item_id, "text": text.strip(), "options": opts}
+
+
+def read_prompts(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """Prompt file -> [{"id", "text", "options"}]. .txt: one prompt per line (blank lines and
+    lines starting with # skipped); .jsonl: objects with text (+ id, options); .csv: header row
+    with a text column (+ id, option columns)."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: prompt file not found")
+    try:
+        content = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: prompt file is not UTF-8 text") from None
+    items = []
+    if p.suffix == ".txt":
+        for line in content.splitlines():
+            if line.strip() and not line.lstrip().startswith("#"):
+                items.append(_item({"text": line}, str(p), len(items) + 1))
+    elif p.suffix == ".jsonl":
+        for n, line in enumerate(content.splitlines(), start=1):
+            if not line.strip():
+                continue
+            try:
+                raw = json.loads(line)
+            except json.JSONDecodeError as e:
+                raise InputError(f"{p}:{n}: not valid JSON ({e.msg})") from None
+            if not isinstance(raw, dict):
+                raise InputError(f"{p}:{n}: each line must be a JSON object")
+            items.append(_item(raw, f"{p}:{n}", len(items) + 1))
+    elif p.suffix == ".csv":
+        rows = list(csv.DictReader(content.splitlines()))
+        if rows and "text" not in rows[0]:
+            raise InputError(f"{p}: CSV needs a 'text' column")
+        for n, row in enumerate(rows, start=2):
+            items.append(_item(dict(row), f"{p}:{n}", len(items) + 1))
+    else:
+        raise InputError(f"{p}: prompt files must be .txt, .jsonl or .csv")
+    if not items:
+        raise InputError(f"{p}: no prompts in file")
+    ids = [it["id"] for it in items]
+    dup = sorted({i for i in ids if ids.count(i) > 1})
+    if dup:
+        raise InputError(f"{p}: duplicate item id(s) {', '.join(dup)}")
+    return items
+
+
+def run_batch(
+    items: list[dict[str, Any]],
+    out_dir: str | os.PathLike,
+    synth_item: Callable[[dict[str, Any], Path], dict[str, Any]],
+    progress: bool = True,
+    stream=None,
+) -> dict[str, Any]:
+    """Run `synth_item(item, out_dir)` for every item not yet done; write summary.json."""
+    out = ensure_dir(out_dir)
+    stream = stream or sys.stderr
+    done, skipped, failed = [], [], []
+    t0 = time.monotonic()
+    for i, item in enumerate(items, start=1):
+        if (out / f"{item['id']}.json").exists():
+            skipped.append(item["id"])
+        else:
+            try:
+                synth_item(item, out)
+                done.append(item["id"])
+            except T2BError as e:
+                failed.append({"id": item["id"], "error": str(e)})
+        if progress:
+            el = time.monotonic() - t0
+            stream.write(f"\r[{i}/{len(items)}] done {len(done)} skipped {len(skipped)} failed {len(failed)} | {el:.0f}s")
+            stream.flush()
+    if progress:
+        stream.write("\n")
+    summary = {"total": len(items), "done": done, "skipped": skipped, "failed": failed}
+    write_json_atomic(out / "summary.json", summary)
+    return summary

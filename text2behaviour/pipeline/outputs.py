@@ -1,0 +1,91 @@
+"""Writing a synthesis result: NAME.wav, NAME.bvh (NAME_2.bvh ... for extra samples), NAME.json, NAME.mp4.
+
+Every file is written atomically, so an interrupted run leaves either the whole file or none.
+The JSON is written last: its presence marks a finished item (batch runs rely on this).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+from text2behaviour import __version__
+from text2behaviour.core.audio import write_wav
+from text2behaviour.core.errors import InputError
+from text2behaviour.core.io import ensure_dir, write_json_atomic
+
+__all__ = ["write_outputs", "safe_name", "bvh_paths"]
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,120}$")
+
+
+def safe_name(name: str) -> str:
+    """Validate an output base name (no folders, no odd characters)."""
+    if not _NAME_RE.match(name or ""):
+        raise InputError(f"output name {name!r} must be 1-120 letters, digits, '.', '_' or '-' (no folders)")
+    return name
+
+
+def bvh_paths(out_dir: Path, name: str, n: int) -> list[Path]:
+    return [out_dir / (f"{name}.bvh" if i == 0 else f"{name}_{i + 1}.bvh") for i in range(n)]
+
+
+def write_motion(gesture_model, motions, out_dir: Path, name: str) -> list[Path]:
+    from text2behaviour.gesture.bvh import write_bvh
+
+    paths = bvh_paths(out_dir, name, motions.shape[0])
+    for p, m in zip(paths, motions):
+        write_bvh(p, gesture_model.to_bvh(m))
+    return paths
+
+
+def render_motion(gesture_model, motion, out_path: Path, audio_path: Path | None, title: str = "") -> Path:
+    """Stick-figure mp4 of one (frames, D) motion, with audio."""
+    from text2behaviour.pipeline.render import render_stick_figure
+
+    bvh = gesture_model.to_bvh(motion)
+    pos = bvh.positions()  # (frames, J, 3)
+    return render_stick_figure(pos, bvh.skeleton.parents, bvh.fps, out_path, audio_path, title=title)
+
+
+def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, video: bool = True, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write all outputs of a SynthesisResult; return the JSON record (also written to NAME.json)."""
+    out = ensure_dir(out_dir)
+    name = safe_name(name)
+    sp = result.speech
+    wav_path = write_wav(out / f"{name}.wav", sp.wav, sp.sample_rate)
+    bvhs = write_motion(synth.gesture_model, result.motions, out, name)
+    mp4 = None
+    if video:
+        mp4 = render_motion(synth.gesture_model, result.motions[0], out / f"{name}.mp4", wav_path, title=name)
+    record = {
+        "text2behaviour": __version__,
+        "name": name,
+        "text": result.text,
+        "normalized": sp.normalized,
+        "tokens": sp.tokens,
+        "words": sp.words,
+        "style": result.style,
+        "temperature": extra.get("temperature") if extra else None,
+        "seeds": result.seeds,
+        "models": result.info,
+        "durations": {
+            "audio_s": sp.duration_s,
+            "motion_s": result.n_frames / result.fps,
+            "motion_frames": result.n_frames,
+            "fps": result.fps,
+            "sample_rate": sp.sample_rate,
+        },
+        "tts_finished": sp.finished,
+        "files": {
+            "wav": wav_path.name,
+            "bvh": [p.name for p in bvhs],
+            "mp4": mp4.name if mp4 else None,
+        },
+    }
+    if extra:
+        record["options"] = extra
+    write_json_atomic(out / f"{name}.json", record)
+    return record
