@@ -1,0 +1,366 @@
+"""Text -> log-mel with a trained Tacotron: chunking, batched decoding, robust stopping, timings.
+
+Stopping (per chunk): the decoder stops when the stop gate fires AND the attention is on the
+last tokens AND at least `min_read` of the tokens have been read (the monotone attention path
+has passed them); it also stops if the attention has stayed on the last tokens for
+`end_hold_steps` steps without the gate firing. A hard cap of `max_frames_per_token` frames per
+token (plus a margin) ends runaway chunks; those are reported as not finished.
+
+Long text is split into sentences and breath groups (and, when still too long, at clause
+punctuation or word boundaries), decoded in length-sorted batches and joined with silences:
+[pause=S] markup gives S seconds, sentence ends `sentence_pause_s`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+import numpy as np
+
+from text2behaviour.core.errors import ArtifactError, InputError
+from text2behaviour.core.features import MelSpec
+from text2behaviour.tts.text.frontend import FrontendConfig, Token, analyze
+from text2behaviour.tts.text.symbols import SymbolTable
+
+__all__ = ["TTS", "TTSOutput", "InferenceConfig", "Chunk", "split_chunks", "token_spans"]
+
+_SENTENCE = {".", "!", "?", "…"}
+_CLAUSE = {",", ";", ":", "—"}
+
+
+@dataclass
+class InferenceConfig:
+    gate_threshold: float = 0.5
+    min_read: float = 0.9  # fraction of tokens the attention must pass before a stop counts
+    end_tail: int = 2  # "last tokens": argmax within the final end_tail + 1 positions (end symbol included)
+    end_hold_steps: int = 10  # stop after this many steps on the last tokens even without the gate
+    max_frames_per_token: float = 25.0  # cap: frames per input token ...
+    cap_margin_frames: int = 40  # ... plus this margin
+    max_chunk_tokens: int = 150
+    min_chunk_tokens: int = 20  # do not split at a breath before this many tokens
+    batch_size: int = 8
+    sentence_pause_s: float = 0.25
+    attend_min: float = 0.2  # a token counts as attended with this much total attention (or as argmax once)
+
+
+@dataclass
+class Chunk:
+    """Token indices (into Utterance.tokens) decoded together, and the silence that follows."""
+
+    tokens: list[int]
+    pause_after_s: float = 0.0
+    pause_token: int | None = None  # the [pause] token that the silence belongs to
+
+
+@dataclass
+class TTSOutput:
+    """mel (n_mels, T) float32 natural-log mel at melspec.fps; alignment (T, N_tokens) over the
+    whole joined utterance at the mel frame rate (one row per output frame); tokens/words with
+    start/end seconds; finished: every chunk stopped properly and its attention passed every token."""
+
+    mel: np.ndarray
+    tokens: list[dict]
+    words: list[dict]
+    alignment: np.ndarray
+    duration_s: float
+    finished: bool
+    normalized: str = ""
+    chunks: list[dict] = field(default_factory=list)
+
+
+def split_chunks(tokens: list[Token], cfg: InferenceConfig) -> list[Chunk]:
+    """Split an utterance into chunks at pauses, sentence ends, breaths and (if long) clauses/words."""
+    chunks: list[Chunk] = []
+    cur: list[int] = []
+
+    def close(pause: float = 0.0, pause_token: int | None = None) -> None:
+        idx = _strip(cur, tokens)
+        if idx and any(tokens[i].kind not in ("punct", "space") for i in idx):
+            chunks.append(Chunk(idx, pause, pause_token))
+        elif chunks and idx:
+            chunks[-1].tokens.extend(idx)  # punctuation-only remainder joins the previous chunk
+            chunks[-1].pause_after_s += pause
+        elif pause > 0:
+            chunks.append(Chunk([], pause, pause_token))
+        cur.clear()
+
+    for i, t in enumerate(tokens):
+        if t.kind == "pause":
+            close(t.duration or 0.0, i)
+            continue
+        if t.kind == "breath" and len(cur) >= cfg.min_chunk_tokens:
+            close()
+        cur.append(i)
+        nxt = tokens[i + 1] if i + 1 < len(tokens) else None
+        if t.kind == "punct" and t.symbol in _SENTENCE and not (nxt is not None and nxt.kind == "punct"):
+            close(cfg.sentence_pause_s if nxt is not None else 0.0)
+    close()
+    out: list[Chunk] = []
+    for c in chunks:
+        out.extend(_split_long(c, tokens, cfg.max_chunk_tokens))
+    return out
+
+
+def _strip(idx: list[int], tokens: list[Token]) -> list[int]:
+    idx = list(idx)
+    while idx and tokens[idx[0]].kind == "space":
+        idx.pop(0)
+    while idx and tokens[idx[-1]].kind == "space":
+        idx.pop()
+    return idx
+
+
+def _split_long(c: Chunk, tokens: list[Token], limit: int) -> list[Chunk]:
+    if len(c.tokens) <= limit:
+        return [c]
+    mid = len(c.tokens) // 2
+    best = None
+    for kinds in (lambda t: t.kind == "punct" and t.symbol in _CLAUSE, lambda t: t.kind in ("space", "breath")):
+        cands = [j for j in range(1, len(c.tokens) - 1) if kinds(tokens[c.tokens[j]])]
+        cands = [j for j in cands if len(c.tokens) / 4 <= j <= 3 * len(c.tokens) / 4] or ([] if kinds is not None and cands == [] else cands)
+        if cands:
+            best = min(cands, key=lambda j: abs(j - mid))
+            break
+    cut = best if best is not None else mid
+    if tokens[c.tokens[cut]].kind == "punct":
+        cut += 1  # keep the comma with the left part
+    left = Chunk(_strip(c.tokens[:cut], tokens))
+    right = Chunk(_strip(c.tokens[cut:], tokens), c.pause_after_s, c.pause_token)
+    return _split_long(left, tokens, limit) + _split_long(right, tokens, limit)
+
+
+def token_spans(alignment: np.ndarray, n_tokens: int) -> tuple[np.ndarray, np.ndarray]:
+    """(S, L) attention over decoder steps -> start/end step of each of the first n_tokens tokens.
+
+    Uses the monotone path p_s = running max of argmax: token j spans [first s with p_s >= j,
+    first s with p_s > j). Skipped tokens get a zero-length span where the path jumps.
+    """
+    s = alignment.shape[0]
+    path = np.maximum.accumulate(alignment.argmax(axis=1)) if s else np.zeros(0, dtype=np.int64)
+    j = np.arange(n_tokens)
+    start = np.searchsorted(path, j, side="left")
+    end = np.searchsorted(path, j, side="right")
+    end = np.maximum(end, start)
+    return np.minimum(start, s), np.minimum(end, s)
+
+
+class TTS:
+    """A loaded acoustic model plus its symbol table, MelSpec, statistics and front-end settings."""
+
+    def __init__(self, model, config, symbols: SymbolTable, melspec: MelSpec, stats: dict | None = None,
+                 frontend: FrontendConfig | None = None, meta: dict | None = None, device: str = "cpu",
+                 inference: InferenceConfig | None = None) -> None:
+        import torch
+
+        self.model = model.to(device).eval()
+        self.config = config
+        self.symbols = symbols
+        self.melspec = melspec
+        self.stats = stats
+        self.frontend = frontend or FrontendConfig()
+        self.meta = meta or {}
+        self.device = torch.device(device)
+        self.inference = inference or InferenceConfig()
+        if stats is not None:
+            self._mean = torch.tensor(stats["mel_mean"], dtype=torch.float32, device=self.device).view(-1, 1)
+            self._std = torch.tensor(stats["mel_std"], dtype=torch.float32, device=self.device).view(-1, 1)
+        else:
+            self._mean = self._std = None
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_model(cls, model, config, symbols: SymbolTable, melspec: MelSpec | None = None, **kw) -> TTS:
+        return cls(model, config, symbols, melspec or MelSpec(), **kw)
+
+    @classmethod
+    def from_artifact(cls, path: str | Path, device: str = "cpu") -> TTS:
+        from text2behaviour.core.artifacts import load_artifact
+        from text2behaviour.core.config import from_dict
+        from text2behaviour.tts.model import Tacotron, TacotronConfig
+
+        art = load_artifact(path, kind="tts", device=device)
+        art.require("symbols", "melspec")
+        try:
+            cfg = from_dict(TacotronConfig, art.config)
+            model = Tacotron(cfg)
+            model.load_state_dict(art.tensors)
+        except Exception as e:
+            raise ArtifactError(f"{path}: cannot build the TTS model from the artifact ({str(e).splitlines()[0]})") from e
+        fe = from_dict(FrontendConfig, art.meta.get("frontend", {}))
+        return cls(model, cfg, SymbolTable(art.meta["symbols"]), MelSpec.from_dict(art.meta["melspec"]),
+                   art.meta.get("stats"), fe, art.meta, device)
+
+    # ------------------------------------------------------------------ helpers
+    def denormalize(self, mel):
+        """(B, n_mels, T) model-space mel -> natural-log mel."""
+        return mel if self._mean is None else mel * self._std + self._mean
+
+    @property
+    def silence_value(self) -> float:
+        return math.log(self.melspec.log_floor)
+
+    def decode(self, seqs: list[list[int]]) -> list[dict]:
+        """Batched free-running decoding of id sequences (each ending in the end id).
+
+        Returns per sequence: mel (n_mels, T) natural-log numpy, alignment (S, L), stopped
+        (bool: a proper stop), read (index the monotone attention path reached), coverage
+        (fraction of tokens, end symbol excluded, that were attended).
+        """
+        import torch
+
+        cfg, r = self.inference, self.config.r
+        results: list[dict | None] = [None] * len(seqs)
+        order = sorted(range(len(seqs)), key=lambda i: len(seqs[i]))
+        with torch.no_grad():
+            for b0 in range(0, len(order), cfg.batch_size):
+                idx = order[b0 : b0 + cfg.batch_size]
+                for i, res in zip(idx, self._decode_batch([seqs[i] for i in idx])):
+                    results[i] = res
+        return results  # type: ignore[return-value]
+
+    def _decode_batch(self, seqs: list[list[int]]) -> list[dict]:
+        import torch
+
+        cfg, r, dev = self.inference, self.config.r, self.device
+        lens = torch.tensor([len(s) for s in seqs])
+        ids = torch.zeros(len(seqs), int(lens.max()), dtype=torch.long)
+        for i, s in enumerate(seqs):
+            ids[i, : len(s)] = torch.tensor(s)
+        memory = self.model.encode(ids.to(dev), lens)
+        state = self.model.init_state(memory, lens)
+        caps = [math.ceil((cfg.max_frames_per_token * len(s) + cfg.cap_margin_frames) / r) for s in seqs]
+        active = list(range(len(seqs)))
+        frames: list[list] = [[] for _ in seqs]
+        aligns: list[list] = [[] for _ in seqs]
+        read = [0] * len(seqs)
+        hold = [0] * len(seqs)
+        stopped = [False] * len(seqs)
+        prev = memory.new_zeros(len(seqs), self.config.n_mels)
+        step = 0
+        while active:
+            fr, gate, state = self.model.decode_step(prev, state)
+            w = state.weights
+            pos = w.argmax(dim=1).tolist()
+            p_gate = torch.sigmoid(gate).tolist()
+            keep = []
+            for row, i in enumerate(active):
+                frames[i].append(fr[row])
+                aligns[i].append(w[row, : len(seqs[i])])
+                n = len(seqs[i])
+                read[i] = max(read[i], pos[row])
+                at_end = pos[row] >= n - 1 - cfg.end_tail
+                read_ok = read[i] >= cfg.min_read * (n - 1)
+                hold[i] = hold[i] + 1 if at_end else 0
+                if read_ok and at_end and (p_gate[row] > cfg.gate_threshold or hold[i] >= cfg.end_hold_steps):
+                    stopped[i] = True
+                elif step + 1 < caps[i]:
+                    keep.append(row)
+            step += 1
+            if len(keep) < len(active):
+                sel = torch.tensor(keep, dtype=torch.long, device=dev)
+                state = state.select(sel)
+                fr = fr[sel]
+                active = [active[k] for k in keep]
+            prev = fr[:, -1]
+        out = []
+        for i in range(len(seqs)):
+            mel = torch.cat(frames[i], dim=0).T.unsqueeze(0)  # (1, n_mels, S * r)
+            mel = self.denormalize(self.model.postnet_residual(mel))[0]
+            a = torch.stack(aligns[i]).cpu().numpy()
+            hit = np.zeros(a.shape[1], dtype=bool)
+            hit[a.argmax(axis=1)] = True
+            attended = (a.sum(axis=0) >= cfg.attend_min) | hit
+            out.append({"mel": mel.cpu().numpy().astype(np.float32), "alignment": a, "stopped": stopped[i],
+                        "read": read[i], "coverage": float(attended[:-1].mean()) if a.shape[1] > 1 else 1.0})
+        return out
+
+    # ------------------------------------------------------------------ synthesis
+    def synthesize(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0,
+                   seed: int = 0) -> TTSOutput:
+        """Text -> TTSOutput. pace > 1 speaks faster (time-scales the mel by 1 / pace)."""
+        import torch
+
+        if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
+            raise InputError(f"pace must be between 0.25 and 4, got {pace!r}")
+        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice, config=self.frontend)
+        chunks = split_chunks(utt.tokens, self.inference)
+        speech = [c for c in chunks if c.tokens]
+        seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)  # prenet dropout is on at inference: make it reproducible
+            decoded = iter(self.decode(seqs))
+        return self._join(utt, chunks, decoded, pace)
+
+    def _join(self, utt, chunks: list[Chunk], decoded, pace: float) -> TTSOutput:
+        fps, r, n_tok = self.melspec.fps, self.config.r, len(utt.tokens)
+        mels, rows = [], []
+        start = np.zeros(n_tok)
+        end = np.zeros(n_tok)
+        frame = 0
+        finished = True
+        info = []
+        for c in chunks:
+            if c.tokens:
+                d = next(decoded)
+                a = d["alignment"]  # (S, L) incl. end symbol
+                n = len(c.tokens)
+                ok = d["stopped"] and d["read"] >= n - 1 and d["coverage"] == 1.0
+                finished &= ok
+                st, en = token_spans(a, n)
+                start[c.tokens] = frame + st * r
+                end[c.tokens] = frame + en * r
+                al = np.zeros((a.shape[0] * r, n_tok), dtype=np.float32)
+                al[:, c.tokens] = np.repeat(a[:, :n], r, axis=0)
+                mels.append(d["mel"])
+                rows.append(al)
+                frame += d["mel"].shape[1]
+                info.append({"tokens": n, "frames": int(d["mel"].shape[1]), "stopped": bool(d["stopped"]),
+                             "coverage": d["coverage"], "finished": bool(ok)})
+            k = int(round(c.pause_after_s * fps))
+            if k:
+                mels.append(np.full((self.config.n_mels, k), self.silence_value, dtype=np.float32))
+                al = np.zeros((k, n_tok), dtype=np.float32)
+                if c.pause_token is not None:
+                    al[:, c.pause_token] = 1.0
+                    start[c.pause_token], end[c.pause_token] = frame, frame + k
+                rows.append(al)
+                frame += k
+        # tokens outside any chunk (stripped spaces) sit at the boundary before the next token
+        covered = {i for c in chunks for i in c.tokens} | {c.pause_token for c in chunks if c.pause_token is not None}
+        nxt = frame
+        for i in range(n_tok - 1, -1, -1):
+            if i in covered:
+                nxt = start[i]
+            else:
+                start[i] = end[i] = nxt
+        mel = np.concatenate(mels, axis=1) if mels else np.zeros((self.config.n_mels, 0), np.float32)
+        align = np.concatenate(rows, axis=0) if rows else np.zeros((0, n_tok), np.float32)
+        if pace != 1.0 and mel.shape[1]:
+            mel, align = _time_scale(mel, align, pace)
+            start, end = start / pace, end / pace
+        total = mel.shape[1]
+        tokens = [{**t.to_json(), "start": float(start[i] / fps), "end": float(end[i] / fps)} for i, t in enumerate(utt.tokens)]
+        words = []
+        for wi, w in enumerate(utt.words):
+            ts = [tokens[i] for i, t in enumerate(utt.tokens) if t.word == wi]
+            if ts:
+                words.append({"text": w, "start": min(t["start"] for t in ts), "end": max(t["end"] for t in ts)})
+        return TTSOutput(mel=mel.astype(np.float32), tokens=tokens, words=words, alignment=align,
+                         duration_s=total / fps, finished=bool(finished), normalized=utt.normalized, chunks=info)
+
+
+def _time_scale(mel: np.ndarray, align: np.ndarray, pace: float) -> tuple[np.ndarray, np.ndarray]:
+    """Resample (n_mels, T) to round(T / pace) frames (linear), alignment by nearest frame."""
+    t = mel.shape[1]
+    t2 = max(1, int(round(t / pace)))
+    src = np.clip((np.arange(t2) + 0.5) * pace - 0.5, 0, t - 1)
+    lo = np.floor(src).astype(int)
+    hi = np.minimum(lo + 1, t - 1)
+    frac = (src - lo).astype(np.float32)
+    out = mel[:, lo] * (1 - frac) + mel[:, hi] * frac
+    return out.astype(np.float32), align[np.rint(src).astype(int)]
+
+

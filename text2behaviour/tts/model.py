@@ -1,0 +1,203 @@
+"""Tacotron 2-style acoustic model: symbols -> log-mel frames, r frames per decoder step.
+
+Mels here are in the model's (normalised) space, (B, n_mels, T) at the MelSpec frame rate;
+denormalisation and stopping policy live in inference.py. State is explicit: `decode_step`
+takes and returns a DecoderState, so inference can batch, stop and split as it likes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Literal
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from text2behaviour.tts.layers import (
+    ConvBlock,
+    DynamicConvAttention,
+    LocationSensitiveAttention,
+    Prenet,
+    init_weights,
+)
+
+__all__ = ["TacotronConfig", "Tacotron", "DecoderState", "PRESETS"]
+
+
+@dataclass
+class TacotronConfig:
+    n_symbols: int = 100
+    n_mels: int = 80
+    r: int = 3  # frames per decoder step
+    embed_dim: int = 256
+    enc_conv_layers: int = 3
+    enc_conv_channels: int = 256
+    enc_kernel: int = 5
+    enc_lstm: int = 128  # per direction
+    prenet: list[int] = field(default_factory=lambda: [128, 128])
+    prenet_dropout: float = 0.5
+    att_rnn: int = 256
+    dec_rnn: int = 256
+    attention: Literal["location", "dca"] = "location"
+    att_dim: int = 128
+    loc_filters: int = 32
+    loc_kernel: int = 31
+    dca_static: tuple[int, int] = (8, 21)  # filters, taps
+    dca_dynamic: tuple[int, int] = (8, 21)
+    dca_prior_taps: int = 11
+    dca_alpha: float = 0.1
+    dca_beta: float = 0.9
+    postnet_layers: int = 5
+    postnet_channels: int = 256
+    postnet_kernel: int = 5
+    dropout: float = 0.5  # encoder/postnet convs
+    att_dropout: float = 0.1
+    dec_dropout: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.r < 1:
+            raise ValueError(f"model.r must be >= 1, got {self.r}")
+        if self.attention not in ("location", "dca"):
+            raise ValueError(f"model.attention must be 'location' or 'dca', got {self.attention!r}")
+        self.dca_static = tuple(self.dca_static)
+        self.dca_dynamic = tuple(self.dca_dynamic)
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> TacotronConfig:
+        if name not in PRESETS:
+            raise ValueError(f"unknown preset {name!r}; choose {', '.join(PRESETS)}")
+        return cls(**{**PRESETS[name], **overrides})
+
+
+PRESETS: dict[str, dict] = {
+    # tests: aligns on toy data in seconds
+    "tiny": dict(r=2, embed_dim=32, enc_conv_layers=1, enc_conv_channels=32, enc_lstm=32, prenet=[32, 32],
+                 prenet_dropout=0.0, att_rnn=64, dec_rnn=64, att_dim=32, loc_filters=8, loc_kernel=15,
+                 postnet_layers=2, postnet_channels=32, dropout=0.0, att_dropout=0.0, dec_dropout=0.0),
+    # laptop: < 5 M parameters, trainable on 2 CPU cores
+    "small": dict(r=3),
+    # paper scale (Tacotron 2 sizes; r = 2 for robust alignment)
+    "base": dict(r=2, embed_dim=512, enc_conv_channels=512, enc_lstm=256, prenet=[256, 256], att_rnn=1024,
+                 dec_rnn=1024, att_dim=128, postnet_channels=512),
+}
+
+
+@dataclass
+class DecoderState:
+    """Recurrent state of the decoder for a batch (all (B, ...) tensors)."""
+
+    att_h: torch.Tensor
+    att_c: torch.Tensor
+    dec_h: torch.Tensor
+    dec_c: torch.Tensor
+    context: torch.Tensor  # (B, Dm)
+    weights: torch.Tensor  # (B, N) last attention weights
+    cum: torch.Tensor  # (B, N) cumulative attention
+    memory: torch.Tensor  # (B, N, Dm) encoder outputs
+    keys: torch.Tensor | None  # (B, N, A)
+    mask: torch.Tensor  # (B, N) bool
+
+    def select(self, idx: torch.Tensor) -> DecoderState:
+        """Keep batch rows `idx`."""
+        return DecoderState(**{f.name: (None if getattr(self, f.name) is None else getattr(self, f.name)[idx])
+                               for f in dataclasses.fields(self)})
+
+
+class Encoder(nn.Module):
+    """(B, N) ids -> (B, N, 2 * enc_lstm) memory."""
+
+    def __init__(self, cfg: TacotronConfig) -> None:
+        super().__init__()
+        self.embed = nn.Embedding(cfg.n_symbols, cfg.embed_dim, padding_idx=0)
+        chans = [cfg.embed_dim] + [cfg.enc_conv_channels] * cfg.enc_conv_layers
+        self.convs = nn.Sequential(*[ConvBlock(a, b, cfg.enc_kernel, "relu", cfg.dropout) for a, b in zip(chans[:-1], chans[1:])])
+        self.lstm = nn.LSTM(chans[-1], cfg.enc_lstm, batch_first=True, bidirectional=True)
+
+    def forward(self, tokens: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        x = self.convs(self.embed(tokens).transpose(1, 2)).transpose(1, 2)
+        packed = nn.utils.rnn.pack_padded_sequence(x, lengths.cpu(), batch_first=True, enforce_sorted=False)
+        out, _ = self.lstm(packed)
+        out, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True, total_length=tokens.shape[1])
+        return out
+
+
+class Tacotron(nn.Module):
+    def __init__(self, cfg: TacotronConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        dm = 2 * cfg.enc_lstm
+        self.encoder = Encoder(cfg)
+        self.prenet = Prenet(cfg.n_mels, list(cfg.prenet), cfg.prenet_dropout)
+        self.att_rnn = nn.LSTMCell(cfg.prenet[-1] + dm, cfg.att_rnn)
+        if cfg.attention == "dca":
+            self.attention = DynamicConvAttention(cfg.att_rnn, cfg.att_dim, *cfg.dca_static, *cfg.dca_dynamic,
+                                                  cfg.dca_prior_taps, cfg.dca_alpha, cfg.dca_beta)
+        else:
+            self.attention = LocationSensitiveAttention(cfg.att_rnn, dm, cfg.att_dim, cfg.loc_filters, cfg.loc_kernel)
+        self.dec_rnn = nn.LSTMCell(cfg.att_rnn + dm, cfg.dec_rnn)
+        self.proj = nn.Linear(cfg.dec_rnn + dm, cfg.n_mels * cfg.r)
+        self.gate = nn.Linear(cfg.dec_rnn + dm, 1)
+        chans = [cfg.n_mels] + [cfg.postnet_channels] * (cfg.postnet_layers - 1)
+        blocks = [ConvBlock(a, b, cfg.postnet_kernel, "tanh", cfg.dropout) for a, b in zip(chans[:-1], chans[1:])]
+        blocks.append(ConvBlock(chans[-1], cfg.n_mels, cfg.postnet_kernel, "none", cfg.dropout))
+        self.postnet = nn.Sequential(*blocks)
+
+    # ------------------------------------------------------------------ pieces
+    def encode(self, tokens: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        """(B, N) ids, (B,) lengths -> (B, N, Dm) memory."""
+        return self.encoder(tokens, lengths)
+
+    def init_state(self, memory: torch.Tensor, lengths: torch.Tensor) -> DecoderState:
+        b, n, dm = memory.shape
+        mask = torch.arange(n, device=memory.device).unsqueeze(0) < lengths.to(memory.device).unsqueeze(1)
+        z = memory.new_zeros
+        w0 = init_weights(z(b, n), mask)
+        return DecoderState(z(b, self.cfg.att_rnn), z(b, self.cfg.att_rnn), z(b, self.cfg.dec_rnn), z(b, self.cfg.dec_rnn),
+                            z(b, dm), w0, w0.clone(), memory, self.attention.keys(memory), mask)
+
+    def decode_step(self, prev_frame: torch.Tensor, s: DecoderState) -> tuple[torch.Tensor, torch.Tensor, DecoderState]:
+        """One decoder step. prev_frame (B, n_mels) -> frames (B, r, n_mels), gate logit (B,), new state."""
+        x = self.prenet(prev_frame)
+        att_h, att_c = self.att_rnn(torch.cat([x, s.context], -1), (s.att_h, s.att_c))
+        q = F.dropout(att_h, self.cfg.att_dropout, self.training)
+        context, w = self.attention(q, s.memory, s.keys, s.weights, s.cum, s.mask)
+        dec_h, dec_c = self.dec_rnn(torch.cat([q, context], -1), (s.dec_h, s.dec_c))
+        h = torch.cat([F.dropout(dec_h, self.cfg.dec_dropout, self.training), context], -1)
+        frames = self.proj(h).view(-1, self.cfg.r, self.cfg.n_mels)
+        gate = self.gate(h).squeeze(-1)
+        return frames, gate, DecoderState(att_h, att_c, dec_h, dec_c, context, w, s.cum + w, s.memory, s.keys, s.mask)
+
+    def postnet_residual(self, mel: torch.Tensor) -> torch.Tensor:
+        """(B, n_mels, T) -> refined (B, n_mels, T) = mel + postnet(mel)."""
+        return mel + self.postnet(mel)
+
+    # ------------------------------------------------------------------ teacher forcing
+    def forward(self, tokens: torch.Tensor, token_lens: torch.Tensor, mels: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Teacher-forced pass.
+
+        tokens (B, N) ids, token_lens (B,), mels (B, n_mels, T) with T a multiple of r.
+        Returns mel (B, n_mels, T) before and mel_post after the postnet, gate (B, T / r)
+        logits, alignment (B, T / r, N).
+        """
+        r = self.cfg.r
+        b, nm, t = mels.shape
+        if t % r:
+            raise ValueError(f"mel length {t} is not a multiple of r={r}")
+        memory = self.encode(tokens, token_lens)
+        s = self.init_state(memory, token_lens)
+        # decoder input at step k: the last frame of group k - 1 (zeros for k = 0)
+        prev = torch.cat([mels.new_zeros(b, nm, 1), mels[:, :, r - 1 : -1 : r]], dim=2) if t > r else mels.new_zeros(b, nm, 1)
+        outs, gates, aligns = [], [], []
+        for k in range(t // r):
+            fr, g, s = self.decode_step(prev[:, :, k], s)
+            outs.append(fr)
+            gates.append(g)
+            aligns.append(s.weights)
+        mel = torch.cat(outs, dim=1).transpose(1, 2)  # (B, T, n_mels) -> (B, n_mels, T)
+        return {"mel": mel, "mel_post": self.postnet_residual(mel), "gate": torch.stack(gates, 1),
+                "alignment": torch.stack(aligns, 1)}
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
