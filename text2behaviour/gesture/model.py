@@ -1,0 +1,127 @@
+"""MoGlow: a conditional normalising flow over poses, one frame at a time (Henter et al. 2020;
+Alexanderson et al. 2020 for speech + style control).
+
+For frame t the condition is [previous P poses (pose dropout while training), a window of
+control features (past + current + future), style values], optionally embedded by a shared
+linear layer. The flow (K steps of ActNorm -> 1x1 -> recurrent affine coupling) maps the pose
+x_t (D,) to a latent z_t with a Gaussian or per-dimension Student-t prior. Recurrent state
+(one per coupling) is passed in and returned.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from text2behaviour.gesture.flows import LOG_2PI, FlowStep
+
+__all__ = ["MoGlowConfig", "MoGlow"]
+
+
+@dataclass
+class MoGlowConfig:
+    pose_dim: int = 45  # D: normalised pose channels
+    control_dim: int = 27  # C: control features per frame
+    style_dim: int = 0  # S: style values per frame
+    prev_poses: int = 5  # P
+    control_past: int = 5
+    control_future: int = 20
+    n_steps: int = 8  # K
+    hidden: int = 192
+    rnn: str = "gru"  # "gru" or "lstm"
+    rnn_layers: int = 1
+    cond_embed: int = 256  # 0: feed the raw condition to every coupling
+    pose_dropout: float = 0.4
+    prior: str = "gaussian"  # "gaussian" or "student_t"
+    student_df: float = 50.0
+
+    def __post_init__(self) -> None:
+        if self.rnn not in ("gru", "lstm"):
+            raise ValueError(f"rnn must be 'gru' or 'lstm', got {self.rnn!r}")
+        if self.prior not in ("gaussian", "student_t"):
+            raise ValueError(f"prior must be 'gaussian' or 'student_t', got {self.prior!r}")
+        if not 0.0 <= self.pose_dropout < 1.0:
+            raise ValueError(f"pose_dropout must be in [0, 1), got {self.pose_dropout}")
+        if self.pose_dim < 2 or self.n_steps < 1 or self.hidden < 1 or self.prev_poses < 0:
+            raise ValueError("pose_dim >= 2, n_steps >= 1, hidden >= 1 and prev_poses >= 0 are required")
+
+    @property
+    def control_window(self) -> int:
+        return self.control_past + 1 + self.control_future
+
+    @property
+    def raw_cond_dim(self) -> int:
+        return self.prev_poses * self.pose_dim + self.control_window * self.control_dim + self.style_dim
+
+
+class MoGlow(nn.Module):
+    def __init__(self, cfg: MoGlowConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        c = cfg.raw_cond_dim
+        if cfg.cond_embed > 0:
+            self.embed = nn.Sequential(nn.Linear(c, cfg.cond_embed), nn.Tanh())
+            c = cfg.cond_embed
+        else:
+            self.embed = nn.Identity()
+        self.steps = nn.ModuleList(
+            FlowStep(cfg.pose_dim, c, cfg.hidden, cfg.rnn_layers, cfg.rnn) for _ in range(cfg.n_steps)
+        )
+
+    # ------------------------------------------------------------------ conditioning
+    def condition(self, prev: torch.Tensor, control: torch.Tensor, style: torch.Tensor | None,
+                  dropout: bool = False, generator: torch.Generator | None = None) -> torch.Tensor:
+        """prev (B, T, P, D) previous poses, control (B, T, W, C) windows, style (B, T, S) ->
+        (B, T, cond) condition. With `dropout`, each previous pose is zeroed independently with
+        probability cfg.pose_dropout (zero = the mean pose after normalisation)."""
+        B, T = control.shape[:2]
+        if dropout and self.cfg.pose_dropout > 0 and prev.shape[2] > 0:
+            keep = torch.rand(B, T, prev.shape[2], 1, generator=generator, device=prev.device) >= self.cfg.pose_dropout
+            prev = prev * keep.to(prev.dtype)
+        parts = [prev.reshape(B, T, -1), control.reshape(B, T, -1)]
+        if self.cfg.style_dim:
+            if style is None:
+                raise ValueError(f"this model needs {self.cfg.style_dim} style value(s) per frame")
+            parts.append(style.reshape(B, T, -1))
+        return self.embed(torch.cat(parts, dim=-1))
+
+    # ------------------------------------------------------------------ flow
+    def forward(self, x: torch.Tensor, cond: torch.Tensor, state: list | None = None):
+        """x (B, T, D), cond (B, T, cond) -> z (B, T, D), log-det (B, T), new state."""
+        state = state or [None] * len(self.steps)
+        logdet = torch.zeros(x.shape[:-1], dtype=x.dtype, device=x.device)
+        new = []
+        for step, s in zip(self.steps, state, strict=True):
+            x, ld, s = step(x, cond, s)
+            logdet = logdet + ld
+            new.append(s)
+        return x, logdet, new
+
+    def reverse(self, z: torch.Tensor, cond: torch.Tensor, state: list | None = None):
+        """z (B, T, D), cond (B, T, cond) -> x (B, T, D), new state. Use T = 1 to stream."""
+        state = state or [None] * len(self.steps)
+        new = [None] * len(self.steps)
+        for i in reversed(range(len(self.steps))):
+            z, new[i] = self.steps[i].reverse(z, cond, state[i])
+        return z, new
+
+    def log_prior(self, z: torch.Tensor) -> torch.Tensor:
+        """(B, T, D) -> (B, T) log density of the prior."""
+        if self.cfg.prior == "gaussian":
+            return -0.5 * (z * z + LOG_2PI).sum(-1)
+        nu = self.cfg.student_df
+        c = math.lgamma((nu + 1) / 2) - math.lgamma(nu / 2) - 0.5 * math.log(nu * math.pi)
+        return (c - (nu + 1) / 2 * torch.log1p(z * z / nu)).sum(-1)
+
+    def log_prob(self, x: torch.Tensor, cond: torch.Tensor, state: list | None = None):
+        """(B, T) log p(x_t | condition) in nats, and the new state."""
+        z, logdet, state = self.forward(x, cond, state)
+        return self.log_prior(z) + logdet, state
+
+    def nll(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """Mean negative log-likelihood per frame and dimension (nats), from a zero state."""
+        lp, _ = self.log_prob(x, cond)
+        return -lp.mean() / x.shape[-1]
