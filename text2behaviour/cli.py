@@ -418,6 +418,42 @@ def train_tts_cmd(
     typer.echo(f"{res.status} at step {res.step}; checkpoint {res.checkpoint}")
 
 
+# ---- vocoder
+
+
+@app.command("vocode")
+def vocode_cmd(
+    wav_in: Path = typer.Argument(..., help="Recording to resynthesise (any sample rate)."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output .wav (at the vocoder's sample rate)."),
+    vocoder: str = typer.Option("griffinlim", "--vocoder", help="griffinlim | hifigan | PATH to an artifact"),
+    iters: Optional[int] = typer.Option(None, "--iters", help="Griffin-Lim iterations (default 32)."),
+) -> None:
+    """Copy synthesis: analyse IN.wav to the vocoder's mel and resynthesise it."""
+    from text2behaviour.vocoder.load import vocode_file
+
+    r = vocode_file(wav_in, output, vocoder, iters)
+    typer.echo(f"wrote {r['output']} ({r['seconds']:.2f} s at {r['sample_rate']} Hz, {r['vocoder']}, RTF {r['rtf']:.3f})")
+
+
+@train_app.command("vocoder")
+def train_vocoder_cmd(
+    data: Path = typer.Option(..., "--data", help="Folder of wav/flac files, or NAME.npy + NAME.wav pairs (fine-tuning)."),
+    run: Path = typer.Option(..., "--run", help="Run folder (checkpoints, metrics, eval); resumes if it has checkpoints."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML/JSON config (see docs/vocoder.md)."),
+    quick: bool = typer.Option(False, "--quick", help="QUICK MODE: small generator, mel + STFT losses, no GAN (CPU smoke scale)."),
+    overrides: Optional[list[str]] = typer.Option(None, "--set", help="Config override, e.g. train.max_steps=100."),
+) -> None:
+    """Train a HiFi-GAN vocoder on the core training loop (`--quick` for the CPU quick mode)."""
+    from text2behaviour.vocoder.train import train_vocoder
+
+    if quick:
+        typer.echo("QUICK MODE: generator only, mel + multi-resolution STFT losses (not HiFi-GAN quality)", err=True)
+    res = train_vocoder(data, run, config, quick, overrides or [])
+    loss = res.last_losses.get("loss")
+    typer.echo(f"{res.status} at step {res.step}; loss {loss:.4g}; checkpoint {res.checkpoint}" if loss is not None
+               else f"{res.status} at step {res.step}; checkpoint {res.checkpoint}")
+
+
 def main() -> None:
     """Console-script entry point."""
     if "--debug" in sys.argv[1:2]:

@@ -1,0 +1,137 @@
+"""Build a Vocoder from a spec string: "griffinlim", "hifigan" (the installed default) or a path."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from text2behaviour.core.artifacts import load_artifact
+from text2behaviour.core.errors import ArtifactError, InputError
+from text2behaviour.core.features import MelSpec
+from text2behaviour.vocoder.base import Vocoder
+from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
+
+__all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path", "SHIPPED_MODELS"]
+
+SHIPPED_MODELS = Path(__file__).resolve().parent.parent / "assets" / "models"
+
+
+class HiFiGANVocoder(Vocoder):
+    """A trained HiFi-GAN generator (weight norm already folded) with its MelSpec."""
+
+    def __init__(self, generator: HiFiGANGenerator, melspec: MelSpec, name: str = "hifigan",
+                 device: str = "cpu", meta: dict[str, Any] | None = None) -> None:
+        if generator.config.hop_length != melspec.hop_length or generator.config.n_mels != melspec.n_mels:
+            raise ArtifactError(
+                f"vocoder {name}: generator (hop {generator.config.hop_length}, {generator.config.n_mels} "
+                f"mels) does not match its MelSpec (hop {melspec.hop_length}, {melspec.n_mels} mels)"
+            )
+        super().__init__(melspec, name, device)
+        self.generator = generator.eval().to(device)
+        self.meta = meta or {}
+
+    def to(self, device: str) -> HiFiGANVocoder:
+        self.generator.to(device)
+        return super().to(device)
+
+    def describe(self) -> dict:
+        d = super().describe()
+        d.update(parameters=sum(p.numel() for p in self.generator.parameters()),
+                 quick=bool(self.meta.get("quick", False)), path=self.meta.get("path"))
+        return d
+
+    def _generate(self, mel: torch.Tensor) -> torch.Tensor:
+        return self.generator(mel).squeeze(1)
+
+    @classmethod
+    def from_artifact(cls, path: str | os.PathLike, device: str = "cpu") -> HiFiGANVocoder:
+        art = load_artifact(path, kind="vocoder")
+        art.require("melspec")
+        arch = art.meta.get("architecture", "hifigan")
+        if arch != "hifigan":
+            raise ArtifactError(f"{path}: unknown vocoder architecture {arch!r}")
+        try:
+            gcfg = HiFiGANConfig(**art.config)
+            spec = MelSpec.from_dict(art.meta["melspec"])
+        except (TypeError, ValueError, InputError) as e:
+            raise ArtifactError(f"{path}: bad vocoder config or melspec in metadata ({e})") from e
+        g = HiFiGANGenerator(gcfg, weight_norm=False)
+        try:
+            g.load_state_dict(art.tensors)
+        except RuntimeError as e:
+            first = str(e).strip().splitlines()
+            raise ArtifactError(f"{path}: weights do not match the stored config ({first[0] if first else e})") from e
+        meta = {**art.meta, "path": str(path)}
+        return cls(g, spec, name=str(art.meta.get("name", Path(path).stem)), device=device, meta=meta)
+
+
+def default_hifigan_path() -> Path:
+    """The installed HiFi-GAN: $T2B_MODELS/vocoder-*.safetensors, then the shipped assets."""
+    dirs = [Path(os.environ["T2B_MODELS"])] if os.environ.get("T2B_MODELS") else []
+    dirs.append(SHIPPED_MODELS)
+    for d in dirs:
+        found = sorted(d.glob("vocoder-*.safetensors")) if d.is_dir() else []
+        if found:
+            return found[0]
+    raise ArtifactError(
+        "no HiFi-GAN vocoder is installed (no vocoder-*.safetensors in "
+        + " or ".join(str(d) for d in dirs)
+        + "); use --vocoder griffinlim, pass an artifact path, or train one with `t2b train vocoder`"
+    )
+
+
+def load_vocoder(spec: str = "griffinlim", device: str = "cpu", **opts: Any) -> Vocoder:
+    """"griffinlim" | "hifigan" | path to a vocoder artifact -> Vocoder.
+
+    Griffin-Lim options: melspec (MelSpec, default MelSpec()), n_iter, momentum, inversion,
+    nnls_iters, init, seed. HiFi-GAN takes no options (its MelSpec comes from the artifact).
+    """
+    key = str(spec)
+    if key.lower() in ("griffinlim", "griffin-lim", "gl"):
+        from text2behaviour.vocoder.griffinlim import GriffinLimConfig, GriffinLimVocoder
+
+        melspec = opts.pop("melspec", None)
+        try:
+            cfg = GriffinLimConfig(**opts)
+        except TypeError as e:
+            raise InputError(f"griffinlim: unknown option ({e})") from e
+        return GriffinLimVocoder(melspec, cfg, device=device)
+    if opts:
+        raise InputError(f"vocoder {key}: unexpected option(s) {', '.join(sorted(opts))} (Griffin-Lim only)")
+    if key.lower() == "hifigan":
+        return HiFiGANVocoder.from_artifact(default_hifigan_path(), device=device)
+    p = Path(key)
+    if not p.exists():
+        raise ArtifactError(f"{p}: vocoder not found (expected griffinlim, hifigan or an artifact path)")
+    return HiFiGANVocoder.from_artifact(p, device=device)
+
+
+def vocode_file(
+    wav_in: str | os.PathLike,
+    wav_out: str | os.PathLike,
+    vocoder: str = "griffinlim",
+    n_iter: int | None = None,
+    device: str = "cpu",
+) -> dict[str, Any]:
+    """Copy synthesis of one recording (any sample rate): analyse to the vocoder's MelSpec,
+    resynthesise, write wav_out at the vocoder's rate. Returns a summary dict."""
+    import time
+
+    from text2behaviour.core.audio import read_audio, write_wav
+    from text2behaviour.vocoder.base import copy_synthesis
+
+    opts = {} if n_iter is None else {"n_iter": int(n_iter)}
+    if opts and str(vocoder).lower() not in ("griffinlim", "griffin-lim", "gl"):
+        raise InputError("--iters applies only to --vocoder griffinlim")
+    voc = load_vocoder(vocoder, device=device, **opts)
+    wav, sr = read_audio(wav_in)
+    t0 = time.perf_counter()
+    out = copy_synthesis(voc, wav, sr)
+    elapsed = time.perf_counter() - t0
+    write_wav(wav_out, out, voc.sample_rate)
+    dur = len(out) / voc.sample_rate
+    return {"vocoder": voc.name, "input_rate": sr, "sample_rate": voc.sample_rate, "seconds": dur,
+            "rtf": elapsed / dur if dur else 0.0, "output": str(wav_out)}

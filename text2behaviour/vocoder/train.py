@@ -1,0 +1,299 @@
+"""HiFi-GAN training on the core loop (`t2b train vocoder`) and export to a release artifact.
+
+Full mode (default): GAN training as published: generator vs multi-period + multi-scale
+discriminators, least-squares adversarial loss + 2 x feature matching + 45 x mel L1, two
+AdamW optimisers (2e-4, betas 0.8/0.99, exponential decay).
+
+QUICK MODE (`--quick`, clearly not HiFi-GAN quality): CPU smoke-scale training of the
+generator alone with mel-L1 + multi-resolution STFT losses, no discriminators. It shows the
+pipeline works end to end in minutes; its audio is buzzy. Use full mode for a real vocoder.
+
+Fine-tuning on teacher-forced TTS mels: point --data at a folder of NAME.npy + NAME.wav pairs
+(see data.py) and set init_from to a vocoder checkpoint or artifact.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from text2behaviour.core.artifacts import load_artifact, load_checkpoint, save_artifact
+from text2behaviour.core.config import from_dict, parse_overrides, to_dict
+from text2behaviour.core.errors import ArtifactError, ConfigError, IncompatibleError
+from text2behaviour.core.features import MelSpec
+from text2behaviour.core.train import TrainConfig, Trainer, TrainResult, TrainTask
+from text2behaviour.vocoder.data import open_dataset
+from text2behaviour.vocoder.discriminators import MultiPeriodDiscriminator, MultiScaleDiscriminator
+from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
+from text2behaviour.vocoder.losses import (
+    MultiResolutionSTFTLoss,
+    discriminator_loss,
+    feature_matching_loss,
+    generator_adversarial_loss,
+    mel_l1_loss,
+)
+
+__all__ = ["VocoderTrainConfig", "VocoderTask", "load_train_config", "train_vocoder", "export_checkpoint"]
+
+
+def _gan_train() -> TrainConfig:
+    return TrainConfig(
+        max_steps=2_500_000, batch_size=16, optimizer="adamw", lr=2e-4, betas=(0.8, 0.99),
+        schedule="exponential", decay_rate=0.999, decay_every=1000, grad_clip_norm=None,
+        log_every=100, eval_every=5000, ckpt_every=5000,
+    )
+
+
+@dataclass
+class VocoderTrainConfig:
+    name: str = "hifigan-v1"
+    preset: str = "v1"  # v1 | v2 | v3: generator shape, refined by `generator`
+    generator: dict[str, Any] = field(default_factory=dict)  # HiFiGANConfig fields over the preset
+    melspec: dict[str, Any] = field(default_factory=dict)  # MelSpec fields over the default
+    data_mode: str = "auto"  # auto | wav | pairs (teacher-forced TTS mels)
+    segment_size: int = 8192
+    cache: bool = True  # resample audio once into <run>/audio-cache
+    valid_files: int = 1
+    quick: bool = False  # QUICK MODE: generator only, mel + multi-resolution STFT losses
+    lambda_mel: float = 45.0
+    lambda_fm: float = 2.0
+    lambda_adv: float = 1.0
+    lambda_stft: float = 1.0  # quick mode only
+    stft_resolutions: list[list[int]] = field(
+        default_factory=lambda: [[512, 128, 512], [1024, 256, 1024], [2048, 512, 2048]]
+    )
+    mpd_periods: list[int] = field(default_factory=lambda: [2, 3, 5, 7, 11])
+    mpd_width: int = 32
+    msd_scales: int = 3
+    msd_width: int = 128
+    init_from: str = ""  # checkpoint (.pt) or vocoder artifact (.safetensors) to start from
+    train: TrainConfig = field(default_factory=_gan_train)
+
+
+QUICK_DEFAULTS: dict[str, Any] = {
+    "name": "hifigan-quick",
+    "preset": "v2",
+    "generator": {"upsample_initial_channel": 64},  # half of V2: a few steps per second on a laptop
+    "segment_size": 4096,
+    "quick": True,
+    "lambda_mel": 1.0,
+    "train": {"max_steps": 200, "batch_size": 4, "lr": 1e-3, "schedule": "constant",
+              "log_every": 10, "eval_every": 100, "ckpt_every": 100, "grad_clip_norm": 10.0},
+}
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def load_train_config(path: str | os.PathLike | None = None, overrides: list[str] | None = None,
+                      quick: bool = False) -> VocoderTrainConfig:
+    """Defaults < quick-mode defaults < TOML/JSON file < `--set` overrides (nested keys merge)."""
+    data = to_dict(VocoderTrainConfig())
+    if quick:
+        data = _merge(data, QUICK_DEFAULTS)
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise ConfigError(f"{p}: config file not found")
+        try:
+            raw = p.read_text(encoding="utf-8")
+            file_data = json.loads(raw) if p.suffix == ".json" else tomllib.loads(raw)
+        except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
+            raise ConfigError(f"{p}: cannot parse config ({e})") from e
+        data = _merge(data, file_data)
+    return from_dict(VocoderTrainConfig, _merge(data, parse_overrides(overrides)))
+
+
+def resolve_generator(cfg: VocoderTrainConfig, spec: MelSpec) -> HiFiGANConfig:
+    try:
+        base = HiFiGANConfig.preset(cfg.preset)
+        gcfg = from_dict(HiFiGANConfig, {**base.to_dict(), "n_mels": spec.n_mels, **cfg.generator})
+    except (ValueError, TypeError) as e:
+        raise ConfigError(f"generator: {e}") from e
+    if gcfg.hop_length != spec.hop_length:
+        raise ConfigError(
+            f"generator.upsample_rates {gcfg.upsample_rates} multiply to {gcfg.hop_length}, "
+            f"but melspec.hop_length is {spec.hop_length}"
+        )
+    return gcfg
+
+
+def _melspec(cfg: VocoderTrainConfig) -> MelSpec:
+    return MelSpec.from_dict({**MelSpec().to_dict(), **cfg.melspec})
+
+
+class VocoderTask(TrainTask):
+    """HiFi-GAN generator (+ discriminators unless quick) trained on random segments."""
+
+    kind = "vocoder"
+    manual_optimization = True
+
+    def __init__(self, cfg: VocoderTrainConfig, data_dir: str | os.PathLike, run_dir: str | os.PathLike) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.spec = _melspec(cfg)
+        init = _read_init(cfg.init_from) if cfg.init_from else None
+        if init is not None:
+            src_spec = MelSpec.from_dict(init["melspec"])
+            if cfg.melspec:
+                src_spec.check_compatible(self.spec, cfg.init_from, "this run's melspec")
+            self.spec = src_spec
+            self.gcfg = HiFiGANConfig(**init["config"])
+        else:
+            self.gcfg = resolve_generator(cfg, self.spec)
+        cache = Path(run_dir) / "audio-cache" if cfg.cache else None
+        self.data, self.valid = open_dataset(data_dir, self.spec, cfg.segment_size, cfg.data_mode, cache,
+                                             cfg.valid_files)
+        self.modules["generator"] = HiFiGANGenerator(self.gcfg)
+        if not cfg.quick:
+            self.modules["mpd"] = MultiPeriodDiscriminator(cfg.mpd_periods, cfg.mpd_width)
+            self.modules["msd"] = MultiScaleDiscriminator(cfg.msd_scales, cfg.msd_width)
+        self.stft_loss = MultiResolutionSTFTLoss(cfg.stft_resolutions)
+        if init is not None:
+            self._load_init(init)
+
+    # ------------------------------------------------------------------ init_from
+    def _load_init(self, init: dict) -> None:
+        g = self.modules["generator"]
+        if init["weight_norm"]:
+            g.load_state_dict(init["modules"]["generator"])
+        else:  # an exported artifact: folded weights; re-derive weight norm from them
+            g.remove_weight_norm()
+            g.load_state_dict(init["modules"]["generator"])
+            g.apply_weight_norm()
+        for k in ("mpd", "msd"):
+            if k in self.modules and k in init["modules"]:
+                self.modules[k].load_state_dict(init["modules"][k])
+
+    def param_groups(self) -> dict[str, list]:
+        groups = {"generator": list(self.modules["generator"].parameters())}
+        if not self.cfg.quick:
+            groups["discriminator"] = list(self.modules["mpd"].parameters()) + list(self.modules["msd"].parameters())
+        return groups
+
+    # ------------------------------------------------------------------ steps
+    def batch(self, step: int, generator: torch.Generator):
+        device = self.trainer.cfg.device if self.trainer else "cpu"
+        return self.data.batch(self.trainer.cfg.batch_size if self.trainer else 2, generator, device)
+
+    def training_step(self, batch, step: int) -> dict[str, Any]:
+        mel, y = batch  # (B, n_mels, S/hop), (B, S)
+        cfg = self.cfg
+        y_hat = self.modules["generator"](mel)  # (B, 1, S)
+        y1 = y.unsqueeze(1)
+        mel_l1 = mel_l1_loss(self.spec, y_hat, y)
+        if cfg.quick:
+            sc, lmag = self.stft_loss(y_hat, y)
+            loss = cfg.lambda_mel * mel_l1 + cfg.lambda_stft * (sc + lmag)
+            self._check(loss, step)
+            self.trainer.optimize("generator", loss)
+            return {"loss": loss, "mel_l1": mel_l1, "stft_sc": sc, "stft_logmag": lmag}
+        mpd, msd = self.modules["mpd"], self.modules["msd"]
+        # Discriminator step on a detached generator output.
+        fake = y_hat.detach()
+        d_loss = discriminator_loss(mpd(y1)[0], mpd(fake)[0]) + discriminator_loss(msd(y1)[0], msd(fake)[0])
+        self._check(d_loss, step)
+        self.trainer.optimize("discriminator", d_loss)
+        # Generator step: adversarial + feature matching + mel L1.
+        p_real, p_fake = mpd(y1), mpd(y_hat)
+        s_real, s_fake = msd(y1), msd(y_hat)
+        adv = generator_adversarial_loss(p_fake[0]) + generator_adversarial_loss(s_fake[0])
+        fm = feature_matching_loss(p_real[1], p_fake[1]) + feature_matching_loss(s_real[1], s_fake[1])
+        g_loss = cfg.lambda_adv * adv + cfg.lambda_fm * fm + cfg.lambda_mel * mel_l1
+        self._check(g_loss, step)
+        self.trainer.optimize("generator", g_loss)
+        return {"loss": g_loss, "mel_l1": mel_l1, "adv": adv, "fm": fm, "d_loss": d_loss}
+
+    @staticmethod
+    def _check(loss: torch.Tensor, step: int) -> None:
+        if not torch.isfinite(loss):
+            raise ArtifactError(f"loss became {float(loss)} at step {step}; lower train.lr")
+
+    def evaluate(self, step: int, out_dir: Path) -> dict[str, float]:
+        """Copy-synthesis of the held-out utterance (first 4 s): mel L1 and a wav sample."""
+        import numpy as np
+
+        from text2behaviour.core.audio import write_wav
+
+        it = self.valid[0]
+        n = min(len(it.wav), 4 * self.spec.sample_rate) // self.spec.hop_length * self.spec.hop_length
+        if n == 0:
+            return {}
+        y = torch.from_numpy(np.asarray(it.wav[:n], np.float32))[None].to(self.trainer.cfg.device)
+        mel = y.new_tensor(np.asarray(it.mel[:, : n // self.spec.hop_length])) [None] if it.mel is not None \
+            else self.spec.mel(y)
+        y_hat = self.modules["generator"](mel).squeeze(1)
+        write_wav(Path(out_dir) / f"{it.name}.wav", y_hat[0].cpu().numpy(), self.spec.sample_rate)
+        return {"val_mel_l1": float(mel_l1_loss(self.spec, y_hat, y))}
+
+    def checkpoint_meta(self) -> dict[str, Any]:
+        return {
+            "architecture": "hifigan",
+            "config": self.gcfg.to_dict(),
+            "melspec": self.spec.to_dict(),
+            "name": self.cfg.name,
+            "quick": self.cfg.quick,
+            "data_mode": self.data.mode,
+            "training": to_dict(self.cfg),
+        }
+
+
+def _read_init(path: str) -> dict:
+    """Generator (+ discriminator) weights, config and MelSpec from a checkpoint or artifact."""
+    p = Path(path)
+    if p.suffix == ".safetensors":
+        art = load_artifact(p, kind="vocoder")
+        art.require("melspec")
+        return {"config": art.config, "melspec": art.meta["melspec"], "weight_norm": False,
+                "modules": {"generator": art.tensors}}
+    state = load_checkpoint(p)
+    if state.get("kind") != "vocoder":
+        raise ArtifactError(f"{p}: init_from needs a vocoder checkpoint, got kind {state.get('kind')!r}")
+    meta = json.loads(state["meta"])
+    return {"config": meta["config"], "melspec": meta["melspec"], "weight_norm": True, "modules": state["modules"]}
+
+
+def train_vocoder(
+    data_dir: str | os.PathLike,
+    run_dir: str | os.PathLike,
+    config_path: str | os.PathLike | None = None,
+    quick: bool = False,
+    overrides: list[str] | None = None,
+    progress: bool = True,
+) -> TrainResult:
+    """`t2b train vocoder`: train (or resume) in run_dir; returns the loop's result."""
+    cfg = load_train_config(config_path, overrides, quick)
+    task = VocoderTask(cfg, data_dir, run_dir)
+    return Trainer(task, cfg.train, run_dir, run_config=to_dict(cfg), progress=progress).fit()
+
+
+def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
+    """Training checkpoint -> generator-only artifact (kind "vocoder", weight norm removed)."""
+    try:
+        meta = json.loads(state["meta"])
+        gcfg = HiFiGANConfig(**meta["config"])
+        spec = MelSpec.from_dict(meta["melspec"])
+        weights = state["modules"]["generator"]
+    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as e:
+        raise ArtifactError(f"vocoder checkpoint lacks generator weights or metadata ({e})") from e
+    if gcfg.hop_length != spec.hop_length:
+        raise IncompatibleError(f"generator hop {gcfg.hop_length} != melspec hop {spec.hop_length}")
+    g = HiFiGANGenerator(gcfg, weight_norm=True)
+    g.load_state_dict(weights)
+    g.remove_weight_norm()
+    return save_artifact(
+        out, dict(g.state_dict()), kind="vocoder", config=dataclasses.asdict(gcfg),
+        melspec=spec.to_dict(), name=meta.get("name", "hifigan"), architecture="hifigan",
+        quick=bool(meta.get("quick", False)), step=int(state.get("step", 0)),
+    )
