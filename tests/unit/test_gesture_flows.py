@@ -75,7 +75,7 @@ def test_logdet_matches_autograd_jacobian(rnn):
     sign, ref = torch.linalg.slogdet(J)
     _, logdet, _ = model(x, cond)
     assert sign != 0
-    assert abs(float(logdet.sum()) - float(ref)) < 1e-8
+    assert abs(logdet.sum().item() - ref.item()) < 1e-8
     # the Jacobian is block lower-triangular in time: frame t never depends on later frames
     assert J[:D, D:].abs().max() == 0
 

@@ -39,7 +39,7 @@ from text2behaviour.gesture.rotations import axis_matrix
 from text2behaviour.gesture.skeleton import fk, local_transforms
 
 __all__ = ["STYLE_NAMES", "UNITS", "StyleConfig", "StyleQuantiles", "QuantileHistogram",
-           "find_hands", "body_frame_hands", "style_features", "moving_average"]
+           "find_hands", "body_frame_hands", "style_features", "moving_average", "style_to_input"]
 
 STYLE_NAMES = ("height", "speed", "radius", "symmetry")
 UNITS = {"height": "skeleton units (cm)", "speed": "skeleton units per second (cm/s)",
@@ -139,6 +139,11 @@ def style_features(bvh: BVH, cfg: StyleConfig | None = None) -> np.ndarray:
             continue
         out.append(moving_average(v, width))
     return np.stack(out, axis=-1)
+
+
+def style_to_input(q: np.ndarray) -> np.ndarray:
+    """Style quantiles (0..1) -> the model's style inputs (-1..1), float32."""
+    return (2.0 * np.asarray(q, dtype=np.float32) - 1.0).astype(np.float32)
 
 
 class QuantileHistogram:

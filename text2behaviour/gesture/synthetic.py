@@ -82,3 +82,36 @@ def synthetic_motion(
     if pc:
         m[:, pc] += np.cumsum(rng.normal(0, 0.2, (n_frames, 3)), axis=0) * [1, 0.1, 1]
     return BVH(sk, 1.0 / fps, m)
+
+
+def synthetic_corpus(folder, n_clips: int = 2, seconds: float = 4.0, fps: float = 40.0,
+                     sample_rate: int = 16000, seed: int = 0) -> list:
+    """Write `n_clips` paired clip_XX.bvh + clip_XX.wav files whose arm motion follows the
+    loudness of the audio (noise bursts); returns the BVH paths. For tests and benchmarks."""
+    from pathlib import Path
+
+    from text2behaviour.core.audio import write_wav
+    from text2behaviour.gesture.bvh import write_bvh
+
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i in range(n_clips):
+        rng = np.random.default_rng(seed + i)
+        n = int(round(seconds * fps))
+        b = synthetic_motion(n, fps=fps, seed=seed + 100 + i, amplitude=10.0)
+        t = np.arange(n) / fps
+        env = (np.sin(2 * np.pi * rng.uniform(0.2, 0.6) * t + rng.uniform(0, 6)) > 0).astype(float)
+        env = np.convolve(env, np.ones(5) / 5, mode="same")
+        for side, sign in (("Left", 1.0), ("Right", -1.0)):
+            a = b.get_euler(f"{side}ForeArm")
+            a[:, 0] += sign * 60.0 * env * np.sin(2 * np.pi * 1.5 * t)
+            b.set_euler(f"{side}ForeArm", a)
+        ts = np.arange(int(round(seconds * sample_rate))) / sample_rate
+        e_s = np.interp(ts, t, env)
+        wav = (0.3 * e_s * rng.standard_normal(len(ts)) + 1e-3 * rng.standard_normal(len(ts))).astype(np.float32)
+        p = out / f"clip_{i:02d}.bvh"
+        write_bvh(p, b)
+        write_wav(out / f"clip_{i:02d}.wav", wav, sample_rate)
+        paths.append(p)
+    return paths

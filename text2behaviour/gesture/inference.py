@@ -1,0 +1,198 @@
+"""GestureModel: a trained MoGlow plus everything needed to turn speech into BVH.
+
+    g = GestureModel.from_artifact("gesture.safetensors")
+    motions = g.sample(wav, sr, style={"height": 0.85}, seed=0, n_samples=2)  # (2, frames, D)
+    write_bvh("out.bvh", g.to_bvh(motions[0]))
+
+Sampling streams frame by frame with carried recurrent state; all samples run as one batch.
+Sample i draws its latents from numpy's default_rng(seed + i), so it is reproducible on its
+own. The output has exactly round(len(wav) / sr * fps) frames: control windows are padded
+with silence features beyond the audio (no look-ahead truncation).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from text2behaviour.core.errors import ArtifactError, InputError
+from text2behaviour.core.features import num_frames
+from text2behaviour.gesture.bvh import BVH
+from text2behaviour.gesture.control import ControlConfig, silence_features, speech_features
+from text2behaviour.gesture.model import MoGlow, MoGlowConfig
+from text2behaviour.gesture.representation import (
+    FeatureStats,
+    MotionRepresentation,
+    RepresentationConfig,
+)
+from text2behaviour.gesture.skeleton import Skeleton
+from text2behaviour.gesture.style import StyleQuantiles, style_to_input
+
+__all__ = ["GestureModel", "default_meta"]
+
+
+def default_meta(cfg: MoGlowConfig, skeleton: Skeleton, fps: float = 20.0,
+                 representation: RepresentationConfig | None = None,
+                 style_names: list[str] | None = None, name: str = "untrained") -> dict[str, Any]:
+    """Metadata for an untrained model (identity normalisation, uniform style quantiles)."""
+    rep = MotionRepresentation(skeleton, representation or RepresentationConfig())
+    if rep.dim != cfg.pose_dim:
+        raise InputError(f"representation has {rep.dim} channels, the model config pose_dim={cfg.pose_dim}")
+    names = list(style_names if style_names is not None else ["height", "speed", "radius", "symmetry"][: cfg.style_dim])
+    if len(names) != cfg.style_dim:
+        raise InputError(f"{len(names)} style names for style_dim={cfg.style_dim}")
+    ctrl = ControlConfig(past=cfg.control_past, future=cfg.control_future)
+    if ctrl.n_features != cfg.control_dim:
+        raise InputError(f"control features have {ctrl.n_features} channels, the model config control_dim={cfg.control_dim}")
+    ident = lambda d: FeatureStats(np.zeros(d), np.ones(d), np.ones(d, bool)).to_dict()  # noqa: E731
+    levels = np.linspace(0, 1, 101)
+    quant = StyleQuantiles(names, levels, np.tile(levels, (len(names), 1)))
+    from text2behaviour.core.config import to_dict
+
+    return {"config": to_dict(cfg), "name": name, "fps": fps, "skeleton": skeleton.to_dict(),
+            "representation": rep.to_dict(), "pose_stats": ident(rep.dim), "control": ctrl.to_dict(),
+            "control_stats": ident(ctrl.n_features),
+            "style": {"names": names, "window_s": 4.0, "left_hand": "", "right_hand": "", "quantiles": quant.to_dict()},
+            "root_position": skeleton.offsets[0].tolist()}
+
+
+class GestureModel:
+    """Inference wrapper; attributes fps, style_names, meta, skeleton, representation."""
+
+    def __init__(self, model: MoGlow, meta: dict[str, Any], device: str = "cpu") -> None:
+        import torch
+
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.meta = meta
+        try:
+            self.fps = float(meta["fps"])
+            self.skeleton = Skeleton.from_dict(meta["skeleton"])
+            self.representation = MotionRepresentation.from_dict(self.skeleton, meta["representation"])
+            self.pose_stats = FeatureStats.from_dict(meta["pose_stats"])
+            self.control_cfg = ControlConfig.from_dict(meta["control"])
+            self.control_stats = FeatureStats.from_dict(meta["control_stats"])
+            self.quantiles = StyleQuantiles.from_dict(meta["style"]["quantiles"])
+            self.root_position = np.asarray(meta.get("root_position", self.skeleton.offsets[0]), dtype=np.float64)
+        except (KeyError, TypeError, ValueError) as e:
+            raise ArtifactError(f"gesture metadata is incomplete or invalid ({type(e).__name__}: {e})") from e
+        self.style_names: list[str] = list(meta["style"]["names"])
+        c = model.cfg
+        if (c.pose_dim != self.pose_stats.dim or c.control_dim != self.control_stats.dim
+                or c.style_dim != len(self.style_names)):
+            raise ArtifactError("gesture model dimensions do not match its stored statistics")
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_artifact(cls, path: str | os.PathLike, device: str = "cpu") -> GestureModel:
+        from text2behaviour.core.artifacts import load_artifact
+
+        art = load_artifact(path, kind="gesture", device=device)
+        art.require("fps", "skeleton", "representation", "pose_stats", "control", "control_stats", "style")
+        try:
+            cfg = MoGlowConfig(**art.config)
+        except (TypeError, ValueError) as e:
+            raise ArtifactError(f"{path}: bad gesture model config ({e})") from e
+        model = MoGlow(cfg)
+        try:
+            model.load_state_dict(art.tensors)
+        except RuntimeError as e:
+            raise ArtifactError(f"{path}: weights do not fit the stored config ({str(e).splitlines()[0]})") from e
+        return cls(model, art.meta, device)
+
+    @classmethod
+    def from_model(cls, model: MoGlow, meta: dict[str, Any] | None = None, skeleton: Skeleton | None = None,
+                   fps: float = 20.0, representation: RepresentationConfig | None = None,
+                   device: str = "cpu") -> GestureModel:
+        """Wrap an in-memory model; without `meta`, identity statistics for `skeleton` (tests)."""
+        if meta is None:
+            if skeleton is None:
+                raise InputError("from_model needs meta or a skeleton")
+            meta = default_meta(model.cfg, skeleton, fps, representation)
+        return cls(model, meta, device)
+
+    # ------------------------------------------------------------------ style
+    def _style_inputs(self, n: int, style: dict[str, float] | None, units: str,
+                      curve: dict[str, np.ndarray] | None) -> np.ndarray:
+        if units not in ("quantile", "physical"):
+            raise InputError(f"style units must be 'quantile' or 'physical', got {units!r}")
+        valid = ", ".join(self.style_names) or "(none)"
+        q = np.full((n, len(self.style_names)), 0.5)
+        for src, vals in (("style", style or {}), ("style curve", curve or {})):
+            for name, v in vals.items():
+                if name not in self.style_names:
+                    raise InputError(f"unknown {src} {name!r}; this model knows: {valid}")
+                arr = np.asarray(v, dtype=np.float64)
+                if src == "style curve":
+                    if arr.ndim != 1 or len(arr) != n:
+                        raise InputError(f"style curve {name!r} has {arr.size} values, expected {n} (one per frame)")
+                elif arr.ndim != 0:
+                    raise InputError(f"style {name!r} must be one number (use a style curve for per-frame values)")
+                if units == "physical":
+                    arr = self.quantiles.to_quantile(name, arr)
+                elif not np.isfinite(arr).all() or np.any((arr < 0) | (arr > 1)):
+                    raise InputError(f"style {name!r}: quantiles must lie in 0..1, got {arr.min():.3g}..{arr.max():.3g}")
+                q[:, self.style_names.index(name)] = arr
+        return style_to_input(q)
+
+    # ------------------------------------------------------------------ sampling
+    def control_windows(self, wav: np.ndarray, sr: int, n: int) -> np.ndarray:
+        """(n, W, C) normalised control windows, padded with silence beyond the audio."""
+        c = self.model.cfg
+        feats = self.control_stats.normalize(speech_features(wav, sr, self.fps, self.control_cfg, n_frames=n))
+        pad = self.control_stats.normalize(silence_features(self.control_cfg))
+        full = np.concatenate([np.broadcast_to(pad, (c.control_past, pad.size)), feats,
+                               np.broadcast_to(pad, (c.control_future, pad.size))])
+        return full[np.arange(n)[:, None] + np.arange(c.control_window)[None, :]]
+
+    def sample(self, wav: np.ndarray, sr: int, style: dict[str, float] | None = None,
+               style_units: str = "quantile", style_curve: dict[str, np.ndarray] | None = None,
+               temperature: float = 1.0, seed: int = 0, n_samples: int = 1) -> np.ndarray:
+        """Waveform -> (n_samples, round(len(wav)/sr*fps), D) float32 representation features
+        (pass one sample to to_bvh). temperature scales the latent (0: the zero latent)."""
+        import torch
+
+        if n_samples < 1:
+            raise InputError(f"n_samples must be >= 1, got {n_samples}")
+        if not temperature >= 0:
+            raise InputError(f"temperature must be >= 0, got {temperature}")
+        wav = np.asarray(wav, dtype=np.float32)
+        n = num_frames(len(wav) / sr, self.fps) if sr > 0 else 0
+        st = self._style_inputs(n, style, style_units, style_curve)
+        c = self.model.cfg
+        D = c.pose_dim
+        if n == 0:
+            return np.zeros((n_samples, 0, self.representation.dim), np.float32)
+        ctrl = self.control_windows(wav, sr, n)
+        z = np.zeros((n_samples, n, D), np.float32)
+        if temperature > 0:
+            for i in range(n_samples):
+                g = np.random.default_rng(seed + i)
+                e = g.standard_t(c.student_df, (n, D)) if c.prior == "student_t" else g.standard_normal((n, D))
+                z[i] = e * temperature
+        dev, dt = self.device, torch.float32
+        zt = torch.from_numpy(z).to(dev)
+        ctrl_t = torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev)
+        style_t = torch.from_numpy(st).to(dev)
+        prev = torch.zeros(n_samples, 1, c.prev_poses, D, device=dev, dtype=dt)
+        out = torch.empty(n_samples, n, D, device=dev, dtype=dt)
+        state = None
+        with torch.no_grad():
+            for t in range(n):
+                cond = self.model.condition(
+                    prev, ctrl_t[t].expand(n_samples, 1, *ctrl_t.shape[1:]),
+                    style_t[t].expand(n_samples, 1, -1) if c.style_dim else None)
+                x, state = self.model.reverse(zt[:, t : t + 1], cond, state)
+                out[:, t] = x[:, 0]
+                if c.prev_poses:
+                    prev = torch.cat([prev[:, :, 1:], x[:, :, None]], dim=2)
+        return self.pose_stats.denormalize(out.cpu().numpy()).astype(np.float32)
+
+    def to_bvh(self, sample: np.ndarray) -> BVH:
+        """(frames, D) sample -> full-skeleton BVH at self.fps (unmodelled joints at rest)."""
+        s = np.asarray(sample)
+        if s.ndim == 3 and s.shape[0] == 1:
+            s = s[0]
+        return self.representation.decode(s, self.fps, root_position=self.root_position)

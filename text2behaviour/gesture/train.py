@@ -1,0 +1,169 @@
+"""Training MoGlow on a prepared gesture folder (core/train.py loop) and exporting the artifact.
+
+Each step draws `batch_size` windows of `window` frames at random (clip chosen in proportion
+to its length) straight from the cached .npy files (memory-mapped, opened per batch), so
+memory does not depend on the corpus size. Loss: negative log-likelihood per frame and
+pose dimension (nats), teacher-forced, recurrent state zero at the start of each window
+(ANCHORS: StyleGestures resets per 6 s chunk).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from text2behaviour.core.config import to_dict
+from text2behaviour.core.errors import ArtifactError, InputError
+from text2behaviour.core.train import TrainConfig, TrainTask
+from text2behaviour.gesture.control import ControlConfig, silence_features
+from text2behaviour.gesture.data import load_prepared
+from text2behaviour.gesture.model import MoGlow, MoGlowConfig
+from text2behaviour.gesture.representation import FeatureStats
+from text2behaviour.gesture.style import StyleQuantiles, style_to_input
+
+__all__ = ["GestureTrainConfig", "GestureTask", "train_gesture", "export_checkpoint"]
+
+
+def _default_train() -> TrainConfig:
+    return TrainConfig(max_steps=20000, batch_size=32, lr=1e-3, schedule="noam", warmup_steps=1000,
+                       grad_clip_norm=100.0, ckpt_every=1000, eval_every=100000, log_every=50)
+
+
+@dataclass
+class GestureTrainConfig:
+    name: str = "gesture"
+    window: int = 60  # frames per training window (3 s at 20 fps)
+    model: MoGlowConfig = field(default_factory=MoGlowConfig)
+    train: TrainConfig = field(default_factory=_default_train)
+
+
+class GestureTask(TrainTask):
+    kind = "gesture"
+
+    def __init__(self, data_dir: str | os.PathLike, cfg: GestureTrainConfig | None = None) -> None:
+        import torch
+
+        super().__init__()
+        self.cfg = cfg or GestureTrainConfig()
+        self.data_dir = Path(data_dir)
+        self.stats, recs = load_prepared(self.data_dir)
+        self.pose_stats = FeatureStats.from_dict(self.stats["pose_stats"])
+        self.ctrl_stats = FeatureStats.from_dict(self.stats["control_stats"])
+        self.quant = StyleQuantiles.from_dict(self.stats["style"]["quantiles"])
+        m = self.cfg.model
+        m = dataclasses.replace(m, pose_dim=self.pose_stats.dim, control_dim=self.ctrl_stats.dim,
+                                style_dim=len(self.quant.names))
+        self.model_cfg = m
+        ctrl = ControlConfig.from_dict(self.stats["control"])
+        self.control_cfg = dataclasses.replace(ctrl, past=m.control_past, future=m.control_future)
+        self.ctrl_pad = self.ctrl_stats.normalize(silence_features(ctrl))
+        L = self.cfg.window
+        self.recs = [r for r in recs if r["frames"] >= L]
+        if not self.recs:
+            longest = max((r["frames"] for r in recs), default=0)
+            raise InputError(f"{self.data_dir}: no clip has window={L} frames (longest {longest}); lower window")
+        self.weights = torch.tensor([r["frames"] - L + 1 for r in self.recs], dtype=torch.float64)
+        with torch.random.fork_rng(devices=[]):  # deterministic init without touching the global RNG
+            torch.manual_seed(self.cfg.train.seed)
+            self.modules["model"] = MoGlow(m)
+
+    # ------------------------------------------------------------------ data
+    def _load(self, rec: dict, key: str) -> np.ndarray:
+        return np.load(self.data_dir / rec[key], mmap_mode="r")
+
+    def window_arrays(self, rec: dict, s: int, L: int) -> tuple[np.ndarray, ...]:
+        """x (L, D), prev (L, P, D), control windows (L, W, C), style inputs (L, S) for frames s..s+L-1."""
+        m = self.model_cfg
+        P = m.prev_poses
+        lo = max(0, s - P)
+        pose = self.pose_stats.normalize(np.asarray(self._load(rec, "pose")[lo : s + L]))
+        pose = np.concatenate([np.zeros((P - (s - lo), pose.shape[1]), np.float32), pose])  # (P + L, D)
+        x = pose[P:]
+        idx = np.arange(L)[:, None] + np.arange(P)[None, :]
+        prev = pose[idx]
+        ctrl_all = self._load(rec, "control")
+        F = ctrl_all.shape[0]
+        W = m.control_window
+        a, b = s - m.control_past, s + L + m.control_future  # frames a..b-1 needed
+        ctrl = self.ctrl_stats.normalize(np.asarray(ctrl_all[max(a, 0) : min(b, F)]))
+        ctrl = np.concatenate([np.broadcast_to(self.ctrl_pad, (max(0, -a), ctrl.shape[1])), ctrl,
+                               np.broadcast_to(self.ctrl_pad, (max(0, b - F), ctrl.shape[1]))])
+        cwin = ctrl[np.arange(L)[:, None] + np.arange(W)[None, :]]
+        st = np.asarray(self._load(rec, "style")[s : s + L])
+        q = np.stack([self.quant.to_quantile(n, st[:, i]) for i, n in enumerate(self.quant.names)], -1) \
+            if self.quant.names else np.zeros((L, 0))
+        return x, prev, cwin, style_to_input(q)
+
+    def batch(self, step: int, generator) -> dict[str, Any]:
+        import torch
+
+        L = self.cfg.window
+        B = self.trainer.cfg.batch_size if self.trainer else 8
+        picks = torch.multinomial(self.weights, B, replacement=True, generator=generator).tolist()
+        out = []
+        for i in picks:
+            rec = self.recs[i]
+            s = int(torch.randint(0, rec["frames"] - L + 1, (1,), generator=generator))
+            out.append(self.window_arrays(rec, s, L))
+        names = ("x", "prev", "control", "style")
+        return {n: torch.from_numpy(np.stack([o[k] for o in out])) for k, n in enumerate(names)}
+
+    def training_step(self, batch: dict[str, Any], step: int) -> dict[str, Any]:
+        model = self.modules["model"]
+        dev = next(model.parameters()).device
+        b = {k: v.to(dev) for k, v in batch.items()}
+        cond = model.condition(b["prev"], b["control"], b["style"], dropout=True)
+        return {"loss": model.nll(b["x"], cond)}
+
+    def checkpoint_meta(self) -> dict[str, Any]:
+        st = self.stats
+        return {
+            "config": to_dict(self.model_cfg),
+            "name": self.cfg.name,
+            "fps": st["fps"],
+            "skeleton": st["skeleton"],
+            "representation": st["representation"],
+            "pose_stats": st["pose_stats"],
+            "control": self.control_cfg.to_dict(),
+            "control_stats": st["control_stats"],
+            "style": {"names": list(self.quant.names), "window_s": st["style"]["window_s"],
+                      "left_hand": st["style"]["left_hand"], "right_hand": st["style"]["right_hand"],
+                      "quantiles": st["style"]["quantiles"]},
+            "root_position": st["root_position"],
+            "train": {"window": self.cfg.window, "frames": st["frames"], "clips": st["clips"]},
+        }
+
+
+def train_gesture(data_dir: str | os.PathLike, run_dir: str | os.PathLike,
+                  cfg: GestureTrainConfig | None = None, progress: bool = True):
+    """Train (or resume) in run_dir; returns core.train.TrainResult."""
+    from text2behaviour.core.train import Trainer
+
+    cfg = cfg or GestureTrainConfig()
+    task = GestureTask(data_dir, cfg)
+    run_cfg = {**to_dict(cfg), "data": str(data_dir)}
+    return Trainer(task, cfg.train, run_dir, run_config=run_cfg, progress=progress).fit()
+
+
+def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
+    """Training checkpoint dict (kind "gesture") -> release artifact (one safetensors file)."""
+    from text2behaviour.core.artifacts import save_artifact
+
+    if state.get("kind") != "gesture":
+        raise ArtifactError(f"expected a gesture checkpoint, got kind {state.get('kind')!r}")
+    meta = json.loads(state["meta"])
+    cfg = MoGlowConfig(**meta["config"])
+    model = MoGlow(cfg)
+    try:
+        model.load_state_dict(state["modules"]["model"])
+    except (KeyError, RuntimeError) as e:
+        raise ArtifactError(f"checkpoint weights do not fit the stored config ({str(e).splitlines()[0]})") from e
+    rest = {k: v for k, v in meta.items() if k != "config"}
+    rest["step"] = int(state.get("step", 0))
+    return save_artifact(out, model.state_dict(), kind="gesture", config=meta["config"], **rest)
