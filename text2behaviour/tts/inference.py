@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-
 import numpy as np
 
 from text2behaviour.core.errors import ArtifactError, InputError
@@ -120,7 +119,8 @@ def _split_long(c: Chunk, tokens: list[Token], limit: int) -> list[Chunk]:
     best = None
     for kinds in (lambda t: t.kind == "punct" and t.symbol in _CLAUSE, lambda t: t.kind in ("space", "breath")):
         cands = [j for j in range(1, len(c.tokens) - 1) if kinds(tokens[c.tokens[j]])]
-        cands = [j for j in cands if len(c.tokens) / 4 <= j <= 3 * len(c.tokens) / 4] or ([] if kinds is not None and cands == [] else cands)
+        central = [j for j in cands if len(c.tokens) / 4 <= j <= 3 * len(c.tokens) / 4]
+        cands = central or cands  # prefer a cut in the middle half
         if cands:
             best = min(cands, key=lambda j: abs(j - mid))
             break
@@ -211,13 +211,13 @@ class TTS:
         """
         import torch
 
-        cfg, r = self.inference, self.config.r
+        cfg = self.inference
         results: list[dict | None] = [None] * len(seqs)
         order = sorted(range(len(seqs)), key=lambda i: len(seqs[i]))
         with torch.no_grad():
             for b0 in range(0, len(order), cfg.batch_size):
                 idx = order[b0 : b0 + cfg.batch_size]
-                for i, res in zip(idx, self._decode_batch([seqs[i] for i in idx])):
+                for i, res in zip(idx, self._decode_batch([seqs[i] for i in idx]), strict=False):
                     results[i] = res
         return results  # type: ignore[return-value]
 

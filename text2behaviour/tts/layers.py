@@ -7,7 +7,6 @@ Shapes: B batch, N input tokens, D feature dims. Attention modules share one sig
 
 from __future__ import annotations
 
-
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -37,7 +36,7 @@ class Prenet(nn.Module):
     def __init__(self, d_in: int, dims: list[int], dropout: float = 0.5, always_dropout: bool = True) -> None:
         super().__init__()
         sizes = [d_in, *dims]
-        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=False))
         self.p = dropout
         self.always = always_dropout
 

@@ -112,7 +112,7 @@ class Encoder(nn.Module):
         super().__init__()
         self.embed = nn.Embedding(cfg.n_symbols, cfg.embed_dim, padding_idx=0)
         chans = [cfg.embed_dim] + [cfg.enc_conv_channels] * cfg.enc_conv_layers
-        self.convs = nn.Sequential(*[ConvBlock(a, b, cfg.enc_kernel, "relu", cfg.dropout) for a, b in zip(chans[:-1], chans[1:])])
+        self.convs = nn.Sequential(*[ConvBlock(a, b, cfg.enc_kernel, "relu", cfg.dropout) for a, b in zip(chans[:-1], chans[1:], strict=False)])
         self.lstm = nn.LSTM(chans[-1], cfg.enc_lstm, batch_first=True, bidirectional=True)
 
     def forward(self, tokens: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
@@ -140,7 +140,7 @@ class Tacotron(nn.Module):
         self.proj = nn.Linear(cfg.dec_rnn + dm, cfg.n_mels * cfg.r)
         self.gate = nn.Linear(cfg.dec_rnn + dm, 1)
         chans = [cfg.n_mels] + [cfg.postnet_channels] * (cfg.postnet_layers - 1)
-        blocks = [ConvBlock(a, b, cfg.postnet_kernel, "tanh", cfg.dropout) for a, b in zip(chans[:-1], chans[1:])]
+        blocks = [ConvBlock(a, b, cfg.postnet_kernel, "tanh", cfg.dropout) for a, b in zip(chans[:-1], chans[1:], strict=False)]
         blocks.append(ConvBlock(chans[-1], cfg.n_mels, cfg.postnet_kernel, "none", cfg.dropout))
         self.postnet = nn.Sequential(*blocks)
 

@@ -26,7 +26,7 @@ from text2behaviour.tts.text.normalize import TextWarning, normalize
 from text2behaviour.tts.text.phonemize import phonemize_words
 from text2behaviour.tts.text.symbols import BREATH, FILLERS, PAUSE, SPACE, symbol_kind
 
-__all__ = ["Token", "Utterance", "FrontendConfig", "analyze", "analyze_many", "MODES"]
+__all__ = ["Token", "Utterance", "FrontendConfig", "analyze", "analyze_many", "warm_cache", "format_reading", "MODES"]
 
 MODES = ("marked", "auto", "none")
 _SENTENCE_END = {".", "!", "?", "…"}
@@ -251,15 +251,23 @@ def _render(units: list) -> str:
     return out
 
 
-def analyze_many(texts: list[str], **kw) -> list[Utterance]:
-    """analyze() over many texts; phonemizes all words in one espeak batch first (faster)."""
-    voice = kw.get("voice", "en-us")
+def warm_cache(texts: list[str], voice: str = "en-us") -> None:
+    """Phonemize every word of `texts` in one espeak batch (later analyze() calls hit the cache)."""
     words = []
     for t in texts:
-        for item in parse_markup(t):
+        try:
+            items = parse_markup(t)
+        except TextError:
+            continue
+        for item in items:
             if isinstance(item, str):
                 words.extend(m.group(0) for m in _WORD_RE.finditer(normalize(item)[0]) if m.group(0)[0].isalpha())
-    phonemize_words(words, voice)  # warm the cache in one batch
+    phonemize_words(words, voice)
+
+
+def analyze_many(texts: list[str], **kw) -> list[Utterance]:
+    """analyze() over many texts, phonemizing all words in one espeak batch first (faster)."""
+    warm_cache(texts, kw.get("voice", "en-us"))
     return [analyze(t, **kw) for t in texts]
 
 

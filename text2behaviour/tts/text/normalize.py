@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 import unicodedata
 
-from text2behaviour.tts.text.numbers import cardinal, decimal, digits, number, ordinal, year
+from text2behaviour.tts.text.numbers import cardinal, digits, number, ordinal, year
 
 __all__ = ["normalize", "TextWarning"]
 

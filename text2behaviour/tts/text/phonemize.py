@@ -93,7 +93,7 @@ def phonemize_words(words: Sequence[str], voice: str = "en-us", unknown: list[st
             raise TextError("espeak-ng returned a different number of words than it was given")
         if len(_CACHE) > _CACHE_MAX:
             _CACHE.clear()
-        for w, ph in zip(todo, res):
+        for w, ph in zip(todo, res, strict=False):
             bad: list[str] = []
             syms = [s for p in ph.replace("|", " ").split() for s in split_phones(p, bad)]
             _CACHE[(voice, w)] = (tuple(syms), tuple(bad))

@@ -1,0 +1,126 @@
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import soundfile as sf
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+from tts_synthetic import TEXTS, write_synthetic  # noqa: E402
+
+from text2behaviour.core.artifacts import latest_checkpoint, load_checkpoint, read_artifact_metadata  # noqa: E402
+from text2behaviour.core.errors import ConfigError, InputError  # noqa: E402
+from text2behaviour.tts.data import TTSDataset, prepare  # noqa: E402
+from text2behaviour.tts.inference import TTS  # noqa: E402
+from text2behaviour.tts.losses import alignment_metrics  # noqa: E402
+from text2behaviour.tts.model import Tacotron, TacotronConfig  # noqa: E402
+from text2behaviour.tts.train import export_checkpoint, train  # noqa: E402
+
+TINY = ["preset='tiny'", "train.batch_size=4", "train.lr=6e-3", "train.log_every=10", "data.eval_items=2",
+        "data.griffin_lim_iters=0", "loss.guided_halflife=0"]
+
+
+def test_tiny_model_overfits_four_utterances_with_monotonic_alignment(tmp_path):
+    write_synthetic(tmp_path / "data")
+    t0 = time.monotonic()
+    steps = 150
+    res = train(None, tmp_path / "data", tmp_path / "run",
+                TINY + [f"train.max_steps={steps}", f"train.eval_every={steps}", f"train.ckpt_every={steps}"], progress=False)
+    elapsed = time.monotonic() - t0
+    assert res.status == "finished" and res.step == steps
+    assert elapsed < 60
+    lines = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    losses = [x["mel_post"] for x in lines if "mel_post" in x]
+    assert losses[-1] < 0.6 * losses[0]
+    # teacher-forced alignments of all four utterances, measured
+    state = load_checkpoint(res.checkpoint)
+    meta = json.loads(state["meta"])
+    model = Tacotron(TacotronConfig(**{**meta["config"], "prenet": meta["config"]["prenet"]})).eval()
+    model.load_state_dict(state["modules"]["tacotron"])
+    ds = TTSDataset(tmp_path / "data")
+    b = ds.collate(list(range(4)), model.cfg.r)
+    with torch.no_grad():
+        out = model(b["ids"], b["token_lens"], b["mels"])
+    for k in range(4):
+        steps_k = -(-int(b["mel_lens"][k]) // model.cfg.r)
+        m = alignment_metrics(out["alignment"][k].numpy(), int(b["token_lens"][k]), steps_k)
+        assert m["monotonic"] >= 0.95, m
+        assert m["end"] >= 0.9, m
+        assert m["coverage"] >= 0.75, m
+    assert (tmp_path / "run" / "eval" / f"step-{steps:08d}").is_dir()
+    assert list((tmp_path / "run" / "eval" / f"step-{steps:08d}").glob("*-teacher.png"))
+    # export -> load -> synthesise a training sentence
+    art = export_checkpoint(state, tmp_path / "tts.safetensors")
+    meta = read_artifact_metadata(art, "tts")
+    assert {"config", "symbols", "melspec", "stats", "frontend", "name"} <= set(meta)
+    tts = TTS.from_artifact(art)
+    o = tts.synthesize(TEXTS[1])
+    assert o.mel.shape[0] == 80 and np.isfinite(o.mel).all()
+    assert o.alignment.shape == (o.mel.shape[1], len(o.tokens))
+
+
+def _corpus(root: Path) -> Path:
+    (root / "wavs").mkdir(parents=True)
+    sr = 22050
+    lines = []
+    for k, text in enumerate(["So [breath] uh, I think that's, um, right.", "Dr. Smith paid $5.", "😀", "Hi there."]):
+        t = np.arange(int(sr * (0.5 + 0.2 * k))) / sr
+        sf.write(root / "wavs" / f"LJ{k:03d}.wav", (0.3 * np.sin(2 * np.pi * (200 + 50 * k) * t)).astype(np.float32), sr)
+        lines.append(f"LJ{k:03d}|{text}|{text}")
+    lines.append("LJ999|missing audio")
+    (root / "metadata.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return root
+
+
+def test_prepare_writes_manifest_mels_stats(tmp_path):
+    corpus = _corpus(tmp_path / "corpus")
+    stats = prepare(corpus, tmp_path / "prep")
+    man = [json.loads(x) for x in (tmp_path / "prep" / "manifest.jsonl").read_text().splitlines()]
+    assert [m["id"] for m in man] == ["LJ000", "LJ001", "LJ003"]
+    assert stats["skipped"] == 2  # emoji-only text, missing wav
+    first = man[0]
+    assert "[breath]" in first["tokens"] and "[uh]" in first["tokens"] and "[um]" in first["tokens"]
+    mel = np.load(tmp_path / "prep" / first["mel"])
+    assert mel.shape == (80, first["frames"]) and mel.dtype == np.float32
+    assert len(stats["mel_mean"]) == 80 and all(s > 0 for s in stats["mel_std"])
+    assert json.loads((tmp_path / "prep" / "symbols.json").read_text())[0] == "_"
+    with pytest.raises(InputError, match="metadata.csv"):
+        prepare(tmp_path / "nothing", tmp_path / "p2")
+
+
+def test_cli_prepare_train_resume_export(tmp_path):
+    from typer.testing import CliRunner
+
+    from text2behaviour.cli import app
+
+    runner = CliRunner()
+    corpus = _corpus(tmp_path / "corpus")
+    r = runner.invoke(app, ["prepare", "tts", str(corpus), "-o", str(tmp_path / "prep")])
+    assert r.exit_code == 0, r.output
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('preset = "tiny"\n[train]\nbatch_size = 2\nlog_every = 1\neval_every = 3\nckpt_every = 2\n'
+                   '[data]\ngriffin_lim_iters = 4\neval_items = 1\n')
+    base = ["train", "tts", "--config", str(cfg), "--data", str(tmp_path / "prep"), "--run", str(tmp_path / "run")]
+    r = runner.invoke(app, base + ["--set", "train.max_steps=3"])
+    assert r.exit_code == 0, r.output
+    ev = tmp_path / "run" / "eval" / "step-00000003"
+    assert list(ev.glob("*.wav")) and list(ev.glob("*-free.png")) and list(ev.glob("*.npy"))
+    r = runner.invoke(app, base + ["--set", "train.max_steps=4"])  # resumes from step 3
+    assert r.exit_code == 0 and "step 4" in r.output, r.output
+    assert load_checkpoint(latest_checkpoint(tmp_path / "run"))["step"] == 4
+    r = runner.invoke(app, ["export", str(tmp_path / "run"), "-o", str(tmp_path / "m.safetensors")])
+    assert r.exit_code == 0, r.output
+    tts = TTS.from_artifact(tmp_path / "m.safetensors")
+    out = tts.synthesize("So [breath] um, hi.")
+    assert out.mel.shape[1] > 0 and tts.meta["kind"] == "tts"
+    r = runner.invoke(app, base + ["--set", "model.n_symbols=3"])
+    assert r.exit_code == 2 and "n_symbols" in r.output
+
+
+def test_unknown_config_key_is_rejected(tmp_path):
+    write_synthetic(tmp_path / "data")
+    with pytest.raises(ConfigError, match="did you mean"):
+        train(None, tmp_path / "data", tmp_path / "run", ["model.enc_lstmm=3"], progress=False)

@@ -1,0 +1,206 @@
+"""Training wrapper for the Tacotron acoustic model on the core loop, and export.
+
+Config (TOML): top-level `preset` and `name`, tables [model] (TacotronConfig overrides of the
+preset), [loss] (LossConfig), [data] (DataConfig), [train] (core TrainConfig).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from text2behaviour.core.config import from_dict, load_config, to_dict
+from text2behaviour.core.errors import ArtifactError, ConfigError
+from text2behaviour.core.train import TrainConfig, Trainer, TrainResult, TrainTask
+from text2behaviour.tts.data import TTSDataset
+from text2behaviour.tts.losses import LossConfig, alignment_metrics, tacotron_loss
+from text2behaviour.tts.model import PRESETS, Tacotron, TacotronConfig
+
+__all__ = ["DataConfig", "TTSRunConfig", "TTSTask", "train", "export_checkpoint", "griffin_lim"]
+
+
+@dataclass
+class DataConfig:
+    max_frames: int = 1000  # skip utterances longer than this (11.6 s at 86 fps)
+    max_tokens: int = 300
+    eval_items: int = 2  # utterances plotted/synthesised at each evaluation
+    griffin_lim_iters: int = 32  # 0 = save mels only
+
+
+@dataclass
+class TTSRunConfig:
+    name: str = "tts"
+    preset: str = "small"
+    model: dict[str, Any] = field(default_factory=dict)
+    loss: LossConfig = field(default_factory=LossConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def model_config(self, n_symbols: int, n_mels: int) -> TacotronConfig:
+        if self.preset not in PRESETS:
+            raise ConfigError(f"preset: unknown {self.preset!r}; choose {', '.join(PRESETS)}")
+        for k in ("n_symbols", "n_mels"):
+            if k in self.model:
+                raise ConfigError(f"model.{k} comes from the prepared data; remove it from the config")
+        try:
+            return from_dict(TacotronConfig, {**PRESETS[self.preset], **self.model, "n_symbols": n_symbols, "n_mels": n_mels},
+                             "model")
+        except ValueError as e:
+            raise ConfigError(str(e)) from e
+
+
+class TTSTask(TrainTask):
+    kind = "tts"
+
+    def __init__(self, cfg: TTSRunConfig, data: TTSDataset) -> None:
+        super().__init__()
+        self.cfg, self.data = cfg, data
+        self.model_cfg = cfg.model_config(len(data.symbols), data.melspec.n_mels)
+        self.modules["tacotron"] = Tacotron(self.model_cfg)
+
+    def batch(self, step: int, generator) -> dict:
+        return self.data.collate(self.data.sample(generator, self.cfg.train.batch_size), self.model_cfg.r)
+
+    def training_step(self, batch: dict, step: int) -> dict:
+        dev = self.trainer.device if self.trainer else "cpu"
+        b = {k: (v.to(dev) if hasattr(v, "to") else v) for k, v in batch.items()}
+        out = self.modules["tacotron"](b["ids"], b["token_lens"], b["mels"])
+        return tacotron_loss(out, b, self.cfg.loss, self.model_cfg.r, step)
+
+    def checkpoint_meta(self) -> dict[str, Any]:
+        return {
+            "name": self.cfg.name,
+            "config": to_dict(self.model_cfg),
+            "symbols": self.data.symbols.to_list(),
+            "melspec": self.data.melspec.to_dict(),
+            "stats": {"mel_mean": self.data.stats["mel_mean"], "mel_std": self.data.stats["mel_std"]},
+            "frontend": dict(self.data.frontend.__dict__),
+        }
+
+    def evaluate(self, step: int, out_dir: Path) -> dict[str, float]:
+        """Teacher-forced alignments (PNG + metrics) and free-running samples (mel .npy, wav)."""
+        import torch
+
+        from text2behaviour.tts.inference import TTS
+
+        model = self.modules["tacotron"]
+        model.eval()
+        idx = self.data.order[:: max(1, len(self.data) // max(self.cfg.data.eval_items, 1))][: self.cfg.data.eval_items]
+        b = self.data.collate(idx, self.model_cfg.r)
+        dev = next(model.parameters()).device
+        out = model(b["ids"].to(dev), b["token_lens"].to(dev), b["mels"].to(dev))
+        out_dir.mkdir(parents=True, exist_ok=True)
+        metrics: dict[str, list] = {"monotonic": [], "focus": [], "coverage": [], "finished": []}
+        tts = TTS(model, self.model_cfg, self.data.symbols, self.data.melspec,
+                  {"mel_mean": self.data.stats["mel_mean"], "mel_std": self.data.stats["mel_std"]}, self.data.frontend,
+                  device=str(dev))
+        for k, i in enumerate(idx):
+            steps = -(-int(b["mel_lens"][k]) // self.model_cfg.r)
+            a = out["alignment"][k, :steps, : int(b["token_lens"][k])].cpu().numpy()
+            m = alignment_metrics(a, a.shape[1])
+            for key in ("monotonic", "focus", "coverage"):
+                metrics[key].append(m[key])
+            uid = self.data.items[i]["id"]
+            _plot_alignment(a, out_dir / f"{uid}-teacher.png", f"step {step} {uid} (teacher forced)")
+            dec = tts.decode([self.data.ids[i]])[0]
+            metrics["finished"].append(float(dec["stopped"] and dec["coverage"] == 1.0))
+            _plot_alignment(dec["alignment"], out_dir / f"{uid}-free.png", f"step {step} {uid} (free running)")
+            _save_npy(out_dir / f"{uid}.npy", dec["mel"])
+            if self.cfg.data.griffin_lim_iters > 0:
+                from text2behaviour.core.audio import write_wav
+
+                wav = griffin_lim(dec["mel"], self.data.melspec, self.cfg.data.griffin_lim_iters)
+                write_wav(out_dir / f"{uid}.wav", wav, self.data.melspec.sample_rate)
+        model.train()
+        del torch
+        return {k: float(np.mean(v)) for k, v in metrics.items() if v}
+
+
+def _save_npy(path: Path, arr: np.ndarray) -> None:
+    from text2behaviour.core.io import atomic_path
+
+    with atomic_path(path, suffix=".npy") as tmp, open(tmp, "wb") as f:
+        np.save(f, arr)
+
+
+def _plot_alignment(a: np.ndarray, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib import pyplot as plt
+
+    from text2behaviour.core.io import atomic_path
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.imshow(a.T, aspect="auto", origin="lower", interpolation="none")
+    ax.set_xlabel("decoder step")
+    ax.set_ylabel("token")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, format="png", dpi=80)
+    plt.close(fig)
+
+
+def griffin_lim(mel: np.ndarray, melspec, n_iter: int = 32) -> np.ndarray:
+    """(n_mels, T) natural-log mel -> (samples,) float32 waveform, for eval samples only.
+
+    Pseudo-inverse of the mel basis to a magnitude spectrogram, then fast Griffin-Lim
+    (momentum 0.99) with torch.stft/istft. Quality is phasey; the vocoder does better.
+    """
+    import torch
+
+    basis = torch.from_numpy(np.linalg.pinv(melspec.mel_basis()))
+    mag = (basis @ torch.from_numpy(np.exp(mel.astype(np.float32)))).clamp_min(1e-8)
+    if melspec.power != 1.0:
+        mag = mag.pow(1.0 / melspec.power)
+    win = torch.hann_window(melspec.win_length)
+    kw = dict(n_fft=melspec.n_fft, hop_length=melspec.hop_length, win_length=melspec.win_length, window=win)
+    length = mag.shape[1] * melspec.hop_length
+    g = torch.Generator().manual_seed(0)
+    angles = torch.exp(2j * torch.pi * torch.rand(mag.shape, generator=g))
+    prev = torch.zeros_like(angles)
+    for _ in range(n_iter):
+        wav = torch.istft(mag * angles, length=length, **kw)
+        spec = torch.stft(wav, return_complex=True, **kw)[:, : mag.shape[1]]
+        new = spec / spec.abs().clamp_min(1e-8)
+        angles, prev = new + 0.99 * (new - prev), new
+        angles = angles / angles.abs().clamp_min(1e-8)
+    wav = torch.istft(mag * angles, length=length, **kw)
+    peak = float(wav.abs().max())
+    return (wav / peak * 0.9 if peak > 0.9 else wav).numpy().astype(np.float32)
+
+
+def load_run_config(config: str | os.PathLike | None, overrides: list[str] | None = None) -> TTSRunConfig:
+    return load_config(TTSRunConfig, config, overrides)
+
+
+def train(config: str | os.PathLike | None, data: str | os.PathLike, run: str | os.PathLike,
+          overrides: list[str] | None = None, progress: bool = True) -> TrainResult:
+    """`t2b train tts`: build the task from a prepared folder and run (or resume) training."""
+    cfg = load_run_config(config, overrides)
+    ds = TTSDataset(data, cfg.data.max_frames, cfg.data.max_tokens)
+    task = TTSTask(cfg, ds)
+    return Trainer(task, cfg.train, run, run_config=to_dict(cfg), progress=progress).fit()
+
+
+def export_checkpoint(state: dict, out: str | os.PathLike) -> Path:
+    """Training checkpoint state -> release artifact (kind 'tts', weights only)."""
+    from text2behaviour.core.artifacts import save_artifact
+
+    if state.get("kind") != "tts":
+        raise ArtifactError(f"expected a 'tts' checkpoint, got {state.get('kind')!r}")
+    meta = json.loads(state["meta"])
+    for k in ("config", "symbols", "melspec"):
+        if k not in meta:
+            raise ArtifactError(f"checkpoint metadata lacks '{k}'")
+    tensors = state["modules"]["tacotron"]
+    # BatchNorm's num_batches_tracked is a training counter: not needed for inference but harmless.
+    return save_artifact(out, dict(tensors), kind="tts", config=meta["config"], symbols=meta["symbols"],
+                         melspec=meta["melspec"], stats=meta.get("stats"), frontend=meta.get("frontend", {}),
+                         name=meta.get("name", Path(out).stem), train_step=int(state["step"]))
