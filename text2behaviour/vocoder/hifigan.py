@@ -46,7 +46,7 @@ class HiFiGANConfig:
     def __post_init__(self) -> None:
         if len(self.upsample_rates) != len(self.upsample_kernel_sizes):
             raise ValueError("upsample_rates and upsample_kernel_sizes must have the same length")
-        for u, k in zip(self.upsample_rates, self.upsample_kernel_sizes):
+        for u, k in zip(self.upsample_rates, self.upsample_kernel_sizes, strict=True):
             if u < 1 or k < u or (k - u) % 2:
                 raise ValueError(
                     f"upsample kernel {k} with rate {u}: need kernel >= rate and an even difference "
@@ -129,7 +129,7 @@ class ResBlock1(nn.Module):
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        for c1, c2 in zip(self.convs1, self.convs2):
+        for c1, c2 in zip(self.convs1, self.convs2, strict=True):
             x = x + c2(F.leaky_relu(c1(F.leaky_relu(x, LRELU_SLOPE)), LRELU_SLOPE))
         return x
 
@@ -161,11 +161,11 @@ class HiFiGANGenerator(nn.Module):
         self.resblocks = nn.ModuleList()
         block = ResBlock1 if config.resblock == "1" else ResBlock2
         ch = c0
-        for u, k in zip(config.upsample_rates, config.upsample_kernel_sizes):
+        for u, k in zip(config.upsample_rates, config.upsample_kernel_sizes, strict=True):
             # (k - u) / 2 padding makes each stage exactly u times longer.
             self.ups.append(nn.ConvTranspose1d(ch, ch // 2, k, u, padding=(k - u) // 2))
             ch //= 2
-            for rk, rd in zip(config.resblock_kernel_sizes, config.resblock_dilation_sizes):
+            for rk, rd in zip(config.resblock_kernel_sizes, config.resblock_dilation_sizes, strict=True):
                 self.resblocks.append(block(ch, rk, list(rd)))
         self.conv_post = nn.Conv1d(ch, 1, 7, padding=3)
         self.ups.apply(_init)

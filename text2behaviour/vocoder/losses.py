@@ -23,7 +23,7 @@ __all__ = [
 def discriminator_loss(real: list[torch.Tensor], fake: list[torch.Tensor]) -> torch.Tensor:
     """LSGAN: sum over sub-discriminators of mean (1 - D(y))^2 + mean D(G(x))^2."""
     total = real[0].new_zeros(())
-    for r, g in zip(real, fake):
+    for r, g in zip(real, fake, strict=True):
         total = total + torch.mean((1 - r) ** 2) + torch.mean(g**2)
     return total
 
@@ -39,8 +39,8 @@ def generator_adversarial_loss(fake: list[torch.Tensor]) -> torch.Tensor:
 def feature_matching_loss(real: list[list[torch.Tensor]], fake: list[list[torch.Tensor]]) -> torch.Tensor:
     """Sum of mean |D_l(y) - D_l(G(x))| over every layer of every sub-discriminator."""
     total = None
-    for rs, gs in zip(real, fake):
-        for r, g in zip(rs, gs):
+    for rs, gs in zip(real, fake, strict=True):
+        for r, g in zip(rs, gs, strict=True):
             t = torch.mean(torch.abs(r.detach() - g))
             total = t if total is None else total + t
     return total if total is not None else torch.zeros(())
