@@ -454,6 +454,58 @@ def train_vocoder_cmd(
                else f"{res.status} at step {res.step}; checkpoint {res.checkpoint}")
 
 
+# ---- gesture
+
+
+@app.command("inspect")
+def inspect_cmd(
+    file: Path = typer.Argument(..., help="A .bvh, an audio file or a .safetensors artifact."),
+    json_out: bool = typer.Option(False, "--json", help="Machine-readable output."),
+) -> None:
+    """Describe a BVH (joints, channels, rotation orders, fps, frames, duration), audio or artifact."""
+    import json
+
+    from text2behaviour.gesture.describe import describe_file, format_description
+
+    d = describe_file(file)
+    typer.echo(json.dumps(d, indent=2) if json_out else format_description(d))
+
+
+@prepare_app.command("gesture")
+def prepare_gesture_cmd(
+    corpus: Path = typer.Argument(..., help="Folder of NAME.bvh + NAME.wav pairs (searched recursively)."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output folder (manifest.jsonl, stats.json, cache/)."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML/JSON data config (fps, mirror, representation, control, style)."),
+    overrides: Optional[list[str]] = typer.Option(None, "--set", help="Override, e.g. representation.preset=full."),
+) -> None:
+    """Preprocess a gesture corpus once: motion features, style features, speech control features."""
+    from text2behaviour.core.config import load_config
+    from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture
+
+    cfg = load_config(GestureDataConfig, config, overrides or [])
+    manifest = prepare_gesture(corpus, out, cfg, log=lambda m: typer.echo(m, err=True))
+    n = sum(1 for _ in open(manifest, encoding="utf-8"))
+    typer.echo(f"wrote {n} clips to {manifest}")
+
+
+@train_app.command("gesture")
+def train_gesture_cmd(
+    data: Path = typer.Option(..., "--data", help="Folder written by `t2b prepare gesture`."),
+    run: Path = typer.Option(..., "--run", help="Run folder (checkpoints, metrics); resumes if it has checkpoints."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML/JSON config (name, window, model, train)."),
+    overrides: Optional[list[str]] = typer.Option(None, "--set", help="Override, e.g. train.max_steps=100."),
+) -> None:
+    """Train the MoGlow gesture model (NLL on random windows) on the core training loop."""
+    from text2behaviour.core.config import load_config
+    from text2behaviour.gesture.train import GestureTrainConfig, train_gesture
+
+    cfg = load_config(GestureTrainConfig, config, overrides or [])
+    res = train_gesture(data, run, cfg)
+    loss = res.last_losses.get("loss")
+    typer.echo(f"{res.status} at step {res.step}; nll {loss:.4g}; checkpoint {res.checkpoint}" if loss is not None
+               else f"{res.status} at step {res.step}; checkpoint {res.checkpoint}")
+
+
 def main() -> None:
     """Console-script entry point."""
     if "--debug" in sys.argv[1:2]:

@@ -1,0 +1,93 @@
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from text2behaviour.cli import app
+from text2behaviour.core.artifacts import load_checkpoint
+from text2behaviour.core.train import TrainConfig
+from text2behaviour.gesture.bvh import read_bvh, write_bvh
+from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture
+from text2behaviour.gesture.inference import GestureModel
+from text2behaviour.gesture.model import MoGlowConfig
+from text2behaviour.gesture.synthetic import synthetic_corpus
+from text2behaviour.gesture.train import GestureTrainConfig, export_checkpoint, train_gesture
+
+TINY = MoGlowConfig(n_steps=2, hidden=24, cond_embed=24, control_past=2, control_future=4, prev_poses=2)
+
+
+@pytest.fixture(scope="module")
+def prepared(tmp_path_factory):
+    d = tmp_path_factory.mktemp("gesture")
+    synthetic_corpus(d / "corpus", n_clips=2, seconds=4.0, fps=40.0)
+    prepare_gesture(d / "corpus", d / "prep", GestureDataConfig())
+    return d
+
+
+def test_prepare_outputs(prepared):
+    recs = [json.loads(x) for x in (prepared / "prep" / "manifest.jsonl").read_text().splitlines()]
+    # 2 files x 2 phases (40 -> 20 fps) x mirror
+    assert len(recs) == 8 and {r["phase"] for r in recs} == {0, 1} and sum(r["mirrored"] for r in recs) == 4
+    stats = json.loads((prepared / "prep" / "stats.json").read_text())
+    assert stats["fps"] == 20.0 and stats["frames"] == 8 * 80
+    for r in recs:
+        pose = np.load(prepared / "prep" / r["pose"])
+        ctrl = np.load(prepared / "prep" / r["control"])
+        assert pose.shape[0] == ctrl.shape[0] == r["frames"] and ctrl.shape[1] == 27
+    q = stats["style"]["quantiles"]
+    assert q["names"] == ["height", "speed", "radius", "symmetry"] and len(q["levels"]) == 101
+
+
+def test_train_nll_drops_export_and_sample(prepared, tmp_path):
+    cfg = GestureTrainConfig(window=20, model=TINY,
+                             train=TrainConfig(max_steps=80, batch_size=8, lr=3e-3, log_every=1, ckpt_every=80))
+    res = train_gesture(prepared / "prep", tmp_path / "run", cfg, progress=False)
+    assert res.status == "finished" and res.step == 80
+    losses = [json.loads(x)["loss"] for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    first, last = np.mean(losses[:5]), np.mean(losses[-5:])
+    assert last < first - 0.2, (first, last)  # nats per frame and dimension
+    art = export_checkpoint(load_checkpoint(res.checkpoint), tmp_path / "g.safetensors")
+    g = GestureModel.from_artifact(art)
+    assert g.style_names == ["height", "speed", "radius", "symmetry"] and g.fps == 20.0
+    wav = np.random.default_rng(0).normal(0, 0.1, 22050 * 2 + 77).astype(np.float32)
+    out = g.sample(wav, 22050, style={"speed": 0.85}, n_samples=2, seed=5)
+    assert out.shape[:2] == (2, round(len(wav) / 22050 * 20))
+    assert np.array_equal(out, g.sample(wav, 22050, style={"speed": 0.85}, n_samples=2, seed=5))
+    b = g.to_bvh(out[0])
+    p = write_bvh(tmp_path / "out.bvh", b)
+    back = read_bvh(p)
+    assert back.n_frames == out.shape[1] and back.skeleton.names == g.skeleton.names
+    assert np.isfinite(back.positions()).all()
+
+
+def test_cli_prepare_train_inspect(prepared, tmp_path):
+    r = CliRunner()
+    res = r.invoke(app, ["prepare", "gesture", str(prepared / "corpus"), "-o", str(tmp_path / "p"),
+                         "--set", "mirror=false", "--set", "representation.preset=full"])
+    assert res.exit_code == 0, res.output
+    assert "wrote 4 clips" in res.output
+    res = r.invoke(app, ["train", "gesture", "--data", str(tmp_path / "p"), "--run", str(tmp_path / "run"),
+                         "--set", "window=10", "--set", "model.n_steps=1", "--set", "model.hidden=8",
+                         "--set", "model.cond_embed=8", "--set", "train.max_steps=3", "--set", "train.batch_size=2"])
+    assert res.exit_code == 0, res.output
+    assert "finished at step 3" in res.output
+    res = r.invoke(app, ["export", str(tmp_path / "run"), "-o", str(tmp_path / "g.safetensors")])
+    assert res.exit_code == 0, res.output
+    res = r.invoke(app, ["inspect", str(tmp_path / "g.safetensors"), "--json"])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.output)
+    assert d["kind"] == "gesture" and d["fps"] == 20.0 and d["root"] == "hip_centric"
+    res = r.invoke(app, ["inspect", str(prepared / "corpus" / "clip_00.bvh")])
+    assert res.exit_code == 0 and "160 frames at 40 fps = 4.000 s" in res.output and "ZXY" in res.output
+    res = r.invoke(app, ["inspect", str(prepared / "corpus" / "clip_00.bvh"), "--json"])
+    d = json.loads(res.output)
+    assert d["joints"] == 19 and d["end_sites"] == 5 and d["frames"] == 160
+    res = r.invoke(app, ["inspect", str(prepared / "corpus" / "clip_00.wav"), "--json"])
+    assert res.exit_code == 0 and json.loads(res.output)["sample_rate"] == 16000
+    bad = tmp_path / "bad.bvh"
+    bad.write_text((prepared / "corpus" / "clip_00.bvh").read_text().replace("MOTION", "MOTON"))
+    res = r.invoke(app, ["inspect", str(bad)])
+    assert res.exit_code == 2 and "bad.bvh:" in res.output and "MOTION" in res.output
+    res = r.invoke(app, ["train", "gesture", "--data", str(tmp_path / "nowhere"), "--run", str(tmp_path / "r2")])
+    assert res.exit_code == 2 and "not a prepared gesture folder" in res.output

@@ -1,0 +1,74 @@
+"""`t2b inspect FILE`: describe a BVH, an audio file or a release artifact."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from text2behaviour.core.errors import InputError
+
+__all__ = ["describe_file", "format_description"]
+
+_AUDIO = {".wav", ".flac", ".ogg", ".aiff", ".aif"}
+
+
+def describe_file(path: str | os.PathLike) -> dict[str, Any]:
+    """JSON-able description of a .bvh, audio or .safetensors file."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: file not found")
+    suf = p.suffix.lower()
+    if suf == ".bvh":
+        from text2behaviour.gesture.bvh import read_bvh
+
+        b = read_bvh(p)
+        sk = b.skeleton
+        joints = [
+            {"name": n, "parent": sk.names[sk.parents[j]] if sk.parents[j] >= 0 else None,
+             "channels": len(sk.channels[j]), "rotation_order": sk.rotation_order(j),
+             "offset": [round(float(x), 6) for x in sk.offsets[j]]}
+            for j, n in enumerate(sk.names) if not sk.end_site[j]
+        ]
+        orders = sorted({j["rotation_order"] for j in joints if j["rotation_order"]})
+        return {"type": "bvh", "path": str(p), "joints": len(joints), "end_sites": int(sum(sk.end_site)),
+                "channels": sk.n_channels, "rotation_orders": orders, "fps": b.fps, "frames": b.n_frames,
+                "duration_s": b.duration, "root": sk.names[0], "hierarchy": joints}
+    if suf in _AUDIO:
+        from text2behaviour.core.audio import audio_info
+
+        info = audio_info(p)
+        return {"type": "audio", **info, "path": str(p)}
+    if suf == ".safetensors":
+        from text2behaviour.core.artifacts import read_artifact_metadata
+
+        meta = read_artifact_metadata(p)
+        d: dict[str, Any] = {"type": "artifact", "path": str(p), "kind": meta["kind"], "name": meta.get("name"),
+                             "format_version": meta["format_version"], "package_version": meta["package_version"],
+                             "size_mb": round(p.stat().st_size / 1e6, 3), "config": meta["config"]}
+        if meta["kind"] == "gesture":
+            d.update(fps=meta.get("fps"), style_names=meta.get("style", {}).get("names"),
+                     joints=meta.get("representation", {}).get("joints"),
+                     root=meta.get("representation", {}).get("root"), step=meta.get("step"))
+        return d
+    raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
+
+
+def format_description(d: dict[str, Any]) -> str:
+    """Human-readable lines for describe_file's dict."""
+    if d["type"] == "bvh":
+        lines = [f"{d['path']}: BVH, {d['joints']} joints (+{d['end_sites']} end sites), {d['channels']} channels",
+                 f"  {d['frames']} frames at {d['fps']:.4g} fps = {d['duration_s']:.3f} s",
+                 f"  rotation orders: {', '.join(d['rotation_orders']) or '-'}; root {d['root']}"]
+        for j in d["hierarchy"]:
+            lines.append(f"    {j['name']:<24} parent {j['parent'] or '-':<20} {j['channels']} ch  {j['rotation_order'] or ''}")
+        return "\n".join(lines)
+    if d["type"] == "artifact":
+        head = f"{d['path']}: {d['kind']} artifact '{d.get('name')}', {d['size_mb']} MB, package {d['package_version']}"
+        extra = []
+        if d["kind"] == "gesture":
+            extra = [f"  fps {d.get('fps')}, styles {', '.join(d.get('style_names') or []) or '-'}, root {d.get('root')}",
+                     f"  joints: {', '.join(d.get('joints') or [])}"]
+        return "\n".join([head, *extra])
+    skip = {"type", "path"}
+    return f"{d['path']}: audio, " + ", ".join(f"{k} {v}" for k, v in d.items() if k not in skip)
