@@ -60,7 +60,7 @@ def link_or_copy(src: Path, dst: Path) -> None:
     with atomic_path(dst, suffix=".wav") as tmp:
         tmp.unlink(missing_ok=True)
         try:
-            os.link(src, tmp)
+            os.link(os.path.realpath(src), tmp)  # link the file itself, not a symlink to it
         except OSError:
             shutil.copyfile(src, tmp)
 

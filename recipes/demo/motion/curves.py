@@ -23,13 +23,15 @@ class Keyframes:
 
     `move(t0, t1, value)`: hold the current value until t0, then move to `value`, arriving at t1.
     A move that would start before the previous one ended starts when it ends (and is dropped
-    when no time of at least `min_dur` seconds is left for it).
+    when no time of at least `min_dur` seconds is left for it). A move whose peak speed would
+    exceed `v_max` (units per second) stops short, at the point reachable at that peak speed.
     """
 
-    def __init__(self, start: np.ndarray, min_dur: float = 0.12) -> None:
+    def __init__(self, start: np.ndarray, min_dur: float = 0.12, v_max: float = np.inf) -> None:
         self.times: list[float] = [0.0]
         self.values: list[np.ndarray] = [np.asarray(start, dtype=np.float64)]
         self.min_dur = min_dur
+        self.v_max = v_max
 
     @property
     def end_time(self) -> float:
@@ -43,11 +45,16 @@ class Keyframes:
         t0 = max(t0, self.times[-1])
         if t1 - t0 < self.min_dur:
             return False
+        value = np.asarray(value, dtype=np.float64)
+        step = value - self.values[-1]
+        peak = 1.875 * float(np.linalg.norm(step)) / (t1 - t0)  # peak speed of a min-jerk move
+        if peak > self.v_max:  # too fast for the time left: go part of the way
+            value = self.values[-1] + step * (self.v_max / peak)
         if t0 > self.times[-1]:
             self.times.append(t0)
             self.values.append(self.values[-1])
         self.times.append(t1)
-        self.values.append(np.asarray(value, dtype=np.float64))
+        self.values.append(value)
         return True
 
     def __call__(self, t: np.ndarray) -> np.ndarray:

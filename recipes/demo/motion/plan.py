@@ -17,6 +17,7 @@ from .prosody import Events, Prosody, beat_candidates, segments
 __all__ = ["Style", "CONTROLS", "StyleCurves", "Plan", "make_plan", "hold_position", "rest_position"]
 
 CONTROLS = ("height", "speed", "radius", "symmetry")
+V_MAX = 220.0  # peak wrist speed of one planned move (cm/s); beat strokes in mocap reach 1-3 m/s
 
 
 @dataclass
@@ -98,7 +99,7 @@ def make_plan(pros: Prosody, style: Style, curves: StyleCurves, rng: np.random.G
     sides = (1, -1)
     dom = 1 if style.dominant == "left" else -1
     rest = {s: rest_position(s, style.rest) for s in sides}
-    hands = {s: Keyframes(rest[s]) for s in sides}
+    hands = {s: Keyframes(rest[s], v_max=V_MAX) for s in sides}
     up = {s: False for s in sides}
     last_end = {s: 0.0 for s in sides}
     sp0 = style.speed
