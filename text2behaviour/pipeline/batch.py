@@ -107,6 +107,9 @@ def run_batch(
     """Run `synth_item(item, out_dir)` for every item not yet done; write summary.json."""
     out = ensure_dir(out_dir)
     stream = stream or sys.stderr
+    # A killed run can leave hidden temporary files (.NAME.*.tmp) behind; never partial outputs.
+    for tmp in out.glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
     done, skipped, failed = [], [], []
     t0 = time.monotonic()
     for i, item in enumerate(items, start=1):

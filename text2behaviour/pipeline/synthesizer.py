@@ -89,13 +89,17 @@ class Synthesizer:
         if "vocoder" in need:
             from text2behaviour.vocoder import load_vocoder
 
-            spec = vocoder
-            if vocoder == "hifigan" and models is not None:
-                try:
-                    spec = str(find_model("vocoder", models))
-                except ArtifactError:
-                    spec = "hifigan"
-            v = load_vocoder(spec, device=device)
+            if vocoder in ("griffinlim", "griffin-lim", "gl"):
+                # Griffin-Lim inverts any MelSpec: use the TTS model's own.
+                v = load_vocoder("griffinlim", device=device, **({"melspec": t.melspec} if t is not None else {}))
+            else:
+                spec = vocoder
+                if vocoder == "hifigan" and models is not None:
+                    try:
+                        spec = str(find_model("vocoder", models))
+                    except ArtifactError:
+                        spec = "hifigan"
+                v = load_vocoder(spec, device=device)
         if "gesture" in need:
             from text2behaviour.gesture.inference import GestureModel
 

@@ -1,0 +1,191 @@
+"""End to end through the CLI on tiny real models: synth, tts, gesture, render, batch, models."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import soundfile as sf
+from typer.testing import CliRunner
+
+from text2behaviour.cli import app
+from text2behaviour.core.audio import audio_info
+from text2behaviour.gesture.bvh import read_bvh
+
+from .pipeline_models import build_models
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    return build_models(tmp_path_factory.mktemp("pipeline"))
+
+
+def _run(*args):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def _synchronous(wav_path, bvh_path):
+    dur = audio_info(wav_path)["duration_s"]
+    b = read_bvh(bvh_path)
+    assert abs(b.n_frames / b.fps - dur) <= 1.0 / b.fps, (b.n_frames, b.fps, dur)
+    assert b.n_frames == round(dur * b.fps)
+    return b
+
+
+def test_synth_writes_four_synchronous_files(models, tmp_path):
+    r = _run("synth", "So, uh, hello [breath] there, um, friend.", "-o", tmp_path, "--models", models,
+             "--name", "hi", "--style", "height=0.8,speed=0.2", "--seed", "3", "--temperature", "0.7")
+    assert r.exit_code == 0, r.output
+    for ext in ("wav", "bvh", "json", "mp4"):
+        assert (tmp_path / f"hi.{ext}").stat().st_size > 0
+    b = _synchronous(tmp_path / "hi.wav", tmp_path / "hi.bvh")
+    rec = json.loads((tmp_path / "hi.json").read_text())
+    assert rec["text"].startswith("So, uh") and rec["seeds"] == [3] and rec["temperature"] == 0.7
+    assert rec["style"]["values"] == {"height": 0.8, "speed": 0.2}
+    kinds = [t["kind"] for t in rec["tokens"]]
+    assert "breath" in kinds and kinds.count("filler") == 2
+    assert all(t["start"] <= t["end"] for t in rec["tokens"])
+    assert rec["durations"]["motion_frames"] == b.n_frames
+    assert rec["models"]["tts"]["name"] and rec["models"]["gesture"]["name"]
+    probe = subprocess.run(["ffprobe", "-v", "error", "-show_entries", "stream=codec_type,duration", "-of", "json",
+                            str(tmp_path / "hi.mp4")], capture_output=True, text=True, check=True)
+    streams = {s["codec_type"]: float(s["duration"]) for s in json.loads(probe.stdout)["streams"]}
+    assert set(streams) == {"video", "audio"}
+    assert abs(streams["video"] - rec["durations"]["audio_s"]) <= 1.0 / b.fps + 1e-3
+    assert not list(tmp_path.glob(".*"))  # no temporary files left
+
+
+@pytest.mark.parametrize("text", ["Hi.", "Hello there, how are you today?",
+                                  "One sentence here. [breath] And, um, another one, a little longer than the first."])
+def test_synchrony_on_several_lengths(models, tmp_path, text):
+    r = _run("synth", text, "-o", tmp_path, "--models", models, "--no-video", "--samples", "2")
+    assert r.exit_code == 0, r.output
+    _synchronous(tmp_path / "utt.wav", tmp_path / "utt.bvh")
+    _synchronous(tmp_path / "utt.wav", tmp_path / "utt_2.bvh")
+    a, b = read_bvh(tmp_path / "utt.bvh"), read_bvh(tmp_path / "utt_2.bvh")
+    assert not np.allclose(a.motion, b.motion)  # two different samples for the one speech
+    assert not (tmp_path / "utt.mp4").exists()
+
+
+def test_long_text_from_file(models, tmp_path):
+    para = "This is a sentence of a long paragraph, read in breath groups. " * 6
+    f = tmp_path / "long.txt"
+    f.write_text(para + "\n\n" + para)
+    r = _run("synth", "--text-file", f, "-o", tmp_path / "o", "--models", models, "--no-video")
+    assert r.exit_code == 0, r.output
+    _synchronous(tmp_path / "o" / "utt.wav", tmp_path / "o" / "utt.bvh")
+
+
+def test_tts_and_gesture_and_render_commands(models, tmp_path):
+    r = _run("tts", "Hello, um, world.", "-o", tmp_path / "s.wav", "--models", models)
+    assert r.exit_code == 0, r.output
+    timings = json.loads((tmp_path / "s.json").read_text())
+    assert timings["words"] and timings["sample_rate"] == 22050
+    # a natural recording at another sample rate
+    sr = 44100
+    t = np.arange(int(1.37 * sr)) / sr
+    sf.write(tmp_path / "rec.flac", (0.2 * np.sin(2 * np.pi * 180 * t) * (t % 0.4 < 0.25)).astype(np.float32), sr)
+    r = _run("gesture", tmp_path / "rec.flac", "-o", tmp_path / "g", "--models", models, "--style", "speed=0.9")
+    assert r.exit_code == 0, r.output
+    _synchronous(tmp_path / "rec.flac", tmp_path / "g" / "rec.bvh")
+    assert (tmp_path / "g" / "rec.mp4").exists()
+    r = _run("render", tmp_path / "g" / "rec.bvh", "--audio", tmp_path / "rec.flac", "-o", tmp_path / "r.mp4")
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "r.mp4").stat().st_size > 1000
+
+
+def test_models_command_lists_artifacts(models):
+    r = _run("models", "--models", models, "--json")
+    assert r.exit_code == 0, r.output
+    kinds = sorted(m["kind"] for m in json.loads(r.output) if "kind" in m and str(models) in m["path"])
+    assert kinds == ["gesture", "tts"]
+
+
+@pytest.mark.parametrize(
+    "args, code, message",
+    [
+        (["synth", "   "], 2, "text is empty"),
+        (["synth", "--text-file", "{tmp}/missing.txt"], 2, "missing.txt: text file not found"),
+        (["tts", "hello", "-o", "{tmp}/x.mp3"], 2, "x.mp3: output must end in .wav"),
+        (["synth", "hello", "-o", "{tmp}/afile/sub"], 2, "cannot create output folder"),
+        (["synth", "hello", "--style", "wiggle=0.5"], 2, "wiggle"),
+        (["synth", "hello", "--style", "height=high"], 2, "not a number"),
+        (["gesture", "{tmp}/afile"], 2, "not a readable audio file"),
+        (["render", "{tmp}/afile", "-o", "{tmp}/x.mp4"], 2, "afile"),
+        (["batch", "{tmp}/prompts.doc", "-o", "{tmp}/b"], 2, "prompt file not found"),
+        (["synth", "hello", "--vocoder", "{tmp}/afile"], 3, "afile"),
+    ],
+)
+def test_bad_inputs_give_one_line_errors(models, tmp_path, args, code, message):
+    (tmp_path / "afile").write_text("not audio, not a model")
+    argv = [a.format(tmp=tmp_path) for a in args]
+    if argv[0] in ("synth", "tts", "gesture", "batch"):
+        argv += ["--models", str(models)]
+    if argv[0] == "synth" and "-o" not in argv:
+        argv += ["-o", str(tmp_path / "out")]
+    r = runner.invoke(app, argv)
+    assert r.exit_code == code, r.output
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], r.output
+
+
+def test_incompatible_models_are_refused(models, tmp_path):
+    import dataclasses
+
+    import torch
+
+    from text2behaviour.core.features import MelSpec
+    from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
+    from text2behaviour.vocoder.train import export_checkpoint
+
+    torch.manual_seed(0)
+    spec = MelSpec(n_mels=64)
+    cfg = HiFiGANConfig.preset("v3", n_mels=64)
+    state = {"kind": "vocoder", "step": 0, "meta": json.dumps({"config": dataclasses.asdict(cfg), "melspec": spec.to_dict()}),
+             "modules": {"generator": HiFiGANGenerator(cfg, weight_norm=True).state_dict()}}
+    path = export_checkpoint(state, tmp_path / "vocoder-64.safetensors")
+    r = _run("synth", "hello", "-o", tmp_path / "o", "--models", models, "--vocoder", path)
+    assert r.exit_code == 4, r.output
+    assert "n_mels: 80 != 64" in r.output and len(r.output.strip().splitlines()) == 1
+
+
+def _batch_files(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.name != "summary.json"}
+
+
+def test_batch_resumes_after_interrupt_with_identical_outputs(models, tmp_path):
+    prompts = tmp_path / "p.jsonl"
+    items = [{"id": "a", "text": "First, uh, prompt."}, {"id": "b", "text": "Second prompt [breath] here.", "seed": 4},
+             {"id": "c", "text": "Third, um, one.", "style": "radius=0.9"}, {"id": "bad", "text": "x", "style": "nope=1"}]
+    prompts.write_text("\n".join(json.dumps(i) for i in items) + "\n")
+    common = ["--models", str(models), "--no-video"]
+    r = _run("batch", prompts, "-o", tmp_path / "full", *common)
+    assert r.exit_code == 1  # one failing item is reported, the rest is written
+    summary = json.loads((tmp_path / "full" / "summary.json").read_text())
+    assert summary["done"] == ["a", "b", "c"] and [f["id"] for f in summary["failed"]] == ["bad"]
+    assert "nope" in summary["failed"][0]["error"]
+
+    # interrupted run in a real process: SIGINT once the first item is finished
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "text2behaviour.cli", "batch", str(prompts), "-o", str(tmp_path / "part"), *common]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while not (tmp_path / "part" / "a.json").exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=120)
+    part = tmp_path / "part"
+    names = {p.name for p in part.iterdir()}
+    for stem in {n.split(".")[0] for n in names if not n.startswith(".")}:
+        if f"{stem}.json" in names:  # finished items are complete
+            assert {f"{stem}.wav", f"{stem}.bvh"} <= names
+    r = _run("batch", prompts, "-o", part, *common)
+    summary = json.loads((part / "summary.json").read_text())
+    assert "a" in summary["skipped"]
+    assert _batch_files(part) == _batch_files(tmp_path / "full")
