@@ -74,9 +74,11 @@ def test_synchrony_on_several_lengths(models, tmp_path, text):
 
 
 def test_long_text_from_file(models, tmp_path):
-    para = "This is a sentence of a long paragraph, read in breath groups. " * 6
+    # two paragraphs, several breath groups each (kept short: the tiny model is untrained and
+    # speaks every chunk up to its length cap)
+    para = "A first group, then a second. Another sentence follows.\n"
     f = tmp_path / "long.txt"
-    f.write_text(para + "\n\n" + para)
+    f.write_text(para + "\n" + para)
     r = _run("synth", "--text-file", f, "-o", tmp_path / "o", "--models", models, "--no-video")
     assert r.exit_code == 0, r.output
     _synchronous(tmp_path / "o" / "utt.wav", tmp_path / "o" / "utt.bvh")
