@@ -78,7 +78,7 @@ def _assemble(sk, plan: Plan, t: np.ndarray, rng: np.random.Generator) -> np.nda
     hips = np.stack([1.2 * nz[:, 3], 0.8 * nz[:, 4], 2.5 * nz[:, 5]], -1)
     _set(sk, m, "Hips", hips)
     for j, w in (("Spine", 0.3), ("Spine1", 0.35), ("Spine2", 0.35)):
-        lean = w * (2.0 + 3.0 * g + 1.5 * nz[:, 6]) - (1.2 * breath if j == "Spine2" else 0.0)
+        lean = w * (2.0 + 3.0 * g + 1.5 * nz[:, 6]) - (1.5 * breath if j == "Spine2" else 0.0)
         roll = -w * hips[:, 0] + 0.5 * w * nz[:, 7]
         yaw = w * (-4.0 * turn - hips[:, 2] + 2.0 * nz[:, 8])
         _set(sk, m, j, np.stack([roll, lean, yaw], -1))
@@ -89,7 +89,7 @@ def _assemble(sk, plan: Plan, t: np.ndarray, rng: np.random.Generator) -> np.nda
     _set(sk, m, "Neck", np.stack([0.4 * roll, 0.4 * pitch, 0.4 * yaw], -1))
     _set(sk, m, "Head", np.stack([0.6 * roll, 0.6 * pitch, 0.6 * yaw], -1))
     for s in (1, -1):  # clavicles: raise with hand height and on inhalation, protract forwards
-        lift = 2.5 * breath + 9.0 * np.clip((hand_t[s][:, 1] + 15.0) / 30.0, 0.0, 1.0)
+        lift = 4.0 * breath + 9.0 * np.clip((hand_t[s][:, 1] + 15.0) / 30.0, 0.0, 1.0)
         fwd = 6.0 * np.clip(hand_t[s][:, 2] / 35.0, 0.0, 1.0) * upn[s]
         _set(sk, m, f"{_NAME[s]}Shoulder", np.stack([s * lift, np.zeros(n), -s * fwd], -1))
 
