@@ -86,6 +86,17 @@ def test_atomic_path_leaves_target_on_failure(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.json"]
 
 
+def test_atomic_files_get_the_umask_mode(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        p = write_json_atomic(tmp_path / "m.json", {})
+    finally:
+        os.umask(old)
+    assert (p.stat().st_mode & 0o777) == 0o644
+
+
 # ------------------------------------------------------------------ artifacts
 def _save(path, **kw):
     t = {"w": torch.arange(6, dtype=torch.float32).reshape(2, 3), "b": torch.ones(3)}
