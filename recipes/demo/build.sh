@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Builds the embedded default models from nothing but what this machine installs:
+#   speech corpus -> motion corpus -> prepare -> train TTS + gesture -> export -> evaluate.
+# Every stage is resumable: rerun the same command after any interruption.
+#
+#   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-gesture export evaluate
+#   TTS_STEPS=20000 GESTURE_STEPS=8000 bash recipes/demo/build.sh train-tts
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+PY=.venv/bin/python
+T2B=.venv/bin/t2b
+DATA=${DATA:-data/demo}
+RUNS=${RUNS:-runs/demo}
+MODELS=text2behaviour/assets/models
+HOURS=${HOURS:-2}
+TTS_STEPS=${TTS_STEPS:-40000}
+GESTURE_STEPS=${GESTURE_STEPS:-8000}
+THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
+
+stage_speech()  { $PY recipes/demo/make_speech.py --out "$DATA/speech" --hours "$HOURS" --seed 0 --jobs 1; }
+stage_motion()  { $PY recipes/demo/make_motion.py --speech "$DATA/speech" --out "$DATA/gesture" --fps 20 --seed 0; }
+stage_prepare() {
+  [ -f "$DATA/tts-prep/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$DATA/tts-prep"
+  [ -f "$DATA/gesture-prep/manifest.jsonl" ] || $T2B prepare gesture "$DATA/gesture" -o "$DATA/gesture-prep"
+}
+stage_train_tts() {
+  OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts.toml --data "$DATA/tts-prep" --run "$RUNS/tts" \
+    --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS"
+}
+stage_train_gesture() {
+  OMP_NUM_THREADS=$THREADS $T2B train gesture --config recipes/demo/gesture.toml --data "$DATA/gesture-prep" \
+    --run "$RUNS/gesture" --set train.max_steps="$GESTURE_STEPS" --set train.num_threads="$THREADS"
+}
+stage_export() {
+  mkdir -p "$MODELS"
+  $T2B export "$RUNS/tts" -o "$MODELS/tts-demo.safetensors"
+  $T2B export "$RUNS/gesture" -o "$MODELS/gesture-demo.safetensors"
+}
+stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
+
+stages=("$@")
+[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-gesture export evaluate)
+for s in "${stages[@]}"; do
+  echo "== $s"
+  "stage_${s//-/_}"
+done
