@@ -102,7 +102,7 @@ def test_layer_logdets(layer):
         inv = lambda z: m.reverse(z.reshape(1, 1, D), c)[0].reshape(-1)  # noqa: E731
     x = torch.randn(D, dtype=torch.float64)
     J = torch.autograd.functional.jacobian(f, x)
-    assert abs(float(torch.linalg.slogdet(J)[1]) - float(ld(x).sum())) < 1e-10
+    assert abs(torch.linalg.slogdet(J)[1].item() - ld(x).sum().item()) < 1e-10
     assert (inv(f(x)) - x).abs().max() < 1e-10
 
 
@@ -131,3 +131,15 @@ def test_student_t_prior_is_a_density():
     assert abs(float(torch.trapezoid(dens, z[:, 0, 0])) - 1) < 1e-3
     full = model.log_prior(torch.zeros(1, 1, 6, dtype=torch.float64))
     assert abs(float(full) - 6 * c) < 1e-12
+
+
+def test_cached_inverse_follows_parameter_updates():
+    torch.manual_seed(5)
+    m = InvConv1x1(4).eval()
+    z = torch.randn(3, 4)
+    with torch.no_grad():
+        a = m.reverse(z)
+        m.log_s.add_(0.5)  # an optimiser step / load_state_dict changes the weights in place
+        b = m.reverse(z)
+        ref = z @ torch.linalg.inv(m.weight()).T
+    assert (a - b).abs().max() > 1e-3 and (b - ref).abs().max() < 1e-6

@@ -72,7 +72,16 @@ class InvConv1x1(nn.Module):
         return x @ self.weight().T, self.log_s.sum().expand(x.shape[:-1])
 
     def reverse(self, z: torch.Tensor) -> torch.Tensor:
-        return z @ torch.linalg.inv(self.weight()).T
+        if self.training or torch.is_grad_enabled():
+            return z @ torch.linalg.inv(self.weight()).T
+        # streaming inference calls this once per frame: reuse the inverse until a parameter
+        # changes (optimiser steps and load_state_dict bump the tensors' version counters)
+        key = (self.lower._version, self.upper._version, self.log_s._version, z.device, z.dtype)
+        cache = getattr(self, "_inv_cache", None)
+        if cache is None or cache[0] != key:
+            cache = (key, torch.linalg.inv(self.weight()).T.to(z.dtype))
+            self._inv_cache = cache
+        return z @ cache[1]
 
 
 class AffineCoupling(nn.Module):
