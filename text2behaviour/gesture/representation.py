@@ -123,8 +123,8 @@ class MotionRepresentation:
             cols += [v[:, 0:1], v[:, 2:3], pos[:, 1:2], w[:, None]]
             rots = rots.copy()
             rots[:, 0] = inv_yaw @ rots[:, 0]
-        for j in self.joints:
-            cols.append(unroll_expmap(matrix_to_expmap(rots[:, j])))
+        ex = unroll_expmap(matrix_to_expmap(rots[:, self.joints]))  # (T, J_sel, 3), all joints at once
+        cols.append(ex.reshape(len(ex), -1))
         return np.concatenate(cols, axis=1).astype(np.float32)
 
     def decode(self, feats: np.ndarray, fps: float, root_position: np.ndarray | None = None) -> BVH:

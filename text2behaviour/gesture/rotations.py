@@ -287,19 +287,17 @@ def unroll_expmap(e: np.ndarray, axis: int = 0) -> np.ndarray:
     """
     e = np.array(e, dtype=np.float64)
     e = np.moveaxis(e, axis, 0)
+    if e.shape[0] < 2:
+        return np.moveaxis(e, 0, axis)
+    theta = np.sqrt((e * e).sum(-1, keepdims=True))  # (T, ..., 1)
+    unit = np.where(theta > 1e-9, e / np.where(theta > 1e-9, theta, 1.0), 0.0)
+    ks = (2 * np.pi * np.arange(-2, 3)).reshape(5, *([1] * (e.ndim - 1)), 1)
     for t in range(1, e.shape[0]):
-        cur, prev = e[t], e[t - 1]
-        theta = np.linalg.norm(cur, axis=-1, keepdims=True)
-        axis_v = np.where(theta > 1e-9, cur / np.where(theta > 1e-9, theta, 1.0), 0.0)
-        best = cur.copy()
-        best_d = np.linalg.norm(cur - prev, axis=-1)
-        for k in (-2, -1, 1, 2):
-            cand = axis_v * (theta + 2 * np.pi * k)
-            d = np.linalg.norm(cand - prev, axis=-1)
-            better = d < best_d - 1e-12
-            best[better] = cand[better]
-            best_d = np.minimum(best_d, d)
-        e[t] = best
+        cands = unit[t][None] * (theta[t][None] + ks)  # (5, ..., 3): k = -2..2
+        d = ((cands - e[t - 1][None]) ** 2).sum(-1)  # (5, ...)
+        d[2] -= 1e-12  # keep the frame's own value on ties
+        best = np.argmin(d, axis=0)
+        e[t] = np.take_along_axis(cands, best[None, ..., None], axis=0)[0]
     return np.moveaxis(e, 0, axis)
 
 
