@@ -66,7 +66,7 @@ def main() -> None:
     g.sample(wav[:16000], 16000)  # warm-up
     for n in (1, 4):
         t0 = time.perf_counter()
-        out = g.sample(wav, 16000, n_samples=n)
+        out = g.sample(wav, 16000, n_samples=n, num_threads=args.threads)
         el = time.perf_counter() - t0
         print(f"sample: {n} x {args.seconds:.0f} s ({out.shape[1]} frames) in {el:.2f} s = "
               f"{args.seconds / el:.1f}x real time ({n * args.seconds / el:.1f}x summed over samples)")

@@ -149,10 +149,23 @@ class GestureModel:
 
     def sample(self, wav: np.ndarray, sr: int, style: dict[str, float] | None = None,
                style_units: str = "quantile", style_curve: dict[str, np.ndarray] | None = None,
-               temperature: float = 1.0, seed: int = 0, n_samples: int = 1) -> np.ndarray:
+               temperature: float = 1.0, seed: int = 0, n_samples: int = 1,
+               num_threads: int | None = 1) -> np.ndarray:
         """Waveform -> (n_samples, round(len(wav)/sr*fps), D) float32 representation features
-        (pass one sample to to_bvh). temperature scales the latent (0: the zero latent)."""
+        (pass one sample to to_bvh). temperature scales the latent (0: the zero latent).
+
+        num_threads: torch CPU threads for the streaming loop, restored afterwards. Per-frame
+        ops are tiny, so more threads gain nothing and, on a loaded machine, cost up to 50x
+        (measured, docs/gesture.md); None leaves torch's setting alone."""
         import torch
+
+        if num_threads is not None and self.device.type == "cpu" and torch.get_num_threads() != num_threads:
+            old = torch.get_num_threads()
+            torch.set_num_threads(num_threads)
+            try:
+                return self.sample(wav, sr, style, style_units, style_curve, temperature, seed, n_samples, None)
+            finally:
+                torch.set_num_threads(old)
 
         if n_samples < 1:
             raise InputError(f"n_samples must be >= 1, got {n_samples}")

@@ -32,7 +32,8 @@ __all__ = ["GestureTrainConfig", "GestureTask", "train_gesture", "export_checkpo
 
 def _default_train() -> TrainConfig:
     return TrainConfig(max_steps=20000, batch_size=32, lr=1e-3, schedule="noam", warmup_steps=1000,
-                       grad_clip_norm=100.0, ckpt_every=1000, eval_every=100000, log_every=50)
+                       grad_clip_norm=100.0, ckpt_every=1000, eval_every=100000, log_every=50,
+                       num_threads=1)  # see docs/gesture.md: 2 threads were 13x slower on a loaded 2-core box
 
 
 @dataclass
