@@ -41,10 +41,16 @@ def test_prepare_outputs(prepared):
 
 def test_train_nll_drops_export_and_sample(prepared, tmp_path):
     cfg = GestureTrainConfig(window=20, model=TINY,
-                             train=TrainConfig(max_steps=80, batch_size=8, lr=3e-3, log_every=1, ckpt_every=80))
+                             train=TrainConfig(max_steps=80, batch_size=8, lr=3e-3, log_every=1, ckpt_every=80,
+                                               eval_every=40))
     res = train_gesture(prepared / "prep", tmp_path / "run", cfg, progress=False)
     assert res.status == "finished" and res.step == 80
-    losses = [json.loads(x)["loss"] for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    lines = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    losses = [x["loss"] for x in lines if "loss" in x]
+    evals = [x["eval"]["nll"] for x in lines if "eval" in x]
+    assert len(evals) == 2 and evals[1] < evals[0]  # held-fixed windows, no pose dropout
+    sample = read_bvh(tmp_path / "run" / "eval" / "step-00000080" / "sample.bvh")
+    assert sample.n_frames == 80 and sample.fps == 20.0
     first, last = np.mean(losses[:5]), np.mean(losses[-5:])
     assert last < first - 0.2, (first, last)  # nats per frame and dimension
     art = export_checkpoint(load_checkpoint(res.checkpoint), tmp_path / "g.safetensors")

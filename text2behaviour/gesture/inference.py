@@ -30,7 +30,7 @@ from text2behaviour.gesture.representation import (
 from text2behaviour.gesture.skeleton import Skeleton
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
 
-__all__ = ["GestureModel", "default_meta"]
+__all__ = ["GestureModel", "default_meta", "latents"]
 
 
 def default_meta(cfg: MoGlowConfig, skeleton: Skeleton, fps: float = 20.0,
@@ -56,6 +56,18 @@ def default_meta(cfg: MoGlowConfig, skeleton: Skeleton, fps: float = 20.0,
             "control_stats": ident(ctrl.n_features),
             "style": {"names": names, "window_s": 4.0, "left_hand": "", "right_hand": "", "quantiles": quant.to_dict()},
             "root_position": skeleton.offsets[0].tolist()}
+
+
+def latents(cfg: MoGlowConfig, n_frames: int, n_samples: int, temperature: float, seed: int) -> np.ndarray:
+    """(n_samples, n_frames, D) float32 prior draws x temperature; sample i from default_rng(seed + i)."""
+    z = np.zeros((n_samples, n_frames, cfg.pose_dim), np.float32)
+    if temperature > 0:
+        for i in range(n_samples):
+            g = np.random.default_rng(seed + i)
+            shape = (n_frames, cfg.pose_dim)
+            e = g.standard_t(cfg.student_df, shape) if cfg.prior == "student_t" else g.standard_normal(shape)
+            z[i] = e * temperature
+    return z
 
 
 class GestureModel:
@@ -172,35 +184,20 @@ class GestureModel:
         if not temperature >= 0:
             raise InputError(f"temperature must be >= 0, got {temperature}")
         wav = np.asarray(wav, dtype=np.float32)
-        n = num_frames(len(wav) / sr, self.fps) if sr > 0 else 0
+        if not sr > 0:
+            raise InputError(f"sample rate must be positive, got {sr}")
+        n = num_frames(len(wav) / sr, self.fps)
         st = self._style_inputs(n, style, style_units, style_curve)
         c = self.model.cfg
-        D = c.pose_dim
         if n == 0:
             return np.zeros((n_samples, 0, self.representation.dim), np.float32)
         ctrl = self.control_windows(wav, sr, n)
-        z = np.zeros((n_samples, n, D), np.float32)
-        if temperature > 0:
-            for i in range(n_samples):
-                g = np.random.default_rng(seed + i)
-                e = g.standard_t(c.student_df, (n, D)) if c.prior == "student_t" else g.standard_normal((n, D))
-                z[i] = e * temperature
-        dev, dt = self.device, torch.float32
-        zt = torch.from_numpy(z).to(dev)
-        ctrl_t = torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev)
-        style_t = torch.from_numpy(st).to(dev)
-        prev = torch.zeros(n_samples, 1, c.prev_poses, D, device=dev, dtype=dt)
-        out = torch.empty(n_samples, n, D, device=dev, dtype=dt)
-        state = None
+        z = latents(c, n, n_samples, temperature, seed)
+        dev = self.device
         with torch.no_grad():
-            for t in range(n):
-                cond = self.model.condition(
-                    prev, ctrl_t[t].expand(n_samples, 1, *ctrl_t.shape[1:]),
-                    style_t[t].expand(n_samples, 1, -1) if c.style_dim else None)
-                x, state = self.model.reverse(zt[:, t : t + 1], cond, state)
-                out[:, t] = x[:, 0]
-                if c.prev_poses:
-                    prev = torch.cat([prev[:, :, 1:], x[:, :, None]], dim=2)
+            out = self.model.generate(
+                torch.from_numpy(z).to(dev), torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev),
+                torch.from_numpy(st).to(dev) if c.style_dim else None)
         return self.pose_stats.denormalize(out.cpu().numpy()).astype(np.float32)
 
     def to_bvh(self, sample: np.ndarray) -> BVH:

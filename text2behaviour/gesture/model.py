@@ -108,6 +108,25 @@ class MoGlow(nn.Module):
             z, new[i] = self.steps[i].reverse(z, cond, state[i])
         return z, new
 
+    @torch.no_grad()
+    def generate(self, z: torch.Tensor, control: torch.Tensor, style: torch.Tensor | None = None) -> torch.Tensor:
+        """Stream poses frame by frame. z (N, T, D) latents; control (T, W, C) windows and
+        style (T, S) shared by all N samples. Previous poses start at zero (the mean pose),
+        recurrent state at zero and is carried. Returns x (N, T, D)."""
+        N, T, D = z.shape
+        P = self.cfg.prev_poses
+        prev = torch.zeros(N, 1, P, D, device=z.device, dtype=z.dtype)
+        out = torch.empty_like(z)
+        state = None
+        for t in range(T):
+            st = style[t].expand(N, 1, -1) if self.cfg.style_dim else None
+            cond = self.condition(prev, control[t].expand(N, 1, *control.shape[1:]), st)
+            x, state = self.reverse(z[:, t : t + 1], cond, state)
+            out[:, t] = x[:, 0]
+            if P:
+                prev = torch.cat([prev[:, :, 1:], x[:, :, None]], dim=2)
+        return out
+
     def log_prior(self, z: torch.Tensor) -> torch.Tensor:
         """(B, T, D) -> (B, T) log density of the prior."""
         if self.cfg.prior == "gaussian":

@@ -122,6 +122,34 @@ class GestureTask(TrainTask):
         cond = model.condition(b["prev"], b["control"], b["style"], dropout=True)
         return {"loss": model.nll(b["x"], cond)}
 
+    def evaluate(self, step: int, out_dir: Path) -> dict[str, float]:
+        """NLL (no pose dropout) on 16 fixed windows, and a 10 s sample (temperature 0.8)
+        driven by the first clip's cached control features, written as out_dir/sample.bvh."""
+        import torch
+
+        from text2behaviour.gesture.bvh import write_bvh
+        from text2behaviour.gesture.inference import latents
+        from text2behaviour.gesture.representation import MotionRepresentation
+        from text2behaviour.gesture.skeleton import Skeleton
+
+        model = self.trainer.raw_modules["model"] if self.trainer else self.modules["model"]
+        dev = next(model.parameters()).device
+        if not hasattr(self, "_eval_batch"):
+            self._eval_batch = self.batch(0, torch.Generator().manual_seed(0))
+        b = {k: v.to(dev) for k, v in self._eval_batch.items()}
+        nll = float(model.nll(b["x"], model.condition(b["prev"], b["control"], b["style"])))
+        rec = self.recs[0]
+        n = int(min(rec["frames"], 10 * self.stats["fps"]))
+        _, _, cwin, style = self.window_arrays(rec, 0, n)
+        z = torch.from_numpy(latents(self.model_cfg, n, 1, 0.8, 0)).to(dev)
+        st = torch.from_numpy(style).to(dev) if self.model_cfg.style_dim else None
+        x = model.generate(z, torch.from_numpy(np.ascontiguousarray(cwin)).to(dev), st)[0].cpu().numpy()
+        skel = Skeleton.from_dict(self.stats["skeleton"])
+        rep = MotionRepresentation.from_dict(skel, self.stats["representation"])
+        bvh = rep.decode(self.pose_stats.denormalize(x), self.stats["fps"], root_position=self.stats["root_position"])
+        write_bvh(Path(out_dir) / "sample.bvh", bvh)
+        return {"nll": nll}
+
     def checkpoint_meta(self) -> dict[str, Any]:
         st = self.stats
         return {
