@@ -40,7 +40,7 @@ def main() -> None:
     cfg.train = TrainConfig(**{**cfg.train.__dict__, "max_steps": args.steps + 3, "ckpt_every": 10**9,
                                "device": args.device})
     task = GestureTask(d / "prep", cfg)
-    model = task.modules["model"]
+    model = task.flow
     n_params = sum(p.numel() for p in model.parameters())
     trainer = Trainer(task, cfg.train, d / "run", progress=False)
     times = []

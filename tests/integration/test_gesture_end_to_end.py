@@ -97,3 +97,26 @@ def test_cli_prepare_train_inspect(prepared, tmp_path):
     assert res.exit_code == 2 and "bad.bvh:" in res.output and "MOTION" in res.output
     res = r.invoke(app, ["train", "gesture", "--data", str(tmp_path / "nowhere"), "--run", str(tmp_path / "r2")])
     assert res.exit_code == 2 and "not a prepared gesture folder" in res.output
+
+
+def test_velocity_root_lstm_student_t_with_energy_and_pitch(prepared, tmp_path):
+    from text2behaviour.core.config import load_config
+
+    dcfg = load_config(GestureDataConfig, None, ["representation.root=velocity", "representation.preset=full",
+                                                  "control.energy=true", "control.pitch=true", "mirror=false",
+                                                  "all_phases=false", "style.names=[\"speed\", \"symmetry\"]"])
+    prepare_gesture(prepared / "corpus", tmp_path / "p", dcfg)
+    cfg = load_config(GestureTrainConfig, None, ["window=16", "model.rnn=lstm", "model.prior=student_t",
+                                                 "model.n_steps=2", "model.hidden=8", "model.cond_embed=0",
+                                                 "train.max_steps=4", "train.batch_size=2", "train.ckpt_every=4"])
+    res = train_gesture(tmp_path / "p", tmp_path / "run", cfg, progress=False)
+    g = GestureModel.from_artifact(export_checkpoint(load_checkpoint(res.checkpoint), tmp_path / "v.safetensors"))
+    assert g.style_names == ["speed", "symmetry"] and g.model.cfg.control_dim == 29
+    assert g.representation.feature_names[:4] == ["root.v_side", "root.v_fwd", "root.height", "root.yaw_rate"]
+    wav = np.random.default_rng(1).normal(0, 0.1, 16000 + 5).astype(np.float32)
+    out = g.sample(wav, 16000, style={"speed": 30.0}, style_units="physical", seed=2, temperature=0.5)
+    assert out.shape == (1, 20, g.representation.dim) and np.isfinite(out).all()
+    b = g.to_bvh(out[0])
+    assert b.n_frames == 20 and np.isfinite(b.positions()).all()
+    with pytest.raises(Exception, match="unknown style 'height'.*speed, symmetry"):
+        g.sample(wav, 16000, style={"height": 0.5})

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from torch import nn
 
 from text2behaviour.core.config import to_dict
 from text2behaviour.core.errors import ArtifactError, InputError
@@ -42,6 +43,19 @@ class GestureTrainConfig:
     window: int = 60  # frames per training window (3 s at 20 fps)
     model: MoGlowConfig = field(default_factory=MoGlowConfig)
     train: TrainConfig = field(default_factory=_default_train)
+
+
+class Objective(nn.Module):
+    """The training objective as a module, so that data-parallel wrappers (which hook
+    forward()) synchronise its gradients. Its state dict is the flow's, prefixed "flow."."""
+
+    def __init__(self, flow: MoGlow) -> None:
+        super().__init__()
+        self.flow = flow
+
+    def forward(self, x, prev, control, style):
+        cond = self.flow.condition(prev, control, style, dropout=True)
+        return self.flow.nll(x, cond)
 
 
 class GestureTask(TrainTask):
@@ -72,7 +86,8 @@ class GestureTask(TrainTask):
         self.weights = torch.tensor([r["frames"] - L + 1 for r in self.recs], dtype=torch.float64)
         with torch.random.fork_rng(devices=[]):  # deterministic init without touching the global RNG
             torch.manual_seed(self.cfg.train.seed)
-            self.modules["model"] = MoGlow(m)
+            self.flow = MoGlow(m)
+        self.modules["model"] = Objective(self.flow)
 
     # ------------------------------------------------------------------ data
     def _load(self, rec: dict, key: str) -> np.ndarray:
@@ -116,11 +131,9 @@ class GestureTask(TrainTask):
         return {n: torch.from_numpy(np.stack([o[k] for o in out])) for k, n in enumerate(names)}
 
     def training_step(self, batch: dict[str, Any], step: int) -> dict[str, Any]:
-        model = self.modules["model"]
-        dev = next(model.parameters()).device
+        dev = next(self.flow.parameters()).device
         b = {k: v.to(dev) for k, v in batch.items()}
-        cond = model.condition(b["prev"], b["control"], b["style"], dropout=True)
-        return {"loss": model.nll(b["x"], cond)}
+        return {"loss": self.modules["model"](b["x"], b["prev"], b["control"], b["style"])}
 
     def evaluate(self, step: int, out_dir: Path) -> dict[str, float]:
         """NLL (no pose dropout) on 16 fixed windows, and a 10 s sample (temperature 0.8)
@@ -132,7 +145,7 @@ class GestureTask(TrainTask):
         from text2behaviour.gesture.representation import MotionRepresentation
         from text2behaviour.gesture.skeleton import Skeleton
 
-        model = self.trainer.raw_modules["model"] if self.trainer else self.modules["model"]
+        model = self.flow
         dev = next(model.parameters()).device
         if not hasattr(self, "_eval_batch"):
             self._eval_batch = self.batch(0, torch.Generator().manual_seed(0))
@@ -190,7 +203,8 @@ def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     cfg = MoGlowConfig(**meta["config"])
     model = MoGlow(cfg)
     try:
-        model.load_state_dict(state["modules"]["model"])
+        sd = state["modules"]["model"]
+        model.load_state_dict({k.removeprefix("flow."): v for k, v in sd.items()})
     except (KeyError, RuntimeError) as e:
         raise ArtifactError(f"checkpoint weights do not fit the stored config ({str(e).splitlines()[0]})") from e
     rest = {k: v for k, v in meta.items() if k != "config"}
