@@ -87,3 +87,14 @@ def test_bad_order_raises():
 
     with pytest.raises(InputError, match="XXY"):
         R.euler_to_matrix(np.zeros(3), "XXY")
+
+
+def test_quat_continuity_flips_signs_only():
+    rot = Rotation.from_rotvec(np.linspace(0, 6, 50)[:, None] * np.array([0.0, 0.6, 0.8]))
+    q = rot.as_quat(scalar_first=True)
+    q[q[:, 0] < 0] *= -1  # canonical w >= 0 makes the sequence jump
+    rng = np.random.default_rng(0)
+    q[rng.random(50) < 0.3] *= -1
+    c = R.quat_continuity(q)
+    assert ((c[1:] * c[:-1]).sum(-1) > 0).all()
+    assert np.allclose(np.abs((c * q).sum(-1)), 1.0)

@@ -214,12 +214,13 @@ def quat_mul(a: Any, b: Any):
 
 def quat_continuity(q: np.ndarray, axis: int = 0) -> np.ndarray:
     """Flip signs along `axis` (time) so consecutive quaternions have a positive dot product."""
-    q = np.array(q, dtype=np.float64)
-    q = np.moveaxis(q, axis, 0)
-    for t in range(1, q.shape[0]):
-        flip = (q[t] * q[t - 1]).sum(-1) < 0
-        q[t][flip] *= -1
-    return np.moveaxis(q, 0, axis)
+    q = np.moveaxis(np.array(q, dtype=np.float64), axis, 0)
+    if q.shape[0] < 2:
+        return np.moveaxis(q, 0, axis)
+    # the sign of frame t relative to the input is the product of the flips up to t
+    step = np.where((q[1:] * q[:-1]).sum(-1) < 0, -1.0, 1.0)
+    sign = np.concatenate([np.ones((1, *step.shape[1:])), np.cumprod(step, axis=0)])
+    return np.moveaxis(q * sign[..., None], 0, axis)
 
 
 def quat_slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndarray:
