@@ -1,0 +1,172 @@
+"""Measured quality of the shipped default models, for docs/MODEL_CARD.md.
+
+    .venv/bin/python recipes/demo/evaluate.py --data data/demo --models text2behaviour/assets/models \
+        --out docs/model_card_figures.json [--prompts 200] [--wer 50] [--style-clips 8]
+
+1. Stop/alignment: `--prompts` prompts (single sentences, markup, long paragraphs of 600-1500
+   characters) through the TTS; a prompt succeeds when every chunk stopped with all tokens attended.
+2. Intelligibility: pocketsphinx WER of our TTS (Griffin-Lim) on the held-out sentences, against
+   the teacher's own audio of the same sentences.
+3. Breath/filler realisation: on prompts with [breath] and fillers, the share of breath tokens
+   whose time span is 0.1 s or longer and sounds like a breath (level between -65 dBFS and
+   6 dB under the utterance's speech level), and of fillers 0.1 s or longer and voiced.
+4. Gesture style adherence: for each control, gestures sampled at requested quantiles
+   0.1 ... 0.9 on held-out speech; Pearson correlation of requested quantile vs realised value.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from text2behaviour.core.io import write_json_atomic  # noqa: E402
+from text2behaviour.pipeline.synthesizer import Synthesizer  # noqa: E402
+
+
+def _db(x: np.ndarray) -> float:
+    return float(20 * np.log10(np.sqrt(np.mean(np.square(x))) + 1e-9))
+
+
+def prompts(n: int, seed: int = 0) -> list[str]:
+    from textsource import split_sentences
+
+    train, heldout = split_sentences(0)
+    pool = train[-3000:]  # the far end of the seeded pool: the corpus used the start
+    rng = random.Random(seed)
+    out = list(heldout)
+    n_long = max(1, n // 10)
+    n_markup = max(1, n // 5)
+    while len(out) < n - n_long - n_markup:
+        out.append(rng.choice(pool))
+    for _ in range(n_markup):
+        a, b = rng.sample(pool, 2)
+        out.append(f"So, uh, {a[0].lower() + a[1:]} [breath] Um, {b[0].lower() + b[1:]} [pause=0.4] Right.")
+    for _ in range(n_long):
+        para = ""
+        while len(para) < rng.randint(600, 1500):
+            para += rng.choice(pool) + " "
+        out.append(para.strip())
+    return out[:n]
+
+
+def stop_test(s: Synthesizer, texts: list[str]) -> dict:
+    ok, t0, audio = 0, time.perf_counter(), 0.0
+    failures = []
+    for i, t in enumerate(texts):
+        out = s.tts.synthesize(t)
+        audio += out.duration_s
+        if out.finished:
+            ok += 1
+        else:
+            failures.append(i)
+    el = time.perf_counter() - t0
+    long = [i for i, t in enumerate(texts) if len(t) >= 600]
+    return {"prompts": len(texts), "finished": ok, "success_rate": ok / len(texts),
+            "long_paragraphs": len(long), "long_finished": sum(1 for i in long if i not in failures),
+            "failed_prompt_indices": failures[:20], "mel_rtf": el / max(audio, 1e-9)}
+
+
+def wer_test(s: Synthesizer, heldout: list[str]) -> dict:
+    from asr import norm_words, transcribe, wer
+    from teachers import DEFAULT_TEACHER, Teacher
+
+    hyps, refs = [], []
+    for sent in heldout:
+        sp = s.speak(sent)
+        hyps.append(transcribe(sp.wav, sp.sample_rate))
+        refs.append(" ".join(norm_words(sent)))
+    tea = [transcribe(w, sr) for w, sr in Teacher(DEFAULT_TEACHER).synth(list(heldout))]
+    return {"sentences": len(heldout), "words": sum(len(r.split()) for r in refs),
+            "wer_ours": wer(refs, hyps), "wer_teacher": wer(refs, tea), "examples": list(zip(refs[:3], hyps[:3]))}
+
+
+def breath_filler_test(s: Synthesizer, texts: list[str]) -> dict:
+    b_ok = b_n = f_ok = f_n = 0
+    for t in texts:
+        sp = s.speak(t)
+        speech = [tok for tok in sp.tokens if tok["kind"] == "phone"]
+        if not speech:
+            continue
+        sr = sp.sample_rate
+        cut = lambda tok: sp.wav[int(tok["start"] * sr): int(tok["end"] * sr)]  # noqa: E731
+        level = _db(np.concatenate([cut(tok) for tok in speech]))
+        for tok in sp.tokens:
+            seg = cut(tok)
+            dur = tok["end"] - tok["start"]
+            if tok["kind"] == "breath":
+                b_n += 1
+                b_ok += int(dur >= 0.1 and -65 <= _db(seg) <= level - 6)
+            elif tok["kind"] == "filler":
+                f_n += 1
+                f_ok += int(dur >= 0.1 and _db(seg) >= level - 12)
+    return {"breaths": b_n, "breaths_realised": b_ok, "fillers": f_n, "fillers_realised": f_ok,
+            "breath_rate": b_ok / max(b_n, 1), "filler_rate": f_ok / max(f_n, 1)}
+
+
+def style_test(s: Synthesizer, wavs: list[tuple[np.ndarray, int]]) -> dict:
+    from text2behaviour.gesture.style import style_features
+
+    g = s.gesture_model
+    levels = [0.1, 0.3, 0.5, 0.7, 0.9]
+    res = {}
+    for ci, name in enumerate(g.style_names):
+        req, got = [], []
+        for k, (wav, sr) in enumerate(wavs):
+            for q in levels:
+                m = s.gesture(wav, sr, style={name: q}, temperature=0.8, seed=k)[0]
+                feat = style_features(g.to_bvh(m))
+                req.append(q)
+                got.append(float(feat[:, ci].mean()))
+        r = float(np.corrcoef(req, got)[0, 1])
+        per_level = {str(q): float(np.mean([v for rq, v in zip(req, got) if rq == q])) for q in levels}
+        res[name] = {"pearson_r": r, "mean_realised_by_quantile": per_level}
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", default="data/demo")
+    ap.add_argument("--models", default="text2behaviour/assets/models")
+    ap.add_argument("--out", default="docs/model_card_figures.json")
+    ap.add_argument("--prompts", type=int, default=200)
+    ap.add_argument("--wer", type=int, default=50)
+    ap.add_argument("--style-clips", type=int, default=8)
+    ap.add_argument("--skip", nargs="*", default=[], choices=["stop", "wer", "breath", "style"])
+    a = ap.parse_args()
+    import soundfile as sf
+
+    from textsource import split_sentences
+
+    s = Synthesizer.load(a.models)
+    figures: dict = {"models": s.describe()}
+    t0 = time.perf_counter()
+    texts = prompts(a.prompts)
+    if "stop" not in a.skip:
+        figures["stop"] = stop_test(s, texts)
+        print("stop", figures["stop"], flush=True)
+    if "wer" not in a.skip:
+        figures["intelligibility"] = wer_test(s, split_sentences(0)[1][: a.wer])
+        print("wer", figures["intelligibility"], flush=True)
+    if "breath" not in a.skip:
+        figures["breath_filler"] = breath_filler_test(s, [t for t in texts if "[breath]" in t][:30])
+        print("breath/filler", figures["breath_filler"], flush=True)
+    if "style" not in a.skip:
+        ids = sorted(os.listdir(os.path.join(a.data, "speech", "wavs")))[-a.style_clips:]
+        wavs = [sf.read(os.path.join(a.data, "speech", "wavs", i), dtype="float32") for i in ids]
+        figures["style"] = style_test(s, wavs)
+        print("style", figures["style"], flush=True)
+    figures["eval_seconds"] = time.perf_counter() - t0
+    write_json_atomic(a.out, figures)
+    print(f"wrote {a.out}")
+
+
+if __name__ == "__main__":
+    main()
