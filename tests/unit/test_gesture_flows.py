@@ -143,3 +143,21 @@ def test_cached_inverse_follows_parameter_updates():
         b = m.reverse(z)
         ref = z @ torch.linalg.inv(m.weight()).T
     assert (a - b).abs().max() > 1e-3 and (b - ref).abs().max() < 1e-6
+
+
+def test_generate_inverts_teacher_forced_forward():
+    """Streaming generation builds its condition from its own outputs exactly as training builds
+    it from the data: feeding it the latents of a sequence gives the sequence back."""
+    model = _tiny("gru")
+    c = model.cfg
+    g = torch.Generator().manual_seed(6)
+    T, D, P = 12, c.pose_dim, c.prev_poses
+    x = torch.randn(T, D, generator=g, dtype=torch.float64)
+    padded = torch.cat([torch.zeros(P, D, dtype=torch.float64), x])
+    prev = torch.stack([padded[t : t + P] for t in range(T)])  # (T, P, D): oldest first
+    ctrl = torch.randn(T, c.control_window, c.control_dim, generator=g, dtype=torch.float64)
+    style = torch.randn(T, c.style_dim, generator=g, dtype=torch.float64)
+    with torch.no_grad():
+        z, _, _ = model(x[None], model.condition(prev[None], ctrl[None], style[None]))
+        out = model.generate(z.expand(2, -1, -1), ctrl, style)
+    assert (out - x).abs().max() < 1e-9
