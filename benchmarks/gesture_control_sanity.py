@@ -19,6 +19,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--clips", type=int, default=6)
+    ap.add_argument("--set", dest="overrides", action="append", default=[], help="training config override")
     args = ap.parse_args()
 
     import numpy as np
@@ -26,6 +27,7 @@ def main() -> None:
 
     from text2behaviour.core.artifacts import load_checkpoint
     from text2behaviour.core.config import load_config
+    from text2behaviour.gesture.bvh import read_bvh
     from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture
     from text2behaviour.gesture.inference import GestureModel
     from text2behaviour.gesture.style import StyleConfig, style_features
@@ -40,7 +42,7 @@ def main() -> None:
     cfg = load_config(GestureTrainConfig, None, [
         "window=40", "model.n_steps=4", "model.hidden=64", "model.cond_embed=64",
         f"train.max_steps={args.steps}", "train.batch_size=16", "train.lr=2e-3", "train.warmup_steps=50",
-        f"train.ckpt_every={args.steps}", "train.log_every=50"])
+        f"train.ckpt_every={args.steps}", "train.log_every=50", *args.overrides])
     t0 = time.perf_counter()
     res = train_gesture(d / "prep", d / "run", cfg, progress=False)
     print(f"trained {res.step} steps in {time.perf_counter() - t0:.0f} s, last nll {res.last_losses['loss']:.3f}")
@@ -50,12 +52,16 @@ def main() -> None:
     loud = (0.3 * rng.standard_normal(int(sr * secs))).astype(np.float32)
     quiet = (1e-3 * rng.standard_normal(int(sr * secs))).astype(np.float32)
     sc = StyleConfig(names=["speed", "height"])
-    for temp in (0.0, 0.8):
+    print("training data: forearm swing (std of LeftForeArm Z angle) "
+          f"{np.std(read_bvh(d / 'corpus' / 'clip_00.bvh').get_euler('LeftForeArm')[:, 0]):.1f} deg overall")
+    for temp in (0.0, 0.5, 0.8):
         for name, wav in (("loud", loud), ("silent", quiet)):
             out = g.sample(wav, sr, n_samples=4 if temp else 1, seed=0, temperature=temp)
-            sp = [style_features(g.to_bvh(o), sc)[:, 0].mean() for o in out]
-            print(f"T={temp}: {name:>6} audio: mean hand speed {np.mean(sp):.1f} cm/s "
-                  f"(samples: {', '.join(f'{x:.1f}' for x in sp)})")
+            bvhs = [g.to_bvh(o) for o in out]
+            sp = [style_features(b, sc)[:, 0].mean() for b in bvhs]
+            sw = [np.std(b.get_euler("LeftForeArm")[:, 0]) for b in bvhs]
+            print(f"T={temp}: {name:>6} audio: mean hand speed {np.mean(sp):.1f} cm/s, "
+                  f"forearm swing {np.mean(sw):.1f} deg")
     for q in (0.15, 0.5, 0.85):
         out = g.sample(loud, sr, style={"height": q}, n_samples=4, seed=0, temperature=0.8)
         h = [style_features(g.to_bvh(o), sc)[:, 1].mean() for o in out]
