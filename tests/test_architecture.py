@@ -84,6 +84,23 @@ def test_components_import_only_core(comp):
     assert not bad, "\n".join(bad)
 
 
+def test_evaluation_imports_components_and_only_pipeline_or_cli_import_it():
+    allowed = ("text2behaviour.evaluation", "text2behaviour.core", "text2behaviour.gesture",
+               "text2behaviour.tts", "text2behaviour.vocoder")
+    bad = [
+        f"{p.relative_to(ROOT)}:{line} imports {name}"
+        for p in _files("evaluation")
+        for name, line, _ in _imports(p)
+        if _project(name) and not name.startswith(allowed)
+    ]
+    for p in _files():
+        if p.parts[len(PKG.parts)] in ("evaluation", "pipeline") or p.name == "cli.py":
+            continue
+        bad += [f"{p.relative_to(ROOT)}:{line} imports {name}" for name, line, _ in _imports(p)
+                if name.startswith("text2behaviour.evaluation")]
+    assert not bad, "\n".join(bad)
+
+
 def test_model_files_import_only_torch_and_their_layers():
     bad = []
     for p in _files():

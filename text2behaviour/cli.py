@@ -506,6 +506,63 @@ def train_gesture_cmd(
                else f"{res.status} at step {res.step}; checkpoint {res.checkpoint}")
 
 
+# ---- evaluation
+
+
+@train_app.command("fgd")
+def train_fgd_cmd(
+    data: Path = typer.Option(..., "--data", help="Folder of natural-motion .bvh files (searched recursively)."),
+    run: Path = typer.Option(..., "--run", help="Run folder (checkpoints, metrics); resumes if it has checkpoints."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML/JSON config (model, velocity_weight, train)."),
+    overrides: Optional[list[str]] = typer.Option(None, "--set", help="Override, e.g. train.max_steps=500."),
+) -> None:
+    """Train the Fréchet Gesture Distance autoencoder (export it with `t2b export RUN -o fgd.safetensors`)."""
+    from text2behaviour.core.config import load_config
+    from text2behaviour.evaluation.fgd import FGDTrainConfig, train_fgd
+
+    res = train_fgd(data, run, load_config(FGDTrainConfig, config, overrides or []))
+    typer.echo(f"{res.status} at step {res.step}; loss {res.last_losses.get('loss', float('nan')):.4g}; checkpoint {res.checkpoint}")
+
+
+@evaluate_app.command("gesture")
+def evaluate_gesture_cmd(
+    ref: Path = typer.Option(..., "--ref", help="Folder of reference (natural) .bvh files."),
+    sys_dirs: list[Path] = typer.Option(..., "--sys", help="Folder of system .bvh files (repeat for several)."),
+    output: Path = typer.Option(..., "-o", "--output", help="Report folder (report.md, report.json, *.png)."),
+    fgd: Optional[Path] = typer.Option(None, "--fgd", help="FGD model artifact from `t2b train fgd` + export."),
+    bin_width: float = typer.Option(0.05, "--bin-width", help="Speed histogram bin (units/frame; GENEA 2020: 0.05)."),
+    fps: Optional[float] = typer.Option(None, "--fps", help="Common frame rate (default: the reference's)."),
+    json_out: bool = typer.Option(False, "--json", help="Also print the report as JSON."),
+) -> None:
+    """Jerk, acceleration, speed histograms + Hellinger, FGD, style adherence and diversity vs a reference."""
+    import json
+
+    from text2behaviour.evaluation.gesture_report import evaluate_gesture
+
+    r = evaluate_gesture(ref, list(sys_dirs), output, fgd_model=fgd, bin_width=bin_width, fps=fps)
+    typer.echo(json.dumps(json.loads((output / "report.json").read_text()), indent=2) if json_out
+               else f"wrote {output / 'report.md'} ({len(r['systems']) - 1} systems, {len(r['plots'])} plots)")
+
+
+@evaluate_app.command("tts")
+def evaluate_tts_cmd(
+    models: Path = typer.Option(..., "--models", help="Folder with tts*.safetensors (and optionally a vocoder)."),
+    prompts: Path = typer.Option(..., "--prompts", help="Prompts: .txt (one a line) or .jsonl ({\"text\": ...})."),
+    output: Path = typer.Option(..., "-o", "--output", help="Report folder (report.md, report.json, *.png)."),
+    vocoder: Optional[str] = typer.Option(None, "--vocoder", help="griffinlim | PATH (default: the folder's vocoder, else griffinlim)."),
+    wer: Optional[bool] = typer.Option(None, "--wer/--no-wer", help="Pocketsphinx WER (default: when installed)."),
+    json_out: bool = typer.Option(False, "--json", help="Also print the model summaries as JSON."),
+) -> None:
+    """Alignment health, durations, breath/filler realisation and (optional) WER over a prompt set."""
+    import json
+
+    from text2behaviour.evaluation.tts_report import evaluate_tts
+
+    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer)
+    typer.echo(json.dumps({n: m["summary"] for n, m in r["models"].items()}, indent=2) if json_out
+               else f"wrote {output / 'report.md'} ({len(r['models'])} models, {r['prompts']} prompts)")
+
+
 def main() -> None:
     """Console-script entry point."""
     if "--debug" in sys.argv[1:2]:

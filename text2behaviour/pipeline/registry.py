@@ -14,6 +14,7 @@ EXPORTERS = {
     "tts": "text2behaviour.tts.train:export_checkpoint",
     "vocoder": "text2behaviour.vocoder.train:export_checkpoint",
     "gesture": "text2behaviour.gesture.train:export_checkpoint",
+    "fgd": "text2behaviour.evaluation.fgd:export_checkpoint",
 }
 
 PACKAGE_MODELS = Path(__file__).resolve().parent.parent / "assets" / "models"
