@@ -120,3 +120,17 @@ def test_velocity_root_lstm_student_t_with_energy_and_pitch(prepared, tmp_path):
     assert b.n_frames == 20 and np.isfinite(b.positions()).all()
     with pytest.raises(Exception, match="unknown style 'height'.*speed, symmetry"):
         g.sample(wav, 16000, style={"height": 0.5})
+
+
+def test_training_resumes_exactly(prepared, tmp_path):
+    def cfg(steps):
+        return GestureTrainConfig(window=12, model=TINY, train=TrainConfig(
+            max_steps=steps, batch_size=4, lr=3e-3, log_every=1, ckpt_every=3, eval_every=1000))
+
+    def losses(run):
+        return [json.loads(x)["loss"] for x in (run / "metrics.jsonl").read_text().splitlines()]
+
+    train_gesture(prepared / "prep", tmp_path / "a", cfg(6), progress=False)
+    train_gesture(prepared / "prep", tmp_path / "b", cfg(3), progress=False)
+    train_gesture(prepared / "prep", tmp_path / "b", cfg(6), progress=False)
+    assert losses(tmp_path / "a") == losses(tmp_path / "b") and len(losses(tmp_path / "a")) == 6
