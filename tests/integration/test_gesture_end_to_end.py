@@ -134,3 +134,16 @@ def test_training_resumes_exactly(prepared, tmp_path):
     train_gesture(prepared / "prep", tmp_path / "b", cfg(3), progress=False)
     train_gesture(prepared / "prep", tmp_path / "b", cfg(6), progress=False)
     assert losses(tmp_path / "a") == losses(tmp_path / "b") and len(losses(tmp_path / "a")) == 6
+
+
+def test_clips_shorter_than_the_window_are_used_whole(prepared, tmp_path):
+    cfg = GestureTrainConfig(window=100, model=TINY, train=TrainConfig(max_steps=2, batch_size=3, ckpt_every=2))
+    from text2behaviour.gesture.train import GestureTask
+
+    task = GestureTask(prepared / "prep", cfg)
+    assert len(task.recs) == 8  # every 80-frame clip, none dropped
+    b = task.batch(1, __import__("torch").Generator().manual_seed(0))
+    assert b["x"].shape[:2] == (8, 100) and b["mask"].sum(1).tolist() == [80.0] * 8  # no trainer: batch 8
+    assert float(b["x"][:, 80:].abs().max()) == 0.0
+    res = train_gesture(prepared / "prep", tmp_path / "run", cfg, progress=False)
+    assert res.status == "finished" and np.isfinite(res.last_losses["loss"])

@@ -161,3 +161,15 @@ def test_generate_inverts_teacher_forced_forward():
         z, _, _ = model(x[None], model.condition(prev[None], ctrl[None], style[None]))
         out = model.generate(z.expand(2, -1, -1), ctrl, style)
     assert (out - x).abs().max() < 1e-9
+
+
+def test_masked_nll_ignores_padding_after_the_clip():
+    model = _tiny("lstm")
+    g = torch.Generator().manual_seed(7)
+    cond = _cond(model, 1, 9, g)
+    x = torch.randn(1, 9, 6, generator=g, dtype=torch.float64)
+    mask = (torch.arange(9) < 5).double()[None]
+    padded = x.clone()
+    padded[:, 5:] = 0.0
+    ref = model.nll(x[:, :5], cond[:, :5])
+    assert abs(model.nll(padded, cond, mask).item() - ref.item()) < 1e-12

@@ -140,7 +140,11 @@ class MoGlow(nn.Module):
         z, logdet, state = self.forward(x, cond, state)
         return self.log_prior(z) + logdet, state
 
-    def nll(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        """Mean negative log-likelihood per frame and dimension (nats), from a zero state."""
+    def nll(self, x: torch.Tensor, cond: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """Mean negative log-likelihood per frame and dimension (nats), from a zero state.
+        mask (B, T): 1 for real frames, 0 for padding after a clip's end (the flow is causal in
+        time, so padding never affects the frames before it)."""
         lp, _ = self.log_prob(x, cond)
-        return -lp.mean() / x.shape[-1]
+        if mask is None:
+            return -lp.mean() / x.shape[-1]
+        return -(lp * mask).sum() / (mask.sum().clamp_min(1.0) * x.shape[-1])

@@ -41,6 +41,7 @@ def _default_train() -> TrainConfig:
 class GestureTrainConfig:
     name: str = "gesture"
     window: int = 60  # frames per training window (3 s at 20 fps)
+    min_frames: int = 10  # shorter clips are skipped; clips shorter than `window` are used whole
     model: MoGlowConfig = field(default_factory=MoGlowConfig)
     train: TrainConfig = field(default_factory=_default_train)
 
@@ -53,9 +54,9 @@ class Objective(nn.Module):
         super().__init__()
         self.flow = flow
 
-    def forward(self, x, prev, control, style):
+    def forward(self, x, prev, control, style, mask=None):
         cond = self.flow.condition(prev, control, style, dropout=True)
-        return self.flow.nll(x, cond)
+        return self.flow.nll(x, cond, mask)
 
 
 class GestureTask(TrainTask):
@@ -79,11 +80,13 @@ class GestureTask(TrainTask):
         self.control_cfg = dataclasses.replace(ctrl, past=m.control_past, future=m.control_future)
         self.ctrl_pad = self.ctrl_stats.normalize(silence_features(ctrl))
         L = self.cfg.window
-        self.recs = [r for r in recs if r["frames"] >= L]
+        # clips shorter than the window are used whole (padded and masked); only near-empty ones are skipped
+        self.recs = [r for r in recs if r["frames"] >= self.cfg.min_frames]
         if not self.recs:
             longest = max((r["frames"] for r in recs), default=0)
-            raise InputError(f"{self.data_dir}: no clip has window={L} frames (longest {longest}); lower window")
-        self.weights = torch.tensor([r["frames"] - L + 1 for r in self.recs], dtype=torch.float64)
+            raise InputError(f"{self.data_dir}: no clip has min_frames={self.cfg.min_frames} frames (longest {longest})")
+        # a clip is drawn in proportion to the windows it holds (its length for short clips)
+        self.weights = torch.tensor([max(r["frames"] - L + 1, r["frames"] / L) for r in self.recs], dtype=torch.float64)
         with torch.random.fork_rng(devices=[]):  # deterministic init without touching the global RNG
             torch.manual_seed(self.cfg.train.seed)
             self.flow = MoGlow(m)
@@ -94,7 +97,16 @@ class GestureTask(TrainTask):
         return np.load(self.data_dir / rec[key], mmap_mode="r")
 
     def window_arrays(self, rec: dict, s: int, L: int) -> tuple[np.ndarray, ...]:
-        """x (L, D), prev (L, P, D), control windows (L, W, C), style inputs (L, S) for frames s..s+L-1."""
+        """x (L, D), prev (L, P, D), control windows (L, W, C), style inputs (L, S) and mask (L,)
+        for frames s..s+L-1; frames past the clip's end are zero with mask 0."""
+        n = min(L, rec["frames"] - s)
+        out = self._window(rec, s, n)
+        if n == L:
+            return (*out, np.ones(L, np.float32))
+        pad = [np.concatenate([a, np.zeros((L - n, *a.shape[1:]), a.dtype)]) for a in out]
+        return (*pad, (np.arange(L) < n).astype(np.float32))
+
+    def _window(self, rec: dict, s: int, L: int) -> tuple[np.ndarray, ...]:
         m = self.model_cfg
         P = m.prev_poses
         lo = max(0, s - P)
@@ -125,15 +137,15 @@ class GestureTask(TrainTask):
         out = []
         for i in picks:
             rec = self.recs[i]
-            s = int(torch.randint(0, rec["frames"] - L + 1, (1,), generator=generator))
+            s = int(torch.randint(0, max(rec["frames"] - L, 0) + 1, (1,), generator=generator))
             out.append(self.window_arrays(rec, s, L))
-        names = ("x", "prev", "control", "style")
+        names = ("x", "prev", "control", "style", "mask")
         return {n: torch.from_numpy(np.stack([o[k] for o in out])) for k, n in enumerate(names)}
 
     def training_step(self, batch: dict[str, Any], step: int) -> dict[str, Any]:
         dev = next(self.flow.parameters()).device
         b = {k: v.to(dev) for k, v in batch.items()}
-        return {"loss": self.modules["model"](b["x"], b["prev"], b["control"], b["style"])}
+        return {"loss": self.modules["model"](b["x"], b["prev"], b["control"], b["style"], b["mask"])}
 
     def evaluate(self, step: int, out_dir: Path) -> dict[str, float]:
         """NLL (no pose dropout) on 16 fixed windows, and a 10 s sample (temperature 0.8)
@@ -150,10 +162,10 @@ class GestureTask(TrainTask):
         if not hasattr(self, "_eval_batch"):
             self._eval_batch = self.batch(0, torch.Generator().manual_seed(0))
         b = {k: v.to(dev) for k, v in self._eval_batch.items()}
-        nll = float(model.nll(b["x"], model.condition(b["prev"], b["control"], b["style"])))
+        nll = float(model.nll(b["x"], model.condition(b["prev"], b["control"], b["style"]), b["mask"]))
         rec = self.recs[0]
         n = int(min(rec["frames"], 10 * self.stats["fps"]))
-        _, _, cwin, style = self.window_arrays(rec, 0, n)
+        _, _, cwin, style = self._window(rec, 0, n)
         z = torch.from_numpy(latents(self.model_cfg, n, 1, 0.8, 0)).to(dev)
         st = torch.from_numpy(style).to(dev) if self.model_cfg.style_dim else None
         x = model.generate(z, torch.from_numpy(np.ascontiguousarray(cwin)).to(dev), st)[0].cpu().numpy()
