@@ -29,9 +29,17 @@ class ActNorm(nn.Module):
 
     @torch.no_grad()
     def _init(self, x: torch.Tensor) -> None:
-        flat = x.reshape(-1, x.shape[-1])
-        mean = flat.mean(0)
-        std = flat.std(0, unbiased=False) if flat.shape[0] > 1 else torch.ones_like(mean)
+        flat = x.reshape(-1, x.shape[-1]).double()
+        moments = torch.stack([torch.full_like(flat[0], flat.shape[0]), flat.sum(0), (flat * flat).sum(0)])
+        dist = torch.distributed
+        if dist.is_available() and dist.is_initialized():
+            # data-parallel: every rank must start from the same statistics (of all ranks'
+            # batches), or the replicas diverge from the first step
+            dist.all_reduce(moments)
+        n, s1, s2 = moments
+        mean = s1 / n
+        std = torch.sqrt((s2 / n - mean * mean).clamp_min(0.0)) if float(n[0]) > 1 else torch.ones_like(mean)
+        mean, std = mean.to(x.dtype), std.to(x.dtype)
         self.bias.copy_(-mean)
         self.logs.copy_(-torch.log(std.clamp_min(1e-6)))
         self.initialised.fill_(1)
