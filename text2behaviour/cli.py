@@ -563,6 +563,47 @@ def evaluate_tts_cmd(
                else f"wrote {output / 'report.md'} ({len(r['models'])} models, {r['prompts']} prompts)")
 
 
+# ---- corpora
+
+
+@prepare_app.command("genea")
+def prepare_genea_cmd(
+    corpus: Path = typer.Argument(..., help="GENEA 2020 / Trinity folder (Audio/, Motion/, Transcripts/)."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output: gesture/, speech/ (breath groups), tts/."),
+    config: Optional[Path] = typer.Option(None, "--config", help="Gesture data config (recipes/genea2020/gesture_data.toml)."),
+    overrides: Optional[list[str]] = typer.Option(None, "--set", help="Gesture data override, e.g. fps=20."),
+    workers: int = typer.Option(1, "--workers", help="Processes for the speech segmentation."),
+    no_tts: bool = typer.Option(False, "--no-tts", help="Stop after the breath-group corpus (skip t2b prepare tts)."),
+) -> None:
+    """Gesture manifests and a spontaneous-TTS corpus (breath groups) from one GENEA 2020 copy."""
+    from text2behaviour.core.config import load_config
+    from text2behaviour.gesture.data import GestureDataConfig
+    from text2behaviour.pipeline.corpora import prepare_genea
+
+    cfg = load_config(GestureDataConfig, config, overrides or [])
+    s = prepare_genea(corpus, out, cfg, tts=not no_tts, workers=workers, log=lambda m: typer.echo(m, err=True))
+    typer.echo(f"{s['recordings']} recordings: {s.get('gesture_clips', 0)} gesture clips, "
+               f"{s.get('speech_segments', 0)} breath groups ({s.get('speech_hours', 0):.2f} h) under {out}")
+
+
+@prepare_app.command("zeggs")
+def prepare_zeggs_cmd(
+    corpus: Path = typer.Argument(..., help="Folder of NNN_Style_....bvh + .wav pairs (ZEGGS layout)."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output folder (t2b prepare gesture layout + styles.json)."),
+    config: Optional[Path] = typer.Option(None, "--config", help="Gesture data config (recipes/zeggs/gesture_data.toml)."),
+    overrides: Optional[list[str]] = typer.Option(None, "--set", help="Gesture data override."),
+    pattern: str = typer.Option(r"^\d+_([A-Za-z]+)_", "--label-pattern", help="Regex whose group 1 is the style label."),
+) -> None:
+    """A ZEGGS-style corpus (style label in each file name) -> gesture manifests with style labels."""
+    from text2behaviour.core.config import load_config
+    from text2behaviour.gesture.data import GestureDataConfig
+    from text2behaviour.pipeline.corpora import prepare_zeggs
+
+    cfg = load_config(GestureDataConfig, config, overrides or [])
+    s = prepare_zeggs(corpus, out, cfg, pattern=pattern, log=lambda m: typer.echo(m, err=True))
+    typer.echo(f"wrote {s['clips']} clips in {len(s['styles'])} styles ({', '.join(sorted(s['styles']))}) to {out}")
+
+
 def main() -> None:
     """Console-script entry point."""
     if "--debug" in sys.argv[1:2]:
