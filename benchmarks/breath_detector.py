@@ -1,6 +1,6 @@
 """Breath detector precision/recall (event level: overlap counts) on annotated audio.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/breath_detector.py [--demo data/demo/speech] [--n 200]
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/breath_detector.py [--demo data/demo/speech] [--n 200] [--skip 25]
 
 1. constructed audio: speech-like signal (harmonic voiced syllables with formant colouring,
    fricative bursts, pauses) with inhalation noise from recipes/demo/breath.py at 15-25 dB
@@ -38,6 +38,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--demo", default=str(ROOT / "data" / "demo" / "speech"))
     ap.add_argument("--n", type=int, default=200)
+    ap.add_argument("--skip", type=int, default=25, help="files skipped (the thresholds were set on the first 25)")
     a = ap.parse_args()
     from test_tts_corpus import speech_with_breaths
 
@@ -50,7 +51,7 @@ def main() -> None:
     ann = Path(a.demo) / "annotations.jsonl"
     if ann.is_file():
         pairs, t0, secs = [], time.perf_counter(), 0.0
-        for line in ann.read_text().splitlines()[: a.n]:
+        for line in ann.read_text().splitlines()[a.skip: a.skip + a.n]:
             r = json.loads(line)
             wav, sr = read_audio(Path(a.demo) / "wavs" / f"{r['id']}.wav")
             truth = [(e["start"], e["end"]) for e in r["events"] if e["type"] == "breath"]
