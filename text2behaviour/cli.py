@@ -116,20 +116,6 @@ def export(
 # ---- pipeline
 
 
-def _synth_options(breaths: str, fillers: str, vocoder: str, style_units: str) -> None:
-    from text2behaviour.core.errors import InputError
-
-    for flag, v, ok in (("--breaths", breaths, _MODES), ("--fillers", fillers, _MODES),
-                        ("--style-units", style_units, ("quantile", "physical"))):
-        if v not in ok:
-            raise InputError(f"{flag} must be one of {', '.join(ok)}, got {v!r}")
-    if vocoder not in ("griffinlim", "hifigan") and not Path(vocoder).is_file():
-        raise InputError(f"--vocoder must be griffinlim, hifigan or an artifact path; {vocoder!r} is none of these")
-
-
-_MODES = ("marked", "auto", "none")
-
-
 @app.command()
 def synth(
     text: Optional[str] = typer.Argument(None, help="Text to speak (markup: [breath], uh, um, [pause=0.5])."),
@@ -151,41 +137,25 @@ def synth(
 ) -> None:
     """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture)."""
     from text2behaviour.core.io import ensure_dir
+    from text2behaviour.pipeline.options import check_options, read_text
     from text2behaviour.pipeline.outputs import safe_name, write_outputs
     from text2behaviour.pipeline.style import parse_style
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    text = _read_text(text, text_file)
-    _synth_options(breaths, fillers, vocoder, style_units)
+    text = read_text(text, text_file)
+    check_options(breaths, fillers, vocoder, style_units)
     safe_name(name)
     ensure_dir(output)
     style_values = parse_style(style)
-    synth_ = Synthesizer.load(models, vocoder=vocoder)
-    res = synth_.synthesize(
+    s = Synthesizer.load(models, vocoder=vocoder)
+    res = s.synthesize(
         text, breaths=breaths, fillers=fillers, pace=pace, style=style_values, style_units=style_units,
         style_curve_path=style_curve, temperature=temperature, seed=seed, n_samples=samples,
     )
-    rec = write_outputs(res, synth_, output, name, video=not no_video,
+    rec = write_outputs(res, s, output, name, video=not no_video,
                         extra={"temperature": temperature, "pace": pace, "breaths": breaths, "fillers": fillers, "vocoder": vocoder})
     files = [rec["files"]["wav"], *rec["files"]["bvh"], f"{name}.json"] + ([rec["files"]["mp4"]] if rec["files"]["mp4"] else [])
     typer.echo(f"wrote {', '.join(str(output / f) for f in files)} ({rec['durations']['audio_s']:.2f} s)")
-
-
-def _read_text(text: Optional[str], text_file: Optional[Path]) -> str:
-    from text2behaviour.core.errors import InputError
-
-    if text is not None and text_file is not None:
-        raise InputError("give either TEXT or --text-file, not both")
-    if text_file is not None:
-        if not text_file.is_file():
-            raise InputError(f"{text_file}: text file not found")
-        try:
-            text = text_file.read_text(encoding="utf-8")
-        except UnicodeDecodeError:
-            raise InputError(f"{text_file}: not UTF-8 text") from None
-    if text is None or not text.strip():
-        raise InputError("text is empty: give TEXT or --text-file")
-    return text
 
 
 @app.command()
@@ -201,22 +171,18 @@ def tts(
     seed: int = typer.Option(0, "--seed"),
 ) -> None:
     """Text -> speech (.wav) and token/word timings (.json) only."""
-    from text2behaviour.core.audio import write_wav
     from text2behaviour.core.errors import InputError
-    from text2behaviour.core.io import write_json_atomic
+    from text2behaviour.pipeline.options import check_options, read_text
+    from text2behaviour.pipeline.outputs import write_speech
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    text = _read_text(text, text_file)
-    _synth_options(breaths, fillers, vocoder, "quantile")
+    text = read_text(text, text_file)
+    check_options(breaths, fillers, vocoder)
     if output.suffix.lower() != ".wav":
         raise InputError(f"{output}: output must end in .wav")
     s = Synthesizer.load(models, vocoder=vocoder, need=("tts", "vocoder"))
     sp = s.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
-    write_wav(output, sp.wav, sp.sample_rate)
-    write_json_atomic(output.with_suffix(".json"), {
-        "text": text, "normalized": sp.normalized, "tokens": sp.tokens, "words": sp.words,
-        "duration_s": sp.duration_s, "sample_rate": sp.sample_rate, "finished": sp.finished, "models": s.describe(),
-    })
+    write_speech(s, sp, text, output)
     typer.echo(f"wrote {output} and {output.with_suffix('.json')} ({sp.duration_s:.2f} s)")
 
 
@@ -237,29 +203,25 @@ def gesture_cmd(
     """Gesture for a natural recording: NAME.bvh (+ NAME.mp4 with the audio, NAME.json)."""
     from text2behaviour.core.audio import read_audio
     from text2behaviour.core.features import num_frames
-    from text2behaviour.core.io import ensure_dir, write_json_atomic
-    from text2behaviour.pipeline.outputs import render_motion, safe_name, write_motion
+    from text2behaviour.pipeline.options import check_options
+    from text2behaviour.pipeline.outputs import safe_name, write_gesture
     from text2behaviour.pipeline.style import parse_style, read_style_curve
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     wav, sr = read_audio(speech)
     name = safe_name(name or speech.stem)
-    _synth_options("marked", "marked", "griffinlim", style_units)
-    out = ensure_dir(output)
+    check_options(style_units=style_units)
+    style_values = parse_style(style)
     s = Synthesizer.load(models, need=("gesture",))
     g = s.gesture_model
     curve = read_style_curve(style_curve, num_frames(len(wav) / sr, g.fps), g.fps) if style_curve else None
-    motions = s.gesture(wav, sr, style=parse_style(style), style_units=style_units, style_curve=curve,
+    motions = s.gesture(wav, sr, style=style_values, style_units=style_units, style_curve=curve,
                         temperature=temperature, seed=seed, n_samples=samples)
-    bvhs = write_motion(g, motions, out, name)
-    mp4 = None if no_video else render_motion(g, motions[0], out / f"{name}.mp4", speech, title=name)
-    write_json_atomic(out / f"{name}.json", {
-        "audio": str(speech), "audio_s": len(wav) / sr, "motion_frames": int(motions.shape[1]), "fps": g.fps,
-        "style": {"values": parse_style(style), "units": style_units, "curve": str(style_curve) if style_curve else None},
-        "temperature": temperature, "seed": seed, "files": {"bvh": [p.name for p in bvhs], "mp4": mp4.name if mp4 else None},
-        "models": s.describe(),
-    })
-    typer.echo(f"wrote {', '.join(str(p) for p in bvhs)}" + (f", {mp4}" if mp4 else ""))
+    rec = write_gesture(s, motions, speech, len(wav) / sr, output, name, video=not no_video, extra={
+        "style": {"values": style_values, "units": style_units, "curve": str(style_curve) if style_curve else None},
+        "temperature": temperature, "seeds": [seed + i for i in range(samples)]})
+    typer.echo(f"wrote {', '.join(str(output / p) for p in rec['files']['bvh'])}"
+               + (f", {output / rec['files']['mp4']}" if rec["files"]["mp4"] else ""))
 
 
 @app.command()
@@ -293,26 +255,16 @@ def batch(
     seed: int = typer.Option(0, "--seed", help="Default seed for items that set none."),
 ) -> None:
     """Synthesise every prompt of a file; failures are reported in summary.json, not fatal."""
-    from text2behaviour.pipeline.batch import read_prompts, run_batch
-    from text2behaviour.pipeline.outputs import write_outputs
-    from text2behaviour.pipeline.style import parse_style
+    from text2behaviour.pipeline.batch import read_prompts, run_batch, synth_item
+    from text2behaviour.pipeline.options import check_options
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     items = read_prompts(prompts)
-    _synth_options("marked", "marked", vocoder, "quantile")
+    check_options(vocoder=vocoder)
     s = Synthesizer.load(models, vocoder=vocoder)
-
-    def one(item, out):
-        o = item["options"]
-        kw = dict(breaths=o.get("breaths", "marked"), fillers=o.get("fillers", "marked"), pace=o.get("pace", 1.0),
-                  style_units=o.get("style_units", "quantile"), temperature=o.get("temperature", 1.0),
-                  seed=o.get("seed", seed), n_samples=o.get("samples", 1))
-        _synth_options(kw["breaths"], kw["fillers"], vocoder, kw["style_units"])
-        res = s.synthesize(item["text"], style=parse_style(o.get("style")), **kw)
-        write_outputs(res, s, out, item["id"], video=not no_video, extra={**o, "vocoder": vocoder})
-
-    summary = run_batch(items, output, one)
-    typer.echo(f"{len(summary['done'])} done, {len(summary['skipped'])} skipped, {len(summary['failed'])} failed; see {output / 'summary.json'}")
+    summary = run_batch(items, output, synth_item(s, vocoder=vocoder, video=not no_video, seed=seed))
+    typer.echo(f"{len(summary['done'])} done, {len(summary['skipped'])} skipped, {len(summary['failed'])} failed; "
+               f"see {output / 'summary.json'}")
     for f in summary["failed"]:
         typer.echo(f"failed {f['id']}: {f['error']}", err=True)
     if summary["failed"]:

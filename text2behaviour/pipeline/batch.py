@@ -19,7 +19,7 @@ from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
 from text2behaviour.pipeline.outputs import safe_name
 
-__all__ = ["read_prompts", "run_batch", "ITEM_OPTIONS"]
+__all__ = ["read_prompts", "run_batch", "synth_item", "ITEM_OPTIONS"]
 
 # per-item options a prompt file may set, with their types
 ITEM_OPTIONS: dict[str, type] = {
@@ -130,3 +130,21 @@ def run_batch(
     summary = {"total": len(items), "done": done, "skipped": skipped, "failed": failed}
     write_json_atomic(out / "summary.json", summary)
     return summary
+
+
+def synth_item(synth, vocoder: str = "griffinlim", video: bool = True, seed: int = 0) -> Callable[[dict[str, Any], Path], None]:
+    """The per-item job of a batch run: synthesise one prompt with its options and write its outputs."""
+    from text2behaviour.pipeline.options import check_options
+    from text2behaviour.pipeline.outputs import write_outputs
+    from text2behaviour.pipeline.style import parse_style
+
+    def run(item: dict[str, Any], out: Path) -> None:
+        o = item["options"]
+        kw = dict(breaths=o.get("breaths", "marked"), fillers=o.get("fillers", "marked"), pace=o.get("pace", 1.0),
+                  style_units=o.get("style_units", "quantile"), temperature=o.get("temperature", 1.0),
+                  seed=o.get("seed", seed), n_samples=o.get("samples", 1))
+        check_options(kw["breaths"], kw["fillers"], vocoder, kw["style_units"])
+        res = synth.synthesize(item["text"], style=parse_style(o.get("style")), **kw)
+        write_outputs(res, synth, out, item["id"], video=video, extra={**o, "vocoder": vocoder})
+
+    return run

@@ -16,7 +16,7 @@ from text2behaviour.core.audio import write_wav
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
 
-__all__ = ["write_outputs", "safe_name", "bvh_paths"]
+__all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "bvh_paths"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,120}$")
 
@@ -87,5 +87,36 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, video: b
     }
     if extra:
         record["options"] = extra
+    write_json_atomic(out / f"{name}.json", record)
+    return record
+
+
+def write_speech(synth, speech, text: str, wav_path: str | os.PathLike) -> Path:
+    """Speech only: WAV plus a JSON of token/word timings beside it (same stem)."""
+    wav_path = Path(wav_path)
+    if wav_path.suffix.lower() != ".wav":
+        raise InputError(f"{wav_path}: output must end in .wav")
+    write_wav(wav_path, speech.wav, speech.sample_rate)
+    write_json_atomic(wav_path.with_suffix(".json"), {
+        "text2behaviour": __version__, "text": text, "normalized": speech.normalized, "tokens": speech.tokens,
+        "words": speech.words, "duration_s": speech.duration_s, "sample_rate": speech.sample_rate,
+        "finished": speech.finished, "models": synth.describe(),
+    })
+    return wav_path
+
+
+def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str | os.PathLike, name: str,
+                  video: bool = True, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Gesture for a recording: NAME.bvh (+ NAME_2.bvh ...), NAME.mp4 with the audio, NAME.json last."""
+    out = ensure_dir(out_dir)
+    name = safe_name(name)
+    g = synth.gesture_model
+    bvhs = write_motion(g, motions, out, name)
+    mp4 = render_motion(g, motions[0], out / f"{name}.mp4", audio_path, title=name) if video else None
+    record = {
+        "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
+        "motion_frames": int(motions.shape[1]), "fps": g.fps, **(extra or {}),
+        "files": {"bvh": [p.name for p in bvhs], "mp4": mp4.name if mp4 else None}, "models": synth.describe(),
+    }
     write_json_atomic(out / f"{name}.json", record)
     return record
