@@ -75,7 +75,7 @@ def stop_test(s: Synthesizer, texts: list[str]) -> dict:
 
 
 def wer_test(s: Synthesizer, heldout: list[str]) -> dict:
-    from asr import norm_words, transcribe, wer
+    from text2behaviour.evaluation.asr import norm_words, transcribe, wer
     from teachers import DEFAULT_TEACHER, Teacher
 
     hyps, refs = [], []
