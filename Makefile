@@ -16,11 +16,14 @@ test: setup
 
 setup: sysdeps $(STAMP)
 
-# espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt.
+# espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite and
+# wordnet-base, the teacher voice and text source of the demo recipe (its tests use them).
 sysdeps:
 	@missing=""; \
 	command -v espeak-ng >/dev/null 2>&1 || missing="$$missing espeak-ng"; \
 	command -v ffmpeg >/dev/null 2>&1 || missing="$$missing ffmpeg"; \
+	command -v flite >/dev/null 2>&1 || missing="$$missing flite"; \
+	test -f /usr/share/wordnet/data.noun || missing="$$missing wordnet-base"; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = "0" ]; then \
 	    echo "installing system packages:$$missing"; \
