@@ -14,9 +14,10 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from text2behaviour.evaluation.asr import transcribe, wer  # noqa: E402
 from teachers import TEACHERS, Teacher, missing  # noqa: E402
 from textsource import split_sentences  # noqa: E402
+
+from text2behaviour.evaluation.asr import transcribe, wer  # noqa: E402
 
 
 def main() -> None:

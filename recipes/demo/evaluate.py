@@ -17,7 +17,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import random
 import sys
@@ -75,8 +74,9 @@ def stop_test(s: Synthesizer, texts: list[str]) -> dict:
 
 
 def wer_test(s: Synthesizer, heldout: list[str]) -> dict:
-    from text2behaviour.evaluation.asr import norm_words, transcribe, wer
     from teachers import DEFAULT_TEACHER, Teacher
+
+    from text2behaviour.evaluation.asr import norm_words, transcribe, wer
 
     hyps, refs = [], []
     for sent in heldout:
@@ -85,7 +85,12 @@ def wer_test(s: Synthesizer, heldout: list[str]) -> dict:
         refs.append(" ".join(norm_words(sent)))
     tea = [transcribe(w, sr) for w, sr in Teacher(DEFAULT_TEACHER).synth(list(heldout))]
     return {"sentences": len(heldout), "words": sum(len(r.split()) for r in refs),
-            "wer_ours": wer(refs, hyps), "wer_teacher": wer(refs, tea), "examples": list(zip(refs[:3], hyps[:3]))}
+            "wer_ours": wer(refs, hyps), "wer_teacher": wer(refs, tea), "examples": list(zip(refs[:3], hyps[:3], strict=True))}
+
+
+def _span(sp, tok: dict) -> np.ndarray:
+    sr = sp.sample_rate
+    return sp.wav[int(tok["start"] * sr): int(tok["end"] * sr)]
 
 
 def breath_filler_test(s: Synthesizer, texts: list[str]) -> dict:
@@ -95,11 +100,9 @@ def breath_filler_test(s: Synthesizer, texts: list[str]) -> dict:
         speech = [tok for tok in sp.tokens if tok["kind"] == "phone"]
         if not speech:
             continue
-        sr = sp.sample_rate
-        cut = lambda tok: sp.wav[int(tok["start"] * sr): int(tok["end"] * sr)]  # noqa: E731
-        level = _db(np.concatenate([cut(tok) for tok in speech]))
+        level = _db(np.concatenate([_span(sp, tok) for tok in speech]))
         for tok in sp.tokens:
-            seg = cut(tok)
+            seg = _span(sp, tok)
             dur = tok["end"] - tok["start"]
             if tok["kind"] == "breath":
                 b_n += 1
@@ -126,7 +129,7 @@ def style_test(s: Synthesizer, wavs: list[tuple[np.ndarray, int]]) -> dict:
                 req.append(q)
                 got.append(float(feat[:, ci].mean()))
         r = float(np.corrcoef(req, got)[0, 1])
-        per_level = {str(q): float(np.mean([v for rq, v in zip(req, got) if rq == q])) for q in levels}
+        per_level = {str(q): float(np.mean([v for rq, v in zip(req, got, strict=True) if rq == q])) for q in levels}
         res[name] = {"pearson_r": r, "mean_realised_by_quantile": per_level}
     return res
 
@@ -142,7 +145,6 @@ def main() -> None:
     ap.add_argument("--skip", nargs="*", default=[], choices=["stop", "wer", "breath", "style"])
     a = ap.parse_args()
     import soundfile as sf
-
     from textsource import split_sentences
 
     s = Synthesizer.load(a.models)

@@ -16,8 +16,9 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from text2behaviour.evaluation.asr import norm_words, transcribe, wer  # noqa: E402
 from teachers import DEFAULT_TEACHER, TEACHERS, Teacher, missing  # noqa: E402
+
+from text2behaviour.evaluation.asr import norm_words, transcribe, wer  # noqa: E402
 
 
 def main() -> None:

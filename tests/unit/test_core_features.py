@@ -4,7 +4,13 @@ import pytest
 import torch
 
 from text2behaviour.core.errors import IncompatibleError, InputError
-from text2behaviour.core.features import MelSpec, frame_times, frames_to_seconds, num_frames, seconds_to_frames
+from text2behaviour.core.features import (
+    MelSpec,
+    frame_times,
+    frames_to_seconds,
+    num_frames,
+    seconds_to_frames,
+)
 
 TOL = 1e-3  # max |log-mel difference|; see test_tolerance_is_sharp for what it rejects
 

@@ -36,7 +36,7 @@ def write_motion(gesture_model, motions, out_dir: Path, name: str) -> list[Path]
     from text2behaviour.gesture.bvh import write_bvh
 
     paths = bvh_paths(out_dir, name, motions.shape[0])
-    for p, m in zip(paths, motions):
+    for p, m in zip(paths, motions, strict=True):
         write_bvh(p, gesture_model.to_bvh(m))
     return paths
 

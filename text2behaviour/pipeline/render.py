@@ -51,8 +51,8 @@ def render_stick_figure(
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     xy = project(pos)
     lo, hi = xy.reshape(-1, 2).min(0), xy.reshape(-1, 2).max(0)
@@ -83,7 +83,7 @@ def render_stick_figure(
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
         try:
             for f in range(pos.shape[0]):
-                for line, (j, p) in zip(lines, bones):
+                for line, (j, p) in zip(lines, bones, strict=True):
                     line.set_data([xy[f, p, 0], xy[f, j, 0]], [xy[f, p, 1], xy[f, j, 1]])
                 dots.set_data(xy[f, :, 0], xy[f, :, 1])
                 clock.set_text(f"{f / fps:5.2f} s")
