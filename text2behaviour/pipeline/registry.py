@@ -43,6 +43,7 @@ def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
             except ArtifactError as e:
                 out.append({"path": str(p), "error": str(e)})
                 continue
+            card = d / "MODEL_CARD.md"
             out.append(
                 {
                     "path": str(p),
@@ -50,6 +51,8 @@ def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
                     "name": meta.get("name", p.stem),
                     "size_mb": round(p.stat().st_size / 1e6, 2),
                     "package_version": meta["package_version"],
+                    "step": meta.get("train_step", meta.get("step")),
+                    "card": str(card) if card.is_file() else None,
                 }
             )
     return out
