@@ -61,7 +61,7 @@ def test_synth_writes_four_synchronous_files(models, tmp_path):
     assert not list(tmp_path.glob(".*"))  # no temporary files left
 
 
-@pytest.mark.parametrize("text", ["Hi.", "Hello there, how are you today?",
+@pytest.mark.parametrize("text", ["Hi, you.", "Hello there, how are you today?",
                                   "One sentence here. [breath] And, um, another one, a little longer than the first."])
 def test_synchrony_on_several_lengths(models, tmp_path, text):
     r = _run("synth", text, "-o", tmp_path, "--models", models, "--no-video", "--samples", "2")
@@ -69,6 +69,7 @@ def test_synchrony_on_several_lengths(models, tmp_path, text):
     _synchronous(tmp_path / "utt.wav", tmp_path / "utt.bvh")
     _synchronous(tmp_path / "utt.wav", tmp_path / "utt_2.bvh")
     a, b = read_bvh(tmp_path / "utt.bvh"), read_bvh(tmp_path / "utt_2.bvh")
+    assert a.n_frames == b.n_frames > 0
     assert not np.allclose(a.motion, b.motion)  # two different samples for the one speech
     assert not (tmp_path / "utt.mp4").exists()
 
