@@ -12,7 +12,7 @@ demo: setup
 	$(VENV)/bin/t2b demo -o demo_out
 
 test: setup
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest tests
 
 setup: sysdeps $(STAMP)
 
