@@ -5,23 +5,12 @@ PY := $(ROOT)/.venv/bin/python
 HOURS ?= 2
 JOBS ?= 1
 SPEECH_OUT ?= $(ROOT)/data/demo/speech
-SPEECH_APT := flite wordnet-base
 
 .PHONY: speech speech-sample speech-deps speech-eval-deps speech-teachers speech-heldout-wer
 
 # ---- speech (teacher: flite cmu_us_rms; text: WordNet 3.0 examples)
-speech-deps:
-	@missing=""; \
-	command -v flite >/dev/null 2>&1 || missing="$$missing flite"; \
-	test -f /usr/share/wordnet/data.noun || missing="$$missing wordnet-base"; \
-	if [ -n "$$missing" ]; then \
-	  if [ "$$(id -u)" = "0" ]; then \
-	    echo "installing:$$missing"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null || exit 1; \
-	  else \
-	    echo "missing system packages:$$missing. Run: sudo apt-get update && sudo apt-get install -y$$missing"; exit 1; \
-	  fi; \
-	fi
+speech-deps:  # the top-level Makefile installs flite and wordnet-base with the other apt packages
+	@$(MAKE) -s -C $(ROOT) sysdeps
 
 # pocketsphinx (BSD-2-Clause, ships its en-us model) is only for measuring WER.
 speech-eval-deps:
