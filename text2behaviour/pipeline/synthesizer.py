@@ -131,8 +131,6 @@ class Synthesizer:
         self._need("tts", "vocoder")
         if not text or not text.strip():
             raise InputError("text is empty")
-        if not (0.25 <= pace <= 4.0):
-            raise InputError(f"--pace must be between 0.25 and 4, got {pace}")
         out = self.tts.synthesize(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
         with torch.no_grad():
             wav = self.vocoder(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].cpu().numpy()
@@ -160,10 +158,6 @@ class Synthesizer:
     ) -> np.ndarray:
         """Waveform (any sample rate) -> (n_samples, round(D * fps), D_motion) motion features."""
         self._need("gesture")
-        if n_samples < 1:
-            raise InputError(f"--samples must be >= 1, got {n_samples}")
-        if temperature < 0:
-            raise InputError(f"--temperature must be >= 0, got {temperature}")
         g = self.gesture_model
         motions = g.sample(
             wav, sample_rate, style=style or None, style_units=style_units, style_curve=style_curve,
