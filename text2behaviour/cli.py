@@ -60,11 +60,12 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # help shows [breath] literally; usage errors are plain click lines
     context_settings={"help_option_names": ["-h", "--help"]},
 )
-prepare_app = typer.Typer(help="Preprocess a corpus into a manifest and cached features.", no_args_is_help=True)
-train_app = typer.Typer(help="Train a model (checkpointed, resumable).", no_args_is_help=True)
-evaluate_app = typer.Typer(help="Objective evaluation reports.", no_args_is_help=True)
+prepare_app = typer.Typer(rich_markup_mode=None, help="Preprocess a corpus into a manifest and cached features.", no_args_is_help=True)
+train_app = typer.Typer(rich_markup_mode=None, help="Train a model (checkpointed, resumable).", no_args_is_help=True)
+evaluate_app = typer.Typer(rich_markup_mode=None, help="Objective evaluation reports.", no_args_is_help=True)
 app.add_typer(prepare_app, name="prepare")
 app.add_typer(train_app, name="train")
 app.add_typer(evaluate_app, name="evaluate")

@@ -39,6 +39,33 @@ def test_teacher_forced_shapes_and_masking(attention, r):
             raise ValueError("multiple of r")
 
 
+def test_self_feed_reads_own_frames_only():
+    """self_feed=0 is plain teacher forcing; self_feed=1 ignores the ground-truth frames after
+    the first step (scheduled sampling), so changing them changes nothing."""
+    model, cfg = _tiny(r=2)
+    lens = torch.tensor([7, 4])
+    ids = torch.randint(3, len(SYMS), (2, 7))
+    mels = torch.randn(2, 80, 12)
+    other = mels.clone()
+    other[:, :, 1:] = torch.randn(2, 80, 11)  # the first decoder input (zeros) is unchanged
+    tf = model(ids, lens, mels)["mel"]
+    assert torch.equal(tf, model(ids, lens, mels, self_feed=0.0)["mel"])
+    assert not torch.allclose(tf, model(ids, lens, other)["mel"])
+    assert torch.allclose(model(ids, lens, mels, self_feed=1.0)["mel"], model(ids, lens, other, self_feed=1.0)["mel"])
+
+
+def test_teacher_schedule_ramps_and_validates():
+    from text2behaviour.core.errors import ConfigError
+    from text2behaviour.tts.train import TeacherConfig
+
+    t = TeacherConfig(self_feed=0.5, start_step=100, ramp_steps=100)
+    assert t.at(0) == 0.0 and t.at(99) == 0.0
+    assert 0.0 < t.at(120) < t.at(150) < 0.5
+    assert t.at(199) == t.at(5000) == 0.5
+    with pytest.raises(ConfigError, match="self_feed"):
+        TeacherConfig(self_feed=1.5)
+
+
 def test_presets_sizes():
     n = {p: Tacotron(TacotronConfig.preset(p, n_symbols=len(SYMS))).num_parameters() for p in ("tiny", "small")}
     assert n["tiny"] < 300_000

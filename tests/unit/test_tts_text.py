@@ -101,6 +101,12 @@ def test_bad_modes_and_types():
         analyze("   ")
 
 
+def test_newlines_and_tabs_are_word_breaks_without_warning():
+    got, warns = normalize("Hello there.\nHow are\tyou?\r\n")
+    assert got == "Hello there. How are you?"
+    assert warns == []
+
+
 def test_emoji_dropped_with_warning():
     with pytest.warns(UserWarning, match="unsupported"):
         utt = analyze("hello 😀 world")

@@ -174,10 +174,14 @@ class Tacotron(nn.Module):
         return mel + self.postnet(mel)
 
     # ------------------------------------------------------------------ teacher forcing
-    def forward(self, tokens: torch.Tensor, token_lens: torch.Tensor, mels: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(self, tokens: torch.Tensor, token_lens: torch.Tensor, mels: torch.Tensor,
+                self_feed: float = 0.0) -> dict[str, torch.Tensor]:
         """Teacher-forced pass.
 
         tokens (B, N) ids, token_lens (B,), mels (B, n_mels, T) with T a multiple of r.
+        self_feed: probability, per utterance and decoder step, of feeding the model's own
+        previous frame (detached) instead of the ground truth (scheduled sampling), so that the
+        decoder learns to read from attention rather than to extrapolate true frames.
         Returns mel (B, n_mels, T) before and mel_post after the postnet, gate (B, T / r)
         logits, alignment (B, T / r, N).
         """
@@ -190,8 +194,13 @@ class Tacotron(nn.Module):
         # decoder input at step k: the last frame of group k - 1 (zeros for k = 0)
         prev = torch.cat([mels.new_zeros(b, nm, 1), mels[:, :, r - 1 : -1 : r]], dim=2) if t > r else mels.new_zeros(b, nm, 1)
         outs, gates, aligns = [], [], []
+        fr = None
         for k in range(t // r):
-            fr, g, s = self.decode_step(prev[:, :, k], s)
+            x = prev[:, :, k]
+            if self_feed > 0.0 and fr is not None:
+                own = torch.rand(b, 1, device=mels.device) < self_feed
+                x = torch.where(own, fr[:, -1].detach(), x)
+            fr, g, s = self.decode_step(x, s)
             outs.append(fr)
             gates.append(g)
             aligns.append(s.weights)

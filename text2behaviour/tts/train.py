@@ -21,7 +21,7 @@ from text2behaviour.tts.data import TTSDataset
 from text2behaviour.tts.losses import LossConfig, alignment_metrics, tacotron_loss
 from text2behaviour.tts.model import PRESETS, Tacotron, TacotronConfig
 
-__all__ = ["DataConfig", "TTSRunConfig", "TTSTask", "train", "export_checkpoint", "griffin_lim"]
+__all__ = ["DataConfig", "TeacherConfig", "TTSRunConfig", "TTSTask", "train", "export_checkpoint", "griffin_lim"]
 
 
 @dataclass
@@ -33,12 +33,34 @@ class DataConfig:
 
 
 @dataclass
+class TeacherConfig:
+    """Scheduled sampling: the chance of feeding the model's own previous frame rises linearly
+    from 0 at `start_step` to `self_feed` at `start_step + ramp_steps`."""
+
+    self_feed: float = 0.0
+    start_step: int = 0
+    ramp_steps: int = 1000
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.self_feed <= 1.0:
+            raise ConfigError(f"teacher.self_feed must be in [0, 1], got {self.self_feed}")
+        if self.start_step < 0 or self.ramp_steps < 0:
+            raise ConfigError("teacher.start_step and teacher.ramp_steps must be >= 0")
+
+    def at(self, step: int) -> float:
+        if step < self.start_step:
+            return 0.0
+        return self.self_feed * min(1.0, (step - self.start_step + 1) / max(self.ramp_steps, 1))
+
+
+@dataclass
 class TTSRunConfig:
     name: str = "tts"
     preset: str = "small"
     model: dict[str, Any] = field(default_factory=dict)
     loss: LossConfig = field(default_factory=LossConfig)
     data: DataConfig = field(default_factory=DataConfig)
+    teacher: TeacherConfig = field(default_factory=TeacherConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
 
     def model_config(self, n_symbols: int, n_mels: int) -> TacotronConfig:
@@ -69,8 +91,10 @@ class TTSTask(TrainTask):
     def training_step(self, batch: dict, step: int) -> dict:
         dev = self.trainer.device if self.trainer else "cpu"
         b = {k: (v.to(dev) if hasattr(v, "to") else v) for k, v in batch.items()}
-        out = self.modules["tacotron"](b["ids"], b["token_lens"], b["mels"])
-        return tacotron_loss(out, b, self.cfg.loss, self.model_cfg.r, step)
+        p = self.cfg.teacher.at(step)
+        out = self.modules["tacotron"](b["ids"], b["token_lens"], b["mels"], self_feed=p)
+        losses = tacotron_loss(out, b, self.cfg.loss, self.model_cfg.r, step)
+        return {**losses, "self_feed": p} if p > 0 else losses
 
     def checkpoint_meta(self) -> dict[str, Any]:
         return {

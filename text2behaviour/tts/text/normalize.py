@@ -84,7 +84,7 @@ def _unicode(text: str, warn: list[str]) -> str:
             out.append(ch)
             continue
         if ch.isascii() or ch in "—…°×£€¥":
-            out.append(ch)
+            out.append(" " if ch.isspace() or not ch.isprintable() else ch)  # newlines, tabs: word breaks
             continue
         cat = unicodedata.category(ch)
         if cat.startswith("Z") or cat == "Cc":
