@@ -347,11 +347,13 @@ def prepare_tts_cmd(
     fillers: str = typer.Option("marked", help="marked | auto | none"),
     voice: str = typer.Option("en-us", help="espeak-ng voice."),
     limit: Optional[int] = typer.Option(None, help="Only the first N utterances."),
+    jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Processes computing mels in parallel."),
 ) -> None:
-    """Preprocess a TTS corpus once: tokens, cached log-mels and statistics."""
+    """Preprocess a TTS corpus once: tokens, cached log-mels and statistics (resumable)."""
     from text2behaviour.tts.data import prepare
 
-    summary = prepare(corpus, out, text_column=text_column, breaths=breaths, fillers=fillers, voice=voice, limit=limit)
+    summary = prepare(corpus, out, text_column=text_column, breaths=breaths, fillers=fillers, voice=voice, limit=limit,
+                      jobs=jobs, log=lambda m: typer.echo(m, err=True))
     typer.echo(
         f"wrote {summary['utterances']} utterances ({summary['hours']:.2f} h, {summary['skipped']} skipped) to {out}"
     )
@@ -537,6 +539,21 @@ def prepare_genea_cmd(
     s = prepare_genea(corpus, out, cfg, tts=not no_tts, workers=workers, log=lambda m: typer.echo(m, err=True))
     typer.echo(f"{s['recordings']} recordings: {s.get('gesture_clips', 0)} gesture clips, "
                f"{s.get('speech_segments', 0)} breath groups ({s.get('speech_hours', 0):.2f} h) under {out}")
+
+
+@prepare_app.command("recordings")
+def prepare_recordings_cmd(
+    corpus: Path = typer.Argument(..., help="Folder of NAME.wav + NAME.json/.tsv (word timings) or NAME.txt (plain)."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output: speech/ (breath groups), tts/."),
+    workers: int = typer.Option(1, "--workers", help="Processes for segmentation and mels."),
+    no_tts: bool = typer.Option(False, "--no-tts", help="Stop after the breath-group corpus (skip t2b prepare tts)."),
+) -> None:
+    """Long spontaneous recordings -> breath groups of 1-12 s and a TTS corpus (plain .txt
+    transcripts are force-aligned with pocketsphinx: pip install 'text2behaviour[eval]')."""
+    from text2behaviour.pipeline.corpora import prepare_recordings
+
+    s = prepare_recordings(corpus, out, tts=not no_tts, workers=workers, log=lambda m: typer.echo(m, err=True))
+    typer.echo(f"{s['recordings']} recordings: {s['speech_segments']} breath groups ({s['speech_hours']:.2f} h) under {out}")
 
 
 @prepare_app.command("zeggs")

@@ -91,6 +91,23 @@ def test_prepare_writes_manifest_mels_stats(tmp_path):
         prepare(tmp_path / "nothing", tmp_path / "p2")
 
 
+def test_prepare_resumes_and_parallel_matches_serial(tmp_path):
+    corpus = _corpus(tmp_path / "corpus")
+    serial = prepare(corpus, tmp_path / "a")
+    logs: list[str] = []
+    mel = tmp_path / "a" / "mels" / "LJ001.npy"
+    mel.unlink()  # as if interrupted before this utterance
+    np.save(tmp_path / "a" / "mels" / "LJ003.npy", np.zeros((3, 2), np.float32))  # a corrupt cache entry is redone
+    again = prepare(corpus, tmp_path / "a", log=logs.append)
+    assert any("resuming: 1 of 3" in m for m in logs)
+    assert mel.is_file() and np.load(tmp_path / "a" / "mels" / "LJ003.npy").shape[0] == 80
+    parallel = prepare(corpus, tmp_path / "b", jobs=2)
+    for other in (again, parallel):
+        assert other["frames"] == serial["frames"]
+        np.testing.assert_allclose(other["mel_mean"], serial["mel_mean"], atol=1e-6)
+    assert (tmp_path / "a" / "manifest.jsonl").read_text() == (tmp_path / "b" / "manifest.jsonl").read_text()
+
+
 def test_cli_prepare_train_resume_export(tmp_path):
     from typer.testing import CliRunner
 

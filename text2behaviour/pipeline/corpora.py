@@ -4,7 +4,8 @@ and `t2b prepare zeggs`; see recipes/genea2020 and recipes/zeggs).
 GENEA 2020 / Trinity Speech-Gesture (one speaker, spontaneous monologue):
     CORPUS/.../Audio/Recording_001.wav        48 kHz speech
     CORPUS/.../Motion/Recording_001.bvh       60 fps motion
-    CORPUS/.../Transcripts/Recording_001.json Google ASR JSON with word timings
+    CORPUS/.../Transcripts/Recording_001.json Google ASR JSON with word timings (or .tsv; a plain
+                                              .txt is force-aligned with pocketsphinx)
 -> OUT/gesture/  (t2b prepare gesture layout; pairs linked under OUT/pairs/)
    OUT/speech/   (breath groups of 1-12 s as an LJSpeech-layout corpus, tts.corpus)
    OUT/tts/      (t2b prepare tts layout of OUT/speech, unless tts=False)
@@ -26,7 +27,7 @@ from typing import Any, Callable
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import atomic_path, ensure_dir, write_json_atomic
 
-__all__ = ["find_genea", "prepare_genea", "zeggs_label", "prepare_zeggs", "ZEGGS_LABEL"]
+__all__ = ["find_genea", "prepare_genea", "find_recordings", "prepare_recordings", "zeggs_label", "prepare_zeggs", "ZEGGS_LABEL"]
 
 ZEGGS_LABEL = r"^\d+_([A-Za-z]+)_"
 
@@ -48,12 +49,47 @@ def find_genea(corpus: str | os.PathLike) -> list[dict[str, Any]]:
     recs = []
     for w in sorted(audio.glob("*.wav")):
         b = motion / f"{w.stem}.bvh" if motion else None
-        t = next((trans / f"{w.stem}{s}" for s in (".json", ".tsv") if trans and (trans / f"{w.stem}{s}").is_file()), None)
+        t = next((trans / f"{w.stem}{s}" for s in (".json", ".tsv", ".txt") if trans and (trans / f"{w.stem}{s}").is_file()), None)
         recs.append({"id": w.stem, "wav": str(w), "bvh": str(b) if b and b.is_file() else None,
                      "transcript": str(t) if t else None})
     if not recs:
         raise InputError(f"{audio}: no .wav files")
     return recs
+
+
+def find_recordings(corpus: str | os.PathLike) -> list[dict[str, Any]]:
+    """Recordings {id, wav, transcript} of a flat folder: NAME.wav beside NAME.json / NAME.tsv
+    (word timings) or NAME.txt (plain text, force-aligned)."""
+    root = Path(corpus)
+    if not root.is_dir():
+        raise InputError(f"{root}: corpus folder not found")
+    recs = []
+    for w in sorted(root.glob("*.wav")):
+        t = next((w.with_suffix(s) for s in (".json", ".tsv", ".txt") if w.with_suffix(s).is_file()), None)
+        if t is None:
+            raise InputError(f"{w}: no transcript {w.stem}.json, .tsv or .txt beside it")
+        recs.append({"id": w.stem, "wav": str(w), "transcript": str(t)})
+    if not recs:
+        raise InputError(f"{root}: no .wav files")
+    return recs
+
+
+def prepare_recordings(corpus: str | os.PathLike, out_dir: str | os.PathLike, tts: bool = True, workers: int = 1,
+                       log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Flat folder of long recordings -> OUT/speech (breath groups) and OUT/tts (find_recordings)."""
+    from text2behaviour.tts.corpus import prepare_spontaneous
+
+    out = ensure_dir(out_dir)
+    sp = prepare_spontaneous(find_recordings(corpus), out / "speech", workers=workers, log=log)
+    summary: dict[str, Any] = {"recordings": sp["recordings"], "speech_segments": sp["segments"],
+                               "speech_hours": sp["hours"]}
+    if tts and sp["segments"]:
+        from text2behaviour.tts.data import prepare
+
+        st = prepare(out / "speech", out / "tts", jobs=workers, log=log)
+        summary["tts_utterances"], summary["tts_skipped"] = st["utterances"], st["skipped"]
+    write_json_atomic(out / "summary.json", summary)
+    return summary
 
 
 def _link(src: Path, dst: Path) -> None:
@@ -89,7 +125,7 @@ def prepare_genea(corpus: str | os.PathLike, out_dir: str | os.PathLike, gesture
         if tts and sp["segments"]:
             from text2behaviour.tts.data import prepare
 
-            st = prepare(out / "speech", out / "tts")
+            st = prepare(out / "speech", out / "tts", jobs=workers, log=log)
             summary["tts_utterances"], summary["tts_skipped"] = st["utterances"], st["skipped"]
     if not paired and not timed:
         raise InputError(f"{corpus}: no recording has a Motion/*.bvh or a Transcripts/*.json beside its audio")

@@ -33,7 +33,8 @@ from text2behaviour.core.io import atomic_path, ensure_dir, write_json_atomic, w
 from text2behaviour.tts.text.markup import FILLER_WORDS
 
 __all__ = ["BreathConfig", "breath_features", "detect_breaths", "event_scores", "tag_fillers",
-           "SegmentConfig", "segment_breath_groups", "read_timed_words", "prepare_spontaneous"]
+           "SegmentConfig", "segment_breath_groups", "read_timed_words", "recording_words",
+           "prepare_spontaneous"]
 
 RATE = 16000
 HOP = RATE // 20  # 20 decisions per second
@@ -241,6 +242,22 @@ def read_timed_words(path: str | os.PathLike) -> list[dict]:
     return sorted(out, key=lambda w: w["start"])
 
 
+def recording_words(transcript: str | os.PathLike, wav: np.ndarray, sr: int) -> list[dict]:
+    """Word timings of one recording: read from a timed transcript (.json, .tsv), or for a plain
+    .txt transcript by pocketsphinx forced alignment (tts.align; optional extra `eval`)."""
+    p = Path(transcript)
+    if p.suffix.lower() != ".txt":
+        return read_timed_words(p)
+    if not p.is_file():
+        raise InputError(f"{p}: transcript not found")
+    from text2behaviour.tts.align import force_align
+
+    try:
+        return force_align(wav, sr, p.read_text(encoding="utf-8"))
+    except InputError as e:
+        raise InputError(f"{p}: {e}") from None
+
+
 def _one(args: tuple) -> tuple[str, int]:
     """Worker: one recording -> wavs/<id>_NNN.wav + parts/<id>.jsonl (written last: the done mark)."""
     rec, out, sr, bcfg, scfg = args
@@ -248,7 +265,7 @@ def _one(args: tuple) -> tuple[str, int]:
 
     out = Path(out)
     wav, _ = read_audio(rec["wav"], sample_rate=sr)
-    words = rec["words"] if rec.get("words") is not None else read_timed_words(rec["transcript"])
+    words = rec["words"] if rec.get("words") is not None else recording_words(rec["transcript"], wav, sr)
     breaths = detect_breaths(wav, sr, bcfg)
     lines = []
     for k, g in enumerate(segment_breath_groups(words, breaths, scfg)):
@@ -263,7 +280,7 @@ def _one(args: tuple) -> tuple[str, int]:
 def prepare_spontaneous(recordings: Iterable[dict], out_dir: str | os.PathLike, sample_rate: int = 22050,
                         workers: int = 1, breath: BreathConfig | None = None, segment: SegmentConfig | None = None,
                         log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Long recordings {id, wav, words | transcript} -> LJSpeech layout under out_dir
+    """Long recordings {id, wav, words | transcript (.json/.tsv timed, .txt plain)} -> LJSpeech layout under out_dir
     (wavs/, metadata.csv id|text|text, segments.jsonl, summary.json), ready for
     `t2b prepare tts`. Resumable (finished recordings have parts/<id>.jsonl and are skipped),
     parallel over recordings (`workers` processes); memory is one recording at a time."""

@@ -14,6 +14,7 @@ import json
 import os
 import re
 import warnings
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -57,55 +58,109 @@ def _save_npy(path: Path, arr: np.ndarray) -> None:
             np.save(f, arr)
 
 
-def write_prepared(out: str | os.PathLike, items: list[dict], melspec: MelSpec, frontend: FrontendConfig,
+class _Writer:
+    """Streams prepared utterances to disk: mel files as they come, running band sums for the
+    statistics, one short manifest line each. Memory does not grow with the corpus's audio."""
+
+    def __init__(self, out: Path, melspec: MelSpec) -> None:
+        self.out, self.melspec = ensure_dir(out), melspec
+        ensure_dir(out / "mels")
+        self.total = np.zeros(melspec.n_mels)
+        self.sq = np.zeros(melspec.n_mels)
+        self.frames = 0
+        self.lines: list[str] = []
+
+    def add(self, it: dict, frames: int, band_sum: np.ndarray, band_sq: np.ndarray) -> None:
+        self.total += band_sum
+        self.sq += band_sq
+        self.frames += frames
+        self.lines.append(json.dumps({"id": it["id"], "text": it["text"], "normalized": it.get("normalized", it["text"]),
+                                      "tokens": list(it["tokens"]), "mel": f"mels/{it['id']}.npy", "frames": int(frames)},
+                                     ensure_ascii=False))
+
+    def finish(self, frontend: FrontendConfig, symbols: SymbolTable, skipped: list[str]) -> dict:
+        if not self.frames:
+            raise InputError(f"{self.out}: nothing to write (every utterance was skipped)")
+        mean = self.total / self.frames
+        std = np.sqrt(np.maximum(self.sq / self.frames - mean**2, 1e-8))
+        stats = {
+            "utterances": len(self.lines), "frames": self.frames, "hours": self.frames / self.melspec.fps / 3600,
+            "mel_mean": mean.round(6).tolist(), "mel_std": std.round(6).tolist(), "melspec": self.melspec.to_dict(),
+            "frontend": frontend.__dict__, "skipped": len(skipped), "skipped_examples": skipped[:20],
+        }
+        write_text_atomic(self.out / "manifest.jsonl", "".join(x + "\n" for x in self.lines))
+        write_json_atomic(self.out / "symbols.json", symbols.to_list())
+        write_json_atomic(self.out / "stats.json", stats)
+        return stats
+
+
+def _band_stats(mel: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    return mel.shape[1], mel.sum(axis=1, dtype=np.float64), np.square(mel, dtype=np.float64).sum(axis=1)
+
+
+def write_prepared(out: str | os.PathLike, items: Iterable[dict], melspec: MelSpec, frontend: FrontendConfig,
                    symbols: SymbolTable | None = None, skipped: list[str] | None = None) -> dict:
-    """Write manifest/mels/stats/symbols for items {id, text, normalized, tokens, mel: ndarray}."""
-    out = ensure_dir(out)
-    ensure_dir(out / "mels")
+    """Write manifest/mels/stats/symbols for items {id, text, normalized, tokens, mel: ndarray} (any iterable)."""
     symbols = symbols or default_symbols()
-    total = np.zeros(melspec.n_mels)
-    sq = np.zeros(melspec.n_mels)
-    frames = 0
-    lines = []
+    w = _Writer(Path(out), melspec)
     for it in items:
         mel = np.asarray(it["mel"], dtype=np.float32)
         symbols.encode(it["tokens"])  # fail early on an unknown symbol
-        rel = f"mels/{it['id']}.npy"
-        _save_npy(out / rel, mel)
-        total += mel.sum(axis=1, dtype=np.float64)
-        sq += np.square(mel, dtype=np.float64).sum(axis=1)
-        frames += mel.shape[1]
-        lines.append(json.dumps({"id": it["id"], "text": it["text"], "normalized": it.get("normalized", it["text"]),
-                                 "tokens": list(it["tokens"]), "mel": rel, "frames": int(mel.shape[1])}, ensure_ascii=False))
-    if not frames:
-        raise InputError(f"{out}: nothing to write (every utterance was skipped)")
-    mean = total / frames
-    std = np.sqrt(np.maximum(sq / frames - mean**2, 1e-8))
-    stats = {
-        "utterances": len(items), "frames": frames, "hours": frames / melspec.fps / 3600,
-        "mel_mean": mean.round(6).tolist(), "mel_std": std.round(6).tolist(), "melspec": melspec.to_dict(),
-        "frontend": frontend.__dict__, "skipped": len(skipped or []), "skipped_examples": (skipped or [])[:20],
-    }
-    write_text_atomic(out / "manifest.jsonl", "".join(x + "\n" for x in lines))
-    write_json_atomic(out / "symbols.json", symbols.to_list())
-    write_json_atomic(out / "stats.json", stats)
-    return stats
+        _save_npy(w.out / "mels" / f"{it['id']}.npy", mel)
+        w.add(it, *_band_stats(mel))
+    return w.finish(frontend, symbols, skipped or [])
+
+
+def _mel_job(job: tuple[str, str, dict]) -> tuple[int, np.ndarray, np.ndarray] | str:
+    """(wav path, mel path, MelSpec dict) -> band statistics of the mel it wrote, or an error."""
+    from text2behaviour.core.audio import read_audio
+
+    wav, dest, spec = job
+    melspec = MelSpec.from_dict(spec)
+    try:
+        audio, _ = read_audio(wav, sample_rate=melspec.sample_rate)
+    except AudioError as e:
+        return str(e)
+    if len(audio) < melspec.n_fft:
+        return "audio too short"
+    mel = melspec.mel_numpy(audio)
+    _save_npy(Path(dest), mel)
+    return _band_stats(mel)
+
+
+def _cached_mel(path: Path, n_mels: int) -> tuple[int, np.ndarray, np.ndarray] | None:
+    try:
+        mel = np.load(path, mmap_mode="r")
+    except (OSError, ValueError):
+        return None
+    if mel.ndim != 2 or mel.shape[0] != n_mels or mel.shape[1] < 1:
+        return None
+    return _band_stats(np.asarray(mel, dtype=np.float32))
 
 
 def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int = 1, breaths: str = "marked",
             fillers: str = "marked", voice: str = "en-us", limit: int | None = None,
-            melspec: MelSpec | None = None) -> dict[str, Any]:
-    """LJSpeech-style corpus -> prepared folder. Returns the statistics (with 'skipped')."""
-    from text2behaviour.core.audio import read_audio
+            melspec: MelSpec | None = None, jobs: int = 1, log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """LJSpeech-style corpus -> prepared folder. Returns the statistics (with 'skipped').
 
+    Streams: mels go to disk as they are made (memory holds one utterance per worker plus the
+    manifest text). Resumable: mels already written with the same MelSpec (recorded in
+    out/mels/melspec.json) are reused. `jobs` processes compute mels in parallel; `log(msg)`
+    reports progress.
+    """
     corpus = Path(corpus)
     melspec = melspec or MelSpec()
     fe = FrontendConfig(breaths=breaths, fillers=fillers, voice=voice)
     rows = read_metadata(corpus / "metadata.csv", text_column)[: limit or None]
+    symbols = default_symbols()
+    w = _Writer(Path(out), melspec)
+    stamp = w.out / "mels" / "melspec.json"
+    reuse = stamp.is_file() and json.loads(stamp.read_text(encoding="utf-8")) == melspec.to_dict()
+    write_json_atomic(stamp, melspec.to_dict())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         warm_cache([t for _, t in rows], voice=voice)  # one espeak batch
-    items, skipped = [], []
+    entries, skipped = [], []  # (item, cached band statistics or None, mel job or None), in corpus order
     for uid, text in rows:
         wav = next((p for p in (corpus / "wavs" / f"{uid}.wav", corpus / f"{uid}.wav") if p.is_file()), None)
         if wav is None:
@@ -115,16 +170,41 @@ def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 utt = analyze(text, breaths=breaths, fillers=fillers, seed=0, voice=voice)
-            audio, _ = read_audio(wav, sample_rate=melspec.sample_rate)
-        except (TextError, AudioError) as e:
+            symbols.encode(utt.symbols)
+        except TextError as e:
             skipped.append(f"{uid}: {e}")
             continue
-        if len(audio) < melspec.n_fft:
-            skipped.append(f"{uid}: audio too short")
-            continue
-        items.append({"id": uid, "text": text, "normalized": utt.normalized, "tokens": utt.symbols,
-                      "mel": melspec.mel_numpy(audio)})
-    return write_prepared(out, items, melspec, fe, skipped=skipped)
+        it = {"id": uid, "text": text, "normalized": utt.normalized, "tokens": utt.symbols}
+        dest = w.out / "mels" / f"{uid}.npy"
+        cached = _cached_mel(dest, melspec.n_mels) if reuse else None
+        entries.append((it, cached, None if cached else (str(wav), str(dest), melspec.to_dict())))
+    jobs_todo = [j for _, _, j in entries if j]
+    if log and len(jobs_todo) < len(entries):
+        log(f"resuming: {len(entries) - len(jobs_todo)} of {len(entries)} mels already written")
+    results = _map(_mel_job, jobs_todo, jobs)
+    done = 0
+    for it, cached, job in entries:
+        res = cached if job is None else next(results)
+        if isinstance(res, str):
+            skipped.append(f"{it['id']}: {res}")
+        else:
+            w.add(it, *res)
+        if job is not None:
+            done += 1
+            if log and (done % 200 == 0 or done == len(jobs_todo)):
+                log(f"[{done}/{len(jobs_todo)}] mels")
+    return w.finish(fe, symbols, skipped)
+
+
+def _map(fn: Callable, jobs: list, workers: int) -> Iterator:
+    """fn over jobs in order, in `workers` processes when there is more than one."""
+    if workers > 1 and len(jobs) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            yield from ex.map(fn, jobs, chunksize=8)
+    else:
+        yield from map(fn, jobs)
 
 
 class TTSDataset:
