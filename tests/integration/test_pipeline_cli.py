@@ -74,6 +74,23 @@ def test_synchrony_on_several_lengths(models, tmp_path, text):
     assert not (tmp_path / "utt.mp4").exists()
 
 
+def test_speech_shorter_than_a_motion_frame_is_padded_to_one(models, monkeypatch):
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    s = Synthesizer.load(models)
+    real = s.speak
+
+    def tiny(*a, **k):
+        out = real(*a, **k)
+        out.wav = out.wav[:40]  # a few ms, as an untrained model can stop after one decoder step
+        return out
+
+    monkeypatch.setattr(s, "speak", tiny)
+    res = s.synthesize("Hi.")
+    assert res.motions.shape[1] == 1
+    assert round(res.speech.duration_s * res.fps) == 1 and res.speech.wav[:40].any()
+
+
 def test_long_text_from_file(models, tmp_path):
     # two paragraphs, several breath groups each (kept short: the tiny model is untrained and
     # speaks every chunk up to its length cap)

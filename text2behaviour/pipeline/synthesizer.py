@@ -183,6 +183,11 @@ class Synthesizer:
     ) -> SynthesisResult:
         """Text -> speech + N gesture samples driven by that speech."""
         speech = self.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
+        self._need("gesture")
+        fps = self.gesture_model.fps
+        if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
+            short = int(np.ceil(speech.sample_rate / fps)) - len(speech.wav)
+            speech.wav = np.concatenate([speech.wav, np.zeros(short, dtype=speech.wav.dtype)])
         curve = None
         if style_curve_path is not None:
             from text2behaviour.pipeline.style import read_style_curve
