@@ -46,7 +46,7 @@ def test_word_boundaries_within_50_ms(tmp_path):
     err_start = [abs(g["start"] - s) for g, (_, s, _) in zip(got, truth, strict=True)]
     err_end = [abs(g["end"] - e) for g, (_, _, e) in zip(got, truth, strict=True)]
     assert np.median(err_start) < 0.05 and np.median(err_end) < 0.05, (err_start, err_end)
-    assert all(a["end"] <= b["start"] + 1e-6 for a, b in zip(got, got[1:]))
+    assert all(a["end"] <= b["start"] + 1e-6 for a, b in zip(got, got[1:], strict=False))
 
 
 def test_alignment_errors_are_one_line(tmp_path):

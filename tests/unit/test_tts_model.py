@@ -82,6 +82,30 @@ def test_beta_binomial_prior_and_guided_weights():
     assert w[0, 0, 0] == 0 and w[0, 19, 0] > 0.9 and w[0, 20:].abs().max() == 0 and w[0, :, 10:].abs().max() == 0
 
 
+def test_guided_weights_follow_given_positions():
+    pos = torch.tensor([[0.05, 0.6, 0.7, 0.95]])  # token 0 is short, then a long gap before token 1
+    w = guided_attention_weights(torch.tensor([4]), torch.tensor([20]), 4, 20, 0.1, pos)
+    diag = guided_attention_weights(torch.tensor([4]), torch.tensor([20]), 4, 20, 0.1)
+    assert w[0, 12, 1] < 0.01 and diag[0, 12, 1] > 0.5  # step 12 of 20 sits at token 1 only under the prior
+    assert w[0, 1, 0] < 0.01 and w[0, 19, 3] < 0.02 and w[0, 19, 0] > 0.99
+
+
+def test_expected_durations_recover_class_durations():
+    from text2behaviour.tts.data import duration_class, expected_durations
+
+    rng = np.random.default_rng(0)
+    true = {"phone": 6.0, "[breath]": 40.0, "[um]": 90.0, " ": 2.0, ".": 25.0, "<end>": 10.0}
+    toks, frames = [], []
+    for _ in range(200):
+        t = ["[breath]"] * int(rng.integers(0, 2)) + ["a", "b"] * int(rng.integers(2, 9)) \
+            + [" "] * int(rng.integers(1, 6)) + ["[um]"] * int(rng.integers(0, 3)) + ["c", "."] * int(rng.integers(1, 4))
+        toks.append(t)
+        frames.append(sum(true[duration_class(x)] for x in [*t, "<end>"]) + rng.normal(0, 1))
+    d = expected_durations(toks, frames)
+    for k, v in true.items():
+        assert d[k] == pytest.approx(v, abs=1.5), (k, d)
+
+
 def test_token_spans_monotone():
     a = np.zeros((6, 4))
     for s, j in enumerate([0, 0, 1, 3, 2, 3]):  # backwards glitch at step 4, skip of token 2

@@ -26,7 +26,7 @@ from text2behaviour.core.io import atomic_path, ensure_dir, write_json_atomic, w
 from text2behaviour.tts.text.frontend import FrontendConfig, analyze, warm_cache
 from text2behaviour.tts.text.symbols import SymbolTable, default_symbols
 
-__all__ = ["prepare", "read_metadata", "write_prepared", "TTSDataset"]
+__all__ = ["prepare", "read_metadata", "write_prepared", "TTSDataset", "expected_durations", "duration_class"]
 
 _ID_RE = re.compile(r"^[\w.\-]+$")
 
@@ -207,6 +207,33 @@ def _map(fn: Callable, jobs: list, workers: int) -> Iterator:
         yield from map(fn, jobs)
 
 
+END_CLASS = "<end>"
+
+
+def duration_class(symbol: str) -> str:
+    """The duration class of a token: markup tokens, punctuation, stress, space, end, each on
+    its own; every phone shares the class 'phone'."""
+    if symbol.startswith("[") or symbol in " ˈˌ,.!?;:—…" or symbol == END_CLASS:
+        return symbol
+    return "phone"
+
+
+def expected_durations(tokens: list[list[str]], frames: list[int]) -> dict[str, float]:
+    """Mean frames per duration class, by non-negative least squares over the corpus:
+    frames_u ~ sum over classes of count(u, class) x duration(class). A breath or a filler
+    lasts many phones; a stress mark lasts nothing."""
+    from scipy.optimize import nnls
+
+    classes = sorted({duration_class(t) for toks in tokens for t in toks} | {END_CLASS})
+    col = {c: j for j, c in enumerate(classes)}
+    a = np.zeros((len(tokens), len(classes)))
+    for u, toks in enumerate(tokens):
+        for t in [*toks, END_CLASS]:
+            a[u, col[duration_class(t)]] += 1
+    d, _ = nnls(a, np.asarray(frames, dtype=np.float64))
+    return {c: float(d[col[c]]) for c in classes}
+
+
 class TTSDataset:
     """A prepared folder: manifest, symbol table, stats; mels memory-mapped on demand."""
 
@@ -227,6 +254,7 @@ class TTSDataset:
         self.order = sorted(range(len(self.items)), key=lambda i: self.items[i]["frames"])
         self.mean = np.asarray(self.stats["mel_mean"], dtype=np.float32)[:, None]
         self.std = np.asarray(self.stats["mel_std"], dtype=np.float32)[:, None]
+        self.durations = expected_durations([it["tokens"] for it in self.items], [it["frames"] for it in self.items])
 
     def __len__(self) -> int:
         return len(self.items)
@@ -245,6 +273,14 @@ class TTSDataset:
         start = int(torch.randint(0, n - b + 1, (1,), generator=generator))
         return self.order[start : start + b]
 
+    def token_positions(self, i: int) -> np.ndarray:
+        """(N,) expected centre of each token of item i (end symbol included) as a fraction of
+        the utterance, from the corpus-wide expected durations (`expected_durations`)."""
+        toks = [*self.items[i]["tokens"], END_CLASS]
+        d = np.array([self.durations.get(duration_class(t), 0.0) for t in toks]) + 1e-3
+        c = np.cumsum(d)
+        return ((c - d / 2) / c[-1]).astype(np.float32)
+
     def collate(self, idx: list[int], r: int) -> dict:
         """ids (B, N), token_lens (B,), mels (B, n_mels, T) (T multiple of r), mel_lens (B,), gate (B, T/r)."""
         import torch
@@ -258,9 +294,12 @@ class TTSDataset:
         out_ids = torch.zeros(len(idx), n, dtype=torch.long)
         out_mel = torch.from_numpy(np.repeat(pad[None, :, None], len(idx), 0).repeat(t, 2).astype(np.float32))
         gate = torch.zeros(len(idx), t // r)
+        pos = torch.zeros(len(idx), n)
         for k, (x, m) in enumerate(zip(ids, mels, strict=False)):
             out_ids[k, : len(x)] = torch.tensor(x)
+            pos[k, : len(x)] = torch.from_numpy(self.token_positions(idx[k]))
             out_mel[k, :, : m.shape[1]] = torch.from_numpy(m)
             gate[k, (m.shape[1] - 1) // r :] = 1.0  # the step holding the last frame, and after
         return {"ids": out_ids, "token_lens": torch.tensor([len(x) for x in ids]), "mels": out_mel,
-                "mel_lens": torch.tensor([m.shape[1] for m in mels]), "gate": gate, "idx": list(idx)}
+                "mel_lens": torch.tensor([m.shape[1] for m in mels]), "gate": gate, "token_pos": pos,
+                "idx": list(idx)}

@@ -132,13 +132,19 @@ def init_weights(initial: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return w * mask
 
 
-def guided_attention_weights(n_tokens: torch.Tensor, n_steps: torch.Tensor, n_max: int, t_max: int, sigma: float) -> torch.Tensor:
-    """(B, T, N) penalty W[t, n] = 1 - exp(-(n/N - t/T)^2 / (2 sigma^2)), zero outside each item."""
+def guided_attention_weights(n_tokens: torch.Tensor, n_steps: torch.Tensor, n_max: int, t_max: int, sigma: float,
+                             positions: torch.Tensor | None = None) -> torch.Tensor:
+    """(B, T, N) penalty W[t, n] = 1 - exp(-(p_n - t/T)^2 / (2 sigma^2)), zero outside each item.
+
+    p_n is where token n is expected in the utterance as a fraction of its length: n/N (the
+    diagonal) by default, or `positions` (B, N) when given (e.g. from expected token durations,
+    so that a long breath or filler bends the path instead of being skipped)."""
     t = torch.arange(t_max, device=n_tokens.device).view(1, -1, 1).float()
     n = torch.arange(n_max, device=n_tokens.device).view(1, 1, -1).float()
     tn = n_steps.view(-1, 1, 1).float()
     nn_ = n_tokens.view(-1, 1, 1).float()
-    w = 1.0 - torch.exp(-((n / nn_ - t / tn) ** 2) / (2 * sigma**2))
+    p = n / nn_ if positions is None else positions[:, :n_max].to(t.device).float().unsqueeze(1)
+    w = 1.0 - torch.exp(-((p - t / tn) ** 2) / (2 * sigma**2))
     valid = (t < tn) & (n < nn_)
     return w * valid
 

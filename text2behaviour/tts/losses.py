@@ -23,6 +23,11 @@ class LossConfig:
     guided_sigma: float = 0.2
     guided_halflife: int = 5000  # steps for the guided weight to halve; 0 = constant
     guided_min: float = 0.0  # floor of the annealed weight
+    guided_prior: Literal["diagonal", "durations"] = "diagonal"  # durations: TTSDataset.token_positions
+
+    def __post_init__(self) -> None:
+        if self.guided_prior not in ("diagonal", "durations"):
+            raise ValueError(f"loss.guided_prior must be 'diagonal' or 'durations', got {self.guided_prior!r}")
 
 
 def tacotron_loss(out: dict, batch: dict, cfg: LossConfig, r: int, step: int) -> dict[str, torch.Tensor]:
@@ -40,7 +45,8 @@ def tacotron_loss(out: dict, batch: dict, cfg: LossConfig, r: int, step: int) ->
                                               pos_weight=torch.tensor(cfg.gate_pos_weight, device=mels.device))
     gate = (gate * smask).sum() / smask.sum()
     a = out["alignment"]
-    w = guided_attention_weights(batch["token_lens"], steps, a.shape[2], a.shape[1], cfg.guided_sigma)
+    pos = batch.get("token_pos") if cfg.guided_prior == "durations" else None
+    w = guided_attention_weights(batch["token_lens"], steps, a.shape[2], a.shape[1], cfg.guided_sigma, pos)
     guided = (a * w).sum() / (steps.sum().float())
     gw = cfg.guided_weight * (0.5 ** (step / cfg.guided_halflife) if cfg.guided_halflife > 0 else 1.0)
     gw = max(gw, cfg.guided_min)
