@@ -14,6 +14,7 @@ RUNS=${RUNS:-runs/demo}
 MODELS=text2behaviour/assets/models
 HOURS=${HOURS:-2}
 TTS_STEPS=${TTS_STEPS:-40000}
+TTS_PHASE1_STEPS=${TTS_PHASE1_STEPS:-5548}  # diagonal-guided phase; then the durations-guided phase
 GESTURE_STEPS=${GESTURE_STEPS:-8000}
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 
@@ -23,9 +24,19 @@ stage_prepare() {
   [ -f "$DATA/tts-prep/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$DATA/tts-prep"
   [ -f "$DATA/gesture-prep/manifest.jsonl" ] || $T2B prepare gesture "$DATA/gesture" -o "$DATA/gesture-prep"
 }
+# Two phases, as the shipped model was trained (docs/MODEL_CARD.md): tts.toml as written up to
+# TTS_PHASE1_STEPS (alignment learned under a diagonal guide), then the guide follows expected
+# token durations at constant weight, so breaths and fillers get their real time in the attention.
 stage_train_tts() {
+  local last
+  last=$(ls "$RUNS/tts"/ckpt-*.pt 2>/dev/null | tail -1 | sed 's/.*ckpt-0*//; s/\.pt$//')
+  if [ "${last:-0}" -lt "$TTS_PHASE1_STEPS" ]; then
+    OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts.toml --data "$DATA/tts-prep" --run "$RUNS/tts" \
+      --set train.max_steps="$TTS_PHASE1_STEPS" --set train.num_threads="$THREADS"
+  fi
   OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts.toml --data "$DATA/tts-prep" --run "$RUNS/tts" \
-    --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS"
+    --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS" \
+    --set loss.guided_prior=durations --set loss.guided_halflife=0 --set loss.guided_weight=1.0 --set loss.guided_sigma=0.12
 }
 stage_train_gesture() {
   OMP_NUM_THREADS=$THREADS $T2B train gesture --config recipes/demo/gesture.toml --data "$DATA/gesture-prep" \
