@@ -48,9 +48,9 @@ def prompts(n: int, seed: int = 0) -> list[str]:
     for _ in range(n_markup):
         a, b = rng.sample(pool, 2)
         out.append(f"So, uh, {a[0].lower() + a[1:]} [breath] Um, {b[0].lower() + b[1:]} [pause=0.4] Right.")
-    for _ in range(n_long):
-        para = ""
-        while len(para) < rng.randint(600, 1500):
+    for k in range(n_long):
+        para, want = "", (2000 if k == n_long - 1 else rng.randint(600, 1500))  # the last one: >= 2,000 characters
+        while len(para) < want:
             para += rng.choice(pool) + " "
         out.append(para.strip())
     return out[:n]
@@ -68,8 +68,10 @@ def stop_test(s: Synthesizer, texts: list[str]) -> dict:
             failures.append(i)
     el = time.perf_counter() - t0
     long = [i for i, t in enumerate(texts) if len(t) >= 600]
+    longest = max(range(len(texts)), key=lambda i: len(texts[i]))
     return {"prompts": len(texts), "finished": ok, "success_rate": ok / len(texts),
             "long_paragraphs": len(long), "long_finished": sum(1 for i in long if i not in failures),
+            "longest_chars": len(texts[longest]), "longest_finished": longest not in failures,
             "failed_prompt_indices": failures[:20], "mel_rtf": el / max(audio, 1e-9)}
 
 
@@ -83,9 +85,15 @@ def wer_test(s: Synthesizer, heldout: list[str]) -> dict:
         sp = s.speak(sent)
         hyps.append(transcribe(sp.wav, sp.sample_rate))
         refs.append(" ".join(norm_words(sent)))
-    tea = [transcribe(w, sr) for w, sr in Teacher(DEFAULT_TEACHER).synth(list(heldout))]
+    from text2behaviour.vocoder.base import copy_synthesis
+
+    audio = Teacher(DEFAULT_TEACHER).synth(list(heldout))
+    tea = [transcribe(w, sr) for w, sr in audio]
+    # the teacher's audio through our MelSpec and vocoder: the ceiling the TTS can reach
+    tea_voc = [transcribe(copy_synthesis(s.vocoder, w, sr), s.vocoder.sample_rate) for w, sr in audio]
     return {"sentences": len(heldout), "words": sum(len(r.split()) for r in refs),
-            "wer_ours": wer(refs, hyps), "wer_teacher": wer(refs, tea), "examples": list(zip(refs[:3], hyps[:3], strict=True))}
+            "wer_ours": wer(refs, hyps), "wer_teacher": wer(refs, tea), "wer_teacher_vocoded": wer(refs, tea_voc),
+            "examples": list(zip(refs[:3], hyps[:3], strict=True))}
 
 
 def _span(sp, tok: dict) -> np.ndarray:
@@ -142,13 +150,20 @@ def main() -> None:
     ap.add_argument("--prompts", type=int, default=200)
     ap.add_argument("--wer", type=int, default=50)
     ap.add_argument("--style-clips", type=int, default=8)
-    ap.add_argument("--skip", nargs="*", default=[], choices=["stop", "wer", "breath", "style"])
+    ap.add_argument("--skip", nargs="*", default=[], choices=["stop", "wer", "breath", "style"],
+                    help="sections not to re-measure (their figures already in --out are kept)")
     a = ap.parse_args()
     import soundfile as sf
     from textsource import split_sentences
 
     s = Synthesizer.load(a.models)
-    figures: dict = {"models": s.describe()}
+    figures: dict = {}
+    if a.skip and os.path.isfile(a.out):  # re-measure some sections, keep the others
+        import json
+
+        with open(a.out, encoding="utf-8") as f:
+            figures = json.load(f)
+    figures["models"] = s.describe()
     t0 = time.perf_counter()
     texts = prompts(a.prompts)
     if "stop" not in a.skip:
