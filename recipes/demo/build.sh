@@ -15,7 +15,6 @@ MODELS=text2behaviour/assets/models
 HOURS=${HOURS:-2}
 TTS_STEPS=${TTS_STEPS:-40000}
 TTS_PHASE1_STEPS=${TTS_PHASE1_STEPS:-5548}  # diagonal-guided phase; then the durations-guided phase
-TTS_PHASE2_STEPS=${TTS_PHASE2_STEPS:-6641}  # then fully self-fed (scheduled sampling ramps to 1)
 GESTURE_STEPS=${GESTURE_STEPS:-8000}
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 
@@ -25,25 +24,21 @@ stage_prepare() {
   [ -f "$DATA/tts-prep/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$DATA/tts-prep"
   [ -f "$DATA/gesture-prep/manifest.jsonl" ] || $T2B prepare gesture "$DATA/gesture" -o "$DATA/gesture-prep"
 }
-# Three phases, as the shipped model was trained (docs/MODEL_CARD.md): tts.toml as written up to
-# TTS_PHASE1_STEPS (alignment learned under a diagonal guide, scheduled sampling to 0.5 from step
-# 4750); then the guide follows expected token durations at constant weight, so breaths and fillers
-# get their real time in the attention; from TTS_PHASE2_STEPS the decoder is fed only its own
-# frames (self_feed ramps to 1 over 300 steps), because it had learned to extrapolate true frames
-# and to ignore the text (shuffling the tokens raised the teacher-forced L1 by only 0.03).
+# Two phases, as the shipped model was trained (docs/MODEL_CARD.md): tts.toml as written up to
+# TTS_PHASE1_STEPS (alignment learned under a diagonal guide; scheduled sampling to 0.5 from step
+# 4750), then the guide follows expected token durations at constant weight, so that breaths and
+# fillers get their real time in the attention instead of being crossed in one decoder step.
 tts_phase() {  # max_steps, extra --set overrides...
   local steps=$1; shift
   OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts.toml --data "$DATA/tts-prep" --run "$RUNS/tts" \
     --set train.max_steps="$steps" --set train.num_threads="$THREADS" "$@"
 }
 stage_train_tts() {
-  local last dur=(--set loss.guided_prior=durations --set loss.guided_halflife=0 --set loss.guided_weight=1.0
-                  --set loss.guided_sigma=0.12)
+  local last
   last=$(ls "$RUNS/tts"/ckpt-*.pt 2>/dev/null | tail -1 | sed 's/.*ckpt-0*//; s/\.pt$//' || true)
   [ "${last:-0}" -ge "$TTS_PHASE1_STEPS" ] || tts_phase "$TTS_PHASE1_STEPS"
-  [ "${last:-0}" -ge "$TTS_PHASE2_STEPS" ] || tts_phase "$TTS_PHASE2_STEPS" "${dur[@]}"
-  tts_phase "$TTS_STEPS" "${dur[@]}" --set teacher.self_feed=1.0 --set teacher.start_step="$TTS_PHASE2_STEPS" \
-    --set teacher.ramp_steps=300
+  tts_phase "$TTS_STEPS" --set loss.guided_prior=durations --set loss.guided_halflife=0 --set loss.guided_weight=1.0 \
+    --set loss.guided_sigma=0.12
 }
 stage_train_gesture() {
   OMP_NUM_THREADS=$THREADS $T2B train gesture --config recipes/demo/gesture.toml --data "$DATA/gesture-prep" \
