@@ -1,0 +1,71 @@
+"""The embedded default models (text2behaviour/assets/models, built by recipes/demo): they load,
+read a 2,000-character paragraph to the end with every token attended, and `t2b demo` writes
+four synchronous files with them."""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from text2behaviour.pipeline.registry import installed_models
+
+SENTENCES = [
+    "The committee met on a grey Tuesday morning to discuss the new bridge.",
+    "Nobody expected the budget to be approved so quickly.",
+    "She walked along the river, counting the boats that passed her.",
+    "A small dog barked at every bicycle on the road.",
+    "We planted tomatoes, beans and a row of sunflowers behind the house.",
+    "The old clock in the hall had stopped at a quarter past seven.",
+    "He wrote long letters to his sister every winter.",
+    "The museum opens early on weekends, but it closes before dinner.",
+    "Heavy rain flooded the lower fields for most of the week.",
+    "They argued about the map until the sun went down.",
+]
+
+
+def _paragraph(chars: int = 2000) -> str:
+    out, k = [], 0
+    while len(" ".join(out)) < chars:
+        s = SENTENCES[k % len(SENTENCES)]
+        out.append(s if k % 4 != 3 else "Um, " + s[0].lower() + s[1:] + " [breath]")
+        k += 1
+    return " ".join(out)
+
+
+@pytest.fixture(scope="module")
+def tts():
+    from text2behaviour.tts.inference import TTS
+
+    shipped = {m["kind"]: m for m in installed_models() if "assets" in str(m["path"])}
+    if "tts" not in shipped:
+        pytest.skip("no shipped TTS model in this checkout")
+    return TTS.from_artifact(shipped["tts"]["path"])
+
+
+def test_shipped_tts_reads_a_2000_character_paragraph(tts):
+    text = _paragraph()
+    assert len(text) >= 2000
+    out = tts.synthesize(text)
+    assert out.finished, [c for c in out.chunks if not c["finished"]]
+    assert len(out.chunks) >= 10 and all(c["coverage"] == 1.0 for c in out.chunks)
+    spoken = [t for t in out.tokens if t["kind"] in ("phone", "breath", "filler")]
+    starts = np.array([t["start"] for t in spoken])
+    assert (np.diff(starts) >= -1e-9).all()  # read in order
+    assert all(t["end"] > t["start"] for t in out.tokens if t["kind"] in ("breath", "filler"))
+    assert 0.03 < out.duration_s / len(text) < 0.15  # seconds per character: neither skipped nor babbling on
+
+
+def test_make_demo_writes_four_synchronous_files(tmp_path):
+    from text2behaviour.cli import app
+    from text2behaviour.core.audio import audio_info
+    from text2behaviour.gesture.bvh import read_bvh
+
+    r = CliRunner().invoke(app, ["demo", "-o", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    rec = json.loads((tmp_path / "demo.json").read_text())
+    bvh = read_bvh(tmp_path / "demo.bvh")
+    assert bvh.n_frames == round(audio_info(tmp_path / "demo.wav")["duration_s"] * bvh.fps)
+    assert (tmp_path / "demo.mp4").stat().st_size > 0
+    kinds = {t["kind"] for t in rec["tokens"]}
+    assert {"breath", "filler"} <= kinds
