@@ -85,7 +85,9 @@ class Synthesizer:
         if "tts" in need:
             from text2behaviour.tts.inference import TTS
 
-            t = TTS.from_artifact(tts or find_model("tts", models), device=device)
+            path = tts or find_model("tts", models)
+            t = TTS.from_artifact(path, device=device)
+            t.path = str(path)
         if "vocoder" in need:
             from text2behaviour.vocoder import load_vocoder
 
@@ -103,7 +105,9 @@ class Synthesizer:
         if "gesture" in need:
             from text2behaviour.gesture.inference import GestureModel
 
-            g = GestureModel.from_artifact(gesture or find_model("gesture", models), device=device)
+            path = gesture or find_model("gesture", models)
+            g = GestureModel.from_artifact(path, device=device)
+            g.path = str(path)
         return cls(t, v, g)
 
     def check(self) -> None:
@@ -219,6 +223,7 @@ class Synthesizer:
                     "path": str(getattr(m, "path", "") or meta.get("path", "")),
                     "package_version": meta.get("package_version"),
                     "format_version": meta.get("format_version"),
+                    "train_step": meta.get("train_step", meta.get("step")),
                 }
         if self.vocoder is not None:
             d["vocoder"] = {"name": self.vocoder.name}
