@@ -89,12 +89,18 @@ def test_atomic_path_leaves_target_on_failure(tmp_path):
 def test_atomic_files_get_the_umask_mode(tmp_path):
     import os
 
+    import torch
+
+    from text2behaviour.core.artifacts import save_artifact
+
     old = os.umask(0o022)
     try:
         p = write_json_atomic(tmp_path / "m.json", {})
+        art = save_artifact(tmp_path / "m.safetensors", {"w": torch.zeros(2)}, kind="tts", config={}, meta={})
     finally:
         os.umask(old)
     assert (p.stat().st_mode & 0o777) == 0o644
+    assert (art.stat().st_mode & 0o777) == 0o644  # safetensors replaces the temporary file it is given
 
 
 # ------------------------------------------------------------------ artifacts

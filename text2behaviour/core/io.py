@@ -44,10 +44,13 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     )
     os.close(fd)
     tmp_path = Path(tmp)
-    # mkstemp creates 0600 files; give the output the mode a plain open() would (0666 & ~umask).
-    os.chmod(tmp_path, 0o666 & ~_umask())
+    # mkstemp creates 0600 files; give the output the mode a plain open() would (0666 & ~umask),
+    # again after the writer ran: some libraries (safetensors) replace the file they are given.
+    mode = 0o666 & ~_umask()
+    os.chmod(tmp_path, mode)
     try:
         yield tmp_path
+        os.chmod(tmp_path, mode)
         os.replace(tmp_path, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
