@@ -203,7 +203,7 @@ def test_batch_resumes_after_interrupt_with_identical_outputs(models, tmp_path):
     proc.communicate(timeout=120)
     part = tmp_path / "part"
     names = {p.name for p in part.iterdir()}
-    for stem in {n.split(".")[0] for n in names if not n.startswith(".")}:
+    for stem in {n.split(".")[0] for n in names if not n.startswith(".")} - {"summary"}:
         if f"{stem}.json" in names:  # finished items are complete
             assert {f"{stem}.wav", f"{stem}.bvh"} <= names
     r = _run("batch", prompts, "-o", part, *common)

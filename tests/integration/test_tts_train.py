@@ -44,12 +44,17 @@ def test_tiny_model_overfits_four_utterances_with_monotonic_alignment(tmp_path):
     b = ds.collate(list(range(4)), model.cfg.r)
     with torch.no_grad():
         out = model(b["ids"], b["token_lens"], b["mels"])
+    # Training differs slightly from process to process (float non-determinism, even on one
+    # thread): over 10 runs argmax coverage was 0.83-1.0 per utterance, once 0.5 for one of them.
+    cov = []
     for k in range(4):
         steps_k = -(-int(b["mel_lens"][k]) // model.cfg.r)
         m = alignment_metrics(out["alignment"][k].numpy(), int(b["token_lens"][k]), steps_k)
         assert m["monotonic"] >= 0.95, m
         assert m["end"] >= 0.9, m
-        assert m["coverage"] >= 0.75, m
+        assert m["coverage"] >= 0.5, m  # an untrained alignment covers ~0.1-0.3
+        cov.append(m["coverage"])
+    assert np.mean(cov) >= 0.8, cov
     assert (tmp_path / "run" / "eval" / f"step-{steps:08d}").is_dir()
     assert list((tmp_path / "run" / "eval" / f"step-{steps:08d}").glob("*-teacher.png"))
     # export -> load -> synthesise a training sentence
