@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 
-from text2behaviour.core.errors import DependencyError
+from text2behaviour.tts.align import available, new_decoder, pcm16
 
 __all__ = ["available", "transcribe", "norm_words", "edit_distance", "wer"]
 
@@ -15,33 +15,18 @@ _DECODER = None
 _FILLERS = {"uh", "um", "uhh", "umm", "er", "erm", "ah", "eh"}
 
 
-def available() -> bool:
-    """True when pocketsphinx can be imported."""
-    import importlib.util
-
-    return importlib.util.find_spec("pocketsphinx") is not None
-
-
 def _decoder():
     global _DECODER
     if _DECODER is None:
-        try:
-            from pocketsphinx import Decoder
-        except ImportError:
-            raise DependencyError("pocketsphinx is not installed: pip install 'text2behaviour[eval]'") from None
-        _DECODER = Decoder(samprate=16000, loglevel="FATAL")
+        _DECODER = new_decoder("intelligibility (WER)")
     return _DECODER
 
 
 def transcribe(wav: np.ndarray, sample_rate: int) -> str:
     """Float mono waveform (any rate) -> pocketsphinx en-us hypothesis (lower case words)."""
-    from text2behaviour.core.audio import resample
-
-    x = resample(np.asarray(wav, dtype=np.float32), sample_rate, 16000) if sample_rate != 16000 else wav
-    pcm = (np.clip(x, -1.0, 1.0) * 32767).astype("<i2").tobytes()
     d = _decoder()
     d.start_utt()
-    d.process_raw(pcm, no_search=False, full_utt=True)
+    d.process_raw(pcm16(wav, sample_rate), no_search=False, full_utt=True)
     d.end_utt()
     hyp = d.hyp()
     return hyp.hypstr if hyp else ""

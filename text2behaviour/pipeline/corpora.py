@@ -30,6 +30,7 @@ from text2behaviour.core.io import atomic_path, ensure_dir, write_json_atomic
 __all__ = ["find_genea", "prepare_genea", "find_recordings", "prepare_recordings", "zeggs_label", "prepare_zeggs", "ZEGGS_LABEL"]
 
 ZEGGS_LABEL = r"^\d+_([A-Za-z]+)_"
+TRANSCRIPTS = (".json", ".tsv", ".txt")  # word-timed, word-timed, plain (force-aligned): tts.corpus.recording_words
 
 
 def _subdir(root: Path, name: str) -> Path | None:
@@ -49,7 +50,7 @@ def find_genea(corpus: str | os.PathLike) -> list[dict[str, Any]]:
     recs = []
     for w in sorted(audio.glob("*.wav")):
         b = motion / f"{w.stem}.bvh" if motion else None
-        t = next((trans / f"{w.stem}{s}" for s in (".json", ".tsv", ".txt") if trans and (trans / f"{w.stem}{s}").is_file()), None)
+        t = next((trans / f"{w.stem}{s}" for s in TRANSCRIPTS if trans and (trans / f"{w.stem}{s}").is_file()), None)
         recs.append({"id": w.stem, "wav": str(w), "bvh": str(b) if b and b.is_file() else None,
                      "transcript": str(t) if t else None})
     if not recs:
@@ -65,7 +66,7 @@ def find_recordings(corpus: str | os.PathLike) -> list[dict[str, Any]]:
         raise InputError(f"{root}: corpus folder not found")
     recs = []
     for w in sorted(root.glob("*.wav")):
-        t = next((w.with_suffix(s) for s in (".json", ".tsv", ".txt") if w.with_suffix(s).is_file()), None)
+        t = next((w.with_suffix(s) for s in TRANSCRIPTS if w.with_suffix(s).is_file()), None)
         if t is None:
             raise InputError(f"{w}: no transcript {w.stem}.json, .tsv or .txt beside it")
         recs.append({"id": w.stem, "wav": str(w), "transcript": str(t)})

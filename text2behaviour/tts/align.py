@@ -17,7 +17,7 @@ import numpy as np
 
 from text2behaviour.core.errors import DependencyError, InputError
 
-__all__ = ["available", "force_align", "ipa_to_arpabet", "transcript_words"]
+__all__ = ["available", "new_decoder", "pcm16", "force_align", "ipa_to_arpabet", "transcript_words"]
 
 RATE = 16000
 FRAME_S = 0.01  # pocketsphinx frame rate: 100 per second
@@ -44,14 +44,30 @@ def available() -> bool:
     return importlib.util.find_spec("pocketsphinx") is not None
 
 
+def new_decoder(purpose: str):
+    """A pocketsphinx en-us decoder at 16 kHz (one per use: alignment switches its search mode).
+    DependencyError naming `purpose` when pocketsphinx is missing."""
+    try:
+        from pocketsphinx import Decoder
+    except ImportError:
+        raise DependencyError(f"{purpose} needs pocketsphinx: pip install 'text2behaviour[eval]'") from None
+    return Decoder(samprate=RATE, loglevel="FATAL")
+
+
+def pcm16(wav: np.ndarray, sample_rate: int) -> bytes:
+    """Float mono waveform (any rate) -> 16 kHz little-endian PCM16 bytes for pocketsphinx."""
+    from text2behaviour.core.audio import resample
+
+    x = np.asarray(wav, dtype=np.float32)
+    if sample_rate != RATE:
+        x = resample(x, sample_rate, RATE)
+    return (np.clip(x, -1.0, 1.0) * 32767).astype("<i2").tobytes()
+
+
 def _decoder():
     global _DECODER
     if _DECODER is None:
-        try:
-            from pocketsphinx import Decoder
-        except ImportError:
-            raise DependencyError("forced alignment needs pocketsphinx: pip install 'text2behaviour[eval]'") from None
-        _DECODER = Decoder(samprate=RATE, loglevel="FATAL")
+        _DECODER = new_decoder("forced alignment")
     return _DECODER
 
 
@@ -80,8 +96,6 @@ def force_align(wav: np.ndarray, sample_rate: int, text: str) -> list[dict]:
     """(samples,) float waveform + its transcript -> [{word, start, end}] seconds, in order.
 
     Raises InputError when the transcript has no words or pocketsphinx cannot align it."""
-    from text2behaviour.core.audio import resample
-
     words = transcript_words(text)
     if not words:
         raise InputError(f"transcript has no words to align: {text[:60]!r}")
@@ -94,17 +108,16 @@ def force_align(wav: np.ndarray, sample_rate: int, text: str) -> list[dict]:
             if not pron:
                 raise InputError(f"forced alignment: no pronunciation for the word {w!r}")
             d.add_word(w, pron, True)
-    x = resample(np.asarray(wav, dtype=np.float32), sample_rate, RATE) if sample_rate != RATE else wav
     try:
         d.set_align_text(" ".join(words))
         d.start_utt()
-        d.process_raw((np.clip(x, -1.0, 1.0) * 32767).astype("<i2").tobytes(), full_utt=True)
+        d.process_raw(pcm16(wav, sample_rate), full_utt=True)
         d.end_utt()
         segs = list(d.seg() or [])
     except RuntimeError as e:
         raise InputError(f"forced alignment failed ({e})") from None
     out = [{"word": s.word.split("(")[0], "start": s.start_frame * FRAME_S, "end": (s.end_frame + 1) * FRAME_S}
-           for s in segs if not s.word.startswith("<") and not s.word.startswith("[") and s.word != "<sil>"]
+           for s in segs if not s.word.startswith(("<", "["))]  # <s>, </s>, <sil>, [NOISE]
     if len(out) != len(words):
         raise InputError(f"forced alignment placed {len(out)} of {len(words)} words (audio and transcript disagree?)")
     return out

@@ -154,9 +154,10 @@ def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int 
     rows = read_metadata(corpus / "metadata.csv", text_column)[: limit or None]
     symbols = default_symbols()
     w = _Writer(Path(out), melspec)
+    spec = melspec.to_dict()
     stamp = w.out / "mels" / "melspec.json"
-    reuse = stamp.is_file() and json.loads(stamp.read_text(encoding="utf-8")) == melspec.to_dict()
-    write_json_atomic(stamp, melspec.to_dict())
+    reuse = stamp.is_file() and json.loads(stamp.read_text(encoding="utf-8")) == spec
+    write_json_atomic(stamp, spec)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         warm_cache([t for _, t in rows], voice=voice)  # one espeak batch
@@ -177,7 +178,7 @@ def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int 
         it = {"id": uid, "text": text, "normalized": utt.normalized, "tokens": utt.symbols}
         dest = w.out / "mels" / f"{uid}.npy"
         cached = _cached_mel(dest, melspec.n_mels) if reuse else None
-        entries.append((it, cached, None if cached else (str(wav), str(dest), melspec.to_dict())))
+        entries.append((it, cached, None if cached else (str(wav), str(dest), spec)))
     jobs_todo = [j for _, _, j in entries if j]
     if log and len(jobs_todo) < len(entries):
         log(f"resuming: {len(entries) - len(jobs_todo)} of {len(entries)} mels already written")
@@ -255,6 +256,7 @@ class TTSDataset:
         self.mean = np.asarray(self.stats["mel_mean"], dtype=np.float32)[:, None]
         self.std = np.asarray(self.stats["mel_std"], dtype=np.float32)[:, None]
         self.durations = expected_durations([it["tokens"] for it in self.items], [it["frames"] for it in self.items])
+        self.positions = [self._positions(it["tokens"]) for it in self.items]  # once, not per batch
 
     def __len__(self) -> int:
         return len(self.items)
@@ -273,10 +275,10 @@ class TTSDataset:
         start = int(torch.randint(0, n - b + 1, (1,), generator=generator))
         return self.order[start : start + b]
 
-    def token_positions(self, i: int) -> np.ndarray:
-        """(N,) expected centre of each token of item i (end symbol included) as a fraction of
-        the utterance, from the corpus-wide expected durations (`expected_durations`)."""
-        toks = [*self.items[i]["tokens"], END_CLASS]
+    def _positions(self, tokens: list[str]) -> np.ndarray:
+        """(N,) expected centre of each token (end symbol included) as a fraction of the
+        utterance, from the corpus-wide expected durations (`expected_durations`)."""
+        toks = [*tokens, END_CLASS]
         d = np.array([self.durations.get(duration_class(t), 0.0) for t in toks]) + 1e-3
         c = np.cumsum(d)
         return ((c - d / 2) / c[-1]).astype(np.float32)
@@ -297,7 +299,7 @@ class TTSDataset:
         pos = torch.zeros(len(idx), n)
         for k, (x, m) in enumerate(zip(ids, mels, strict=False)):
             out_ids[k, : len(x)] = torch.tensor(x)
-            pos[k, : len(x)] = torch.from_numpy(self.token_positions(idx[k]))
+            pos[k, : len(x)] = torch.from_numpy(self.positions[idx[k]])
             out_mel[k, :, : m.shape[1]] = torch.from_numpy(m)
             gate[k, (m.shape[1] - 1) // r :] = 1.0  # the step holding the last frame, and after
         return {"ids": out_ids, "token_lens": torch.tensor([len(x) for x in ids]), "mels": out_mel,

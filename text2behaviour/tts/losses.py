@@ -23,7 +23,7 @@ class LossConfig:
     guided_sigma: float = 0.2
     guided_halflife: int = 5000  # steps for the guided weight to halve; 0 = constant
     guided_min: float = 0.0  # floor of the annealed weight
-    guided_prior: Literal["diagonal", "durations"] = "diagonal"  # durations: TTSDataset.token_positions
+    guided_prior: Literal["diagonal", "durations"] = "diagonal"  # durations: TTSDataset.positions
 
     def __post_init__(self) -> None:
         if self.guided_prior not in ("diagonal", "durations"):
