@@ -146,3 +146,36 @@ def test_unknown_config_key_is_rejected(tmp_path):
     write_synthetic(tmp_path / "data")
     with pytest.raises(ConfigError, match="did you mean"):
         train(None, tmp_path / "data", tmp_path / "run", ["model.enc_lstmm=3"], progress=False)
+
+
+def test_tiny_durations_model_learns_the_true_durations(tmp_path):
+    """Synthetic data holds every symbol for a known 2 + id % 3 frames: the jointly trained
+    aligner must find those boundaries, the duration predictor must learn them, and the
+    exported model must speak each token for about its true duration."""
+    write_synthetic(tmp_path / "data")
+    steps = 300
+    res = train(None, tmp_path / "data", tmp_path / "run",
+                ["arch='durations'", "preset='tiny'", "train.batch_size=4", "train.lr=5e-3", "train.log_every=10",
+                 "data.eval_items=1", "data.griffin_lim_iters=0", "loss.align_bin_start=100",
+                 f"train.max_steps={steps}", f"train.eval_every={steps}", f"train.ckpt_every={steps}"], progress=False)
+    assert res.status == "finished" and res.step == steps
+    lines = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    losses = [x["mel_post"] for x in lines if "mel_post" in x]
+    assert losses[-1] < 0.5 * losses[0]
+    state = load_checkpoint(res.checkpoint)
+    art = export_checkpoint(state, tmp_path / "tts.safetensors")
+    tts = TTS.from_artifact(art)
+    assert tts.has_durations
+    ds = TTSDataset(tmp_path / "data")
+    b = ds.collate(list(range(4)), 1)
+    true = [[2 + i % 3 for i in ids[:-1]] + [2] for ids in ds.ids]
+    with torch.no_grad():
+        out = tts.model(b["ids"], b["token_lens"], b["mels"], b["mel_lens"])
+    found = [out["durations"][k, : len(t)].numpy() for k, t in enumerate(true)]
+    exact = np.mean(np.concatenate([f == np.array(t) for f, t in zip(found, true, strict=True)]))
+    assert exact >= 0.8, exact  # an untrained aligner (prior only) gets ~0.3
+    pred = tts.decode([ds.ids[k] for k in range(4)])
+    err = np.concatenate([np.abs(p["alignment"].sum(0) - np.array(t)) for p, t in zip(pred, true, strict=True)])
+    assert err.mean() <= 0.6, err.mean()
+    o = tts.synthesize(TEXTS[1])
+    assert o.finished and np.isfinite(o.mel).all() and o.alignment.shape == (o.mel.shape[1], len(o.tokens))

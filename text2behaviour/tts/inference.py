@@ -1,4 +1,7 @@
-"""Text -> log-mel with a trained Tacotron: chunking, batched decoding, robust stopping, timings.
+"""Text -> log-mel with a trained acoustic model: chunking, batched decoding, robust stopping, timings.
+
+A duration-driven model (arch "durations") needs no stopping policy: it speaks each token for
+its predicted number of frames, and its alignment and token timings are those durations.
 
 Stopping (per chunk): the decoder stops when the stop gate fires AND the attention is on the
 last tokens AND at least `min_read` of the tokens have been read (the monotone attention path
@@ -179,13 +182,16 @@ class TTS:
     def from_artifact(cls, path: str | Path, device: str = "cpu") -> TTS:
         from text2behaviour.core.artifacts import load_artifact
         from text2behaviour.core.config import from_dict
-        from text2behaviour.tts.model import Tacotron, TacotronConfig
+        from text2behaviour.tts.model import DurationTacotron, DurationTacotronConfig, Tacotron, TacotronConfig
 
         art = load_artifact(path, kind="tts", device=device)
         art.require("symbols", "melspec")
         try:
-            cfg = from_dict(TacotronConfig, art.config)
-            model = Tacotron(cfg)
+            if art.config.get("arch") == "durations":
+                cfg, model_cls = from_dict(DurationTacotronConfig, art.config), DurationTacotron
+            else:
+                cfg, model_cls = from_dict(TacotronConfig, art.config), Tacotron
+            model = model_cls(cfg)
             model.load_state_dict(art.tensors)
         except Exception as e:
             raise ArtifactError(f"{path}: cannot build the TTS model from the artifact ({str(e).splitlines()[0]})") from e
@@ -202,12 +208,19 @@ class TTS:
     def silence_value(self) -> float:
         return math.log(self.melspec.log_floor)
 
-    def decode(self, seqs: list[list[int]]) -> list[dict]:
+    @property
+    def has_durations(self) -> bool:
+        """True for a duration-driven model (no attention, no stop gate: it cannot fail to stop)."""
+        return getattr(self.config, "arch", "attention") == "durations"
+
+    def decode(self, seqs: list[list[int]], pace: float = 1.0) -> list[dict]:
         """Batched free-running decoding of id sequences (each ending in the end id).
 
-        Returns per sequence: mel (n_mels, T) natural-log numpy, alignment (S, L), stopped
-        (bool: a proper stop), read (index the monotone attention path reached), coverage
-        (fraction of tokens, end symbol excluded, that were attended).
+        Returns per sequence: mel (n_mels, T) natural-log numpy, alignment (S, L) (S decoder
+        steps of r frames), stopped (bool: a proper stop), read (index the monotone attention
+        path reached), coverage (fraction of tokens, end symbol excluded, that were attended).
+        pace scales the predicted durations of a duration-driven model (> 1 faster); the
+        attention model ignores it (synthesize time-scales its output instead).
         """
         import torch
 
@@ -217,19 +230,41 @@ class TTS:
         with torch.no_grad():
             for b0 in range(0, len(order), cfg.batch_size):
                 idx = order[b0 : b0 + cfg.batch_size]
-                for i, res in zip(idx, self._decode_batch([seqs[i] for i in idx]), strict=False):
-                    results[i] = res
+                batch = [seqs[i] for i in idx]
+                res = self._infer_batch(batch, pace) if self.has_durations else self._decode_batch(batch)
+                for i, r in zip(idx, res, strict=False):
+                    results[i] = r
         return results  # type: ignore[return-value]
+
+    def _ids(self, seqs: list[list[int]]):
+        import torch
+
+        lens = torch.tensor([len(s) for s in seqs])
+        ids = torch.zeros(len(seqs), int(lens.max()), dtype=torch.long)
+        for i, s in enumerate(seqs):
+            ids[i, : len(s)] = torch.tensor(s)
+        return ids.to(self.device), lens
+
+    def _infer_batch(self, seqs: list[list[int]], pace: float) -> list[dict]:
+        ids, lens = self._ids(seqs)
+        out = self.model.infer(ids, lens.to(self.device), pace)
+        mel = self.denormalize(out["mel_post"]).cpu().numpy()
+        res = []
+        for i, s in enumerate(seqs):
+            d = out["durations"][i, : len(s)].long().cpu().numpy()
+            t = int(d.sum())
+            a = np.zeros((t, len(s)), dtype=np.float32)
+            a[np.arange(t), np.repeat(np.arange(len(s)), d)] = 1.0
+            res.append({"mel": mel[i, :, :t].astype(np.float32), "alignment": a, "stopped": True,
+                        "read": len(s) - 1, "coverage": float((d[:-1] > 0).mean()) if len(s) > 1 else 1.0})
+        return res
 
     def _decode_batch(self, seqs: list[list[int]]) -> list[dict]:
         import torch
 
         cfg, r, dev = self.inference, self.config.r, self.device
-        lens = torch.tensor([len(s) for s in seqs])
-        ids = torch.zeros(len(seqs), int(lens.max()), dtype=torch.long)
-        for i, s in enumerate(seqs):
-            ids[i, : len(s)] = torch.tensor(s)
-        memory = self.model.encode(ids.to(dev), lens)
+        ids, lens = self._ids(seqs)
+        memory = self.model.encode(ids, lens)
         state = self.model.init_state(memory, lens)
         caps = [math.ceil((cfg.max_frames_per_token * len(s) + cfg.cap_margin_frames) / r) for s in seqs]
         active = list(range(len(seqs)))
@@ -280,7 +315,8 @@ class TTS:
     # ------------------------------------------------------------------ synthesis
     def synthesize(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0,
                    seed: int = 0) -> TTSOutput:
-        """Text -> TTSOutput. pace > 1 speaks faster (time-scales the mel by 1 / pace)."""
+        """Text -> TTSOutput. pace > 1 speaks faster (a duration model scales its durations by
+        1 / pace; the attention model time-scales its mel)."""
         import torch
 
         if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
@@ -291,8 +327,8 @@ class TTS:
         seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)  # prenet dropout is on at inference: make it reproducible
-            decoded = iter(self.decode(seqs))
-        return self._join(utt, chunks, decoded, pace)
+            decoded = iter(self.decode(seqs, pace))
+        return self._join(utt, chunks, decoded, 1.0 if self.has_durations else pace)
 
     def _join(self, utt, chunks: list[Chunk], decoded, pace: float) -> TTSOutput:
         fps, r, n_tok = self.melspec.fps, self.config.r, len(utt.tokens)

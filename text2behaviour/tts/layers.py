@@ -1,4 +1,6 @@
-"""Tacotron building blocks: conv stacks, prenet, location-sensitive and dynamic convolution attention.
+"""Tacotron building blocks: conv stacks, prenet, location-sensitive and dynamic convolution
+attention; for the durations decoder, the alignment learner, monotonic alignment search and
+length regulation.
 
 Shapes: B batch, N input tokens, D feature dims. Attention modules share one signature:
     forward(query (B, Dq), memory (B, N, Dm), keys (B, N, A) | None, prev (B, N), cum (B, N),
@@ -11,7 +13,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-__all__ = ["ConvBlock", "Prenet", "LocationSensitiveAttention", "DynamicConvAttention", "beta_binomial"]
+__all__ = ["ConvBlock", "Prenet", "LocationSensitiveAttention", "DynamicConvAttention", "beta_binomial",
+           "AlignmentLearner", "monotonic_alignment", "expand_by_durations"]
 
 _NEG = -1e4  # large negative for masked energies (finite: keeps softmax gradients clean)
 
@@ -19,9 +22,10 @@ _NEG = -1e4  # large negative for masked energies (finite: keeps softmax gradien
 class ConvBlock(nn.Module):
     """Conv1d + BatchNorm + activation + dropout over (B, C, T), length preserving."""
 
-    def __init__(self, c_in: int, c_out: int, kernel: int, activation: str = "relu", dropout: float = 0.5) -> None:
+    def __init__(self, c_in: int, c_out: int, kernel: int, activation: str = "relu", dropout: float = 0.5,
+                 dilation: int = 1) -> None:
         super().__init__()
-        self.conv = nn.Conv1d(c_in, c_out, kernel, padding=kernel // 2)
+        self.conv = nn.Conv1d(c_in, c_out, kernel, padding=dilation * (kernel // 2), dilation=dilation)
         self.norm = nn.BatchNorm1d(c_out)
         self.act = {"relu": nn.ReLU(), "tanh": nn.Tanh(), "none": nn.Identity()}[activation]
         self.dropout = nn.Dropout(dropout)
@@ -149,3 +153,79 @@ def guided_attention_weights(n_tokens: torch.Tensor, n_steps: torch.Tensor, n_ma
     return w * valid
 
 
+
+
+class AlignmentLearner(nn.Module):
+    """Unsupervised text-to-mel alignment (the RAD-TTS / "one TTS alignment" aligner).
+
+    Keys from token embeddings, queries from mel frames; the soft alignment is a softmax over
+    tokens of the negative squared distance (B, T, N), plus a log prior. Trained with the
+    forward-sum (CTC) loss; monotonic_alignment turns it into hard durations.
+    """
+
+    def __init__(self, n_mels: int, text_dim: int, dim: int = 80, temperature: float = 0.0005) -> None:
+        super().__init__()
+        self.key = nn.Sequential(nn.Conv1d(text_dim, 2 * text_dim, 3, padding=1), nn.ReLU(), nn.Conv1d(2 * text_dim, dim, 1))
+        self.query = nn.Sequential(nn.Conv1d(n_mels, 2 * n_mels, 3, padding=1), nn.ReLU(),
+                                   nn.Conv1d(2 * n_mels, n_mels, 1), nn.ReLU(), nn.Conv1d(n_mels, dim, 1))
+        self.temperature = temperature
+
+    def forward(self, mels: torch.Tensor, text: torch.Tensor, mask: torch.Tensor,
+                log_prior: torch.Tensor | None = None) -> torch.Tensor:
+        """mels (B, n_mels, T), text (B, N, text_dim), mask (B, N) -> log soft alignment (B, T, N)."""
+        k = self.key(text.transpose(1, 2))  # (B, A, N)
+        q = self.query(mels)  # (B, A, T)
+        # squared distance as |q|^2 + |k|^2 - 2 q.k: a (B, A, T, N) difference tensor is hundreds of MB
+        dist = q.pow(2).sum(1).unsqueeze(2) + k.pow(2).sum(1).unsqueeze(1) - 2 * torch.bmm(q.transpose(1, 2), k)
+        energy = -self.temperature * dist
+        if log_prior is not None:
+            energy = energy + log_prior
+        return torch.log_softmax(energy.masked_fill(~mask.unsqueeze(1), _NEG), dim=-1)
+
+
+@torch.no_grad()
+def monotonic_alignment(logp: torch.Tensor, t_lens: torch.Tensor, n_lens: torch.Tensor) -> torch.Tensor:
+    """Monotonic alignment search (Glow-TTS): the most probable path that visits every token in
+    order, each for >= 1 frame. logp (B, T, N) -> hard (B, T, N) one-hot rows (zero past t_lens).
+    Needs t_lens >= n_lens. Vectorised over the batch; one loop over frames."""
+    b, t, n = logp.shape
+    neg = torch.finfo(logp.dtype).min / 4
+    lp = logp.detach().float().cpu()
+    q = torch.full((b, n), neg)
+    q[:, 0] = lp[:, 0, 0]
+    moved = torch.zeros(b, t, n, dtype=torch.bool)  # came from token j - 1 at frame i
+    for i in range(1, t):
+        shifted = torch.cat([torch.full((b, 1), neg), q[:, :-1]], dim=1)
+        moved[:, i] = shifted > q
+        q = torch.maximum(q, shifted) + lp[:, i]
+    mv = moved.numpy()
+    hard = torch.zeros(b, t, n)
+    h = hard.numpy()  # shares memory: filled in place
+    for k in range(b):
+        j = int(n_lens[k]) - 1
+        for i in range(int(t_lens[k]) - 1, -1, -1):
+            h[k, i, j] = 1.0
+            if j > 0 and (mv[k, i, j] or i == j):
+                j -= 1
+    return hard.to(logp.device)
+
+
+def expand_by_durations(memory: torch.Tensor, durations: torch.Tensor, t_max: int | None = None
+                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Length regulation. memory (B, N, D), durations (B, N) integer frames ->
+    (B, T, D) frames (each token repeated for its duration, zeros past the end),
+    (B, T, 2) position features: progress through the token (0..1) and log(1 + its duration),
+    and (B, T) bool, True at frames within the utterance."""
+    d = durations.long().clamp_min(0)
+    ends = d.cumsum(1)  # (B, N)
+    t = int(ends[:, -1].max()) if t_max is None else t_max
+    frames = torch.arange(t, device=memory.device).view(1, -1)
+    idx = torch.searchsorted(ends, frames.expand(d.shape[0], -1).contiguous(), right=True)  # token of each frame
+    valid = idx < d.shape[1]
+    idx = idx.clamp_max(d.shape[1] - 1)
+    out = torch.gather(memory, 1, idx.unsqueeze(-1).expand(-1, -1, memory.shape[2])) * valid.unsqueeze(-1)
+    dur = torch.gather(d, 1, idx).float()
+    start = torch.gather(ends, 1, idx).float() - dur
+    prog = (frames - start + 0.5) / dur.clamp_min(1.0)
+    pos = torch.stack([prog, torch.log1p(dur)], -1) * valid.unsqueeze(-1)
+    return out, pos, valid

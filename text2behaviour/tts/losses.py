@@ -1,4 +1,5 @@
-"""Tacotron training losses and alignment quality measures (training-side, not in the model)."""
+"""Training losses of the acoustic models and alignment quality measures (training-side, not in
+the models)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from torch.nn import functional as F
 
 from text2behaviour.tts.layers import guided_attention_weights
 
-__all__ = ["LossConfig", "tacotron_loss", "alignment_metrics"]
+__all__ = ["LossConfig", "tacotron_loss", "duration_model_loss", "alignment_log_prior", "alignment_metrics"]
 
 
 @dataclass
@@ -24,6 +25,12 @@ class LossConfig:
     guided_halflife: int = 5000  # steps for the guided weight to halve; 0 = constant
     guided_min: float = 0.0  # floor of the annealed weight
     guided_prior: Literal["diagonal", "durations"] = "diagonal"  # durations: TTSDataset.positions
+    # durations model (arch = "durations")
+    duration_weight: float = 1.0  # MSE of log(1 + frames) per token
+    align_weight: float = 1.0  # forward-sum (CTC) loss of the alignment learner
+    align_bin_weight: float = 1.0  # hard-vs-soft alignment agreement, from align_bin_start
+    align_bin_start: int = 1000
+    align_prior_sigma: float = 0.1  # Gaussian prior around the expected token positions; 0 = none
 
     def __post_init__(self) -> None:
         if self.guided_prior not in ("diagonal", "durations"):
@@ -33,12 +40,8 @@ class LossConfig:
 def tacotron_loss(out: dict, batch: dict, cfg: LossConfig, r: int, step: int) -> dict[str, torch.Tensor]:
     """Masked mel loss before/after postnet + weighted BCE on the gate + guided attention loss."""
     mels, mel_lens = batch["mels"], batch["mel_lens"]
-    b, nm, t = mels.shape
-    mask = (torch.arange(t, device=mels.device)[None, :] < mel_lens[:, None]).unsqueeze(1).float()
-    dist = F.l1_loss if cfg.mel == "l1" else F.mse_loss
-    denom = mask.sum() * nm
-    mel_pre = (dist(out["mel"], mels, reduction="none") * mask).sum() / denom
-    mel_post = (dist(out["mel_post"], mels, reduction="none") * mask).sum() / denom
+    t = mels.shape[2]
+    mel_pre, mel_post = _masked_mel_losses(out, batch, cfg)
     steps = -(-mel_lens // r)
     smask = (torch.arange(t // r, device=mels.device)[None, :] < steps[:, None]).float()
     gate = F.binary_cross_entropy_with_logits(out["gate"], batch["gate"], reduction="none",
@@ -53,6 +56,49 @@ def tacotron_loss(out: dict, batch: dict, cfg: LossConfig, r: int, step: int) ->
     loss = mel_pre + mel_post + cfg.gate_weight * gate + gw * guided
     return {"loss": loss, "mel_pre": mel_pre.detach(), "mel_post": mel_post.detach(), "gate": gate.detach(),
             "guided": guided.detach()}
+
+
+def _masked_mel_losses(out: dict, batch: dict, cfg: LossConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    mels, mel_lens = batch["mels"], batch["mel_lens"]
+    b, nm, t = mels.shape
+    mask = (torch.arange(t, device=mels.device)[None, :] < mel_lens[:, None]).unsqueeze(1).float()
+    dist = F.l1_loss if cfg.mel == "l1" else F.mse_loss
+    denom = mask.sum() * nm
+    return ((dist(out["mel"], mels, reduction="none") * mask).sum() / denom,
+            (dist(out["mel_post"], mels, reduction="none") * mask).sum() / denom)
+
+
+def alignment_log_prior(token_pos: torch.Tensor, token_lens: torch.Tensor, mel_lens: torch.Tensor, t_max: int,
+                        sigma: float) -> torch.Tensor:
+    """(B, T, N) log prior of the aligner (up to a constant): a Gaussian in relative time,
+    standard deviation `sigma`, around each token's expected centre (token_pos (B, N),
+    fractions of the utterance, from TTSDataset.positions)."""
+    t = (torch.arange(t_max, device=token_pos.device).view(1, -1, 1).float() + 0.5) / mel_lens.view(-1, 1, 1).float()
+    return -((token_pos.unsqueeze(1) - t) ** 2) / (2 * sigma**2)
+
+
+def duration_model_loss(out: dict, batch: dict, cfg: LossConfig, step: int) -> dict[str, torch.Tensor]:
+    """DurationTacotron: masked mel loss before/after the postnet, log-duration MSE, the
+    aligner's forward-sum loss (CTC over the soft alignment with a blank) and, from
+    `align_bin_start`, the binarisation loss pulling the soft alignment onto the hard one."""
+    mel_pre, mel_post = _masked_mel_losses(out, batch, cfg)
+    lens, mel_lens = batch["token_lens"], batch["mel_lens"]
+    n = out["log_dur"].shape[1]
+    tmask = (torch.arange(n, device=lens.device)[None] < lens[:, None]).float()
+    target = torch.log1p(out["durations"])
+    dur = (((out["log_dur"] - target) ** 2) * tmask).sum() / tmask.sum()
+    logp = out["align_logp"]  # (B, T, N)
+    blank = torch.full_like(logp[:, :, :1], -1.0)  # RAD-TTS's blank log-probability
+    lp = torch.log_softmax(torch.cat([blank, logp], -1), -1).transpose(0, 1)  # (T, B, N + 1)
+    targets = torch.arange(1, n + 1, device=lens.device).expand(len(lens), -1)
+    ctc = F.ctc_loss(lp, targets, mel_lens, lens, blank=0, reduction="none", zero_infinity=True)
+    ctc = (ctc / lens.float()).mean()
+    hard = out["alignment"]
+    binl = -(hard * logp.clamp_min(-1e3)).sum() / hard.sum()
+    bw = cfg.align_bin_weight if step >= cfg.align_bin_start else 0.0
+    loss = mel_pre + mel_post + cfg.duration_weight * dur + cfg.align_weight * ctc + bw * binl
+    return {"loss": loss, "mel_pre": mel_pre.detach(), "mel_post": mel_post.detach(), "duration": dur.detach(),
+            "align": ctc.detach(), "align_bin": binl.detach()}
 
 
 def alignment_metrics(a: np.ndarray, n_tokens: int, n_steps: int | None = None) -> dict[str, float]:

@@ -1,4 +1,9 @@
-"""Tacotron 2-style acoustic model: symbols -> log-mel frames, r frames per decoder step.
+"""Tacotron-style acoustic models: symbols -> log-mel frames.
+
+`Tacotron` (Tacotron 2: attention + autoregressive decoder, r frames per decoder step) and
+`DurationTacotron` (a non-attentive Tacotron: the same encoder, token durations from a duration
+predictor, a parallel convolutional decoder; durations for training come from an alignment
+learner trained jointly, so no external aligner is needed).
 
 Mels here are in the model's (normalised) space, (B, n_mels, T) at the MelSpec frame rate;
 denormalisation and stopping policy live in inference.py. State is explicit: `decode_step`
@@ -16,14 +21,18 @@ from torch import nn
 from torch.nn import functional as F
 
 from text2behaviour.tts.layers import (
+    AlignmentLearner,
     ConvBlock,
     DynamicConvAttention,
     LocationSensitiveAttention,
     Prenet,
+    expand_by_durations,
     init_weights,
+    monotonic_alignment,
 )
 
-__all__ = ["TacotronConfig", "Tacotron", "DecoderState", "PRESETS"]
+__all__ = ["TacotronConfig", "Tacotron", "DecoderState", "PRESETS", "DurationTacotronConfig", "DurationTacotron",
+           "DURATION_PRESETS"]
 
 
 @dataclass
@@ -123,6 +132,13 @@ class Encoder(nn.Module):
         return out
 
 
+def _postnet(cfg) -> nn.Sequential:
+    chans = [cfg.n_mels] + [cfg.postnet_channels] * (cfg.postnet_layers - 1)
+    blocks = [ConvBlock(a, b, cfg.postnet_kernel, "tanh", cfg.dropout) for a, b in zip(chans[:-1], chans[1:], strict=False)]
+    blocks.append(ConvBlock(chans[-1], cfg.n_mels, cfg.postnet_kernel, "none", cfg.dropout))
+    return nn.Sequential(*blocks)
+
+
 class Tacotron(nn.Module):
     def __init__(self, cfg: TacotronConfig) -> None:
         super().__init__()
@@ -139,10 +155,7 @@ class Tacotron(nn.Module):
         self.dec_rnn = nn.LSTMCell(cfg.att_rnn + dm, cfg.dec_rnn)
         self.proj = nn.Linear(cfg.dec_rnn + dm, cfg.n_mels * cfg.r)
         self.gate = nn.Linear(cfg.dec_rnn + dm, 1)
-        chans = [cfg.n_mels] + [cfg.postnet_channels] * (cfg.postnet_layers - 1)
-        blocks = [ConvBlock(a, b, cfg.postnet_kernel, "tanh", cfg.dropout) for a, b in zip(chans[:-1], chans[1:], strict=False)]
-        blocks.append(ConvBlock(chans[-1], cfg.n_mels, cfg.postnet_kernel, "none", cfg.dropout))
-        self.postnet = nn.Sequential(*blocks)
+        self.postnet = _postnet(cfg)
 
     # ------------------------------------------------------------------ pieces
     def encode(self, tokens: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
@@ -207,6 +220,140 @@ class Tacotron(nn.Module):
         mel = torch.cat(outs, dim=1).transpose(1, 2)  # (B, T, n_mels) -> (B, n_mels, T)
         return {"mel": mel, "mel_post": self.postnet_residual(mel), "gate": torch.stack(gates, 1),
                 "alignment": torch.stack(aligns, 1)}
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+
+@dataclass
+class DurationTacotronConfig:
+    arch: Literal["durations"] = "durations"
+    n_symbols: int = 100
+    n_mels: int = 80
+    embed_dim: int = 192
+    enc_conv_layers: int = 3
+    enc_conv_channels: int = 192
+    enc_kernel: int = 5
+    enc_lstm: int = 96  # per direction
+    dur_layers: int = 2
+    dur_channels: int = 192
+    dur_kernel: int = 3
+    dec_channels: int = 256
+    dec_kernel: int = 5
+    dec_dilations: list[int] = field(default_factory=lambda: [1, 2, 4, 1, 2, 4])
+    align_dim: int = 80
+    align_temperature: float = 0.0005
+    postnet_layers: int = 3
+    postnet_channels: int = 128
+    postnet_kernel: int = 5
+    dropout: float = 0.2  # encoder/postnet convs
+    dec_dropout: float = 0.1
+    dur_dropout: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.arch != "durations":
+            raise ValueError(f"model.arch must be 'durations' for this model, got {self.arch!r}")
+        if not self.dec_dilations or min(self.dec_dilations) < 1:
+            raise ValueError(f"model.dec_dilations must be a non-empty list of integers >= 1, got {self.dec_dilations}")
+
+    @property
+    def r(self) -> int:
+        """Frames per output step: one (alignments and timings are per frame)."""
+        return 1
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> DurationTacotronConfig:
+        if name not in DURATION_PRESETS:
+            raise ValueError(f"unknown preset {name!r}; choose {', '.join(DURATION_PRESETS)}")
+        return cls(**{**DURATION_PRESETS[name], **overrides})
+
+
+DURATION_PRESETS: dict[str, dict] = {
+    "tiny": dict(embed_dim=32, enc_conv_layers=1, enc_conv_channels=32, enc_lstm=32, dur_layers=1, dur_channels=32,
+                 dec_channels=32, dec_dilations=[1, 2], align_dim=16, postnet_layers=2, postnet_channels=32,
+                 dropout=0.0, dec_dropout=0.0, dur_dropout=0.0),
+    "small": dict(),
+    "base": dict(embed_dim=512, enc_conv_channels=512, enc_lstm=256, dur_channels=256, dec_channels=512,
+                 dec_dilations=[1, 2, 4, 8, 1, 2, 4, 8], postnet_layers=5, postnet_channels=512),
+}
+
+
+class DurationTacotron(nn.Module):
+    """Non-attentive Tacotron: encoder -> durations -> length regulation -> parallel decoder."""
+
+    def __init__(self, cfg: DurationTacotronConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        dm = 2 * cfg.enc_lstm
+        self.encoder = Encoder(cfg)
+        chans = [dm] + [cfg.dur_channels] * cfg.dur_layers
+        self.duration = nn.Sequential(*[ConvBlock(a, b, cfg.dur_kernel, "relu", cfg.dur_dropout)
+                                        for a, b in zip(chans[:-1], chans[1:], strict=False)])
+        self.duration_out = nn.Linear(chans[-1], 1)
+        self.aligner = AlignmentLearner(cfg.n_mels, cfg.embed_dim, cfg.align_dim, cfg.align_temperature)
+        self.dec_in = nn.Linear(dm + 2, cfg.dec_channels)
+        self.dec_blocks = nn.ModuleList(ConvBlock(cfg.dec_channels, cfg.dec_channels, cfg.dec_kernel, "relu",
+                                                  cfg.dec_dropout, dilation=d) for d in cfg.dec_dilations)
+        self.dec_out = nn.Linear(cfg.dec_channels, cfg.n_mels)
+        self.postnet = _postnet(cfg)
+
+    def encode(self, tokens: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        """(B, N) ids, (B,) lengths -> (B, N, Dm) memory."""
+        return self.encoder(tokens, lengths)
+
+    def log_durations(self, memory: torch.Tensor) -> torch.Tensor:
+        """(B, N, Dm) -> (B, N) predicted log(1 + frames) per token."""
+        return self.duration_out(self.duration(memory.transpose(1, 2)).transpose(1, 2)).squeeze(-1)
+
+    def decode(self, memory: torch.Tensor, durations: torch.Tensor, t_max: int | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+        """memory (B, N, Dm), durations (B, N) frames -> mel before the postnet (B, n_mels, T) and
+        the (B, 1, T) float mask of frames within each utterance. Activations past an
+        utterance's end are zeroed after every layer, so a batch decodes as its items alone."""
+        frames, pos, valid = expand_by_durations(memory, durations, t_max)
+        m = valid.unsqueeze(1).float()
+        x = self.dec_in(torch.cat([frames, pos], -1)).transpose(1, 2) * m
+        for blk in self.dec_blocks:
+            x = (x + blk(x)) * m
+        return self.dec_out(x.transpose(1, 2)).transpose(1, 2) * m, m
+
+    def postnet_residual(self, mel: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, n_mels, T) -> refined (B, n_mels, T) = mel + postnet(mel); mask (B, 1, T) as from decode."""
+        if mask is None:
+            return mel + self.postnet(mel)
+        x = mel
+        for blk in self.postnet:
+            x = blk(x) * mask
+        return mel + x
+
+    def forward(self, tokens: torch.Tensor, token_lens: torch.Tensor, mels: torch.Tensor, mel_lens: torch.Tensor,
+                log_prior: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Training pass with durations from the aligner's monotonic alignment search.
+
+        tokens (B, N), token_lens (B,), mels (B, n_mels, T), mel_lens (B,) (each >= its token
+        count), log_prior (B, T, N) optional alignment prior. Returns mel / mel_post
+        (B, n_mels, T), log_dur (B, N) predicted, durations (B, N) from the alignment,
+        align_logp (B, T, N) soft log alignment, alignment (B, T, N) hard.
+        """
+        memory = self.encode(tokens, token_lens)
+        mask = torch.arange(tokens.shape[1], device=tokens.device)[None] < token_lens[:, None]
+        logp = self.aligner(mels, self.encoder.embed(tokens), mask, log_prior)
+        hard = monotonic_alignment(logp, mel_lens, token_lens)
+        durations = hard.sum(1)
+        mel, m = self.decode(memory, durations, mels.shape[2])
+        return {"mel": mel, "mel_post": self.postnet_residual(mel, m), "log_dur": self.log_durations(memory),
+                "durations": durations, "align_logp": logp, "alignment": hard}
+
+    @torch.no_grad()
+    def infer(self, tokens: torch.Tensor, token_lens: torch.Tensor, pace: float = 1.0) -> dict[str, torch.Tensor]:
+        """tokens (B, N), token_lens (B,) -> mel_post (B, n_mels, T), durations (B, N) frames
+        (>= 1 for every real token, so every token is spoken), mel_lens (B,)."""
+        memory = self.encode(tokens, token_lens)
+        mask = torch.arange(tokens.shape[1], device=tokens.device)[None] < token_lens[:, None]
+        d = torch.expm1(self.log_durations(memory)).clamp_min(1.0)
+        d = torch.round(d / pace).clamp_min(1.0) * mask
+        mel = self.postnet_residual(*self.decode(memory, d))
+        return {"mel_post": mel, "durations": d, "mel_lens": d.sum(1).long()}
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

@@ -1,7 +1,9 @@
-"""Training wrapper for the Tacotron acoustic model on the core loop, and export.
+"""Training wrapper for the acoustic models on the core loop, and export.
 
-Config (TOML): top-level `preset` and `name`, tables [model] (TacotronConfig overrides of the
-preset), [loss] (LossConfig), [data] (DataConfig), [train] (core TrainConfig).
+Config (TOML): top-level `arch` ("attention": Tacotron 2, the default; "durations": the
+non-attentive DurationTacotron), `preset` and `name`, tables [model] (overrides of the preset),
+[loss] (LossConfig), [data] (DataConfig), [teacher] (scheduled sampling, attention only),
+[train] (core TrainConfig).
 """
 
 from __future__ import annotations
@@ -15,11 +17,27 @@ from typing import Any
 import numpy as np
 
 from text2behaviour.core.config import from_dict, load_config, to_dict
-from text2behaviour.core.errors import ArtifactError, ConfigError
+from text2behaviour.core.errors import ArtifactError, ConfigError, InputError
 from text2behaviour.core.train import TrainConfig, Trainer, TrainResult, TrainTask
 from text2behaviour.tts.data import TTSDataset
-from text2behaviour.tts.losses import LossConfig, alignment_metrics, tacotron_loss
-from text2behaviour.tts.model import PRESETS, Tacotron, TacotronConfig
+from text2behaviour.tts.losses import (
+    LossConfig,
+    alignment_log_prior,
+    alignment_metrics,
+    duration_model_loss,
+    tacotron_loss,
+)
+from text2behaviour.tts.model import (
+    DURATION_PRESETS,
+    PRESETS,
+    DurationTacotron,
+    DurationTacotronConfig,
+    Tacotron,
+    TacotronConfig,
+)
+
+ARCHS = {"attention": (Tacotron, TacotronConfig, PRESETS), "durations": (DurationTacotron, DurationTacotronConfig,
+                                                                          DURATION_PRESETS)}
 
 __all__ = ["DataConfig", "TeacherConfig", "TTSRunConfig", "TTSTask", "train", "export_checkpoint", "griffin_lim"]
 
@@ -56,6 +74,7 @@ class TeacherConfig:
 @dataclass
 class TTSRunConfig:
     name: str = "tts"
+    arch: str = "attention"
     preset: str = "small"
     model: dict[str, Any] = field(default_factory=dict)
     loss: LossConfig = field(default_factory=LossConfig)
@@ -63,14 +82,19 @@ class TTSRunConfig:
     teacher: TeacherConfig = field(default_factory=TeacherConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
 
-    def model_config(self, n_symbols: int, n_mels: int) -> TacotronConfig:
-        if self.preset not in PRESETS:
-            raise ConfigError(f"preset: unknown {self.preset!r}; choose {', '.join(PRESETS)}")
-        for k in ("n_symbols", "n_mels"):
+    def __post_init__(self) -> None:
+        if self.arch not in ARCHS:
+            raise ConfigError(f"arch: unknown {self.arch!r}; choose {', '.join(ARCHS)}")
+
+    def model_config(self, n_symbols: int, n_mels: int) -> TacotronConfig | DurationTacotronConfig:
+        _, cls, presets = ARCHS[self.arch]
+        if self.preset not in presets:
+            raise ConfigError(f"preset: unknown {self.preset!r}; choose {', '.join(presets)}")
+        for k in ("n_symbols", "n_mels", "arch"):
             if k in self.model:
-                raise ConfigError(f"model.{k} comes from the prepared data; remove it from the config")
+                raise ConfigError(f"model.{k} comes from the prepared data or `arch`; remove it from the config")
         try:
-            return from_dict(TacotronConfig, {**PRESETS[self.preset], **self.model, "n_symbols": n_symbols, "n_mels": n_mels},
+            return from_dict(cls, {**presets[self.preset], **self.model, "n_symbols": n_symbols, "n_mels": n_mels},
                              "model")
         except ValueError as e:
             raise ConfigError(str(e)) from e
@@ -83,7 +107,12 @@ class TTSTask(TrainTask):
         super().__init__()
         self.cfg, self.data = cfg, data
         self.model_cfg = cfg.model_config(len(data.symbols), data.melspec.n_mels)
-        self.modules["tacotron"] = Tacotron(self.model_cfg)
+        if cfg.arch == "durations":  # the alignment search gives every token (end symbol included) >= 1 frame
+            short = [it["id"] for it in data.items if it["frames"] < len(it["tokens"]) + 1]
+            if short:
+                raise InputError(f"{data.root}: {len(short)} utterance(s) have fewer mel frames than tokens "
+                                 f"(first: {short[0]}); arch 'durations' needs at least one frame per token")
+        self.modules["tacotron"] = ARCHS[cfg.arch][0](self.model_cfg)  # key kept for checkpoint compatibility
 
     def batch(self, step: int, generator) -> dict:
         return self.data.collate(self.data.sample(generator, self.cfg.train.batch_size), self.model_cfg.r)
@@ -91,6 +120,12 @@ class TTSTask(TrainTask):
     def training_step(self, batch: dict, step: int) -> dict:
         dev = self.trainer.device if self.trainer else "cpu"
         b = {k: (v.to(dev) if hasattr(v, "to") else v) for k, v in batch.items()}
+        if self.cfg.arch == "durations":
+            sigma = self.cfg.loss.align_prior_sigma
+            prior = (alignment_log_prior(b["token_pos"], b["token_lens"], b["mel_lens"], b["mels"].shape[2], sigma)
+                     if sigma > 0 else None)
+            out = self.modules["tacotron"](b["ids"], b["token_lens"], b["mels"], b["mel_lens"], log_prior=prior)
+            return duration_model_loss(out, b, self.cfg.loss, step)
         p = self.cfg.teacher.at(step)
         out = self.modules["tacotron"](b["ids"], b["token_lens"], b["mels"], self_feed=p)
         losses = tacotron_loss(out, b, self.cfg.loss, self.model_cfg.r, step)
@@ -117,7 +152,10 @@ class TTSTask(TrainTask):
         idx = self.data.order[:: max(1, len(self.data) // max(self.cfg.data.eval_items, 1))][: self.cfg.data.eval_items]
         b = self.data.collate(idx, self.model_cfg.r)
         dev = next(model.parameters()).device
-        out = model(b["ids"].to(dev), b["token_lens"].to(dev), b["mels"].to(dev))
+        if self.cfg.arch == "durations":
+            out = model(b["ids"].to(dev), b["token_lens"].to(dev), b["mels"].to(dev), b["mel_lens"].to(dev))
+        else:
+            out = model(b["ids"].to(dev), b["token_lens"].to(dev), b["mels"].to(dev))
         out_dir.mkdir(parents=True, exist_ok=True)
         metrics: dict[str, list] = {"monotonic": [], "focus": [], "coverage": [], "finished": []}
         tts = TTS(model, self.model_cfg, self.data.symbols, self.data.melspec,
