@@ -1,6 +1,7 @@
 """`small` preset training step time and frames per second on CPU threads.
 
-    .venv/bin/python benchmarks/tts_train_step.py [--threads 2] [--batch 16] [--frames 400] [--steps 5]
+    .venv/bin/python benchmarks/tts_train_step.py [--arch attention|durations] [--threads 2] [--batch 16]
+        [--frames 400] [--steps 5]
 
 Synthetic batch (random ids and mels) of `frames` mel frames per utterance (LJSpeech's mean
 is about 570 frames); forward + loss + backward + Adam step, median over `steps`.
@@ -12,8 +13,8 @@ import time
 
 import torch
 
-from text2behaviour.tts.losses import LossConfig, tacotron_loss
-from text2behaviour.tts.model import Tacotron, TacotronConfig
+from text2behaviour.tts.losses import LossConfig, duration_model_loss, tacotron_loss
+from text2behaviour.tts.model import DurationTacotron, DurationTacotronConfig, Tacotron, TacotronConfig
 
 
 def main() -> None:
@@ -25,11 +26,15 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--preset", default="small")
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--arch", choices=["attention", "durations"], default="attention")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=INT", help="model config overrides, e.g. dec_channels=192")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
-    cfg = TacotronConfig.preset(a.preset, n_symbols=170)
-    model = Tacotron(cfg).to(a.device).train()
+    over = {k: int(v) for k, v in (x.split("=", 1) for x in a.set)}
+    durations = a.arch == "durations"
+    cfg = (DurationTacotronConfig if durations else TacotronConfig).preset(a.preset, n_symbols=170, **over)
+    model = (DurationTacotron if durations else Tacotron)(cfg).to(a.device).train()
     opt = torch.optim.Adam(model.parameters(), 1e-3)
     t = a.frames // cfg.r * cfg.r
     batch = {
@@ -42,8 +47,12 @@ def main() -> None:
     times = []
     for i in range(a.steps + 1):
         t0 = time.perf_counter()
-        out = model(batch["ids"], batch["token_lens"], batch["mels"])
-        loss = tacotron_loss(out, batch, LossConfig(), cfg.r, i)["loss"]
+        if durations:
+            out = model(batch["ids"], batch["token_lens"], batch["mels"], batch["mel_lens"])
+            loss = duration_model_loss(out, batch, LossConfig(), i)["loss"]
+        else:
+            out = model(batch["ids"], batch["token_lens"], batch["mels"])
+            loss = tacotron_loss(out, batch, LossConfig(), cfg.r, i)["loss"]
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -52,7 +61,7 @@ def main() -> None:
         if i:  # first step warms up
             times.append(time.perf_counter() - t0)
     med = statistics.median(times)
-    print(f"preset {a.preset}: {model.num_parameters() / 1e6:.2f} M parameters, r={cfg.r}, device {a.device}, threads {a.threads}")
+    print(f"{a.arch} preset {a.preset}: {model.num_parameters() / 1e6:.2f} M parameters, r={cfg.r}, device {a.device}, threads {a.threads}")
     print(f"batch {a.batch} x {t} frames x {a.tokens} tokens: {med:.2f} s/step (median of {a.steps}), "
           f"{a.batch * t / med:,.0f} mel frames/s, {a.batch * t / 86.13 / med:.1f} s of audio/s")
 

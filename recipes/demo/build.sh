@@ -4,6 +4,7 @@
 # Every stage is resumable: rerun the same command after any interruption.
 #
 #   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-gesture export evaluate
+#                                               (and train-tts-attention: the previous default TTS, for comparison)
 #   TTS_STEPS=20000 GESTURE_STEPS=8000 bash recipes/demo/build.sh train-tts
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -14,7 +15,8 @@ RUNS=${RUNS:-runs/demo}
 MODELS=text2behaviour/assets/models
 HOURS=${HOURS:-2}
 TTS_STEPS=${TTS_STEPS:-10000}  # the shipped model's step
-TTS_PHASE1_STEPS=${TTS_PHASE1_STEPS:-5548}  # diagonal-guided phase; then the durations-guided phase
+ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
+ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
 GESTURE_STEPS=${GESTURE_STEPS:-8000}
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 
@@ -24,20 +26,25 @@ stage_prepare() {
   [ -f "$DATA/tts-prep/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$DATA/tts-prep"
   [ -f "$DATA/gesture-prep/manifest.jsonl" ] || $T2B prepare gesture "$DATA/gesture" -o "$DATA/gesture-prep"
 }
-# Two phases, as the shipped model was trained (docs/MODEL_CARD.md): tts.toml as written up to
-# TTS_PHASE1_STEPS (alignment learned under a diagonal guide; scheduled sampling to 0.5 from step
-# 4750), then the guide follows expected token durations at constant weight, so that breaths and
-# fillers get their real time in the attention instead of being crossed in one decoder step.
-tts_phase() {  # max_steps, extra --set overrides...
+# The shipped TTS: the non-attentive model (tts_durations.toml), one phase.
+stage_train_tts() {
+  OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_durations.toml --data "$DATA/tts-prep" \
+    --run "$RUNS/tts-durations" --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS"
+}
+# The previous default, an attention Tacotron (tts.toml), for comparison: two phases, tts.toml as
+# written up to ATT_PHASE1_STEPS (alignment under a diagonal guide; scheduled sampling to 0.5 from
+# step 4750), then the guide follows expected token durations at constant weight, so that breaths
+# and fillers get their real time in the attention instead of being crossed in one decoder step.
+att_phase() {  # max_steps, extra --set overrides...
   local steps=$1; shift
   OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts.toml --data "$DATA/tts-prep" --run "$RUNS/tts" \
     --set train.max_steps="$steps" --set train.num_threads="$THREADS" "$@"
 }
-stage_train_tts() {
+stage_train_tts_attention() {
   local last
   last=$(ls "$RUNS/tts"/ckpt-*.pt 2>/dev/null | tail -1 | sed 's/.*ckpt-0*//; s/\.pt$//' || true)
-  [ "${last:-0}" -ge "$TTS_PHASE1_STEPS" ] || tts_phase "$TTS_PHASE1_STEPS"
-  tts_phase "$TTS_STEPS" --set loss.guided_prior=durations --set loss.guided_halflife=0 --set loss.guided_weight=1.0 \
+  [ "${last:-0}" -ge "$ATT_PHASE1_STEPS" ] || att_phase "$ATT_PHASE1_STEPS"
+  att_phase "$ATT_STEPS" --set loss.guided_prior=durations --set loss.guided_halflife=0 --set loss.guided_weight=1.0 \
     --set loss.guided_sigma=0.12
 }
 stage_train_gesture() {
@@ -46,7 +53,7 @@ stage_train_gesture() {
 }
 stage_export() {
   mkdir -p "$MODELS"
-  $T2B export "$RUNS/tts" -o "$MODELS/tts-demo.safetensors"
+  $T2B export "$RUNS/tts-durations" -o "$MODELS/tts-demo.safetensors"
   $T2B export "$RUNS/gesture" -o "$MODELS/gesture-demo.safetensors"
 }
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }

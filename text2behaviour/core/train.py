@@ -128,7 +128,8 @@ class TrainTask:
 
     # -- optional
     def param_groups(self) -> dict[str, list]:
-        """Optimiser name -> parameters. Default: one optimiser 'main' over all modules."""
+        """Optimiser name -> parameters, or torch parameter-group dicts (a group's own "lr" is
+        scaled by the schedule like cfg.lr). Default: one optimiser 'main' over all modules."""
         params = [p for m in self.modules.values() for p in m.parameters() if p.requires_grad]
         return {"main": params}
 

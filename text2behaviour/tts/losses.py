@@ -31,6 +31,7 @@ class LossConfig:
     align_bin_weight: float = 1.0  # hard-vs-soft alignment agreement, from align_bin_start
     align_bin_start: int = 1000
     align_prior_sigma: float = 0.1  # Gaussian prior around the expected token positions; 0 = none
+    align_lr_scale: float = 3.0  # the aligner's learning rate / train.lr (it converged 3x faster measured so)
 
     def __post_init__(self) -> None:
         if self.guided_prior not in ("diagonal", "durations"):

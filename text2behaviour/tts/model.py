@@ -238,16 +238,16 @@ class DurationTacotronConfig:
     dur_layers: int = 2
     dur_channels: int = 192
     dur_kernel: int = 3
-    dec_channels: int = 256
+    dec_channels: int = 192
     dec_kernel: int = 5
     dec_dilations: list[int] = field(default_factory=lambda: [1, 2, 4, 1, 2, 4])
     align_dim: int = 80
-    align_temperature: float = 0.0005
+    align_temperature: float = 0.01  # RAD-TTS uses 0.0005 on raw log-mels; ours are normalised to unit variance
     postnet_layers: int = 3
     postnet_channels: int = 128
     postnet_kernel: int = 5
     dropout: float = 0.2  # encoder/postnet convs
-    dec_dropout: float = 0.1
+    dec_dropout: float = 0.0  # measured: decoder dropout masks cost a third of a CPU training step
     dur_dropout: float = 0.1
 
     def __post_init__(self) -> None:
@@ -272,7 +272,7 @@ DURATION_PRESETS: dict[str, dict] = {
     "tiny": dict(embed_dim=32, enc_conv_layers=1, enc_conv_channels=32, enc_lstm=32, dur_layers=1, dur_channels=32,
                  dec_channels=32, dec_dilations=[1, 2], align_dim=16, postnet_layers=2, postnet_channels=32,
                  dropout=0.0, dec_dropout=0.0, dur_dropout=0.0),
-    "small": dict(),
+    "small": dict(),  # 2.7 M parameters; trains on 2 CPU cores (recipes/demo/tts_durations.toml)
     "base": dict(embed_dim=512, enc_conv_channels=512, enc_lstm=256, dur_channels=256, dec_channels=512,
                  dec_dilations=[1, 2, 4, 8, 1, 2, 4, 8], postnet_layers=5, postnet_channels=512),
 }

@@ -117,19 +117,31 @@ class TTSTask(TrainTask):
     def batch(self, step: int, generator) -> dict:
         return self.data.collate(self.data.sample(generator, self.cfg.train.batch_size), self.model_cfg.r)
 
+    def param_groups(self) -> dict[str, list]:
+        model = self.modules["tacotron"]
+        if self.cfg.arch != "durations":
+            return super().param_groups()
+        aligner = {id(p) for p in model.aligner.parameters()}
+        return {"main": [{"params": [p for p in model.parameters() if id(p) not in aligner]},
+                         {"params": list(model.aligner.parameters()),
+                          "lr": self.cfg.train.lr * self.cfg.loss.align_lr_scale}]}
+
     def training_step(self, batch: dict, step: int) -> dict:
         dev = self.trainer.device if self.trainer else "cpu"
         b = {k: (v.to(dev) if hasattr(v, "to") else v) for k, v in batch.items()}
         if self.cfg.arch == "durations":
-            sigma = self.cfg.loss.align_prior_sigma
-            prior = (alignment_log_prior(b["token_pos"], b["token_lens"], b["mel_lens"], b["mels"].shape[2], sigma)
-                     if sigma > 0 else None)
-            out = self.modules["tacotron"](b["ids"], b["token_lens"], b["mels"], b["mel_lens"], log_prior=prior)
+            out = self._durations_forward(self.modules["tacotron"], b)
             return duration_model_loss(out, b, self.cfg.loss, step)
         p = self.cfg.teacher.at(step)
         out = self.modules["tacotron"](b["ids"], b["token_lens"], b["mels"], self_feed=p)
         losses = tacotron_loss(out, b, self.cfg.loss, self.model_cfg.r, step)
         return {**losses, "self_feed": p} if p > 0 else losses
+
+    def _durations_forward(self, model, b: dict) -> dict:
+        sigma = self.cfg.loss.align_prior_sigma
+        prior = (alignment_log_prior(b["token_pos"], b["token_lens"], b["mel_lens"], b["mels"].shape[2], sigma)
+                 if sigma > 0 else None)
+        return model(b["ids"], b["token_lens"], b["mels"], b["mel_lens"], log_prior=prior)
 
     def checkpoint_meta(self) -> dict[str, Any]:
         return {
@@ -153,7 +165,7 @@ class TTSTask(TrainTask):
         b = self.data.collate(idx, self.model_cfg.r)
         dev = next(model.parameters()).device
         if self.cfg.arch == "durations":
-            out = model(b["ids"].to(dev), b["token_lens"].to(dev), b["mels"].to(dev), b["mel_lens"].to(dev))
+            out = self._durations_forward(model, {k: (v.to(dev) if hasattr(v, "to") else v) for k, v in b.items()})
         else:
             out = model(b["ids"].to(dev), b["token_lens"].to(dev), b["mels"].to(dev))
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -168,7 +180,8 @@ class TTSTask(TrainTask):
             for key in ("monotonic", "focus", "coverage"):
                 metrics[key].append(m[key])
             uid = self.data.items[i]["id"]
-            _plot_alignment(a, out_dir / f"{uid}-teacher.png", f"step {step} {uid} (teacher forced)")
+            how = "aligner" if self.cfg.arch == "durations" else "teacher forced"
+            _plot_alignment(a, out_dir / f"{uid}-teacher.png", f"step {step} {uid} ({how})")
             dec = tts.decode([self.data.ids[i]])[0]
             metrics["finished"].append(float(dec["stopped"] and dec["coverage"] == 1.0))
             _plot_alignment(dec["alignment"], out_dir / f"{uid}-free.png", f"step {step} {uid} (free running)")
