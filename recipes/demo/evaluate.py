@@ -57,11 +57,15 @@ def prompts(n: int, seed: int = 0) -> list[str]:
 
 
 def stop_test(s: Synthesizer, texts: list[str]) -> dict:
+    """Every prompt must finish with every token attended (by construction for a durations
+    model); seconds per character and the longest phone show that none babbles or stalls."""
     ok, t0, audio = 0, time.perf_counter(), 0.0
-    failures = []
+    failures, rate, longest_phone = [], [], 0.0
     for i, t in enumerate(texts):
         out = s.tts.synthesize(t)
         audio += out.duration_s
+        rate.append(out.duration_s / len(t))
+        longest_phone = max([longest_phone] + [k["end"] - k["start"] for k in out.tokens if k["kind"] == "phone"])
         if out.finished:
             ok += 1
         else:
@@ -72,7 +76,8 @@ def stop_test(s: Synthesizer, texts: list[str]) -> dict:
     return {"prompts": len(texts), "finished": ok, "success_rate": ok / len(texts),
             "long_paragraphs": len(long), "long_finished": sum(1 for i in long if i not in failures),
             "longest_chars": len(texts[longest]), "longest_finished": longest not in failures,
-            "failed_prompt_indices": failures[:20], "mel_rtf": el / max(audio, 1e-9)}
+            "failed_prompt_indices": failures[:20], "mel_rtf": el / max(audio, 1e-9),
+            "seconds_per_char_min_max": [min(rate), max(rate)], "longest_phone_s": longest_phone}
 
 
 def wer_test(s: Synthesizer, heldout: list[str]) -> dict:

@@ -69,3 +69,22 @@ def test_make_demo_writes_four_synchronous_files(tmp_path):
     assert (tmp_path / "demo.mp4").stat().st_size > 0
     kinds = {t["kind"] for t in rec["tokens"]}
     assert {"breath", "filler"} <= kinds
+
+
+def test_shipped_speech_is_intelligible():
+    """pocketsphinx reads the shipped TTS (through Griffin-Lim) on ten sentences that are not
+    in its training corpus. Measured with the step-1000 durations model: 15.7 % WER on 15
+    held-out sentences vs the teacher's 11.8 %; the previous attention model: ~89 %."""
+    from text2behaviour.evaluation.asr import norm_words, transcribe, wer
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+    from text2behaviour.tts import align
+
+    if not align.available():
+        pytest.skip("pocketsphinx is not installed")
+    s = Synthesizer.load(need=("tts", "vocoder"))
+    refs, hyps = [], []
+    for text in SENTENCES:
+        sp = s.speak(text)
+        refs.append(" ".join(norm_words(text)))
+        hyps.append(transcribe(sp.wav, sp.sample_rate))
+    assert wer(refs, hyps) < 0.35, list(zip(refs, hyps, strict=True))

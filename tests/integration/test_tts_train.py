@@ -45,17 +45,18 @@ def test_tiny_model_overfits_four_utterances_with_monotonic_alignment(tmp_path):
     b = ds.collate(list(range(4)), model.cfg.r)
     with torch.no_grad():
         out = model(b["ids"], b["token_lens"], b["mels"])
-    # Training differs slightly from process to process (float non-determinism, even on one
-    # thread): over 10 runs argmax coverage was 0.83-1.0 per utterance, once 0.5 for one of them.
+    # Initial weights come from train.seed, so this is the same in every process and test order
+    # (measured: 0.93, 0.87, 0.96, 0.92). Before, the weights depended on what had run earlier in
+    # the process, and coverage ranged from 0.3 to 1.0.
     cov = []
     for k in range(4):
         steps_k = -(-int(b["mel_lens"][k]) // model.cfg.r)
         m = alignment_metrics(out["alignment"][k].numpy(), int(b["token_lens"][k]), steps_k)
         assert m["monotonic"] >= 0.95, m
         assert m["end"] >= 0.9, m
-        assert m["coverage"] >= 0.5, m  # an untrained alignment covers ~0.1-0.3
+        assert m["coverage"] >= 0.75, m  # an untrained alignment covers ~0.1-0.3
         cov.append(m["coverage"])
-    assert np.mean(cov) >= 0.8, cov
+    assert np.mean(cov) >= 0.85, cov
     assert (tmp_path / "run" / "eval" / f"step-{steps:08d}").is_dir()
     assert list((tmp_path / "run" / "eval" / f"step-{steps:08d}").glob("*-teacher.png"))
     # export -> load -> synthesise a training sentence
@@ -147,6 +148,12 @@ def test_unknown_config_key_is_rejected(tmp_path):
     write_synthetic(tmp_path / "data")
     with pytest.raises(ConfigError, match="did you mean"):
         train(None, tmp_path / "data", tmp_path / "run", ["model.enc_lstmm=3"], progress=False)
+    with pytest.raises(ConfigError, match="arch: unknown 'transformer'"):
+        train(None, tmp_path / "data", tmp_path / "run", ["arch='transformer'"], progress=False)
+    with pytest.raises(ConfigError, match="dec_dilations"):  # a durations-model key, checked for that model
+        train(None, tmp_path / "data", tmp_path / "run", ["arch='durations'", "model.dec_dilations=[]"], progress=False)
+    with pytest.raises(ConfigError, match="model.r"):  # an attention-model key is unknown to the durations model
+        train(None, tmp_path / "data", tmp_path / "run", ["arch='durations'", "model.r=2"], progress=False)
 
 
 MANY = [f"{a} {b} {c}." for a, b, c in zip(
@@ -197,3 +204,18 @@ def test_tiny_durations_model_learns_the_true_durations(tmp_path):
     assert err.mean() <= 0.6, err.mean()
     o = tts.synthesize(TEXTS[1])
     assert o.finished and np.isfinite(o.mel).all() and o.alignment.shape == (o.mel.shape[1], len(o.tokens))
+
+
+def test_initial_weights_come_from_the_config_seed(tmp_path):
+    write_synthetic(tmp_path / "data")
+    states = []
+    for k, rng in enumerate((1, 2)):
+        torch.manual_seed(rng)  # whatever ran before in the process must not matter
+        res = train(None, tmp_path / "data", tmp_path / f"run{k}",
+                    TINY + ["train.max_steps=1", "train.eval_every=100", "train.ckpt_every=1"], progress=False)
+        states.append(load_checkpoint(res.checkpoint)["modules"]["tacotron"])
+    assert all(torch.equal(states[0][n], states[1][n]) for n in states[0])
+    other = train(None, tmp_path / "data", tmp_path / "run-seed", TINY + ["train.max_steps=1", "train.eval_every=100",
+                  "train.ckpt_every=1", "train.seed=7"], progress=False)
+    w = load_checkpoint(other.checkpoint)["modules"]["tacotron"]
+    assert not torch.equal(w["encoder.embed.weight"], states[0]["encoder.embed.weight"])

@@ -199,7 +199,10 @@ def train_gesture(data_dir: str | os.PathLike, run_dir: str | os.PathLike,
     """Train (or resume) in run_dir; returns core.train.TrainResult."""
     from text2behaviour.core.train import Trainer
 
+    import torch
+
     cfg = cfg or GestureTrainConfig()
+    torch.manual_seed(cfg.train.seed)  # initial weights from the config's seed, not from whatever ran before
     task = GestureTask(data_dir, cfg)
     run_cfg = {**to_dict(cfg), "data": str(data_dir)}
     return Trainer(task, cfg.train, run_dir, run_config=run_cfg, progress=progress).fit()

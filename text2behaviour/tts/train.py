@@ -258,8 +258,11 @@ def load_run_config(config: str | os.PathLike | None, overrides: list[str] | Non
 def train(config: str | os.PathLike | None, data: str | os.PathLike, run: str | os.PathLike,
           overrides: list[str] | None = None, progress: bool = True) -> TrainResult:
     """`t2b train tts`: build the task from a prepared folder and run (or resume) training."""
+    import torch
+
     cfg = load_run_config(config, overrides)
     ds = TTSDataset(data, cfg.data.max_frames, cfg.data.max_tokens)
+    torch.manual_seed(cfg.train.seed)  # initial weights from the config's seed, not from whatever ran before
     task = TTSTask(cfg, ds)
     return Trainer(task, cfg.train, run, run_config=to_dict(cfg), progress=progress).fit()
 

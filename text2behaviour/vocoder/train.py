@@ -274,6 +274,7 @@ def train_vocoder(
 ) -> TrainResult:
     """`t2b train vocoder`: train (or resume) in run_dir; returns the loop's result."""
     cfg = load_train_config(config_path, overrides, quick)
+    torch.manual_seed(cfg.train.seed)  # initial weights from the config's seed, not from whatever ran before
     task = VocoderTask(cfg, data_dir, run_dir)
     return Trainer(task, cfg.train, run_dir, run_config=to_dict(cfg), progress=progress).fit()
 
