@@ -102,3 +102,20 @@ def test_ljspeech_recipe(tmp_path):
     man = [json.loads(x) for x in (tmp_path / "out" / "manifest.jsonl").read_text().splitlines()]
     assert [m["id"] for m in man] == ["LJ001-0001", "LJ001-0002"] and "first" in man[1]["text"]
     assert all((tmp_path / "out" / m["mel"]).is_file() for m in man)
+
+
+def test_every_recipe_tts_config_builds_its_model():
+    """The TOML files the recipes and docs point at resolve to a model (no stale keys)."""
+    from pathlib import Path
+
+    from text2behaviour.tts.model import DurationTacotron, Tacotron
+    from text2behaviour.tts.train import ARCHS, load_run_config
+
+    root = Path(__file__).resolve().parents[2] / "recipes"
+    configs = sorted(p for p in root.glob("*/tts*.toml"))
+    assert {p.name for p in configs} >= {"tts.toml", "tts_durations.toml", "tts_small.toml"}
+    for p in configs:
+        cfg = load_run_config(p)
+        model = ARCHS[cfg.arch][0](cfg.model_config(170, 80))
+        assert isinstance(model, DurationTacotron if cfg.arch == "durations" else Tacotron), p
+        assert 1e6 < model.num_parameters() < 6e6, (p, model.num_parameters())
