@@ -98,7 +98,7 @@ def test_aligner_prior_moves_the_hard_alignment():
 
 
 def test_batched_inference_equals_single_items_and_every_token_is_spoken():
-    model, cfg = _tiny()
+    model, cfg = _tiny(enc_conv_layers=2, dur_layers=2)  # stacked convs: padding must not leak in
     tts = TTS.from_model(model, cfg, SYMS, MelSpec())
     seqs = [SYMS.encode(list("hɛloʊ")) + [SYMS.end_id], SYMS.encode(list("ab")) + [SYMS.end_id]]
     both = tts.decode(seqs)

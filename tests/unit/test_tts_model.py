@@ -170,3 +170,15 @@ def test_long_paragraph_terminates_within_cap():
     assert len(out.tokens) == len(utt.tokens)
     assert sum(c["tokens"] for c in out.chunks) >= sum(t.kind not in ("space",) for t in utt.tokens)
     assert out.alignment.shape[1] == len(utt.tokens)
+
+
+def test_encoder_output_does_not_depend_on_batch_padding():
+    torch.manual_seed(0)
+    cfg = TacotronConfig.preset("tiny", n_symbols=len(SYMS), enc_conv_layers=3)
+    model = Tacotron(cfg).eval()
+    ids = torch.randint(3, len(SYMS), (2, 9))
+    ids[1, 4:] = 0
+    with torch.no_grad():
+        both = model.encode(ids, torch.tensor([9, 4]))
+        alone = model.encode(ids[1:, :4], torch.tensor([4]))
+    assert torch.allclose(both[1, :4], alone[0], atol=1e-6)

@@ -125,7 +125,12 @@ class Encoder(nn.Module):
         self.lstm = nn.LSTM(chans[-1], cfg.enc_lstm, batch_first=True, bidirectional=True)
 
     def forward(self, tokens: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
-        x = self.convs(self.embed(tokens).transpose(1, 2)).transpose(1, 2)
+        # zero the padding after every conv, so an utterance encodes the same alone or in a batch
+        m = (torch.arange(tokens.shape[1], device=tokens.device)[None] < lengths.to(tokens.device)[:, None]).unsqueeze(1)
+        x = self.embed(tokens).transpose(1, 2)
+        for conv in self.convs:
+            x = conv(x) * m
+        x = x.transpose(1, 2)
         packed = nn.utils.rnn.pack_padded_sequence(x, lengths.cpu(), batch_first=True, enforce_sorted=False)
         out, _ = self.lstm(packed)
         out, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True, total_length=tokens.shape[1])
@@ -301,9 +306,13 @@ class DurationTacotron(nn.Module):
         """(B, N) ids, (B,) lengths -> (B, N, Dm) memory."""
         return self.encoder(tokens, lengths)
 
-    def log_durations(self, memory: torch.Tensor) -> torch.Tensor:
-        """(B, N, Dm) -> (B, N) predicted log(1 + frames) per token."""
-        return self.duration_out(self.duration(memory.transpose(1, 2)).transpose(1, 2)).squeeze(-1)
+    def log_durations(self, memory: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """(B, N, Dm) memory, (B, N) bool mask -> (B, N) predicted log(1 + frames) per token."""
+        m = mask.unsqueeze(1).float()
+        x = memory.transpose(1, 2)
+        for blk in self.duration:
+            x = blk(x) * m
+        return self.duration_out(x.transpose(1, 2)).squeeze(-1)
 
     def decode(self, memory: torch.Tensor, durations: torch.Tensor, t_max: int | None = None
                ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -341,7 +350,7 @@ class DurationTacotron(nn.Module):
         hard = monotonic_alignment(logp, mel_lens, token_lens)
         durations = hard.sum(1)
         mel, m = self.decode(memory, durations, mels.shape[2])
-        return {"mel": mel, "mel_post": self.postnet_residual(mel, m), "log_dur": self.log_durations(memory),
+        return {"mel": mel, "mel_post": self.postnet_residual(mel, m), "log_dur": self.log_durations(memory, mask),
                 "durations": durations, "align_logp": logp, "alignment": hard}
 
     @torch.no_grad()
@@ -350,7 +359,7 @@ class DurationTacotron(nn.Module):
         (>= 1 for every real token, so every token is spoken), mel_lens (B,)."""
         memory = self.encode(tokens, token_lens)
         mask = torch.arange(tokens.shape[1], device=tokens.device)[None] < token_lens[:, None]
-        d = torch.expm1(self.log_durations(memory)).clamp_min(1.0)
+        d = torch.expm1(self.log_durations(memory, mask)).clamp_min(1.0)
         d = torch.round(d / pace).clamp_min(1.0) * mask
         mel = self.postnet_residual(*self.decode(memory, d))
         return {"mel_post": mel, "durations": d, "mel_lens": d.sum(1).long()}
