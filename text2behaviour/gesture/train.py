@@ -197,9 +197,9 @@ class GestureTask(TrainTask):
 def train_gesture(data_dir: str | os.PathLike, run_dir: str | os.PathLike,
                   cfg: GestureTrainConfig | None = None, progress: bool = True):
     """Train (or resume) in run_dir; returns core.train.TrainResult."""
-    from text2behaviour.core.train import Trainer
-
     import torch
+
+    from text2behaviour.core.train import Trainer
 
     cfg = cfg or GestureTrainConfig()
     torch.manual_seed(cfg.train.seed)  # initial weights from the config's seed, not from whatever ran before

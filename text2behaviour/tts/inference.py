@@ -182,7 +182,12 @@ class TTS:
     def from_artifact(cls, path: str | Path, device: str = "cpu") -> TTS:
         from text2behaviour.core.artifacts import load_artifact
         from text2behaviour.core.config import from_dict
-        from text2behaviour.tts.model import DurationTacotron, DurationTacotronConfig, Tacotron, TacotronConfig
+        from text2behaviour.tts.model import (
+            DurationTacotron,
+            DurationTacotronConfig,
+            Tacotron,
+            TacotronConfig,
+        )
 
         art = load_artifact(path, kind="tts", device=device)
         art.require("symbols", "melspec")
