@@ -14,7 +14,12 @@ import time
 import torch
 
 from text2behaviour.tts.losses import LossConfig, duration_model_loss, tacotron_loss
-from text2behaviour.tts.model import DurationTacotron, DurationTacotronConfig, Tacotron, TacotronConfig
+from text2behaviour.tts.model import (
+    DurationTacotron,
+    DurationTacotronConfig,
+    Tacotron,
+    TacotronConfig,
+)
 
 
 def main() -> None:
