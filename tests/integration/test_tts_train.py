@@ -190,7 +190,7 @@ def test_tiny_durations_model_learns_the_true_durations(tmp_path):
     table = default_symbols()
     true = [[2 + table.id(ds.symbols.to_list()[i]) % 3 for i in ids[:-1]] + [2] for ids in ds.ids]
     assert [sum(t) for t in true] == [it["frames"] for it in ds.items]
-    prior = alignment_log_prior(b["token_pos"], b["token_lens"], b["mel_lens"], b["mels"].shape[2], 0.1)
+    prior = alignment_log_prior(b["token_pos"], b["mel_lens"], b["mels"].shape[2], 0.1)
     with torch.no_grad():
         out = tts.model(b["ids"], b["token_lens"], b["mels"], b["mel_lens"], log_prior=prior)
     # boundary error in frames: an untrained aligner (the prior alone) is off by ~3 on average.

@@ -68,7 +68,7 @@ def test_forward_durations_follow_the_alignment_and_losses_backpropagate():
     lens, mel_lens = torch.tensor([7, 5]), torch.tensor([20, 12])
     mels = torch.randn(2, 80, 20)
     pos = torch.linspace(0, 1, 7).repeat(2, 1)
-    prior = alignment_log_prior(pos, lens, mel_lens, 20, 0.1)
+    prior = alignment_log_prior(pos, mel_lens, 20, 0.1)
     out = model(ids, lens, mels, mel_lens, log_prior=prior)
     assert out["mel"].shape == out["mel_post"].shape == (2, 80, 20)
     assert out["durations"].sum(1).tolist() == [20, 12]
@@ -89,7 +89,7 @@ def test_aligner_prior_moves_the_hard_alignment():
     mels, text = torch.randn(1, 80, 30), torch.randn(1, 3, 16)
     mask = torch.ones(1, 3, dtype=torch.bool)
     for centres in ([0.1, 0.2, 0.6], [0.3, 0.8, 0.95]):
-        prior = alignment_log_prior(torch.tensor([centres]), torch.tensor([3]), torch.tensor([30]), 30, 0.05)
+        prior = alignment_log_prior(torch.tensor([centres]), torch.tensor([30]), 30, 0.05)
         d = monotonic_alignment(al(mels, text, mask, prior * 100), torch.tensor([30]), torch.tensor([3])).sum(1)[0]
         # a strong prior puts each boundary midway between neighbouring centres
         cuts = 30 * (np.array(centres[:-1]) + np.array(centres[1:])) / 2

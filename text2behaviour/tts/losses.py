@@ -31,7 +31,7 @@ class LossConfig:
     align_bin_weight: float = 1.0  # hard-vs-soft alignment agreement, from align_bin_start
     align_bin_start: int = 1000
     align_prior_sigma: float = 0.1  # Gaussian prior around the expected token positions; 0 = none
-    align_lr_scale: float = 3.0  # the aligner's learning rate / train.lr (it converged 3x faster measured so)
+    align_lr_scale: float = 3.0  # aligner lr / train.lr (demo corpus: forward-sum 2.2 at step 600, vs 4.8 at 1x)
 
     def __post_init__(self) -> None:
         if self.guided_prior not in ("diagonal", "durations"):
@@ -61,7 +61,7 @@ def tacotron_loss(out: dict, batch: dict, cfg: LossConfig, r: int, step: int) ->
 
 def _masked_mel_losses(out: dict, batch: dict, cfg: LossConfig) -> tuple[torch.Tensor, torch.Tensor]:
     mels, mel_lens = batch["mels"], batch["mel_lens"]
-    b, nm, t = mels.shape
+    _, nm, t = mels.shape
     mask = (torch.arange(t, device=mels.device)[None, :] < mel_lens[:, None]).unsqueeze(1).float()
     dist = F.l1_loss if cfg.mel == "l1" else F.mse_loss
     denom = mask.sum() * nm
@@ -69,8 +69,7 @@ def _masked_mel_losses(out: dict, batch: dict, cfg: LossConfig) -> tuple[torch.T
             (dist(out["mel_post"], mels, reduction="none") * mask).sum() / denom)
 
 
-def alignment_log_prior(token_pos: torch.Tensor, token_lens: torch.Tensor, mel_lens: torch.Tensor, t_max: int,
-                        sigma: float) -> torch.Tensor:
+def alignment_log_prior(token_pos: torch.Tensor, mel_lens: torch.Tensor, t_max: int, sigma: float) -> torch.Tensor:
     """(B, T, N) log prior of the aligner (up to a constant): a Gaussian in relative time,
     standard deviation `sigma`, around each token's expected centre (token_pos (B, N),
     fractions of the utterance, from TTSDataset.positions)."""

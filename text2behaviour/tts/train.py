@@ -139,7 +139,7 @@ class TTSTask(TrainTask):
 
     def _durations_forward(self, model, b: dict) -> dict:
         sigma = self.cfg.loss.align_prior_sigma
-        prior = (alignment_log_prior(b["token_pos"], b["token_lens"], b["mel_lens"], b["mels"].shape[2], sigma)
+        prior = (alignment_log_prior(b["token_pos"], b["mel_lens"], b["mels"].shape[2], sigma)
                  if sigma > 0 else None)
         return model(b["ids"], b["token_lens"], b["mels"], b["mel_lens"], log_prior=prior)
 
