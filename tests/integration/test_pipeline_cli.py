@@ -54,6 +54,7 @@ def test_synth_writes_four_synchronous_files(models, tmp_path):
     assert rec["durations"]["motion_frames"] == b.n_frames
     assert rec["models"]["tts"]["name"] and rec["models"]["gesture"]["name"]
     assert all(rec["models"][k]["path"].endswith(".safetensors") for k in ("tts", "gesture"))
+    assert rec["models"]["tts"]["arch"] == "attention"  # the tiny test model; the shipped one is "durations"
     probe = subprocess.run(["ffprobe", "-v", "error", "-show_entries", "stream=codec_type,duration", "-of", "json",
                             str(tmp_path / "hi.mp4")], capture_output=True, text=True, check=True)
     streams = {s["codec_type"]: float(s["duration"]) for s in json.loads(probe.stdout)["streams"]}

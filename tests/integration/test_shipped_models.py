@@ -67,6 +67,7 @@ def test_make_demo_writes_four_synchronous_files(tmp_path):
     bvh = read_bvh(tmp_path / "demo.bvh")
     assert bvh.n_frames == round(audio_info(tmp_path / "demo.wav")["duration_s"] * bvh.fps)
     assert (tmp_path / "demo.mp4").stat().st_size > 0
+    assert rec["models"]["tts"]["arch"] == "durations" and rec["models"]["tts"]["train_step"] > 0
     kinds = {t["kind"] for t in rec["tokens"]}
     assert {"breath", "filler"} <= kinds
 
