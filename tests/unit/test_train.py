@@ -54,6 +54,8 @@ def test_resume_is_exact(tmp_path):
     assert len(la) == len(lb) == 20
     assert la == lb  # bit-exact, step for step
     assert la[-1] < la[0]
+    again = Trainer(TinyTask(), _cfg(max_steps=15), tmp_path / "b", progress=False).fit()  # already past it
+    assert again.status == "finished" and again.step == 20 and again.checkpoint == r2.checkpoint
 
 
 def test_interrupt_saves_and_resumes_exactly(tmp_path):

@@ -371,7 +371,7 @@ class Trainer:
         progress = _Progress(self.cfg.max_steps, self.step, self._stream, self._progress_enabled)
         last: dict[str, float] = {}
         status: Literal["finished", "interrupted"] = "finished"
-        ckpt = None
+        ckpt = latest_checkpoint(self.run_dir)  # the resumed one, if a finished run is fitted again
         try:
             while self.step < self.cfg.max_steps:
                 if self.stop_requested:
