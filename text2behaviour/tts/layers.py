@@ -14,9 +14,14 @@ from torch import nn
 from torch.nn import functional as F
 
 __all__ = ["ConvBlock", "Prenet", "LocationSensitiveAttention", "DynamicConvAttention", "beta_binomial",
-           "AlignmentLearner", "monotonic_alignment", "expand_by_durations"]
+           "AlignmentLearner", "monotonic_alignment", "expand_by_durations", "sequence_mask"]
 
 _NEG = -1e4  # large negative for masked energies (finite: keeps softmax gradients clean)
+
+
+def sequence_mask(lengths: torch.Tensor, n: int) -> torch.Tensor:
+    """(B,) lengths -> (B, n) bool, True at positions < length (on the lengths' device)."""
+    return torch.arange(n, device=lengths.device)[None] < lengths[:, None]
 
 
 class ConvBlock(nn.Module):

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from text2behaviour.tts.layers import guided_attention_weights
+from text2behaviour.tts.layers import guided_attention_weights, sequence_mask
 
 __all__ = ["LossConfig", "tacotron_loss", "duration_model_loss", "alignment_log_prior", "alignment_metrics"]
 
@@ -44,7 +44,7 @@ def tacotron_loss(out: dict, batch: dict, cfg: LossConfig, r: int, step: int) ->
     t = mels.shape[2]
     mel_pre, mel_post = _masked_mel_losses(out, batch, cfg)
     steps = -(-mel_lens // r)
-    smask = (torch.arange(t // r, device=mels.device)[None, :] < steps[:, None]).float()
+    smask = sequence_mask(steps, t // r).float()
     gate = F.binary_cross_entropy_with_logits(out["gate"], batch["gate"], reduction="none",
                                               pos_weight=torch.tensor(cfg.gate_pos_weight, device=mels.device))
     gate = (gate * smask).sum() / smask.sum()
@@ -62,7 +62,7 @@ def tacotron_loss(out: dict, batch: dict, cfg: LossConfig, r: int, step: int) ->
 def _masked_mel_losses(out: dict, batch: dict, cfg: LossConfig) -> tuple[torch.Tensor, torch.Tensor]:
     mels, mel_lens = batch["mels"], batch["mel_lens"]
     _, nm, t = mels.shape
-    mask = (torch.arange(t, device=mels.device)[None, :] < mel_lens[:, None]).unsqueeze(1).float()
+    mask = sequence_mask(mel_lens, t).unsqueeze(1).float()
     dist = F.l1_loss if cfg.mel == "l1" else F.mse_loss
     denom = mask.sum() * nm
     return ((dist(out["mel"], mels, reduction="none") * mask).sum() / denom,
@@ -84,7 +84,7 @@ def duration_model_loss(out: dict, batch: dict, cfg: LossConfig, step: int) -> d
     mel_pre, mel_post = _masked_mel_losses(out, batch, cfg)
     lens, mel_lens = batch["token_lens"], batch["mel_lens"]
     n = out["log_dur"].shape[1]
-    tmask = (torch.arange(n, device=lens.device)[None] < lens[:, None]).float()
+    tmask = sequence_mask(lens, n).float()
     target = torch.log1p(out["durations"])
     dur = (((out["log_dur"] - target) ** 2) * tmask).sum() / tmask.sum()
     logp = out["align_logp"]  # (B, T, N)

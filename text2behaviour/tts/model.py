@@ -29,6 +29,7 @@ from text2behaviour.tts.layers import (
     expand_by_durations,
     init_weights,
     monotonic_alignment,
+    sequence_mask,
 )
 
 __all__ = ["TacotronConfig", "Tacotron", "DecoderState", "PRESETS", "DurationTacotronConfig", "DurationTacotron",
@@ -75,9 +76,13 @@ class TacotronConfig:
 
     @classmethod
     def preset(cls, name: str, **overrides) -> TacotronConfig:
-        if name not in PRESETS:
-            raise ValueError(f"unknown preset {name!r}; choose {', '.join(PRESETS)}")
-        return cls(**{**PRESETS[name], **overrides})
+        return _from_preset(cls, PRESETS, name, overrides)
+
+
+def _from_preset(cls, presets: dict[str, dict], name: str, overrides: dict):
+    if name not in presets:
+        raise ValueError(f"unknown preset {name!r}; choose {', '.join(presets)}")
+    return cls(**{**presets[name], **overrides})
 
 
 PRESETS: dict[str, dict] = {
@@ -126,7 +131,7 @@ class Encoder(nn.Module):
 
     def forward(self, tokens: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
         # zero the padding after every conv, so an utterance encodes the same alone or in a batch
-        m = (torch.arange(tokens.shape[1], device=tokens.device)[None] < lengths.to(tokens.device)[:, None]).unsqueeze(1)
+        m = sequence_mask(lengths.to(tokens.device), tokens.shape[1]).unsqueeze(1)
         x = self.embed(tokens).transpose(1, 2)
         for conv in self.convs:
             x = conv(x) * m
@@ -137,6 +142,26 @@ class Encoder(nn.Module):
         return out
 
 
+class _MelModel(nn.Module):
+    """What both acoustic models share: the postnet and a parameter count."""
+
+    postnet: nn.Sequential
+
+    def postnet_residual(self, mel: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, n_mels, T) -> refined (B, n_mels, T) = mel + postnet(mel). With mask (B, 1, T)
+        (as from DurationTacotron.decode), activations past each utterance's end are zeroed
+        after every layer."""
+        if mask is None:
+            return mel + self.postnet(mel)
+        x = mel
+        for blk in self.postnet:
+            x = blk(x) * mask
+        return mel + x
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+
 def _postnet(cfg) -> nn.Sequential:
     chans = [cfg.n_mels] + [cfg.postnet_channels] * (cfg.postnet_layers - 1)
     blocks = [ConvBlock(a, b, cfg.postnet_kernel, "tanh", cfg.dropout) for a, b in zip(chans[:-1], chans[1:], strict=False)]
@@ -144,7 +169,7 @@ def _postnet(cfg) -> nn.Sequential:
     return nn.Sequential(*blocks)
 
 
-class Tacotron(nn.Module):
+class Tacotron(_MelModel):
     def __init__(self, cfg: TacotronConfig) -> None:
         super().__init__()
         self.cfg = cfg
@@ -169,7 +194,7 @@ class Tacotron(nn.Module):
 
     def init_state(self, memory: torch.Tensor, lengths: torch.Tensor) -> DecoderState:
         b, n, dm = memory.shape
-        mask = torch.arange(n, device=memory.device).unsqueeze(0) < lengths.to(memory.device).unsqueeze(1)
+        mask = sequence_mask(lengths.to(memory.device), n)
         z = memory.new_zeros
         w0 = init_weights(z(b, n), mask)
         return DecoderState(z(b, self.cfg.att_rnn), z(b, self.cfg.att_rnn), z(b, self.cfg.dec_rnn), z(b, self.cfg.dec_rnn),
@@ -186,10 +211,6 @@ class Tacotron(nn.Module):
         frames = self.proj(h).view(-1, self.cfg.r, self.cfg.n_mels)
         gate = self.gate(h).squeeze(-1)
         return frames, gate, DecoderState(att_h, att_c, dec_h, dec_c, context, w, s.cum + w, s.memory, s.keys, s.mask)
-
-    def postnet_residual(self, mel: torch.Tensor) -> torch.Tensor:
-        """(B, n_mels, T) -> refined (B, n_mels, T) = mel + postnet(mel)."""
-        return mel + self.postnet(mel)
 
     # ------------------------------------------------------------------ teacher forcing
     def forward(self, tokens: torch.Tensor, token_lens: torch.Tensor, mels: torch.Tensor,
@@ -225,9 +246,6 @@ class Tacotron(nn.Module):
         mel = torch.cat(outs, dim=1).transpose(1, 2)  # (B, T, n_mels) -> (B, n_mels, T)
         return {"mel": mel, "mel_post": self.postnet_residual(mel), "gate": torch.stack(gates, 1),
                 "alignment": torch.stack(aligns, 1)}
-
-    def num_parameters(self) -> int:
-        return sum(p.numel() for p in self.parameters())
 
 
 @dataclass
@@ -268,9 +286,7 @@ class DurationTacotronConfig:
 
     @classmethod
     def preset(cls, name: str, **overrides) -> DurationTacotronConfig:
-        if name not in DURATION_PRESETS:
-            raise ValueError(f"unknown preset {name!r}; choose {', '.join(DURATION_PRESETS)}")
-        return cls(**{**DURATION_PRESETS[name], **overrides})
+        return _from_preset(cls, DURATION_PRESETS, name, overrides)
 
 
 DURATION_PRESETS: dict[str, dict] = {
@@ -283,7 +299,7 @@ DURATION_PRESETS: dict[str, dict] = {
 }
 
 
-class DurationTacotron(nn.Module):
+class DurationTacotron(_MelModel):
     """Non-attentive Tacotron: encoder -> durations -> length regulation -> parallel decoder."""
 
     def __init__(self, cfg: DurationTacotronConfig) -> None:
@@ -326,15 +342,6 @@ class DurationTacotron(nn.Module):
             x = (x + blk(x)) * m
         return self.dec_out(x.transpose(1, 2)).transpose(1, 2) * m, m
 
-    def postnet_residual(self, mel: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
-        """(B, n_mels, T) -> refined (B, n_mels, T) = mel + postnet(mel); mask (B, 1, T) as from decode."""
-        if mask is None:
-            return mel + self.postnet(mel)
-        x = mel
-        for blk in self.postnet:
-            x = blk(x) * mask
-        return mel + x
-
     def forward(self, tokens: torch.Tensor, token_lens: torch.Tensor, mels: torch.Tensor, mel_lens: torch.Tensor,
                 log_prior: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Training pass with durations from the aligner's monotonic alignment search.
@@ -345,7 +352,7 @@ class DurationTacotron(nn.Module):
         align_logp (B, T, N) soft log alignment, alignment (B, T, N) hard.
         """
         memory = self.encode(tokens, token_lens)
-        mask = torch.arange(tokens.shape[1], device=tokens.device)[None] < token_lens[:, None]
+        mask = sequence_mask(token_lens, tokens.shape[1])
         logp = self.aligner(mels, self.encoder.embed(tokens), mask, log_prior)
         hard = monotonic_alignment(logp, mel_lens, token_lens)
         durations = hard.sum(1)
@@ -358,11 +365,8 @@ class DurationTacotron(nn.Module):
         """tokens (B, N), token_lens (B,) -> mel_post (B, n_mels, T), durations (B, N) frames
         (>= 1 for every real token, so every token is spoken), mel_lens (B,)."""
         memory = self.encode(tokens, token_lens)
-        mask = torch.arange(tokens.shape[1], device=tokens.device)[None] < token_lens[:, None]
+        mask = sequence_mask(token_lens, tokens.shape[1])
         d = torch.expm1(self.log_durations(memory, mask)).clamp_min(1.0)
         d = torch.round(d / pace).clamp_min(1.0) * mask
         mel = self.postnet_residual(*self.decode(memory, d))
         return {"mel_post": mel, "durations": d, "mel_lens": d.sum(1).long()}
-
-    def num_parameters(self) -> int:
-        return sum(p.numel() for p in self.parameters())

@@ -128,7 +128,7 @@ class TTSTask(TrainTask):
 
     def training_step(self, batch: dict, step: int) -> dict:
         dev = self.trainer.device if self.trainer else "cpu"
-        b = {k: (v.to(dev) if hasattr(v, "to") else v) for k, v in batch.items()}
+        b = _to(batch, dev)
         if self.cfg.arch == "durations":
             out = self._durations_forward(self.modules["tacotron"], b)
             return duration_model_loss(out, b, self.cfg.loss, step)
@@ -165,7 +165,7 @@ class TTSTask(TrainTask):
         b = self.data.collate(idx, self.model_cfg.r)
         dev = next(model.parameters()).device
         if self.cfg.arch == "durations":
-            out = self._durations_forward(model, {k: (v.to(dev) if hasattr(v, "to") else v) for k, v in b.items()})
+            out = self._durations_forward(model, _to(b, dev))
         else:
             out = model(b["ids"].to(dev), b["token_lens"].to(dev), b["mels"].to(dev))
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -194,6 +194,11 @@ class TTSTask(TrainTask):
         model.train()
         del torch
         return {k: float(np.mean(v)) for k, v in metrics.items() if v}
+
+
+def _to(batch: dict, dev) -> dict:
+    """A collated batch with its tensors on `dev` (index lists stay as they are)."""
+    return {k: (v.to(dev) if hasattr(v, "to") else v) for k, v in batch.items()}
 
 
 def _save_npy(path: Path, arr: np.ndarray) -> None:
