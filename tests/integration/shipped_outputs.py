@@ -1,0 +1,96 @@
+"""Outputs of the shipped models (text2behaviour/assets/models) pinned by a committed fixture.
+
+`compute()` runs the shipped TTS on two fixed sentences (log-mel, token timings), Griffin-Lim
+on the first mel (waveform), and the shipped gesture model on a fixed synthetic waveform (two
+samples with fixed seeds: model features and the BVH channels). The fixture
+tests/fixtures/shipped_outputs.npz holds those arrays plus a fingerprint of the machine that
+wrote it; test_shipped_outputs.py compares against it.
+
+Regenerate it (only when a change of outputs is intended, e.g. a retrained shipped model or a
+new BVH root convention; say so in the commit message):
+
+    .venv/bin/python -m tests.integration.shipped_outputs
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURE = ROOT / "tests" / "fixtures" / "shipped_outputs.npz"
+MODELS = ROOT / "text2behaviour" / "assets" / "models"
+SENTENCES = ("Hello, this is a test.", "Um, well. [breath] Yes.")
+GESTURE_SR, GESTURE_SECONDS, GESTURE_SEED = 16000, 2.0, 7
+
+
+def fingerprint() -> str:
+    """Library versions and CPU model: outputs are expected bit-identical where this matches."""
+    import torch
+
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"torch {torch.__version__}; numpy {np.__version__}; {platform.machine()}; {cpu}"
+
+
+def fixed_wav() -> np.ndarray:
+    """2 s of speech-like noise: seeded noise under a 4 Hz syllable envelope with a pause."""
+    rng = np.random.default_rng(0)
+    t = np.arange(int(GESTURE_SR * GESTURE_SECONDS)) / GESTURE_SR
+    env = np.clip(np.sin(2 * np.pi * 4.0 * t), 0, None) * (t < 1.4)
+    return (0.3 * env * rng.standard_normal(t.size)).astype(np.float32)
+
+
+def compute() -> dict[str, np.ndarray]:
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the thread count can change float summation order
+    try:
+        return _compute()
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _compute() -> dict[str, np.ndarray]:
+    import torch
+
+    from text2behaviour.gesture.inference import GestureModel
+    from text2behaviour.tts.inference import TTS
+    from text2behaviour.vocoder import load_vocoder
+
+    out: dict[str, np.ndarray] = {}
+    tts = TTS.from_artifact(MODELS / "tts-demo.safetensors")
+    for i, text in enumerate(SENTENCES):
+        o = tts.synthesize(text, seed=0)
+        out[f"mel{i}"] = np.asarray(o.mel, np.float32)
+        out[f"timings{i}"] = np.array([[t["start"], t["end"]] for t in o.tokens], np.float64)
+    voc = load_vocoder("griffinlim", melspec=tts.melspec)
+    with torch.no_grad():
+        out["wav0"] = voc(torch.from_numpy(out["mel0"])[None])[0].numpy().astype(np.float32)
+    g = GestureModel.from_artifact(MODELS / "gesture-demo.safetensors")
+    motion = g.sample(fixed_wav(), GESTURE_SR, temperature=0.8, seed=GESTURE_SEED, n_samples=2)
+    out["motion"] = np.asarray(motion, np.float32)
+    out["bvh"] = np.stack([g.to_bvh(m).motion for m in motion])
+    return out
+
+
+def main() -> None:
+    arrays = compute()
+    FIXTURE.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(FIXTURE, fingerprint=np.array(fingerprint()), **arrays)
+    sizes = ", ".join(f"{k} {v.shape}" for k, v in arrays.items())
+    print(f"wrote {FIXTURE} ({FIXTURE.stat().st_size / 1e3:.0f} kB): {sizes}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
