@@ -4,15 +4,12 @@ import numpy as np
 import pytest
 import torch
 
+from text2behaviour.core import spectral as gl
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import MelSpec
-from text2behaviour.vocoder import griffinlim as gl
+from text2behaviour.core.spectral import GriffinLimConfig, spectral_convergence
 from text2behaviour.vocoder import load_vocoder
-from text2behaviour.vocoder.griffinlim import (
-    GriffinLimConfig,
-    GriffinLimVocoder,
-    spectral_convergence,
-)
+from text2behaviour.vocoder.griffinlim import GriffinLimVocoder
 
 SR = 22050
 SPEC = MelSpec()

@@ -7,27 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from text2behaviour.core.io import atomic_path
+from text2behaviour.core.plots import alignment_plot
+from text2behaviour.core.plots import figure as _fig
+from text2behaviour.core.plots import save_figure as _save
 
 __all__ = ["hand_speed_histograms", "gesture_space", "style_response", "alignment_plot", "phone_durations"]
-
-
-def _fig(rows: int = 1, cols: int = 1, w: float = 6.0, h: float = 4.0):
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(rows, cols, figsize=(w, h), squeeze=False)
-    return plt, fig, ax
-
-
-def _save(plt, fig, path: str | os.PathLike) -> Path:
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
-    return Path(path)
 
 
 def hand_speed_histograms(speeds: dict[str, np.ndarray], bin_width: float, path: str | os.PathLike,
@@ -80,14 +64,6 @@ def style_response(curves: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]], 
         a.plot([lo, hi], [lo, hi], "k--", lw=0.8)
         a.set(title=c, xlabel=f"requested ({unit})", ylabel="realised" if k == 0 else "")
         a.legend(fontsize=7)
-    return _save(plt, fig, path)
-
-
-def alignment_plot(alignment: np.ndarray, path: str | os.PathLike, title: str = "") -> Path:
-    """(T, N) attention as an image: output frames across, tokens up."""
-    plt, fig, ax = _fig(w=7, h=3.5)
-    ax[0, 0].imshow(np.asarray(alignment).T, aspect="auto", origin="lower", interpolation="nearest")
-    ax[0, 0].set(xlabel="output frame", ylabel="token", title=title)
     return _save(plt, fig, path)
 
 

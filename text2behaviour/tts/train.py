@@ -18,6 +18,8 @@ import numpy as np
 
 from text2behaviour.core.config import from_dict, load_config, to_dict
 from text2behaviour.core.errors import ArtifactError, ConfigError, InputError
+from text2behaviour.core.plots import alignment_plot
+from text2behaviour.core.spectral import GriffinLimConfig, mel_to_wav
 from text2behaviour.core.train import TrainConfig, Trainer, TrainResult, TrainTask
 from text2behaviour.tts.data import TTSDataset
 from text2behaviour.tts.losses import (
@@ -39,7 +41,7 @@ from text2behaviour.tts.model import (
 ARCHS = {"attention": (Tacotron, TacotronConfig, PRESETS), "durations": (DurationTacotron, DurationTacotronConfig,
                                                                           DURATION_PRESETS)}
 
-__all__ = ["DataConfig", "TeacherConfig", "TTSRunConfig", "TTSTask", "train", "export_checkpoint", "griffin_lim"]
+__all__ = ["DataConfig", "TeacherConfig", "TTSRunConfig", "TTSTask", "train", "export_checkpoint"]
 
 
 @dataclass
@@ -181,15 +183,18 @@ class TTSTask(TrainTask):
                 metrics[key].append(m[key])
             uid = self.data.items[i]["id"]
             how = "aligner" if self.cfg.arch == "durations" else "teacher forced"
-            _plot_alignment(a, out_dir / f"{uid}-teacher.png", f"step {step} {uid} ({how})")
+            alignment_plot(a, out_dir / f"{uid}-teacher.png", f"step {step} {uid} ({how})")
             dec = tts.decode([self.data.ids[i]])[0]
             metrics["finished"].append(float(dec["stopped"] and dec["coverage"] == 1.0))
-            _plot_alignment(dec["alignment"], out_dir / f"{uid}-free.png", f"step {step} {uid} (free running)")
+            alignment_plot(dec["alignment"], out_dir / f"{uid}-free.png", f"step {step} {uid} (free running)")
             _save_npy(out_dir / f"{uid}.npy", dec["mel"])
             if self.cfg.data.griffin_lim_iters > 0:
                 from text2behaviour.core.audio import write_wav
 
-                wav = griffin_lim(dec["mel"], self.data.melspec, self.cfg.data.griffin_lim_iters)
+                gl = GriffinLimConfig(n_iter=self.cfg.data.griffin_lim_iters)
+                wav = mel_to_wav(dec["mel"], self.data.melspec, gl)
+                peak = float(np.abs(wav).max(initial=0.0))
+                wav = wav / peak * 0.9 if peak > 0.9 else wav
                 write_wav(out_dir / f"{uid}.wav", wav, self.data.melspec.sample_rate)
         model.train()
         del torch
@@ -206,54 +211,6 @@ def _save_npy(path: Path, arr: np.ndarray) -> None:
 
     with atomic_path(path, suffix=".npy") as tmp, open(tmp, "wb") as f:
         np.save(f, arr)
-
-
-def _plot_alignment(a: np.ndarray, path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    from matplotlib import pyplot as plt
-
-    from text2behaviour.core.io import atomic_path
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.imshow(a.T, aspect="auto", origin="lower", interpolation="none")
-    ax.set_xlabel("decoder step")
-    ax.set_ylabel("token")
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, format="png", dpi=80)
-    plt.close(fig)
-
-
-def griffin_lim(mel: np.ndarray, melspec, n_iter: int = 32) -> np.ndarray:
-    """(n_mels, T) natural-log mel -> (samples,) float32 waveform, for eval samples only.
-
-    Pseudo-inverse of the mel basis to a magnitude spectrogram, then fast Griffin-Lim
-    (momentum 0.99) with torch.stft/istft. Quality is phasey; the vocoder does better.
-    """
-    import torch
-
-    basis = torch.from_numpy(np.linalg.pinv(melspec.mel_basis()))
-    mag = (basis @ torch.from_numpy(np.exp(mel.astype(np.float32)))).clamp_min(1e-8)
-    if melspec.power != 1.0:
-        mag = mag.pow(1.0 / melspec.power)
-    win = torch.hann_window(melspec.win_length)
-    kw = dict(n_fft=melspec.n_fft, hop_length=melspec.hop_length, win_length=melspec.win_length, window=win)
-    length = mag.shape[1] * melspec.hop_length
-    g = torch.Generator().manual_seed(0)
-    angles = torch.exp(2j * torch.pi * torch.rand(mag.shape, generator=g))
-    prev = torch.zeros_like(angles)
-    for _ in range(n_iter):
-        wav = torch.istft(mag * angles, length=length, **kw)
-        spec = torch.stft(wav, return_complex=True, **kw)[:, : mag.shape[1]]
-        new = spec / spec.abs().clamp_min(1e-8)
-        angles, prev = new + 0.99 * (new - prev), new
-        angles = angles / angles.abs().clamp_min(1e-8)
-    wav = torch.istft(mag * angles, length=length, **kw)
-    peak = float(wav.abs().max())
-    return (wav / peak * 0.9 if peak > 0.9 else wav).numpy().astype(np.float32)
 
 
 def load_run_config(config: str | os.PathLike | None, overrides: list[str] | None = None) -> TTSRunConfig:

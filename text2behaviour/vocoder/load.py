@@ -11,6 +11,7 @@ import torch
 from text2behaviour.core.artifacts import load_artifact
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
+from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.vocoder.base import Vocoder
 from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
 
@@ -90,7 +91,7 @@ def load_vocoder(spec: str = "griffinlim", device: str = "cpu", **opts: Any) -> 
     nnls_iters, init, seed. HiFi-GAN takes no options (its MelSpec comes from the artifact).
     """
     key = str(spec)
-    if key.lower() in ("griffinlim", "griffin-lim", "gl"):
+    if is_griffin_lim(key):
         from text2behaviour.vocoder.griffinlim import GriffinLimConfig, GriffinLimVocoder
 
         melspec = opts.pop("melspec", None)
@@ -124,7 +125,7 @@ def vocode_file(
     from text2behaviour.vocoder.base import copy_synthesis
 
     opts = {} if n_iter is None else {"n_iter": int(n_iter)}
-    if opts and str(vocoder).lower() not in ("griffinlim", "griffin-lim", "gl"):
+    if opts and not is_griffin_lim(vocoder):
         raise InputError("--iters applies only to --vocoder griffinlim")
     voc = load_vocoder(vocoder, device=device, **opts)
     wav, sr = read_audio(wav_in)

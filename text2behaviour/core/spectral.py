@@ -1,0 +1,227 @@
+"""Spectral helpers for MelSpec (core/features.py): the STFT pair, mel inversion, Griffin-Lim.
+
+They invert MelSpec exactly: the STFT here uses the same convention as MelSpec.magnitude
+(reflect pad (n_fft - hop) / 2 on both sides, frames without centring), so T mel frames give
+T * hop samples and re-analysing the output gives T frames aligned with the input. Used by
+the Griffin-Lim vocoder (vocoder/griffinlim.py) and by TTS training's evaluation samples.
+
+Steps of `mel_to_wav`
+1. mel -> linear magnitude. The mel filter bank M (n_mels, F) is wide and short, so the
+   inverse is under-determined; we take the non-negative least-squares solution of
+   M S = exp(mel), S >= 0, with Lee-Seung multiplicative updates started from the
+   normalised transpose (method "nnls"), or the clamped pseudo-inverse (method "pinv").
+   Bins above fmax get zero energy (no mel band constrains them).
+2. Fast Griffin-Lim (Perraudin, Balazs & Sondergaard 2013): alternate projections onto
+   consistent spectrograms and onto the target magnitude, with momentum alpha ~ 0.99 on
+   the consistent estimate. It reaches in ~30 iterations what plain Griffin-Lim needs 100+ for.
+   Default iterations were chosen by measuring quality against time (docs/vocoder.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from text2behaviour.core.errors import InputError
+from text2behaviour.core.features import MelSpec
+
+if TYPE_CHECKING:
+    import torch
+
+__all__ = [
+    "GRIFFIN_LIM_NAMES",
+    "is_griffin_lim",
+    "GriffinLimConfig",
+    "stft",
+    "istft",
+    "mel_to_linear",
+    "griffin_lim",
+    "mel_to_wav",
+    "spectral_convergence",
+]
+
+# The spellings that select the Griffin-Lim vocoder (--vocoder, load_vocoder, batch items).
+GRIFFIN_LIM_NAMES = ("griffinlim", "griffin-lim", "gl")
+
+
+def is_griffin_lim(name: object) -> bool:
+    """True for any spelling in GRIFFIN_LIM_NAMES (case-insensitive)."""
+    return str(name).lower() in GRIFFIN_LIM_NAMES
+
+
+@dataclass(frozen=True)
+class GriffinLimConfig:
+    n_iter: int = 32  # chosen from the quality/time sweep in docs/vocoder.md
+    momentum: float = 0.99  # 0 = plain Griffin-Lim
+    inversion: Literal["nnls", "pinv"] = "nnls"
+    nnls_iters: int = 8
+    init: Literal["random", "zeros"] = "random"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.n_iter < 0:
+            raise InputError(f"griffinlim: n_iter must be >= 0, got {self.n_iter}")
+        if not 0.0 <= self.momentum < 1.0:
+            raise InputError(f"griffinlim: momentum must be in [0, 1), got {self.momentum}")
+        if self.inversion not in ("nnls", "pinv"):
+            raise InputError(
+                f"griffinlim: inversion must be 'nnls' or 'pinv', got {self.inversion!r}"
+            )
+        if self.init not in ("random", "zeros"):
+            raise InputError(f"griffinlim: init must be 'random' or 'zeros', got {self.init!r}")
+        if self.nnls_iters < 0:
+            raise InputError(f"griffinlim: nnls_iters must be >= 0, got {self.nnls_iters}")
+
+
+# ---------------------------------------------------------------------------- STFT pair
+
+
+def _full_window(spec: MelSpec, device, dtype) -> torch.Tensor:
+    """(n_fft,) Hann(win_length) zero-padded to n_fft, centred (as torch.stft pads it)."""
+    import torch
+
+    w = torch.hann_window(spec.win_length, device=device, dtype=dtype)
+    left = (spec.n_fft - spec.win_length) // 2
+    return torch.nn.functional.pad(w, (left, spec.n_fft - spec.win_length - left))
+
+
+def stft(x: torch.Tensor, spec: MelSpec) -> torch.Tensor:
+    """(B, samples) waveform -> (B, n_fft//2+1, T) complex STFT, MelSpec.magnitude's framing."""
+    import torch
+
+    pad = spec.pad
+    mode = "reflect" if x.shape[-1] > pad else "constant"
+    xp = torch.nn.functional.pad(x.unsqueeze(1), (pad, pad), mode=mode).squeeze(1)
+    return torch.stft(
+        xp,
+        n_fft=spec.n_fft,
+        hop_length=spec.hop_length,
+        win_length=spec.win_length,
+        window=torch.hann_window(spec.win_length, device=x.device, dtype=x.dtype),
+        center=False,
+        return_complex=True,
+    )
+
+
+def istft(z: torch.Tensor, spec: MelSpec) -> torch.Tensor:
+    """(B, n_fft//2+1, T) complex STFT -> (B, T * hop) waveform (least-squares overlap-add).
+
+    Inverse of `stft` for consistent spectrograms: frames are windowed, overlap-added and
+    divided by the summed squared window, then the (n_fft - hop) / 2 padding is cut off.
+    torch.istft refuses center=False with a Hann window (zero envelope at the edges), hence ours.
+    """
+    import torch
+
+    b, _, t = z.shape
+    n_fft, hop = spec.n_fft, spec.hop_length
+    rdtype = z.real.dtype
+    win = _full_window(spec, z.device, rdtype)
+    frames = torch.fft.irfft(z, n=n_fft, dim=1) * win[None, :, None]  # (B, n_fft, T)
+    length = n_fft + hop * (t - 1)
+    fold = torch.nn.functional.fold
+    y = fold(frames, (1, length), (1, n_fft), stride=(1, hop)).reshape(b, length)
+    env = fold(
+        (win * win)[None, :, None].expand(1, n_fft, t), (1, length), (1, n_fft), stride=(1, hop)
+    ).reshape(length)
+    start = spec.pad
+    y = y[:, start : start + t * hop]
+    env = env[start : start + t * hop]
+    return y / env.clamp_min(1e-8)
+
+
+# ---------------------------------------------------------------------------- mel inversion
+
+
+def mel_to_linear(
+    mel: torch.Tensor,
+    spec: MelSpec,
+    inversion: str = "nnls",
+    nnls_iters: int = 8,
+) -> torch.Tensor:
+    """(B, n_mels, T) natural-log mel -> (B, n_fft//2+1, T) non-negative STFT magnitude."""
+    import torch
+
+    basis = spec._basis_tensor(mel.device, mel.dtype)  # (n_mels, F)
+    target = torch.exp(mel)  # mel magnitude (or power when spec.power == 2)
+    if inversion == "pinv":
+        s = torch.linalg.pinv(basis) @ target
+        s = s.clamp_min(0.0)
+    elif inversion == "nnls":
+        # Start from S = 1: the first update gives the normalised transpose M^T Y / (M^T M 1),
+        # a smooth, positive estimate; later updates refine it towards the NNLS solution.
+        cover = basis.sum(0)  # (F,)
+        num = basis.t() @ target  # (B, F, T)
+        s = torch.ones_like(num)
+        for _ in range(nnls_iters + 1):
+            # Lee-Seung update for min ||M S - Y||^2, S >= 0: stays non-negative by construction.
+            s = s * num / (basis.t() @ (basis @ s)).clamp_min(1e-12)
+        s = torch.where(cover[None, :, None] > 0, s, torch.zeros_like(s))
+    else:
+        raise InputError(f"griffinlim: inversion must be 'nnls' or 'pinv', got {inversion!r}")
+    if spec.power != 1.0:
+        s = s.clamp_min(0.0).pow(1.0 / spec.power)
+    return s
+
+
+# ---------------------------------------------------------------------------- phase retrieval
+
+
+def griffin_lim(
+    mag: torch.Tensor,
+    spec: MelSpec,
+    n_iter: int = 32,
+    momentum: float = 0.99,
+    init: str = "random",
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """(B, F, T) target STFT magnitude -> (B, T * hop) waveform whose STFT magnitude approaches it."""
+    import torch
+
+    if init == "random":
+        ph = torch.rand(mag.shape, generator=generator, dtype=mag.dtype).to(mag.device) * (2 * math.pi)
+        c = torch.polar(torch.ones_like(mag), ph)
+    else:
+        cdtype = torch.complex64 if mag.dtype == torch.float32 else torch.complex128
+        c = torch.ones_like(mag, dtype=cdtype)
+    t_prev = None
+    for _ in range(n_iter):
+        # Project onto the target magnitude, then onto consistent spectrograms.
+        t = stft(istft(mag * _unit(c), spec), spec)
+        c = t if t_prev is None or momentum == 0 else t + momentum * (t - t_prev)
+        t_prev = t
+    return istft(mag * _unit(c), spec)
+
+
+def _unit(z: torch.Tensor) -> torch.Tensor:
+    return z / z.abs().clamp_min(1e-12)
+
+
+def mel_to_wav(mel, spec: MelSpec, config: GriffinLimConfig | None = None):
+    """(B, n_mels, T) log-mel tensor -> (B, T * hop) waveform: mel inversion + Griffin-Lim.
+
+    Deterministic: the random initial phase comes from a generator seeded with config.seed.
+    A numpy (n_mels, T) mel gives a float32 numpy (T * hop,) waveform.
+    """
+    import torch
+
+    cfg = config or GriffinLimConfig()
+    if isinstance(mel, np.ndarray):
+        with torch.no_grad():
+            x = torch.from_numpy(np.ascontiguousarray(mel, dtype=np.float32))[None]
+            return mel_to_wav(x, spec, cfg)[0].numpy().astype(np.float32)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters)
+    return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, gen)
+
+
+def spectral_convergence(target: torch.Tensor, estimate: torch.Tensor) -> torch.Tensor:
+    """||S - S_hat||_F / ||S||_F per batch item, for (B, F, T) magnitudes -> (B,)."""
+    import torch
+
+    dims = tuple(range(1, target.dim()))
+    return torch.linalg.vector_norm(target - estimate, dim=dims) / torch.linalg.vector_norm(
+        target, dim=dims
+    ).clamp_min(1e-12)
