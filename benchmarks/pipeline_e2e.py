@@ -45,6 +45,7 @@ def main() -> None:
     import numpy as np
     import torch
 
+    from text2behaviour.pipeline.options import SynthesisOptions
     from text2behaviour.pipeline.outputs import render_motion, write_motion
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
@@ -71,7 +72,7 @@ def main() -> None:
             sr = s.vocoder.sample_rate
             audio += len(wav) / sr
             t = time.perf_counter()
-            motions = s.gesture(wav, sr, seed=i)
+            motions = s.gesture(wav, sr, SynthesisOptions(seed=i))
             times["gesture"] += time.perf_counter() - t
             peaks["gesture"] = peak_mb()
             t = time.perf_counter()

@@ -1,4 +1,4 @@
-"""Import rules of DESIGN.md, read from the source with ast."""
+"""Import rules of docs/ARCHITECTURE.md, read from the source with ast."""
 
 from __future__ import annotations
 
@@ -94,7 +94,7 @@ def test_evaluation_imports_components_and_only_pipeline_or_cli_import_it():
         if _project(name) and not name.startswith(allowed)
     ]
     for p in _files():
-        if p.parts[len(PKG.parts)] in ("evaluation", "pipeline") or p.name == "cli.py":
+        if p.parts[len(PKG.parts)] in ("evaluation", "pipeline", "cli"):
             continue
         bad += [f"{p.relative_to(ROOT)}:{line} imports {name}" for name, line, _ in _imports(p)
                 if name.startswith("text2behaviour.evaluation")]
@@ -122,7 +122,8 @@ def test_nothing_imports_cli_or_recipes():
     bad = []
     for p in _files():
         for name, line, _ in _imports(p):
-            if name == "text2behaviour.cli" and p.name != "cli.py":
+            in_cli = p.parts[len(PKG.parts)] == "cli"
+            if (name == "text2behaviour.cli" or name.startswith("text2behaviour.cli.")) and not in_cli:
                 bad.append(f"{p.relative_to(ROOT)}:{line} imports the CLI")
             if name.split(".")[0] == "recipes":
                 bad.append(f"{p.relative_to(ROOT)}:{line} imports recipes")

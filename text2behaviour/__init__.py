@@ -5,7 +5,7 @@ Importing the package is cheap: nothing heavy (torch, espeak, models) is loaded 
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "Synthesizer"]
+__all__ = ["__version__", "Synthesizer", "SynthesisOptions"]
 
 
 def __getattr__(name: str):
@@ -14,4 +14,8 @@ def __getattr__(name: str):
         from text2behaviour.pipeline.synthesizer import Synthesizer
 
         return Synthesizer
+    if name == "SynthesisOptions":
+        from text2behaviour.pipeline.options import SynthesisOptions
+
+        return SynthesisOptions
     raise AttributeError(f"module 'text2behaviour' has no attribute {name!r}")

@@ -27,6 +27,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from text2behaviour.core.io import write_json_atomic  # noqa: E402
+from text2behaviour.pipeline.options import SynthesisOptions  # noqa: E402
 from text2behaviour.pipeline.synthesizer import Synthesizer  # noqa: E402
 
 
@@ -137,7 +138,7 @@ def style_test(s: Synthesizer, wavs: list[tuple[np.ndarray, int]]) -> dict:
         req, got = [], []
         for k, (wav, sr) in enumerate(wavs):
             for q in levels:
-                m = s.gesture(wav, sr, style={name: q}, temperature=0.8, seed=k)[0]
+                m = s.gesture(wav, sr, SynthesisOptions(style={name: q}, temperature=0.8, seed=k))[0]
                 feat = style_features(g.to_bvh(m))
                 req.append(q)
                 got.append(float(feat[:, ci].mean()))

@@ -17,22 +17,10 @@ from typing import Any
 
 from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
+from text2behaviour.pipeline.options import SynthesisOptions, item_options
 from text2behaviour.pipeline.outputs import safe_name
 
-__all__ = ["read_prompts", "run_batch", "synth_item", "ITEM_OPTIONS"]
-
-# per-item options a prompt file may set, with their types
-ITEM_OPTIONS: dict[str, type] = {
-    "breaths": str,
-    "fillers": str,
-    "pace": float,
-    "style": str,
-    "style_units": str,
-    "temperature": float,
-    "seed": int,
-    "samples": int,
-}
-
+__all__ = ["read_prompts", "run_batch", "synth_item"]
 
 def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
     text = raw.get("text")
@@ -40,16 +28,8 @@ def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
         raise InputError(f"{where}: item {index} has no 'text'")
     item_id = str(raw.get("id") or f"{index:04d}")
     safe_name(item_id)
-    opts = {}
-    for k, v in raw.items():
-        if k in ("id", "text") or v in (None, ""):
-            continue
-        if k not in ITEM_OPTIONS:
-            raise InputError(f"{where}: item {item_id}: unknown option '{k}' (valid: {', '.join(ITEM_OPTIONS)})")
-        try:
-            opts[k] = ITEM_OPTIONS[k](v)
-        except (TypeError, ValueError):
-            raise InputError(f"{where}: item {item_id}: option '{k}' has a bad value {v!r}") from None
+    given = {k: v for k, v in raw.items() if k not in ("id", "text") and v not in (None, "")}
+    opts = item_options(given, f"{where}: item {item_id}")
     return {"id": item_id, "text": text.strip(), "options": opts}
 
 
@@ -132,19 +112,15 @@ def run_batch(
     return summary
 
 
-def synth_item(synth, vocoder: str = "griffinlim", video: bool = True, seed: int = 0) -> Callable[[dict[str, Any], Path], None]:
-    """The per-item job of a batch run: synthesise one prompt with its options and write its outputs."""
-    from text2behaviour.pipeline.options import check_options
+def synth_item(synth, options: SynthesisOptions | None = None) -> Callable[[dict[str, Any], Path], None]:
+    """The per-item job of a batch run: synthesise one prompt with `options` overridden by the
+    item's own, and write its outputs."""
     from text2behaviour.pipeline.outputs import write_outputs
-    from text2behaviour.pipeline.style import parse_style
+
+    base = options or SynthesisOptions()
 
     def run(item: dict[str, Any], out: Path) -> None:
-        o = item["options"]
-        kw = dict(breaths=o.get("breaths", "marked"), fillers=o.get("fillers", "marked"), pace=o.get("pace", 1.0),
-                  style_units=o.get("style_units", "quantile"), temperature=o.get("temperature", 1.0),
-                  seed=o.get("seed", seed), n_samples=o.get("samples", 1))
-        check_options(kw["breaths"], kw["fillers"], vocoder, kw["style_units"])
-        res = synth.synthesize(item["text"], style=parse_style(o.get("style")), **kw)
-        write_outputs(res, synth, out, item["id"], video=video, extra={**o, "vocoder": vocoder})
+        opts = base.with_item(item["options"], f"item {item['id']}")
+        write_outputs(synth.synthesize(item["text"], opts), synth, out, item["id"])
 
     return run

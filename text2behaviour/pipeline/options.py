@@ -1,26 +1,120 @@
-"""Validation of user-facing synthesis options shared by the CLI commands and batch items."""
+"""SynthesisOptions: the one typed, validated set of user-facing synthesis options.
+
+The CLI commands (synth, tts, gesture, batch, demo), batch prompt items, the Synthesizer and
+the output writers all take a SynthesisOptions; its __post_init__ is the one place where the
+values are checked (InputError naming the flag and the value).
+
+    opts = SynthesisOptions(style="height=0.8", temperature=0.7, seed=3)
+    result = Synthesizer.load(vocoder=opts.vocoder).synthesize(text, opts)
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from text2behaviour.core.errors import InputError
+from text2behaviour.core.spectral import is_griffin_lim
 
-__all__ = ["MODES", "STYLE_UNITS", "check_options", "read_text"]
+__all__ = ["MODES", "STYLE_UNITS", "ITEM_OPTIONS", "SynthesisOptions", "item_options", "read_text"]
 
 MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
 
+# options a batch prompt item may set (the other fields come from the command line)
+ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "temperature", "seed",
+                "samples")
 
-def check_options(breaths: str = "marked", fillers: str = "marked", vocoder: str = "griffinlim",
-                  style_units: str = "quantile") -> None:
-    """Raise InputError naming the flag whose value is not allowed."""
-    for flag, v, ok in (("--breaths", breaths, MODES), ("--fillers", fillers, MODES),
-                        ("--style-units", style_units, STYLE_UNITS)):
-        if v not in ok:
-            raise InputError(f"{flag} must be one of {', '.join(ok)}, got {v!r}")
-    if vocoder not in ("griffinlim", "hifigan") and not Path(vocoder).is_file():
-        raise InputError(f"--vocoder must be griffinlim, hifigan or an artifact path; {vocoder!r} is none of these")
+
+@dataclass(frozen=True)
+class SynthesisOptions:
+    """How to speak and move. `style` may be given as 'height=0.8,speed=0.2' or a dict; it is
+    stored as a dict. `style_curve` is a CSV path (time,<control>...), read against the
+    speech's duration. Sample i of `samples` uses seed `seed + i`."""
+
+    breaths: str = "marked"  # marked | auto | none
+    fillers: str = "marked"  # marked | auto | none
+    pace: float = 1.0  # speaking-rate factor (>1 faster)
+    style: dict[str, float] = field(default_factory=dict)
+    style_units: str = "quantile"  # quantile | physical
+    style_curve: Path | None = None
+    temperature: float = 1.0  # gesture sampling temperature (0 = zero latent)
+    seed: int = 0
+    samples: int = 1  # gesture samples for the one speech
+    vocoder: str = "griffinlim"  # griffinlim | hifigan | PATH
+    video: bool = True  # write the mp4 preview
+
+    def __post_init__(self) -> None:
+        from text2behaviour.pipeline.style import parse_style
+
+        for flag, v, ok in (("--breaths", self.breaths, MODES), ("--fillers", self.fillers, MODES),
+                            ("--style-units", self.style_units, STYLE_UNITS)):
+            if v not in ok:
+                raise InputError(f"{flag} must be one of {', '.join(ok)}, got {v!r}")
+        voc = self.vocoder
+        if not is_griffin_lim(voc) and voc != "hifigan" and not Path(voc).is_file():
+            raise InputError(f"--vocoder must be griffinlim, hifigan or an artifact path; "
+                             f"{voc!r} is none of these")
+        for flag, v in (("--pace", self.pace), ("--temperature", self.temperature)):
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"{flag} must be a finite number, got {v!r}")
+        if self.temperature < 0:
+            raise InputError(f"--temperature must be >= 0, got {self.temperature}")
+        if not isinstance(self.samples, int) or self.samples < 1:
+            raise InputError(f"--samples must be >= 1, got {self.samples!r}")
+        style = self.style
+        if style is None or isinstance(style, str):
+            style = parse_style(style)
+        object.__setattr__(self, "style", {str(k): float(v) for k, v in dict(style).items()})
+        if self.style_curve is not None:
+            object.__setattr__(self, "style_curve", Path(self.style_curve))
+
+    @property
+    def seeds(self) -> list[int]:
+        """One seed per gesture sample."""
+        return [self.seed + i for i in range(self.samples)]
+
+    @property
+    def griffin_lim(self) -> bool:
+        return is_griffin_lim(self.vocoder)
+
+    def replace(self, **changes: Any) -> SynthesisOptions:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_item(self, options: dict[str, Any], where: str = "item") -> SynthesisOptions:
+        """These options overridden by a batch prompt item's `options` (see item_options)."""
+        return self.replace(**item_options(options, where))
+
+    def style_record(self) -> dict[str, Any]:
+        """The `style` entry of the output JSON."""
+        return {"values": dict(self.style), "units": self.style_units,
+                "curve": str(self.style_curve) if self.style_curve else None}
+
+    def to_record(self) -> dict[str, Any]:
+        """All options as JSON-ready values (the `options` entry of the output JSON)."""
+        d = dataclasses.asdict(self)
+        d["style_curve"] = str(self.style_curve) if self.style_curve else None
+        return d
+
+
+def item_options(options: dict[str, Any], where: str = "item") -> dict[str, Any]:
+    """A prompt item's options with names checked against ITEM_OPTIONS and values converted to
+    the field's type; InputError naming `where` otherwise. Values are checked by
+    SynthesisOptions when the item runs (so one bad item fails alone)."""
+    types = {"pace": float, "temperature": float, "seed": int, "samples": int}
+    out = {}
+    for k, v in options.items():
+        if k not in ITEM_OPTIONS:
+            raise InputError(f"{where}: unknown option '{k}' (valid: {', '.join(ITEM_OPTIONS)})")
+        try:
+            out[k] = types[k](v) if k in types else str(v)
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: option '{k}' has a bad value {v!r}") from None
+    return out
 
 
 def read_text(text: str | None, text_file: Path | None) -> str:
@@ -37,3 +131,4 @@ def read_text(text: str | None, text_file: Path | None) -> str:
     if text is None or not text.strip():
         raise InputError("text is empty: give TEXT or --text-file")
     return text
+

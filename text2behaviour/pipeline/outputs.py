@@ -15,6 +15,7 @@ from text2behaviour import __version__
 from text2behaviour.core.audio import write_wav
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
+from text2behaviour.pipeline.options import SynthesisOptions
 
 __all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "bvh_paths"]
 
@@ -50,15 +51,17 @@ def render_motion(gesture_model, motion, out_path: Path, audio_path: Path | None
     return render_stick_figure(pos, bvh.skeleton.parents, bvh.fps, out_path, audio_path, title=title)
 
 
-def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, video: bool = True, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write all outputs of a SynthesisResult; return the JSON record (also written to NAME.json)."""
+def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[str, Any]:
+    """Write all outputs of a SynthesisResult (the mp4 if result.options.video); return the
+    JSON record (also written to NAME.json)."""
     out = ensure_dir(out_dir)
     name = safe_name(name)
     sp = result.speech
+    opts = result.options
     wav_path = write_wav(out / f"{name}.wav", sp.wav, sp.sample_rate)
     bvhs = write_motion(synth.gesture_model, result.motions, out, name)
     mp4 = None
-    if video:
+    if opts.video:
         mp4 = render_motion(synth.gesture_model, result.motions[0], out / f"{name}.mp4", wav_path, title=name)
     record = {
         "text2behaviour": __version__,
@@ -68,7 +71,7 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, video: b
         "tokens": sp.tokens,
         "words": sp.words,
         "style": result.style,
-        "temperature": extra.get("temperature") if extra else None,
+        "temperature": opts.temperature,
         "seeds": result.seeds,
         "models": result.info,
         "durations": {
@@ -84,14 +87,14 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, video: b
             "bvh": [p.name for p in bvhs],
             "mp4": mp4.name if mp4 else None,
         },
+        "options": opts.to_record(),
     }
-    if extra:
-        record["options"] = extra
     write_json_atomic(out / f"{name}.json", record)
     return record
 
 
-def write_speech(synth, speech, text: str, wav_path: str | os.PathLike) -> Path:
+def write_speech(synth, speech, text: str, wav_path: str | os.PathLike,
+                 options: SynthesisOptions | None = None) -> Path:
     """Speech only: WAV plus a JSON of token/word timings beside it (same stem)."""
     wav_path = Path(wav_path)
     if wav_path.suffix.lower() != ".wav":
@@ -101,22 +104,26 @@ def write_speech(synth, speech, text: str, wav_path: str | os.PathLike) -> Path:
         "text2behaviour": __version__, "text": text, "normalized": speech.normalized, "tokens": speech.tokens,
         "words": speech.words, "duration_s": speech.duration_s, "sample_rate": speech.sample_rate,
         "finished": speech.finished, "models": synth.describe(),
+        "options": (options or SynthesisOptions()).to_record(),
     })
     return wav_path
 
 
 def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str | os.PathLike, name: str,
-                  video: bool = True, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                  options: SynthesisOptions | None = None) -> dict[str, Any]:
     """Gesture for a recording: NAME.bvh (+ NAME_2.bvh ...), NAME.mp4 with the audio, NAME.json last."""
     out = ensure_dir(out_dir)
     name = safe_name(name)
+    opts = options or SynthesisOptions()
     g = synth.gesture_model
     bvhs = write_motion(g, motions, out, name)
-    mp4 = render_motion(g, motions[0], out / f"{name}.mp4", audio_path, title=name) if video else None
+    mp4 = render_motion(g, motions[0], out / f"{name}.mp4", audio_path, title=name) if opts.video else None
     record = {
         "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
-        "motion_frames": int(motions.shape[1]), "fps": g.fps, **(extra or {}),
+        "motion_frames": int(motions.shape[1]), "fps": g.fps, "style": opts.style_record(),
+        "temperature": opts.temperature, "seeds": opts.seeds,
         "files": {"bvh": [p.name for p in bvhs], "mp4": mp4.name if mp4 else None}, "models": synth.describe(),
+        "options": opts.to_record(),
     }
     write_json_atomic(out / f"{name}.json", record)
     return record

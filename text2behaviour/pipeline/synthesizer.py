@@ -16,6 +16,8 @@ import numpy as np
 
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
 from text2behaviour.core.features import num_frames
+from text2behaviour.core.spectral import is_griffin_lim
+from text2behaviour.pipeline.options import SynthesisOptions
 from text2behaviour.pipeline.registry import model_dirs
 
 __all__ = ["Synthesizer", "SpeechResult", "SynthesisResult", "find_model"]
@@ -42,13 +44,20 @@ class SynthesisResult:
     speech: SpeechResult
     motions: np.ndarray  # (n_samples, n_frames, D) model features
     fps: float
-    style: dict[str, Any]
-    seeds: list[int]
+    options: SynthesisOptions = field(default_factory=SynthesisOptions)
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
         return int(self.motions.shape[1])
+
+    @property
+    def seeds(self) -> list[int]:
+        return self.options.seeds
+
+    @property
+    def style(self) -> dict[str, Any]:
+        return self.options.style_record()
 
 
 def find_model(kind: str, models: str | os.PathLike | None = None) -> Path:
@@ -91,7 +100,7 @@ class Synthesizer:
         if "vocoder" in need:
             from text2behaviour.vocoder import load_vocoder
 
-            if vocoder in ("griffinlim", "griffin-lim", "gl"):
+            if is_griffin_lim(vocoder):
                 # Griffin-Lim inverts any MelSpec: use the TTS model's own.
                 v = load_vocoder("griffinlim", device=device, **({"melspec": t.melspec} if t is not None else {}))
             else:
@@ -128,14 +137,16 @@ class Synthesizer:
             raise ArtifactError(f"this Synthesizer was loaded without a {' or '.join(missing)} model")
 
     # ------------------------------------------------------------------ stages
-    def speak(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0, seed: int = 0) -> SpeechResult:
-        """Text -> waveform at the TTS sample rate, plus token and word timings."""
+    def speak(self, text: str, options: SynthesisOptions | None = None) -> SpeechResult:
+        """Text -> waveform at the TTS sample rate, plus token and word timings
+        (uses options.breaths, fillers, pace, seed)."""
         import torch
 
+        o = options or SynthesisOptions()
         self._need("tts", "vocoder")
         if not text or not text.strip():
             raise InputError("text is empty")
-        out = self.tts.synthesize(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
+        out = self.tts.synthesize(text, breaths=o.breaths, fillers=o.fillers, pace=o.pace, seed=o.seed)
         with torch.no_grad():
             wav = self.vocoder(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].cpu().numpy()
         wav = np.asarray(wav, dtype=np.float32)
@@ -149,66 +160,42 @@ class Synthesizer:
             normalized=getattr(out, "normalized", ""),
         )
 
-    def gesture(
-        self,
-        wav: np.ndarray,
-        sample_rate: int,
-        style: dict[str, float] | None = None,
-        style_units: str = "quantile",
-        style_curve: dict[str, np.ndarray] | None = None,
-        temperature: float = 1.0,
-        seed: int = 0,
-        n_samples: int = 1,
-    ) -> np.ndarray:
-        """Waveform (any sample rate) -> (n_samples, round(D * fps), D_motion) motion features."""
+    def gesture(self, wav: np.ndarray, sample_rate: int, options: SynthesisOptions | None = None) -> np.ndarray:
+        """Waveform (any sample rate) -> (samples, round(D * fps), D_motion) motion features
+        (uses options.style, style_units, style_curve, temperature, seed, samples)."""
+        o = options or SynthesisOptions()
         self._need("gesture")
         g = self.gesture_model
-        motions = g.sample(
-            wav, sample_rate, style=style or None, style_units=style_units, style_curve=style_curve,
-            temperature=temperature, seed=seed, n_samples=n_samples,
-        )
         expected = num_frames(len(wav) / sample_rate, g.fps)
+        curve = None
+        if o.style_curve is not None:
+            from text2behaviour.pipeline.style import read_style_curve
+
+            curve = read_style_curve(o.style_curve, expected, g.fps)
+        motions = g.sample(
+            wav, sample_rate, style=o.style or None, style_units=o.style_units, style_curve=curve,
+            temperature=o.temperature, seed=o.seed, n_samples=o.samples,
+        )
         if motions.shape[1] != expected:  # the contract every output relies on
             raise IncompatibleError(f"gesture model returned {motions.shape[1]} frames, expected {expected}")
         return motions
 
-    def synthesize(
-        self,
-        text: str,
-        breaths: str = "marked",
-        fillers: str = "marked",
-        pace: float = 1.0,
-        style: dict[str, float] | None = None,
-        style_units: str = "quantile",
-        style_curve_path: str | os.PathLike | None = None,
-        temperature: float = 1.0,
-        seed: int = 0,
-        n_samples: int = 1,
-    ) -> SynthesisResult:
-        """Text -> speech + N gesture samples driven by that speech."""
-        speech = self.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
+    def synthesize(self, text: str, options: SynthesisOptions | None = None) -> SynthesisResult:
+        """Text -> speech + options.samples gesture samples driven by that speech."""
+        o = options or SynthesisOptions()
+        speech = self.speak(text, o)
         self._need("gesture")
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
             short = int(np.ceil(speech.sample_rate / fps)) - len(speech.wav)
             speech.wav = np.concatenate([speech.wav, np.zeros(short, dtype=speech.wav.dtype)])
-        curve = None
-        if style_curve_path is not None:
-            from text2behaviour.pipeline.style import read_style_curve
-
-            n = num_frames(speech.duration_s, self.gesture_model.fps)
-            curve = read_style_curve(style_curve_path, n, self.gesture_model.fps)
-        motions = self.gesture(
-            speech.wav, speech.sample_rate, style=style, style_units=style_units, style_curve=curve,
-            temperature=temperature, seed=seed, n_samples=n_samples,
-        )
+        motions = self.gesture(speech.wav, speech.sample_rate, o)
         return SynthesisResult(
             text=text,
             speech=speech,
             motions=motions,
-            fps=self.gesture_model.fps,
-            style={"values": style or {}, "units": style_units, "curve": str(style_curve_path) if style_curve_path else None},
-            seeds=[seed + i for i in range(n_samples)],
+            fps=fps,
+            options=o,
             info=self.describe(),
         )
 

@@ -1,0 +1,44 @@
+"""SynthesisOptions: one validated set of synthesis options for CLI, batch, Synthesizer, outputs."""
+
+import pytest
+
+from text2behaviour.core.errors import InputError
+from text2behaviour.pipeline.options import SynthesisOptions, item_options
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"breaths": "loud"}, "--breaths must be one of marked, auto, none, got 'loud'"),
+    ({"fillers": "x"}, "--fillers must be one of"),
+    ({"style_units": "cm"}, "--style-units must be one of quantile, physical"),
+    ({"vocoder": "wavenet"}, "--vocoder must be griffinlim, hifigan or an artifact path"),
+    ({"temperature": -0.1}, "--temperature must be >= 0"),
+    ({"samples": 0}, "--samples must be >= 1"),
+    ({"pace": float("nan")}, "--pace must be a finite number"),
+    ({"style": "height=high"}, "not a number"),
+])
+def test_bad_values_name_the_flag(kw, message):
+    with pytest.raises(InputError, match=message.replace("(", r"\(")):
+        SynthesisOptions(**kw)
+
+
+def test_style_string_becomes_a_dict_and_records_are_json_ready(tmp_path):
+    o = SynthesisOptions(style="height=0.8, speed=0.2", seed=3, samples=2, style_curve=str(tmp_path / "c.csv"))
+    assert o.style == {"height": 0.8, "speed": 0.2} and o.seeds == [3, 4]
+    assert o.style_record() == {"values": {"height": 0.8, "speed": 0.2}, "units": "quantile",
+                                "curve": str(tmp_path / "c.csv")}
+    rec = o.to_record()
+    assert rec["style_curve"] == str(tmp_path / "c.csv") and rec["samples"] == 2 and rec["video"] is True
+    for name in ("griffinlim", "Griffin-Lim", "gl"):  # every spelling of the vocoder is accepted
+        assert SynthesisOptions(vocoder=name).griffin_lim
+
+
+def test_batch_item_options_are_converted_then_validated():
+    base = SynthesisOptions(seed=5, vocoder="gl")
+    o = base.with_item(item_options({"seed": "4", "pace": "1.5", "style": "radius=0.9"}))
+    assert (o.seed, o.pace, o.style, o.vocoder) == (4, 1.5, {"radius": 0.9}, "gl")
+    with pytest.raises(InputError, match="item 7: unknown option 'volume'"):
+        item_options({"volume": 3}, "item 7")
+    with pytest.raises(InputError, match="option 'samples' has a bad value 'two'"):
+        item_options({"samples": "two"})
+    with pytest.raises(InputError, match="--breaths"):
+        base.with_item({"breaths": "loud"})

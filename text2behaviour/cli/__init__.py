@@ -1,0 +1,21 @@
+"""The `t2b` command line: a thin typer app over the library, one module per area.
+
+    app.py       the typer app, its sub-groups (prepare, train, evaluate), error handling, main()
+    params.py    option definitions shared by the commands (typing.Annotated aliases)
+    synth.py     synth, tts, gesture, batch, demo
+    tools.py     info, models, inspect, text, render, vocode
+    data.py      prepare tts | gesture | genea | recordings | zeggs
+    train.py     train tts | vocoder | gesture | fgd, and export
+    evaluate.py  evaluate tts | gesture
+
+A command module registers its commands by decorating `app` (or a sub-group) from app.py and
+is imported below. Heavy imports (torch, librosa, models) happen inside the commands, so
+`t2b --help` stays fast. Nothing outside this package imports it.
+"""
+
+from __future__ import annotations
+
+from text2behaviour.cli import data, evaluate, synth, tools, train  # noqa: F401  (registers the commands)
+from text2behaviour.cli.app import app, main
+
+__all__ = ["app", "main"]

@@ -1,0 +1,111 @@
+"""The `t2b` typer app, its sub-groups and its error handling (commands: the sibling modules).
+
+Library errors (core.errors.T2BError) become one line on stderr and a non-zero exit code;
+`t2b --debug ...` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import sys
+import traceback
+
+import typer
+from typer.core import TyperGroup
+
+try:  # typer < 0.20 depends on click; newer releases vendor it as typer._click
+    from click.exceptions import ClickException
+except ImportError:  # pragma: no cover - depends on the installed typer
+    from typer._click.exceptions import ClickException
+
+from text2behaviour import __version__
+from text2behaviour.core.errors import T2BError
+
+_STATE = {"debug": False}
+
+
+class _Group(TyperGroup):
+    """Top-level group: turns errors into one-line messages and exit codes."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except T2BError as e:
+            if _STATE["debug"]:
+                raise
+            typer.echo(f"error: {e}", err=True)
+            ctx.exit(e.exit_code)
+        except KeyboardInterrupt:
+            typer.echo("interrupted", err=True)
+            ctx.exit(130)
+        except (typer.Exit, typer.Abort, ClickException):
+            raise
+        except Exception as e:  # a bug: still one line unless --debug
+            if _STATE["debug"]:
+                raise
+            msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
+            typer.echo(
+                f"internal error: {type(e).__name__}: {msg} (rerun with t2b --debug for the traceback)",
+                err=True,
+            )
+            ctx.exit(70)
+
+
+app = typer.Typer(
+    cls=_Group,
+    name="t2b",
+    help="text2behaviour: text to synchronised spontaneous speech (.wav) and gesture (.bvh).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # help shows [breath] literally; usage errors are plain click lines
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+def _group(help: str) -> typer.Typer:
+    return typer.Typer(rich_markup_mode=None, help=help, no_args_is_help=True)
+
+
+prepare_app = _group("Preprocess a corpus into a manifest and cached features.")
+train_app = _group("Train a model (checkpointed, resumable).")
+evaluate_app = _group("Objective evaluation reports.")
+app.add_typer(prepare_app, name="prepare")
+app.add_typer(train_app, name="train")
+app.add_typer(evaluate_app, name="evaluate")
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"t2b {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
+    debug: bool = typer.Option(False, "--debug", help="Show full tracebacks on errors."),
+) -> None:
+    _STATE["debug"] = debug
+
+
+def echo_result(res, loss_name: str = "loss") -> None:
+    """The last line of a `t2b train ...` command: status, step, last loss, checkpoint."""
+    loss = res.last_losses.get("loss")
+    shown = f"; {loss_name} {loss:.4g}" if loss is not None else ""
+    typer.echo(f"{res.status} at step {res.step}{shown}; checkpoint {res.checkpoint}")
+
+
+def log(message: str) -> None:
+    """Progress lines of long commands go to stderr."""
+    typer.echo(message, err=True)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    if "--debug" in sys.argv[1:2]:
+        _STATE["debug"] = True
+    try:
+        app()
+    except T2BError:  # only reached with --debug
+        traceback.print_exc()
+        sys.exit(1)

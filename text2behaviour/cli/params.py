@@ -1,0 +1,57 @@
+"""Option definitions shared by the `t2b` commands, as typing.Annotated aliases:
+
+    def synth(models: params.Models = None, seed: params.Seed = 0, ...)
+
+The default stays in the command's signature; the flag name and help live here, once.
+`synthesis_options()` turns the synthesis flags into the one SynthesisOptions.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+# ---- synthesis (synth, tts, gesture, batch)
+Output = Annotated[Path, typer.Option("-o", "--output", help="Output folder.")]
+TextFile = Annotated[Optional[Path], typer.Option("--text-file", help="Read the text from this file.")]
+Style = Annotated[Optional[str], typer.Option(
+    "--style", help="e.g. height=0.8,speed=0.3,radius=0.5,symmetry=0.5")]
+StyleUnits = Annotated[str, typer.Option(
+    "--style-units", help="quantile (0-1 of training data) or physical.")]
+StyleCurve = Annotated[Optional[Path], typer.Option(
+    "--style-curve", help="CSV: time,<control>... (time-varying style).")]
+Temperature = Annotated[float, typer.Option(
+    "--temperature", help="Gesture sampling temperature (0 = zero latent).")]
+Seed = Annotated[int, typer.Option("--seed", help="Random seed (sample i uses seed + i).")]
+Samples = Annotated[int, typer.Option("--samples", help="Number of gesture samples for the one speech.")]
+Breaths = Annotated[str, typer.Option("--breaths", help="marked | auto | none")]
+Fillers = Annotated[str, typer.Option("--fillers", help="marked | auto | none")]
+Vocoder = Annotated[str, typer.Option("--vocoder", help="griffinlim | hifigan | PATH")]
+Models = Annotated[Optional[Path], typer.Option(
+    "--models", help="Folder with tts/vocoder/gesture artifacts.")]
+Pace = Annotated[float, typer.Option("--pace", help="Speaking-rate factor (>1 faster).")]
+NoVideo = Annotated[bool, typer.Option("--no-video", help="Skip the mp4 preview.")]
+Voice = Annotated[str, typer.Option("--voice", help="espeak-ng voice.")]
+
+# ---- data, training, reports
+Overrides = Annotated[Optional[list[str]], typer.Option(
+    "--set", help="Config override, e.g. train.max_steps=100 (repeatable).")]
+Run = Annotated[Path, typer.Option(
+    "--run", help="Run folder (checkpoints, metrics, eval); resumes if it has checkpoints.")]
+Report = Annotated[Path, typer.Option(
+    "-o", "--output", help="Report folder (report.md, report.json, *.png).")]
+Workers = Annotated[int, typer.Option("--workers", help="Processes working in parallel.")]
+NoTTS = Annotated[bool, typer.Option(
+    "--no-tts", help="Stop after the breath-group corpus (skip t2b prepare tts).")]
+Json = Annotated[bool, typer.Option("--json", help="Machine-readable output.")]
+
+
+def synthesis_options(**flags):
+    """SynthesisOptions from command flags (no_video -> video), validated in one place."""
+    from text2behaviour.pipeline.options import SynthesisOptions
+
+    if "no_video" in flags:
+        flags["video"] = not flags.pop("no_video")
+    return SynthesisOptions(**flags)

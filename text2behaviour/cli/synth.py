@@ -1,0 +1,155 @@
+"""Synthesis commands: synth, tts, gesture, batch and demo."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from text2behaviour.cli import params
+from text2behaviour.cli.app import app
+
+DEMO_TEXT = ("So, uh, I was thinking about this the other day. [breath] And, um, it really is quite simple, "
+             "you know.")
+
+
+def run_synth(text: str, output: Path, name: str, opts, models: Optional[Path] = None) -> None:
+    """Text -> NAME.wav/.bvh/.json/.mp4 in `output` with SynthesisOptions `opts`; one summary line."""
+    from text2behaviour.core.io import ensure_dir
+    from text2behaviour.pipeline.outputs import safe_name, write_outputs
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    safe_name(name)
+    ensure_dir(output)
+    s = Synthesizer.load(models, vocoder=opts.vocoder)
+    rec = write_outputs(s.synthesize(text, opts), s, output, name)
+    f = rec["files"]
+    files = [f["wav"], *f["bvh"], f"{name}.json"] + ([f["mp4"]] if f["mp4"] else [])
+    typer.echo(f"wrote {', '.join(str(output / p) for p in files)} ({rec['durations']['audio_s']:.2f} s)")
+
+
+@app.command()
+def synth(
+    text: Optional[str] = typer.Argument(None, help="Text to speak (markup: [breath], uh, um, [pause=0.5])."),
+    output: params.Output = Path("out"),
+    text_file: params.TextFile = None,
+    name: str = typer.Option("utt", "--name", help="Base name of the output files."),
+    style: params.Style = None,
+    style_units: params.StyleUnits = "quantile",
+    style_curve: params.StyleCurve = None,
+    temperature: params.Temperature = 1.0,
+    seed: params.Seed = 0,
+    samples: params.Samples = 1,
+    breaths: params.Breaths = "marked",
+    fillers: params.Fillers = "marked",
+    vocoder: params.Vocoder = "griffinlim",
+    models: params.Models = None,
+    pace: params.Pace = 1.0,
+    no_video: params.NoVideo = False,
+) -> None:
+    """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture)."""
+    from text2behaviour.pipeline.options import read_text
+
+    text = read_text(text, text_file)
+    opts = params.synthesis_options(
+        style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, seed=seed,
+        samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video)
+    run_synth(text, output, name, opts, models)
+
+
+@app.command()
+def tts(
+    text: Optional[str] = typer.Argument(None, help="Text to speak."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output .wav (timings go beside it as .json)."),
+    text_file: params.TextFile = None,
+    breaths: params.Breaths = "marked",
+    fillers: params.Fillers = "marked",
+    vocoder: params.Vocoder = "griffinlim",
+    models: params.Models = None,
+    pace: params.Pace = 1.0,
+    seed: params.Seed = 0,
+) -> None:
+    """Text -> speech (.wav) and token/word timings (.json) only."""
+    from text2behaviour.core.errors import InputError
+    from text2behaviour.pipeline.options import read_text
+    from text2behaviour.pipeline.outputs import write_speech
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    text = read_text(text, text_file)
+    opts = params.synthesis_options(breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, seed=seed)
+    if output.suffix.lower() != ".wav":
+        raise InputError(f"{output}: output must end in .wav")
+    s = Synthesizer.load(models, vocoder=opts.vocoder, need=("tts", "vocoder"))
+    sp = s.speak(text, opts)
+    write_speech(s, sp, text, output, opts)
+    typer.echo(f"wrote {output} and {output.with_suffix('.json')} ({sp.duration_s:.2f} s)")
+
+
+@app.command("gesture")
+def gesture_cmd(
+    speech: Path = typer.Argument(..., help="A speech recording (wav/flac/ogg, any sample rate)."),
+    output: params.Output = Path("out"),
+    name: Optional[str] = typer.Option(None, "--name", help="Base name (default: the audio file's stem)."),
+    style: params.Style = None,
+    style_units: params.StyleUnits = "quantile",
+    style_curve: params.StyleCurve = None,
+    temperature: params.Temperature = 1.0,
+    seed: params.Seed = 0,
+    samples: params.Samples = 1,
+    models: params.Models = None,
+    no_video: params.NoVideo = False,
+) -> None:
+    """Gesture for a natural recording: NAME.bvh (+ NAME.mp4 with the audio, NAME.json)."""
+    from text2behaviour.core.audio import read_audio
+    from text2behaviour.pipeline.outputs import safe_name, write_gesture
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    wav, sr = read_audio(speech)
+    name = safe_name(name or speech.stem)
+    opts = params.synthesis_options(style=style, style_units=style_units, style_curve=style_curve,
+                                    temperature=temperature, seed=seed, samples=samples, no_video=no_video)
+    s = Synthesizer.load(models, need=("gesture",))
+    motions = s.gesture(wav, sr, opts)
+    rec = write_gesture(s, motions, speech, len(wav) / sr, output, name, opts)
+    typer.echo(f"wrote {', '.join(str(output / p) for p in rec['files']['bvh'])}"
+               + (f", {output / rec['files']['mp4']}" if rec["files"]["mp4"] else ""))
+
+
+@app.command()
+def batch(
+    prompts: Path = typer.Argument(..., help="Prompts: .txt (one per line), .jsonl or .csv (id, text, options)."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output folder (resumable: done items are skipped)."),
+    vocoder: params.Vocoder = "griffinlim",
+    models: params.Models = None,
+    no_video: params.NoVideo = False,
+    seed: int = typer.Option(0, "--seed", help="Default seed for items that set none."),
+) -> None:
+    """Synthesise every prompt of a file; failures are reported in summary.json, not fatal."""
+    from text2behaviour.pipeline.batch import read_prompts, run_batch, synth_item
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    items = read_prompts(prompts)
+    opts = params.synthesis_options(vocoder=vocoder, no_video=no_video, seed=seed)
+    s = Synthesizer.load(models, vocoder=opts.vocoder)
+    summary = run_batch(items, output, synth_item(s, opts))
+    typer.echo(f"{len(summary['done'])} done, {len(summary['skipped'])} skipped, {len(summary['failed'])} failed; "
+               f"see {output / 'summary.json'}")
+    for f in summary["failed"]:
+        typer.echo(f"failed {f['id']}: {f['error']}", err=True)
+    if summary["failed"]:
+        raise typer.Exit(1)
+
+
+@app.command()
+def demo(output: Path = typer.Option(Path("demo_out"), "-o", "--output")) -> None:
+    """The main job on the shipped default models: one sentence with a breath and fillers."""
+    from text2behaviour.pipeline.environment import environment_report, format_report
+    from text2behaviour.pipeline.registry import installed_models
+
+    kinds = {m.get("kind") for m in installed_models()}
+    if not {"tts", "gesture"} <= kinds:
+        typer.echo(format_report(environment_report()))
+        typer.echo("default models are not installed yet: see recipes/demo/README.md")
+        return
+    run_synth(DEMO_TEXT, output, "demo", params.synthesis_options(temperature=0.8))

@@ -1,0 +1,117 @@
+"""Inspection and single-file tools: info, models, inspect, text, render, vocode."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from text2behaviour.cli import params
+from text2behaviour.cli.app import app
+
+
+@app.command()
+def info(json_out: params.Json = False) -> None:
+    """Versions, threads, external programs and installed models."""
+    import json
+
+    from text2behaviour.pipeline.environment import environment_report, format_report
+
+    report = environment_report()
+    typer.echo(json.dumps(report, indent=2) if json_out else format_report(report))
+
+
+@app.command()
+def models(
+    models_dir: Optional[Path] = typer.Option(None, "--models", help="Extra folder to search."),
+    json_out: params.Json = False,
+) -> None:
+    """Installed and default models, with their cards."""
+    import json
+
+    from text2behaviour.pipeline.registry import installed_models
+
+    found = installed_models(models_dir)
+    if json_out:
+        typer.echo(json.dumps(found, indent=2))
+        return
+    if not found:
+        typer.echo("no models installed")
+    for m in found:
+        typer.echo(m.get("error") or f"{m['kind']:8s} {m['name']:24s} {m['size_mb']:7.2f} MB  {m['path']}")
+        if m.get("card"):
+            typer.echo(f"         card: {m['card']}")
+
+
+@app.command("inspect")
+def inspect_cmd(
+    file: Path = typer.Argument(..., help="A .bvh, an audio file or a .safetensors artifact."),
+    json_out: params.Json = False,
+) -> None:
+    """Describe a BVH (joints, channels, rotation orders, fps, frames, duration), audio or artifact."""
+    import json
+
+    from text2behaviour.gesture.describe import describe_file, format_description
+
+    d = describe_file(file)
+    typer.echo(json.dumps(d, indent=2) if json_out else format_description(d))
+
+
+@app.command("text")
+def text_cmd(
+    text: str = typer.Argument(..., help="Text to read; markup: [breath] [uh] [um] [pause] [pause=0.6]."),
+    json_out: bool = typer.Option(False, "--json", help="Print {normalized, tokens} as JSON."),
+    breaths: params.Breaths = "marked",
+    fillers: params.Fillers = "marked",
+    seed: int = typer.Option(0, "--seed", help="Seed for automatic breath/filler planning."),
+    voice: params.Voice = "en-us",
+) -> None:
+    """Show how TEXT will be read: normalised text and tokens (phones, breaths, fillers, pauses)."""
+    import json
+    import warnings
+
+    from text2behaviour.tts.text.frontend import analyze, format_reading
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=voice)
+    for w in utt.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    typer.echo(json.dumps(utt.to_json(), ensure_ascii=False) if json_out else format_reading(utt))
+
+
+@app.command()
+def render(
+    motion: Path = typer.Argument(..., help="A .bvh file."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output .mp4."),
+    audio: Optional[Path] = typer.Option(None, "--audio", help="Audio to mux in."),
+) -> None:
+    """Stick-figure mp4 of a BVH (with audio if given)."""
+    from text2behaviour.core.audio import audio_info
+    from text2behaviour.core.errors import InputError
+    from text2behaviour.gesture.bvh import read_bvh
+    from text2behaviour.pipeline.render import render_stick_figure
+
+    if output.suffix.lower() != ".mp4":
+        raise InputError(f"{output}: output must end in .mp4")
+    if audio is not None:
+        audio_info(audio)  # one-line error for a missing or non-audio file
+    bvh = read_bvh(motion)
+    render_stick_figure(bvh.positions(), bvh.skeleton.parents, bvh.fps, output, audio, title=motion.stem)
+    typer.echo(f"wrote {output}")
+
+
+@app.command("vocode")
+def vocode_cmd(
+    wav_in: Path = typer.Argument(..., help="Recording to resynthesise (any sample rate)."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output .wav (at the vocoder's sample rate)."),
+    vocoder: params.Vocoder = "griffinlim",
+    iters: Optional[int] = typer.Option(None, "--iters", help="Griffin-Lim iterations (default 32)."),
+) -> None:
+    """Copy synthesis: analyse IN.wav to the vocoder's mel and resynthesise it."""
+    from text2behaviour.vocoder.load import vocode_file
+
+    r = vocode_file(wav_in, output, vocoder, iters)
+    typer.echo(f"wrote {r['output']} ({r['seconds']:.2f} s at {r['sample_rate']} Hz, {r['vocoder']}, "
+               f"RTF {r['rtf']:.3f})")
