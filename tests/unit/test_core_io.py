@@ -152,3 +152,22 @@ def test_checkpoint_round_trip_and_truncation(tmp_path):
     bad.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2])
     with pytest.raises(ArtifactError, match="unreadable or truncated checkpoint"):
         load_checkpoint(bad)
+
+
+def test_find_model_takes_the_last_name_in_the_first_folder_that_has_one(tmp_path, monkeypatch):
+    from text2behaviour.core import artifacts
+    from text2behaviour.core.errors import ArtifactError
+
+    extra, env, shipped = (tmp_path / n for n in ("extra", "env", "shipped"))
+    for d, names in ((extra, []), (env, ["tts-a", "tts-b", "vocoder-z"]), (shipped, ["tts-c"])):
+        d.mkdir()
+        for n in names:
+            (d / f"{n}.safetensors").write_bytes(b"")
+    monkeypatch.setattr(artifacts, "SHIPPED_MODELS", shipped)
+    monkeypatch.setenv("T2B_MODELS", str(env))
+    assert artifacts.model_dirs(extra) == [extra, env, shipped]
+    assert artifacts.find_model("tts", extra) == env / "tts-b.safetensors"  # last by name, first folder
+    monkeypatch.delenv("T2B_MODELS")
+    assert artifacts.find_model("tts", extra) == shipped / "tts-c.safetensors"
+    with pytest.raises(ArtifactError, match="no gesture model installed"):
+        artifacts.find_model("gesture", extra)

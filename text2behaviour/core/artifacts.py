@@ -4,6 +4,11 @@ A release artifact holds tensors plus one metadata entry, "t2b", a JSON object w
 format_version, kind, config and package_version, and whatever tables the kind needs (symbol
 table, MelSpec, normalisation statistics, skeleton). Loading never unpickles.
 
+Installed models are found by one rule (`find_model`): the folders of `model_dirs()` are
+searched in order (an explicit folder, then $T2B_MODELS, then the shipped assets) and in the
+first that has any `<kind>*.safetensors`, the last file in name order is taken (so
+`tts-v2.safetensors` wins over `tts-v1.safetensors`).
+
 Training checkpoints are separate: a torch file with model, optimiser, scheduler, step and RNG
 states, loaded with torch.load(..., weights_only=True).
 """
@@ -31,6 +36,9 @@ __all__ = [
     "load_checkpoint",
     "list_checkpoints",
     "latest_checkpoint",
+    "SHIPPED_MODELS",
+    "model_dirs",
+    "find_model",
 ]
 
 FORMAT_VERSION = 1
@@ -147,6 +155,33 @@ def load_artifact(path: str | os.PathLike, kind: str | None = None, device: str 
     except (SafetensorError, OSError, ValueError) as e:
         raise ArtifactError(f"{path}: cannot read tensors ({e})") from e
     return Artifact(path=Path(path), kind=meta["kind"], meta=meta, tensors=tensors)
+
+
+# ---------------------------------------------------------------------------- model lookup
+
+SHIPPED_MODELS = Path(__file__).resolve().parent.parent / "assets" / "models"
+
+
+def model_dirs(extra: str | os.PathLike | None = None) -> list[Path]:
+    """Folders searched for models: `extra`, then $T2B_MODELS, then the shipped defaults."""
+    dirs = []
+    if extra is not None:
+        dirs.append(Path(extra))
+    if os.environ.get("T2B_MODELS"):
+        dirs.append(Path(os.environ["T2B_MODELS"]))
+    dirs.append(SHIPPED_MODELS)
+    return dirs
+
+
+def find_model(kind: str, extra: str | os.PathLike | None = None) -> Path:
+    """The last-named `<kind>*.safetensors` in the first folder of model_dirs(extra) that has one."""
+    dirs = model_dirs(extra)
+    for d in dirs:
+        found = sorted(d.glob(f"{kind}*.safetensors")) if d.is_dir() else []
+        if found:
+            return found[-1]
+    where = ", ".join(str(d) for d in dirs)
+    raise ArtifactError(f"no {kind} model installed (searched {where}); pass --models DIR")
 
 
 # ---------------------------------------------------------------------------- checkpoints

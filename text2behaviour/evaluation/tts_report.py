@@ -13,6 +13,7 @@ import numpy as np
 
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import ensure_dir, write_json_atomic, write_text_atomic
+from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.evaluation import plots
 from text2behaviour.evaluation import tts_metrics as tm
 
@@ -84,7 +85,7 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
     for tp in tts_paths:
         tts = TTS.from_artifact(tp)
         spec = vocoder or (str(voc_path) if voc_path else "griffinlim")
-        voc = load_vocoder(spec, melspec=tts.melspec) if spec == "griffinlim" else load_vocoder(spec)
+        voc = load_vocoder(spec, melspec=tts.melspec) if is_griffin_lim(spec) else load_vocoder(spec)
         voc.melspec.check_compatible(tts.melspec, f"vocoder {voc.name}", f"TTS {tp.name}")
         items = []
         for i, text in enumerate(prompts):

@@ -1,4 +1,5 @@
-"""Where models live and which module exports each checkpoint kind."""
+"""Installed models (found by core.artifacts.model_dirs/find_model) and which module exports
+each checkpoint kind."""
 
 from __future__ import annotations
 
@@ -6,8 +7,16 @@ import importlib
 import os
 from pathlib import Path
 
-from text2behaviour.core.artifacts import latest_checkpoint, load_checkpoint, read_artifact_metadata
+from text2behaviour.core.artifacts import (
+    find_model,
+    latest_checkpoint,
+    load_checkpoint,
+    model_dirs,
+    read_artifact_metadata,
+)
 from text2behaviour.core.errors import ArtifactError, InputError
+
+__all__ = ["EXPORTERS", "model_dirs", "find_model", "installed_models", "export_checkpoint"]
 
 # kind -> "module:function(state: dict, out: Path) -> Path"
 EXPORTERS = {
@@ -16,20 +25,6 @@ EXPORTERS = {
     "gesture": "text2behaviour.gesture.train:export_checkpoint",
     "fgd": "text2behaviour.evaluation.fgd:export_checkpoint",
 }
-
-PACKAGE_MODELS = Path(__file__).resolve().parent.parent / "assets" / "models"
-
-
-def model_dirs(extra: str | os.PathLike | None = None) -> list[Path]:
-    """Folders searched for models: `extra`, then $T2B_MODELS, then the shipped defaults."""
-    dirs = []
-    if extra is not None:
-        dirs.append(Path(extra))
-    if os.environ.get("T2B_MODELS"):
-        dirs.append(Path(os.environ["T2B_MODELS"]))
-    dirs.append(PACKAGE_MODELS)
-    return dirs
-
 
 def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
     """One dict per readable artifact found in model_dirs(): path, kind, name, size."""

@@ -9,16 +9,15 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.artifacts import find_model
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
 from text2behaviour.core.features import num_frames
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.pipeline.options import SynthesisOptions
-from text2behaviour.pipeline.registry import model_dirs
 
 __all__ = ["Synthesizer", "SpeechResult", "SynthesisResult", "find_model"]
 
@@ -58,17 +57,6 @@ class SynthesisResult:
     @property
     def style(self) -> dict[str, Any]:
         return self.options.style_record()
-
-
-def find_model(kind: str, models: str | os.PathLike | None = None) -> Path:
-    """Newest-named `<kind>*.safetensors` in the first model folder that has one."""
-    for d in model_dirs(models):
-        if d.is_dir():
-            found = sorted(d.glob(f"{kind}*.safetensors"))
-            if found:
-                return found[-1]
-    where = ", ".join(str(d) for d in model_dirs(models))
-    raise ArtifactError(f"no {kind} model installed (searched {where}); pass --models DIR")
 
 
 class Synthesizer:

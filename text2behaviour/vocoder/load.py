@@ -8,17 +8,14 @@ from typing import Any
 
 import torch
 
-from text2behaviour.core.artifacts import load_artifact
+from text2behaviour.core.artifacts import find_model, load_artifact, model_dirs
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.vocoder.base import Vocoder
 from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
 
-__all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path", "SHIPPED_MODELS"]
-
-SHIPPED_MODELS = Path(__file__).resolve().parent.parent / "assets" / "models"
-
+__all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path"]
 
 class HiFiGANVocoder(Vocoder):
     """A trained HiFi-GAN generator (weight norm already folded) with its MelSpec."""
@@ -70,18 +67,16 @@ class HiFiGANVocoder(Vocoder):
 
 
 def default_hifigan_path() -> Path:
-    """The installed HiFi-GAN: $T2B_MODELS/vocoder-*.safetensors, then the shipped assets."""
-    dirs = [Path(os.environ["T2B_MODELS"])] if os.environ.get("T2B_MODELS") else []
-    dirs.append(SHIPPED_MODELS)
-    for d in dirs:
-        found = sorted(d.glob("vocoder-*.safetensors")) if d.is_dir() else []
-        if found:
-            return found[0]
-    raise ArtifactError(
-        "no HiFi-GAN vocoder is installed (no vocoder-*.safetensors in "
-        + " or ".join(str(d) for d in dirs)
-        + "); use --vocoder griffinlim, pass an artifact path, or train one with `t2b train vocoder`"
-    )
+    """The installed HiFi-GAN: core.artifacts.find_model("vocoder") ($T2B_MODELS, then the
+    shipped assets; the last-named vocoder*.safetensors)."""
+    try:
+        return find_model("vocoder")
+    except ArtifactError:
+        where = " or ".join(str(d) for d in model_dirs())
+        raise ArtifactError(
+            f"no HiFi-GAN vocoder is installed (no vocoder*.safetensors in {where}); use --vocoder "
+            "griffinlim, pass an artifact path, or train one with `t2b train vocoder`"
+        ) from None
 
 
 def load_vocoder(spec: str = "griffinlim", device: str = "cpu", **opts: Any) -> Vocoder:
