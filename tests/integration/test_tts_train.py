@@ -200,7 +200,7 @@ def test_tiny_durations_model_learns_the_true_durations(tmp_path):
                           for k, t in enumerate(true)])
     assert err.mean() <= 1.0 and np.mean(err <= 1) >= 0.9, (err.mean(), np.bincount(err.astype(int)))
     pred = tts.decode([ds.ids[k] for k in idx])
-    err = np.concatenate([np.abs(p["alignment"].sum(0) - np.array(t)) for p, t in zip(pred, true, strict=True)])
+    err = np.concatenate([np.abs(p.alignment.sum(0) - np.array(t)) for p, t in zip(pred, true, strict=True)])
     assert err.mean() <= 0.6, err.mean()
     o = tts.synthesize(TEXTS[1])
     assert o.finished and np.isfinite(o.mel).all() and o.alignment.shape == (o.mel.shape[1], len(o.tokens))

@@ -200,8 +200,8 @@ class Synthesizer:
                     "format_version": meta.get("format_version"),
                     "train_step": meta.get("train_step", meta.get("step")),
                 }
-                if key == "tts":  # which acoustic model: "attention" (Tacotron 2) or "durations"
-                    d[key]["arch"] = (meta.get("config") or {}).get("arch", "attention")
+                if key == "tts":  # which acoustic model (tts/archs.py): "attention" or "durations"
+                    d[key]["arch"] = m.arch.name
         if self.vocoder is not None:
             d["vocoder"] = {"name": self.vocoder.name}
         return d

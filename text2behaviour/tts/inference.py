@@ -24,6 +24,7 @@ import numpy as np
 
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
+from text2behaviour.tts.decoding import DecodedChunk
 from text2behaviour.tts.text.frontend import FrontendConfig, Token, analyze
 from text2behaviour.tts.text.symbols import SymbolTable
 
@@ -182,21 +183,14 @@ class TTS:
     def from_artifact(cls, path: str | Path, device: str = "cpu") -> TTS:
         from text2behaviour.core.artifacts import load_artifact
         from text2behaviour.core.config import from_dict
-        from text2behaviour.tts.model import (
-            DurationTacotron,
-            DurationTacotronConfig,
-            Tacotron,
-            TacotronConfig,
-        )
+        from text2behaviour.tts.archs import arch_of
 
         art = load_artifact(path, kind="tts", device=device)
         art.require("symbols", "melspec")
         try:
-            if art.config.get("arch") == "durations":
-                cfg, model_cls = from_dict(DurationTacotronConfig, art.config), DurationTacotron
-            else:
-                cfg, model_cls = from_dict(TacotronConfig, art.config), Tacotron
-            model = model_cls(cfg)
+            arch = arch_of(art.config)
+            cfg = from_dict(arch.config_cls, art.config)
+            model = arch.model_cls(cfg)
             model.load_state_dict(art.tensors)
         except Exception as e:
             raise ArtifactError(f"{path}: cannot build the TTS model from the artifact ({str(e).splitlines()[0]})") from e
@@ -214,108 +208,37 @@ class TTS:
         return math.log(self.melspec.log_floor)
 
     @property
+    def arch(self):
+        """The TTSArch (tts/archs.py) of this model's config."""
+        from text2behaviour.tts.archs import arch_of
+
+        return arch_of(self.config)
+
+    @property
     def has_durations(self) -> bool:
-        """True for a duration-driven model (no attention, no stop gate: it cannot fail to stop)."""
-        return getattr(self.config, "arch", "attention") == "durations"
+        """True for a model that scales its own durations (no attention, no stop gate)."""
+        return self.arch.paces_itself
 
-    def decode(self, seqs: list[list[int]], pace: float = 1.0) -> list[dict]:
-        """Batched free-running decoding of id sequences (each ending in the end id).
-
-        Returns per sequence: mel (n_mels, T) natural-log numpy, alignment (S, L) (S decoder
-        steps of r frames), stopped (bool: a proper stop), read (index the monotone attention
-        path reached), coverage (fraction of tokens, end symbol excluded, that were attended).
+    def decode(self, seqs: list[list[int]], pace: float = 1.0) -> list[DecodedChunk]:
+        """Batched free-running decoding of id sequences (each ending in the end id), one
+        DecodedChunk per sequence (tts/decoding.py), with the decoder of this model's arch.
         pace scales the predicted durations of a duration-driven model (> 1 faster); the
         attention model ignores it (synthesize time-scales its output instead).
         """
         import torch
 
         cfg = self.inference
-        results: list[dict | None] = [None] * len(seqs)
+        decode_batch = self.arch.decode
+        results: list[DecodedChunk | None] = [None] * len(seqs)
         order = sorted(range(len(seqs)), key=lambda i: len(seqs[i]))
         with torch.no_grad():
             for b0 in range(0, len(order), cfg.batch_size):
                 idx = order[b0 : b0 + cfg.batch_size]
                 batch = [seqs[i] for i in idx]
-                res = self._infer_batch(batch, pace) if self.has_durations else self._decode_batch(batch)
+                res = decode_batch(self, batch, pace)
                 for i, r in zip(idx, res, strict=False):
                     results[i] = r
         return results  # type: ignore[return-value]
-
-    def _ids(self, seqs: list[list[int]]):
-        import torch
-
-        lens = torch.tensor([len(s) for s in seqs])
-        ids = torch.zeros(len(seqs), int(lens.max()), dtype=torch.long)
-        for i, s in enumerate(seqs):
-            ids[i, : len(s)] = torch.tensor(s)
-        return ids.to(self.device), lens
-
-    def _infer_batch(self, seqs: list[list[int]], pace: float) -> list[dict]:
-        ids, lens = self._ids(seqs)
-        out = self.model.infer(ids, lens.to(self.device), pace)
-        mel = self.denormalize(out["mel_post"]).cpu().numpy()
-        res = []
-        for i, s in enumerate(seqs):
-            d = out["durations"][i, : len(s)].long().cpu().numpy()
-            t = int(d.sum())
-            a = np.zeros((t, len(s)), dtype=np.float32)
-            a[np.arange(t), np.repeat(np.arange(len(s)), d)] = 1.0
-            res.append({"mel": mel[i, :, :t].astype(np.float32), "alignment": a, "stopped": True,
-                        "read": len(s) - 1, "coverage": float((d[:-1] > 0).mean()) if len(s) > 1 else 1.0})
-        return res
-
-    def _decode_batch(self, seqs: list[list[int]]) -> list[dict]:
-        import torch
-
-        cfg, r, dev = self.inference, self.config.r, self.device
-        ids, lens = self._ids(seqs)
-        memory = self.model.encode(ids, lens)
-        state = self.model.init_state(memory, lens)
-        caps = [math.ceil((cfg.max_frames_per_token * len(s) + cfg.cap_margin_frames) / r) for s in seqs]
-        active = list(range(len(seqs)))
-        frames: list[list] = [[] for _ in seqs]
-        aligns: list[list] = [[] for _ in seqs]
-        read = [0] * len(seqs)
-        hold = [0] * len(seqs)
-        stopped = [False] * len(seqs)
-        prev = memory.new_zeros(len(seqs), self.config.n_mels)
-        step = 0
-        while active:
-            fr, gate, state = self.model.decode_step(prev, state)
-            w = state.weights
-            pos = w.argmax(dim=1).tolist()
-            p_gate = torch.sigmoid(gate).tolist()
-            keep = []
-            for row, i in enumerate(active):
-                frames[i].append(fr[row])
-                aligns[i].append(w[row, : len(seqs[i])])
-                n = len(seqs[i])
-                read[i] = max(read[i], pos[row])
-                at_end = pos[row] >= n - 1 - cfg.end_tail
-                read_ok = read[i] >= cfg.min_read * (n - 1)
-                hold[i] = hold[i] + 1 if at_end else 0
-                if read_ok and at_end and (p_gate[row] > cfg.gate_threshold or hold[i] >= cfg.end_hold_steps):
-                    stopped[i] = True
-                elif step + 1 < caps[i]:
-                    keep.append(row)
-            step += 1
-            if len(keep) < len(active):
-                sel = torch.tensor(keep, dtype=torch.long, device=dev)
-                state = state.select(sel)
-                fr = fr[sel]
-                active = [active[k] for k in keep]
-            prev = fr[:, -1]
-        out = []
-        for i in range(len(seqs)):
-            mel = torch.cat(frames[i], dim=0).T.unsqueeze(0)  # (1, n_mels, S * r)
-            mel = self.denormalize(self.model.postnet_residual(mel))[0]
-            a = torch.stack(aligns[i]).cpu().numpy()
-            hit = np.zeros(a.shape[1], dtype=bool)
-            hit[a.argmax(axis=1)] = True
-            attended = (a.sum(axis=0) >= cfg.attend_min) | hit
-            out.append({"mel": mel.cpu().numpy().astype(np.float32), "alignment": a, "stopped": stopped[i],
-                        "read": read[i], "coverage": float(attended[:-1].mean()) if a.shape[1] > 1 else 1.0})
-        return out
 
     # ------------------------------------------------------------------ synthesis
     def synthesize(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0,
@@ -333,7 +256,7 @@ class TTS:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)  # prenet dropout is on at inference: make it reproducible
             decoded = iter(self.decode(seqs, pace))
-        return self._join(utt, chunks, decoded, 1.0 if self.has_durations else pace)
+        return self._join(utt, chunks, decoded, 1.0 if self.arch.paces_itself else pace)
 
     def _join(self, utt, chunks: list[Chunk], decoded, pace: float) -> TTSOutput:
         fps, r, n_tok = self.melspec.fps, self.config.r, len(utt.tokens)
@@ -346,20 +269,20 @@ class TTS:
         for c in chunks:
             if c.tokens:
                 d = next(decoded)
-                a = d["alignment"]  # (S, L) incl. end symbol
+                a = d.alignment  # (S, L) incl. end symbol
                 n = len(c.tokens)
-                ok = d["stopped"] and d["read"] >= n - 1 and d["coverage"] == 1.0
+                ok = d.stopped and d.read >= n - 1 and d.coverage == 1.0
                 finished &= ok
                 st, en = token_spans(a, n)
                 start[c.tokens] = frame + st * r
                 end[c.tokens] = frame + en * r
                 al = np.zeros((a.shape[0] * r, n_tok), dtype=np.float32)
                 al[:, c.tokens] = np.repeat(a[:, :n], r, axis=0)
-                mels.append(d["mel"])
+                mels.append(d.mel)
                 rows.append(al)
-                frame += d["mel"].shape[1]
-                info.append({"tokens": n, "frames": int(d["mel"].shape[1]), "stopped": bool(d["stopped"]),
-                             "coverage": d["coverage"], "finished": bool(ok)})
+                frame += d.mel.shape[1]
+                info.append({"tokens": n, "frames": int(d.mel.shape[1]), "stopped": bool(d.stopped),
+                             "coverage": d.coverage, "finished": bool(ok)})
             k = int(round(c.pause_after_s * fps))
             if k:
                 mels.append(np.full((self.config.n_mels, k), self.silence_value, dtype=np.float32))

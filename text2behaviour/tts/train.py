@@ -17,29 +17,13 @@ from typing import Any
 import numpy as np
 
 from text2behaviour.core.config import from_dict, load_config, to_dict
-from text2behaviour.core.errors import ArtifactError, ConfigError, InputError
+from text2behaviour.core.errors import ArtifactError, ConfigError
 from text2behaviour.core.plots import alignment_plot
 from text2behaviour.core.spectral import GriffinLimConfig, mel_to_wav
 from text2behaviour.core.train import TrainConfig, Trainer, TrainResult, TrainTask
+from text2behaviour.tts.archs import TTSArch, get_arch
 from text2behaviour.tts.data import TTSDataset
-from text2behaviour.tts.losses import (
-    LossConfig,
-    alignment_log_prior,
-    alignment_metrics,
-    duration_model_loss,
-    tacotron_loss,
-)
-from text2behaviour.tts.model import (
-    DURATION_PRESETS,
-    PRESETS,
-    DurationTacotron,
-    DurationTacotronConfig,
-    Tacotron,
-    TacotronConfig,
-)
-
-ARCHS = {"attention": (Tacotron, TacotronConfig, PRESETS), "durations": (DurationTacotron, DurationTacotronConfig,
-                                                                          DURATION_PRESETS)}
+from text2behaviour.tts.losses import LossConfig, alignment_metrics
 
 __all__ = ["DataConfig", "TeacherConfig", "TTSRunConfig", "TTSTask", "train", "export_checkpoint"]
 
@@ -85,11 +69,14 @@ class TTSRunConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
 
     def __post_init__(self) -> None:
-        if self.arch not in ARCHS:
-            raise ConfigError(f"arch: unknown {self.arch!r}; choose {', '.join(ARCHS)}")
+        get_arch(self.arch)  # ConfigError naming the known archs
 
-    def model_config(self, n_symbols: int, n_mels: int) -> TacotronConfig | DurationTacotronConfig:
-        _, cls, presets = ARCHS[self.arch]
+    @property
+    def tts_arch(self) -> TTSArch:
+        return get_arch(self.arch)
+
+    def model_config(self, n_symbols: int, n_mels: int):
+        cls, presets = self.tts_arch.config_cls, self.tts_arch.presets
         if self.preset not in presets:
             raise ConfigError(f"preset: unknown {self.preset!r}; choose {', '.join(presets)}")
         for k in ("n_symbols", "n_mels", "arch"):
@@ -108,42 +95,20 @@ class TTSTask(TrainTask):
     def __init__(self, cfg: TTSRunConfig, data: TTSDataset) -> None:
         super().__init__()
         self.cfg, self.data = cfg, data
+        self.arch = cfg.tts_arch
         self.model_cfg = cfg.model_config(len(data.symbols), data.melspec.n_mels)
-        if cfg.arch == "durations":  # the alignment search gives every token (end symbol included) >= 1 frame
-            short = [it["id"] for it in data.items if it["frames"] < len(it["tokens"]) + 1]
-            if short:
-                raise InputError(f"{data.root}: {len(short)} utterance(s) have fewer mel frames than tokens "
-                                 f"(first: {short[0]}); arch 'durations' needs at least one frame per token")
-        self.modules["tacotron"] = ARCHS[cfg.arch][0](self.model_cfg)  # key kept for checkpoint compatibility
+        self.arch.check_data(data)
+        self.modules["tacotron"] = self.arch.model_cls(self.model_cfg)  # key kept for checkpoint compatibility
 
     def batch(self, step: int, generator) -> dict:
         return self.data.collate(self.data.sample(generator, self.cfg.train.batch_size), self.model_cfg.r)
 
     def param_groups(self) -> dict[str, list]:
-        model = self.modules["tacotron"]
-        if self.cfg.arch != "durations":
-            return super().param_groups()
-        aligner = {id(p) for p in model.aligner.parameters()}
-        return {"main": [{"params": [p for p in model.parameters() if id(p) not in aligner]},
-                         {"params": list(model.aligner.parameters()),
-                          "lr": self.cfg.train.lr * self.cfg.loss.align_lr_scale}]}
+        return self.arch.param_groups(self) or super().param_groups()
 
     def training_step(self, batch: dict, step: int) -> dict:
         dev = self.trainer.device if self.trainer else "cpu"
-        b = _to(batch, dev)
-        if self.cfg.arch == "durations":
-            out = self._durations_forward(self.modules["tacotron"], b)
-            return duration_model_loss(out, b, self.cfg.loss, step)
-        p = self.cfg.teacher.at(step)
-        out = self.modules["tacotron"](b["ids"], b["token_lens"], b["mels"], self_feed=p)
-        losses = tacotron_loss(out, b, self.cfg.loss, self.model_cfg.r, step)
-        return {**losses, "self_feed": p} if p > 0 else losses
-
-    def _durations_forward(self, model, b: dict) -> dict:
-        sigma = self.cfg.loss.align_prior_sigma
-        prior = (alignment_log_prior(b["token_pos"], b["mel_lens"], b["mels"].shape[2], sigma)
-                 if sigma > 0 else None)
-        return model(b["ids"], b["token_lens"], b["mels"], b["mel_lens"], log_prior=prior)
+        return self.arch.training_step(self, _to(batch, dev), step)
 
     def checkpoint_meta(self) -> dict[str, Any]:
         return {
@@ -166,10 +131,7 @@ class TTSTask(TrainTask):
         idx = self.data.order[:: max(1, len(self.data) // max(self.cfg.data.eval_items, 1))][: self.cfg.data.eval_items]
         b = self.data.collate(idx, self.model_cfg.r)
         dev = next(model.parameters()).device
-        if self.cfg.arch == "durations":
-            out = self._durations_forward(model, _to(b, dev))
-        else:
-            out = model(b["ids"].to(dev), b["token_lens"].to(dev), b["mels"].to(dev))
+        out = self.arch.teacher_forward(self, model, _to(b, dev))
         out_dir.mkdir(parents=True, exist_ok=True)
         metrics: dict[str, list] = {"monotonic": [], "focus": [], "coverage": [], "finished": []}
         tts = TTS(model, self.model_cfg, self.data.symbols, self.data.melspec,
@@ -182,17 +144,17 @@ class TTSTask(TrainTask):
             for key in ("monotonic", "focus", "coverage"):
                 metrics[key].append(m[key])
             uid = self.data.items[i]["id"]
-            how = "aligner" if self.cfg.arch == "durations" else "teacher forced"
+            how = self.arch.teacher_label
             alignment_plot(a, out_dir / f"{uid}-teacher.png", f"step {step} {uid} ({how})")
             dec = tts.decode([self.data.ids[i]])[0]
-            metrics["finished"].append(float(dec["stopped"] and dec["coverage"] == 1.0))
-            alignment_plot(dec["alignment"], out_dir / f"{uid}-free.png", f"step {step} {uid} (free running)")
-            _save_npy(out_dir / f"{uid}.npy", dec["mel"])
+            metrics["finished"].append(float(dec.finished))
+            alignment_plot(dec.alignment, out_dir / f"{uid}-free.png", f"step {step} {uid} (free running)")
+            _save_npy(out_dir / f"{uid}.npy", dec.mel)
             if self.cfg.data.griffin_lim_iters > 0:
                 from text2behaviour.core.audio import write_wav
 
                 gl = GriffinLimConfig(n_iter=self.cfg.data.griffin_lim_iters)
-                wav = mel_to_wav(dec["mel"], self.data.melspec, gl)
+                wav = mel_to_wav(dec.mel, self.data.melspec, gl)
                 peak = float(np.abs(wav).max(initial=0.0))
                 wav = wav / peak * 0.9 if peak > 0.9 else wav
                 write_wav(out_dir / f"{uid}.wav", wav, self.data.melspec.sample_rate)
