@@ -85,7 +85,7 @@ def test_dict_round_trip_and_diff():
     with pytest.raises(IncompatibleError, match="hop_length: 256 != 200; n_mels: 80 != 64"):
         a.check_compatible(b, "tts", "vocoder")
     a.check_compatible(MelSpec())
-    with pytest.raises(InputError, match="unknown field"):
+    with pytest.raises(InputError, match="unknown config key 'MelSpec"):
         MelSpec.from_dict({**a.to_dict(), "nfft": 3})
 
 

@@ -39,6 +39,8 @@ __all__ = [
     "SHIPPED_MODELS",
     "model_dirs",
     "find_model",
+    "STEP_KEY",
+    "artifact_step",
 ]
 
 FORMAT_VERSION = 1
@@ -155,6 +157,17 @@ def load_artifact(path: str | os.PathLike, kind: str | None = None, device: str 
     except (SafetensorError, OSError, ValueError) as e:
         raise ArtifactError(f"{path}: cannot read tensors ({e})") from e
     return Artifact(path=Path(path), kind=meta["kind"], meta=meta, tensors=tensors)
+
+
+# The training step an artifact was exported at. Artifacts of every kind write "train_step";
+# gesture, vocoder and FGD artifacts exported before wrote "step" (still read).
+STEP_KEY = "train_step"
+
+
+def artifact_step(meta: dict[str, Any]) -> int | None:
+    """The training step recorded in artifact metadata (either key), or None."""
+    step = meta.get(STEP_KEY, meta.get("step"))
+    return None if step is None else int(step)
 
 
 # ---------------------------------------------------------------------------- model lookup

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.config import from_dict, to_dict
 from text2behaviour.core.errors import IncompatibleError, InputError
 
 __all__ = [
@@ -96,15 +97,12 @@ class MelSpec:
         return (n_samples + 2 * self.pad - self.n_fft) // self.hop_length + 1
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return to_dict(self)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> MelSpec:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise InputError(f"MelSpec: unknown field(s) {', '.join(unknown)}")
-        return cls(**d)
+        """Checked keys and types (core.config.from_dict): ConfigError naming the field."""
+        return from_dict(cls, d, "MelSpec")
 
     def diff(self, other: MelSpec) -> list[str]:
         """Names of fields that differ, each as 'name: mine != theirs'."""

@@ -202,7 +202,7 @@ def train_fgd(data_dir: str | os.PathLike, run_dir: str | os.PathLike, cfg: FGDT
 
 def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     """Training checkpoint dict (kind "fgd") -> release artifact (kind "fgd")."""
-    from text2behaviour.core.artifacts import save_artifact
+    from text2behaviour.core.artifacts import STEP_KEY, save_artifact
 
     if state.get("kind") != "fgd":
         raise ArtifactError(f"expected an fgd checkpoint, got kind {state.get('kind')!r}")
@@ -213,7 +213,7 @@ def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     except (KeyError, RuntimeError) as e:
         raise ArtifactError(f"checkpoint weights do not fit the stored config ({str(e).splitlines()[0]})") from e
     rest = {k: v for k, v in meta.items() if k != "config"}
-    rest["step"] = int(state.get("step", 0))
+    rest[STEP_KEY] = int(state.get("step", 0))
     return save_artifact(out, net.state_dict(), kind="fgd", config=meta["config"], **rest)
 
 

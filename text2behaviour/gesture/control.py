@@ -13,12 +13,12 @@ always a frame for every motion frame). Features per frame:
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.config import from_dict, to_dict
 from text2behaviour.core.errors import AudioError, ConfigError
 
 __all__ = ["ControlConfig", "speech_features", "silence_features", "context_windows"]
@@ -37,8 +37,11 @@ class ControlConfig:
     energy: bool = False
     pitch: bool = False
     voicing_db: float = -40.0
-    past: int = 5  # context frames before the current one
-    future: int = 20  # look-ahead frames (1 s at 20 fps)
+    # context frames before / after the current one. The model's MoGlowConfig.control_past /
+    # control_future (and its control_window = past + 1 + future) are the ones used: training
+    # and default_meta copy them here so the stored metadata agrees.
+    past: int = 5
+    future: int = 20  # look-ahead (1 s at 20 fps)
 
     def __post_init__(self) -> None:
         if self.fmax > self.sample_rate / 2:
@@ -53,21 +56,13 @@ class ControlConfig:
     def n_features(self) -> int:
         return self.n_mels + int(self.energy) + int(self.pitch)
 
-    @property
-    def window(self) -> int:
-        """Frames in a context window: past + 1 + future."""
-        return self.past + 1 + self.future
-
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return to_dict(self)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ControlConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        bad = sorted(set(d) - names)
-        if bad:
-            raise ConfigError(f"control: unknown field(s) {', '.join(bad)}")
-        return cls(**d)
+        """Checked keys and types (core.config.from_dict): ConfigError naming the field."""
+        return from_dict(cls, d, "control")
 
 
 _MEL_CACHE: dict[ControlConfig, np.ndarray] = {}

@@ -40,7 +40,7 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
         info = audio_info(p)
         return {"type": "audio", **info, "path": str(p)}
     if suf == ".safetensors":
-        from text2behaviour.core.artifacts import read_artifact_metadata
+        from text2behaviour.core.artifacts import artifact_step, read_artifact_metadata
 
         meta = read_artifact_metadata(p)
         d: dict[str, Any] = {"type": "artifact", "path": str(p), "kind": meta["kind"], "name": meta.get("name"),
@@ -49,7 +49,7 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
         if meta["kind"] == "gesture":
             d.update(fps=meta.get("fps"), style_names=meta.get("style", {}).get("names"),
                      joints=meta.get("representation", {}).get("joints"),
-                     root=meta.get("representation", {}).get("root"), step=meta.get("step"))
+                     root=meta.get("representation", {}).get("root"), step=artifact_step(meta))
         return d
     raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
 

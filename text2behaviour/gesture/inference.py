@@ -20,7 +20,13 @@ import numpy as np
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import num_frames
 from text2behaviour.gesture.bvh import BVH
-from text2behaviour.gesture.control import ControlConfig, silence_features, speech_features
+from text2behaviour.gesture.control import (
+    ControlConfig,
+    context_windows,
+    silence_features,
+    speech_features,
+)
+from text2behaviour.gesture.meta import GestureMeta
 from text2behaviour.gesture.model import MoGlow, MoGlowConfig
 from text2behaviour.gesture.representation import (
     FeatureStats,
@@ -51,11 +57,11 @@ def default_meta(cfg: MoGlowConfig, skeleton: Skeleton, fps: float = 20.0,
     quant = StyleQuantiles(names, levels, np.tile(levels, (len(names), 1)))
     from text2behaviour.core.config import to_dict
 
-    return {"config": to_dict(cfg), "name": name, "fps": fps, "skeleton": skeleton.to_dict(),
-            "representation": rep.to_dict(), "pose_stats": ident(rep.dim), "control": ctrl.to_dict(),
-            "control_stats": ident(ctrl.n_features),
-            "style": {"names": names, "window_s": 4.0, "left_hand": "", "right_hand": "", "quantiles": quant.to_dict()},
-            "root_position": skeleton.offsets[0].tolist()}
+    return GestureMeta(
+        config=to_dict(cfg), name=name, fps=fps, skeleton=skeleton.to_dict(), representation=rep.to_dict(),
+        pose_stats=ident(rep.dim), control=ctrl.to_dict(), control_stats=ident(ctrl.n_features),
+        style={"names": names, "window_s": 4.0, "left_hand": "", "right_hand": "", "quantiles": quant.to_dict()},
+        root_position=skeleton.offsets[0].tolist()).to_dict()
 
 
 def latents(cfg: MoGlowConfig, n_frames: int, n_samples: int, temperature: float, seed: int) -> np.ndarray:
@@ -79,18 +85,11 @@ class GestureModel:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.meta = meta
-        try:
-            self.fps = float(meta["fps"])
-            self.skeleton = Skeleton.from_dict(meta["skeleton"])
-            self.representation = MotionRepresentation.from_dict(self.skeleton, meta["representation"])
-            self.pose_stats = FeatureStats.from_dict(meta["pose_stats"])
-            self.control_cfg = ControlConfig.from_dict(meta["control"])
-            self.control_stats = FeatureStats.from_dict(meta["control_stats"])
-            self.quantiles = StyleQuantiles.from_dict(meta["style"]["quantiles"])
-            self.root_position = np.asarray(meta.get("root_position", self.skeleton.offsets[0]), dtype=np.float64)
-        except (KeyError, TypeError, ValueError) as e:
-            raise ArtifactError(f"gesture metadata is incomplete or invalid ({type(e).__name__}: {e})") from e
-        self.style_names: list[str] = list(meta["style"]["names"])
+        p = GestureMeta.from_dict(meta).parts()
+        self.fps, self.skeleton, self.representation = p.fps, p.skeleton, p.representation
+        self.pose_stats, self.control_cfg, self.control_stats = p.pose_stats, p.control, p.control_stats
+        self.quantiles, self.root_position = p.quantiles, p.root_position
+        self.style_names: list[str] = p.style_names
         c = model.cfg
         if (c.pose_dim != self.pose_stats.dim or c.control_dim != self.control_stats.dim
                 or c.style_dim != len(self.style_names)):
@@ -102,7 +101,7 @@ class GestureModel:
         from text2behaviour.core.artifacts import load_artifact
 
         art = load_artifact(path, kind="gesture", device=device)
-        art.require("fps", "skeleton", "representation", "pose_stats", "control", "control_stats", "style")
+        art.require(*GestureMeta.REQUIRED)
         try:
             cfg = MoGlowConfig(**art.config)
         except (TypeError, ValueError) as e:
@@ -155,9 +154,7 @@ class GestureModel:
         c = self.model.cfg
         feats = self.control_stats.normalize(speech_features(wav, sr, self.fps, self.control_cfg, n_frames=n))
         pad = self.control_stats.normalize(silence_features(self.control_cfg))
-        full = np.concatenate([np.broadcast_to(pad, (c.control_past, pad.size)), feats,
-                               np.broadcast_to(pad, (c.control_future, pad.size))])
-        return full[np.arange(n)[:, None] + np.arange(c.control_window)[None, :]]
+        return context_windows(feats, c.control_past, c.control_future, pad)
 
     def sample(self, wav: np.ndarray, sr: int, style: dict[str, float] | None = None,
                style_units: str = "quantile", style_curve: dict[str, np.ndarray] | None = None,

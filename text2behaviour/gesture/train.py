@@ -24,6 +24,7 @@ from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.train import TrainConfig, TrainTask
 from text2behaviour.gesture.control import ControlConfig, silence_features
 from text2behaviour.gesture.data import load_prepared
+from text2behaviour.gesture.meta import GestureMeta
 from text2behaviour.gesture.model import MoGlow, MoGlowConfig
 from text2behaviour.gesture.representation import FeatureStats
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
@@ -177,21 +178,21 @@ class GestureTask(TrainTask):
 
     def checkpoint_meta(self) -> dict[str, Any]:
         st = self.stats
-        return {
-            "config": to_dict(self.model_cfg),
-            "name": self.cfg.name,
-            "fps": st["fps"],
-            "skeleton": st["skeleton"],
-            "representation": st["representation"],
-            "pose_stats": st["pose_stats"],
-            "control": self.control_cfg.to_dict(),
-            "control_stats": st["control_stats"],
-            "style": {"names": list(self.quant.names), "window_s": st["style"]["window_s"],
-                      "left_hand": st["style"]["left_hand"], "right_hand": st["style"]["right_hand"],
-                      "quantiles": st["style"]["quantiles"]},
-            "root_position": st["root_position"],
-            "train": {"window": self.cfg.window, "frames": st["frames"], "clips": st["clips"]},
-        }
+        return GestureMeta(
+            config=to_dict(self.model_cfg),
+            name=self.cfg.name,
+            fps=st["fps"],
+            skeleton=st["skeleton"],
+            representation=st["representation"],
+            pose_stats=st["pose_stats"],
+            control=self.control_cfg.to_dict(),
+            control_stats=st["control_stats"],
+            style={"names": list(self.quant.names), "window_s": st["style"]["window_s"],
+                   "left_hand": st["style"]["left_hand"], "right_hand": st["style"]["right_hand"],
+                   "quantiles": st["style"]["quantiles"]},
+            root_position=st["root_position"],
+            train={"window": self.cfg.window, "frames": st["frames"], "clips": st["clips"]},
+        ).to_dict()
 
 
 def train_gesture(data_dir: str | os.PathLike, run_dir: str | os.PathLike,
@@ -210,7 +211,7 @@ def train_gesture(data_dir: str | os.PathLike, run_dir: str | os.PathLike,
 
 def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     """Training checkpoint dict (kind "gesture") -> release artifact (one safetensors file)."""
-    from text2behaviour.core.artifacts import save_artifact
+    from text2behaviour.core.artifacts import STEP_KEY, save_artifact
 
     if state.get("kind") != "gesture":
         raise ArtifactError(f"expected a gesture checkpoint, got kind {state.get('kind')!r}")
@@ -223,5 +224,5 @@ def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     except (KeyError, RuntimeError) as e:
         raise ArtifactError(f"checkpoint weights do not fit the stored config ({str(e).splitlines()[0]})") from e
     rest = {k: v for k, v in meta.items() if k != "config"}
-    rest["step"] = int(state.get("step", 0))
+    rest[STEP_KEY] = int(state.get("step", 0))
     return save_artifact(out, model.state_dict(), kind="gesture", config=meta["config"], **rest)

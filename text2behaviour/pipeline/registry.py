@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 from text2behaviour.core.artifacts import (
+    artifact_step,
     find_model,
     latest_checkpoint,
     load_checkpoint,
@@ -46,7 +47,7 @@ def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
                     "name": meta.get("name", p.stem),
                     "size_mb": round(p.stat().st_size / 1e6, 2),
                     "package_version": meta["package_version"],
-                    "step": meta.get("train_step", meta.get("step")),
+                    "step": artifact_step(meta),
                     "card": str(card) if card.is_file() else None,
                 }
             )

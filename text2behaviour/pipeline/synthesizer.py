@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from text2behaviour.core.artifacts import find_model
+from text2behaviour.core.artifacts import artifact_step, find_model
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
 from text2behaviour.core.features import num_frames
 from text2behaviour.core.spectral import is_griffin_lim
@@ -198,7 +198,7 @@ class Synthesizer:
                     "path": str(getattr(m, "path", "") or meta.get("path", "")),
                     "package_version": meta.get("package_version"),
                     "format_version": meta.get("format_version"),
-                    "train_step": meta.get("train_step", meta.get("step")),
+                    "train_step": artifact_step(meta),
                 }
                 if key == "tts":  # which acoustic model (tts/archs.py): "attention" or "durations"
                     d[key]["arch"] = m.arch.name

@@ -296,5 +296,5 @@ def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     return save_artifact(
         out, dict(g.state_dict()), kind="vocoder", config=dataclasses.asdict(gcfg),
         melspec=spec.to_dict(), name=meta.get("name", "hifigan"), architecture="hifigan",
-        quick=bool(meta.get("quick", False)), step=int(state.get("step", 0)),
+        quick=bool(meta.get("quick", False)), train_step=int(state.get("step", 0)),
     )
