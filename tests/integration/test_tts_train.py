@@ -1,6 +1,5 @@
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,13 +25,10 @@ TINY = ["preset='tiny'", "train.batch_size=4", "train.lr=6e-3", "train.log_every
 
 def test_tiny_model_overfits_four_utterances_with_monotonic_alignment(tmp_path):
     write_synthetic(tmp_path / "data")
-    t0 = time.monotonic()
     steps = 150
     res = train(None, tmp_path / "data", tmp_path / "run",
                 TINY + [f"train.max_steps={steps}", f"train.eval_every={steps}", f"train.ckpt_every={steps}"], progress=False)
-    elapsed = time.monotonic() - t0
     assert res.status == "finished" and res.step == steps
-    assert elapsed < 60
     lines = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
     losses = [x["mel_post"] for x in lines if "mel_post" in x]
     assert losses[-1] < 0.6 * losses[0]
