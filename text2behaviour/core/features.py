@@ -44,7 +44,8 @@ def seconds_to_frames(seconds: float | np.ndarray, fps: float) -> int | np.ndarr
 
 
 def num_frames(duration_s: float, fps: float) -> int:
-    """Frames that cover an utterance of `duration_s` seconds: round(D * fps) (DESIGN synchrony)."""
+    """Frames that cover an utterance of `duration_s` seconds: round(D * fps) (the synchrony
+    contract of docs/ARCHITECTURE.md)."""
     return int(round(duration_s * fps))
 
 

@@ -1,5 +1,6 @@
 """Speech control features for the gesture model, computed from a waveform at the motion frame
-timestamps t_k = offset + k / fps (DESIGN: the same function for natural and vocoded audio).
+timestamps t_k = offset + k / fps (the same function for natural and vocoded audio:
+docs/ARCHITECTURE.md).
 
 The waveform (any sample rate) is resampled to `ControlConfig.sample_rate`; frame k is the
 Hann-windowed n_fft samples centred on round(t_k * sr) (zero beyond the signal, so there is

@@ -1,7 +1,7 @@
 """Synthesizer: text -> speech (TTS + vocoder) -> gesture (MoGlow) with timings.
 
 Gesture control features are computed from the *synthesised waveform*, with the same function
-used on natural audio in training (DESIGN.md). For a waveform of D seconds the motion has
+used on natural audio in training (docs/ARCHITECTURE.md). For a waveform of D seconds the motion has
 round(D * fps) frames, so the BVH and the wav last the same time within one motion frame.
 """
 
