@@ -16,7 +16,8 @@ def main(runs: int = 10) -> None:
         subprocess.run([exe, "--help"], check=True, capture_output=True)
         times.append(time.perf_counter() - t0)
     times = times[1:]  # first run warms the file cache
-    print(f"t2b --help: median {statistics.median(times):.3f} s, min {min(times):.3f} s, max {max(times):.3f} s over {runs} runs")
+    print(f"t2b --help: median {statistics.median(times):.3f} s, min {min(times):.3f} s, max {max(times):.3f} s "
+          f"over {runs} runs")
 
 
 if __name__ == "__main__":

@@ -32,7 +32,8 @@ def main() -> None:
     ap.add_argument("--preset", default="small")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--arch", choices=["attention", "durations"], default="attention")
-    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=INT", help="model config overrides, e.g. dec_channels=192")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=INT",
+                    help="model config overrides, e.g. dec_channels=192")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
@@ -66,7 +67,8 @@ def main() -> None:
         if i:  # first step warms up
             times.append(time.perf_counter() - t0)
     med = statistics.median(times)
-    print(f"{a.arch} preset {a.preset}: {model.num_parameters() / 1e6:.2f} M parameters, r={cfg.r}, device {a.device}, threads {a.threads}")
+    print(f"{a.arch} preset {a.preset}: {model.num_parameters() / 1e6:.2f} M parameters, r={cfg.r}, "
+          f"device {a.device}, threads {a.threads}")
     print(f"batch {a.batch} x {t} frames x {a.tokens} tokens: {med:.2f} s/step (median of {a.steps}), "
           f"{a.batch * t / med:,.0f} mel frames/s, {a.batch * t / 86.13 / med:.1f} s of audio/s")
 

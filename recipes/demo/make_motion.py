@@ -112,7 +112,8 @@ def summary(recs: list[dict]) -> str:
         if v:
             lines.append(f"  sync {k}: mean {np.mean(v):.3f}")
     sp = [(r["sync"]["speech_speed"], r["sync"]["silence_speed"]) for r in recs]
-    lines.append(f"  hand speed speech / silence: {np.mean([a for a, _ in sp]):.1f} / {np.mean([b for _, b in sp]):.1f} cm/s")
+    lines.append(f"  hand speed speech / silence: {np.mean([a for a, _ in sp]):.1f} / "
+                 f"{np.mean([b for _, b in sp]):.1f} cm/s")
     lines.append(f"  wrist jerk p99: median {np.median([r['jerk_p99_m_s3'] for r in recs]):.1f} m/s^3")
     return "\n".join(lines)
 
@@ -175,7 +176,8 @@ def render(out: Path, uid: str) -> Path:
     from text2behaviour.pipeline.render import render_stick_figure
 
     b = read_bvh(out / f"{uid}.bvh")
-    return render_stick_figure(b.positions(), b.skeleton.parents, b.fps, out / f"{uid}.mp4", out / f"{uid}.wav", title=uid)
+    return render_stick_figure(b.positions(), b.skeleton.parents, b.fps, out / f"{uid}.mp4", out / f"{uid}.wav",
+                               title=uid)
 
 
 if __name__ == "__main__":

@@ -173,7 +173,7 @@ def plan_utterances(sentences: list[str], n: int, seed: int, cfg: SpontaneousCon
             if j:
                 before = len(plan.events)
                 # breathe more often after a long breath group than after a short one
-                p = cfg.breath_between_sentences if group / cfg.words_per_s >= 2.5 else cfg.breath_between_sentences * 0.4
+                p = cfg.breath_between_sentences * (1.0 if group / cfg.words_per_s >= 2.5 else 0.4)
                 _boundary(plan.events, rng, cfg, p)
                 if len(plan.events) > before and plan.events[-1].kind == "breath":
                     group = 0

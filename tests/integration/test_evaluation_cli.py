@@ -78,8 +78,8 @@ def test_bad_inputs_are_one_line_errors(tmp_path):
                             "-o", str(tmp_path / "o")])
     assert r.exit_code == 2 and "prompt file not found" in r.output
     (tmp_path / "p.txt").write_text("Hello.\n")
-    r = runner.invoke(app, ["evaluate", "tts", "--models", str(tmp_path / "empty"), "--prompts", str(tmp_path / "p.txt"),
-                            "-o", str(tmp_path / "o")])
+    r = runner.invoke(app, ["evaluate", "tts", "--models", str(tmp_path / "empty"),
+                            "--prompts", str(tmp_path / "p.txt"), "-o", str(tmp_path / "o")])
     assert r.exit_code == 2 and "no TTS artifact" in r.output
 
 

@@ -169,7 +169,8 @@ def test_incompatible_models_are_refused(models, tmp_path):
     torch.manual_seed(0)
     spec = MelSpec(n_mels=64)
     cfg = HiFiGANConfig.preset("v3", n_mels=64)
-    state = {"kind": "vocoder", "step": 0, "meta": json.dumps({"config": dataclasses.asdict(cfg), "melspec": spec.to_dict()}),
+    meta = json.dumps({"config": dataclasses.asdict(cfg), "melspec": spec.to_dict()})
+    state = {"kind": "vocoder", "step": 0, "meta": meta,
              "modules": {"generator": HiFiGANGenerator(cfg, weight_norm=True).state_dict()}}
     path = export_checkpoint(state, tmp_path / "vocoder-64.safetensors")
     r = _run("synth", "hello", "-o", tmp_path / "o", "--models", models, "--vocoder", path)
@@ -184,7 +185,8 @@ def _batch_files(folder):
 def test_batch_resumes_after_interrupt_with_identical_outputs(models, tmp_path):
     prompts = tmp_path / "p.jsonl"
     items = [{"id": "a", "text": "First, uh, prompt."}, {"id": "b", "text": "Second prompt [breath] here.", "seed": 4},
-             {"id": "c", "text": "Third, um, one.", "style": "radius=0.9"}, {"id": "bad", "text": "x", "style": "nope=1"}]
+             {"id": "c", "text": "Third, um, one.", "style": "radius=0.9"},
+             {"id": "bad", "text": "x", "style": "nope=1"}]
     prompts.write_text("\n".join(json.dumps(i) for i in items) + "\n")
     common = ["--models", str(models), "--no-video"]
     r = _run("batch", prompts, "-o", tmp_path / "full", *common)

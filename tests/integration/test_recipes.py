@@ -29,7 +29,8 @@ def _genea(root, n=2):
         words, t = [], 0.3
         while t + 0.3 < dur:
             if not any(s - 0.1 < t + 0.3 and t < e + 0.1 for s, e in spans):
-                words.append({"start_time": f"{t:.3f}s", "end_time": f"{t + 0.3:.3f}s", "word": WORDS[len(words) % len(WORDS)]})
+                words.append({"start_time": f"{t:.3f}s", "end_time": f"{t + 0.3:.3f}s",
+                              "word": WORDS[len(words) % len(WORDS)]})
             t += 0.4
         results = [{"alternatives": [{"transcript": " ".join(w["word"] for w in words[k:k + 8]), "confidence": 0.9,
                                       "words": words[k:k + 8]}]} for k in range(0, len(words), 8)]
@@ -74,7 +75,8 @@ def test_zeggs_recipe(tmp_path):
         for ext in ("bvh", "wav"):
             (src / f"clip_{i:02d}.{ext}").rename(corpus / f"{n}.{ext}")
     out = tmp_path / "out"
-    r = runner.invoke(app, ["prepare", "zeggs", str(corpus), "-o", str(out), "--config", "recipes/zeggs/gesture_data.toml"])
+    r = runner.invoke(app, ["prepare", "zeggs", str(corpus), "-o", str(out),
+                            "--config", "recipes/zeggs/gesture_data.toml"])
     assert r.exit_code == 0, r.output
     assert "2 styles (Happy, Neutral)" in r.output
     styles = json.loads((out / "styles.json").read_text())
@@ -92,7 +94,8 @@ def test_ljspeech_recipe(tmp_path):
     (root / "wavs").mkdir(parents=True)
     rows = [("LJ001-0001", "Printing, in the only sense with which we are at present concerned,",
              "Printing, in the only sense with which we are at present concerned,"),
-            ("LJ001-0002", "in being comparatively modern, 1st of all.", "in being comparatively modern, first of all.")]
+            ("LJ001-0002", "in being comparatively modern, 1st of all.",
+             "in being comparatively modern, first of all.")]
     rng = np.random.default_rng(0)
     for uid, _, _ in rows:
         write_wav(root / "wavs" / f"{uid}.wav", (0.1 * rng.standard_normal(22050)).astype(np.float32), 22050)

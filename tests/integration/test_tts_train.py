@@ -29,7 +29,8 @@ def test_tiny_model_overfits_four_utterances_with_monotonic_alignment(tmp_path):
     t0 = time.monotonic()
     steps = 150
     res = train(None, tmp_path / "data", tmp_path / "run",
-                TINY + [f"train.max_steps={steps}", f"train.eval_every={steps}", f"train.ckpt_every={steps}"], progress=False)
+                TINY + [f"train.max_steps={steps}", f"train.eval_every={steps}", f"train.ckpt_every={steps}"],
+                progress=False)
     elapsed = time.monotonic() - t0
     assert res.status == "finished" and res.step == steps
     assert elapsed < 60
@@ -75,7 +76,8 @@ def _corpus(root: Path) -> Path:
     lines = []
     for k, text in enumerate(["So [breath] uh, I think that's, um, right.", "Dr. Smith paid $5.", "😀", "Hi there."]):
         t = np.arange(int(sr * (0.5 + 0.2 * k))) / sr
-        sf.write(root / "wavs" / f"LJ{k:03d}.wav", (0.3 * np.sin(2 * np.pi * (200 + 50 * k) * t)).astype(np.float32), sr)
+        tone = (0.3 * np.sin(2 * np.pi * (200 + 50 * k) * t)).astype(np.float32)
+        sf.write(root / "wavs" / f"LJ{k:03d}.wav", tone, sr)
         lines.append(f"LJ{k:03d}|{text}|{text}")
     lines.append("LJ999|missing audio")
     (root / "metadata.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")

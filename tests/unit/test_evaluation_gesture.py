@@ -109,7 +109,8 @@ def fgd_model(tmp_path_factory):
     for i in range(4):
         write_bvh(root / "bvh" / f"c{i}.bvh", synthetic_motion(200, fps=20, seed=i))
     cfg = FGDTrainConfig(model=FGDConfig(hidden=32, latent_channels=4),
-                         train=TrainConfig(max_steps=120, batch_size=16, lr=3e-3, log_every=20, ckpt_every=120, eval_every=120))
+                         train=TrainConfig(max_steps=120, batch_size=16, lr=3e-3, log_every=20, ckpt_every=120,
+                                           eval_every=120))
     task = FGDTask(root / "bvh", cfg)
     before = task.evaluate(0, root)
     res = Trainer(task, cfg.train, root / "run", progress=False).fit()

@@ -111,7 +111,8 @@ def test_actnorm_data_init_and_buffer():
     a.train()
     x = torch.randn(50, 10, 3) * torch.tensor([1.0, 5.0, 0.1]) + torch.tensor([3.0, -1.0, 2.0])
     z, _ = a(x)
-    assert z.reshape(-1, 3).mean(0).abs().max() < 1e-4 and (z.reshape(-1, 3).std(0, unbiased=False) - 1).abs().max() < 1e-4
+    flat = z.reshape(-1, 3)
+    assert flat.mean(0).abs().max() < 1e-4 and (flat.std(0, unbiased=False) - 1).abs().max() < 1e-4
     assert "initialised" in a.state_dict() and int(a.initialised) == 1
     b = ActNorm(3)
     b.load_state_dict(a.state_dict())

@@ -21,7 +21,8 @@ def test_presets_select_by_name():
     full = MotionRepresentation(sk, RepresentationConfig(preset="full"))
     assert len(full.joints) == sum(not e for e in sk.end_site)
     own = MotionRepresentation(sk, RepresentationConfig(include=["^Left"], exclude=["Foot"]))
-    assert [sk.names[j] for j in own.joints] == ["LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "LeftUpLeg", "LeftLeg"]
+    assert [sk.names[j] for j in own.joints] == ["LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "LeftUpLeg",
+                                                 "LeftLeg"]
     with pytest.raises(ConfigError, match="no joint"):
         MotionRepresentation(sk, RepresentationConfig(include=["nothing"]))
     with pytest.raises(ConfigError, match="root"):

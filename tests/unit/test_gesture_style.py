@@ -77,4 +77,5 @@ def test_quantiles_round_trip_and_histogram():
     tab = h.table(np.array([0.15, 0.5, 0.85]))
     ref = np.quantile(x, [0.15, 0.5, 0.85], axis=0).T
     assert np.abs(tab - ref).max() < 0.05
-    assert StyleQuantiles.from_dict(q.to_dict()).to_physical("symmetry", 0.85) == pytest.approx(q.to_physical("symmetry", 0.85))
+    again = StyleQuantiles.from_dict(q.to_dict())
+    assert again.to_physical("symmetry", 0.85) == pytest.approx(q.to_physical("symmetry", 0.85))

@@ -106,7 +106,8 @@ def test_event_scores():
 
 
 def test_tag_fillers():
-    assert tag_fillers(["so", "Uh,", "I", "um", "think", "erm", "hmm"]) == ["so", "[uh]", "I", "[um]", "think", "[um]", "[um]"]
+    tagged = tag_fillers(["so", "Uh,", "I", "um", "think", "erm", "hmm"])
+    assert tagged == ["so", "[uh]", "I", "[um]", "think", "[um]", "[um]"]
 
 
 def _words(spec):

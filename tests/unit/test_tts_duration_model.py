@@ -72,7 +72,8 @@ def test_forward_durations_follow_the_alignment_and_losses_backpropagate():
     out = model(ids, lens, mels, mel_lens, log_prior=prior)
     assert out["mel"].shape == out["mel_post"].shape == (2, 80, 20)
     assert out["durations"].sum(1).tolist() == [20, 12]
-    assert (out["durations"][0] >= 1).all() and (out["durations"][1, :5] >= 1).all() and (out["durations"][1, 5:] == 0).all()
+    d = out["durations"]
+    assert (d[0] >= 1).all() and (d[1, :5] >= 1).all() and (d[1, 5:] == 0).all()
     batch = {"mels": mels, "mel_lens": mel_lens, "token_lens": lens}
     losses = duration_model_loss(out, batch, LossConfig(align_bin_start=0), step=0)
     assert all(torch.isfinite(v) for v in losses.values())

@@ -98,7 +98,8 @@ def test_expected_durations_recover_class_durations():
     toks, frames = [], []
     for _ in range(200):
         t = ["[breath]"] * int(rng.integers(0, 2)) + ["a", "b"] * int(rng.integers(2, 9)) \
-            + [" "] * int(rng.integers(1, 6)) + ["[um]"] * int(rng.integers(0, 3)) + ["c", "."] * int(rng.integers(1, 4))
+            + [" "] * int(rng.integers(1, 6)) + ["[um]"] * int(rng.integers(0, 3)) \
+            + ["c", "."] * int(rng.integers(1, 4))
         toks.append(t)
         frames.append(sum(true[duration_class(x)] for x in [*t, "<end>"]) + rng.normal(0, 1))
     d = expected_durations(toks, frames)

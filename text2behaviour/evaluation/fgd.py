@@ -257,9 +257,11 @@ class FGDModel:
             ch.append(chunk_frames(x, self.cfg.chunk, self.cfg.stride))
         chunks = np.concatenate(ch) if ch else np.zeros((0, self.cfg.chunk, self.cfg.input_dim), np.float32)
         if len(chunks) < 2:
-            raise InputError(f"FGD needs at least 2 chunks of {self.cfg.chunk} frames at {self.cfg.fps:g} fps, got {len(chunks)}")
+            raise InputError(f"FGD needs at least 2 chunks of {self.cfg.chunk} frames at {self.cfg.fps:g} fps, "
+                             f"got {len(chunks)}")
         with torch.no_grad():
-            feats = [self.net.encode(torch.from_numpy(chunks[i : i + 256])).flatten(1) for i in range(0, len(chunks), 256)]
+            feats = [self.net.encode(torch.from_numpy(chunks[i : i + 256])).flatten(1)
+                     for i in range(0, len(chunks), 256)]
         return torch.cat(feats).numpy().astype(np.float64)
 
     def distance(self, ref: list[np.ndarray], sys: list[np.ndarray], fps: float,

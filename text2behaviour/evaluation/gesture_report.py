@@ -131,7 +131,8 @@ def evaluate_gesture(ref_dir: str | os.PathLike, sys_dirs: list[str | os.PathLik
             r["fgd"] = fgd.distance([c.positions for c in ref], [c.positions for c in clips], fps, ref[0].joints)
         groups = gm.sample_groups([c.name for c in clips])
         if groups:
-            r["diversity"] = float(np.mean([gm.diversity([clips[i].positions for i in idx]) for idx in groups.values()]))
+            r["diversity"] = float(np.mean([gm.diversity([clips[i].positions for i in idx])
+                                            for idx in groups.values()]))
             r["diversity_inputs"] = len(groups)
         if n != "reference":
             pts, style_unit = style_points(ref, clips)
@@ -184,14 +185,16 @@ def format_gesture_report(r: dict[str, Any]) -> str:
              + (" FGD |" if has_fgd else "") + " diversity |",
              "|---|---|---|---|---|---|---|" + ("---|" if has_fgd else "") + "---|"]
     for n, s in r["systems"].items():
-        lines.append(f"| {n} | {s['files']} | {s['seconds']:.1f} | {s['acceleration_mean']:.1f} | {s['jerk_mean']:.1f} | "
+        lines.append(f"| {n} | {s['files']} | {s['seconds']:.1f} | {s['acceleration_mean']:.1f} | "
+                     f"{s['jerk_mean']:.1f} | "
                      f"{_f(s['hellinger_all_joints'])} | {_f(s['hellinger_hands'])} |"
                      + (f" {_f(s.get('fgd'), 2)} |" if has_fgd else "") + f" {_f(s.get('diversity'), 2)} |")
     rows = [(n, c, a) for n, s in r["systems"].items() for c, a in (s.get("style_adherence") or {}).items()]
     if rows:
         lines += ["", f"## Style adherence (requested vs realised, {r['style_units']})", "",
                   "| system | control | n | Pearson r | slope | MAE |", "|---|---|---|---|---|---|"]
-        lines += [f"| {n} | {c} | {a['n']} | {_f(a['pearson_r'])} | {_f(a['slope'])} | {_f(a['mae'])} |" for n, c, a in rows]
+        lines += [f"| {n} | {c} | {a['n']} | {_f(a['pearson_r'])} | {_f(a['slope'])} | {_f(a['mae'])} |"
+                  for n, c, a in rows]
     if r.get("plots"):
         lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in r["plots"]]
     return "\n".join(lines) + "\n"

@@ -100,11 +100,13 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
                 it["ref"], it["hyp"] = text, asr.transcribe(wav, voc.sample_rate) if wav.size else ""
             items.append(it)
             if i == 0 and plots_on:
-                files.append(plots.alignment_plot(o.alignment, out / f"alignment_{tp.stem}.png", f"{tp.stem}: {text[:50]}").name)
+                png = plots.alignment_plot(o.alignment, out / f"alignment_{tp.stem}.png", f"{tp.stem}: {text[:50]}")
+                files.append(png.name)
             if log:
                 log(f"{tp.stem}: {i + 1}/{len(prompts)}")
             durs.setdefault(tp.stem, []).extend(t["end"] - t["start"] for t in o.tokens if t["kind"] == "phone")
-        report["models"][tp.stem] = {"path": str(tp), "vocoder": voc.name, "summary": tm.summarise(items), "items": items}
+        report["models"][tp.stem] = {"path": str(tp), "vocoder": voc.name, "summary": tm.summarise(items),
+                                     "items": items}
     if plots_on:
         files.append(plots.phone_durations({k: np.array(v) for k, v in durs.items()}, out / "phone_durations.png").name)
     report["plots"] = files
@@ -119,13 +121,15 @@ def _f(v, nd: int = 3) -> str:
 
 def format_tts_report(r: dict[str, Any]) -> str:
     lines = ["# TTS evaluation", "", f"{r['prompts']} prompts from `{r['prompts_file']}`.", "",
-             "| model | vocoder | stop success | monotonicity | coverage | mean dur (s) | phones/s | breaths realised | fillers realised | WER |",
+             "| model | vocoder | stop success | monotonicity | coverage | mean dur (s) | phones/s "
+             "| breaths realised | fillers realised | WER |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for n, m in r["models"].items():
         s = m["summary"]
         lines.append(f"| {n} | {m['vocoder']} | {_f(s['stop_success_rate'])} | {_f(s['monotonicity_mean'])} | "
                      f"{_f(s['coverage_mean'])} | {_f(s['duration_s_mean'], 2)} | {_f(s['phones_per_s_mean'], 1)} | "
-                     f"{_f(s['breath_rate'])} ({s['breaths']}) | {_f(s['filler_rate'])} ({s['fillers']}) | {_f(s.get('wer'))} |")
+                     f"{_f(s['breath_rate'])} ({s['breaths']}) | {_f(s['filler_rate'])} ({s['fillers']}) | "
+                     f"{_f(s.get('wer'))} |")
     if not r["wer_measured"]:
         lines += ["", "WER not measured (pocketsphinx not installed: pip install 'text2behaviour[eval]')."]
     if r.get("plots"):

@@ -61,13 +61,15 @@ def format_description(d: dict[str, Any]) -> str:
                  f"  {d['frames']} frames at {d['fps']:.4g} fps = {d['duration_s']:.3f} s",
                  f"  rotation orders: {', '.join(d['rotation_orders']) or '-'}; root {d['root']}"]
         for j in d["hierarchy"]:
-            lines.append(f"    {j['name']:<24} parent {j['parent'] or '-':<20} {j['channels']} ch  {j['rotation_order'] or ''}")
+            lines.append(f"    {j['name']:<24} parent {j['parent'] or '-':<20} {j['channels']} ch  "
+                         f"{j['rotation_order'] or ''}")
         return "\n".join(lines)
     if d["type"] == "artifact":
         head = f"{d['path']}: {d['kind']} artifact '{d.get('name')}', {d['size_mb']} MB, package {d['package_version']}"
         extra = []
         if d["kind"] == "gesture":
-            extra = [f"  fps {d.get('fps')}, styles {', '.join(d.get('style_names') or []) or '-'}, root {d.get('root')}",
+            styles = ", ".join(d.get("style_names") or []) or "-"
+            extra = [f"  fps {d.get('fps')}, styles {styles}, root {d.get('root')}",
                      f"  joints: {', '.join(d.get('joints') or [])}"]
         return "\n".join([head, *extra])
     skip = {"type", "path"}

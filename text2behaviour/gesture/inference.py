@@ -51,7 +51,8 @@ def default_meta(cfg: MoGlowConfig, skeleton: Skeleton, fps: float = 20.0,
         raise InputError(f"{len(names)} style names for style_dim={cfg.style_dim}")
     ctrl = ControlConfig(past=cfg.control_past, future=cfg.control_future)
     if ctrl.n_features != cfg.control_dim:
-        raise InputError(f"control features have {ctrl.n_features} channels, the model config control_dim={cfg.control_dim}")
+        raise InputError(f"control features have {ctrl.n_features} channels, "
+                         f"the model config control_dim={cfg.control_dim}")
     ident = lambda d: FeatureStats(np.zeros(d), np.ones(d), np.ones(d, bool)).to_dict()  # noqa: E731
     levels = np.linspace(0, 1, 101)
     quant = StyleQuantiles(names, levels, np.tile(levels, (len(names), 1)))
@@ -144,7 +145,8 @@ class GestureModel:
                 if units == "physical":
                     arr = self.quantiles.to_quantile(name, arr)
                 elif not np.isfinite(arr).all() or np.any((arr < 0) | (arr > 1)):
-                    raise InputError(f"style {name!r}: quantiles must lie in 0..1, got {arr.min():.3g}..{arr.max():.3g}")
+                    raise InputError(f"style {name!r}: quantiles must lie in 0..1, "
+                                     f"got {arr.min():.3g}..{arr.max():.3g}")
                 q[:, self.style_names.index(name)] = arr
         return style_to_input(q)
 

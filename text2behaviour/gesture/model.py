@@ -34,7 +34,8 @@ class MoGlowConfig:
     rnn: str = "gru"  # "gru" or "lstm"
     rnn_layers: int = 1
     cond_embed: int = 256  # 0: feed the raw condition to every coupling
-    pose_dropout: float = 0.7  # StyleGestures: 0.4 (80 k GPU steps); 0.7 follows speech at CPU budgets (docs/gesture.md)
+    # StyleGestures: 0.4 (80 k GPU steps); 0.7 follows speech at CPU budgets (docs/gesture.md)
+    pose_dropout: float = 0.7
     prior: str = "gaussian"  # "gaussian" or "student_t"
     student_df: float = 50.0
 

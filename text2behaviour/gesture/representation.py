@@ -34,7 +34,8 @@ from text2behaviour.gesture.skeleton import Skeleton
 __all__ = ["PRESETS", "RepresentationConfig", "MotionRepresentation", "FeatureStats", "select_joints"]
 
 PRESETS = {
-    "upper": [r"spine", r"chest", r"neck", r"head", r"shoulder", r"collar", r"clavicle", r"arm", r"hand", r"wrist", r"elbow"],
+    "upper": [r"spine", r"chest", r"neck", r"head", r"shoulder", r"collar", r"clavicle", r"arm", r"hand", r"wrist",
+              r"elbow"],
     "full": [r".*"],
 }
 DEFAULT_EXCLUDE = [r"thumb", r"index", r"middle", r"ring", r"pinky", r"finger", r"toe"]

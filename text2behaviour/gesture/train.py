@@ -85,7 +85,8 @@ class GestureTask(TrainTask):
         self.recs = [r for r in recs if r["frames"] >= self.cfg.min_frames]
         if not self.recs:
             longest = max((r["frames"] for r in recs), default=0)
-            raise InputError(f"{self.data_dir}: no clip has min_frames={self.cfg.min_frames} frames (longest {longest})")
+            raise InputError(f"{self.data_dir}: no clip has min_frames={self.cfg.min_frames} frames "
+                             f"(longest {longest})")
         # a clip is drawn in proportion to the windows it holds (its length for short clips)
         self.weights = torch.tensor([max(r["frames"] - L + 1, r["frames"] / L) for r in self.recs], dtype=torch.float64)
         with torch.random.fork_rng(devices=[]):  # deterministic init without touching the global RNG

@@ -103,7 +103,8 @@ def run_batch(
                 failed.append({"id": item["id"], "error": str(e)})
         if progress:
             el = time.monotonic() - t0
-            stream.write(f"\r[{i}/{len(items)}] done {len(done)} skipped {len(skipped)} failed {len(failed)} | {el:.0f}s")
+            stream.write(f"\r[{i}/{len(items)}] done {len(done)} skipped {len(skipped)} failed {len(failed)} "
+                         f"| {el:.0f}s")
             stream.flush()
     if progress:
         stream.write("\n")

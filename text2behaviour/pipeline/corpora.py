@@ -27,7 +27,8 @@ from typing import Any, Callable
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import atomic_path, ensure_dir, write_json_atomic
 
-__all__ = ["find_genea", "prepare_genea", "find_recordings", "prepare_recordings", "zeggs_label", "prepare_zeggs", "ZEGGS_LABEL"]
+__all__ = ["find_genea", "prepare_genea", "find_recordings", "prepare_recordings", "zeggs_label", "prepare_zeggs",
+           "ZEGGS_LABEL"]
 
 ZEGGS_LABEL = r"^\d+_([A-Za-z]+)_"
 TRANSCRIPTS = (".json", ".tsv", ".txt")  # word-timed, word-timed, plain (force-aligned): tts.corpus.recording_words

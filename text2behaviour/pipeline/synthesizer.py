@@ -110,7 +110,8 @@ class Synthesizer:
     def check(self) -> None:
         """Raise IncompatibleError naming what does not fit (MelSpec, sample rate, fps)."""
         if self.tts is not None and self.vocoder is not None:
-            self.tts.melspec.check_compatible(self.vocoder.melspec, "the TTS model", f"the vocoder '{self.vocoder.name}'")
+            voc = f"the vocoder '{self.vocoder.name}'"
+            self.tts.melspec.check_compatible(self.vocoder.melspec, "the TTS model", voc)
             if self.vocoder.sample_rate != self.tts.melspec.sample_rate:
                 raise IncompatibleError(
                     f"vocoder sample rate {self.vocoder.sample_rate} != TTS sample rate {self.tts.melspec.sample_rate}"

@@ -188,7 +188,8 @@ def segment_breath_groups(words: list[dict], breaths: list[tuple[float, float]],
         first, last = words[g[0]], words[g[-1]]
         prev_end = words[g[0] - 1]["end"] if g[0] > 0 else 0.0
         next_start = words[g[-1] + 1]["start"] if g[-1] + 1 < len(words) else last["end"] + cfg.pad_s
-        lead = [(s, e) for s, e in breaths if prev_end <= s and first["start"] - cfg.breath_lead_s <= e <= first["start"] + 0.05]
+        lead = [(s, e) for s, e in breaths
+                if prev_end <= s and first["start"] - cfg.breath_lead_s <= e <= first["start"] + 0.05]
         start = lead[0][0] if lead else max(prev_end, first["start"] - cfg.pad_s)
         tokens = []
         for k, i in enumerate(g):
@@ -196,7 +197,8 @@ def segment_breath_groups(words: list[dict], breaths: list[tuple[float, float]],
                 tokens.append("[breath]")
             tokens.append(words[i]["word"])
         text = " ".join(tag_fillers(tokens))
-        out.append({"start": round(float(max(start, 0.0)), 3), "end": round(float(min(last["end"] + cfg.pad_s, next_start)), 3),
+        end = min(last["end"] + cfg.pad_s, next_start)
+        out.append({"start": round(float(max(start, 0.0)), 3), "end": round(float(end), 3),
                     "text": ("[breath] " if lead else "") + text, "words": len(g), "breath_before": bool(lead)})
     return out
 
@@ -227,9 +229,11 @@ def read_timed_words(path: str | os.PathLike) -> list[dict]:
         for k, it in enumerate(items):
             if isinstance(it, dict) and "alternatives" in it:
                 for w in (it["alternatives"] or [{}])[0].get("words", []):
-                    out.append({"word": w["word"], "start": sec(w["start_time"], f"item {k}"), "end": sec(w["end_time"], f"item {k}")})
+                    out.append({"word": w["word"], "start": sec(w["start_time"], f"item {k}"),
+                                "end": sec(w["end_time"], f"item {k}")})
             elif isinstance(it, dict) and {"word", "start", "end"} <= set(it):
-                out.append({"word": it["word"], "start": sec(it["start"], f"item {k}"), "end": sec(it["end"], f"item {k}")})
+                out.append({"word": it["word"], "start": sec(it["start"], f"item {k}"),
+                            "end": sec(it["end"], f"item {k}")})
             else:
                 raise InputError(f"{p}: item {k} has neither 'alternatives' nor word/start/end")
     else:
@@ -238,7 +242,8 @@ def read_timed_words(path: str | os.PathLike) -> list[dict]:
                 cols = line.split("\t")
                 if len(cols) < 3:
                     raise InputError(f"{p}:{n}: expected start<TAB>end<TAB>word")
-                out.append({"word": cols[2].strip(), "start": sec(cols[0], f"line {n}"), "end": sec(cols[1], f"line {n}")})
+                out.append({"word": cols[2].strip(), "start": sec(cols[0], f"line {n}"),
+                            "end": sec(cols[1], f"line {n}")})
     return sorted(out, key=lambda w: w["start"])
 
 
@@ -310,7 +315,8 @@ def prepare_spontaneous(recordings: Iterable[dict], out_dir: str | os.PathLike, 
                 log(f"[{done}/{len(recs)}] {rid}: {n} breath groups")
     n_seg = 0
     total = 0.0
-    with atomic_path(out / "metadata.csv", suffix=".csv") as tm, atomic_path(out / "segments.jsonl", suffix=".jsonl") as ts, \
+    with atomic_path(out / "metadata.csv", suffix=".csv") as tm, \
+            atomic_path(out / "segments.jsonl", suffix=".jsonl") as ts, \
             open(tm, "w", encoding="utf-8") as meta, open(ts, "w", encoding="utf-8") as seg:
         for rid in ids:  # streamed from the parts: memory does not grow with the corpus
             with open(out / "parts" / f"{rid}.jsonl", encoding="utf-8") as part:

@@ -74,9 +74,9 @@ class _Writer:
         self.total += band_sum
         self.sq += band_sq
         self.frames += frames
-        self.lines.append(json.dumps({"id": it["id"], "text": it["text"], "normalized": it.get("normalized", it["text"]),
-                                      "tokens": list(it["tokens"]), "mel": f"mels/{it['id']}.npy", "frames": int(frames)},
-                                     ensure_ascii=False))
+        rec = {"id": it["id"], "text": it["text"], "normalized": it.get("normalized", it["text"]),
+               "tokens": list(it["tokens"]), "mel": f"mels/{it['id']}.npy", "frames": int(frames)}
+        self.lines.append(json.dumps(rec, ensure_ascii=False))
 
     def finish(self, frontend: FrontendConfig, symbols: SymbolTable, skipped: list[str]) -> dict:
         if not self.frames:
@@ -250,7 +250,8 @@ class TTSDataset:
         items = [json.loads(x) for x in (self.root / "manifest.jsonl").read_text(encoding="utf-8").splitlines() if x]
         self.items = [it for it in items if it["frames"] <= max_frames and len(it["tokens"]) + 1 <= max_tokens]
         if not self.items:
-            raise InputError(f"{self.root}: no utterance within data.max_frames={max_frames} / data.max_tokens={max_tokens}")
+            raise InputError(f"{self.root}: no utterance within data.max_frames={max_frames} / "
+                             f"data.max_tokens={max_tokens}")
         self.ids = [self.symbols.encode(it["tokens"]) for it in self.items]
         self.order = sorted(range(len(self.items)), key=lambda i: self.items[i]["frames"])
         self.mean = np.asarray(self.stats["mel_mean"], dtype=np.float32)[:, None]

@@ -193,7 +193,8 @@ class TTS:
             model = arch.model_cls(cfg)
             model.load_state_dict(art.tensors)
         except Exception as e:
-            raise ArtifactError(f"{path}: cannot build the TTS model from the artifact ({str(e).splitlines()[0]})") from e
+            first = str(e).splitlines()[0]
+            raise ArtifactError(f"{path}: cannot build the TTS model from the artifact ({first})") from e
         fe = from_dict(FrontendConfig, art.meta.get("frontend", {}))
         return cls(model, cfg, SymbolTable(art.meta["symbols"]), MelSpec.from_dict(art.meta["melspec"]),
                    art.meta.get("stats"), fe, art.meta, device)
@@ -249,7 +250,8 @@ class TTS:
 
         if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
             raise InputError(f"pace must be between 0.25 and 4, got {pace!r}")
-        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice, config=self.frontend)
+        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice,
+                      config=self.frontend)
         chunks = split_chunks(utt.tokens, self.inference)
         speech = [c for c in chunks if c.tokens]
         seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
@@ -306,7 +308,8 @@ class TTS:
             mel, align = _time_scale(mel, align, pace)
             start, end = start / pace, end / pace
         total = mel.shape[1]
-        tokens = [{**t.to_json(), "start": float(start[i] / fps), "end": float(end[i] / fps)} for i, t in enumerate(utt.tokens)]
+        tokens = [{**t.to_json(), "start": float(start[i] / fps), "end": float(end[i] / fps)}
+                  for i, t in enumerate(utt.tokens)]
         words = []
         for wi, w in enumerate(utt.words):
             ts = [tokens[i] for i, t in enumerate(utt.tokens) if t.word == wi]

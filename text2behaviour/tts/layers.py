@@ -110,7 +110,8 @@ class DynamicConvAttention(nn.Module):
         super().__init__()
         self.static = nn.Conv1d(1, static_filters, static_taps, padding=static_taps // 2, bias=False)
         self.static_proj = nn.Linear(static_filters, att_dim, bias=True)
-        self.dyn_mlp = nn.Sequential(nn.Linear(query_dim, 128), nn.Tanh(), nn.Linear(128, dynamic_filters * dynamic_taps, bias=False))
+        self.dyn_mlp = nn.Sequential(nn.Linear(query_dim, 128), nn.Tanh(),
+                                     nn.Linear(128, dynamic_filters * dynamic_taps, bias=False))
         self.dyn_proj = nn.Linear(dynamic_filters, att_dim, bias=False)
         self.v = nn.Linear(att_dim, 1, bias=False)
         self.nf, self.taps = dynamic_filters, dynamic_taps
@@ -170,7 +171,8 @@ class AlignmentLearner(nn.Module):
 
     def __init__(self, n_mels: int, text_dim: int, dim: int = 80, temperature: float = 0.0005) -> None:
         super().__init__()
-        self.key = nn.Sequential(nn.Conv1d(text_dim, 2 * text_dim, 3, padding=1), nn.ReLU(), nn.Conv1d(2 * text_dim, dim, 1))
+        self.key = nn.Sequential(nn.Conv1d(text_dim, 2 * text_dim, 3, padding=1), nn.ReLU(),
+                                 nn.Conv1d(2 * text_dim, dim, 1))
         self.query = nn.Sequential(nn.Conv1d(n_mels, 2 * n_mels, 3, padding=1), nn.ReLU(),
                                    nn.Conv1d(2 * n_mels, n_mels, 1), nn.ReLU(), nn.Conv1d(n_mels, dim, 1))
         self.temperature = temperature

@@ -126,7 +126,8 @@ class Encoder(nn.Module):
         super().__init__()
         self.embed = nn.Embedding(cfg.n_symbols, cfg.embed_dim, padding_idx=0)
         chans = [cfg.embed_dim] + [cfg.enc_conv_channels] * cfg.enc_conv_layers
-        self.convs = nn.Sequential(*[ConvBlock(a, b, cfg.enc_kernel, "relu", cfg.dropout) for a, b in zip(chans[:-1], chans[1:], strict=False)])
+        self.convs = nn.Sequential(*[ConvBlock(a, b, cfg.enc_kernel, "relu", cfg.dropout)
+                                     for a, b in zip(chans[:-1], chans[1:], strict=False)])
         self.lstm = nn.LSTM(chans[-1], cfg.enc_lstm, batch_first=True, bidirectional=True)
 
     def forward(self, tokens: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
@@ -164,7 +165,8 @@ class _MelModel(nn.Module):
 
 def _postnet(cfg) -> nn.Sequential:
     chans = [cfg.n_mels] + [cfg.postnet_channels] * (cfg.postnet_layers - 1)
-    blocks = [ConvBlock(a, b, cfg.postnet_kernel, "tanh", cfg.dropout) for a, b in zip(chans[:-1], chans[1:], strict=False)]
+    blocks = [ConvBlock(a, b, cfg.postnet_kernel, "tanh", cfg.dropout)
+              for a, b in zip(chans[:-1], chans[1:], strict=False)]
     blocks.append(ConvBlock(chans[-1], cfg.n_mels, cfg.postnet_kernel, "none", cfg.dropout))
     return nn.Sequential(*blocks)
 
@@ -197,8 +199,9 @@ class Tacotron(_MelModel):
         mask = sequence_mask(lengths.to(memory.device), n)
         z = memory.new_zeros
         w0 = init_weights(z(b, n), mask)
-        return DecoderState(z(b, self.cfg.att_rnn), z(b, self.cfg.att_rnn), z(b, self.cfg.dec_rnn), z(b, self.cfg.dec_rnn),
-                            z(b, dm), w0, w0.clone(), memory, self.attention.keys(memory), mask)
+        return DecoderState(z(b, self.cfg.att_rnn), z(b, self.cfg.att_rnn), z(b, self.cfg.dec_rnn),
+                            z(b, self.cfg.dec_rnn), z(b, dm), w0, w0.clone(), memory, self.attention.keys(memory),
+                            mask)
 
     def decode_step(self, prev_frame: torch.Tensor, s: DecoderState) -> tuple[torch.Tensor, torch.Tensor, DecoderState]:
         """One decoder step. prev_frame (B, n_mels) -> frames (B, r, n_mels), gate logit (B,), new state."""
@@ -231,7 +234,8 @@ class Tacotron(_MelModel):
         memory = self.encode(tokens, token_lens)
         s = self.init_state(memory, token_lens)
         # decoder input at step k: the last frame of group k - 1 (zeros for k = 0)
-        prev = torch.cat([mels.new_zeros(b, nm, 1), mels[:, :, r - 1 : -1 : r]], dim=2) if t > r else mels.new_zeros(b, nm, 1)
+        first = mels.new_zeros(b, nm, 1)
+        prev = torch.cat([first, mels[:, :, r - 1 : -1 : r]], dim=2) if t > r else first
         outs, gates, aligns = [], [], []
         fr = None
         for k in range(t // r):

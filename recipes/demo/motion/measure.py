@@ -38,8 +38,8 @@ def realised_style(bvh: BVH) -> dict[str, float]:
     mirrored = vr * np.array([-1.0, 1.0, 1.0])
     a, b = vl.ravel(), mirrored.ravel()
     sym = float(np.corrcoef(a, b)[0, 1]) if a.std() > 1e-6 and b.std() > 1e-6 else 0.0
-    return {"height": float(np.mean((left[:, 1] + right[:, 1]) / 2)), "speed": float(speed.mean()) if speed.size else 0.0,
-            "radius": float(radius.mean()), "symmetry": sym}
+    return {"height": float(np.mean((left[:, 1] + right[:, 1]) / 2)),
+            "speed": float(speed.mean()) if speed.size else 0.0, "radius": float(radius.mean()), "symmetry": sym}
 
 
 def jerk(bvh: BVH) -> float:

@@ -287,5 +287,6 @@ def format_reading(utt: Utterance) -> str:
     return (
         f"normalized: {utt.normalized}\n"
         f"phones:     {' '.join(p for p in parts if p)}\n"
-        f"tokens:     {len(utt.tokens)} (" + ", ".join(f"{k}s {v}" for k, v in counts.items()) + f"), words {len(utt.words)}"
+        f"tokens:     {len(utt.tokens)} (" + ", ".join(f"{k}s {v}" for k, v in counts.items())
+        + f"), words {len(utt.words)}"
     )

@@ -162,6 +162,14 @@ def _num_token(m: re.Match) -> str:
     return " " + number(s) + " "
 
 
+def _unit_word(number: str, unit: str) -> str:
+    """Spoken unit after `number`: plural, singular after exactly "1" (degrees stay plural)."""
+    word = _UNITS[unit.lower()]
+    if number == "1" and unit.lower() not in ("°c", "°f"):
+        return word.removesuffix("s").replace("feet", "foot")
+    return word
+
+
 def _plural(words: str) -> str:
     """'nineteen ninety' -> 'nineteen nineties'."""
     return words[:-1] + "ies" if words.endswith("y") else words + "s"
@@ -214,13 +222,13 @@ def normalize(text: str) -> tuple[str, list[str]]:
     s = re.sub(r"(?<![\w.])(\d[\d,]*(?:\.\d+)?)\s*(?:-|to)\s*(\d[\d,]*(?:\.\d+)?)(?=\s*[a-zA-Z°%]|\b)",
                lambda m: f" {m.group(1)} to {m.group(2)} ", s)
     s = re.sub(r"(" + _NUM + r")\s?(" + "|".join(sorted(map(re.escape, _UNITS), key=len, reverse=True)) + r")(?![\w])",
-               lambda m: f" {m.group(1)} {_UNITS[m.group(2).lower()] if not (m.group(1) == '1' and m.group(2).lower() not in ('°c', '°f')) else _UNITS[m.group(2).lower()].removesuffix('s').replace('feet', 'foot')} ",
-               s, flags=re.I)
+               lambda m: f" {m.group(1)} {_unit_word(m.group(1), m.group(2))} ", s, flags=re.I)
     s = re.sub(r"#(?=\d)", " number ", s)
     s = re.sub(r"(?<!\d)\.(\d+)", r" 0.\1", s)
     s = re.sub(r"\d[\d,]*(?:\.\d+)?", _num_token, s)
     s = re.sub(r"\b(?:[A-Za-z]\.){2,}", lambda m: " " + _spell(m.group(0).replace(".", "")) + " ", s)
-    s = re.sub(r"\b(Dr|St|Mr|Mrs|Ms|Prof|Jr|Sr|Vs|Etc|Mt|No|Gen|Capt|Lt|Sgt|Col|Ave|Rd|Co|Ltd|Inc|Approx|Dept|Fig|Govt)\.\s*(\S?)",
+    s = re.sub(r"\b(Dr|St|Mr|Mrs|Ms|Prof|Jr|Sr|Vs|Etc|Mt|No|Gen|Capt|Lt|Sgt|Col|Ave|Rd|Co|Ltd|Inc|Approx|Dept|Fig|Govt)"
+               r"\.\s*(\S?)",
                lambda m: _abbrev(m) + m.group(2), s, flags=re.I)
     s = re.sub(r"\be\.g\.", "for example", s, flags=re.I)
     s = re.sub(r"\bi\.e\.", "that is", s, flags=re.I)
