@@ -1,5 +1,5 @@
 """Augmentation and frame-rate conversion: left/right mirroring, phase-keeping integer
-downsampling, and resampling to any rate by slerp.
+downsampling, resampling to any rate by slerp, and retiming to an exact frame count.
 
 Mirroring reflects the motion in the plane normal to `axis` (default X, the lateral axis of
 most mocap skeletons): positions negate that component, each rotation R becomes M R M with
@@ -26,7 +26,7 @@ from text2behaviour.gesture.rotations import (
     quat_to_matrix,
 )
 
-__all__ = ["mirror_name", "lr_map", "mirror", "downsample_phases", "resample"]
+__all__ = ["mirror_name", "lr_map", "mirror", "downsample_phases", "resample", "retime"]
 
 # (side-A regex, side-A text) pairs with their side-B counterparts; tried in order on each name.
 # Single letters count only as a whole token: "LHand", "l_wrist", "Arm.L", "Arm_R".
@@ -113,21 +113,51 @@ def downsample_phases(bvh: BVH, factor: int) -> list[tuple[float, BVH]]:
 def resample(bvh: BVH, fps: float) -> BVH:
     """Resample to `fps`. An integer ratio keeps phase 0 (no interpolation); any other rate
     interpolates rotations by quaternion slerp and positions linearly at t_k = k / fps for
-    all t_k within the clip."""
-    if fps <= 0:
-        raise InputError(f"fps must be positive, got {fps}")
+    all t_k within the clip (floor((n - 1) * fps / fps_in) + 1 frames)."""
+    _check_fps(fps)
     ratio = bvh.fps / fps
     if abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1:
         return downsample_phases(bvh, int(round(ratio)))[0][1] if round(ratio) > 1 else bvh.copy()
-    sk = bvh.skeleton
-    n = bvh.n_frames
-    if n < 2:
+    if bvh.n_frames < 2:
         return bvh.with_motion(bvh.motion.copy(), 1.0 / fps)
-    n_out = int(math.floor((n - 1) / ratio + 1e-9)) + 1
-    u = np.arange(n_out) * ratio
+    n_out = int(math.floor((bvh.n_frames - 1) / ratio + 1e-9)) + 1
+    return bvh.with_motion(_interpolate(bvh, np.arange(n_out) * ratio), 1.0 / fps)
+
+
+def retime(bvh: BVH, fps: float, n_frames: int | None = None) -> BVH:
+    """The same motion at `fps` with an exact frame count: `n_frames`, by default
+    round(duration * fps) (duration = frames / fps_in, the synchrony rule of every output).
+
+    Frame k shows time t_k = k / fps: rotations by quaternion slerp, positions linearly,
+    between the two input frames around t_k; times past the last input frame hold its pose.
+    When every t_k falls on an input frame (equal rates, integer downsampling) the frames are
+    copied exactly, so retime(bvh, bvh.fps) is bvh."""
+    _check_fps(fps)
+    n = int(round(bvh.duration * fps)) if n_frames is None else int(n_frames)
+    if n < 1:
+        raise InputError(f"retiming {bvh.n_frames} frames to {fps:g} fps leaves no frame")
+    u = np.minimum(np.arange(n) * (bvh.fps / fps), bvh.n_frames - 1)
+    snapped = np.round(u)
+    u = np.where(np.abs(u - snapped) < 1e-9, snapped, u)
+    return bvh.with_motion(_interpolate(bvh, u), 1.0 / fps)
+
+
+def _check_fps(fps: float) -> None:
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise InputError(f"fps must be a positive number, got {fps!r}")
+
+
+def _interpolate(bvh: BVH, u: np.ndarray) -> np.ndarray:
+    """Motion channels at fractional input-frame positions u (0 <= u <= n - 1): slerp for
+    rotations, linear for positions. When every u is whole the frames are copied as they are
+    (no Euler round trip); otherwise every frame goes through the same conversion, so that
+    Euler angles stay in one consistent range."""
+    sk, n = bvh.skeleton, bvh.n_frames
+    if n == 1 or np.all(u == np.round(u)):
+        return bvh.motion[np.round(u).astype(int)].copy()
     i0 = np.minimum(np.floor(u).astype(int), n - 2)
     w = u - i0
-    out = np.empty((n_out, sk.n_channels))
+    out = np.empty((len(u), sk.n_channels))
     for j in range(sk.n_joints):
         rc = sk.rotation_columns(j)
         if rc:
@@ -139,4 +169,4 @@ def resample(bvh: BVH, fps: float) -> BVH:
         if pc:
             p = bvh.motion[:, pc]
             out[:, pc] = p[i0] * (1 - w[:, None]) + p[i0 + 1] * w[:, None]
-    return bvh.with_motion(out, 1.0 / fps)
+    return out
