@@ -250,6 +250,10 @@ class TTS:
         if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
             raise InputError(f"pace must be between 0.25 and 4, got {pace!r}")
         utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice, config=self.frontend)
+        if utt.rate != 1.0:  # SSML <prosody rate>
+            pace = pace * utt.rate
+            if not 0.25 <= pace <= 4.0:
+                raise InputError(f"pace {pace / utt.rate:g} x SSML rate {utt.rate:g} must stay between 0.25 and 4")
         chunks = split_chunks(utt.tokens, self.inference)
         speech = [c for c in chunks if c.tokens]
         seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]

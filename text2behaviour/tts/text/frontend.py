@@ -24,6 +24,7 @@ from text2behaviour.core.errors import InputError, TextError
 from text2behaviour.tts.text.markup import DEFAULT_PAUSE_S, FILLER_WORDS, Event, parse_markup
 from text2behaviour.tts.text.normalize import TextWarning, normalize
 from text2behaviour.tts.text.phonemize import phonemize_words
+from text2behaviour.tts.text.ssml import from_ssml, is_ssml
 from text2behaviour.tts.text.symbols import BREATH, FILLERS, PAUSE, SPACE, symbol_kind
 
 __all__ = ["Token", "Utterance", "FrontendConfig", "analyze", "analyze_many", "warm_cache", "format_reading", "MODES"]
@@ -56,6 +57,7 @@ class Utterance:
     tokens: list[Token]
     words: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    rate: float = 1.0  # speaking-rate factor from SSML <prosody rate> (multiplies the pace)
 
     @property
     def symbols(self) -> list[str]:
@@ -192,8 +194,9 @@ def analyze(
     """Text -> Utterance (normalised text, tokens, words). Raises TextError for unreadable text.
 
     `config` supplies the planning parameters (its breaths/fillers/voice are overridden by the
-    arguments). Warnings (dropped emoji, unknown phones) are listed in Utterance.warnings and
-    issued as TextWarning.
+    arguments). SSML input (tts/text/ssml.py) is mapped to our markup first. Warnings (dropped
+    emoji, unknown phones, unsupported SSML) are listed in Utterance.warnings and issued as
+    TextWarning.
     """
     if not isinstance(text, str):
         raise InputError(f"text must be a string, got {type(text).__name__}")
@@ -202,7 +205,13 @@ def analyze(
     cfg = config or FrontendConfig()
     cfg = FrontendConfig(**{**cfg.__dict__, "breaths": breaths, "fillers": fillers, "voice": voice})
     warn: list[str] = []
-    units = _units(text, fillers, warn)
+    rate = 1.0
+    source = text
+    if is_ssml(text):
+        ssml = from_ssml(text)
+        source, rate = ssml.text, ssml.rate
+        warn.extend(ssml.warnings)
+    units = _units(source, fillers, warn)
     if breaths == "none":
         units = [Event("pause", PAUSE, DEFAULT_PAUSE_S, u.written) if isinstance(u, Event) and u.kind == "breath" else u
                  for u in units]
@@ -238,7 +247,7 @@ def analyze(
         raise TextError(f"nothing to read in {text[:60]!r}" + (f" ({warn[0]})" if warn else ""))
     for w in warn:
         warnings.warn(w, TextWarning, stacklevel=2)
-    return Utterance(text=text, normalized=_render(units), tokens=tokens, words=word_list, warnings=warn)
+    return Utterance(text=text, normalized=_render(units), tokens=tokens, words=word_list, warnings=warn, rate=rate)
 
 
 def _render(units: list) -> str:
@@ -256,7 +265,7 @@ def warm_cache(texts: list[str], voice: str = "en-us") -> None:
     words = []
     for t in texts:
         try:
-            items = parse_markup(t)
+            items = parse_markup(from_ssml(t).text if is_ssml(t) else t)
         except TextError:
             continue
         for item in items:
