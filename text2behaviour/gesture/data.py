@@ -1,7 +1,8 @@
 """`t2b prepare gesture`: a folder of paired BVH + wav files -> manifest.jsonl, stats.json and
 per-clip cached .npy features (Piper-style: training never parses BVH or audio).
 
-For each `name.bvh` with a `name.wav` beside it (searched recursively):
+For each `name.bvh` with a `name.wav` beside it (searched recursively; t2b's extra samples
+`name_2.bvh`, `name_3.bvh` ... pair with `name.wav` when they have no audio of their own):
 - the motion is brought to `fps` (an integer ratio keeps *every* phase as a separate clip,
   e.g. 60 -> 20 fps gives three clips; other ratios are resampled by slerp);
 - each clip (and its left/right mirror when `mirror`) is encoded with the motion
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,14 +58,29 @@ class GestureDataConfig:
     style: StyleConfig = field(default_factory=StyleConfig)
 
 
+_AUDIO = (".wav", ".WAV", ".flac")
+_SAMPLE = re.compile(r"^(.+)_(\d+)$")  # t2b's extra samples: NAME_2.bvh, NAME_3.bvh ... of NAME.wav
+
+
+def _audio_beside(b: Path) -> Path | None:
+    """NAME.wav (or .WAV, .flac) for NAME.bvh; for an extra sample NAME_K.bvh (K >= 2) that
+    has no audio of its own, the recording NAME.wav it was made for."""
+    for stem in (b.stem, *([m.group(1)] if (m := _SAMPLE.match(b.stem)) and int(m.group(2)) >= 2 else [])):
+        w = next((b.with_name(stem + s) for s in _AUDIO if b.with_name(stem + s).exists()), None)
+        if w is not None:
+            return w
+    return None
+
+
 def find_pairs(corpus: str | os.PathLike) -> list[tuple[Path, Path]]:
-    """(bvh, wav) pairs under `corpus`, sorted; InputError when a BVH has no wav beside it."""
+    """(bvh, wav) pairs under `corpus`, sorted; InputError when a BVH has no wav beside it.
+    t2b's own multi-sample outputs pair too: NAME_2.bvh ... with NAME.wav."""
     root = Path(corpus)
     if not root.is_dir():
         raise InputError(f"{root}: corpus folder not found")
     pairs = []
     for b in sorted(root.rglob("*.bvh")):
-        w = next((b.with_suffix(s) for s in (".wav", ".WAV", ".flac") if b.with_suffix(s).exists()), None)
+        w = _audio_beside(b)
         if w is None:
             raise InputError(f"{b}: no audio file {b.with_suffix('.wav').name} beside it")
         pairs.append((b, w))
