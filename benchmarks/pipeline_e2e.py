@@ -46,7 +46,7 @@ def main() -> None:
     import torch
 
     from text2behaviour.pipeline.options import SynthesisOptions
-    from text2behaviour.pipeline.outputs import render_motion, write_motion
+    from text2behaviour.pipeline.outputs import motion_bvhs, render_bvh, write_motion
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     torch.set_num_threads(a.threads)
@@ -76,14 +76,15 @@ def main() -> None:
             times["gesture"] += time.perf_counter() - t
             peaks["gesture"] = peak_mb()
             t = time.perf_counter()
-            write_motion(s.gesture_model, motions, out, f"u{i}")
+            bvhs = motion_bvhs(s.gesture_model, motions)
+            write_motion(bvhs, out, f"u{i}")
             times["bvh"] += time.perf_counter() - t
             if not a.no_video:
                 from text2behaviour.core.audio import write_wav
 
                 w = write_wav(out / f"u{i}.wav", wav, sr)
                 t = time.perf_counter()
-                render_motion(s.gesture_model, motions[0], out / f"u{i}.mp4", w)
+                render_bvh(bvhs[0], out / f"u{i}.mp4", w)
                 times["video"] += time.perf_counter() - t
                 peaks["video"] = peak_mb()
     total = sum(times.values())

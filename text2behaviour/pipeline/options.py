@@ -46,6 +46,7 @@ class SynthesisOptions:
     samples: int = 1  # gesture samples for the one speech
     vocoder: str = "griffinlim"  # griffinlim | hifigan | PATH
     video: bool = True  # write the mp4 preview
+    fps: float | None = None  # frame rate of the written motion (None: the gesture model's)
 
     def __post_init__(self) -> None:
         from text2behaviour.pipeline.style import parse_style
@@ -63,6 +64,9 @@ class SynthesisOptions:
                 raise InputError(f"{flag} must be a finite number, got {v!r}")
         if self.temperature < 0:
             raise InputError(f"--temperature must be >= 0, got {self.temperature}")
+        if self.fps is not None and not (isinstance(self.fps, (int, float)) and math.isfinite(self.fps)
+                                         and 0 < self.fps <= 1000):
+            raise InputError(f"--fps must be a frame rate between 0 and 1000, got {self.fps!r}")
         if not isinstance(self.samples, int) or self.samples < 1:
             raise InputError(f"--samples must be >= 1, got {self.samples!r}")
         style = self.style

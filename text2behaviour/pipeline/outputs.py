@@ -17,7 +17,7 @@ from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
 from text2behaviour.pipeline.options import SynthesisOptions
 
-__all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "bvh_paths"]
+__all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "bvh_paths", "motion_bvhs"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,120}$")
 
@@ -33,36 +33,49 @@ def bvh_paths(out_dir: Path, name: str, n: int) -> list[Path]:
     return [out_dir / (f"{name}.bvh" if i == 0 else f"{name}_{i + 1}.bvh") for i in range(n)]
 
 
-def write_motion(gesture_model, motions, out_dir: Path, name: str) -> list[Path]:
+def motion_bvhs(gesture_model, motions, fps: float | None = None, audio_s: float | None = None) -> list:
+    """One BVH per (frames, D) sample: at the model's rate, or retimed to `fps` with
+    round(audio_s x fps) frames (gesture.augment.retime: slerp rotations, linear positions)."""
+    from text2behaviour.core.features import num_frames
+    from text2behaviour.gesture.augment import retime
+
+    out = []
+    for m in motions:
+        b = gesture_model.to_bvh(m)
+        if fps is not None:
+            n = max(1, num_frames(audio_s, fps)) if audio_s is not None else None
+            b = retime(b, fps, n)
+        out.append(b)
+    return out
+
+
+def write_motion(bvhs: list, out_dir: Path, name: str) -> list[Path]:
     from text2behaviour.gesture.bvh import write_bvh
 
-    paths = bvh_paths(out_dir, name, motions.shape[0])
-    for p, m in zip(paths, motions, strict=True):
-        write_bvh(p, gesture_model.to_bvh(m))
+    paths = bvh_paths(out_dir, name, len(bvhs))
+    for p, b in zip(paths, bvhs, strict=True):
+        write_bvh(p, b)
     return paths
 
 
-def render_motion(gesture_model, motion, out_path: Path, audio_path: Path | None, title: str = "") -> Path:
-    """Stick-figure mp4 of one (frames, D) motion, with audio."""
+def render_bvh(bvh, out_path: Path, audio_path: Path | None, title: str = "") -> Path:
+    """Stick-figure mp4 of a BVH at its own frame rate, with audio."""
     from text2behaviour.pipeline.render import render_stick_figure
 
-    bvh = gesture_model.to_bvh(motion)
-    pos = bvh.positions()  # (frames, J, 3)
-    return render_stick_figure(pos, bvh.skeleton.parents, bvh.fps, out_path, audio_path, title=title)
+    return render_stick_figure(bvh.positions(), bvh.skeleton.parents, bvh.fps, out_path, audio_path, title=title)
 
 
 def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[str, Any]:
-    """Write all outputs of a SynthesisResult (the mp4 if result.options.video); return the
-    JSON record (also written to NAME.json)."""
+    """Write all outputs of a SynthesisResult (the mp4 if result.options.video, the motion
+    retimed to result.options.fps when set); return the JSON record (also written to NAME.json)."""
     out = ensure_dir(out_dir)
     name = safe_name(name)
     sp = result.speech
     opts = result.options
     wav_path = write_wav(out / f"{name}.wav", sp.wav, sp.sample_rate)
-    bvhs = write_motion(synth.gesture_model, result.motions, out, name)
-    mp4 = None
-    if opts.video:
-        mp4 = render_motion(synth.gesture_model, result.motions[0], out / f"{name}.mp4", wav_path, title=name)
+    bvhs = motion_bvhs(synth.gesture_model, result.motions, opts.fps, sp.duration_s)
+    paths = write_motion(bvhs, out, name)
+    mp4 = render_bvh(bvhs[0], out / f"{name}.mp4", wav_path, title=name) if opts.video else None
     record = {
         "text2behaviour": __version__,
         "name": name,
@@ -76,15 +89,16 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[
         "models": result.info,
         "durations": {
             "audio_s": sp.duration_s,
-            "motion_s": result.n_frames / result.fps,
-            "motion_frames": result.n_frames,
-            "fps": result.fps,
+            "motion_s": bvhs[0].n_frames / bvhs[0].fps,
+            "motion_frames": bvhs[0].n_frames,
+            "fps": bvhs[0].fps,
+            "model_fps": result.fps,
             "sample_rate": sp.sample_rate,
         },
         "tts_finished": sp.finished,
         "files": {
             "wav": wav_path.name,
-            "bvh": [p.name for p in bvhs],
+            "bvh": [p.name for p in paths],
             "mp4": mp4.name if mp4 else None,
         },
         "options": opts.to_record(),
@@ -116,13 +130,14 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
     name = safe_name(name)
     opts = options or SynthesisOptions()
     g = synth.gesture_model
-    bvhs = write_motion(g, motions, out, name)
-    mp4 = render_motion(g, motions[0], out / f"{name}.mp4", audio_path, title=name) if opts.video else None
+    bvhs = motion_bvhs(g, motions, opts.fps, audio_s)
+    paths = write_motion(bvhs, out, name)
+    mp4 = render_bvh(bvhs[0], out / f"{name}.mp4", audio_path, title=name) if opts.video else None
     record = {
         "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
-        "motion_frames": int(motions.shape[1]), "fps": g.fps, "style": opts.style_record(),
+        "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(),
         "temperature": opts.temperature, "seeds": opts.seeds,
-        "files": {"bvh": [p.name for p in bvhs], "mp4": mp4.name if mp4 else None}, "models": synth.describe(),
+        "files": {"bvh": [p.name for p in paths], "mp4": mp4.name if mp4 else None}, "models": synth.describe(),
         "options": opts.to_record(),
     }
     write_json_atomic(out / f"{name}.json", record)

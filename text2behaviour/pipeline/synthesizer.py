@@ -7,6 +7,7 @@ round(D * fps) frames, so the BVH and the wav last the same time within one moti
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -45,6 +46,7 @@ class SynthesisResult:
     fps: float
     options: SynthesisOptions = field(default_factory=SynthesisOptions)
     info: dict[str, Any] = field(default_factory=dict)
+    synthesizer: Any = field(default=None, repr=False, compare=False)  # the Synthesizer that made it
 
     @property
     def n_frames(self) -> int:
@@ -53,6 +55,20 @@ class SynthesisResult:
     @property
     def seeds(self) -> list[int]:
         return self.options.seeds
+
+    def save(self, folder: str | os.PathLike, name: str = "utt", video: bool | None = None,
+             fps: float | None = None) -> dict[str, Any]:
+        """Write NAME.wav, NAME.bvh (NAME_2.bvh ... for more samples), NAME.mp4 and NAME.json
+        into `folder`, as `t2b synth` does. `video` and `fps` (retime the motion to any frame
+        rate) default to this result's options. Returns the JSON record (file names under "files")."""
+        from text2behaviour.pipeline.outputs import write_outputs
+
+        if self.synthesizer is None:
+            raise InputError("this result has no Synthesizer to write its motion with; "
+                             "use pipeline.outputs.write_outputs(result, synthesizer, folder, name)")
+        changes = {k: v for k, v in (("video", video), ("fps", fps)) if v is not None}
+        res = dataclasses.replace(self, options=self.options.replace(**changes)) if changes else self
+        return write_outputs(res, self.synthesizer, folder, name)
 
     @property
     def style(self) -> dict[str, Any]:
@@ -185,6 +201,7 @@ class Synthesizer:
             fps=fps,
             options=o,
             info=self.describe(),
+            synthesizer=self,
         )
 
     def describe(self) -> dict[str, Any]:
