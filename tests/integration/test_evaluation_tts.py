@@ -69,3 +69,17 @@ def test_evaluate_tts_cli(tmp_path):
     assert len(rep["models"]["tts-tiny"]["items"]) == 2
     assert (out / "alignment_tts-tiny.png").is_file() and (out / "phone_durations.png").is_file()
     assert "| tts-tiny | griffinlim |" in (out / "report.md").read_text()
+
+
+def test_wer_scores_the_normalised_text_and_reports_the_raw_one():
+    from text2behaviour.evaluation.tts_metrics import summarise
+
+    base = {"alignment": {"stop_success": True, "monotonicity": 1.0, "coverage": 1.0},
+            "durations": {"duration_s": 1.0, "phones_per_s": 10.0, "phone": {"count": 1, "mean_s": 0.1}},
+            "realisation": {"breaths": 0, "breaths_realised": 0, "fillers": 0, "fillers_realised": 0}}
+    items = [{**base, "ref": "I paid five dollars.", "ref_raw": "I paid $5.", "hyp": "i paid five dollars"},
+             {**base, "ref": "at three p m", "ref_raw": "at 3pm", "hyp": "at three p m"}]
+    s = summarise(items)
+    assert s["wer"] == 0.0
+    # raw: "i paid 5" vs "i paid five dollars" (1 sub + 1 ins), "at 3pm" vs "at three p m" (1 sub + 2 ins)
+    assert s["wer_raw"] == pytest.approx(5 / 5)

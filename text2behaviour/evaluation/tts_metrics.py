@@ -81,7 +81,8 @@ def realisation(wav: np.ndarray, sample_rate: int, tokens: list[dict]) -> dict[s
 
 
 def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per-prompt results (keys alignment, durations, realisation[, hyp/ref]) -> model summary."""
+    """Per-prompt results (keys alignment, durations, realisation[, hyp, ref (normalised text),
+    ref_raw (the prompt)]) -> model summary (wer against ref, wer_raw against ref_raw)."""
     n = len(items)
     if not n:
         return {"prompts": 0}
@@ -106,4 +107,6 @@ def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
         from text2behaviour.evaluation.asr import wer
 
         out["wer"] = wer([it["ref"] for it in items], [it["hyp"] for it in items])
+        if all("ref_raw" in it for it in items):
+            out["wer_raw"] = wer([it["ref_raw"] for it in items], [it["hyp"] for it in items])
     return out

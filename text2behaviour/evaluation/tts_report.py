@@ -96,13 +96,14 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
             it = {"text": text, "alignment": tm.alignment_health(o.alignment, o.chunks, o.finished),
                   "durations": tm.duration_stats(o.tokens, o.duration_s),
                   "realisation": tm.realisation(wav, voc.sample_rate, o.tokens)}
-            if wer:
-                it["ref"], it["hyp"] = text, asr.transcribe(wav, voc.sample_rate) if wav.size else ""
+            if wer:  # scored against the text as read (normalised: "$5" -> "five dollars"), and as written
+                it["ref"], it["ref_raw"] = o.normalized or text, text
+                it["hyp"] = asr.transcribe(wav, voc.sample_rate) if wav.size else ""
             items.append(it)
             if i == 0 and plots_on:
                 files.append(plots.alignment_plot(o.alignment, out / f"alignment_{tp.stem}.png", f"{tp.stem}: {text[:50]}").name)
             if log:
-                log(f"{tp.stem}: {i + 1}/{len(prompts)}")
+                log(f"{tp.stem}: {i + 1}/{len(prompts)} prompts")
             durs.setdefault(tp.stem, []).extend(t["end"] - t["start"] for t in o.tokens if t["kind"] == "phone")
         report["models"][tp.stem] = {"path": str(tp), "vocoder": voc.name, "summary": tm.summarise(items), "items": items}
     if plots_on:
@@ -119,14 +120,18 @@ def _f(v, nd: int = 3) -> str:
 
 def format_tts_report(r: dict[str, Any]) -> str:
     lines = ["# TTS evaluation", "", f"{r['prompts']} prompts from `{r['prompts_file']}`.", "",
-             "| model | vocoder | stop success | monotonicity | coverage | mean dur (s) | phones/s | breaths realised | fillers realised | WER |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| model | vocoder | stop success | monotonicity | coverage | mean dur (s) | phones/s | breaths realised | fillers realised | WER | WER raw |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for n, m in r["models"].items():
         s = m["summary"]
         lines.append(f"| {n} | {m['vocoder']} | {_f(s['stop_success_rate'])} | {_f(s['monotonicity_mean'])} | "
                      f"{_f(s['coverage_mean'])} | {_f(s['duration_s_mean'], 2)} | {_f(s['phones_per_s_mean'], 1)} | "
-                     f"{_f(s['breath_rate'])} ({s['breaths']}) | {_f(s['filler_rate'])} ({s['fillers']}) | {_f(s.get('wer'))} |")
-    if not r["wer_measured"]:
+                     f"{_f(s['breath_rate'])} ({s['breaths']}) | {_f(s['filler_rate'])} ({s['fillers']}) | {_f(s.get('wer'))} | "
+                     f"{_f(s.get('wer_raw'))} |")
+    if r["wer_measured"]:
+        lines += ["", "WER: pocketsphinx against the normalised text (what the model was asked to say: "
+                  "\"$5\" -> \"five dollars\"); WER raw: against the prompt as written."]
+    else:
         lines += ["", "WER not measured (pocketsphinx not installed: pip install 'text2behaviour[eval]')."]
     if r.get("plots"):
         lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in r["plots"]]
