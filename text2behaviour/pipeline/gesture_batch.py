@@ -1,0 +1,60 @@
+"""`t2b gesture` over many recordings: a folder or a glob of audio files -> one output set per
+recording (NAME.bvh, NAME_2.bvh ..., NAME.mp4, NAME.json), resumable like `t2b batch`
+(run_batch: a recording is done when its NAME.json exists; failures are listed in
+summary.json and do not stop the run).
+
+NAME is the recording's file stem with any character outside [A-Za-z0-9._-] replaced by '_';
+two recordings with the same NAME are an error (before any work).
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+from text2behaviour.core.errors import InputError
+
+__all__ = ["AUDIO_SUFFIXES", "is_many", "gesture_inputs"]
+
+AUDIO_SUFFIXES = (".wav", ".flac", ".ogg")
+
+
+def is_many(spec: str | os.PathLike) -> bool:
+    """True when `spec` names several recordings: a folder or a glob pattern."""
+    s = str(spec)
+    return Path(s).is_dir() or any(c in s for c in "*?[")
+
+
+def _name(p: Path) -> str:
+    stem = re.sub(r"[^A-Za-z0-9._-]", "_", p.stem)
+    return stem if re.match(r"^[A-Za-z0-9]", stem) else f"r{stem}"
+
+
+def gesture_inputs(spec: str | os.PathLike) -> list[dict[str, Any]]:
+    """Recordings [{"id": NAME, "audio": path}] of a folder (its audio files, not recursive),
+    a glob pattern (`**` recurses) or a single file, sorted by path."""
+    s = str(spec)
+    if Path(s).is_dir():
+        files = sorted(p for p in Path(s).iterdir() if p.is_file() and p.suffix.lower() in AUDIO_SUFFIXES)
+        if not files:
+            raise InputError(f"{s}: no audio files ({', '.join(AUDIO_SUFFIXES)}) in this folder")
+    elif any(c in s for c in "*?["):
+        files = sorted(Path(p) for p in glob.glob(s, recursive=True)
+                       if Path(p).is_file() and Path(p).suffix.lower() in AUDIO_SUFFIXES)
+        if not files:
+            raise InputError(f"{s}: the pattern matches no audio files ({', '.join(AUDIO_SUFFIXES)})")
+    else:
+        if not Path(s).is_file():
+            raise InputError(f"{s}: audio file not found")
+        files = [Path(s)]
+    items, seen = [], {}
+    for f in files:
+        name = _name(f)[:120]
+        if name in seen:
+            raise InputError(f"{f} and {seen[name]} would both write {name}.bvh; rename one")
+        seen[name] = f
+        items.append({"id": name, "audio": str(f)})
+    return items
