@@ -17,7 +17,7 @@ from typing import Any
 
 from text2behaviour.core.errors import InputError
 
-__all__ = ["AUDIO_SUFFIXES", "is_many", "gesture_inputs"]
+__all__ = ["AUDIO_SUFFIXES", "is_many", "gesture_inputs", "gesture_item"]
 
 AUDIO_SUFFIXES = (".wav", ".flac", ".ogg")
 
@@ -58,3 +58,17 @@ def gesture_inputs(spec: str | os.PathLike) -> list[dict[str, Any]]:
         seen[name] = f
         items.append({"id": name, "audio": str(f)})
     return items
+
+
+def gesture_item(synth, options=None):
+    """The per-recording job of a folder run (for run_batch): gesture for one recording with
+    `options` (a SynthesisOptions), written as NAME.bvh (+ NAME_2.bvh ...), NAME.mp4, NAME.json."""
+    from text2behaviour.core.audio import read_audio
+    from text2behaviour.pipeline.outputs import write_gesture
+
+    def run(item: dict[str, Any], out: Path) -> dict[str, Any]:
+        wav, sr = read_audio(item["audio"])
+        motions = synth.gesture(wav, sr, options)
+        return write_gesture(synth, motions, Path(item["audio"]), len(wav) / sr, out, item["id"], options)
+
+    return run
