@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 import traceback
+import warnings
 
 import typer
 from typer.core import TyperGroup
@@ -23,10 +24,19 @@ from text2behaviour.core.errors import T2BError
 _STATE = {"debug": False}
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    typer.echo(f"warning: {message}", err=True)
+
+
 class _Group(TyperGroup):
     """Top-level group: turns errors into one-line messages and exit codes."""
 
     def invoke(self, ctx):
+        with warnings.catch_warnings():  # warnings (e.g. unsupported SSML) as one line each
+            warnings.showwarning = _one_line_warning
+            return self._invoke(ctx)
+
+    def _invoke(self, ctx):
         try:
             return super().invoke(ctx)
         except T2BError as e:

@@ -47,6 +47,6 @@ def evaluate_tts_cmd(
 
     from text2behaviour.evaluation.tts_report import evaluate_tts
 
-    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer)
+    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer, log=lambda m: typer.echo(m, err=True))
     typer.echo(json.dumps({n: m["summary"] for n, m in r["models"].items()}, indent=2) if json_out
                else f"wrote {output / 'report.md'} ({len(r['models'])} models, {r['prompts']} prompts)")

@@ -47,6 +47,7 @@ def synth(
     models: params.Models = None,
     pace: params.Pace = 1.0,
     no_video: params.NoVideo = False,
+    fps: params.Fps = None,
 ) -> None:
     """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture)."""
     from text2behaviour.pipeline.options import read_text
@@ -54,7 +55,7 @@ def synth(
     text = read_text(text, text_file)
     opts = params.synthesis_options(
         style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, seed=seed,
-        samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video)
+        samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video, fps=fps)
     run_synth(text, output, name, opts, models)
 
 
@@ -88,9 +89,10 @@ def tts(
 
 @app.command("gesture")
 def gesture_cmd(
-    speech: Path = typer.Argument(..., help="A speech recording (wav/flac/ogg, any sample rate)."),
+    speech: str = typer.Argument(..., help="A recording (wav/flac/ogg, any sample rate), a folder of them, "
+                                           "or a quoted glob such as 'data/**/*.wav'."),
     output: params.Output = Path("out"),
-    name: Optional[str] = typer.Option(None, "--name", help="Base name (default: the audio file's stem)."),
+    name: Optional[str] = typer.Option(None, "--name", help="Base name (one recording; default: its file stem)."),
     style: params.Style = None,
     style_units: params.StyleUnits = "quantile",
     style_curve: params.StyleCurve = None,
@@ -99,46 +101,78 @@ def gesture_cmd(
     samples: params.Samples = 1,
     models: params.Models = None,
     no_video: params.NoVideo = False,
+    fps: params.Fps = None,
 ) -> None:
-    """Gesture for a natural recording: NAME.bvh (+ NAME.mp4 with the audio, NAME.json)."""
-    from text2behaviour.core.audio import read_audio
-    from text2behaviour.pipeline.outputs import safe_name, write_gesture
+    """Gesture for natural speech: NAME.bvh (+ NAME_2.bvh ..., NAME.mp4 with the audio, NAME.json)
+    per recording; a folder or glob runs like `t2b batch` (resumable, summary.json)."""
+    from text2behaviour.core.errors import InputError
+    from text2behaviour.pipeline.gesture_batch import gesture_inputs, gesture_item, is_many
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    wav, sr = read_audio(speech)
-    name = safe_name(name or speech.stem)
     opts = params.synthesis_options(style=style, style_units=style_units, style_curve=style_curve,
-                                    temperature=temperature, seed=seed, samples=samples, no_video=no_video)
+                                    temperature=temperature, seed=seed, samples=samples, no_video=no_video, fps=fps)
+    many = is_many(speech)
+    if many and name is not None:
+        raise InputError("--name is for one recording; a folder or glob names each output after its recording")
+    items = gesture_inputs(speech)
+    if not many:
+        from text2behaviour.core.audio import audio_info
+        from text2behaviour.pipeline.outputs import safe_name
+
+        audio_info(items[0]["audio"])  # one-line error for a non-audio file before the model loads
+        items[0]["id"] = safe_name(name or Path(speech).stem)
     s = Synthesizer.load(models, need=("gesture",))
-    motions = s.gesture(wav, sr, opts)
-    rec = write_gesture(s, motions, speech, len(wav) / sr, output, name, opts)
-    typer.echo(f"wrote {', '.join(str(output / p) for p in rec['files']['bvh'])}"
-               + (f", {output / rec['files']['mp4']}" if rec["files"]["mp4"] else ""))
+    job = gesture_item(s, opts)
+    if not many:
+        rec = job(items[0], Path(output))
+        typer.echo(f"wrote {', '.join(str(output / p) for p in rec['files']['bvh'])}"
+                   + (f", {output / rec['files']['mp4']}" if rec["files"]["mp4"] else ""))
+        return
+    from text2behaviour.pipeline.batch import run_batch
+
+    _report(run_batch(items, output, job), output)
 
 
-@app.command()
-def batch(
-    prompts: Path = typer.Argument(..., help="Prompts: .txt (one per line), .jsonl or .csv (id, text, options)."),
-    output: Path = typer.Option(..., "-o", "--output", help="Output folder (resumable: done items are skipped)."),
-    vocoder: params.Vocoder = "griffinlim",
-    models: params.Models = None,
-    no_video: params.NoVideo = False,
-    seed: int = typer.Option(0, "--seed", help="Default seed for items that set none."),
-) -> None:
-    """Synthesise every prompt of a file; failures are reported in summary.json, not fatal."""
-    from text2behaviour.pipeline.batch import read_prompts, run_batch, synth_item
-    from text2behaviour.pipeline.synthesizer import Synthesizer
-
-    items = read_prompts(prompts)
-    opts = params.synthesis_options(vocoder=vocoder, no_video=no_video, seed=seed)
-    s = Synthesizer.load(models, vocoder=opts.vocoder)
-    summary = run_batch(items, output, synth_item(s, opts))
+def _report(summary, output: Path) -> None:
+    """The closing lines of a batch run; exit code 1 when an item failed."""
     typer.echo(f"{len(summary['done'])} done, {len(summary['skipped'])} skipped, {len(summary['failed'])} failed; "
                f"see {output / 'summary.json'}")
     for f in summary["failed"]:
         typer.echo(f"failed {f['id']}: {f['error']}", err=True)
     if summary["failed"]:
         raise typer.Exit(1)
+
+
+@app.command()
+def batch(
+    prompts: Path = typer.Argument(..., help="Prompts: .txt (one per line), .jsonl or .csv (id, text, options)."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output folder (resumable: done items are skipped)."),
+    style: params.Style = None,
+    style_units: params.StyleUnits = "quantile",
+    style_curve: params.StyleCurve = None,
+    temperature: params.Temperature = 1.0,
+    seed: int = typer.Option(0, "--seed", help="Base of the per-item seeds: an item without its own seed uses "
+                                               "(seed + CRC-32 of its id) mod 2^31."),
+    samples: params.Samples = 1,
+    breaths: params.Breaths = "marked",
+    fillers: params.Fillers = "marked",
+    vocoder: params.Vocoder = "griffinlim",
+    models: params.Models = None,
+    pace: params.Pace = 1.0,
+    no_video: params.NoVideo = False,
+    fps: params.Fps = None,
+) -> None:
+    """Synthesise every prompt of a file; the options here are defaults that an item's own
+    options override. Failures are reported in summary.json, not fatal."""
+    from text2behaviour.pipeline.batch import read_prompts, run_batch, synth_item
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    items = read_prompts(prompts)
+    opts = params.synthesis_options(
+        style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, seed=seed,
+        samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video, fps=fps)
+    s = Synthesizer.load(models, vocoder=opts.vocoder)
+    _report(run_batch(items, output, synth_item(s, opts)), output)
 
 
 @app.command()

@@ -1,4 +1,4 @@
-"""Inspection and single-file tools: info, models, inspect, text, render, vocode."""
+"""Inspection and single-file tools: info, models, inspect, text, render, convert, vocode."""
 
 from __future__ import annotations
 
@@ -39,9 +39,14 @@ def models(
     if not found:
         typer.echo("no models installed")
     for m in found:
-        typer.echo(m.get("error") or f"{m['kind']:8s} {m['name']:24s} {m['size_mb']:7.2f} MB  {m['path']}")
+        mark = "*" if m.get("default") else " "
+        typer.echo(m.get("error") or f"{mark} {m['kind']:8s} {m['name']:24s} {m['size_mb']:7.2f} MB  {m['path']}"
+                   + ("  (default)" if m.get("default") else ""))
         if m.get("card"):
-            typer.echo(f"         card: {m['card']}")
+            typer.echo(f"           card: {m['card']}")
+    if any(m.get("default") for m in found):
+        typer.echo("* (default): what t2b synth loads (the first of --models, $T2B_MODELS, the shipped "
+                   "models that has one; the last name in that folder)")
 
 
 @app.command("inspect")
@@ -86,20 +91,38 @@ def render(
     motion: Path = typer.Argument(..., help="A .bvh file."),
     output: Path = typer.Option(..., "-o", "--output", help="Output .mp4."),
     audio: Optional[Path] = typer.Option(None, "--audio", help="Audio to mux in."),
+    fps: params.Fps = None,
 ) -> None:
-    """Stick-figure mp4 of a BVH (with audio if given)."""
+    """Stick-figure mp4 of a BVH (with audio if given), at the BVH's frame rate or --fps."""
     from text2behaviour.core.audio import audio_info
     from text2behaviour.core.errors import InputError
+    from text2behaviour.gesture.augment import retime
     from text2behaviour.gesture.bvh import read_bvh
-    from text2behaviour.pipeline.render import render_stick_figure
+    from text2behaviour.pipeline.outputs import render_bvh
 
     if output.suffix.lower() != ".mp4":
         raise InputError(f"{output}: output must end in .mp4")
     if audio is not None:
         audio_info(audio)  # one-line error for a missing or non-audio file
     bvh = read_bvh(motion)
-    render_stick_figure(bvh.positions(), bvh.skeleton.parents, bvh.fps, output, audio, title=motion.stem)
+    if fps is not None:
+        bvh = retime(bvh, fps)
+    render_bvh(bvh, output, audio, title=motion.stem)
     typer.echo(f"wrote {output}")
+
+
+@app.command()
+def convert(
+    motion: Path = typer.Argument(..., help="A .bvh file."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output .glb, .gltf (embedded) or .fbx."),
+    blender: Optional[str] = typer.Option(None, "--blender", help="Blender executable (default: blender on PATH)."),
+) -> None:
+    """BVH -> glTF/GLB or FBX for game engines and DCC tools, through Blender (optional,
+    e.g. apt-get install blender): skeleton, joint names and every frame kept."""
+    from text2behaviour.pipeline.convert import convert_motion
+
+    out = convert_motion(motion, output, blender=blender)
+    typer.echo(f"wrote {out}")
 
 
 @app.command("vocode")

@@ -11,6 +11,7 @@ import json
 import os
 import sys
 import time
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ from text2behaviour.core.io import ensure_dir, write_json_atomic
 from text2behaviour.pipeline.options import SynthesisOptions, item_options
 from text2behaviour.pipeline.outputs import safe_name
 
-__all__ = ["read_prompts", "run_batch", "synth_item"]
+__all__ = ["read_prompts", "run_batch", "synth_item", "item_seed"]
 
 def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
     text = raw.get("text")
@@ -112,15 +113,25 @@ def run_batch(
     return summary
 
 
+def item_seed(item_id: str, base: int = 0) -> int:
+    """The seed of a batch item that sets none: (base + CRC-32 of its UTF-8 id) mod 2^31. It
+    depends on nothing but the id and the batch --seed, so identical texts get different noise,
+    and a rerun, a resumed run or a reordered prompt file gives every item the same seed."""
+    return (int(base) + zlib.crc32(str(item_id).encode("utf-8"))) % 2**31
+
+
 def synth_item(synth, options: SynthesisOptions | None = None) -> Callable[[dict[str, Any], Path], None]:
-    """The per-item job of a batch run: synthesise one prompt with `options` overridden by the
-    item's own, and write its outputs."""
+    """The per-item job of a batch run: synthesise one prompt with `options` (the batch-wide
+    defaults) overridden by the item's own, its seed from item_seed unless it sets one, and
+    write its outputs."""
     from text2behaviour.pipeline.outputs import write_outputs
 
     base = options or SynthesisOptions()
 
     def run(item: dict[str, Any], out: Path) -> None:
-        opts = base.with_item(item["options"], f"item {item['id']}")
+        own = dict(item["options"])
+        own.setdefault("seed", item_seed(item["id"], base.seed))
+        opts = base.with_item(own, f"item {item['id']}")
         write_outputs(synth.synthesize(item["text"], opts), synth, out, item["id"])
 
     return run

@@ -25,8 +25,8 @@ MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
 
 # options a batch prompt item may set (the other fields come from the command line)
-ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "temperature", "seed",
-                "samples")
+ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "style_curve", "temperature", "seed",
+                "samples", "fps")
 
 
 @dataclass(frozen=True)
@@ -109,7 +109,7 @@ def item_options(options: dict[str, Any], where: str = "item") -> dict[str, Any]
     """A prompt item's options with names checked against ITEM_OPTIONS and values converted to
     the field's type; InputError naming `where` otherwise. Values are checked by
     SynthesisOptions when the item runs (so one bad item fails alone)."""
-    types = {"pace": float, "temperature": float, "seed": int, "samples": int}
+    types = {"pace": float, "temperature": float, "seed": int, "samples": int, "fps": float}
     out = {}
     for k, v in options.items():
         if k not in ITEM_OPTIONS:

@@ -26,9 +26,17 @@ EXPORTERS = {
     "gesture": "text2behaviour.gesture.train:export_checkpoint",
     "fgd": "text2behaviour.evaluation.fgd:export_checkpoint",
 }
+SYNTH_KINDS = ("tts", "gesture")  # the model kinds `t2b synth` loads by default
 
 def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
-    """One dict per readable artifact found in model_dirs(): path, kind, name, size."""
+    """One dict per readable artifact found in model_dirs(): path, kind, name, size, and
+    `default`: True for the TTS and gesture models `t2b synth` loads (core.artifacts.find_model)."""
+    defaults = set()
+    for kind in SYNTH_KINDS:
+        try:
+            defaults.add(str(find_model(kind, extra)))
+        except ArtifactError:
+            pass
     out = []
     for d in model_dirs(extra):
         if not d.is_dir():
@@ -49,6 +57,7 @@ def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
                     "package_version": meta["package_version"],
                     "step": artifact_step(meta),
                     "card": str(card) if card.is_file() else None,
+                    "default": meta["kind"] in SYNTH_KINDS and str(p) in defaults,
                 }
             )
     return out
