@@ -45,9 +45,11 @@ def _frames_match(bvh_path, audio_s, fps):
 
 
 def test_synth_fps_gives_the_exact_frame_count(models, tmp_path):
-    r = _run("synth", "Well, uh, thirty frames a second.", "-o", tmp_path, "--models", models, "--fps", "30",
-             "--no-video", "--samples", "2")
+    r = _run("synth", "Well, uh, <emphasis>thirty</emphasis> frames a second.", "-o", tmp_path, "--models", models,
+             "--fps", "30", "--no-video", "--samples", "2")
     assert r.exit_code == 0, r.output
+    warn = [x for x in r.stderr.splitlines() if "emphasis" in x]  # unsupported SSML: one line, no traceback
+    assert len(warn) == 1 and warn[0].startswith("warning: SSML"), r.stderr
     rec = json.loads((tmp_path / "utt.json").read_text())
     audio_s = audio_info(tmp_path / "utt.wav")["duration_s"]
     for f in ("utt.bvh", "utt_2.bvh"):
