@@ -31,7 +31,7 @@ def run_synth(text: str, output: Path, name: str, opts, models: Optional[Path] =
 
 @app.command()
 def synth(
-    text: Optional[str] = typer.Argument(None, help="Text to speak (markup: [breath], uh, um, [pause=0.5])."),
+    text: Optional[str] = typer.Argument(None, help="Text to speak (markup: [breath], uh, um, [pause=0.5]; SSML <break time=...>, <prosody rate=...>)."),
     output: params.Output = Path("out"),
     text_file: params.TextFile = None,
     name: str = typer.Option("utt", "--name", help="Base name of the output files."),
