@@ -25,7 +25,7 @@ AUDIO_SUFFIXES = (".wav", ".flac", ".ogg")
 def is_many(spec: str | os.PathLike) -> bool:
     """True when `spec` names several recordings: a folder or a glob pattern."""
     s = str(spec)
-    return Path(s).is_dir() or any(c in s for c in "*?[")
+    return not Path(s).is_file() and (Path(s).is_dir() or any(c in s for c in "*?["))
 
 
 def _name(p: Path) -> str:
@@ -37,7 +37,9 @@ def gesture_inputs(spec: str | os.PathLike) -> list[dict[str, Any]]:
     """Recordings [{"id": NAME, "audio": path}] of a folder (its audio files, not recursive),
     a glob pattern (`**` recurses) or a single file, sorted by path."""
     s = str(spec)
-    if Path(s).is_dir():
+    if Path(s).is_file():  # a file, even one whose name has glob characters
+        files = [Path(s)]
+    elif Path(s).is_dir():
         files = sorted(p for p in Path(s).iterdir() if p.is_file() and p.suffix.lower() in AUDIO_SUFFIXES)
         if not files:
             raise InputError(f"{s}: no audio files ({', '.join(AUDIO_SUFFIXES)}) in this folder")
@@ -47,9 +49,7 @@ def gesture_inputs(spec: str | os.PathLike) -> list[dict[str, Any]]:
         if not files:
             raise InputError(f"{s}: the pattern matches no audio files ({', '.join(AUDIO_SUFFIXES)})")
     else:
-        if not Path(s).is_file():
-            raise InputError(f"{s}: audio file not found")
-        files = [Path(s)]
+        raise InputError(f"{s}: audio file not found")
     items, seen = [], {}
     for f in files:
         name = _name(f)[:120]
