@@ -63,9 +63,24 @@ def test_evaluate_tts_cli(tmp_path):
                             str(tmp_path / "prompts.txt"), "--no-wer", "--json", "-o", str(out)])
     assert r.exit_code == 0, r.output
     s = json.loads(r.stdout)["tts-tiny"]
+    assert "tts-tiny: 1/2 prompts" in r.stderr and "tts-tiny: 2/2 prompts" in r.stderr  # progress
     assert s["prompts"] == 2 and 0 <= s["stop_success_rate"] <= 1 and 0 <= s["monotonicity_mean"] <= 1
     assert s["breaths"] == 1 and s["fillers"] == 1 and "wer" not in s
     rep = json.loads((out / "report.json").read_text())
     assert len(rep["models"]["tts-tiny"]["items"]) == 2
     assert (out / "alignment_tts-tiny.png").is_file() and (out / "phone_durations.png").is_file()
     assert "| tts-tiny | griffinlim |" in (out / "report.md").read_text()
+
+
+def test_wer_scores_the_normalised_text_and_reports_the_raw_one():
+    from text2behaviour.evaluation.tts_metrics import summarise
+
+    base = {"alignment": {"stop_success": True, "monotonicity": 1.0, "coverage": 1.0},
+            "durations": {"duration_s": 1.0, "phones_per_s": 10.0, "phone": {"count": 1, "mean_s": 0.1}},
+            "realisation": {"breaths": 0, "breaths_realised": 0, "fillers": 0, "fillers_realised": 0}}
+    items = [{**base, "ref": "I paid five dollars.", "ref_raw": "I paid $5.", "hyp": "i paid five dollars"},
+             {**base, "ref": "at three p m", "ref_raw": "at 3pm", "hyp": "at three p m"}]
+    s = summarise(items)
+    assert s["wer"] == 0.0
+    # raw: "i paid 5" vs "i paid five dollars" (1 sub + 1 ins), "at 3pm" vs "at three p m" (1 sub + 2 ins)
+    assert s["wer_raw"] == pytest.approx(5 / 5)
