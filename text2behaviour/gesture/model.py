@@ -114,18 +114,30 @@ class MoGlow(nn.Module):
         style (T, S) shared by all N samples. Previous poses start at zero (the mean pose),
         recurrent state at zero and is carried. Returns x (N, T, D)."""
         N, T, D = z.shape
-        P = self.cfg.prev_poses
-        prev = torch.zeros(N, 1, P, D, device=z.device, dtype=z.dtype)
+        prev, state = self.initial_history(N, D, z), None
         out = torch.empty_like(z)
-        state = None
         for t in range(T):
-            st = style[t].expand(N, 1, -1) if self.cfg.style_dim else None
-            cond = self.condition(prev, control[t].expand(N, 1, *control.shape[1:]), st)
-            x, state = self.reverse(z[:, t : t + 1], cond, state)
-            out[:, t] = x[:, 0]
-            if P:
-                prev = torch.cat([prev[:, :, 1:], x[:, :, None]], dim=2)
+            out[:, t], prev, state = self.step(z[:, t], control[t], style[t] if self.cfg.style_dim else None,
+                                               prev, state)
         return out
+
+    def initial_history(self, n: int, d: int, like: torch.Tensor) -> torch.Tensor:
+        """(n, 1, P, d) zero previous poses (the mean pose after normalisation)."""
+        return torch.zeros(n, 1, self.cfg.prev_poses, d, device=like.device, dtype=like.dtype)
+
+    @torch.no_grad()
+    def step(self, z: torch.Tensor, control: torch.Tensor, style: torch.Tensor | None,
+             prev: torch.Tensor, state: list | None):
+        """One frame for N samples: z (N, D) latent, control (W, C) window, style (S,) or None,
+        prev (N, 1, P, D) previous poses, state (None at the start) -> x (N, D), prev, state.
+        Callers that carry (prev, state) between calls stream with no look-back limit."""
+        N = z.shape[0]
+        st = style.expand(N, 1, -1) if self.cfg.style_dim else None
+        cond = self.condition(prev, control.expand(N, 1, *control.shape), st)
+        x, state = self.reverse(z[:, None], cond, state)
+        if self.cfg.prev_poses:
+            prev = torch.cat([prev[:, :, 1:], x[:, :, None]], dim=2)
+        return x[:, 0], prev, state
 
     def log_prior(self, z: torch.Tensor) -> torch.Tensor:
         """(B, T, D) -> (B, T) log density of the prior."""

@@ -17,6 +17,7 @@ punctuation or word boundaries), decoded in length-sorted batches and joined wit
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -324,16 +325,41 @@ class TTS:
         1 / pace; the attention model time-scales its mel)."""
         import torch
 
-        if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
-            raise InputError(f"pace must be between 0.25 and 4, got {pace!r}")
-        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice, config=self.frontend)
-        chunks = split_chunks(utt.tokens, self.inference)
+        utt, chunks = self._plan(text, breaths, fillers, pace, seed)
         speech = [c for c in chunks if c.tokens]
         seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)  # prenet dropout is on at inference: make it reproducible
             decoded = iter(self.decode(seqs, pace))
         return self._join(utt, chunks, decoded, 1.0 if self.has_durations else pace)
+
+    def _plan(self, text: str, breaths: str, fillers: str, pace: float, seed: int):
+        if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
+            raise InputError(f"pace must be between 0.25 and 4, got {pace!r}")
+        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice, config=self.frontend)
+        return utt, split_chunks(utt.tokens, self.inference)
+
+    def stream(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0,
+               seed: int = 0) -> Iterator[TTSOutput]:
+        """One TTSOutput per chunk (sentence, breath group or pause) in order, decoded when
+        asked for: its mel ends with the silence after the chunk, its tokens and words are the
+        chunk's, timed from the chunk's start. Chunk i seeds the prenet dropout with seed + i."""
+        import torch
+
+        utt, chunks = self._plan(text, breaths, fillers, pace, seed)
+        for i, c in enumerate(chunks):
+            decoded = []
+            if c.tokens:
+                with torch.random.fork_rng(devices=[]):
+                    torch.manual_seed(seed + i)
+                    decoded = self.decode([self.symbols.encode([utt.tokens[j].symbol for j in c.tokens])], pace)
+            out = self._join(utt, [c], iter(decoded), 1.0 if self.has_durations else pace)
+            keep = set(c.tokens) | ({c.pause_token} if c.pause_token is not None else set())
+            out.tokens = [t for j, t in enumerate(out.tokens) if j in keep]
+            ids = sorted({t["word"] for t in out.tokens if t.get("word") is not None and t["word"] >= 0})
+            out.words = [{"text": utt.words[w], "start": min(t["start"] for t in out.tokens if t["word"] == w),
+                          "end": max(t["end"] for t in out.tokens if t["word"] == w)} for w in ids]
+            yield out
 
     def _join(self, utt, chunks: list[Chunk], decoded, pace: float) -> TTSOutput:
         fps, r, n_tok = self.melspec.fps, self.config.r, len(utt.tokens)

@@ -1,0 +1,129 @@
+"""Streaming MoGlow sampling over a waveform that arrives piece by piece.
+
+    ms = MotionStream(g, sample_rate=22050, seed=0, style={"height": 0.8})
+    ms.add_audio(piece)              # any number of times
+    frames = ms.generate()           # (k, D) the frames whose control window is complete
+    ms.set_style({"height": 0.2})    # applies from the next generated frame on
+    frames = ms.generate(final=True) # after the last piece: the rest, up to round(D * fps)
+
+The recurrent state, the previous poses and the latent generator are carried between calls, so
+with a constant style the concatenated frames equal GestureModel.sample on the whole waveform
+(tests/unit/test_gesture_stream.py). A frame is generated only once the audio under the
+*future* end of its control window has arrived (control_future frames, 1 s at 20 fps, plus the
+analysis half-window and a resampler margin): streaming adds no approximation, only that wait.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from text2behaviour.core.errors import InputError
+from text2behaviour.core.features import num_frames
+from text2behaviour.gesture.control import silence_features, speech_features
+
+__all__ = ["MotionStream"]
+
+RESAMPLE_MARGIN_S = 0.05  # the resampler's filter reaches this far back from a prefix's end
+
+
+class MotionStream:
+    """Incremental sampler for one motion sample (see module docstring)."""
+
+    def __init__(self, gesture, sample_rate: int, temperature: float = 1.0, seed: int = 0,
+                 style: dict[str, float] | None = None, style_units: str = "quantile") -> None:
+        import torch
+
+        if not sample_rate > 0:
+            raise InputError(f"sample rate must be positive, got {sample_rate}")
+        if not temperature >= 0:
+            raise InputError(f"temperature must be >= 0, got {temperature}")
+        self.g, self.sr, self.temperature = gesture, int(sample_rate), float(temperature)
+        self.cfg = gesture.model.cfg
+        self._rng = np.random.default_rng(seed)  # sample 0 of GestureModel.sample(seed=seed)
+        self._pieces: list[np.ndarray] = []
+        self._n_audio = 0
+        self.frame = 0  # frames generated so far
+        self.finished = False
+        self._prev = torch.zeros(1, 1, self.cfg.prev_poses, self.cfg.pose_dim, device=gesture.device)
+        self._state = None
+        self._style = self._style_row(style, style_units)
+
+    # ------------------------------------------------------------------ inputs
+    def _style_row(self, style, units) -> np.ndarray:
+        return self.g._style_inputs(1, style, units, None)[0]
+
+    def set_style(self, style: dict[str, float] | None, style_units: str = "quantile") -> None:
+        """New style values (unnamed controls return to 0.5) from the next generated frame on."""
+        self._style = self._style_row(style, style_units)
+
+    def add_audio(self, wav: np.ndarray) -> None:
+        """Append (samples,) float audio at the stream's sample rate."""
+        if self.finished:
+            raise InputError("the motion stream is finished; start a new one")
+        w = np.asarray(wav, dtype=np.float32).reshape(-1)
+        self._pieces.append(w)
+        self._n_audio += len(w)
+
+    @property
+    def audio_s(self) -> float:
+        return self._n_audio / self.sr
+
+    def _ready(self, final: bool) -> tuple[int, int]:
+        """(frames that can be generated in total, feature frames to compute) for the audio so far."""
+        n_total = num_frames(self.audio_s, self.g.fps)
+        if final:
+            return n_total, n_total
+        reach = self.g.control_cfg.n_fft / 2 / self.g.control_cfg.sample_rate + RESAMPLE_MARGIN_S
+        safe = int(np.floor((self.audio_s - reach) * self.g.fps)) + 1  # feature frames 0..safe-1 are final
+        safe = max(0, min(safe, n_total))
+        return max(0, safe - self.cfg.control_future), safe
+
+    # ------------------------------------------------------------------ sampling
+    def generate(self, final: bool = False, max_frames: int | None = None) -> np.ndarray:
+        """(k, D) float32 representation features for the next frames (k may be 0). With
+        final=True the stream ends: the remaining frames up to round(audio_s * fps) are made,
+        their look-ahead padded with silence features as offline sampling does."""
+        import torch
+
+        if self.finished:
+            return np.zeros((0, self.g.representation.dim), np.float32)
+        n_ready, n_feat = self._ready(final)
+        stop = n_ready if max_frames is None else min(n_ready, self.frame + max_frames)
+        if final and stop == n_ready:
+            self.finished = True
+        if stop <= self.frame:
+            return np.zeros((0, self.g.representation.dim), np.float32)
+        c, g = self.cfg, self.g
+        wav = np.concatenate(self._pieces) if self._pieces else np.zeros(0, np.float32)
+        self._pieces = [wav]
+        # features of the whole prefix (cheap: 10 s of audio in milliseconds), so frame u gets
+        # exactly the values offline analysis of the full waveform gives it
+        lo = max(0, self.frame - c.control_past)
+        feats = g.control_stats.normalize(
+            speech_features(wav, self.sr, g.fps, g.control_cfg, n_frames=n_feat)[lo:])
+        pad = g.control_stats.normalize(silence_features(g.control_cfg))
+        before = max(0, c.control_past - self.frame)
+        after = max(0, stop + c.control_future - n_feat)
+        full = np.concatenate([np.broadcast_to(pad, (before, pad.size)), feats,
+                               np.broadcast_to(pad, (after, pad.size))]).astype(np.float32)
+        k = stop - self.frame
+        shape = (k, c.pose_dim)
+        if self.temperature > 0:
+            e = (self._rng.standard_t(c.student_df, shape) if c.prior == "student_t"
+                 else self._rng.standard_normal(shape))
+            z = (e * self.temperature).astype(np.float32)
+        else:
+            z = np.zeros(shape, np.float32)
+        style = torch.from_numpy(np.ascontiguousarray(self._style, np.float32)) if c.style_dim else None
+        ctrl = torch.from_numpy(np.ascontiguousarray(full))
+        zt = torch.from_numpy(z)
+        out = np.empty(shape, np.float32)
+        with torch.no_grad():
+            for i in range(k):
+                w = ctrl[i : i + c.control_window].to(g.device)
+                x, self._prev, self._state = g.model.step(
+                    zt[i : i + 1].to(g.device), w, style.to(g.device) if style is not None else None,
+                    self._prev, self._state)
+                out[i] = x[0].cpu().numpy()
+        self.frame = stop
+        return g.pose_stats.denormalize(out).astype(np.float32)
