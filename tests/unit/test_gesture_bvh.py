@@ -60,8 +60,12 @@ def test_round_trip(tmp_path, orders):
     p = write_bvh(tmp_path / "a.bvh", b)
     c = read_bvh(p)
     assert c.skeleton.names == b.skeleton.names and c.skeleton.channels == b.skeleton.channels
-    assert np.abs(c.skeleton.offsets - b.skeleton.offsets).max() < 1e-6
+    # joints placed by position channels are written with OFFSET 0 0 0; the others keep theirs
+    moved = [j for j in range(b.skeleton.n_joints) if b.skeleton.position_columns(j)]
+    assert moved == [0] and np.abs(c.skeleton.offsets[0]).max() == 0 and np.abs(b.skeleton.offsets[0]).max() > 1
+    assert np.abs(c.skeleton.offsets[1:] - b.skeleton.offsets[1:]).max() < 1e-6
     assert np.abs(c.motion - b.motion).max() < 1e-5
+    assert np.abs(c.positions() - b.positions()).max() < 1e-4
     assert c.frame_time == pytest.approx(b.frame_time, rel=1e-7)
     # and a second round trip is exact text
     assert format_bvh(c) == format_bvh(read_bvh(write_bvh(tmp_path / "b.bvh", c)))
@@ -73,6 +77,8 @@ def test_small_round_trip_keeps_channel_layout(tmp_path):
     c = read_bvh(write_bvh(tmp_path / "s.bvh", b))
     assert c.skeleton.channels == b.skeleton.channels
     assert np.abs(c.motion - b.motion).max() < 1e-6
+    assert np.abs(c.positions() - b.positions()).max() < 1e-6  # Leg too has position channels
+    assert "JOINT Leg\n\t{\n\t\tOFFSET 0.000000 0.000000 0.000000\n" in format_bvh(b)
 
 
 def _lines(text):

@@ -6,6 +6,11 @@ naming the file and line. Written files parse back to the same numbers within 1e
 
 `BVH.motion` is a (frames, channels) float64 array in the file's channel order; helpers get and
 set per-joint Euler rotations (degrees) and root positions.
+
+Position channels are absolute: a joint that has them is placed by them, not by its OFFSET.
+The writer therefore writes such a joint (the root) with OFFSET 0 0 0, as CMU and GENEA files
+are, so readers that add the offset to the channels (three.js' BVHLoader) and those that do not
+agree on where the figure stands (tests/integration/test_bvh_threejs.py).
 """
 
 from __future__ import annotations
@@ -332,7 +337,8 @@ def format_bvh(bvh: BVH, precision: int = 6) -> str:
         else:
             out.append(f"{ind}{'ROOT' if sk.parents[j] < 0 else 'JOINT'} {sk.names[j]}")
         out.append(ind + "{")
-        out.append(f"{ind}\tOFFSET " + " ".join(_fmt(x) for x in sk.offsets[j]))
+        off = np.zeros(3) if sk.position_columns(j) else sk.offsets[j]  # positions are absolute
+        out.append(f"{ind}\tOFFSET " + " ".join(_fmt(x) for x in off))
         if not sk.end_site[j]:
             out.append(f"{ind}\tCHANNELS {len(sk.channels[j])} " + " ".join(sk.channels[j]).rstrip())
         for c in sk.children(j):
