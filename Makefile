@@ -17,13 +17,18 @@ test: setup
 setup: sysdeps $(STAMP)
 
 # espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite and
-# wordnet-base, the teacher voice and text source of the demo recipe (its tests use them).
+# wordnet-base, the teacher voice and text source of the demo recipe (its tests use them),
+# chromium (the viewer's real-browser test, driven by Playwright) and nodejs + npm (the test
+# that reads our BVH with three.js' BVHLoader).
 sysdeps:
 	@missing=""; \
 	command -v espeak-ng >/dev/null 2>&1 || missing="$$missing espeak-ng"; \
 	command -v ffmpeg >/dev/null 2>&1 || missing="$$missing ffmpeg"; \
 	command -v flite >/dev/null 2>&1 || missing="$$missing flite"; \
 	test -f /usr/share/wordnet/data.noun || missing="$$missing wordnet-base"; \
+	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
+	command -v node >/dev/null 2>&1 || missing="$$missing nodejs"; \
+	command -v npm >/dev/null 2>&1 || missing="$$missing npm"; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = "0" ]; then \
 	    echo "installing system packages:$$missing"; \

@@ -1,0 +1,285 @@
+"""`t2b serve`: the HTTP + WebSocket API and the browser viewer (Starlette; run by uvicorn).
+
+    GET  /                        the viewer (static/index.html)
+    GET  /static/...              its files (three.js vendored under static/vendor/)
+    GET  /api/models              loaded models, their cards, style names, limits
+    POST /api/synthesize          {"text", "style", "temperature", "seed", "pace", "breaths",
+                                   "fillers", "style_units"} -> {"id", "duration_s", "wav_url",
+                                   "bvh_url", "json_url", "tokens", ...}
+    GET  /api/results/ID/FILE     utt.wav, utt.bvh or utt.json of a finished job
+    WS   /api/stream              streaming synthesis (protocol: docs/USER_GUIDE.md)
+
+Models are loaded once (the Synthesizer passed in). Jobs (synthesis and streams) share a queue
+of `workers` slots; errors are JSON `{"error", "status"[, "field"]}` (serve/limits.py).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import re
+import shutil
+import tempfile
+import uuid
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from starlette.applications import Starlette
+from starlette.exceptions import HTTPException
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse
+from starlette.routing import Mount, Route, WebSocketRoute
+from starlette.staticfiles import StaticFiles
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+from text2behaviour import __version__
+from text2behaviour.core.errors import InputError, T2BError
+from text2behaviour.pipeline.outputs import write_outputs
+from text2behaviour.pipeline.stream import BehaviourStream, StreamCancelled
+from text2behaviour.serve.limits import HTTPError, JobQueue, ServeConfig, parse_request, parse_style
+
+__all__ = ["create_app", "STATIC"]
+
+STATIC = Path(__file__).resolve().parent / "static"
+RESULT_FILES = ("utt.wav", "utt.bvh", "utt.json")
+_ID = re.compile(r"^[0-9a-f]{32}$")
+
+
+class Server:
+    """What the routes share: the models, the limits, the queue, the results folder."""
+
+    def __init__(self, synth, cfg: ServeConfig, results: Path | None) -> None:
+        self.synth, self.cfg = synth, cfg
+        self.queue = JobQueue(cfg.workers, cfg.max_queue)
+        self.own_results = results is None
+        self.results = Path(tempfile.mkdtemp(prefix="t2b-serve-")) if results is None else Path(results)
+        self.results.mkdir(parents=True, exist_ok=True)
+        self.style_names = list(synth.gesture_model.style_names)
+
+    # ------------------------------------------------------------------ jobs (worker threads)
+    def synthesize(self, kw: dict[str, Any]) -> dict[str, Any]:
+        res = self.synth.synthesize(kw["text"], breaths=kw["breaths"], fillers=kw["fillers"], pace=kw["pace"],
+                                    style=kw["style"], style_units=kw["style_units"],
+                                    temperature=kw["temperature"], seed=kw["seed"])
+        return self.store(res, kw)
+
+    def store(self, res, kw: dict[str, Any]) -> dict[str, Any]:
+        """Write utt.wav/.bvh/.json of a result under a new id; the reply record."""
+        rid = uuid.uuid4().hex
+        rec = write_outputs(res, self.synth, self.results / rid, "utt", video=False, extra={
+            k: kw[k] for k in ("temperature", "pace", "breaths", "fillers", "seed")} | {"vocoder": self.synth.vocoder.name})
+        self.prune()
+        base = f"/api/results/{rid}"
+        return {"id": rid, "duration_s": rec["durations"]["audio_s"], "frames": rec["durations"]["motion_frames"],
+                "fps": rec["durations"]["fps"], "sample_rate": rec["durations"]["sample_rate"],
+                "wav_url": f"{base}/utt.wav", "bvh_url": f"{base}/utt.bvh", "json_url": f"{base}/utt.json",
+                "tokens": rec["tokens"], "words": rec["words"], "tts_finished": rec["tts_finished"]}
+
+    def prune(self) -> None:
+        dirs = sorted((d for d in self.results.iterdir() if d.is_dir()), key=lambda d: d.stat().st_mtime)
+        for d in dirs[: max(0, len(dirs) - self.cfg.keep_results)]:
+            shutil.rmtree(d, ignore_errors=True)
+
+    def models_info(self) -> dict[str, Any]:
+        d = self.synth.describe()
+        for m in d.values():
+            card = Path(m["path"]).parent / "MODEL_CARD.md" if m.get("path") else None
+            m["card"] = card.read_text(encoding="utf-8") if card is not None and card.is_file() else None
+        return {"text2behaviour": __version__, "models": d, "style_names": self.style_names,
+                "fps": self.synth.gesture_model.fps, "sample_rate": self.synth.vocoder.sample_rate,
+                "limits": self.cfg.public()}
+
+
+# ---------------------------------------------------------------------------- HTTP
+
+
+async def read_json(request: Request, limit: int) -> Any:
+    if "application/json" not in request.headers.get("content-type", ""):
+        raise HTTPError(415, "send the request as JSON (Content-Type: application/json)")
+    declared = request.headers.get("content-length")
+    if declared is not None and declared.isdigit() and int(declared) > limit:
+        raise HTTPError(413, f"request body of {declared} bytes is over this server's {limit}")
+    body = bytearray()
+    async for part in request.stream():
+        body += part
+        if len(body) > limit:
+            raise HTTPError(413, f"request body is over this server's {limit} bytes")
+    try:
+        return json.loads(body)
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise HTTPError(400, f"request body is not valid JSON ({e})") from None
+
+
+def _routes(srv: Server) -> list:
+    async def index(request: Request):
+        return FileResponse(STATIC / "index.html")
+
+    async def models(request: Request):
+        return JSONResponse(srv.models_info())
+
+    async def synthesize(request: Request):
+        kw = parse_request(await read_json(request, srv.cfg.max_body_bytes), srv.cfg, srv.style_names)
+        async with srv.queue.slot() as slot:
+            return JSONResponse(await slot.run(lambda: srv.synthesize(kw), srv.cfg.job_timeout_s))
+
+    async def result_file(request: Request):
+        rid, name = request.path_params["rid"], request.path_params["name"]
+        if not _ID.match(rid) or name not in RESULT_FILES:
+            raise HTTPError(404, f"no result file {rid}/{name}")
+        path = srv.results / rid / name
+        if not path.is_file():
+            raise HTTPError(404, f"result {rid} is not here (finished results are kept: {srv.cfg.keep_results})")
+        return FileResponse(path, filename=name)
+
+    async def stream(ws: WebSocket):
+        await stream_session(srv, ws)
+
+    return [Route("/", index), Route("/api/models", models), Route("/api/synthesize", synthesize, methods=["POST"]),
+            Route("/api/results/{rid}/{name}", result_file), WebSocketRoute("/api/stream", stream),
+            Mount("/static", StaticFiles(directory=STATIC), name="static")]
+
+
+def _error_handlers() -> dict:
+    async def http_error(request, e: HTTPError):
+        return JSONResponse(e.body(), status_code=e.status)
+
+    async def starlette_error(request, e: HTTPException):
+        return JSONResponse({"error": str(e.detail), "status": e.status_code}, status_code=e.status_code)
+
+    async def library_error(request, e: T2BError):
+        status = 422 if isinstance(e, InputError) else 500
+        return JSONResponse({"error": str(e), "status": status}, status_code=status)
+
+    async def internal(request, e: Exception):
+        return JSONResponse({"error": f"internal error: {type(e).__name__}: {e}", "status": 500}, status_code=500)
+
+    return {HTTPError: http_error, HTTPException: starlette_error, T2BError: library_error, Exception: internal}
+
+
+# ---------------------------------------------------------------------------- WebSocket
+
+
+async def stream_session(srv: Server, ws: WebSocket) -> None:
+    """One streamed synthesis: a "start" message in; "start", "audio" (+ a binary float32 frame),
+    "motion", "done" or "error" messages out; "style" and "cancel" messages accepted meanwhile."""
+    await ws.accept()
+    try:
+        kw = parse_request(await _receive(ws, srv.cfg.max_body_bytes), srv.cfg, srv.style_names)
+        async with srv.queue.slot() as slot:
+            await _run_stream(srv, ws, slot, kw)
+    except HTTPError as e:
+        await _send_error(ws, e.body())
+    except WebSocketDisconnect:
+        return
+    with contextlib.suppress(Exception):
+        await ws.close()
+
+
+async def _receive(ws: WebSocket, limit: int) -> Any:
+    msg = await ws.receive_text()
+    if len(msg) > limit:
+        raise HTTPError(413, f"message of {len(msg)} characters is over this server's {limit}")
+    try:
+        return json.loads(msg)
+    except json.JSONDecodeError as e:
+        raise HTTPError(400, f"message is not valid JSON ({e})") from None
+
+
+async def _send_error(ws: WebSocket, body: dict) -> None:
+    with contextlib.suppress(Exception):
+        await ws.send_json({"type": "error", **body})
+
+
+async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> None:
+    try:
+        st = BehaviourStream(srv.synth, kw["text"], style=kw["style"], style_units=kw["style_units"],
+                             temperature=kw["temperature"], seed=kw["seed"], pace=kw["pace"],
+                             breaths=kw["breaths"], fillers=kw["fillers"], lead_s=srv.cfg.stream_lead_s,
+                             deadline_s=srv.cfg.job_timeout_s)
+    except T2BError as e:
+        raise HTTPError(422, str(e)) from None
+    loop = asyncio.get_running_loop()
+    q: asyncio.Queue = asyncio.Queue()
+    put = lambda ev: loop.call_soon_threadsafe(q.put_nowait, ev)  # noqa: E731
+
+    def work() -> None:
+        try:
+            for ev in st:
+                put(srv.store(st.result, kw) | {"type": "done"} if ev["type"] == "done" else ev)
+        except StreamCancelled as e:
+            put({"type": "error", "status": 504 if "time" in str(e) else 499, "error": str(e)})
+        except T2BError as e:
+            put({"type": "error", "status": 422 if isinstance(e, InputError) else 500, "error": str(e)})
+        except Exception as e:  # a bug: still one line for the client
+            put({"type": "error", "status": 500, "error": f"internal error: {type(e).__name__}: {e}"})
+        finally:
+            put(None)
+
+    fut = loop.run_in_executor(None, work)
+    slot.deferred = True  # the slot is free when the thread ends, not before
+    fut.add_done_callback(lambda _f: loop.call_soon_threadsafe(slot.release))
+    listener = asyncio.create_task(_listen(srv, ws, st, put))
+    try:
+        while (ev := await q.get()) is not None:
+            await _send_event(ws, ev)
+    except (WebSocketDisconnect, RuntimeError):
+        st.cancel()
+    finally:
+        listener.cancel()
+
+
+async def _listen(srv: Server, ws: WebSocket, st: BehaviourStream, put) -> None:
+    """Style changes and cancel requests while the stream runs; bad ones answer a non-fatal error."""
+    while True:
+        try:
+            msg = await _receive(ws, srv.cfg.max_body_bytes)
+            kind = msg.get("type") if isinstance(msg, dict) else None
+            if kind == "style":
+                st.set_style(parse_style(msg.get("style"), srv.style_names), msg.get("style_units"))
+            elif kind == "cancel":
+                st.cancel()
+            else:
+                raise HTTPError(422, f"unknown message type {kind!r} (style, cancel)", "type")
+        except HTTPError as e:
+            put({"type": "error", "fatal": False, **e.body()})
+        except InputError as e:
+            put({"type": "error", "fatal": False, "status": 422, "error": str(e)})
+        except (WebSocketDisconnect, RuntimeError):
+            st.cancel()
+            return
+
+
+async def _send_event(ws: WebSocket, ev: dict[str, Any]) -> None:
+    if ev["type"] == "audio":
+        pcm = np.ascontiguousarray(ev["samples"], dtype="<f4")
+        await ws.send_json({"type": "audio", "start_sample": ev["start_sample"], "n_samples": len(pcm)})
+        await ws.send_bytes(pcm.tobytes())
+    elif ev["type"] == "motion":
+        await ws.send_json({"type": "motion", "start_frame": ev["start_frame"],
+                            "frames": np.round(ev["frames"], 4).tolist()})
+    else:
+        await ws.send_json(ev)
+
+
+# ---------------------------------------------------------------------------- app
+
+
+def create_app(synth, config: ServeConfig | None = None, results_dir: str | Path | None = None) -> Starlette:
+    """The ASGI app over a loaded Synthesizer (tts + vocoder + gesture)."""
+    synth._need("tts", "vocoder", "gesture")
+    cfg = config or ServeConfig()
+    srv = Server(synth, cfg, Path(results_dir) if results_dir is not None else None)
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app):
+        if cfg.warmup:  # espeak, torch kernels and the vocoder's first call take seconds once
+            await asyncio.get_running_loop().run_in_executor(None, lambda: list(BehaviourStream(synth, "Hello.")))
+        yield
+        if srv.own_results:
+            shutil.rmtree(srv.results, ignore_errors=True)
+
+    app = Starlette(routes=_routes(srv), exception_handlers=_error_handlers(), lifespan=lifespan)
+    app.state.server = srv
+    return app

@@ -1,0 +1,281 @@
+// text2behaviour viewer: a three.js figure driven by BVH frames, in step with the audio.
+// Clock: the <audio> element's currentTime (synthesised or local files) or, while streaming,
+// the Web Audio context time since the first chunk was scheduled. Frame = floor(t * fps).
+import * as THREE from './vendor/three.bundle.min.js';
+import { parseBVH, positions } from './bvh.js';
+
+const $ = (id) => document.getElementById(id);
+const audio = $('audio');
+const S = { bvh: null, fps: 20, mode: 'none', frame: -1, drawn: null, moved: 0, styleNames: [], ws: null,
+  ctx: null, t0: 0, sr: 22050, pendingAudio: null, words: [], lastError: '' };
+window.t2b = {
+  state: () => ({ mode: S.mode, frame: S.frame, nFrames: S.bvh ? S.bvh.rows.length : 0, fps: S.fps,
+    audioDuration: audio.duration, moved: S.moved, ready: !!S.bvh, error: S.lastError }),
+};
+
+// ------------------------------------------------------------------ scene
+const canvas = $('view');
+const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(window.devicePixelRatio);
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0xe9edf1);
+const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 1e5);
+const controls = new THREE.OrbitControls(camera, canvas);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x8899aa, 2.2));
+const sun = new THREE.DirectionalLight(0xffffff, 1.6);
+sun.position.set(1, 2, 1.5);
+scene.add(sun);
+let floor = null;
+const body = new THREE.Group();
+scene.add(body);
+const skin = new THREE.MeshStandardMaterial({ color: 0x4f7cac, roughness: 0.6 });
+const head = new THREE.MeshStandardMaterial({ color: 0xe0b089, roughness: 0.7 });
+let parts = [];
+
+function resize() {
+  const w = canvas.clientWidth, h = canvas.clientHeight;
+  renderer.setSize(w, h, false);
+  camera.aspect = w / Math.max(1, h);
+  camera.updateProjectionMatrix();
+}
+window.addEventListener('resize', resize);
+
+// One capsule per bone (joint -> parent), a sphere for the head; sizes from the figure's height.
+function buildBody(bvh) {
+  body.clear();
+  parts = [];
+  const p = positions(bvh, bvh.rows[0] || null);
+  let lo = Infinity, hi = -Infinity;
+  for (let k = 1; k < p.length; k += 3) { lo = Math.min(lo, p[k]); hi = Math.max(hi, p[k]); }
+  const height = Math.max(1e-6, hi - lo);
+  bvh.joints.forEach((j, k) => {
+    if (j.parent < 0) return;
+    const name = bvh.joints[j.parent].name.toLowerCase() + ' ' + j.name.toLowerCase();
+    const small = /finger|thumb|index|middle|ring|pinky|toe/.test(name);
+    const torso = /spine|hip|chest|neck|pelvis|torso|root/.test(bvh.joints[j.parent].name.toLowerCase());
+    const r = height * (small ? 0.008 : torso ? 0.05 : 0.03);
+    const m = new THREE.Mesh(new THREE.CapsuleGeometry(r, 1, 4, 10), skin);
+    body.add(m);
+    parts.push({ mesh: m, a: j.parent, b: k, r });
+  });
+  const headJoint = bvh.joints.findIndex((j) => /head/i.test(j.name) && !j.end);
+  if (headJoint >= 0) {
+    const m = new THREE.Mesh(new THREE.SphereGeometry(height * 0.07, 20, 14), head);
+    body.add(m);
+    parts.push({ mesh: m, a: headJoint, b: -1, r: 0 });
+  }
+  if (floor) scene.remove(floor);
+  floor = new THREE.GridHelper(height * 4, 16, 0x8895a2, 0xc3ccd5);
+  floor.position.y = 0;
+  scene.add(floor);
+  const mid = (lo + hi) / 2;
+  controls.target.set(p[0], mid, p[2]);
+  camera.position.set(p[0] + height * 0.6, mid + height * 0.15, p[2] + height * 2.4);
+  controls.update();
+}
+
+const _a = new THREE.Vector3(), _b = new THREE.Vector3(), _up = new THREE.Vector3(0, 1, 0);
+function draw(row) {
+  const p = positions(S.bvh, row);
+  for (const part of parts) {
+    _a.set(p[part.a * 3], p[part.a * 3 + 1], p[part.a * 3 + 2]);
+    if (part.b < 0) { part.mesh.position.copy(_a).addScaledVector(_up, part.mesh.geometry.parameters.radius * 0.6); continue; }
+    _b.set(p[part.b * 3], p[part.b * 3 + 1], p[part.b * 3 + 2]);
+    const len = _a.distanceTo(_b);
+    part.mesh.visible = len > 1e-9;
+    part.mesh.position.copy(_a).add(_b).multiplyScalar(0.5);
+    part.mesh.scale.set(1, Math.max(len, 1e-6), 1);
+    part.mesh.quaternion.setFromUnitVectors(_up, _b.clone().sub(_a).normalize());
+  }
+  if (S.drawn) {
+    let d = 0;
+    for (let k = 0; k < p.length; k++) d = Math.max(d, Math.abs(p[k] - S.drawn[k]));
+    S.moved = Math.max(S.moved, d);
+  }
+  S.drawn = p;
+}
+
+function clock() {
+  if (S.mode === 'stream' && S.ctx) return Math.max(0, S.ctx.currentTime - S.t0);
+  return audio.currentTime || 0;
+}
+
+function loop() {
+  requestAnimationFrame(loop);
+  if (S.bvh && S.bvh.rows.length) {
+    const f = Math.min(S.bvh.rows.length - 1, Math.floor(clock() * S.fps));
+    if (f !== S.frame) { S.frame = f; draw(S.bvh.rows[f]); }
+    const t = clock();
+    const w = S.words.filter((x) => x.start <= t + 0.05 && x.end >= t - 0.4).map((x) => x.text);
+    $('caption').textContent = w.join(' ');
+  }
+  controls.update();
+  renderer.render(scene, camera);
+}
+
+// ------------------------------------------------------------------ UI
+function status(msg, error = false) {
+  $('status').textContent = msg;
+  $('status').className = error ? 'error' : '';
+  if (error) S.lastError = msg;
+}
+
+function options() {
+  const style = {};
+  for (const n of S.styleNames) style[n] = Number($(`style-${n}`).value);
+  return { text: $('text').value, style, temperature: Number($('temperature').value), pace: Number($('pace').value),
+    seed: Math.max(0, Math.floor(Number($('seed').value) || 0)) };
+}
+
+function setDownloads(d) {
+  for (const [k, url] of [['wav', d.wav_url], ['bvh', d.bvh_url], ['json', d.json_url]]) {
+    const a = $(`dl-${k}`);
+    a.href = url;
+    a.classList.toggle('disabled', !url);
+  }
+}
+
+function useMotion(bvh, mode) {
+  S.bvh = bvh; S.fps = 1 / bvh.frameTime; S.mode = mode; S.frame = -1; S.drawn = null; S.moved = 0;
+  buildBody(bvh);
+  if (bvh.rows.length) draw(bvh.rows[0]);
+}
+
+async function api(path, init) {
+  const r = await fetch(path, init);
+  const isJson = (r.headers.get('content-type') || '').includes('json');
+  const body = isJson ? await r.json() : await r.text();
+  if (!r.ok) throw new Error(isJson ? body.error : `${r.status} ${body}`);
+  return body;
+}
+
+async function synthesize() {
+  stopStream();
+  status('synthesising...');
+  $('synth').disabled = true;
+  try {
+    const d = await api('/api/synthesize', { method: 'POST', headers: { 'content-type': 'application/json' },
+      body: JSON.stringify(options()) });
+    const bvh = parseBVH(await (await fetch(d.bvh_url)).text());
+    useMotion(bvh, 'file');
+    S.words = d.words || [];
+    audio.src = d.wav_url;
+    setDownloads(d);
+    status(`${d.duration_s.toFixed(2)} s, ${bvh.rows.length} frames`);
+    audio.play().catch(() => status('press play to start'));
+  } catch (e) {
+    status(`error: ${e.message}`, true);
+  } finally {
+    $('synth').disabled = false;
+  }
+}
+
+function stopStream() {
+  if (S.ws) { try { S.ws.send(JSON.stringify({ type: 'cancel' })); } catch (e) { /* closed */ } S.ws.close(); }
+  S.ws = null;
+  if (S.ctx) { S.ctx.close(); S.ctx = null; }
+  $('stop').disabled = true;
+}
+
+function stream() {
+  stopStream();
+  audio.pause();
+  const ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api/stream`);
+  ws.binaryType = 'arraybuffer';
+  S.ws = ws;
+  $('stop').disabled = false;
+  status('streaming...');
+  const started = performance.now();
+  ws.onopen = () => ws.send(JSON.stringify({ type: 'start', ...options() }));
+  ws.onmessage = (ev) => {
+    if (ev.data instanceof ArrayBuffer) {
+      const pcm = new Float32Array(ev.data);
+      const buf = S.ctx.createBuffer(1, pcm.length, S.sr);
+      buf.copyToChannel(pcm, 0);
+      const src = S.ctx.createBufferSource();
+      src.buffer = buf;
+      src.connect(S.ctx.destination);
+      if (S.t0 === 0) S.t0 = S.ctx.currentTime + 0.1;
+      src.start(S.t0 + S.pendingAudio.start_sample / S.sr);
+      return;
+    }
+    const m = JSON.parse(ev.data);
+    if (m.type === 'start') {
+      S.sr = m.sample_rate;
+      S.ctx = new AudioContext({ sampleRate: m.sample_rate });
+      S.t0 = 0;
+      S.words = [];
+      useMotion(parseBVH(m.bvh_header), 'stream');
+      S.fps = m.fps;
+    } else if (m.type === 'audio') {
+      S.pendingAudio = m;
+      if (m.start_sample === 0) status(`first audio after ${((performance.now() - started) / 1000).toFixed(2)} s`);
+    } else if (m.type === 'motion') {
+      for (const row of m.frames) S.bvh.rows.push(row);
+      if (m.start_frame === 0) buildBody(S.bvh);
+    } else if (m.type === 'done') {
+      S.words = m.words || [];
+      setDownloads(m);
+      status(`streamed ${m.duration_s.toFixed(2)} s, ${m.frames} frames`);
+      $('stop').disabled = true;
+    } else if (m.type === 'error') {
+      status(`error: ${m.error}`, true);
+    }
+  };
+  ws.onerror = () => status('stream connection failed', true);
+}
+
+function styleChanged() {
+  if (S.ws && S.ws.readyState === WebSocket.OPEN) S.ws.send(JSON.stringify({ type: 'style', style: options().style }));
+}
+
+async function openFiles(files) {
+  try {
+    for (const f of files) {
+      if (f.name.toLowerCase().endsWith('.bvh')) {
+        useMotion(parseBVH(await f.text()), 'file');
+      } else {
+        audio.src = URL.createObjectURL(f);
+      }
+    }
+    stopStream();
+    S.words = [];
+    status(`opened ${[...files].map((f) => f.name).join(', ')}`);
+  } catch (e) {
+    status(`error: ${e.message}`, true);
+  }
+}
+
+async function init() {
+  resize();
+  loop();
+  for (const id of ['temperature', 'pace']) {
+    $(id).addEventListener('input', () => { $(`${id}-out`).textContent = $(id).value; });
+  }
+  $('synth').addEventListener('click', synthesize);
+  $('stream').addEventListener('click', stream);
+  $('stop').addEventListener('click', () => { stopStream(); status('stopped'); });
+  $('open').addEventListener('change', (e) => openFiles(e.target.files));
+  try {
+    const info = await api('/api/models');
+    S.styleNames = info.style_names;
+    const box = $('styles');
+    for (const n of info.style_names) {
+      const l = document.createElement('label');
+      l.innerHTML = `${n} <output id="style-${n}-out">0.5</output>` +
+        `<input id="style-${n}" type="range" min="0" max="1" step="0.01" value="0.5">`;
+      box.appendChild(l);
+      const input = l.querySelector('input');
+      input.addEventListener('input', () => { $(`style-${n}-out`).textContent = input.value; });
+      input.addEventListener('change', styleChanged);
+    }
+    const m = info.models;
+    $('models').textContent = `t2b ${info.text2behaviour}: TTS ${m.tts?.name} (${m.tts?.arch}), ` +
+      `vocoder ${m.vocoder?.name}, gesture ${m.gesture?.name}; at most ${info.limits.max_chars} characters`;
+    status('ready');
+  } catch (e) {
+    status(`error: ${e.message}`, true);
+  }
+}
+
+init();
