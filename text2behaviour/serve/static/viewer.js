@@ -53,10 +53,14 @@ function buildBody(bvh) {
     const name = bvh.joints[j.parent].name.toLowerCase() + ' ' + j.name.toLowerCase();
     const small = /finger|thumb|index|middle|ring|pinky|toe/.test(name);
     const torso = /spine|hip|chest|neck|pelvis|torso|root/.test(bvh.joints[j.parent].name.toLowerCase());
-    const r = height * (small ? 0.008 : torso ? 0.05 : 0.03);
-    const m = new THREE.Mesh(new THREE.CapsuleGeometry(r, 1, 4, 10), skin);
+    const r = height * (small ? 0.008 : torso ? 0.045 : 0.028);
+    const rest = Math.hypot(p[k * 3] - p[j.parent * 3], p[k * 3 + 1] - p[j.parent * 3 + 1],
+      p[k * 3 + 2] - p[j.parent * 3 + 2]);
+    if (rest < 1e-6) return;
+    // a capsule of the bone's rest length (caps included), stretched only if the bone does
+    const m = new THREE.Mesh(new THREE.CapsuleGeometry(Math.min(r, rest / 2), Math.max(rest - 2 * r, 1e-6), 4, 12), skin);
     body.add(m);
-    parts.push({ mesh: m, a: j.parent, b: k, r });
+    parts.push({ mesh: m, a: j.parent, b: k, r, rest });
   });
   const headJoint = bvh.joints.findIndex((j) => /head/i.test(j.name) && !j.end);
   if (headJoint >= 0) {
@@ -84,7 +88,7 @@ function draw(row) {
     const len = _a.distanceTo(_b);
     part.mesh.visible = len > 1e-9;
     part.mesh.position.copy(_a).add(_b).multiplyScalar(0.5);
-    part.mesh.scale.set(1, Math.max(len, 1e-6), 1);
+    part.mesh.scale.set(1, Math.max(len, 1e-6) / part.rest, 1);
     part.mesh.quaternion.setFromUnitVectors(_up, _b.clone().sub(_a).normalize());
   }
   if (S.drawn) {

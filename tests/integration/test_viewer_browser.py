@@ -1,0 +1,88 @@
+"""The viewer in a real browser: headless Debian Chromium driven by Playwright (PyPI) through a
+real uvicorn server. Skipped, with the reason, when Chromium or Playwright is missing
+(`make sysdeps` installs chromium; a Playwright-downloaded browser is not used).
+
+T2B_SCREENSHOT=docs/viewer.png runs it on the shipped default models and saves the screenshot.
+"""
+
+import os
+import shutil
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from text2behaviour.pipeline.synthesizer import Synthesizer
+from text2behaviour.serve.app import create_app
+from text2behaviour.serve.limits import ServeConfig
+
+from .pipeline_models import build_models
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run",
+         "--autoplay-policy=no-user-gesture-required", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+
+pytestmark = [
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium is not installed (make sysdeps installs it)"),
+]
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e '.[dev]')")
+    import uvicorn
+
+    shot = os.environ.get("T2B_SCREENSHOT")
+    synth = Synthesizer.load() if shot else Synthesizer.load(build_models(tmp_path_factory.mktemp("viewer")))
+    app = create_app(synth, ServeConfig(warmup=False), tmp_path_factory.mktemp("results"))
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",))
+    th = threading.Thread(target=srv.run, daemon=True)
+    th.start()
+    for _ in range(200):
+        if srv.started:
+            break
+        time.sleep(0.05)
+    assert srv.started, "uvicorn did not start"
+    yield f"http://127.0.0.1:{port}"
+    srv.should_exit = True
+    th.join(10)
+
+
+def test_viewer_synthesises_plays_in_sync_and_moves(server, tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    errors = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+        page = browser.new_page(viewport={"width": 1100, "height": 640})
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("response", lambda r: errors.append(f"{r.status} {r.url}") if r.status >= 400 else None)
+        page.goto(server)
+        page.wait_for_function("document.getElementById('status').textContent === 'ready'", timeout=20_000)
+        assert page.locator("#styles input[type=range]").count() == 4
+        page.fill("#text", "Hello there, um, friend.")
+        page.click("#synth")
+        page.wait_for_function("window.t2b.state().ready && "
+                               "Number.isFinite(document.getElementById('audio').duration)", timeout=60_000)
+        st = page.evaluate("window.t2b.state()")
+        assert st["mode"] == "file" and st["nFrames"] > 5 and not st["error"]
+        # the audio element plays the wav the motion was made for: same length within one frame
+        assert abs(st["audioDuration"] - st["nFrames"] / st["fps"]) <= 1 / st["fps"] + 1e-6, st
+        # playing moves the figure: frames advance with the audio clock and the joints change
+        page.evaluate("document.getElementById('audio').play()")
+        page.wait_for_function("window.t2b.state().frame >= 5 && window.t2b.state().moved > 0", timeout=20_000)
+        for name in ("wav", "bvh", "json"):
+            href = page.get_attribute(f"#dl-{name}", "href")
+            assert href and href.endswith(f"utt.{name}")
+        page.evaluate("document.getElementById('audio').pause()")
+        shot = os.environ.get("T2B_SCREENSHOT")
+        page.screenshot(path=shot or str(tmp_path / "viewer.png"))
+        browser.close()
+    assert not errors, errors
