@@ -68,12 +68,17 @@ class MotionStream:
     def audio_s(self) -> float:
         return self._n_audio / self.sr
 
+    def reach_s(self, frame: int) -> float:
+        """Seconds of audio needed before `frame` can be generated (before the end of the stream)."""
+        ctrl = self.g.control_cfg
+        return (frame + self.cfg.control_future) / self.g.fps + ctrl.n_fft / 2 / ctrl.sample_rate + RESAMPLE_MARGIN_S
+
     def _ready(self, final: bool) -> tuple[int, int]:
         """(frames that can be generated in total, feature frames to compute) for the audio so far."""
         n_total = num_frames(self.audio_s, self.g.fps)
         if final:
             return n_total, n_total
-        reach = self.g.control_cfg.n_fft / 2 / self.g.control_cfg.sample_rate + RESAMPLE_MARGIN_S
+        reach = self.reach_s(0) - self.cfg.control_future / self.g.fps
         safe = int(np.floor((self.audio_s - reach) * self.g.fps)) + 1  # feature frames 0..safe-1 are final
         safe = max(0, min(safe, n_total))
         return max(0, safe - self.cfg.control_future), safe

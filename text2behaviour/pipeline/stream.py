@@ -44,7 +44,9 @@ class BlockVocoder:
     frame of least energy in that range. Without a cut the output equals vocoding the whole mel.
     """
 
-    def __init__(self, vocoder, first_frames: int = 110, block_frames: int = 344, ctx: int = 8,
+    CTX = 8  # frames of context each side of a cut (93 ms at 22 050 Hz, hop 256)
+
+    def __init__(self, vocoder, first_frames: int = 110, block_frames: int = 344, ctx: int = CTX,
                  slack: int = 24) -> None:
         self.v, self.hop = vocoder, vocoder.melspec.hop_length
         self.first, self.block, self.ctx, self.slack = first_frames, block_frames, ctx, slack
@@ -125,9 +127,9 @@ class BehaviourStream:
         self.temperature, self.seed = temperature, seed
         self.motion = MotionStream(self.g, self.sr, temperature=temperature, seed=seed,
                                    style=style, style_units=style_units)
-        reach = self.g.model.cfg.control_future / self.g.fps + 0.15  # look-ahead + analysis + margin
-        fps_mel = synth.tts.melspec.fps
-        self.vocoder = BlockVocoder(synth.vocoder, first_frames=int(np.ceil(reach * fps_mel)) + 8)
+        # the first block ends just past the audio that the first motion frame's look-ahead needs
+        first = int(np.ceil(self.motion.reach_s(0) * synth.tts.melspec.fps)) + BlockVocoder.CTX
+        self.vocoder = BlockVocoder(synth.vocoder, first_frames=first, slack=16)
         self.motion_block, self.lead_s = max(1, int(motion_block)), lead_s
         self._deadline = None if deadline_s is None else time.monotonic() + deadline_s
         self._pending: tuple[dict, str] | None = None
@@ -216,7 +218,8 @@ class BehaviourStream:
                 if ahead > self.lead_s:
                     time.sleep(min(ahead - self.lead_s, 0.5))
                     continue
-            block = self.motion.generate(final=final, max_frames=self.motion_block)
+            n = self.motion_block if self.motion.frame else 2  # a small first block: early motion
+            block = self.motion.generate(final=final, max_frames=n)
             if not len(block):
                 return
             feats.append(block)
