@@ -172,3 +172,19 @@ def test_importing_everything_loads_no_phonemizer_and_cli_no_torch():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
+
+
+def test_serve_imports_pipeline_and_core_and_nothing_but_the_cli_imports_serve():
+    allowed = ("text2behaviour.serve", "text2behaviour.pipeline", "text2behaviour.core")
+    bad = [
+        f"{p.relative_to(ROOT)}:{line} imports {name}"
+        for p in _files("serve")
+        for name, line, _ in _imports(p)
+        if _project(name) and name != "text2behaviour" and not name.startswith(allowed)
+    ]
+    for p in _files():
+        if p.parts[len(PKG.parts)] in ("serve", "cli", "cli.py"):
+            continue
+        bad += [f"{p.relative_to(ROOT)}:{line} imports {name}" for name, line, _ in _imports(p)
+                if name.startswith("text2behaviour.serve")]
+    assert not bad, "\n".join(bad)
