@@ -26,6 +26,31 @@ from text2behaviour.core.errors import T2BError
 _STATE = {"debug": False}
 
 
+def _stdin_text(text: str | None) -> str | None:
+    """TEXT "-" means: read the text from stdin (`echo hi | t2b synth -`)."""
+    return sys.stdin.read() if text == "-" else text
+
+
+def _progress(quiet: bool):
+    """progress(message) that rewrites one stderr line, when stderr is a terminal and not --quiet."""
+    if quiet or not sys.stderr.isatty():
+        return None
+
+    def show(message: str | None) -> None:
+        sys.stderr.write("\r\x1b[K" + (message or ""))
+        sys.stderr.flush()
+
+    return show
+
+
+def _done(progress) -> None:
+    if progress is not None:
+        progress(None)
+
+
+Quiet = typer.Option(False, "--quiet", "-q", help="No progress on stderr (shown only when it is a terminal).")
+
+
 class _Group(TyperGroup):
     """Top-level group: turns errors into one-line messages and exit codes."""
 
@@ -135,26 +160,32 @@ def synth(
     models: Optional[Path] = typer.Option(None, "--models", help="Folder with tts/vocoder/gesture artifacts."),
     pace: float = typer.Option(1.0, "--pace", help="Speaking-rate factor (>1 faster)."),
     no_video: bool = typer.Option(False, "--no-video", help="Skip the mp4 preview."),
+    quiet: bool = Quiet,
 ) -> None:
-    """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture)."""
+    """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture).
+    TEXT "-" reads the text from stdin."""
     from text2behaviour.core.io import ensure_dir
     from text2behaviour.pipeline.options import check_options, read_text
     from text2behaviour.pipeline.outputs import safe_name, write_outputs
     from text2behaviour.pipeline.style import parse_style
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    text = read_text(text, text_file)
+    text = read_text(_stdin_text(text), text_file)
     check_options(breaths, fillers, vocoder, style_units)
     safe_name(name)
     ensure_dir(output)
     style_values = parse_style(style)
     s = Synthesizer.load(models, vocoder=vocoder)
+    progress = _progress(quiet)
     res = s.synthesize(
         text, breaths=breaths, fillers=fillers, pace=pace, style=style_values, style_units=style_units,
-        style_curve_path=style_curve, temperature=temperature, seed=seed, n_samples=samples,
+        style_curve_path=style_curve, temperature=temperature, seed=seed, n_samples=samples, progress=progress,
     )
+    if progress is not None and not no_video:
+        progress("rendering the mp4 preview")
     rec = write_outputs(res, s, output, name, video=not no_video,
                         extra={"temperature": temperature, "pace": pace, "breaths": breaths, "fillers": fillers, "vocoder": vocoder})
+    _done(progress)
     files = [rec["files"]["wav"], *rec["files"]["bvh"], f"{name}.json"] + ([rec["files"]["mp4"]] if rec["files"]["mp4"] else [])
     typer.echo(f"wrote {', '.join(str(output / f) for f in files)} ({rec['durations']['audio_s']:.2f} s)")
 
@@ -162,7 +193,8 @@ def synth(
 @app.command()
 def tts(
     text: Optional[str] = typer.Argument(None, help="Text to speak."),
-    output: Path = typer.Option(..., "-o", "--output", help="Output .wav (timings go beside it as .json)."),
+    output: Path = typer.Option(..., "-o", "--output",
+                                help="Output .wav (timings go beside it as .json); - writes the wav to stdout."),
     text_file: Optional[Path] = typer.Option(None, "--text-file"),
     breaths: str = typer.Option("marked", "--breaths"),
     fillers: str = typer.Option("marked", "--fillers"),
@@ -170,19 +202,32 @@ def tts(
     models: Optional[Path] = typer.Option(None, "--models"),
     pace: float = typer.Option(1.0, "--pace"),
     seed: int = typer.Option(0, "--seed"),
+    quiet: bool = Quiet,
 ) -> None:
-    """Text -> speech (.wav) and token/word timings (.json) only."""
+    """Text -> speech (.wav) and token/word timings (.json) only. TEXT "-" reads stdin;
+    -o - writes the wav (16-bit PCM) to stdout and no timings."""
+    from text2behaviour.core.audio import wav_bytes
     from text2behaviour.core.errors import InputError
     from text2behaviour.pipeline.options import check_options, read_text
     from text2behaviour.pipeline.outputs import write_speech
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    text = read_text(text, text_file)
+    text = read_text(_stdin_text(text), text_file)
     check_options(breaths, fillers, vocoder)
-    if output.suffix.lower() != ".wav":
+    to_stdout = str(output) == "-"
+    if to_stdout and sys.stdout.isatty():
+        raise InputError("-o -: refusing to write a wav to the terminal; redirect stdout to a file or a pipe")
+    if not to_stdout and output.suffix.lower() != ".wav":
         raise InputError(f"{output}: output must end in .wav")
     s = Synthesizer.load(models, vocoder=vocoder, need=("tts", "vocoder"))
-    sp = s.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
+    progress = _progress(quiet)
+    sp = s.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed, progress=progress)
+    _done(progress)
+    if to_stdout:
+        sys.stdout.buffer.write(wav_bytes(sp.wav, sp.sample_rate, where="stdout"))
+        sys.stdout.buffer.flush()
+        typer.echo(f"wrote {sp.duration_s:.2f} s of wav to stdout", err=True)
+        return
     write_speech(s, sp, text, output)
     typer.echo(f"wrote {output} and {output.with_suffix('.json')} ({sp.duration_s:.2f} s)")
 
@@ -248,7 +293,7 @@ def render(
 
 @app.command()
 def batch(
-    prompts: Path = typer.Argument(..., help="Prompts: .txt (one per line), .jsonl or .csv (id, text, options)."),
+    prompts: Path = typer.Argument(..., help="Prompts: .txt (one per line), .jsonl or .csv (id, text, options); - reads JSONL from stdin."),
     output: Path = typer.Option(..., "-o", "--output", help="Output folder (resumable: done items are skipped)."),
     vocoder: str = typer.Option("griffinlim", "--vocoder"),
     models: Optional[Path] = typer.Option(None, "--models"),
@@ -256,11 +301,11 @@ def batch(
     seed: int = typer.Option(0, "--seed", help="Default seed for items that set none."),
 ) -> None:
     """Synthesise every prompt of a file; failures are reported in summary.json, not fatal."""
-    from text2behaviour.pipeline.batch import read_prompts, run_batch, synth_item
+    from text2behaviour.pipeline.batch import parse_prompts, read_prompts, run_batch, synth_item
     from text2behaviour.pipeline.options import check_options
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    items = read_prompts(prompts)
+    items = parse_prompts(sys.stdin.read(), ".jsonl", "<stdin>") if str(prompts) == "-" else read_prompts(prompts)
     check_options(vocoder=vocoder)
     s = Synthesizer.load(models, vocoder=vocoder)
     summary = run_batch(items, output, synth_item(s, vocoder=vocoder, video=not no_video, seed=seed))
@@ -294,6 +339,31 @@ def models(
             typer.echo(f"         card: {m['card']}")
 
 
+@app.command("serve")
+def serve_cmd(
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to bind (0.0.0.0: every interface)."),
+    port: int = typer.Option(8000, "--port"),
+    models: Optional[Path] = typer.Option(None, "--models", help="Folder with tts/vocoder/gesture artifacts."),
+    vocoder: str = typer.Option("griffinlim", "--vocoder", help="griffinlim | hifigan | PATH"),
+    threads: int = typer.Option(1, "--threads", help="torch CPU threads."),
+    max_chars: int = typer.Option(2000, "--max-chars", help="Longest text a request may send."),
+    workers: int = typer.Option(1, "--workers", help="Jobs (synthesis or streams) running at once."),
+    queue: int = typer.Option(4, "--queue", help="Jobs that may wait for a worker; more get 429."),
+    timeout: float = typer.Option(120.0, "--timeout", help="Seconds a job may take; then 504."),
+    lead: float = typer.Option(2.0, "--lead", help="Streamed motion runs at most this many seconds ahead of playback (0: no limit)."),
+    results: Optional[Path] = typer.Option(None, "--results", help="Folder for results (default: a temporary one)."),
+) -> None:
+    """HTTP + WebSocket server and the browser viewer at http://HOST:PORT/ (docs/USER_GUIDE.md)."""
+    from text2behaviour.pipeline.options import check_options
+    from text2behaviour.serve.limits import ServeConfig
+    from text2behaviour.serve.run import serve
+
+    check_options(vocoder=vocoder)
+    cfg = ServeConfig(max_chars=max_chars, workers=workers, max_queue=queue, job_timeout_s=timeout,
+                      stream_lead_s=lead if lead > 0 else None)
+    serve(models, vocoder, host, port, cfg, results, threads, log=lambda m: typer.echo(m, err=True))
+
+
 @app.command()
 def demo(output: Path = typer.Option(Path("demo_out"), "-o", "--output")) -> None:
     """The main job on the shipped default models: one sentence with a breath and fillers."""
@@ -306,7 +376,7 @@ def demo(output: Path = typer.Option(Path("demo_out"), "-o", "--output")) -> Non
         return
     synth(text=DEMO_TEXT, output=output, text_file=None, name="demo", style=None, style_units="quantile",
           style_curve=None, temperature=0.8, seed=0, samples=1, breaths="marked", fillers="marked",
-          vocoder="griffinlim", models=None, pace=1.0, no_video=False)
+          vocoder="griffinlim", models=None, pace=1.0, no_video=False, quiet=False)
 
 
 DEMO_TEXT = "So, uh, I was thinking about this the other day. [breath] And, um, it really is quite simple, you know."
@@ -507,13 +577,16 @@ def evaluate_tts_cmd(
     vocoder: Optional[str] = typer.Option(None, "--vocoder", help="griffinlim | PATH (default: the folder's vocoder, else griffinlim)."),
     wer: Optional[bool] = typer.Option(None, "--wer/--no-wer", help="Pocketsphinx WER (default: when installed)."),
     json_out: bool = typer.Option(False, "--json", help="Also print the model summaries as JSON."),
+    quiet: bool = Quiet,
 ) -> None:
     """Alignment health, durations, breath/filler realisation and (optional) WER over a prompt set."""
     import json
 
     from text2behaviour.evaluation.tts_report import evaluate_tts
 
-    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer)
+    progress = _progress(quiet)
+    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer, log=progress)
+    _done(progress)
     typer.echo(json.dumps({n: m["summary"] for n, m in r["models"].items()}, indent=2) if json_out
                else f"wrote {output / 'report.md'} ({len(r['models'])} models, {r['prompts']} prompts)")
 

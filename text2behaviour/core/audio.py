@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from text2behaviour.core.errors import AudioError
-from text2behaviour.core.io import atomic_path
+from text2behaviour.core.io import write_bytes_atomic
 
-__all__ = ["read_audio", "resample", "write_wav", "audio_info"]
+__all__ = ["read_audio", "resample", "write_wav", "wav_bytes", "audio_info"]
 
 
 def audio_info(path: str | os.PathLike) -> dict:
@@ -71,17 +71,23 @@ def resample(wav: np.ndarray, sr_in: int, sr_out: int) -> np.ndarray:
     )
 
 
-def write_wav(path: str | os.PathLike, wav: np.ndarray, sample_rate: int, subtype: str = "PCM_16") -> Path:
-    """Write a mono (samples,) float waveform as wav, atomically. Values are clipped to [-1, 1]."""
+def wav_bytes(wav: np.ndarray, sample_rate: int, subtype: str = "PCM_16", where: str = "wav") -> bytes:
+    """A mono (samples,) float waveform as the bytes of a wav file. Values are clipped to [-1, 1]."""
+    import io
+
     import soundfile as sf
 
     x = np.asarray(wav, dtype=np.float32).reshape(-1)
     if not np.all(np.isfinite(x)):
-        raise AudioError(f"{path}: refusing to write a waveform with NaN or infinite samples")
-    x = np.clip(x, -1.0, 1.0)
-    with atomic_path(path, suffix=".wav") as tmp:
-        sf.write(str(tmp), x, int(sample_rate), format="WAV", subtype=subtype)
-    return Path(path)
+        raise AudioError(f"{where}: refusing to write a waveform with NaN or infinite samples")
+    buf = io.BytesIO()
+    sf.write(buf, np.clip(x, -1.0, 1.0), int(sample_rate), format="WAV", subtype=subtype)
+    return buf.getvalue()
+
+
+def write_wav(path: str | os.PathLike, wav: np.ndarray, sample_rate: int, subtype: str = "PCM_16") -> Path:
+    """Write a mono (samples,) float waveform as wav, atomically. Values are clipped to [-1, 1]."""
+    return write_bytes_atomic(path, wav_bytes(wav, sample_rate, subtype, where=str(path)))
 
 
 def _check_file(p: Path) -> None:

@@ -19,7 +19,7 @@ from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
 from text2behaviour.pipeline.outputs import safe_name
 
-__all__ = ["read_prompts", "run_batch", "synth_item", "ITEM_OPTIONS"]
+__all__ = ["read_prompts", "parse_prompts", "run_batch", "synth_item", "ITEM_OPTIONS"]
 
 # per-item options a prompt file may set, with their types
 ITEM_OPTIONS: dict[str, type] = {
@@ -64,12 +64,19 @@ def read_prompts(path: str | os.PathLike) -> list[dict[str, Any]]:
         content = p.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise InputError(f"{p}: prompt file is not UTF-8 text") from None
+    return parse_prompts(content, p.suffix, str(p))
+
+
+def parse_prompts(content: str, suffix: str, where: str = "<stdin>") -> list[dict[str, Any]]:
+    """Prompt text in the format of `suffix` (.txt, .jsonl, .csv) -> items, as read_prompts;
+    `where` names the source in errors (`t2b batch -` reads JSONL from stdin)."""
+    p = where
     items = []
-    if p.suffix == ".txt":
+    if suffix == ".txt":
         for line in content.splitlines():
             if line.strip() and not line.lstrip().startswith("#"):
-                items.append(_item({"text": line}, str(p), len(items) + 1))
-    elif p.suffix == ".jsonl":
+                items.append(_item({"text": line}, p, len(items) + 1))
+    elif suffix == ".jsonl":
         for n, line in enumerate(content.splitlines(), start=1):
             if not line.strip():
                 continue
@@ -80,7 +87,7 @@ def read_prompts(path: str | os.PathLike) -> list[dict[str, Any]]:
             if not isinstance(raw, dict):
                 raise InputError(f"{p}:{n}: each line must be a JSON object")
             items.append(_item(raw, f"{p}:{n}", len(items) + 1))
-    elif p.suffix == ".csv":
+    elif suffix == ".csv":
         rows = list(csv.DictReader(content.splitlines()))
         if rows and "text" not in rows[0]:
             raise InputError(f"{p}: CSV needs a 'text' column")

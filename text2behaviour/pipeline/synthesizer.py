@@ -128,14 +128,19 @@ class Synthesizer:
             raise ArtifactError(f"this Synthesizer was loaded without a {' or '.join(missing)} model")
 
     # ------------------------------------------------------------------ stages
-    def speak(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0, seed: int = 0) -> SpeechResult:
-        """Text -> waveform at the TTS sample rate, plus token and word timings."""
+    def speak(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0, seed: int = 0,
+              progress=None) -> SpeechResult:
+        """Text -> waveform at the TTS sample rate, plus token and word timings. progress(message),
+        when given, hears how far the work is (for a terminal)."""
         import torch
 
         self._need("tts", "vocoder")
         if not text or not text.strip():
             raise InputError("text is empty")
-        out = self.tts.synthesize(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
+        tell = progress or (lambda _m: None)
+        out = self.tts.synthesize(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed,
+                                  progress=lambda d, n: tell(f"speech: {d}/{n} chunks"))
+        tell(f"vocoding {out.duration_s:.1f} s of speech ({self.vocoder.name})")
         with torch.no_grad():
             wav = self.vocoder(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].cpu().numpy()
         wav = np.asarray(wav, dtype=np.float32)
@@ -184,9 +189,10 @@ class Synthesizer:
         temperature: float = 1.0,
         seed: int = 0,
         n_samples: int = 1,
+        progress=None,
     ) -> SynthesisResult:
-        """Text -> speech + N gesture samples driven by that speech."""
-        speech = self.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
+        """Text -> speech + N gesture samples driven by that speech (progress: see speak)."""
+        speech = self.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed, progress=progress)
         self._need("gesture")
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
@@ -198,6 +204,8 @@ class Synthesizer:
 
             n = num_frames(speech.duration_s, self.gesture_model.fps)
             curve = read_style_curve(style_curve_path, n, self.gesture_model.fps)
+        if progress is not None:
+            progress(f"gesture: {n_samples} sample(s) of {num_frames(speech.duration_s, fps)} frames")
         motions = self.gesture(
             speech.wav, speech.sample_rate, style=style, style_units=style_units, style_curve=curve,
             temperature=temperature, seed=seed, n_samples=n_samples,

@@ -9,9 +9,10 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
+from text2behaviour.core.errors import InputError
 from text2behaviour.pipeline.options import MODES, STYLE_UNITS
 
 __all__ = ["ServeConfig", "HTTPError", "JobQueue", "Slot", "parse_request", "parse_style"]
@@ -28,7 +29,15 @@ class ServeConfig:
     keep_results: int = 50  # finished results kept for download (oldest removed first)
     max_temperature: float = 2.0
     warmup: bool = True  # one short synthesis at start-up, so the first request is not slow
-    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for flag, v, lo in (("--max-chars", self.max_chars, 1), ("max_body_bytes", self.max_body_bytes, 100),
+                            ("--workers", self.workers, 1), ("--queue", self.max_queue, 0),
+                            ("--timeout", self.job_timeout_s, 1e-3), ("keep_results", self.keep_results, 1)):
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not v >= lo:
+                raise InputError(f"{flag} must be >= {lo:g}, got {v!r}")
+        if self.stream_lead_s is not None and not self.stream_lead_s > 0:
+            raise InputError(f"--lead must be > 0 (or None), got {self.stream_lead_s!r}")
 
     def public(self) -> dict[str, Any]:
         return {"max_chars": self.max_chars, "max_body_bytes": self.max_body_bytes, "workers": self.workers,

@@ -219,7 +219,7 @@ class TTS:
         """True for a duration-driven model (no attention, no stop gate: it cannot fail to stop)."""
         return getattr(self.config, "arch", "attention") == "durations"
 
-    def decode(self, seqs: list[list[int]], pace: float = 1.0) -> list[dict]:
+    def decode(self, seqs: list[list[int]], pace: float = 1.0, progress=None) -> list[dict]:
         """Batched free-running decoding of id sequences (each ending in the end id).
 
         Returns per sequence: mel (n_mels, T) natural-log numpy, alignment (S, L) (S decoder
@@ -227,6 +227,7 @@ class TTS:
         path reached), coverage (fraction of tokens, end symbol excluded, that were attended).
         pace scales the predicted durations of a duration-driven model (> 1 faster); the
         attention model ignores it (synthesize time-scales its output instead).
+        progress(done, total), when given, is called after each batch.
         """
         import torch
 
@@ -240,6 +241,8 @@ class TTS:
                 res = self._infer_batch(batch, pace) if self.has_durations else self._decode_batch(batch)
                 for i, r in zip(idx, res, strict=False):
                     results[i] = r
+                if progress is not None:
+                    progress(min(b0 + cfg.batch_size, len(seqs)), len(seqs))
         return results  # type: ignore[return-value]
 
     def _ids(self, seqs: list[list[int]]):
@@ -320,9 +323,9 @@ class TTS:
 
     # ------------------------------------------------------------------ synthesis
     def synthesize(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0,
-                   seed: int = 0) -> TTSOutput:
+                   seed: int = 0, progress=None) -> TTSOutput:
         """Text -> TTSOutput. pace > 1 speaks faster (a duration model scales its durations by
-        1 / pace; the attention model time-scales its mel)."""
+        1 / pace; the attention model time-scales its mel). progress(done, total) per batch of chunks."""
         import torch
 
         utt, chunks = self._plan(text, breaths, fillers, pace, seed)
@@ -330,7 +333,7 @@ class TTS:
         seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)  # prenet dropout is on at inference: make it reproducible
-            decoded = iter(self.decode(seqs, pace))
+            decoded = iter(self.decode(seqs, pace, progress))
         return self._join(utt, chunks, decoded, 1.0 if self.has_durations else pace)
 
     def _plan(self, text: str, breaths: str, fillers: str, pace: float, seed: int):
