@@ -84,5 +84,14 @@ def test_viewer_synthesises_plays_in_sync_and_moves(server, tmp_path):
         page.evaluate("document.getElementById('audio').pause()")
         shot = os.environ.get("T2B_SCREENSHOT")
         page.screenshot(path=shot or str(tmp_path / "viewer.png"))
+        # streaming: chunks over the WebSocket, played by Web Audio, the figure driven meanwhile
+        page.click("#stream")
+        page.wait_for_function("document.getElementById('status').textContent.startsWith('streamed')",
+                               timeout=60_000)
+        st = page.evaluate("window.t2b.state()")
+        text = page.text_content("#status")
+        frames = int(text.split(",")[1].split()[0])
+        assert st["mode"] == "stream" and st["nFrames"] == frames > 5 and not st["error"], (st, text)
+        assert page.get_attribute("#dl-bvh", "href").endswith("utt.bvh")
         browser.close()
     assert not errors, errors
