@@ -1,6 +1,7 @@
 """`t2b serve` app on tiny real models: the API, its limits and the WebSocket stream."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -178,3 +179,19 @@ def test_stream_style_change_and_errors(client):
         ws.send_json({"text": "hi", "temperature": "hot"})
         m = ws.receive_json()
         assert m["type"] == "error" and m["field"] == "temperature" and m["status"] == 422
+
+
+def test_a_client_that_leaves_mid_stream_frees_its_worker(client):
+    srv = client.app.state.server
+    before = {d.name for d in srv.results.iterdir()}
+    with client.websocket_connect("/api/stream") as ws:
+        ws.send_json({"text": "Hello there. [breath] How are you, my friend? I am fine, thank you.", "seed": 4})
+        assert ws.receive_json()["type"] == "start"
+    for _ in range(200):  # the stream notices the cancel at its next chunk or motion block
+        if srv.queue.running == 0:
+            break
+        time.sleep(0.05)
+    assert srv.queue.running == 0 and srv.queue.waiting == 0
+    assert {d.name for d in srv.results.iterdir()} == before  # cancelled: it wrote no result
+    r = client.post("/api/synthesize", json={"text": "Hi."})
+    assert r.status_code == 200

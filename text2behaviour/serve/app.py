@@ -224,8 +224,9 @@ async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> N
     try:
         while (ev := await q.get()) is not None:
             await _send_event(ws, ev)
-    except (WebSocketDisconnect, RuntimeError):
+    except Exception:  # the client went away (the exception's type depends on the ASGI server)
         st.cancel()
+        raise WebSocketDisconnect() from None
     finally:
         listener.cancel()
 
@@ -246,7 +247,7 @@ async def _listen(srv: Server, ws: WebSocket, st: BehaviourStream, put) -> None:
             put({"type": "error", "fatal": False, **e.body()})
         except InputError as e:
             put({"type": "error", "fatal": False, "status": 422, "error": str(e)})
-        except (WebSocketDisconnect, RuntimeError):
+        except Exception:  # disconnected
             st.cancel()
             return
 
