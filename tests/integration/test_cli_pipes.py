@@ -89,15 +89,15 @@ def test_progress_on_a_terminal_and_quiet(models, tmp_path, monkeypatch):
 
     import sys
 
-    from text2behaviour import cli
+    from text2behaviour.cli import params
 
     class Tty(io.StringIO):
         def isatty(self):
             return True
 
     monkeypatch.setattr(sys, "stderr", Tty())
-    assert cli._progress(quiet=True) is None and cli._progress(quiet=False) is not None
-    cli._progress(quiet=False)("speech: 1/3 chunks")
+    assert params.progress(quiet=True) is None and params.progress(quiet=False) is not None
+    params.progress(quiet=False)("speech: 1/3 chunks")
     assert sys.stderr.getvalue() == "\r\x1b[Kspeech: 1/3 chunks"
 
 

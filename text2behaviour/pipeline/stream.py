@@ -1,6 +1,6 @@
 """Streaming synthesis: audio and motion chunk by chunk, with style changes mid-stream.
 
-    st = BehaviourStream(synth, "Hello there. [breath] How are you?", style={"height": 0.7})
+    st = BehaviourStream(synth, "Hello there. [breath] How are you?", SynthesisOptions(style={"height": 0.7}))
     for ev in st:                   # "start", then "audio" / "motion" in order, then "done"
         ...
         st.set_style({"height": 0.2})   # from any thread: applies to the next motion frames
@@ -24,9 +24,20 @@ import numpy as np
 
 from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.features import num_frames
+from text2behaviour.pipeline.options import SynthesisOptions
 from text2behaviour.pipeline.synthesizer import SpeechResult, SynthesisResult
 
-__all__ = ["BlockVocoder", "BehaviourStream", "StreamCancelled"]
+__all__ = ["BlockVocoder", "BehaviourStream", "StreamCancelled", "StreamResult"]
+
+
+class StreamResult(SynthesisResult):
+    """A streamed SynthesisResult: its JSON `style` also lists the changes made mid-stream."""
+
+    changes: list[dict[str, Any]]
+
+    @property
+    def style(self) -> dict[str, Any]:
+        return {**self.options.style_record(), "changes": list(getattr(self, "changes", []))}
 
 
 class StreamCancelled(T2BError):
@@ -109,24 +120,25 @@ class BehaviourStream:
     deadline_s: wall-clock budget; past it the stream raises StreamCancelled.
     """
 
-    def __init__(self, synth, text: str, *, style: dict[str, float] | None = None,
-                 style_units: str = "quantile", temperature: float = 1.0, seed: int = 0,
-                 pace: float = 1.0, breaths: str = "marked", fillers: str = "marked",
+    def __init__(self, synth, text: str, options: SynthesisOptions | None = None, *,
                  motion_block: int = 10, lead_s: float | None = None,
                  deadline_s: float | None = None) -> None:
         from text2behaviour.gesture.stream import MotionStream
 
+        o = options or SynthesisOptions()
         synth._need("tts", "vocoder", "gesture")
         if not text or not text.strip():
             raise InputError("text is empty")
-        self.synth, self.text = synth, text
+        if o.samples != 1 or o.style_curve is not None:
+            raise InputError("a stream makes one gesture sample, styled by values (not a style curve)")
+        self.synth, self.text, self.options = synth, text, o
         self.g = synth.gesture_model
         self.sr = synth.vocoder.sample_rate
-        self.opts = {"breaths": breaths, "fillers": fillers, "pace": pace, "seed": seed}
-        self.style = {"values": dict(style or {}), "units": style_units, "changes": []}
-        self.temperature, self.seed = temperature, seed
-        self.motion = MotionStream(self.g, self.sr, temperature=temperature, seed=seed,
-                                   style=style, style_units=style_units)
+        self.opts = {"breaths": o.breaths, "fillers": o.fillers, "pace": o.pace, "seed": o.seed}
+        self.changes: list[dict[str, Any]] = []
+        self.units = o.style_units
+        self.motion = MotionStream(self.g, self.sr, temperature=o.temperature, seed=o.seed,
+                                   style=o.style or None, style_units=o.style_units)
         # the first block ends just past the audio that the first motion frame's look-ahead needs
         first = int(np.ceil(self.motion.reach_s(0) * synth.tts.melspec.fps)) + BlockVocoder.CTX
         self.vocoder = BlockVocoder(synth.vocoder, first_frames=first, slack=16)
@@ -141,7 +153,7 @@ class BehaviourStream:
     # ------------------------------------------------------------------ control (any thread)
     def set_style(self, style: dict[str, float] | None, style_units: str | None = None) -> None:
         """Validate now (InputError naming the control), apply from the next motion block on."""
-        units = style_units or self.style["units"]
+        units = style_units or self.units
         self.motion._style_row(style, units)  # raises on unknown names or values out of range
         with self._lock:
             self._pending = (dict(style or {}), units)
@@ -185,8 +197,9 @@ class BehaviourStream:
         speech = SpeechResult(wav=wav, sample_rate=self.sr, mel=np.concatenate(mels, axis=1), tokens=tokens,
                               words=words, finished=bool(state["finished"]), normalized=state["normalized"])
         motions = np.concatenate(feats)[None]
-        self.result = SynthesisResult(text=self.text, speech=speech, motions=motions, fps=self.g.fps,
-                                      style=self.style, seeds=[self.seed], info=self.synth.describe())
+        self.result = StreamResult(text=self.text, speech=speech, motions=motions, fps=self.g.fps,
+                                   options=self.options, info=self.synth.describe())
+        self.result.changes = self.changes
         yield {"type": "done", "duration_s": speech.duration_s, "frames": int(motions.shape[1]),
                "tokens": tokens, "words": words, "result": self.result}
 
@@ -212,7 +225,7 @@ class BehaviourStream:
                 pending, self._pending = self._pending, None
             if pending is not None:
                 self.motion.set_style(*pending)
-                self.style["changes"].append({"frame": self.motion.frame, "values": pending[0], "units": pending[1]})
+                self.changes.append({"frame": self.motion.frame, "values": pending[0], "units": pending[1]})
             if self.lead_s is not None and self._clock is not None:
                 ahead = self.motion.frame / self.g.fps - (time.monotonic() - self._clock)
                 if ahead > self.lead_s:

@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.artifacts import artifact_step, find_model
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
 from text2behaviour.core.features import num_frames
-from text2behaviour.pipeline.registry import model_dirs
+from text2behaviour.core.spectral import is_griffin_lim
+from text2behaviour.pipeline.options import SynthesisOptions
 
 __all__ = ["Synthesizer", "SpeechResult", "SynthesisResult", "find_model"]
 
@@ -42,24 +43,20 @@ class SynthesisResult:
     speech: SpeechResult
     motions: np.ndarray  # (n_samples, n_frames, D) model features
     fps: float
-    style: dict[str, Any]
-    seeds: list[int]
+    options: SynthesisOptions = field(default_factory=SynthesisOptions)
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
         return int(self.motions.shape[1])
 
+    @property
+    def seeds(self) -> list[int]:
+        return self.options.seeds
 
-def find_model(kind: str, models: str | os.PathLike | None = None) -> Path:
-    """Newest-named `<kind>*.safetensors` in the first model folder that has one."""
-    for d in model_dirs(models):
-        if d.is_dir():
-            found = sorted(d.glob(f"{kind}*.safetensors"))
-            if found:
-                return found[-1]
-    where = ", ".join(str(d) for d in model_dirs(models))
-    raise ArtifactError(f"no {kind} model installed (searched {where}); pass --models DIR")
+    @property
+    def style(self) -> dict[str, Any]:
+        return self.options.style_record()
 
 
 class Synthesizer:
@@ -91,7 +88,7 @@ class Synthesizer:
         if "vocoder" in need:
             from text2behaviour.vocoder import load_vocoder
 
-            if vocoder in ("griffinlim", "griffin-lim", "gl"):
+            if is_griffin_lim(vocoder):
                 # Griffin-Lim inverts any MelSpec: use the TTS model's own.
                 v = load_vocoder("griffinlim", device=device, **({"melspec": t.melspec} if t is not None else {}))
             else:
@@ -128,17 +125,18 @@ class Synthesizer:
             raise ArtifactError(f"this Synthesizer was loaded without a {' or '.join(missing)} model")
 
     # ------------------------------------------------------------------ stages
-    def speak(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0, seed: int = 0,
-              progress=None) -> SpeechResult:
-        """Text -> waveform at the TTS sample rate, plus token and word timings. progress(message),
-        when given, hears how far the work is (for a terminal)."""
+    def speak(self, text: str, options: SynthesisOptions | None = None, progress=None) -> SpeechResult:
+        """Text -> waveform at the TTS sample rate, plus token and word timings
+        (uses options.breaths, fillers, pace, seed). progress(message), when given, hears how
+        far the work is (for a terminal)."""
         import torch
 
+        o = options or SynthesisOptions()
         self._need("tts", "vocoder")
         if not text or not text.strip():
             raise InputError("text is empty")
         tell = progress or (lambda _m: None)
-        out = self.tts.synthesize(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed,
+        out = self.tts.synthesize(text, breaths=o.breaths, fillers=o.fillers, pace=o.pace, seed=o.seed,
                                   progress=lambda d, n: tell(f"speech: {d}/{n} chunks"))
         tell(f"vocoding {out.duration_s:.1f} s of speech ({self.vocoder.name})")
         with torch.no_grad():
@@ -154,69 +152,44 @@ class Synthesizer:
             normalized=getattr(out, "normalized", ""),
         )
 
-    def gesture(
-        self,
-        wav: np.ndarray,
-        sample_rate: int,
-        style: dict[str, float] | None = None,
-        style_units: str = "quantile",
-        style_curve: dict[str, np.ndarray] | None = None,
-        temperature: float = 1.0,
-        seed: int = 0,
-        n_samples: int = 1,
-    ) -> np.ndarray:
-        """Waveform (any sample rate) -> (n_samples, round(D * fps), D_motion) motion features."""
+    def gesture(self, wav: np.ndarray, sample_rate: int, options: SynthesisOptions | None = None) -> np.ndarray:
+        """Waveform (any sample rate) -> (samples, round(D * fps), D_motion) motion features
+        (uses options.style, style_units, style_curve, temperature, seed, samples)."""
+        o = options or SynthesisOptions()
         self._need("gesture")
         g = self.gesture_model
-        motions = g.sample(
-            wav, sample_rate, style=style or None, style_units=style_units, style_curve=style_curve,
-            temperature=temperature, seed=seed, n_samples=n_samples,
-        )
         expected = num_frames(len(wav) / sample_rate, g.fps)
+        curve = None
+        if o.style_curve is not None:
+            from text2behaviour.pipeline.style import read_style_curve
+
+            curve = read_style_curve(o.style_curve, expected, g.fps)
+        motions = g.sample(
+            wav, sample_rate, style=o.style or None, style_units=o.style_units, style_curve=curve,
+            temperature=o.temperature, seed=o.seed, n_samples=o.samples,
+        )
         if motions.shape[1] != expected:  # the contract every output relies on
             raise IncompatibleError(f"gesture model returned {motions.shape[1]} frames, expected {expected}")
         return motions
 
-    def synthesize(
-        self,
-        text: str,
-        breaths: str = "marked",
-        fillers: str = "marked",
-        pace: float = 1.0,
-        style: dict[str, float] | None = None,
-        style_units: str = "quantile",
-        style_curve_path: str | os.PathLike | None = None,
-        temperature: float = 1.0,
-        seed: int = 0,
-        n_samples: int = 1,
-        progress=None,
-    ) -> SynthesisResult:
-        """Text -> speech + N gesture samples driven by that speech (progress: see speak)."""
-        speech = self.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed, progress=progress)
+    def synthesize(self, text: str, options: SynthesisOptions | None = None, progress=None) -> SynthesisResult:
+        """Text -> speech + options.samples gesture samples driven by that speech (progress: see speak)."""
+        o = options or SynthesisOptions()
+        speech = self.speak(text, o, progress)
         self._need("gesture")
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
             short = int(np.ceil(speech.sample_rate / fps)) - len(speech.wav)
             speech.wav = np.concatenate([speech.wav, np.zeros(short, dtype=speech.wav.dtype)])
-        curve = None
-        if style_curve_path is not None:
-            from text2behaviour.pipeline.style import read_style_curve
-
-            n = num_frames(speech.duration_s, self.gesture_model.fps)
-            curve = read_style_curve(style_curve_path, n, self.gesture_model.fps)
         if progress is not None:
-            progress(f"gesture: {n_samples} sample(s) of {num_frames(speech.duration_s, fps)} frames")
-        motions = self.gesture(
-            speech.wav, speech.sample_rate, style=style, style_units=style_units, style_curve=curve,
-            temperature=temperature, seed=seed, n_samples=n_samples,
-        )
+            progress(f"gesture: {o.samples} sample(s) of {num_frames(speech.duration_s, fps)} frames")
+        motions = self.gesture(speech.wav, speech.sample_rate, o)
         return SynthesisResult(
             text=text,
             speech=speech,
             motions=motions,
-            fps=self.gesture_model.fps,
-            style={"values": style or {}, "units": style_units, "curve": str(style_curve_path) if style_curve_path else None},
-            seeds=[seed + i for i in range(n_samples)],
+            fps=fps,
+            options=o,
             info=self.describe(),
         )
 
@@ -231,10 +204,10 @@ class Synthesizer:
                     "path": str(getattr(m, "path", "") or meta.get("path", "")),
                     "package_version": meta.get("package_version"),
                     "format_version": meta.get("format_version"),
-                    "train_step": meta.get("train_step", meta.get("step")),
+                    "train_step": artifact_step(meta),
                 }
-                if key == "tts":  # which acoustic model: "attention" (Tacotron 2) or "durations"
-                    d[key]["arch"] = (meta.get("config") or {}).get("arch", "attention")
+                if key == "tts":  # which acoustic model (tts/archs.py): "attention" or "durations"
+                    d[key]["arch"] = m.arch.name
         if self.vocoder is not None:
             d["vocoder"] = {"name": self.vocoder.name}
         return d

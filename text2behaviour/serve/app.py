@@ -36,6 +36,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from text2behaviour import __version__
 from text2behaviour.core.errors import InputError, T2BError
+from text2behaviour.pipeline.options import SynthesisOptions
 from text2behaviour.pipeline.outputs import write_outputs
 from text2behaviour.pipeline.stream import BehaviourStream, StreamCancelled
 from text2behaviour.serve.limits import HTTPError, JobQueue, ServeConfig, parse_request, parse_style
@@ -50,8 +51,8 @@ _ID = re.compile(r"^[0-9a-f]{32}$")
 class Server:
     """What the routes share: the models, the limits, the queue, the results folder."""
 
-    def __init__(self, synth, cfg: ServeConfig, results: Path | None) -> None:
-        self.synth, self.cfg = synth, cfg
+    def __init__(self, synth, cfg: ServeConfig, results: Path | None, vocoder: str) -> None:
+        self.synth, self.cfg, self.vocoder = synth, cfg, vocoder
         self.queue = JobQueue(cfg.workers, cfg.max_queue)
         self.own_results = results is None
         self.results = Path(tempfile.mkdtemp(prefix="t2b-serve-")) if results is None else Path(results)
@@ -59,17 +60,17 @@ class Server:
         self.style_names = list(synth.gesture_model.style_names)
 
     # ------------------------------------------------------------------ jobs (worker threads)
-    def synthesize(self, kw: dict[str, Any]) -> dict[str, Any]:
-        res = self.synth.synthesize(kw["text"], breaths=kw["breaths"], fillers=kw["fillers"], pace=kw["pace"],
-                                    style=kw["style"], style_units=kw["style_units"],
-                                    temperature=kw["temperature"], seed=kw["seed"])
-        return self.store(res, kw)
+    def options(self, kw: dict[str, Any]) -> SynthesisOptions:
+        fields = ("breaths", "fillers", "pace", "style", "style_units", "temperature", "seed")
+        return SynthesisOptions(**{k: kw[k] for k in fields}, vocoder=self.vocoder, video=False)
 
-    def store(self, res, kw: dict[str, Any]) -> dict[str, Any]:
+    def synthesize(self, kw: dict[str, Any]) -> dict[str, Any]:
+        return self.store(self.synth.synthesize(kw["text"], self.options(kw)))
+
+    def store(self, res) -> dict[str, Any]:
         """Write utt.wav/.bvh/.json of a result under a new id; the reply record."""
         rid = uuid.uuid4().hex
-        rec = write_outputs(res, self.synth, self.results / rid, "utt", video=False, extra={
-            k: kw[k] for k in ("temperature", "pace", "breaths", "fillers", "seed")} | {"vocoder": self.synth.vocoder.name})
+        rec = write_outputs(res, self.synth, self.results / rid, "utt")
         self.prune()
         base = f"/api/results/{rid}"
         return {"id": rid, "duration_s": rec["durations"]["audio_s"], "frames": rec["durations"]["motion_frames"],
@@ -194,9 +195,7 @@ async def _send_error(ws: WebSocket, body: dict) -> None:
 
 async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> None:
     try:
-        st = BehaviourStream(srv.synth, kw["text"], style=kw["style"], style_units=kw["style_units"],
-                             temperature=kw["temperature"], seed=kw["seed"], pace=kw["pace"],
-                             breaths=kw["breaths"], fillers=kw["fillers"], lead_s=srv.cfg.stream_lead_s,
+        st = BehaviourStream(srv.synth, kw["text"], srv.options(kw), lead_s=srv.cfg.stream_lead_s,
                              deadline_s=srv.cfg.job_timeout_s)
     except T2BError as e:
         raise HTTPError(422, str(e)) from None
@@ -207,7 +206,7 @@ async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> N
     def work() -> None:
         try:
             for ev in st:
-                put(srv.store(st.result, kw) | {"type": "done"} if ev["type"] == "done" else ev)
+                put(srv.store(st.result) | {"type": "done"} if ev["type"] == "done" else ev)
         except StreamCancelled as e:
             put({"type": "error", "status": 504 if "time" in str(e) else 499, "error": str(e)})
         except T2BError as e:
@@ -267,11 +266,13 @@ async def _send_event(ws: WebSocket, ev: dict[str, Any]) -> None:
 # ---------------------------------------------------------------------------- app
 
 
-def create_app(synth, config: ServeConfig | None = None, results_dir: str | Path | None = None) -> Starlette:
-    """The ASGI app over a loaded Synthesizer (tts + vocoder + gesture)."""
+def create_app(synth, config: ServeConfig | None = None, results_dir: str | Path | None = None,
+               vocoder: str = "griffinlim") -> Starlette:
+    """The ASGI app over a loaded Synthesizer (tts + vocoder + gesture); `vocoder` is the spec it
+    was loaded with (recorded in every result's JSON)."""
     synth._need("tts", "vocoder", "gesture")
     cfg = config or ServeConfig()
-    srv = Server(synth, cfg, Path(results_dir) if results_dir is not None else None)
+    srv = Server(synth, cfg, Path(results_dir) if results_dir is not None else None, vocoder)
 
     @contextlib.asynccontextmanager
     async def lifespan(app):

@@ -33,7 +33,7 @@ def serve(models: str | os.PathLike | None = None, vocoder: str = "griffinlim", 
         raise InputError(f"--threads must be >= 1, got {threads}")
     torch.set_num_threads(threads)
     synth = Synthesizer.load(models, vocoder=vocoder)
-    app = create_app(synth, config, Path(results) if results is not None else None)
+    app = create_app(synth, config, Path(results) if results is not None else None, vocoder)
     if log:
         log(f"t2b serve: http://{host}:{port}/ (API under /api; Ctrl-C stops)")
     uvicorn.run(app, host=host, port=port, log_level="warning", ws="auto")

@@ -17,29 +17,15 @@ from typing import Any
 import numpy as np
 
 from text2behaviour.core.config import from_dict, load_config, to_dict
-from text2behaviour.core.errors import ArtifactError, ConfigError, InputError
+from text2behaviour.core.errors import ArtifactError, ConfigError
+from text2behaviour.core.plots import alignment_plot
+from text2behaviour.core.spectral import GriffinLimConfig, mel_to_wav
 from text2behaviour.core.train import TrainConfig, Trainer, TrainResult, TrainTask
+from text2behaviour.tts.archs import TTSArch, get_arch
 from text2behaviour.tts.data import TTSDataset
-from text2behaviour.tts.losses import (
-    LossConfig,
-    alignment_log_prior,
-    alignment_metrics,
-    duration_model_loss,
-    tacotron_loss,
-)
-from text2behaviour.tts.model import (
-    DURATION_PRESETS,
-    PRESETS,
-    DurationTacotron,
-    DurationTacotronConfig,
-    Tacotron,
-    TacotronConfig,
-)
+from text2behaviour.tts.losses import LossConfig, alignment_metrics
 
-ARCHS = {"attention": (Tacotron, TacotronConfig, PRESETS), "durations": (DurationTacotron, DurationTacotronConfig,
-                                                                          DURATION_PRESETS)}
-
-__all__ = ["DataConfig", "TeacherConfig", "TTSRunConfig", "TTSTask", "train", "export_checkpoint", "griffin_lim"]
+__all__ = ["DataConfig", "TeacherConfig", "TTSRunConfig", "TTSTask", "train", "export_checkpoint"]
 
 
 @dataclass
@@ -83,11 +69,14 @@ class TTSRunConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
 
     def __post_init__(self) -> None:
-        if self.arch not in ARCHS:
-            raise ConfigError(f"arch: unknown {self.arch!r}; choose {', '.join(ARCHS)}")
+        get_arch(self.arch)  # ConfigError naming the known archs
 
-    def model_config(self, n_symbols: int, n_mels: int) -> TacotronConfig | DurationTacotronConfig:
-        _, cls, presets = ARCHS[self.arch]
+    @property
+    def tts_arch(self) -> TTSArch:
+        return get_arch(self.arch)
+
+    def model_config(self, n_symbols: int, n_mels: int):
+        cls, presets = self.tts_arch.config_cls, self.tts_arch.presets
         if self.preset not in presets:
             raise ConfigError(f"preset: unknown {self.preset!r}; choose {', '.join(presets)}")
         for k in ("n_symbols", "n_mels", "arch"):
@@ -106,42 +95,20 @@ class TTSTask(TrainTask):
     def __init__(self, cfg: TTSRunConfig, data: TTSDataset) -> None:
         super().__init__()
         self.cfg, self.data = cfg, data
+        self.arch = cfg.tts_arch
         self.model_cfg = cfg.model_config(len(data.symbols), data.melspec.n_mels)
-        if cfg.arch == "durations":  # the alignment search gives every token (end symbol included) >= 1 frame
-            short = [it["id"] for it in data.items if it["frames"] < len(it["tokens"]) + 1]
-            if short:
-                raise InputError(f"{data.root}: {len(short)} utterance(s) have fewer mel frames than tokens "
-                                 f"(first: {short[0]}); arch 'durations' needs at least one frame per token")
-        self.modules["tacotron"] = ARCHS[cfg.arch][0](self.model_cfg)  # key kept for checkpoint compatibility
+        self.arch.check_data(data)
+        self.modules["tacotron"] = self.arch.model_cls(self.model_cfg)  # key kept for checkpoint compatibility
 
     def batch(self, step: int, generator) -> dict:
         return self.data.collate(self.data.sample(generator, self.cfg.train.batch_size), self.model_cfg.r)
 
     def param_groups(self) -> dict[str, list]:
-        model = self.modules["tacotron"]
-        if self.cfg.arch != "durations":
-            return super().param_groups()
-        aligner = {id(p) for p in model.aligner.parameters()}
-        return {"main": [{"params": [p for p in model.parameters() if id(p) not in aligner]},
-                         {"params": list(model.aligner.parameters()),
-                          "lr": self.cfg.train.lr * self.cfg.loss.align_lr_scale}]}
+        return self.arch.param_groups(self) or super().param_groups()
 
     def training_step(self, batch: dict, step: int) -> dict:
         dev = self.trainer.device if self.trainer else "cpu"
-        b = _to(batch, dev)
-        if self.cfg.arch == "durations":
-            out = self._durations_forward(self.modules["tacotron"], b)
-            return duration_model_loss(out, b, self.cfg.loss, step)
-        p = self.cfg.teacher.at(step)
-        out = self.modules["tacotron"](b["ids"], b["token_lens"], b["mels"], self_feed=p)
-        losses = tacotron_loss(out, b, self.cfg.loss, self.model_cfg.r, step)
-        return {**losses, "self_feed": p} if p > 0 else losses
-
-    def _durations_forward(self, model, b: dict) -> dict:
-        sigma = self.cfg.loss.align_prior_sigma
-        prior = (alignment_log_prior(b["token_pos"], b["mel_lens"], b["mels"].shape[2], sigma)
-                 if sigma > 0 else None)
-        return model(b["ids"], b["token_lens"], b["mels"], b["mel_lens"], log_prior=prior)
+        return self.arch.training_step(self, _to(batch, dev), step)
 
     def checkpoint_meta(self) -> dict[str, Any]:
         return {
@@ -164,10 +131,7 @@ class TTSTask(TrainTask):
         idx = self.data.order[:: max(1, len(self.data) // max(self.cfg.data.eval_items, 1))][: self.cfg.data.eval_items]
         b = self.data.collate(idx, self.model_cfg.r)
         dev = next(model.parameters()).device
-        if self.cfg.arch == "durations":
-            out = self._durations_forward(model, _to(b, dev))
-        else:
-            out = model(b["ids"].to(dev), b["token_lens"].to(dev), b["mels"].to(dev))
+        out = self.arch.teacher_forward(self, model, _to(b, dev))
         out_dir.mkdir(parents=True, exist_ok=True)
         metrics: dict[str, list] = {"monotonic": [], "focus": [], "coverage": [], "finished": []}
         tts = TTS(model, self.model_cfg, self.data.symbols, self.data.melspec,
@@ -180,16 +144,19 @@ class TTSTask(TrainTask):
             for key in ("monotonic", "focus", "coverage"):
                 metrics[key].append(m[key])
             uid = self.data.items[i]["id"]
-            how = "aligner" if self.cfg.arch == "durations" else "teacher forced"
-            _plot_alignment(a, out_dir / f"{uid}-teacher.png", f"step {step} {uid} ({how})")
+            how = self.arch.teacher_label
+            alignment_plot(a, out_dir / f"{uid}-teacher.png", f"step {step} {uid} ({how})")
             dec = tts.decode([self.data.ids[i]])[0]
-            metrics["finished"].append(float(dec["stopped"] and dec["coverage"] == 1.0))
-            _plot_alignment(dec["alignment"], out_dir / f"{uid}-free.png", f"step {step} {uid} (free running)")
-            _save_npy(out_dir / f"{uid}.npy", dec["mel"])
+            metrics["finished"].append(float(dec.finished))
+            alignment_plot(dec.alignment, out_dir / f"{uid}-free.png", f"step {step} {uid} (free running)")
+            _save_npy(out_dir / f"{uid}.npy", dec.mel)
             if self.cfg.data.griffin_lim_iters > 0:
                 from text2behaviour.core.audio import write_wav
 
-                wav = griffin_lim(dec["mel"], self.data.melspec, self.cfg.data.griffin_lim_iters)
+                gl = GriffinLimConfig(n_iter=self.cfg.data.griffin_lim_iters)
+                wav = mel_to_wav(dec.mel, self.data.melspec, gl)
+                peak = float(np.abs(wav).max(initial=0.0))
+                wav = wav / peak * 0.9 if peak > 0.9 else wav
                 write_wav(out_dir / f"{uid}.wav", wav, self.data.melspec.sample_rate)
         model.train()
         del torch
@@ -206,54 +173,6 @@ def _save_npy(path: Path, arr: np.ndarray) -> None:
 
     with atomic_path(path, suffix=".npy") as tmp, open(tmp, "wb") as f:
         np.save(f, arr)
-
-
-def _plot_alignment(a: np.ndarray, path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    from matplotlib import pyplot as plt
-
-    from text2behaviour.core.io import atomic_path
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.imshow(a.T, aspect="auto", origin="lower", interpolation="none")
-    ax.set_xlabel("decoder step")
-    ax.set_ylabel("token")
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, format="png", dpi=80)
-    plt.close(fig)
-
-
-def griffin_lim(mel: np.ndarray, melspec, n_iter: int = 32) -> np.ndarray:
-    """(n_mels, T) natural-log mel -> (samples,) float32 waveform, for eval samples only.
-
-    Pseudo-inverse of the mel basis to a magnitude spectrogram, then fast Griffin-Lim
-    (momentum 0.99) with torch.stft/istft. Quality is phasey; the vocoder does better.
-    """
-    import torch
-
-    basis = torch.from_numpy(np.linalg.pinv(melspec.mel_basis()))
-    mag = (basis @ torch.from_numpy(np.exp(mel.astype(np.float32)))).clamp_min(1e-8)
-    if melspec.power != 1.0:
-        mag = mag.pow(1.0 / melspec.power)
-    win = torch.hann_window(melspec.win_length)
-    kw = dict(n_fft=melspec.n_fft, hop_length=melspec.hop_length, win_length=melspec.win_length, window=win)
-    length = mag.shape[1] * melspec.hop_length
-    g = torch.Generator().manual_seed(0)
-    angles = torch.exp(2j * torch.pi * torch.rand(mag.shape, generator=g))
-    prev = torch.zeros_like(angles)
-    for _ in range(n_iter):
-        wav = torch.istft(mag * angles, length=length, **kw)
-        spec = torch.stft(wav, return_complex=True, **kw)[:, : mag.shape[1]]
-        new = spec / spec.abs().clamp_min(1e-8)
-        angles, prev = new + 0.99 * (new - prev), new
-        angles = angles / angles.abs().clamp_min(1e-8)
-    wav = torch.istft(mag * angles, length=length, **kw)
-    peak = float(wav.abs().max())
-    return (wav / peak * 0.9 if peak > 0.9 else wav).numpy().astype(np.float32)
 
 
 def load_run_config(config: str | os.PathLike | None, overrides: list[str] | None = None) -> TTSRunConfig:

@@ -1,0 +1,36 @@
+"""`t2b serve`: the HTTP + WebSocket server and the browser viewer (text2behaviour/serve/)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from text2behaviour.cli import params
+from text2behaviour.cli.app import app, log
+
+
+@app.command("serve")
+def serve_cmd(
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to bind (0.0.0.0: every interface)."),
+    port: int = typer.Option(8000, "--port"),
+    models: params.Models = None,
+    vocoder: params.Vocoder = "griffinlim",
+    threads: int = typer.Option(1, "--threads", help="torch CPU threads."),
+    max_chars: int = typer.Option(2000, "--max-chars", help="Longest text a request may send."),
+    workers: int = typer.Option(1, "--workers", help="Jobs (synthesis or streams) running at once."),
+    queue: int = typer.Option(4, "--queue", help="Jobs that may wait for a worker; more get 429."),
+    timeout: float = typer.Option(120.0, "--timeout", help="Seconds a job may take; then 504."),
+    lead: float = typer.Option(
+        2.0, "--lead", help="Streamed motion runs at most this many seconds ahead of playback (0: no limit)."),
+    results: Optional[Path] = typer.Option(None, "--results", help="Folder for results (default: a temporary one)."),
+) -> None:
+    """HTTP + WebSocket API and the browser viewer at http://HOST:PORT/ (docs/USER_GUIDE.md)."""
+    from text2behaviour.serve.limits import ServeConfig
+    from text2behaviour.serve.run import serve
+
+    opts = params.synthesis_options(vocoder=vocoder)  # checks --vocoder
+    cfg = ServeConfig(max_chars=max_chars, workers=workers, max_queue=queue, job_timeout_s=timeout,
+                      stream_lead_s=lead if lead > 0 else None)
+    serve(models, opts.vocoder, host, port, cfg, results, threads, log=log)

@@ -1,0 +1,182 @@
+"""Synthesis commands: synth, tts, gesture, batch and demo."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from text2behaviour.cli import params
+from text2behaviour.cli.app import app
+
+DEMO_TEXT = ("So, uh, I was thinking about this the other day. [breath] And, um, it really is quite simple, "
+             "you know.")
+
+
+def run_synth(text: str, output: Path, name: str, opts, models: Optional[Path] = None, quiet: bool = True) -> None:
+    """Text -> NAME.wav/.bvh/.json/.mp4 in `output` with SynthesisOptions `opts`; one summary line
+    (and progress on a terminal unless `quiet`)."""
+    from text2behaviour.core.io import ensure_dir
+    from text2behaviour.pipeline.outputs import safe_name, write_outputs
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    safe_name(name)
+    ensure_dir(output)
+    s = Synthesizer.load(models, vocoder=opts.vocoder)
+    shown = params.progress(quiet)
+    res = s.synthesize(text, opts, progress=shown)
+    if shown is not None and opts.video:
+        shown("rendering the mp4 preview")
+    rec = write_outputs(res, s, output, name)
+    params.done(shown)
+    f = rec["files"]
+    files = [f["wav"], *f["bvh"], f"{name}.json"] + ([f["mp4"]] if f["mp4"] else [])
+    typer.echo(f"wrote {', '.join(str(output / p) for p in files)} ({rec['durations']['audio_s']:.2f} s)")
+
+
+@app.command()
+def synth(
+    text: Optional[str] = typer.Argument(None, help="Text to speak (markup: [breath], uh, um, [pause=0.5])."),
+    output: params.Output = Path("out"),
+    text_file: params.TextFile = None,
+    name: str = typer.Option("utt", "--name", help="Base name of the output files."),
+    style: params.Style = None,
+    style_units: params.StyleUnits = "quantile",
+    style_curve: params.StyleCurve = None,
+    temperature: params.Temperature = 1.0,
+    seed: params.Seed = 0,
+    samples: params.Samples = 1,
+    breaths: params.Breaths = "marked",
+    fillers: params.Fillers = "marked",
+    vocoder: params.Vocoder = "griffinlim",
+    models: params.Models = None,
+    pace: params.Pace = 1.0,
+    no_video: params.NoVideo = False,
+    quiet: params.Quiet = False,
+) -> None:
+    """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture).
+    TEXT "-" reads the text from stdin."""
+    from text2behaviour.pipeline.options import read_text
+
+    text = read_text(params.stdin_text(text), text_file)
+    opts = params.synthesis_options(
+        style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, seed=seed,
+        samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video)
+    run_synth(text, output, name, opts, models, quiet)
+
+
+@app.command()
+def tts(
+    text: Optional[str] = typer.Argument(None, help="Text to speak."),
+    output: Path = typer.Option(..., "-o", "--output",
+                                help="Output .wav (timings go beside it as .json); - writes the wav to stdout."),
+    text_file: params.TextFile = None,
+    breaths: params.Breaths = "marked",
+    fillers: params.Fillers = "marked",
+    vocoder: params.Vocoder = "griffinlim",
+    models: params.Models = None,
+    pace: params.Pace = 1.0,
+    seed: params.Seed = 0,
+    quiet: params.Quiet = False,
+) -> None:
+    """Text -> speech (.wav) and token/word timings (.json) only. TEXT "-" reads stdin;
+    -o - writes the wav (16-bit PCM) to stdout and no timings."""
+    import sys
+
+    from text2behaviour.core.audio import wav_bytes
+    from text2behaviour.core.errors import InputError
+    from text2behaviour.pipeline.options import read_text
+    from text2behaviour.pipeline.outputs import write_speech
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    text = read_text(params.stdin_text(text), text_file)
+    opts = params.synthesis_options(breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, seed=seed)
+    to_stdout = str(output) == "-"
+    if to_stdout and sys.stdout.isatty():
+        raise InputError("-o -: refusing to write a wav to the terminal; redirect stdout to a file or a pipe")
+    if not to_stdout and output.suffix.lower() != ".wav":
+        raise InputError(f"{output}: output must end in .wav")
+    s = Synthesizer.load(models, vocoder=opts.vocoder, need=("tts", "vocoder"))
+    shown = params.progress(quiet)
+    sp = s.speak(text, opts, progress=shown)
+    params.done(shown)
+    if to_stdout:
+        sys.stdout.buffer.write(wav_bytes(sp.wav, sp.sample_rate, where="stdout"))
+        sys.stdout.buffer.flush()
+        typer.echo(f"wrote {sp.duration_s:.2f} s of wav to stdout", err=True)
+        return
+    write_speech(s, sp, text, output, opts)
+    typer.echo(f"wrote {output} and {output.with_suffix('.json')} ({sp.duration_s:.2f} s)")
+
+
+@app.command("gesture")
+def gesture_cmd(
+    speech: Path = typer.Argument(..., help="A speech recording (wav/flac/ogg, any sample rate)."),
+    output: params.Output = Path("out"),
+    name: Optional[str] = typer.Option(None, "--name", help="Base name (default: the audio file's stem)."),
+    style: params.Style = None,
+    style_units: params.StyleUnits = "quantile",
+    style_curve: params.StyleCurve = None,
+    temperature: params.Temperature = 1.0,
+    seed: params.Seed = 0,
+    samples: params.Samples = 1,
+    models: params.Models = None,
+    no_video: params.NoVideo = False,
+) -> None:
+    """Gesture for a natural recording: NAME.bvh (+ NAME.mp4 with the audio, NAME.json)."""
+    from text2behaviour.core.audio import read_audio
+    from text2behaviour.pipeline.outputs import safe_name, write_gesture
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    wav, sr = read_audio(speech)
+    name = safe_name(name or speech.stem)
+    opts = params.synthesis_options(style=style, style_units=style_units, style_curve=style_curve,
+                                    temperature=temperature, seed=seed, samples=samples, no_video=no_video)
+    s = Synthesizer.load(models, need=("gesture",))
+    motions = s.gesture(wav, sr, opts)
+    rec = write_gesture(s, motions, speech, len(wav) / sr, output, name, opts)
+    typer.echo(f"wrote {', '.join(str(output / p) for p in rec['files']['bvh'])}"
+               + (f", {output / rec['files']['mp4']}" if rec["files"]["mp4"] else ""))
+
+
+@app.command()
+def batch(
+    prompts: Path = typer.Argument(
+        ..., help="Prompts: .txt (one per line), .jsonl or .csv (id, text, options); - reads JSONL from stdin."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output folder (resumable: done items are skipped)."),
+    vocoder: params.Vocoder = "griffinlim",
+    models: params.Models = None,
+    no_video: params.NoVideo = False,
+    seed: int = typer.Option(0, "--seed", help="Default seed for items that set none."),
+) -> None:
+    """Synthesise every prompt of a file; failures are reported in summary.json, not fatal."""
+    import sys
+
+    from text2behaviour.pipeline.batch import parse_prompts, read_prompts, run_batch, synth_item
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    items = parse_prompts(sys.stdin.read(), ".jsonl", "<stdin>") if str(prompts) == "-" else read_prompts(prompts)
+    opts = params.synthesis_options(vocoder=vocoder, no_video=no_video, seed=seed)
+    s = Synthesizer.load(models, vocoder=opts.vocoder)
+    summary = run_batch(items, output, synth_item(s, opts))
+    typer.echo(f"{len(summary['done'])} done, {len(summary['skipped'])} skipped, {len(summary['failed'])} failed; "
+               f"see {output / 'summary.json'}")
+    for f in summary["failed"]:
+        typer.echo(f"failed {f['id']}: {f['error']}", err=True)
+    if summary["failed"]:
+        raise typer.Exit(1)
+
+
+@app.command()
+def demo(output: Path = typer.Option(Path("demo_out"), "-o", "--output")) -> None:
+    """The main job on the shipped default models: one sentence with a breath and fillers."""
+    from text2behaviour.pipeline.environment import environment_report, format_report
+    from text2behaviour.pipeline.registry import installed_models
+
+    kinds = {m.get("kind") for m in installed_models()}
+    if not {"tts", "gesture"} <= kinds:
+        typer.echo(format_report(environment_report()))
+        typer.echo("default models are not installed yet: see recipes/demo/README.md")
+        return
+    run_synth(DEMO_TEXT, output, "demo", params.synthesis_options(temperature=0.8), quiet=False)
