@@ -10,6 +10,7 @@ import shutil
 import socket
 import threading
 import time
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -93,5 +94,15 @@ def test_viewer_synthesises_plays_in_sync_and_moves(server, tmp_path):
         frames = int(text.split(",")[1].split()[0])
         assert st["mode"] == "stream" and st["nFrames"] == frames > 5 and not st["error"], (st, text)
         assert page.get_attribute("#dl-bvh", "href").endswith("utt.bvh")
+        # local files: the streamed result's wav + bvh, opened from disk
+        for name in ("wav", "bvh"):
+            url = server + page.get_attribute(f"#dl-{name}", "href")
+            (tmp_path / f"local.{name}").write_bytes(urllib.request.urlopen(url, timeout=30).read())
+        page.set_input_files("#open", [str(tmp_path / "local.wav"), str(tmp_path / "local.bvh")])
+        page.wait_for_function("document.getElementById('status').textContent.startsWith('opened') && "
+                               "Number.isFinite(document.getElementById('audio').duration)", timeout=20_000)
+        st = page.evaluate("window.t2b.state()")
+        assert st["mode"] == "file" and st["nFrames"] == frames
+        assert abs(st["audioDuration"] - frames / st["fps"]) <= 1 / st["fps"] + 1e-6, st
         browser.close()
     assert not errors, errors

@@ -175,7 +175,10 @@ async function synthesize() {
 }
 
 function stopStream() {
-  if (S.ws) { try { S.ws.send(JSON.stringify({ type: 'cancel' })); } catch (e) { /* closed */ } S.ws.close(); }
+  if (S.ws) {
+    if (S.ws.readyState === WebSocket.OPEN) S.ws.send(JSON.stringify({ type: 'cancel' }));
+    S.ws.close();
+  }
   S.ws = null;
   if (S.ctx) { S.ctx.close(); S.ctx = null; }
   $('stop').disabled = true;
