@@ -86,7 +86,8 @@ def main() -> None:
     med = {k: round(statistics.median(r[k] for r in runs), 3) for k in runs[0]}
     print(json.dumps({"text_chars": len(TEXT), "reps": a.reps, "torch_threads": a.threads,
                       "cpus": os.cpu_count(), "loadavg": os.getloadavg(), "stream_median": med,
-                      "stream_first_chunk_max_s": [round(max(r["first_audio_s"], r["first_motion_s"]), 3) for r in runs],
+                      "stream_first_chunk_max_s": [round(max(r["first_audio_s"], r["first_motion_s"]), 3)
+                                                   for r in runs],
                       "post_whole_file_median_s": round(statistics.median(posts), 3),
                       "ratio_first_chunk_to_whole_file": round(max(med["first_audio_s"], med["first_motion_s"])
                                                                / statistics.median(posts), 3)}, indent=2))

@@ -78,7 +78,8 @@ def test_bad_requests_get_json_errors(client, body, status, field):
 
 
 def test_body_limits_and_content_type(client):
-    r = client.post("/api/synthesize", content=json.dumps({"text": "a " * 1500}), headers={"content-type": "application/json"})
+    r = client.post("/api/synthesize", content=json.dumps({"text": "a " * 1500}),
+                    headers={"content-type": "application/json"})
     assert r.status_code == 413 and "body" in r.json()["error"]
     r = client.post("/api/synthesize", content="{not json", headers={"content-type": "application/json"})
     assert r.status_code == 400 and "not valid JSON" in r.json()["error"]

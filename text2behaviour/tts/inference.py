@@ -194,7 +194,8 @@ class TTS:
             model = arch.model_cls(cfg)
             model.load_state_dict(art.tensors)
         except Exception as e:
-            raise ArtifactError(f"{path}: cannot build the TTS model from the artifact ({str(e).splitlines()[0]})") from e
+            first = str(e).splitlines()[0]
+            raise ArtifactError(f"{path}: cannot build the TTS model from the artifact ({first})") from e
         fe = from_dict(FrontendConfig, art.meta.get("frontend", {}))
         return cls(model, cfg, SymbolTable(art.meta["symbols"]), MelSpec.from_dict(art.meta["melspec"]),
                    art.meta.get("stats"), fe, art.meta, device)
@@ -262,7 +263,8 @@ class TTS:
     def _plan(self, text: str, breaths: str, fillers: str, pace: float, seed: int):
         if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
             raise InputError(f"pace must be between 0.25 and 4, got {pace!r}")
-        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice, config=self.frontend)
+        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice,
+                      config=self.frontend)
         return utt, split_chunks(utt.tokens, self.inference)
 
     def stream(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0,
@@ -335,7 +337,8 @@ class TTS:
             mel, align = _time_scale(mel, align, pace)
             start, end = start / pace, end / pace
         total = mel.shape[1]
-        tokens = [{**t.to_json(), "start": float(start[i] / fps), "end": float(end[i] / fps)} for i, t in enumerate(utt.tokens)]
+        tokens = [{**t.to_json(), "start": float(start[i] / fps), "end": float(end[i] / fps)}
+                  for i, t in enumerate(utt.tokens)]
         words = []
         for wi, w in enumerate(utt.words):
             ts = [tokens[i] for i, t in enumerate(utt.tokens) if t.word == wi]
