@@ -41,12 +41,15 @@ def evaluate_tts_cmd(
         None, "--vocoder", help="griffinlim | PATH (default: the folder's vocoder, else griffinlim)."),
     wer: Optional[bool] = typer.Option(None, "--wer/--no-wer", help="Pocketsphinx WER (default: when installed)."),
     json_out: bool = typer.Option(False, "--json", help="Also print the model summaries as JSON."),
+    quiet: params.Quiet = False,
 ) -> None:
     """Alignment health, durations, breath/filler realisation and (optional) WER over a prompt set."""
     import json
 
     from text2behaviour.evaluation.tts_report import evaluate_tts
 
-    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer, log=lambda m: typer.echo(m, err=True))
+    shown = params.progress(quiet)
+    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer, log=shown)
+    params.done(shown)
     typer.echo(json.dumps({n: m["summary"] for n, m in r["models"].items()}, indent=2) if json_out
                else f"wrote {output / 'report.md'} ({len(r['models'])} models, {r['prompts']} prompts)")

@@ -17,6 +17,7 @@ punctuation or word boundaries), decoded in length-sorted batches and joined wit
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -220,11 +221,12 @@ class TTS:
         """True for a model that scales its own durations (no attention, no stop gate)."""
         return self.arch.paces_itself
 
-    def decode(self, seqs: list[list[int]], pace: float = 1.0) -> list[DecodedChunk]:
+    def decode(self, seqs: list[list[int]], pace: float = 1.0, progress=None) -> list[DecodedChunk]:
         """Batched free-running decoding of id sequences (each ending in the end id), one
         DecodedChunk per sequence (tts/decoding.py), with the decoder of this model's arch.
         pace scales the predicted durations of a duration-driven model (> 1 faster); the
         attention model ignores it (synthesize time-scales its output instead).
+        progress(done, total), when given, is called after each batch.
         """
         import torch
 
@@ -239,15 +241,26 @@ class TTS:
                 res = decode_batch(self, batch, pace)
                 for i, r in zip(idx, res, strict=False):
                     results[i] = r
+                if progress is not None:
+                    progress(min(b0 + cfg.batch_size, len(seqs)), len(seqs))
         return results  # type: ignore[return-value]
 
     # ------------------------------------------------------------------ synthesis
     def synthesize(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0,
-                   seed: int = 0) -> TTSOutput:
+                   seed: int = 0, progress=None) -> TTSOutput:
         """Text -> TTSOutput. pace > 1 speaks faster (a duration model scales its durations by
-        1 / pace; the attention model time-scales its mel)."""
+        1 / pace; the attention model time-scales its mel). progress(done, total) per batch of chunks."""
         import torch
 
+        utt, chunks, pace = self._plan(text, breaths, fillers, pace, seed)
+        speech = [c for c in chunks if c.tokens]
+        seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)  # prenet dropout is on at inference: make it reproducible
+            decoded = iter(self.decode(seqs, pace, progress))
+        return self._join(utt, chunks, decoded, 1.0 if self.arch.paces_itself else pace)
+
+    def _plan(self, text: str, breaths: str, fillers: str, pace: float, seed: int):
         if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
             raise InputError(f"pace must be between 0.25 and 4, got {pace!r}")
         utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice,
@@ -256,13 +269,29 @@ class TTS:
             pace = pace * utt.rate
             if not 0.25 <= pace <= 4.0:
                 raise InputError(f"pace {pace / utt.rate:g} x SSML rate {utt.rate:g} must stay between 0.25 and 4")
-        chunks = split_chunks(utt.tokens, self.inference)
-        speech = [c for c in chunks if c.tokens]
-        seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)  # prenet dropout is on at inference: make it reproducible
-            decoded = iter(self.decode(seqs, pace))
-        return self._join(utt, chunks, decoded, 1.0 if self.arch.paces_itself else pace)
+        return utt, split_chunks(utt.tokens, self.inference), pace
+
+    def stream(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0,
+               seed: int = 0) -> Iterator[TTSOutput]:
+        """One TTSOutput per chunk (sentence, breath group or pause) in order, decoded when
+        asked for: its mel ends with the silence after the chunk, its tokens and words are the
+        chunk's, timed from the chunk's start. Chunk i seeds the prenet dropout with seed + i."""
+        import torch
+
+        utt, chunks, pace = self._plan(text, breaths, fillers, pace, seed)
+        for i, c in enumerate(chunks):
+            decoded = []
+            if c.tokens:
+                with torch.random.fork_rng(devices=[]):
+                    torch.manual_seed(seed + i)
+                    decoded = self.decode([self.symbols.encode([utt.tokens[j].symbol for j in c.tokens])], pace)
+            out = self._join(utt, [c], iter(decoded), 1.0 if self.arch.paces_itself else pace)
+            keep = set(c.tokens) | ({c.pause_token} if c.pause_token is not None else set())
+            out.tokens = [t for j, t in enumerate(out.tokens) if j in keep]
+            ids = sorted({t["word"] for t in out.tokens if t.get("word") is not None and t["word"] >= 0})
+            out.words = [{"text": utt.words[w], "start": min(t["start"] for t in out.tokens if t["word"] == w),
+                          "end": max(t["end"] for t in out.tokens if t["word"] == w)} for w in ids]
+            yield out
 
     def _join(self, utt, chunks: list[Chunk], decoded, pace: float) -> TTSOutput:
         fps, r, n_tok = self.melspec.fps, self.config.r, len(utt.tokens)
