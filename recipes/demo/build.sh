@@ -17,11 +17,14 @@ HOURS=${HOURS:-2}
 TTS_STEPS=${TTS_STEPS:-7000}  # the shipped model's step
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
 ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
-GESTURE_STEPS=${GESTURE_STEPS:-8000}
+GESTURE_STEPS=${GESTURE_STEPS:-8000}  # the shipped gesture model's step (about 72 min on one thread)
+GESTURE_HOLDOUT=${GESTURE_HOLDOUT:-40}
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 
 stage_speech()  { $PY recipes/demo/make_speech.py --out "$DATA/speech" --hours "$HOURS" --seed 0 --jobs 1; }
-stage_motion()  { $PY recipes/demo/make_motion.py --speech "$DATA/speech" --out "$DATA/gesture" --fps 20 --seed 0; }
+# the last GESTURE_HOLDOUT utterances get no motion: unseen natural speech for evaluate-gesture
+stage_motion()  { $PY recipes/demo/make_motion.py --speech "$DATA/speech" --out "$DATA/gesture" --fps 20 --seed 0 \
+  --holdout "$GESTURE_HOLDOUT"; }
 stage_prepare() {
   [ -f "$DATA/tts-prep/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$DATA/tts-prep"
   [ -f "$DATA/gesture-prep/manifest.jsonl" ] || $T2B prepare gesture "$DATA/gesture" -o "$DATA/gesture-prep"

@@ -80,7 +80,8 @@ def make_one(uid: str, wav_path: Path, out: Path, fps: float, seed: int, events:
         raise T2BError(f"{uid}: BVH lasts {back.duration:.3f} s, wav {dur:.3f} s (more than one frame apart)")
     sync = onset_sync(bvh, pros)
     return {"id": uid, "seed": useed, "fps": fps, "frames": bvh.n_frames, "duration_s": round(dur, 4),
-            "style": info["style"], "realised": {k: round(v, 4) for k, v in realised_style(bvh).items()},
+            "style": info["style"], "requested_mean": info["requested_mean"], "segments": info["segments"],
+            "realised": {k: round(v, 4) for k, v in realised_style(bvh).items()},
             "jerk_p99_m_s3": round(jerk(bvh), 2), "sync": {k: round(v, 4) for k, v in sync.items()},
             "beats": len(info["beats"]), "phrases": len(info["phrases"]), "annotated": events is not None}
 
@@ -102,7 +103,7 @@ def summary(recs: list[dict]) -> str:
         return "no utterances"
     lines = [f"{len(recs)} utterances, {sum(r['duration_s'] for r in recs) / 3600:.3f} h"]
     for k in CONTROLS:
-        req = np.array([r["style"][k] for r in recs])
+        req = np.array([r.get("requested_mean", r["style"])[k] for r in recs])
         got = np.array([r["realised"][k] for r in recs])
         c = np.corrcoef(req, got)[0, 1] if len(recs) > 2 and req.std() > 0 and got.std() > 0 else float("nan")
         lines.append(f"  {k:9s} requested {req.min():.2f}..{req.max():.2f} (sd {req.std():.2f})  realised "
@@ -125,6 +126,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fps", type=float, default=20.0, help="motion frame rate (20; 60 like real corpora)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--limit", type=int, default=0, help="only the first N utterances (0: all)")
+    ap.add_argument("--holdout", type=int, default=0,
+                    help="keep the last N utterances out of the motion corpus (unseen speech for evaluation; "
+                         "their ids go to <out>/../<out name>-heldout.txt)")
     ap.add_argument("--style", default="", help="fix controls for every utterance, e.g. height=0.9,speed=0.2")
     ap.add_argument("--render", default="", help="also render <out>/<ID>.mp4 for this id (stick figure)")
     a = ap.parse_args(argv)
@@ -132,10 +136,16 @@ def main(argv: list[str] | None = None) -> int:
         ids = list_utterances(a.speech)
         if a.limit:
             ids = ids[: a.limit]
-        ann = read_annotations(a.speech / "annotations.jsonl")
         out = ensure_dir(a.out)
+        if a.holdout:
+            ids, held = ids[: -a.holdout], ids[-a.holdout:]
+            write_text_atomic(heldout_list(out), "".join(f"{i}\n" for i in held))
+            for i in held:  # a pair left from a run without --holdout must not be trained on
+                for ext in (".bvh", ".wav"):
+                    (out / f"{i}{ext}").unlink(missing_ok=True)
+        ann = read_annotations(a.speech / "annotations.jsonl")
         styles = out / "styles.jsonl"
-        recs = read_records(styles)
+        recs = {k: v for k, v in read_records(styles).items() if k in set(ids)}
         fixed = {}
         for item in filter(None, (s.strip() for s in a.style.split(","))):
             k, _, v = item.partition("=")
@@ -170,6 +180,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     return 0
+
+
+def heldout_list(out: Path) -> Path:
+    """Where --holdout lists the held-out ids: beside the corpus folder (prepare reads it all)."""
+    return out.parent / f"{out.name}-heldout.txt"
 
 
 def render(out: Path, uid: str) -> Path:

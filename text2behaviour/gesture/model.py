@@ -38,6 +38,9 @@ class MoGlowConfig:
     pose_dropout: float = 0.7
     prior: str = "gaussian"  # "gaussian" or "student_t"
     student_df: float = 50.0
+    # style inputs also bypass the embedding, straight into every coupling's conditioner (so
+    # 4 style values are not drowned among ~900 pose and speech inputs); off in older artifacts
+    style_skip: bool = False
 
     def __post_init__(self) -> None:
         if self.rnn not in ("gru", "lstm"):
@@ -68,6 +71,9 @@ class MoGlow(nn.Module):
             c = cfg.cond_embed
         else:
             self.embed = nn.Identity()
+        self.skip = bool(cfg.style_skip and cfg.style_dim and cfg.cond_embed > 0)
+        if self.skip:
+            c += cfg.style_dim
         self.steps = nn.ModuleList(
             FlowStep(cfg.pose_dim, c, cfg.hidden, cfg.rnn_layers, cfg.rnn) for _ in range(cfg.n_steps)
         )
@@ -87,7 +93,10 @@ class MoGlow(nn.Module):
             if style is None:
                 raise ValueError(f"this model needs {self.cfg.style_dim} style value(s) per frame")
             parts.append(style.reshape(B, T, -1))
-        return self.embed(torch.cat(parts, dim=-1))
+        cond = self.embed(torch.cat(parts, dim=-1))
+        if self.skip:
+            cond = torch.cat([cond, parts[-1]], dim=-1)
+        return cond
 
     # ------------------------------------------------------------------ flow
     def forward(self, x: torch.Tensor, cond: torch.Tensor, state: list | None = None):

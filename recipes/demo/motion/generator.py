@@ -12,7 +12,17 @@ from text2behaviour.gesture.skeleton import fk, local_transforms
 
 from .curves import SmoothNoise
 from .ik import limb_rotations, two_bone
-from .plan import Plan, Style, StyleCurves, activity, hand_noise, make_plan, nods
+from .plan import (
+    CONTROLS,
+    Plan,
+    Style,
+    StyleCurves,
+    activity,
+    hand_noise,
+    make_plan,
+    mirror_correlation,
+    nods,
+)
 from .prosody import Events, Prosody, analyse
 from .skeleton import HIPS_HEIGHT, demo_skeleton
 
@@ -42,7 +52,11 @@ def generate_from_prosody(pros: Prosody, fps: float, style: Style | None, seed: 
     n = num_frames(pros.duration, fps)
     t = frame_times(n, fps)
     m = _assemble(sk, plan, t, rng)
-    info = {"style": style.to_dict(), "fps": fps, "frames": n, "duration_s": round(pros.duration, 4),
+    info = {"style": style.to_dict(), "fps": fps,
+            "requested_mean": {k: round(curves.mean(k, pros.duration), 4) for k in CONTROLS},
+            "segments": {k: [[round(float(b), 3) for b in curves.bounds[k] if b < pros.duration],
+                             [round(float(v), 4) for v in curves.values[k][:1 + int((curves.bounds[k] < pros.duration).sum())]]]
+                         for k in CONTROLS}, "frames": n, "duration_s": round(pros.duration, 4),
             "phrases": plan.phrases, "beats": plan.beats, "nods": len(plan.nod_times)}
     return BVH(sk, 1.0 / fps, m), info
 
@@ -64,8 +78,14 @@ def _assemble(sk, plan: Plan, t: np.ndarray, rng: np.random.Generator) -> np.nda
         return m
     hand_t, upn = activity(plan, t)
     hn = hand_noise(rng)(t)
-    for s, k in ((1, 0), (-1, 3)):  # living holds: ~0.4 cm at rest, ~1.2 cm when up
-        hand_t[s] = hand_t[s] + hn[:, k:k + 3] * (0.4 + 0.8 * upn[s])[:, None]
+    # living holds: ~0.4 cm at rest, ~1.2 cm when up, x0.4-2 with the speed control; the right
+    # hand's noise is the mirrored left's at the symmetry control's cosine
+    sp = plan.curves("speed", t) if plan.curves is not None else np.full(n, 0.5)
+    c = mirror_correlation(plan.curves("symmetry", t) if plan.curves is not None else np.full(n, 0.5))
+    noise = {1: hn[:, 0:3], -1: c[:, None] * hn[:, 0:3] * np.array([-1.0, 1.0, 1.0])
+             + np.sqrt(np.clip(1.0 - c * c, 0.0, None))[:, None] * hn[:, 3:6]}
+    for s in (1, -1):
+        hand_t[s] = hand_t[s] + noise[s] * ((0.4 + 0.8 * upn[s]) * (0.4 + 1.6 * sp))[:, None]
     g = np.maximum(upn[1], upn[-1])
     turn = upn[1] - upn[-1]
     breath = plan.breath(t)[:, 0] + 0.15 * np.sin(2 * np.pi * 0.22 * t + rng.uniform(0, 6.3))

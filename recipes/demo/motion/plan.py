@@ -11,19 +11,21 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .curves import Keyframes, SmoothNoise, bumps
+from .curves import Keyframes, SmoothNoise, bumps, min_jerk
 from .prosody import Events, Prosody, beat_candidates, segments
 
-__all__ = ["Style", "CONTROLS", "StyleCurves", "Plan", "make_plan", "hold_position", "rest_position"]
+__all__ = ["Style", "CONTROLS", "StyleCurves", "piecewise", "mirror_correlation", "Plan", "make_plan", "hold_position", "rest_position"]
 
 CONTROLS = ("height", "speed", "radius", "symmetry")
-V_MAX = 220.0  # peak wrist speed of one planned move (cm/s); beat strokes in mocap reach 1-3 m/s
+V_MAX = 250.0  # peak wrist speed of one planned move (cm/s); beat strokes in mocap reach 1-3 m/s
 
 
 @dataclass
 class Style:
     """Style of one utterance. Controls in [0, 1]; `drift` is the amplitude of their slow
-    variation within the utterance (periods 5-12 s)."""
+    variation within the utterance (periods 5-12 s). With `segments` (what make_motion.py
+    samples), each control also jumps to a new independent value every 2.5-6 s (its own
+    boundaries per control), so one clip shows several styles over the same kind of speech."""
 
     height: float = 0.5
     speed: float = 0.5
@@ -32,30 +34,65 @@ class Style:
     dominant: str = "right"  # "left" | "right"
     rest: str = "sides"  # "sides" | "front"
     drift: float = 0.1
+    segments: bool = False
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> Style:
-        """Independent controls, Beta(1.1, 1.1) (nearly uniform, the full range covered)."""
+        """Independent controls, Beta(1.1, 1.1) (nearly uniform, the full range covered),
+        piecewise over the utterance (`segments`)."""
         c = {k: float(np.round(rng.beta(1.1, 1.1), 4)) for k in CONTROLS}
         return cls(**c, dominant="right" if rng.random() < 0.7 else "left",
-                   rest="sides" if rng.random() < 0.6 else "front")
+                   rest="sides" if rng.random() < 0.6 else "front", drift=0.05, segments=True)
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-class StyleCurves:
-    """Style control values over time: base value + drift * sin(2 pi t / P + phase), clipped."""
+SEGMENT_S = (2.5, 6.0)  # duration range of one style segment (s)
+TRANSITION_S = 0.5  # minimum-jerk blend between two segments' values (s)
 
-    def __init__(self, style: Style, rng: np.random.Generator) -> None:
+
+def piecewise(bounds, values, t) -> np.ndarray:
+    """values[0] before bounds[0], values[i] after bounds[i - 1], blended over TRANSITION_S."""
+    t = np.asarray(t, dtype=np.float64)
+    out = np.full(t.shape, float(values[0]))
+    for i, tb in enumerate(bounds):
+        out = out + (values[i + 1] - values[i]) * min_jerk((t - tb + TRANSITION_S / 2) / TRANSITION_S)
+    return out
+
+
+class StyleCurves:
+    """Style control values over time, clipped to [0, 1]: a piecewise-constant value (one
+    segment holding the style's value, or with `style.segments` new Beta(1.1, 1.1) values every
+    2.5-6 s, blended over 0.5 s) + drift * sin(2 pi t / P + phase)."""
+
+    def __init__(self, style: Style, rng: np.random.Generator, horizon: float = 120.0) -> None:
         self.style = style
         self.period = {k: rng.uniform(5.0, 12.0) for k in CONTROLS}
         self.phase = {k: rng.uniform(0, 2 * np.pi) for k in CONTROLS}
+        self.bounds: dict[str, np.ndarray] = {}
+        self.values: dict[str, np.ndarray] = {}
+        for k in CONTROLS:
+            b, v = [], [getattr(style, k)]
+            if style.segments:
+                t = rng.uniform(*SEGMENT_S) * rng.uniform(0.3, 1.0)  # first boundary: any phase
+                while t < horizon:
+                    b.append(t)
+                    v.append(float(rng.beta(1.1, 1.1)))
+                    t += rng.uniform(*SEGMENT_S)
+            self.bounds[k], self.values[k] = np.asarray(b), np.asarray(v)
+
+    def base(self, name: str, t):
+        """The piecewise value (no drift) at times t."""
+        return piecewise(self.bounds[name], self.values[name], t)
 
     def __call__(self, name: str, t):
-        base = getattr(self.style, name)
-        v = base + self.style.drift * np.sin(2 * np.pi * np.asarray(t) / self.period[name] + self.phase[name])
+        v = self.base(name, t) + self.style.drift * np.sin(2 * np.pi * np.asarray(t) / self.period[name] + self.phase[name])
         return np.clip(v, 0.0, 1.0)
+
+    def mean(self, name: str, duration: float) -> float:
+        """Time mean of the control over [0, duration] (what an utterance 'requested')."""
+        return float(np.mean(self(name, np.linspace(0.0, duration, max(2, int(duration * 20))))))
 
 
 def hold_position(side: int, height: float, radius: float) -> np.ndarray:
@@ -81,6 +118,24 @@ class Plan:
     breath: Keyframes  # 1-D, 0 (exhaled) .. 1 (inhaled)
     beats: list[dict] = field(default_factory=list)
     phrases: list[dict] = field(default_factory=list)
+    curves: StyleCurves | None = None
+
+
+def mirror_correlation(symmetry):
+    """Symmetry control (0..1) -> the cosine between one hand's stroke direction and the
+    mirrored other's: -0.5 (partly opposed) .. 1 (mirror images); 0 at symmetry 1/3."""
+    return 1.5 * np.asarray(symmetry, dtype=np.float64) - 0.5
+
+
+def speed_beats(cands: list[tuple[float, float]], curves: StyleCurves) -> list[tuple[float, float]]:
+    """Beat candidates kept at the speed control of their time: at speed 0 strength >= 0.55
+    and >= 0.8 s apart, at speed 1 strength >= 0.2 and >= 0.35 s apart."""
+    kept: list[tuple[float, float]] = []
+    for t, st in cands:
+        sp = float(curves("speed", t))
+        if st >= 0.55 - 0.35 * sp and (not kept or t - kept[-1][0] >= 0.8 - 0.45 * sp):
+            kept.append((t, st))
+    return kept
 
 
 def _merge(segs: list[tuple[float, float]], gap: float) -> list[list[float]]:
@@ -102,10 +157,9 @@ def make_plan(pros: Prosody, style: Style, curves: StyleCurves, rng: np.random.G
     hands = {s: Keyframes(rest[s], v_max=V_MAX) for s in sides}
     up = {s: False for s in sides}
     last_end = {s: 0.0 for s in sides}
-    sp0 = style.speed
-    cands = beat_candidates(pros, min_gap=0.7 - 0.35 * sp0, threshold=0.5 - 0.25 * sp0)
+    cands = speed_beats(beat_candidates(pros, min_gap=0.3, threshold=0.2), curves)
     phrases = _merge(segments(pros), gap=0.3)
-    plan = Plan(hands, rest, [], [], Keyframes(np.array([0.3]), min_dur=0.1))
+    plan = Plan(hands, rest, [], [], Keyframes(np.array([0.3]), min_dur=0.1), curves=curves)
 
     def retract(s: int, t0: float, t_need: float) -> None:
         """Hand s finished its phrase at t0 and is next needed at t_need."""
@@ -121,15 +175,15 @@ def make_plan(pros: Prosody, style: Style, curves: StyleCurves, rng: np.random.G
 
     for _pi, (p0, p1) in enumerate(phrases):
         beats = [c for c in cands if p0 - 0.05 <= c[0] <= p1]
-        if not beats and p1 - p0 > 0.5 and rng.random() < 0.4 + 0.5 * sp0:
+        if not beats and p1 - p0 > 0.5 and rng.random() < 0.4 + 0.5 * float(curves("speed", p0)):
             a, b = int(p0 * pros.rate), int(p1 * pros.rate)
             k = a + int(np.argmax(pros.prominence[a:b]))
             beats = [(float(pros.times[k]), 0.6)]
-        sym = float(curves("symmetry", p0))
-        both = rng.random() < sym
-        active = list(sides) if both else [dom if rng.random() < 0.8 else -dom]
+        # both hands gesture with the same amplitudes (so symmetry never changes the speed);
+        # the other hand's stroke direction is the mirrored one's at cosine mirror_correlation
+        active = [dom, -dom]
         plan.phrases.append({"start": round(p0, 3), "end": round(p1, 3), "beats": len(beats),
-                             "hands": "both" if both else ("left" if active[0] == 1 else "right")})
+                             "hands": "both"})
         for b_t, b_s in beats:  # nods on prominent syllables, gestured or not
             if b_s > 0.7 or rng.random() < 0.5:
                 plan.nod_times.append(b_t - 0.03)
@@ -143,23 +197,30 @@ def make_plan(pros: Prosody, style: Style, curves: StyleCurves, rng: np.random.G
         if lateral:
             dir_l = np.array([1.0, -0.35, rng.uniform(0.0, 0.4)])
         dir_l /= np.linalg.norm(dir_l)
+        perp = rng.normal(0, 1, 3)
+        perp -= perp.dot(dir_l) * dir_l
+        perp /= max(np.linalg.norm(perp), 1e-9)
         t_first = beats[0][0] - 0.05
         for s in sides:
             if s not in active and up[s]:
                 retract(s, last_end[s], t_first + 10.0)
         for s in active:
             sp = float(curves("speed", t_first))
-            prep = 0.55 - 0.15 * sp
+            prep = 0.6 - 0.2 * sp
             if up[s]:
                 retract(s, last_end[s], t_first - 0.3 - prep)
-            d = dir_l * np.array([s, 1.0, 1.0])
             first = True
             for i, (b_t, b_s) in enumerate(beats):
                 # beat: slow lift (0.3 s), fast stroke to the apex on the onset, slower recoil
                 ta = b_t - 0.01
                 sp = float(curves("speed", ta))
-                stroke = 0.24 - 0.1 * sp
-                amp = (4.0 + 16.0 * sp) * (0.6 + 0.5 * min(b_s, 1.5))
+                stroke = 0.26 - 0.12 * sp
+                amp = (3.0 + 24.0 * sp) * (0.6 + 0.5 * min(b_s, 1.5))
+                d_l = dir_l
+                if s != dom:
+                    c = float(mirror_correlation(curves("symmetry", ta)))
+                    d_l = c * dir_l + np.sqrt(max(0.0, 1.0 - c * c)) * perp
+                d = d_l * np.array([s, 1.0, 1.0])
                 hold = hold_position(s, float(curves("height", ta)), float(curves("radius", ta)))
                 hold = hold + jit * np.array([s, 1.0, 1.0]) + rng.normal(0, 1.0, 3)
                 pre, apex = hold - 0.4 * amp * d, hold + 0.6 * amp * d
@@ -173,9 +234,9 @@ def make_plan(pros: Prosody, style: Style, curves: StyleCurves, rng: np.random.G
                 if hands[s].move(ta - stroke, ta, apex) and s == active[0]:
                     plan.beats.append({"t": round(ta, 3), "strength": round(b_s, 3), "amp_cm": round(amp, 2)})
                 # recoil to the hold, cut short when the next beat's lift must start
-                rec_end = ta + 0.04 + (0.45 - 0.1 * sp)
+                rec_end = ta + 0.04 + (0.5 - 0.15 * sp)
                 if i + 1 < len(beats):
-                    rec_end = min(rec_end, beats[i + 1][0] - 0.01 - (0.24 - 0.1 * sp) - 0.2)
+                    rec_end = min(rec_end, beats[i + 1][0] - 0.01 - (0.26 - 0.12 * sp) - 0.2)
                 hands[s].move(ta + 0.04, rec_end, hold)
             if first:
                 continue
