@@ -5,7 +5,7 @@
 #
 #   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-gesture export evaluate
 #                                               (and train-tts-attention: the previous default TTS, for comparison)
-#   TTS_STEPS=20000 GESTURE_STEPS=8000 bash recipes/demo/build.sh train-tts
+#   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 PY=.venv/bin/python
@@ -17,7 +17,7 @@ HOURS=${HOURS:-2}
 TTS_STEPS=${TTS_STEPS:-7000}  # the shipped model's step
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
 ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
-GESTURE_STEPS=${GESTURE_STEPS:-8000}  # the shipped gesture model's step (about 72 min on one thread)
+GESTURE_STEPS=${GESTURE_STEPS:-10000}  # the shipped gesture model's step (about 90 min on one thread)
 GESTURE_HOLDOUT=${GESTURE_HOLDOUT:-40}
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 
