@@ -51,13 +51,15 @@ def test_train_export_and_evaluate(tmp_path):
     assert s["good"]["hellinger_all_joints"] < s["still"]["hellinger_all_joints"]
     assert s["good"]["fgd"] < s["still"]["fgd"]
     assert s["still"]["jerk_mean"] < s["reference"]["jerk_mean"]
+    pk = s["still"]["hand_peak_velocity"]
+    assert pk["n"] == 3 and pk["min"] <= pk["mean"] <= pk["max"] < s["good"]["hand_peak_velocity"]["mean"]
     adh = s["styled"]["style_adherence"]["speed"]
     assert adh["n"] == 5 and adh["pearson_r"] > 0.9
     assert s["styled"]["diversity"] > 0 and s["styled"]["diversity_inputs"] == 1
     for png in ("hand_speed.png", "gesture_space.png", "style_response.png"):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
     md = (out / "report.md").read_text()
-    assert "| still |" in md and "Style adherence" in md
+    assert "| still |" in md and "Style adherence" in md and "hand peak velocity" in md
 
 
 def test_bad_inputs_are_one_line_errors(tmp_path):

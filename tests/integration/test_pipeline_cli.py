@@ -117,6 +117,12 @@ def test_tts_and_gesture_and_render_commands(models, tmp_path):
     assert r.exit_code == 0, r.output
     _synchronous(tmp_path / "rec.flac", tmp_path / "g" / "rec.bvh")
     assert (tmp_path / "g" / "rec.mp4").exists()
+    # a physical value beyond the training range is clamped, and the JSON says so
+    r = _run("gesture", tmp_path / "rec.flac", "-o", tmp_path / "p", "--models", models, "--no-video",
+             "--style-units", "physical", "--style", "height=1000000")
+    assert r.exit_code == 0, r.output
+    st = json.loads((tmp_path / "p" / "rec.json").read_text())["style"]
+    assert st["clamped_from"] == {"height": 1000000.0} and st["values"]["height"] < 1000.0
     r = _run("render", tmp_path / "g" / "rec.bvh", "--audio", tmp_path / "rec.flac", "-o", tmp_path / "r.mp4")
     assert r.exit_code == 0, r.output
     assert (tmp_path / "r.mp4").stat().st_size > 1000

@@ -44,6 +44,15 @@ def test_joint_speeds_and_histogram_hand_computed():
     np.testing.assert_allclose(edges, np.arange(6) * 0.05)
 
 
+def test_hand_peak_velocities_per_clip():
+    a = np.zeros((5, 3, 3))
+    a[:, 1, 0] = [0, 1, 3, 4, 4]  # joint 1 moves 1, 2, 1, 0 units per frame
+    b = np.zeros((4, 3, 3))
+    b[:, 2, 1] = [0, 0, 5, 5]  # joint 2 jumps 5 units once
+    b[:, 0, 2] = [0, 9, 0, 9]  # joint 0 (not a hand) is ignored
+    assert gm.hand_peak_velocities([a, b], 20.0, (1, 2)).tolist() == [40.0, 100.0]
+
+
 def test_hellinger():
     rng = np.random.default_rng(0)
     h = rng.random(20)

@@ -72,3 +72,30 @@ def test_style_inputs_and_errors(gm):
         gm.sample(wav, 16000, style={"height": 1.5})
     assert gm.style_names == ["height", "speed", "radius", "symmetry"] and gm.fps == 20.0
     assert gm.sample(np.zeros(0, np.float32), 16000).shape[1] == 0
+
+
+def test_physical_style_is_clamped_to_the_training_range(gm):
+    # identity quantile table: the physical range is 0..1; beyond it the ends are used
+    used, clamped = gm.clamp_style({"height": 7.0, "speed": -2.0, "radius": 0.25}, "physical")
+    assert used == {"height": 1.0, "speed": 0.0, "radius": 0.25} and clamped == {"height": 7.0, "speed": -2.0}
+    wav = _wav(1.0, 16000)
+    far = gm.sample(wav, 16000, seed=0, style={"height": 7.0, "speed": -2.0}, style_units="physical")
+    edge = gm.sample(wav, 16000, seed=0, style={"height": 1.0, "speed": 0.0}, style_units="physical")
+    assert np.array_equal(far, edge)
+    assert gm.clamp_style({"height": 0.3}) == ({"height": 0.3}, {})
+    with pytest.raises(InputError, match="height.*0..1"):
+        gm.clamp_style({"height": 1.5})
+    with pytest.raises(InputError, match="unknown style 'size'"):
+        gm.clamp_style({"size": 1.0}, "physical")
+
+
+def test_smoothing_filters_over_time_only(gm):
+    wav = _wav(2.0, 16000)
+    raw = gm.sample(wav, 16000, seed=4, temperature=1.0, smoothing=0.0)
+    sm = gm.sample(wav, 16000, seed=4, temperature=1.0, smoothing=1.0)
+    assert sm.shape == raw.shape == (1, 40, raw.shape[2])
+    jerk = [float(np.abs(np.diff(x[0], 3, axis=0)).mean()) for x in (raw, sm)]
+    assert jerk[1] < 0.5 * jerk[0]
+    assert np.allclose(sm.mean(1), raw.mean(1), atol=0.1 * raw.std())  # a low-pass keeps the level
+    with pytest.raises(InputError, match="smoothing"):
+        gm.sample(wav, 16000, smoothing=-1.0)

@@ -22,8 +22,9 @@ StyleUnits = Annotated[str, typer.Option(
     "--style-units", help="quantile (0-1 of training data) or physical.")]
 StyleCurve = Annotated[Optional[Path], typer.Option(
     "--style-curve", help="CSV: time,<control>... (time-varying style).")]
-Temperature = Annotated[float, typer.Option(
-    "--temperature", help="Gesture sampling temperature (0 = zero latent).")]
+Temperature = Annotated[Optional[float], typer.Option(
+    "--temperature", help="Gesture sampling temperature (0 = zero latent; default: the measured "
+    "default, docs/gesture.md).")]
 Seed = Annotated[int, typer.Option("--seed", help="Random seed (sample i uses seed + i).")]
 Samples = Annotated[int, typer.Option("--samples", help="Number of gesture samples for the one speech.")]
 Breaths = Annotated[str, typer.Option("--breaths", help="marked | auto | none")]
@@ -56,4 +57,6 @@ def synthesis_options(**flags):
 
     if "no_video" in flags:
         flags["video"] = not flags.pop("no_video")
+    if flags.get("temperature", 0.0) is None:  # not given: SynthesisOptions' default
+        flags.pop("temperature")
     return SynthesisOptions(**flags)

@@ -39,7 +39,7 @@ def synth(
     style: params.Style = None,
     style_units: params.StyleUnits = "quantile",
     style_curve: params.StyleCurve = None,
-    temperature: params.Temperature = 1.0,
+    temperature: params.Temperature = None,
     seed: params.Seed = 0,
     samples: params.Samples = 1,
     breaths: params.Breaths = "marked",
@@ -97,7 +97,7 @@ def gesture_cmd(
     style: params.Style = None,
     style_units: params.StyleUnits = "quantile",
     style_curve: params.StyleCurve = None,
-    temperature: params.Temperature = 1.0,
+    temperature: params.Temperature = None,
     seed: params.Seed = 0,
     samples: params.Samples = 1,
     models: params.Models = None,
@@ -187,4 +187,4 @@ def demo(output: Path = typer.Option(Path("demo_out"), "-o", "--output")) -> Non
         typer.echo(format_report(environment_report()))
         typer.echo("default models are not installed yet: see recipes/demo/README.md")
         return
-    run_synth(DEMO_TEXT, output, "demo", params.synthesis_options(temperature=0.8))
+    run_synth(DEMO_TEXT, output, "demo", params.synthesis_options())

@@ -29,7 +29,7 @@ import numpy as np
 from text2behaviour.core.errors import InputError, MotionError
 
 __all__ = ["Clip", "load_clips", "resample_positions", "acceleration", "jerk", "joint_speeds",
-           "speed_histogram", "hellinger", "diversity", "sample_groups", "adherence",
+           "speed_histogram", "hand_peak_velocities", "hellinger", "diversity", "sample_groups", "adherence",
            "GENEA2020_BIN_WIDTH"]
 
 GENEA2020_BIN_WIDTH = 0.05  # units per frame
@@ -122,6 +122,12 @@ def joint_speeds(pos: np.ndarray, fps: float | None = None) -> np.ndarray:
     p = _check(pos, 2, "speed")
     v = np.linalg.norm(np.diff(p, axis=0), axis=-1)
     return v * fps if fps is not None else v
+
+
+def hand_peak_velocities(clips: list[np.ndarray], fps: float, hands: tuple[int, int]) -> np.ndarray:
+    """Per clip (each (T, J, 3)), the largest speed of either hand joint (units/s): how fast the
+    strokes of each of N samples get (the seed's 'hand peak velocities')."""
+    return np.array([float(joint_speeds(_check(c, 2, "peak velocity")[:, list(hands)], fps).max()) for c in clips])
 
 
 def speed_histogram(speeds: np.ndarray, bin_width: float = GENEA2020_BIN_WIDTH,

@@ -41,8 +41,11 @@ def set_metrics(clips: list[gm.Clip], bin_width: float) -> dict[str, Any]:
     li, ri = _hands(ok[0])
     hist, _ = gm.speed_histogram(sp, bin_width)
     hand_hist, _ = gm.speed_histogram(sp[:, [li, ri]], bin_width)
+    peaks = gm.hand_peak_velocities([c.positions for c in ok], fps, (li, ri))
     return {"files": len(clips), "frames": int(frames.sum()), "seconds": float(frames.sum() / fps),
             "acceleration_mean": float(acc.mean()), "jerk_mean": float(jer.mean()),
+            "hand_peak_velocity": {"mean": float(peaks.mean()), "sd": float(peaks.std()),
+                                   "min": float(peaks.min()), "max": float(peaks.max()), "n": int(peaks.size)},
             "acceleration_per_joint": dict(zip(ok[0].joints, acc.round(4).tolist(), strict=True)),
             "jerk_per_joint": dict(zip(ok[0].joints, jer.round(4).tolist(), strict=True)),
             "_hist": hist, "_hand_hist": hand_hist, "_hand_speed": sp[:, [li, ri]].ravel() * fps}
@@ -181,12 +184,13 @@ def format_gesture_report(r: dict[str, Any]) -> str:
     has_fgd = any("fgd" in s for s in r["systems"].values())
     lines = ["# Gesture evaluation", "", f"Reference: `{r['reference']}`; all sets at {r['fps']:g} fps; speed "
              f"histograms with bins of {r['bin_width']:g} {r['speed_unit']} (GENEA 2020 convention).", "",
-             "| set | files | seconds | accel (u/s²) | jerk (u/s³) | Hellinger all | Hellinger hands |"
-             + (" FGD |" if has_fgd else "") + " diversity |",
-             "|---|---|---|---|---|---|---|" + ("---|" if has_fgd else "") + "---|"]
+             "| set | files | seconds | accel (u/s²) | jerk (u/s³) | hand peak velocity (u/s), mean ± sd over files"
+             " | Hellinger all | Hellinger hands |" + (" FGD |" if has_fgd else "") + " diversity |",
+             "|---|---|---|---|---|---|---|---|" + ("---|" if has_fgd else "") + "---|"]
     for n, s in r["systems"].items():
+        pk = s.get("hand_peak_velocity") or {}
         lines.append(f"| {n} | {s['files']} | {s['seconds']:.1f} | {s['acceleration_mean']:.1f} | "
-                     f"{s['jerk_mean']:.1f} | "
+                     f"{s['jerk_mean']:.1f} | {_f(pk.get('mean'), 1)} ± {_f(pk.get('sd'), 1)} | "
                      f"{_f(s['hellinger_all_joints'])} | {_f(s['hellinger_hands'])} |"
                      + (f" {_f(s.get('fgd'), 2)} |" if has_fgd else "") + f" {_f(s.get('diversity'), 2)} |")
     rows = [(n, c, a) for n, s in r["systems"].items() for c, a in (s.get("style_adherence") or {}).items()]

@@ -26,6 +26,7 @@ from text2behaviour.gesture.control import (
     silence_features,
     speech_features,
 )
+from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATURE
 from text2behaviour.gesture.meta import GestureMeta
 from text2behaviour.gesture.model import MoGlow, MoGlowConfig
 from text2behaviour.gesture.representation import (
@@ -36,7 +37,7 @@ from text2behaviour.gesture.representation import (
 from text2behaviour.gesture.skeleton import Skeleton
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
 
-__all__ = ["GestureModel", "default_meta", "latents"]
+__all__ = ["GestureModel", "default_meta", "latents", "DEFAULT_TEMPERATURE"]
 
 
 def default_meta(cfg: MoGlowConfig, skeleton: Skeleton, fps: float = 20.0,
@@ -126,6 +127,26 @@ class GestureModel:
         return cls(model, meta, device)
 
     # ------------------------------------------------------------------ style
+    def clamp_style(self, style: dict[str, float] | None, units: str = "quantile") -> tuple[dict[str, float], dict]:
+        """The style values sampling uses: physical values clamped to the training range (the
+        quantile table's ends); quantiles as given. Returns (values, {name: requested} of the
+        clamped ones). Unknown names and quantiles outside 0..1 raise InputError."""
+        out, clamped = {}, {}
+        for name, v in (style or {}).items():
+            if name not in self.style_names:
+                raise InputError(f"unknown style {name!r}; this model knows: {', '.join(self.style_names) or '(none)'}")
+            v = float(v)
+            if units == "physical":
+                row = self.quantiles.values[self.style_names.index(name)]
+                c = float(np.clip(v, row.min(), row.max()))
+                if c != v:
+                    clamped[name] = v
+                v = c
+            elif not (np.isfinite(v) and 0.0 <= v <= 1.0):
+                raise InputError(f"style {name!r}: quantiles must lie in 0..1, got {v:.3g}")
+            out[name] = v
+        return out, clamped
+
     def _style_inputs(self, n: int, style: dict[str, float] | None, units: str,
                       curve: dict[str, np.ndarray] | None) -> np.ndarray:
         if units not in ("quantile", "physical"):
@@ -160,10 +181,12 @@ class GestureModel:
 
     def sample(self, wav: np.ndarray, sr: int, style: dict[str, float] | None = None,
                style_units: str = "quantile", style_curve: dict[str, np.ndarray] | None = None,
-               temperature: float = 1.0, seed: int = 0, n_samples: int = 1,
-               num_threads: int | None = 1) -> np.ndarray:
+               temperature: float = DEFAULT_TEMPERATURE, seed: int = 0, n_samples: int = 1,
+               num_threads: int | None = 1, smoothing: float = DEFAULT_SMOOTHING) -> np.ndarray:
         """Waveform -> (n_samples, round(len(wav)/sr*fps), D) float32 representation features
-        (pass one sample to to_bvh). temperature scales the latent (0: the zero latent).
+        (pass one sample to to_bvh). temperature scales the latent (0: the zero latent);
+        smoothing > 0 filters the sampled features over time with a zero-phase Gaussian of that
+        standard deviation in frames (edges: the end frames repeated).
 
         num_threads: torch CPU threads for the streaming loop, restored afterwards. Per-frame
         ops are tiny, so more threads gain nothing and, on a loaded machine, cost up to 50x
@@ -174,7 +197,8 @@ class GestureModel:
             old = torch.get_num_threads()
             torch.set_num_threads(num_threads)
             try:
-                return self.sample(wav, sr, style, style_units, style_curve, temperature, seed, n_samples, None)
+                return self.sample(wav, sr, style, style_units, style_curve, temperature, seed, n_samples, None,
+                                   smoothing)
             finally:
                 torch.set_num_threads(old)
 
@@ -182,6 +206,8 @@ class GestureModel:
             raise InputError(f"n_samples must be >= 1, got {n_samples}")
         if not temperature >= 0:
             raise InputError(f"temperature must be >= 0, got {temperature}")
+        if not smoothing >= 0:
+            raise InputError(f"smoothing must be >= 0 frames, got {smoothing}")
         wav = np.asarray(wav, dtype=np.float32)
         if not sr > 0:
             raise InputError(f"sample rate must be positive, got {sr}")
@@ -197,7 +223,12 @@ class GestureModel:
             out = self.model.generate(
                 torch.from_numpy(z).to(dev), torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev),
                 torch.from_numpy(st).to(dev) if c.style_dim else None)
-        return self.pose_stats.denormalize(out.cpu().numpy()).astype(np.float32)
+        out = out.cpu().numpy()
+        if smoothing > 0 and n > 1:
+            from scipy.ndimage import gaussian_filter1d
+
+            out = gaussian_filter1d(out.astype(np.float64), smoothing, axis=1, mode="nearest")
+        return self.pose_stats.denormalize(out).astype(np.float32)
 
     def to_bvh(self, sample: np.ndarray) -> BVH:
         """(frames, D) sample -> full-skeleton BVH at self.fps (unmodelled joints at rest)."""

@@ -18,8 +18,10 @@ from typing import Any
 
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.spectral import is_griffin_lim
+from text2behaviour.gesture.defaults import DEFAULT_TEMPERATURE
 
-__all__ = ["MODES", "STYLE_UNITS", "ITEM_OPTIONS", "SynthesisOptions", "item_options", "read_text"]
+__all__ = ["MODES", "STYLE_UNITS", "ITEM_OPTIONS", "DEFAULT_TEMPERATURE", "SynthesisOptions", "item_options",
+           "read_text"]
 
 MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
@@ -41,12 +43,15 @@ class SynthesisOptions:
     style: dict[str, float] = field(default_factory=dict)
     style_units: str = "quantile"  # quantile | physical
     style_curve: Path | None = None
-    temperature: float = 1.0  # gesture sampling temperature (0 = zero latent)
+    temperature: float = DEFAULT_TEMPERATURE  # gesture sampling temperature (0 = zero latent)
     seed: int = 0
     samples: int = 1  # gesture samples for the one speech
     vocoder: str = "griffinlim"  # griffinlim | hifigan | PATH
     video: bool = True  # write the mp4 preview
     fps: float | None = None  # frame rate of the written motion (None: the gesture model's)
+    # physical style values beyond the model's training range -> the requests (the style holds
+    # the clamped values; set by Synthesizer.resolve)
+    clamped_from: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from text2behaviour.pipeline.style import parse_style
@@ -96,7 +101,8 @@ class SynthesisOptions:
     def style_record(self) -> dict[str, Any]:
         """The `style` entry of the output JSON."""
         return {"values": dict(self.style), "units": self.style_units,
-                "curve": str(self.style_curve) if self.style_curve else None}
+                "curve": str(self.style_curve) if self.style_curve else None,
+                **({"clamped_from": dict(self.clamped_from)} if self.clamped_from else {})}
 
     def to_record(self) -> dict[str, Any]:
         """All options as JSON-ready values (the `options` entry of the output JSON)."""

@@ -128,7 +128,7 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
     """Gesture for a recording: NAME.bvh (+ NAME_2.bvh ...), NAME.mp4 with the audio, NAME.json last."""
     out = ensure_dir(out_dir)
     name = safe_name(name)
-    opts = options or SynthesisOptions()
+    opts = synth.resolve(options)
     g = synth.gesture_model
     bvhs = motion_bvhs(g, motions, opts.fps, audio_s)
     paths = write_motion(bvhs, out, name)

@@ -185,11 +185,19 @@ class Synthesizer:
             raise IncompatibleError(f"gesture model returned {motions.shape[1]} frames, expected {expected}")
         return motions
 
+    def resolve(self, options: SynthesisOptions | None = None) -> SynthesisOptions:
+        """The options as the gesture model uses them: physical style values clamped to its
+        training range (the requests kept in `clamped_from`); InputError for unknown styles
+        and quantiles outside 0..1."""
+        o = options or SynthesisOptions()
+        self._need("gesture")
+        used, clamped = self.gesture_model.clamp_style(o.style, o.style_units)
+        return o.replace(style=used, clamped_from={**o.clamped_from, **clamped}) if clamped else o
+
     def synthesize(self, text: str, options: SynthesisOptions | None = None) -> SynthesisResult:
         """Text -> speech + options.samples gesture samples driven by that speech."""
-        o = options or SynthesisOptions()
+        o = self.resolve(options)
         speech = self.speak(text, o)
-        self._need("gesture")
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
             short = int(np.ceil(speech.sample_rate / fps)) - len(speech.wav)

@@ -1,0 +1,12 @@
+"""Defaults shared by gesture inference and the user-facing options (no heavy imports, so the
+CLI can read them at start-up)."""
+
+__all__ = ["DEFAULT_TEMPERATURE", "DEFAULT_SMOOTHING"]
+
+# Sampling temperature unless one is given (GestureModel.sample, Synthesizer, CLI, batch):
+# chosen by measurement so that the shipped model's hand speed and jerk on unseen speech lie
+# within 15 % of the training motion's (benchmarks/style_adherence.py --temperatures, docs/gesture.md)
+DEFAULT_TEMPERATURE = 1.0
+# Output smoothing: the standard deviation (in frames) of a zero-phase Gaussian over time applied
+# to the sampled pose features (0: none); removes the frame-to-frame jitter of free-running flows
+DEFAULT_SMOOTHING = 0.0
