@@ -217,6 +217,12 @@ def main(argv=None) -> int:
         for n, r in alone.items():
             _print(f"| {n} | {r['spearman']:.2f} | " + " / ".join(f"{r['mean'][q]:.2f}" for q in LEVELS)
                   + f" | {r['calibration_error']:.2f} | {r['jerk_ratio']:.2f} | {r['hellinger_ratio']:.2f} |")
+        med = [r["quality"][0.5] for r in alone.values()]  # every control at the median = the default output
+        sp, jk = np.mean([m["hand_speed"] for m in med]), np.mean([m["jerk"] for m in med])
+        res["default_output"] = {"hand_speed": sp, "jerk": jk, "speed_ratio": sp / ref.speed.mean(),
+                                 "jerk_ratio": jk / ref.jerk.mean()}
+        _print(f"\ndefault output (all controls at the median): hand speed {sp:.1f} cm/s "
+               f"({sp / ref.speed.mean():.2f} x training), jerk {jk:.0f} cm/s^3 ({jk / ref.jerk.mean():.2f} x training)")
         if "pairs" not in a.skip:
             res["pairs"] = run_pairs(g, wavs[:4], kw, a.samples)
             _print("\n| two controls at once | Spearman each |\n|---|---|")
