@@ -8,5 +8,7 @@ __all__ = ["DEFAULT_TEMPERATURE", "DEFAULT_SMOOTHING"]
 # within 15 % of the training motion's (benchmarks/style_adherence.py --temperatures, docs/gesture.md)
 DEFAULT_TEMPERATURE = 1.0
 # Output smoothing: the standard deviation (in frames) of a zero-phase Gaussian over time applied
-# to the sampled pose features (0: none); removes the frame-to-frame jitter of free-running flows
-DEFAULT_SMOOTHING = 0.0
+# to the sampled pose features (0: none); removes the frame-to-frame jitter of free-running flows.
+# No temperature alone meets the 15 % target (the jerk stays 3.9-8x the training motion's);
+# T = 1.0 with 1 frame of smoothing does (docs/gesture.md, "Default temperature and smoothing")
+DEFAULT_SMOOTHING = 1.0
