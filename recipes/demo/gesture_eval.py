@@ -24,6 +24,7 @@ from text2behaviour.core.audio import read_audio
 from text2behaviour.core.io import ensure_dir
 from text2behaviour.evaluation.gesture_report import evaluate_gesture, format_gesture_report
 from text2behaviour.gesture.bvh import write_bvh
+from text2behaviour.pipeline.options import SynthesisOptions
 from text2behaviour.pipeline.synthesizer import Synthesizer
 
 
@@ -47,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         parts = line.split("|")
         text[parts[0]] = parts[-1]
     s = Synthesizer.load(a.models)
+    opts = SynthesisOptions(seed=0, samples=a.samples, video=False)  # the default temperature and smoothing
     g = s.gesture_model
     ref = ensure_dir(a.out / "reference")
     train = sorted((a.data / "gesture").glob("*.bvh"))
@@ -59,10 +61,10 @@ def main(argv: list[str] | None = None) -> int:
     natural += [(p.stem, p) for p in a.extra_wav]
     for uid, path in natural:
         wav, sr = read_audio(path)
-        for i, m in enumerate(s.gesture(wav, sr, seed=0, n_samples=a.samples)):
+        for i, m in enumerate(s.gesture(wav, sr, opts)):
             write_bvh(nat / _name(uid, i), g.to_bvh(m))
     for uid in held:
-        r = s.synthesize(text[uid], seed=0, n_samples=a.samples)
+        r = s.synthesize(text[uid], opts)
         for i, m in enumerate(r.motions):
             write_bvh(syn / _name(uid, i), g.to_bvh(m))
     rep = evaluate_gesture(ref, [nat, syn], a.out / "report")
