@@ -1,7 +1,8 @@
 """Style adherence of a gesture model on unseen speech, measured independently of the model's
 own style code (text2behaviour/evaluation/style_measure.py), against issue 14's targets.
 
-    nice -n 10 .venv/bin/python benchmarks/style_adherence.py --model text2behaviour/assets/models/gesture-demo.safetensors \
+    nice -n 10 .venv/bin/python benchmarks/style_adherence.py \
+        --model text2behaviour/assets/models/gesture-demo.safetensors \
         --speech data/demo/speech --ids data/demo/gesture-heldout.txt --train data/demo/gesture [--json out.json]
     ... --temperatures 0.5,0.6,0.7,0.8,1.0     # only the temperature sweep (hand speed, jerk vs training)
 
@@ -161,8 +162,9 @@ def run_temperatures(g, wavs, ref, temps, smoothings, n_samples):
                 spd.append(s)
                 jrk.append(j)
         spd, jrk = np.concatenate(spd), np.concatenate(jrk)
-        out[f"{t:g}/{sig:g}"] = {"temperature": t, "smoothing": sig, "hand_speed": float(spd.mean()), "jerk": float(jrk.mean()),
-                  "speed_ratio": float(spd.mean() / ref.speed.mean()), "jerk_ratio": float(jrk.mean() / ref.jerk.mean()),
+        out[f"{t:g}/{sig:g}"] = {"temperature": t, "smoothing": sig, "hand_speed": float(spd.mean()),
+                                 "jerk": float(jrk.mean()), "speed_ratio": float(spd.mean() / ref.speed.mean()),
+                                 "jerk_ratio": float(jrk.mean() / ref.jerk.mean()),
                   "hellinger": hellinger(hist(spd), ref.hist)}
     return out
 
@@ -195,22 +197,26 @@ def main(argv=None) -> int:
     _print(f"model {a.model}  ({len(wavs)} unseen recordings, {secs:.1f} s; reference: {ref.clips} training clips, "
           f"hand speed {ref.speed.mean():.1f} cm/s, jerk {ref.jerk.mean():.0f} cm/s^3)")
     res: dict = {"model": str(a.model), "recordings": [str(p) for p in paths], "seconds": secs,
-                 "reference": {"clips": ref.clips, "hand_speed": float(ref.speed.mean()), "jerk": float(ref.jerk.mean())}}
+                 "reference": {"clips": ref.clips, "hand_speed": float(ref.speed.mean()),
+                               "jerk": float(ref.jerk.mean())}}
     if a.temperatures:
         temps = [float(x) for x in a.temperatures.split(",")]
         res["temperatures"] = run_temperatures(g, wavs, ref, temps, [float(x) for x in a.smoothings.split(",")],
                                                a.samples)
-        _print("| temperature / smoothing (frames) | hand speed (cm/s) | / training | jerk (cm/s^3) | / training | Hellinger |")
+        _print("| temperature / smoothing (frames) | hand speed (cm/s) | / training | jerk (cm/s^3) | / training "
+               "| Hellinger |")
         _print("|---|---|---|---|---|---|")
         for t, r in res["temperatures"].items():
-            _print(f"| {t} | {r['hand_speed']:.1f} | {r['speed_ratio']:.2f} | {r['jerk']:.0f} | {r['jerk_ratio']:.2f} | "
+            _print(f"| {t} | {r['hand_speed']:.1f} | {r['speed_ratio']:.2f} | {r['jerk']:.0f} | "
+                   f"{r['jerk_ratio']:.2f} | "
                   f"{r['hellinger']:.3f} |")
     else:
         kw = {"temperature": DEFAULT_TEMPERATURE if a.temperature is None else a.temperature,
               "smoothing": DEFAULT_SMOOTHING if a.smoothing is None else a.smoothing}
         res.update(kw)
         res["alone"] = alone = run_alone(g, wavs, ref, kw, a.samples)
-        _print(f"temperature {kw['temperature']:g}, smoothing {kw['smoothing']:g} frames, {a.samples} samples per setting\n")
+        _print(f"temperature {kw['temperature']:g}, smoothing {kw['smoothing']:g} frames, "
+               f"{a.samples} samples per setting\n")
         _print("| control | Spearman | realised mean at q = " + " / ".join(f"{q:g}" for q in LEVELS)
               + " | calibration error (max over q) | jerk ratio | Hellinger ratio |")
         _print("|---|---|---|---|---|---|")
@@ -222,7 +228,8 @@ def main(argv=None) -> int:
         res["default_output"] = {"hand_speed": sp, "jerk": jk, "speed_ratio": sp / ref.speed.mean(),
                                  "jerk_ratio": jk / ref.jerk.mean()}
         _print(f"\ndefault output (all controls at the median): hand speed {sp:.1f} cm/s "
-               f"({sp / ref.speed.mean():.2f} x training), jerk {jk:.0f} cm/s^3 ({jk / ref.jerk.mean():.2f} x training)")
+               f"({sp / ref.speed.mean():.2f} x training), jerk {jk:.0f} cm/s^3 "
+               f"({jk / ref.jerk.mean():.2f} x training)")
         if "pairs" not in a.skip:
             res["pairs"] = run_pairs(g, wavs[:4], kw, a.samples)
             _print("\n| two controls at once | Spearman each |\n|---|---|")

@@ -54,11 +54,17 @@ def generate_from_prosody(pros: Prosody, fps: float, style: Style | None, seed: 
     m = _assemble(sk, plan, t, rng)
     info = {"style": style.to_dict(), "fps": fps,
             "requested_mean": {k: round(curves.mean(k, pros.duration), 4) for k in CONTROLS},
-            "segments": {k: [[round(float(b), 3) for b in curves.bounds[k] if b < pros.duration],
-                             [round(float(v), 4) for v in curves.values[k][:1 + int((curves.bounds[k] < pros.duration).sum())]]]
-                         for k in CONTROLS}, "frames": n, "duration_s": round(pros.duration, 4),
+            "segments": {k: _segments(curves, k, pros.duration) for k in CONTROLS},
+            "frames": n, "duration_s": round(pros.duration, 4),
             "phrases": plan.phrases, "beats": plan.beats, "nods": len(plan.nod_times)}
     return BVH(sk, 1.0 / fps, m), info
+
+
+def _segments(curves: StyleCurves, k: str, duration: float) -> list[list[float]]:
+    """[boundaries, values] of control k's segments within the utterance."""
+    inside = curves.bounds[k] < duration
+    return [[round(float(b), 3) for b in curves.bounds[k][inside]],
+            [round(float(v), 4) for v in curves.values[k][: 1 + int(inside.sum())]]]
 
 
 def _set(sk, m: np.ndarray, joint: str, zxy: np.ndarray) -> None:

@@ -14,7 +14,8 @@ import numpy as np
 from .curves import Keyframes, SmoothNoise, bumps, min_jerk
 from .prosody import Events, Prosody, beat_candidates, segments
 
-__all__ = ["Style", "CONTROLS", "StyleCurves", "piecewise", "mirror_correlation", "Plan", "make_plan", "hold_position", "rest_position"]
+__all__ = ["Style", "CONTROLS", "StyleCurves", "piecewise", "mirror_correlation", "Plan", "make_plan", "hold_position",
+           "rest_position"]
 
 CONTROLS = ("height", "speed", "radius", "symmetry")
 V_MAX = 250.0  # peak wrist speed of one planned move (cm/s); beat strokes in mocap reach 1-3 m/s
@@ -87,7 +88,8 @@ class StyleCurves:
         return piecewise(self.bounds[name], self.values[name], t)
 
     def __call__(self, name: str, t):
-        v = self.base(name, t) + self.style.drift * np.sin(2 * np.pi * np.asarray(t) / self.period[name] + self.phase[name])
+        wave = np.sin(2 * np.pi * np.asarray(t) / self.period[name] + self.phase[name])
+        v = self.base(name, t) + self.style.drift * wave
         return np.clip(v, 0.0, 1.0)
 
     def mean(self, name: str, duration: float) -> float:
