@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from text2behaviour.gesture.bvh import read_bvh
+from text2behaviour.gesture.defaults import DEFAULT_TEMPERATURE
 
 GUIDE = Path(__file__).resolve().parents[2] / "docs" / "USER_GUIDE.md"
 BLOCKS = re.findall(r"^```python\n(.*?)^```", GUIDE.read_text(encoding="utf-8"), re.S | re.M)
@@ -26,5 +27,5 @@ def test_guide_python_block_runs(i, tmp_path, monkeypatch, capsys):
         b = read_bvh(tmp_path / "out" / "hello.bvh")
         assert b.fps == pytest.approx(30) and b.n_frames == round(rec["durations"]["audio_s"] * 30)
         assert (tmp_path / "out" / "hello.json").is_file() and (tmp_path / "out" / "hello.mp4").is_file()
-        assert rec["temperature"] == 1.0 and rec["seeds"] == [1, 2]
+        assert rec["temperature"] == DEFAULT_TEMPERATURE and rec["seeds"] == [1, 2]
     assert capsys.readouterr().out.strip()
