@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from text2behaviour.core.errors import InputError
-from text2behaviour.pipeline.options import MODES, STYLE_UNITS
+from text2behaviour.pipeline.options import MODES, STYLE_UNITS, SynthesisOptions
 
 __all__ = ["ServeConfig", "HTTPError", "JobQueue", "Slot", "parse_request", "parse_style"]
 
@@ -84,7 +84,7 @@ def parse_request(d: Any, cfg: ServeConfig, style_names: list[str]) -> dict[str,
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
         raise HTTPError(422, f"seed must be an integer from 0 to 2^31 - 1, got {seed!r}", "seed")
     out = {"text": text, "seed": seed, "style": parse_style(d.get("style"), style_names),
-           "temperature": _number(d, "temperature", 1.0, 0.0, cfg.max_temperature),
+           "temperature": _number(d, "temperature", SynthesisOptions.temperature, 0.0, cfg.max_temperature),
            "pace": _number(d, "pace", 1.0, 0.25, 4.0)}
     for name, ok in (("breaths", MODES), ("fillers", MODES), ("style_units", STYLE_UNITS)):
         v = d.get(name, ok[0])
