@@ -1,7 +1,15 @@
-"""Stick-figure preview video of a skeleton, with the audio muxed in by ffmpeg."""
+"""Stick-figure preview video of a skeleton, with the audio muxed in by ffmpeg.
+
+Frames are rasterised directly with Pillow (no plotting library) and piped to ffmpeg as raw
+RGB. The picture: a white square view of the skeleton seen from 25 degrees to the side (see
+`project`), bones as round-capped dark-blue strokes, joints as red dots, a grey ground line at
+the lowest point of the motion, the title top left and the clock (seconds) top right. The view
+is fixed for the whole clip: the motion's 2-D bounding box, centred, with 20 % margin.
+"""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import subprocess
@@ -12,7 +20,17 @@ import numpy as np
 from text2behaviour.core.errors import DependencyError, InputError
 from text2behaviour.core.io import atomic_path
 
-__all__ = ["render_stick_figure", "project"]
+__all__ = ["render_stick_figure", "project", "StickFigureCanvas"]
+
+BONE_RGB = (0x1F, 0x4E, 0x79)
+JOINT_RGB = (0xC0, 0x39, 0x2B)
+GROUND_RGB = (0x99, 0x99, 0x99)
+TEXT_RGB = (0, 0, 0)
+WHITE_RGB = (255, 255, 255)
+# Sizes in pixels for a 480-pixel frame (they scale with the frame's shorter side): the
+# stroke, dot and font sizes of the former matplotlib preview (3 pt bones, 3 pt dots, 9 pt
+# text at 100 dpi).
+_BONE_PX, _JOINT_PX, _GROUND_PX, _FONT_PX = 4.2, 5.6, 1.4, 12.5
 
 
 def project(positions: np.ndarray, yaw_deg: float = 25.0) -> np.ndarray:
@@ -21,6 +39,111 @@ def project(positions: np.ndarray, yaw_deg: float = 25.0) -> np.ndarray:
     a = np.deg2rad(yaw_deg)
     x = positions[..., 0] * np.cos(a) + positions[..., 2] * np.sin(a)
     return np.stack([x, positions[..., 1]], axis=-1)
+
+
+def _font(px: float):
+    """DejaVu Sans (matplotlib's font, found without importing matplotlib), else Pillow's own."""
+    from PIL import ImageFont
+
+    candidates = []
+    spec = importlib.util.find_spec("matplotlib")
+    if spec is not None and spec.submodule_search_locations:
+        for loc in spec.submodule_search_locations:
+            candidates.append(Path(loc) / "mpl-data" / "fonts" / "ttf" / "DejaVuSans.ttf")
+    candidates.append(Path("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"))
+    for c in candidates:
+        if c.is_file():
+            return ImageFont.truetype(str(c), size=max(1, round(px)))
+    return ImageFont.load_default(size=px)
+
+
+def _ycbcr(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
+    """8-bit RGB -> BT.601 limited-range Y, Cb, Cr (what ffmpeg assumes for yuv420p input)."""
+    r, g, b = rgb
+    return (16 + (65.481 * r + 128.553 * g + 24.966 * b) / 255,
+            128 + (-37.797 * r - 74.203 * g + 112.0 * b) / 255,
+            128 + (112.0 * r - 93.786 * g - 18.214 * b) / 255)
+
+
+class StickFigureCanvas:
+    """Draws the frames of one clip straight into yuv420p planes.
+
+    The figure is drawn on the luma plane, each colour with its own luma value (white,
+    bone, joint and ground luma are distinct), so the chroma planes follow from the luma by a
+    lookup table at every second pixel (chroma sited at the top-left pixel of each 2x2 block).
+    Black text is drawn last, anti-aliased, on the luma plane only (its chroma is neutral).
+    xy: (frames, J, 2) projected positions (data units, Y up), used to fix the view.
+    """
+
+    def __init__(self, xy: np.ndarray, parents: list[int], size: tuple[int, int] = (480, 480),
+                 title: str | None = None) -> None:
+        from PIL import Image, ImageDraw
+
+        self.w, self.h = int(size[0]), int(size[1])
+        lo, hi = xy.reshape(-1, 2).min(0), xy.reshape(-1, 2).max(0)
+        centre, span = (lo + hi) / 2, float(np.max(hi - lo)) * 0.6 + 1e-6
+        side = min(self.w, self.h)  # equal aspect: a square view centred in the frame
+        self._scale = side / (2 * span)
+        self._offset = np.array([self.w / 2 - centre[0] * self._scale, self.h / 2 + centre[1] * self._scale])
+        k = side / 480.0
+        self._bone_w = max(1, round(_BONE_PX * k))
+        # Every bone ends at a joint and the joint dot is wider than the stroke: the dots are
+        # the bones' round caps.
+        self._dot_r = max(_JOINT_PX * k / 2, self._bone_w / 2)
+        self._font = _font(_FONT_PX * k)
+        self._bones = [(p, j) for j, p in enumerate(parents) if p >= 0]
+        self._text_y = 0.03 * self.h
+        self._title = title or ""
+        ycc = {c: tuple(int(round(v)) for v in _ycbcr(c)) for c in (WHITE_RGB, BONE_RGB, JOINT_RGB, GROUND_RGB)}
+        self._luma = {c: v[0] for c, v in ycc.items()}
+        if len(set(self._luma.values())) != len(self._luma):
+            raise InputError("render: the palette's colours need distinct luma values")
+        lut_cb, lut_cr = [128] * 256, [128] * 256
+        for y, cb, cr in ycc.values():
+            lut_cb[y], lut_cr[y] = cb, cr
+        self._lut_cb, self._lut_cr = lut_cb, lut_cr
+        self._text_luma = int(round(_ycbcr(TEXT_RGB)[0]))
+        bg = Image.new("L", (self.w, self.h), self._luma[WHITE_RGB])
+        self.ground_row = int(round(float(self.pixels(np.array([0.0, lo[1]]))[1])))
+        ImageDraw.Draw(bg).line((0, self.ground_row, self.w, self.ground_row), fill=self._luma[GROUND_RGB],
+                                width=max(1, round(_GROUND_PX * k)))
+        self._background = bg
+
+    def pixels(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) data coordinates (Y up) -> (..., 2) pixel coordinates (Y down)."""
+        return np.stack([xy[..., 0] * self._scale + self._offset[0], self._offset[1] - xy[..., 1] * self._scale], -1)
+
+    def planes(self, xy: np.ndarray, seconds: float):
+        """(J, 2) projected positions of one frame -> (Y, Cb, Cr) PIL "L" images, (w, h) and
+        (w/2, h/2); `b"".join(p.tobytes() for p in planes)` is one raw yuv420p frame."""
+        from PIL import Image, ImageDraw
+
+        img = self._background.copy()
+        d = ImageDraw.Draw(img)
+        px = self.pixels(xy).tolist()
+        bone, joint = self._luma[BONE_RGB], self._luma[JOINT_RGB]
+        for p, j in self._bones:
+            d.line((*px[p], *px[j]), fill=bone, width=self._bone_w)
+        r = self._dot_r
+        for x, y in px:
+            d.ellipse((x - r, y - r, x + r, y + r), fill=joint)
+        sub = img.resize((self.w // 2, self.h // 2), Image.Resampling.NEAREST, reducing_gap=None)
+        ty, tl = self._text_luma, self._text_y
+        if self._title:
+            d.text((0.02 * self.w, tl), self._title, fill=ty, font=self._font, anchor="la")
+        d.text((self.w - 0.02 * self.w, tl), f"{seconds:5.2f} s", fill=ty, font=self._font, anchor="ra")
+        return img, sub.point(self._lut_cb), sub.point(self._lut_cr)
+
+    def rgb(self, xy: np.ndarray, seconds: float) -> np.ndarray:
+        """One frame as (h, w, 3) uint8 RGB, decoded from its planes as a player would (for
+        stills and tests)."""
+        yp, cbp, crp = (np.asarray(p, dtype=np.float32) for p in self.planes(xy, seconds))
+        up = np.ones((2, 2), np.float32)
+        yf = (yp - 16) * (255 / 219)
+        cbf = np.kron(cbp - 128, up) * (255 / 224)
+        crf = np.kron(crp - 128, up) * (255 / 224)
+        rgb = np.stack([yf + 1.402 * crf, yf - 0.344136 * cbf - 0.714136 * crf, yf + 1.772 * cbf], -1)
+        return np.rint(rgb).clip(0, 255).astype(np.uint8)
 
 
 def render_stick_figure(
@@ -47,54 +170,33 @@ def render_stick_figure(
         raise InputError(f"render: {len(parents)} parents for {pos.shape[1]} joints")
     if not np.isfinite(pos).all():
         raise InputError("render: joint positions contain NaN or infinite values")
-
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    xy = project(pos)
-    lo, hi = xy.reshape(-1, 2).min(0), xy.reshape(-1, 2).max(0)
-    centre, span = (lo + hi) / 2, float(np.max(hi - lo)) * 0.6 + 1e-6
     w, h = size
-    dpi = 100
-    fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi)
-    canvas = FigureCanvasAgg(fig)
-    ax = fig.add_axes((0, 0, 1, 1))
-    ax.set_xlim(centre[0] - span, centre[0] + span)
-    ax.set_ylim(centre[1] - span, centre[1] + span)
-    ax.set_aspect("equal")
-    ax.axis("off")
-    bones = [(j, p) for j, p in enumerate(parents) if p >= 0]
-    lines = [ax.plot([], [], "-", color="#1f4e79", lw=3, solid_capstyle="round")[0] for _ in bones]
-    dots = ax.plot([], [], "o", color="#c0392b", ms=3)[0]
-    ax.axhline(lo[1], color="#999999", lw=1)
-    ax.text(0.02, 0.97, title or "", transform=ax.transAxes, va="top", fontsize=9)
-    clock = ax.text(0.98, 0.97, "", transform=ax.transAxes, va="top", ha="right", fontsize=9)
+    if w % 2 or h % 2 or w <= 0 or h <= 0:
+        raise InputError(f"render: size must be positive and even (yuv420p), got {w}x{h}")
+    xy = project(pos)
+    canvas = StickFigureCanvas(xy, parents, size, title)
 
     with atomic_path(out_path, suffix=".mp4") as tmp:
-        cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgba",
-               "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "-"]
+        # file: URLs so that a path with a colon is never read as a protocol. The encoders are
+        # set for a preview: x264 ultrafast and 64 kb/s AAC (mono speech) cost a half and a
+        # third of veryfast and 128 kb/s (benchmarks/render_speed.py).
+        cmd = [ffmpeg, "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
+               "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "pipe:0"]
         if audio_path is not None:
-            cmd += ["-i", str(audio_path), "-c:a", "aac", "-b:a", "128k", "-map", "0:v", "-map", "1:a"]
-        cmd += ["-c:v", "libx264", "-pix_fmt", "yuv420p", "-preset", "veryfast", "-movflags", "+faststart",
-                "-t", f"{pos.shape[0] / fps:.4f}", "-f", "mp4", str(tmp)]
+            cmd += ["-i", f"file:{Path(audio_path).resolve()}", "-c:a", "aac", "-b:a", "64k",
+                    "-map", "0:v", "-map", "1:a"]
+        cmd += ["-c:v", "libx264", "-preset", "ultrafast", "-movflags", "+faststart",
+                "-t", f"{pos.shape[0] / fps:.4f}", "-f", "mp4", f"file:{Path(tmp).resolve()}"]
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
         try:
             for f in range(pos.shape[0]):
-                for line, (j, p) in zip(lines, bones, strict=True):
-                    line.set_data([xy[f, p, 0], xy[f, j, 0]], [xy[f, p, 1], xy[f, j, 1]])
-                dots.set_data(xy[f, :, 0], xy[f, :, 1])
-                clock.set_text(f"{f / fps:5.2f} s")
-                canvas.draw()
-                proc.stdin.write(np.asarray(canvas.buffer_rgba()).tobytes())
+                for plane in canvas.planes(xy[f], f / fps):
+                    proc.stdin.write(plane.tobytes())
             proc.stdin.close()
-            err = proc.stderr.read().decode(errors="replace")
-            rc = proc.wait()
         except BrokenPipeError:
-            err = proc.stderr.read().decode(errors="replace")
-            rc = proc.wait()
+            pass
+        err = proc.stderr.read().decode(errors="replace")
+        rc = proc.wait()
         if rc != 0:
             msg = err.strip().splitlines()[-1] if err.strip() else f"exit code {rc}"
             raise DependencyError(f"ffmpeg failed writing {out_path}: {msg}")

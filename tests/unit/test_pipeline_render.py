@@ -1,0 +1,122 @@
+"""The stick-figure preview: what each frame shows, and the mp4 ffmpeg writes from the frames."""
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from text2behaviour.core.errors import InputError
+from text2behaviour.pipeline.render import (
+    BONE_RGB,
+    JOINT_RGB,
+    StickFigureCanvas,
+    project,
+    render_stick_figure,
+)
+
+PARENTS = [-1, 0, 1, 1]  # root, neck, head, hand (the hand swings about the neck)
+FPS = 10.0
+
+
+def _motion(frames: int = 20) -> np.ndarray:
+    t = np.arange(frames) / FPS
+    pos = np.zeros((frames, 4, 3))
+    pos[:, 1] = (0.0, 1.0, 0.0)
+    pos[:, 2] = (0.0, 1.5, 0.0)
+    a = np.pi * t  # half a turn per second
+    pos[:, 3, 0], pos[:, 3, 1] = 0.6 * np.cos(a), 1.0 + 0.6 * np.sin(a)
+    return pos
+
+
+def _near(rgb, colour, tol=8):
+    return np.abs(rgb.astype(int) - np.array(colour)).max() <= tol
+
+
+def test_frame_shows_bones_joints_ground_and_text():
+    pos = _motion()
+    xy = project(pos)
+    c = StickFigureCanvas(xy, PARENTS, (480, 480), title="clip")
+    img = c.rgb(xy[0], 0.0)
+    assert img.shape == (480, 480, 3) and img.dtype == np.uint8
+    px = np.rint(c.pixels(xy[0])).astype(int)
+    for x, y in px:  # every joint is a red dot
+        assert _near(img[y, x], JOINT_RGB), (x, y, img[y, x])
+    mid = np.rint((c.pixels(xy[0, 1]) + c.pixels(xy[0, 2])) / 2).astype(int)  # neck-head bone
+    assert _near(img[mid[1], mid[0]], BONE_RGB), img[mid[1], mid[0]]
+    ground = c.ground_row
+    assert abs(ground - c.pixels(np.array([0.0, xy[..., 1].min()]))[1]) <= 0.5
+    assert np.abs(img[ground, 10].astype(int) - 153).max() <= 8  # grey ground line, full width
+    assert (img[ground - 3, 10] > 245).all() and (img[ground + 3, 10] > 245).all()
+    top = img[: int(0.1 * 480)]
+    assert (top[:, :240].min(-1) < 80).sum() > 20  # the title, top left
+    assert (top[:, 240:].min(-1) < 80).sum() > 20  # the clock, top right
+    away = np.delete(img[:, 400:], np.arange(ground - 2, ground + 3), axis=0)[int(0.1 * 480):]
+    assert (away > 245).all()  # nothing else drawn away from the figure
+    untitled = StickFigureCanvas(xy, PARENTS, (480, 480)).rgb(xy[0], 0.0)
+    assert (untitled[: int(0.1 * 480), :240] > 245).all()
+
+
+def test_view_keeps_the_whole_motion_inside_the_frame_and_centred():
+    xy = project(_motion(40) * 100.0 + 7.0)  # any unit, any offset
+    c = StickFigureCanvas(xy, PARENTS, (640, 480))
+    px = c.pixels(xy.reshape(-1, 2))
+    assert (px[:, 0] > 0).all() and (px[:, 0] < 640).all() and (px[:, 1] > 0).all() and (px[:, 1] < 480).all()
+    lo, hi = px.min(0), px.max(0)
+    assert np.allclose((lo + hi) / 2, (320, 240), atol=1e-6)
+    assert np.isclose((hi - lo).max(), 480 / 1.2, rtol=1e-6)  # 20 % margin on the longer side
+
+
+def _probe(path):
+    out = subprocess.run(["ffprobe", "-v", "error", "-count_frames", "-show_streams", "-of", "json", f"file:{path}"],
+                         check=True, capture_output=True, text=True).stdout
+    return {s["codec_type"]: s for s in json.loads(out)["streams"]}
+
+
+def _decode(path, w, h):
+    raw = subprocess.run(["ffmpeg", "-v", "error", "-i", f"file:{path}", "-f", "rawvideo", "-pix_fmt", "rgb24",
+                          "pipe:1"], check=True, capture_output=True).stdout
+    assert len(raw) % (w * h * 3) == 0
+    return np.frombuffer(raw, np.uint8).reshape(-1, h, w, 3)
+
+
+def test_mp4_has_every_frame_and_the_audio_and_moves_where_the_skeleton_moves(tmp_path):
+    pos = _motion(20)
+    sr = 16000
+    sf.write(tmp_path / "a:b.wav", 0.1 * np.sin(2 * np.pi * 220 * np.arange(2 * sr) / sr), sr)
+    out = render_stick_figure(pos, PARENTS, FPS, tmp_path / "v:1.mp4", tmp_path / "a:b.wav", title="t")
+    assert out.exists() and not list(tmp_path.glob(".*.tmp"))
+    streams = _probe(out)
+    assert int(streams["video"]["nb_read_frames"]) == 20
+    assert (streams["video"]["width"], streams["video"]["height"]) == (480, 480)
+    assert abs(float(streams["video"]["duration"]) - 2.0) < 1e-3 and "audio" in streams
+    frames = _decode(out, 480, 480).astype(int)
+    assert len(frames) == 20
+    c = StickFigureCanvas(project(pos), PARENTS, (480, 480), title="t")
+    diff = np.abs(frames[0] - frames[10]).max(-1) > 60
+    diff[: int(0.1 * 480)] = False  # the clock changes too
+    ys, xs = np.nonzero(diff)
+    assert len(ys) > 100
+    # every change lies within reach of the swinging hand bone (neck -> hand, 0.6 long)
+    neck = c.pixels(project(pos)[0, 1])
+    reach = 0.6 * c._scale + 6
+    assert (np.hypot(xs - neck[0], ys - neck[1]) <= reach).all()
+    head = np.rint(c.pixels(project(pos)[0, 2])).astype(int)  # the head holds still
+    assert np.abs(frames[0, head[1], head[0]] - frames[10, head[1], head[0]]).max() <= 12
+    for f in (0, 5, 10, 15):  # the hand dot sits where the motion puts it, frame by frame
+        hx, hy = np.rint(c.pixels(project(pos)[f, 3])).astype(int)
+        assert _near(frames[f, hy, hx], JOINT_RGB, tol=40), (f, frames[f, hy, hx])
+
+
+@pytest.mark.parametrize("bad, match", [
+    (np.zeros((0, 4, 3)), "shape"),
+    (np.full((3, 4, 3), np.nan), "NaN"),
+])
+def test_bad_positions_are_refused(tmp_path, bad, match):
+    with pytest.raises(InputError, match=match):
+        render_stick_figure(bad, PARENTS, FPS, tmp_path / "x.mp4")
+    with pytest.raises(InputError, match="parents"):
+        render_stick_figure(_motion(3), [-1, 0], FPS, tmp_path / "x.mp4")
+    with pytest.raises(InputError, match="even"):
+        render_stick_figure(_motion(3), PARENTS, FPS, tmp_path / "x.mp4", size=(481, 480))
