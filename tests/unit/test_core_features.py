@@ -8,6 +8,9 @@ from text2behaviour.core.features import (
     MelSpec,
     frame_times,
     frames_to_seconds,
+    hz_to_mel,
+    mel_filterbank,
+    mel_to_hz,
     num_frames,
     seconds_to_frames,
 )
@@ -39,6 +42,32 @@ def test_mel_matches_librosa_reference():
     ref = _reference(x)
     assert ours.shape == ref.shape == (80, len(x) // 256)
     assert np.max(np.abs(ours - ref)) < TOL
+
+
+@pytest.mark.parametrize("sr, n_fft, n_mels, fmin, fmax, htk, norm", [
+    (22050, 1024, 80, 0.0, 8000.0, False, "slaney"),  # MelSpec (HiFi-GAN convention)
+    (16000, 1024, 27, 0.0, 8000.0, False, "slaney"),  # gesture control features
+    (24000, 2048, 100, 30.0, 12000.0, False, "slaney"),
+    (22050, 1024, 80, 0.0, 8000.0, True, "slaney"),
+    (22050, 512, 40, 50.0, None, False, None),
+    (44100, 2048, 128, 0.0, None, True, None),
+])
+def test_mel_filterbank_equals_librosa(sr, n_fft, n_mels, fmin, fmax, htk, norm):
+    ours = mel_filterbank(sr, n_fft, n_mels, fmin, fmax, htk=htk, norm=norm)
+    ref = librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=n_mels, fmin=fmin, fmax=fmax, htk=htk, norm=norm)
+    assert ours.dtype == np.float32 and ours.shape == ref.shape == (n_mels, n_fft // 2 + 1)
+    np.testing.assert_allclose(ours, ref, rtol=1e-6, atol=1e-9)  # float32 precision, no looser
+    assert np.array_equal(ours > 0, ref > 0)  # the same support, band by band
+
+
+def test_mel_scale_equals_librosa_and_inverts():
+    hz = np.array([0.0, 60.0, 999.0, 1000.0, 1001.0, 4000.0, 11025.0])
+    for htk in (False, True):
+        np.testing.assert_allclose(hz_to_mel(hz, htk), librosa.hz_to_mel(hz, htk=htk), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(mel_to_hz(hz_to_mel(hz, htk), htk), hz, rtol=1e-12, atol=1e-9)
+    assert float(hz_to_mel(1000.0)) == pytest.approx(15.0)  # the linear-log knee of Slaney's scale
+    with pytest.raises(InputError, match="norm"):
+        mel_filterbank(16000, 512, 20, norm="l2")
 
 
 @pytest.mark.parametrize(

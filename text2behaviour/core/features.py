@@ -25,6 +25,9 @@ __all__ = [
     "seconds_to_frames",
     "frame_times",
     "num_frames",
+    "mel_filterbank",
+    "hz_to_mel",
+    "mel_to_hz",
 ]
 
 
@@ -52,6 +55,54 @@ def num_frames(duration_s: float, fps: float) -> int:
 def frame_times(n: int, fps: float) -> np.ndarray:
     """(n,) timestamps t_k = k / fps in seconds."""
     return np.arange(n, dtype=np.float64) / fps
+
+
+# Slaney's Auditory Toolbox mel scale: linear below 1 kHz (200/3 Hz per mel), logarithmic above
+# (27 mels per factor 6.4). Written out here so that inference needs no librosa (whose import
+# pulls in scipy.signal and numba); tests/unit/test_core_features.py checks it against librosa.
+_F_SP = 200.0 / 3
+_MIN_LOG_HZ = 1000.0
+_MIN_LOG_MEL = _MIN_LOG_HZ / _F_SP
+_LOGSTEP = math.log(6.4) / 27.0
+
+
+def hz_to_mel(hz: float | np.ndarray, htk: bool = False) -> np.ndarray:
+    """Frequencies in Hz -> mels (Slaney's scale, or HTK's 2595 log10(1 + f / 700))."""
+    f = np.asarray(hz, dtype=np.float64)
+    if htk:
+        return 2595.0 * np.log10(1.0 + f / 700.0)
+    log_part = _MIN_LOG_MEL + np.log(np.maximum(f, _MIN_LOG_HZ) / _MIN_LOG_HZ) / _LOGSTEP
+    return np.where(f >= _MIN_LOG_HZ, log_part, f / _F_SP)
+
+
+def mel_to_hz(mels: float | np.ndarray, htk: bool = False) -> np.ndarray:
+    """Mels -> frequencies in Hz (inverse of hz_to_mel)."""
+    m = np.asarray(mels, dtype=np.float64)
+    if htk:
+        return 700.0 * (10.0 ** (m / 2595.0) - 1.0)
+    log_part = _MIN_LOG_HZ * np.exp(_LOGSTEP * (np.maximum(m, _MIN_LOG_MEL) - _MIN_LOG_MEL))
+    return np.where(m >= _MIN_LOG_MEL, log_part, _F_SP * m)
+
+
+def mel_filterbank(sr: float, n_fft: int, n_mels: int, fmin: float = 0.0, fmax: float | None = None,
+                   htk: bool = False, norm: str | None = "slaney") -> np.ndarray:
+    """(n_mels, n_fft // 2 + 1) float32 triangular mel filter bank, the same numbers as
+    librosa.filters.mel (same operations in the same precision): triangles between
+    n_mels + 2 points evenly spaced in mels from fmin to fmax (default sr / 2), each divided by
+    its width in Hz / 2 when norm is "slaney" (constant energy per band), peak 1 when None."""
+    if norm not in ("slaney", None):
+        raise InputError(f"mel filter bank: norm must be 'slaney' or None, got {norm!r}")
+    fmax = float(sr) / 2 if fmax is None else fmax
+    fftfreqs = np.fft.rfftfreq(n=n_fft, d=1.0 / sr)
+    mel_f = mel_to_hz(np.linspace(hz_to_mel(fmin, htk), hz_to_mel(fmax, htk), n_mels + 2), htk)
+    fdiff = np.diff(mel_f)
+    ramps = np.subtract.outer(mel_f, fftfreqs)
+    lower = -ramps[:-2] / fdiff[:-1, None]
+    upper = ramps[2:] / fdiff[1:, None]
+    weights = np.maximum(0, np.minimum(lower, upper)).astype(np.float32)
+    if norm == "slaney":
+        weights *= (2.0 / (mel_f[2 : n_mels + 2] - mel_f[:n_mels]))[:, None]
+    return weights
 
 
 @dataclass(frozen=True)
@@ -122,18 +173,9 @@ class MelSpec:
 
     # ----------------------------------------------------------------- maths
     def mel_basis(self) -> np.ndarray:
-        """(n_mels, n_fft // 2 + 1) float32 mel filter bank (librosa)."""
-        import librosa
-
-        return librosa.filters.mel(
-            sr=self.sample_rate,
-            n_fft=self.n_fft,
-            n_mels=self.n_mels,
-            fmin=self.fmin,
-            fmax=self.fmax,
-            htk=self.mel_scale == "htk",
-            norm=self.mel_norm,
-        ).astype(np.float32)
+        """(n_mels, n_fft // 2 + 1) float32 mel filter bank (librosa's numbers, see mel_filterbank)."""
+        return mel_filterbank(self.sample_rate, self.n_fft, self.n_mels, self.fmin, self.fmax,
+                              htk=self.mel_scale == "htk", norm=self.mel_norm)
 
     def _basis_tensor(self, device, dtype):
         import torch

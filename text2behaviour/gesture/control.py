@@ -21,6 +21,7 @@ import numpy as np
 
 from text2behaviour.core.config import from_dict, to_dict
 from text2behaviour.core.errors import AudioError, ConfigError
+from text2behaviour.core.features import mel_filterbank
 
 __all__ = ["ControlConfig", "speech_features", "silence_features", "context_windows"]
 
@@ -71,10 +72,7 @@ _MEL_CACHE: dict[ControlConfig, np.ndarray] = {}
 
 def _mel_basis(cfg: ControlConfig) -> np.ndarray:
     if cfg not in _MEL_CACHE:
-        import librosa
-
-        _MEL_CACHE[cfg] = librosa.filters.mel(sr=cfg.sample_rate, n_fft=cfg.n_fft, n_mels=cfg.n_mels,
-                                              fmin=cfg.fmin, fmax=cfg.fmax).astype(np.float32)
+        _MEL_CACHE[cfg] = mel_filterbank(cfg.sample_rate, cfg.n_fft, cfg.n_mels, cfg.fmin, cfg.fmax)
     return _MEL_CACHE[cfg]
 
 
