@@ -195,6 +195,12 @@ def test_batch_resumes_after_interrupt_with_identical_outputs(models, tmp_path):
     assert summary["done"] == ["a", "b", "c"] and [f["id"] for f in summary["failed"]] == ["bad"]
     assert "nope" in summary["failed"][0]["error"]
 
+    # two worker processes: the same files, the summary in input order
+    r = _run("batch", prompts, "-o", tmp_path / "jobs", *common, "--jobs", "2")
+    assert r.exit_code == 1, r.output
+    assert json.loads((tmp_path / "jobs" / "summary.json").read_text()) == summary
+    assert _batch_files(tmp_path / "jobs") == _batch_files(tmp_path / "full")
+
     # interrupted run in a real process: SIGINT once the first item is finished
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "text2behaviour.cli", "batch", str(prompts), "-o", str(tmp_path / "part"), *common]
@@ -213,3 +219,45 @@ def test_batch_resumes_after_interrupt_with_identical_outputs(models, tmp_path):
     summary = json.loads((part / "summary.json").read_text())
     assert "a" in summary["skipped"]
     assert _batch_files(part) == _batch_files(tmp_path / "full")
+
+
+def test_commands_run_on_one_thread_unless_told(models, tmp_path):
+    import torch
+
+    try:
+        torch.set_num_threads(2)
+        r = _run("tts", "Hello.", "-o", tmp_path / "a.wav", "--models", models)
+        assert r.exit_code == 0, r.output
+        assert torch.get_num_threads() == 1
+        r = _run("tts", "Hello.", "-o", tmp_path / "b.wav", "--models", models, "--threads", "2")
+        assert r.exit_code == 0, r.output
+        assert torch.get_num_threads() == 2
+        assert (tmp_path / "a.wav").read_bytes() == (tmp_path / "b.wav").read_bytes()
+        r = _run("tts", "Hello.", "-o", tmp_path / "c.wav", "--models", models, "--threads", "0")
+        assert r.exit_code == 2 and "--threads" in r.output
+    finally:
+        torch.set_num_threads(1)
+
+
+_INFERENCE_IMPORTS = """
+import sys, torch
+n = torch.get_num_threads()
+import text2behaviour.cli, text2behaviour.pipeline.synthesizer, text2behaviour.pipeline.threads
+assert torch.get_num_threads() == n, "importing the package changed the thread count"
+from text2behaviour.cli import main
+sys.argv = ["t2b", "synth", "Hello there.", "-o", sys.argv[1], "--models", sys.argv[2], "--no-video"]
+try:
+    main()
+except SystemExit as e:
+    assert not e.code, e.code
+heavy = sorted(m for m in ("librosa", "matplotlib", "scipy", "numba", "PIL") if m in sys.modules)
+print("HEAVY", heavy)
+"""
+
+
+def test_synth_does_not_import_librosa_or_plotting(models, tmp_path):
+    r = subprocess.run([sys.executable, "-c", _INFERENCE_IMPORTS, str(tmp_path), str(models)],
+                       capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "HEAVY []" in r.stdout, r.stdout
+    assert (tmp_path / "utt.wav").exists()

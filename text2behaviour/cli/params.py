@@ -36,6 +36,9 @@ NoVideo = Annotated[bool, typer.Option("--no-video", help="Skip the mp4 preview.
 Fps = Annotated[Optional[float], typer.Option(
     "--fps", help="Frame rate of the written motion, any rate (default: the model's, 20).")]
 Voice = Annotated[str, typer.Option("--voice", help="espeak-ng voice.")]
+Threads = Annotated[Optional[int], typer.Option(
+    "--threads", min=1, help="CPU threads for this process (default 1; see docs/performance.md).")]
+Jobs = Annotated[int, typer.Option("--jobs", "-j", min=1, help="Worker processes, each with its own models.")]
 
 # ---- data, training, reports
 Overrides = Annotated[Optional[list[str]], typer.Option(

@@ -49,8 +49,12 @@ def synth(
     pace: params.Pace = 1.0,
     no_video: params.NoVideo = False,
     fps: params.Fps = None,
+    threads: params.Threads = None,
 ) -> None:
     """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture)."""
+    from text2behaviour.pipeline.threads import use_threads
+
+    use_threads(threads)
     from text2behaviour.pipeline.options import read_text
 
     text = read_text(text, text_file)
@@ -71,8 +75,12 @@ def tts(
     models: params.Models = None,
     pace: params.Pace = 1.0,
     seed: params.Seed = 0,
+    threads: params.Threads = None,
 ) -> None:
     """Text -> speech (.wav) and token/word timings (.json) only."""
+    from text2behaviour.pipeline.threads import use_threads
+
+    use_threads(threads)
     from text2behaviour.core.errors import InputError
     from text2behaviour.pipeline.options import read_text
     from text2behaviour.pipeline.outputs import write_speech
@@ -103,9 +111,13 @@ def gesture_cmd(
     models: params.Models = None,
     no_video: params.NoVideo = False,
     fps: params.Fps = None,
+    threads: params.Threads = None,
 ) -> None:
     """Gesture for natural speech: NAME.bvh (+ NAME_2.bvh ..., NAME.mp4 with the audio, NAME.json)
     per recording; a folder or glob runs like `t2b batch` (resumable, summary.json)."""
+    from text2behaviour.pipeline.threads import use_threads
+
+    use_threads(threads)
     from text2behaviour.core.errors import InputError
     from text2behaviour.pipeline.gesture_batch import gesture_inputs, gesture_item, is_many
     from text2behaviour.pipeline.synthesizer import Synthesizer
@@ -162,16 +174,25 @@ def batch(
     pace: params.Pace = 1.0,
     no_video: params.NoVideo = False,
     fps: params.Fps = None,
+    threads: params.Threads = None,
+    jobs: params.Jobs = 1,
 ) -> None:
     """Synthesise every prompt of a file; the options here are defaults that an item's own
     options override. Failures are reported in summary.json, not fatal."""
-    from text2behaviour.pipeline.batch import read_prompts, run_batch, synth_item
-    from text2behaviour.pipeline.synthesizer import Synthesizer
+    from text2behaviour.pipeline.batch import BatchWorker, read_prompts, run_batch, synth_item
+    from text2behaviour.pipeline.threads import use_threads
 
     items = read_prompts(prompts)
     opts = params.synthesis_options(
         style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, seed=seed,
         samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video, fps=fps)
+    if jobs > 1:  # the workers load the models; this process only hands out items
+        worker = BatchWorker(str(models) if models else None, opts, threads)
+        _report(run_batch(items, output, jobs=jobs, worker=worker), output)
+        return
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    use_threads(threads)
     s = Synthesizer.load(models, vocoder=opts.vocoder)
     _report(run_batch(items, output, synth_item(s, opts)), output)
 
@@ -179,6 +200,9 @@ def batch(
 @app.command()
 def demo(output: Path = typer.Option(Path("demo_out"), "-o", "--output")) -> None:
     """The main job on the shipped default models: one sentence with a breath and fillers."""
+    from text2behaviour.pipeline.threads import use_threads
+
+    use_threads(None)
     from text2behaviour.pipeline.environment import environment_report, format_report
     from text2behaviour.pipeline.registry import installed_models
 

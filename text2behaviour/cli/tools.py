@@ -131,8 +131,12 @@ def vocode_cmd(
     output: Path = typer.Option(..., "-o", "--output", help="Output .wav (at the vocoder's sample rate)."),
     vocoder: params.Vocoder = "griffinlim",
     iters: Optional[int] = typer.Option(None, "--iters", help="Griffin-Lim iterations (default 32)."),
+    threads: params.Threads = None,
 ) -> None:
     """Copy synthesis: analyse IN.wav to the vocoder's mel and resynthesise it."""
+    from text2behaviour.pipeline.threads import use_threads
+
+    use_threads(threads)
     from text2behaviour.vocoder.load import vocode_file
 
     r = vocode_file(wav_in, output, vocoder, iters)

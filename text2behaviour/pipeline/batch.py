@@ -13,6 +13,7 @@ import sys
 import time
 import zlib
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ from text2behaviour.core.io import ensure_dir, write_json_atomic
 from text2behaviour.pipeline.options import SynthesisOptions, item_options
 from text2behaviour.pipeline.outputs import safe_name
 
-__all__ = ["read_prompts", "run_batch", "synth_item", "item_seed"]
+__all__ = ["read_prompts", "run_batch", "synth_item", "item_seed", "BatchWorker"]
 
 def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
     text = raw.get("text")
@@ -78,37 +79,102 @@ def read_prompts(path: str | os.PathLike) -> list[dict[str, Any]]:
     return items
 
 
+@dataclass(frozen=True)
+class BatchWorker:
+    """What a worker process needs to build its own synth_item: the models to load, the batch's
+    options and its thread count (picklable, for --jobs N)."""
+
+    models: str | None = None
+    options: SynthesisOptions = field(default_factory=SynthesisOptions)
+    threads: int | None = None
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(spec: BatchWorker) -> None:
+    from text2behaviour.pipeline.threads import use_threads
+
+    try:
+        use_threads(spec.threads)
+        from text2behaviour.pipeline.synthesizer import Synthesizer
+
+        synth = Synthesizer.load(spec.models, vocoder=spec.options.vocoder)
+        _WORKER["run"] = synth_item(synth, spec.options)
+    except T2BError as e:  # reported per item: a worker that cannot start fails its items
+        _WORKER["error"] = str(e)
+
+
+def _run_in_worker(item: dict[str, Any], out: str) -> str | None:
+    if "error" in _WORKER:
+        return _WORKER["error"]
+    try:
+        _WORKER["run"](item, Path(out))
+    except T2BError as e:
+        return str(e)
+    return None
+
+
+def _outcomes(todo, out: Path, synth_item, jobs: int, worker: BatchWorker | None):
+    """(item, error or None) per item, in completion order."""
+    if jobs <= 1:
+        for item in todo:
+            try:
+                synth_item(item, out)
+                yield item, None
+            except T2BError as e:
+                yield item, str(e)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    if worker is None:
+        raise InputError("run_batch: jobs > 1 needs a BatchWorker")
+    # spawn: a fresh interpreter per worker (no forked OpenMP pools, no copied parent state).
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(worker,)) as ex:
+        futures = {ex.submit(_run_in_worker, item, str(out)): item for item in todo}
+        for f in as_completed(futures):
+            yield futures[f], f.result()
+
+
 def run_batch(
     items: list[dict[str, Any]],
     out_dir: str | os.PathLike,
-    synth_item: Callable[[dict[str, Any], Path], dict[str, Any]],
+    synth_item: Callable[[dict[str, Any], Path], dict[str, Any]] | None = None,
     progress: bool = True,
     stream=None,
+    jobs: int = 1,
+    worker: BatchWorker | None = None,
 ) -> dict[str, Any]:
-    """Run `synth_item(item, out_dir)` for every item not yet done; write summary.json."""
+    """Run `synth_item(item, out_dir)` for every item not yet done; write summary.json.
+
+    jobs > 1 runs the items in that many worker processes, each loading its own models from
+    `worker` (synth_item is then unused); the summary lists items in input order either way.
+    """
+    if jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {jobs}")
     out = ensure_dir(out_dir)
     stream = stream or sys.stderr
     # A killed run can leave hidden temporary files (.NAME.*.tmp) behind; never partial outputs.
     for tmp in out.glob(".*.tmp"):
         tmp.unlink(missing_ok=True)
-    done, skipped, failed = [], [], []
+    skipped = [it["id"] for it in items if (out / f"{it['id']}.json").exists()]
+    todo = [it for it in items if it["id"] not in set(skipped)]
+    errors: dict[str, str | None] = {}
     t0 = time.monotonic()
-    for i, item in enumerate(items, start=1):
-        if (out / f"{item['id']}.json").exists():
-            skipped.append(item["id"])
-        else:
-            try:
-                synth_item(item, out)
-                done.append(item["id"])
-            except T2BError as e:
-                failed.append({"id": item["id"], "error": str(e)})
+    for n, (item, err) in enumerate(_outcomes(todo, out, synth_item, jobs, worker), start=1):
+        errors[item["id"]] = err
         if progress:
             el = time.monotonic() - t0
-            stream.write(f"\r[{i}/{len(items)}] done {len(done)} skipped {len(skipped)} failed {len(failed)} "
-                         f"| {el:.0f}s")
+            failed = sum(e is not None for e in errors.values())
+            stream.write(f"\r[{n + len(skipped)}/{len(items)}] done {n - failed} skipped {len(skipped)} "
+                         f"failed {failed} | {el:.0f}s")
             stream.flush()
     if progress:
         stream.write("\n")
+    done = [it["id"] for it in todo if errors.get(it["id"], "") is None]
+    failed = [{"id": it["id"], "error": errors[it["id"]]} for it in todo if errors.get(it["id"]) is not None]
     summary = {"total": len(items), "done": done, "skipped": skipped, "failed": failed}
     write_json_atomic(out / "summary.json", summary)
     return summary
