@@ -56,7 +56,7 @@ def test_reconstruction_under_bound_and_broken_variants_fail(signal, monkeypatch
     # Broken 2: output misaligned by half a hop (a framing/padding bug).
     assert mel_sc(x, torch.roll(y, SPEC.hop_length // 2)) > BOUND
     # Broken 3: overlap-add without dividing by the summed squared window.
-    def istft_without_envelope(z, spec):
+    def istft_without_envelope(z, spec, envelope=None):
         t, hop = z.shape[-1], spec.hop_length
         frames = torch.fft.irfft(z, n=spec.n_fft, dim=1) * gl._full_window(spec, "cpu", torch.float32)[None, :, None]
         length = spec.n_fft + hop * (t - 1)
@@ -124,3 +124,46 @@ def test_bad_inputs_raise_clear_errors():
         load_vocoder("griffinlim", momentum=1.5)
     with pytest.raises(InputError, match="unknown option"):
         load_vocoder("griffinlim", iterations=3)
+
+
+@pytest.mark.parametrize("n_fft, hop", [(1024, 256), (1024, 300)])  # the fast path and the fold fallback
+def test_overlap_add_and_envelope_equal_fold(n_fft, hop):
+    spec = MelSpec(n_fft=n_fft, hop_length=hop, win_length=n_fft)
+    frames = torch.randn(2, n_fft, 37, generator=torch.Generator().manual_seed(0))
+    length = n_fft + hop * 36
+    ref = torch.nn.functional.fold(frames, (1, length), (1, n_fft), stride=(1, hop)).reshape(2, length)
+    assert torch.equal(gl._overlap_add(frames, hop), ref)
+    win = gl._full_window(spec, "cpu", torch.float32)
+    env = torch.nn.functional.fold((win * win)[None, :, None].expand(1, n_fft, 37), (1, length), (1, n_fft),
+                                   stride=(1, hop)).reshape(length)[spec.pad : spec.pad + 37 * hop]
+    assert torch.equal(gl.window_envelope(spec, 37), env.clamp_min(1e-8))
+
+
+def _gl(mag, block, n_iter=8):
+    return gl.griffin_lim(mag, SPEC, n_iter, 0.99, "random", torch.Generator().manual_seed(5), block)
+
+
+def test_blocks_equal_the_whole_signal_so_there_is_no_seam(monkeypatch):
+    x = torch.cat([vowel(SR // 2), chirp(SR // 2), vowel(SR // 2)])  # 129 frames
+    mag = gl.mel_to_linear(SPEC.mel(x[None]), SPEC)
+    whole = _gl(mag, None)
+    peak = float(whole.abs().max())
+    for block in (16, 40, 64):  # block edges at many places, including inside the chirp
+        blocked = _gl(mag, block)
+        assert blocked.shape == whole.shape
+        assert float((blocked - whole).abs().max()) <= 1e-5 * peak, block
+    # The context is what makes the blocks agree: with too little, the block edges show.
+    monkeypatch.setattr(gl, "block_context", lambda spec, n_iter: 2)
+    bad = _gl(mag, 40)
+    hop = SPEC.hop_length
+    edges = torch.cat([torch.arange(e * hop - hop, e * hop + hop) for e in (40, 80, 120)])
+    assert float((bad - whole)[0, edges].abs().max()) > 1e-2 * peak
+    with pytest.raises(InputError, match="block"):
+        _gl(mag, 0)
+    with pytest.raises(InputError, match="block"):
+        GriffinLimConfig(block=0)
+
+
+def test_block_context_covers_the_iterations():
+    assert gl.block_context(SPEC, 32) == 4 * 34
+    assert gl.block_context(MelSpec(n_fft=1024, hop_length=300, win_length=1024), 8) == 4 * 10

@@ -15,6 +15,8 @@ Steps of `mel_to_wav`
    consistent spectrograms and onto the target magnitude, with momentum alpha ~ 0.99 on
    the consistent estimate. It reaches in ~30 iterations what plain Griffin-Lim needs 100+ for.
    Default iterations were chosen by measuring quality against time (docs/vocoder.md).
+   It runs in blocks of bounded size with enough context that each block equals the
+   whole-signal result (cost linear in length, no seam; see griffin_lim).
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ __all__ = [
     "istft",
     "mel_to_linear",
     "griffin_lim",
+    "block_context",
+    "window_envelope",
     "mel_to_wav",
     "spectral_convergence",
 ]
@@ -60,6 +64,7 @@ class GriffinLimConfig:
     nnls_iters: int = 8
     init: Literal["random", "zeros"] = "random"
     seed: int = 0
+    block: int = 1024  # frames per Griffin-Lim block (plus context); the result does not depend on it
 
     def __post_init__(self) -> None:
         if self.n_iter < 0:
@@ -72,6 +77,8 @@ class GriffinLimConfig:
             )
         if self.init not in ("random", "zeros"):
             raise InputError(f"griffinlim: init must be 'random' or 'zeros', got {self.init!r}")
+        if self.block < 1:
+            raise InputError(f"griffinlim: block must be >= 1, got {self.block}")
         if self.nnls_iters < 0:
             raise InputError(f"griffinlim: nnls_iters must be >= 0, got {self.nnls_iters}")
 
@@ -83,9 +90,40 @@ def _full_window(spec: MelSpec, device, dtype) -> torch.Tensor:
     """(n_fft,) Hann(win_length) zero-padded to n_fft, centred (as torch.stft pads it)."""
     import torch
 
-    w = torch.hann_window(spec.win_length, device=device, dtype=dtype)
+    w = spec._window(device, dtype)
     left = (spec.n_fft - spec.win_length) // 2
     return torch.nn.functional.pad(w, (left, spec.n_fft - spec.win_length - left))
+
+
+def _overlap_add(frames: torch.Tensor, hop: int) -> torch.Tensor:
+    """(B, n_fft, T) frames -> (B, n_fft + hop * (T - 1)) overlap-added signal.
+
+    When hop divides n_fft (4 x 256 for MelSpec) this is n_fft / hop shifted additions of
+    (T, hop) slabs, several times faster than torch.nn.functional.fold and summing in the same
+    order (bit-identical); otherwise fold."""
+    import torch
+
+    b, n_fft, t = frames.shape
+    if n_fft % hop:
+        length = n_fft + hop * (t - 1)
+        return torch.nn.functional.fold(frames, (1, length), (1, n_fft), stride=(1, hop)).reshape(b, length)
+    r = n_fft // hop
+    slabs = frames.reshape(b, r, hop, t).transpose(2, 3)  # (B, R, T, hop)
+    out = frames.new_zeros(b, t + r - 1, hop)
+    for i in range(r):
+        out[:, i : i + t] += slabs[:, i]
+    return out.reshape(b, (t + r - 1) * hop)
+
+
+def window_envelope(spec: MelSpec, t: int, device=None, dtype=None) -> torch.Tensor:
+    """(t * hop,) summed squared window of `t` frames, cut as istft cuts its output: the
+    least-squares overlap-add divides by it. Constant for a given length, so Griffin-Lim
+    computes it once, not every iteration."""
+    import torch
+
+    win = _full_window(spec, device, dtype or torch.float32)
+    env = _overlap_add((win * win)[None, :, None].expand(1, spec.n_fft, t), spec.hop_length)[0]
+    return env[spec.pad : spec.pad + t * spec.hop_length].clamp_min(1e-8)
 
 
 def stft(x: torch.Tensor, spec: MelSpec) -> torch.Tensor:
@@ -100,36 +138,29 @@ def stft(x: torch.Tensor, spec: MelSpec) -> torch.Tensor:
         n_fft=spec.n_fft,
         hop_length=spec.hop_length,
         win_length=spec.win_length,
-        window=torch.hann_window(spec.win_length, device=x.device, dtype=x.dtype),
+        window=spec._window(x.device, x.dtype),
         center=False,
         return_complex=True,
     )
 
 
-def istft(z: torch.Tensor, spec: MelSpec) -> torch.Tensor:
+def istft(z: torch.Tensor, spec: MelSpec, envelope: torch.Tensor | None = None) -> torch.Tensor:
     """(B, n_fft//2+1, T) complex STFT -> (B, T * hop) waveform (least-squares overlap-add).
 
     Inverse of `stft` for consistent spectrograms: frames are windowed, overlap-added and
-    divided by the summed squared window, then the (n_fft - hop) / 2 padding is cut off.
-    torch.istft refuses center=False with a Hann window (zero envelope at the edges), hence ours.
+    divided by the summed squared window (`envelope`; window_envelope(spec, T) when not
+    given), then the (n_fft - hop) / 2 padding is cut off. torch.istft refuses center=False
+    with a Hann window (zero envelope at the edges), hence ours.
     """
     import torch
 
-    b, _, t = z.shape
-    n_fft, hop = spec.n_fft, spec.hop_length
+    t = z.shape[-1]
     rdtype = z.real.dtype
     win = _full_window(spec, z.device, rdtype)
-    frames = torch.fft.irfft(z, n=n_fft, dim=1) * win[None, :, None]  # (B, n_fft, T)
-    length = n_fft + hop * (t - 1)
-    fold = torch.nn.functional.fold
-    y = fold(frames, (1, length), (1, n_fft), stride=(1, hop)).reshape(b, length)
-    env = fold(
-        (win * win)[None, :, None].expand(1, n_fft, t), (1, length), (1, n_fft), stride=(1, hop)
-    ).reshape(length)
-    start = spec.pad
-    y = y[:, start : start + t * hop]
-    env = env[start : start + t * hop]
-    return y / env.clamp_min(1e-8)
+    frames = torch.fft.irfft(z, n=spec.n_fft, dim=1) * win[None, :, None]  # (B, n_fft, T)
+    y = _overlap_add(frames, spec.hop_length)[:, spec.pad : spec.pad + t * spec.hop_length]
+    env = window_envelope(spec, t, z.device, rdtype) if envelope is None else envelope
+    return y / env
 
 
 # ---------------------------------------------------------------------------- mel inversion
@@ -169,6 +200,13 @@ def mel_to_linear(
 # ---------------------------------------------------------------------------- phase retrieval
 
 
+def block_context(spec: MelSpec, n_iter: int) -> int:
+    """Frames of context a Griffin-Lim block needs on each side for its core to equal the
+    whole-signal result: each iteration (istft then stft) lets a frame depend on frames up to
+    ceil(n_fft / hop) away, so edge effects travel that far per iteration."""
+    return -(-spec.n_fft // spec.hop_length) * (n_iter + 2)
+
+
 def griffin_lim(
     mag: torch.Tensor,
     spec: MelSpec,
@@ -176,27 +214,51 @@ def griffin_lim(
     momentum: float = 0.99,
     init: str = "random",
     generator: torch.Generator | None = None,
+    block: int | None = 1024,
 ) -> torch.Tensor:
-    """(B, F, T) target STFT magnitude -> (B, T * hop) waveform whose STFT magnitude approaches it."""
+    """(B, F, T) target STFT magnitude -> (B, T * hop) waveform whose STFT magnitude approaches it.
+
+    Runs in blocks of `block` frames (None: the whole signal at once), each with
+    block_context(spec, n_iter) frames of context on both sides that are computed and thrown
+    away. Every step is local in time, so each block's core equals the whole-signal result
+    (no seam) while the cost stays linear in length and the working memory bounded.
+    """
     import torch
 
+    if block is not None and block < 1:
+        raise InputError(f"griffinlim: block must be positive, got {block}")
     if init == "random":
+        # one draw for the whole signal, so the result does not depend on the block size
         ph = torch.rand(mag.shape, generator=generator, dtype=mag.dtype).to(mag.device) * (2 * math.pi)
-        c = torch.polar(torch.ones_like(mag), ph)
+        c0 = torch.polar(torch.ones_like(mag), ph)
     else:
         cdtype = torch.complex64 if mag.dtype == torch.float32 else torch.complex128
-        c = torch.ones_like(mag, dtype=cdtype)
+        c0 = torch.ones_like(mag, dtype=cdtype)
+    t = mag.shape[-1]
+    if block is None or t <= block:
+        return _griffin_lim_block(mag, c0, spec, n_iter, momentum)
+    ctx, hop = block_context(spec, n_iter), spec.hop_length
+    out = mag.new_empty(mag.shape[0], t * hop)
+    for s in range(0, t, block):
+        e = min(s + block, t)
+        a, b = max(0, s - ctx), min(t, e + ctx)
+        y = _griffin_lim_block(mag[..., a:b], c0[..., a:b], spec, n_iter, momentum)
+        out[:, s * hop : e * hop] = y[:, (s - a) * hop : (e - a) * hop]
+    return out
+
+
+def _griffin_lim_block(mag: torch.Tensor, c: torch.Tensor, spec: MelSpec, n_iter: int,
+                       momentum: float) -> torch.Tensor:
+    import torch
+
+    env = window_envelope(spec, mag.shape[-1], mag.device, mag.dtype)  # once, not per iteration
     t_prev = None
     for _ in range(n_iter):
         # Project onto the target magnitude, then onto consistent spectrograms.
-        t = stft(istft(mag * _unit(c), spec), spec)
+        t = stft(istft(mag * torch.sgn(c), spec, env), spec)
         c = t if t_prev is None or momentum == 0 else t + momentum * (t - t_prev)
         t_prev = t
-    return istft(mag * _unit(c), spec)
-
-
-def _unit(z: torch.Tensor) -> torch.Tensor:
-    return z / z.abs().clamp_min(1e-12)
+    return istft(mag * torch.sgn(c), spec, env)
 
 
 def mel_to_wav(mel, spec: MelSpec, config: GriffinLimConfig | None = None):
@@ -214,7 +276,7 @@ def mel_to_wav(mel, spec: MelSpec, config: GriffinLimConfig | None = None):
             return mel_to_wav(x, spec, cfg)[0].numpy().astype(np.float32)
     gen = torch.Generator().manual_seed(cfg.seed)
     mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters)
-    return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, gen)
+    return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, gen, cfg.block)
 
 
 def spectral_convergence(target: torch.Tensor, estimate: torch.Tensor) -> torch.Tensor:
