@@ -6,7 +6,7 @@ PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.installed
 PYTHON ?= python3
 
-.PHONY: demo test setup sysdeps lint bench clean
+.PHONY: demo test setup sysdeps lint bench bench-all clean
 
 demo: setup
 	$(VENV)/bin/t2b demo -o demo_out
@@ -44,8 +44,12 @@ $(STAMP): pyproject.toml
 lint: setup
 	$(VENV)/bin/ruff check text2behaviour tests benchmarks recipes
 
+# Performance summary table (docs/performance.md); bench-all runs every benchmark script.
 bench: setup
-	for f in benchmarks/*.py; do $(PY) $$f || exit 1; done
+	$(PY) benchmarks/summary.py
+
+bench-all: setup
+	for f in benchmarks/[a-z]*.py; do [ "$$f" = benchmarks/summary.py ] || $(PY) $$f || exit 1; done
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache

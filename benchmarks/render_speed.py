@@ -16,11 +16,15 @@ import argparse
 import resource
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import summary  # noqa: E402
 
 
 def _cpu() -> float:
@@ -123,6 +127,12 @@ def main() -> None:
     print(f"  ratio pillow/matplotlib: wall {med['pillow'][0] / med['matplotlib'][0]:.3f}, "
           f"CPU {med['pillow'][1] / med['matplotlib'][1]:.3f}; target <= 1 ms/frame: "
           f"{'met' if med['pillow'][0] <= 1.0 else 'not met'} (wall {med['pillow'][0]:.2f} ms)")
+    summary([
+        {"name": "mp4 preview, wall per frame", "value": round(med["pillow"][0], 2), "unit": "ms", "target": "<= 1",
+         "met": med["pillow"][0] <= 1.0, "note": f"CPU {med['pillow'][1]:.2f} ms incl. ffmpeg; drawing {draw_ms:.2f} ms"},
+        {"name": "mp4 preview / former matplotlib render", "value": round(med["pillow"][0] / med["matplotlib"][0], 3),
+         "unit": "x", "target": "", "met": None, "note": f"CPU ratio {med['pillow'][1] / med['matplotlib'][1]:.3f}"},
+    ])
 
 
 if __name__ == "__main__":

@@ -1,0 +1,74 @@
+"""Cold start: whole-process wall time of `t2b synth "Hello." --no-video` next to its floor
+(`python -c "import torch"`) and `t2b --help`, runs interleaved; plus an import-time profile
+of the synth path (`python -X importtime`), top packages by self time.
+
+    .venv/bin/python benchmarks/cold_start.py [--reps 5] [--models DIR]
+
+Child processes run with bytecode caching on (as an installed package has). Target (issue 16):
+cold `t2b synth "Hello." --no-video` <= 2.5 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import bench_env, machine, median, run_process, summary, t2b_exe  # noqa: E402
+
+
+def import_profile(cmd: list[str], top: int = 8) -> list[tuple[str, float]]:
+    """Self import time per top-level package (ms) of `python -X importtime` running cmd."""
+    r = subprocess.run([sys.executable, "-X", "importtime", *cmd], env=bench_env(), capture_output=True, text=True)
+    tot: collections.Counter = collections.Counter()
+    for line in r.stderr.splitlines():
+        m = re.match(r"import time:\s+(\d+) \|\s+\d+ \|\s*(\S+)", line)
+        if m:
+            tot[m[2].split(".")[0]] += int(m[1]) / 1000
+    return tot.most_common(top)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--models", default=None)
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        synth = [t2b_exe(), "synth", "Hello.", "-o", tmp, "--no-video"] + (["--models", a.models] if a.models else [])
+        cmds = {
+            "import torch": [sys.executable, "-c", "import torch"],
+            "t2b --help": [t2b_exe(), "--help"],
+            "t2b synth --no-video": synth,
+        }
+        for c in cmds.values():  # warm the file and bytecode caches
+            run_process(c)
+        times = {k: [] for k in cmds}
+        for _ in range(a.reps):
+            for k, c in cmds.items():
+                times[k].append(run_process(c)[0])
+        prof = import_profile(["-c", "import sys; from text2behaviour.cli import main; "
+                               f"sys.argv = {synth!r}; main()"])
+    print(machine())
+    med = {k: median(v) for k, v in times.items()}
+    for k, v in med.items():
+        print(f"  {k:22s} median {v:6.2f} s  (min {min(times[k]):.2f}, max {max(times[k]):.2f}, {a.reps} runs)")
+    beyond = med["t2b synth --no-video"] - med["import torch"]
+    print(f"  synth / import torch: {med['t2b synth --no-video'] / med['import torch']:.2f}; "
+          f"beyond the torch import: {beyond:.2f} s")
+    print("  import self time by package (synth path): " + ", ".join(f"{n} {ms:.0f} ms" for n, ms in prof))
+    v = med["t2b synth --no-video"]
+    summary([
+        {"name": "cold t2b synth \"Hello.\" --no-video", "value": round(v, 2), "unit": "s", "target": "<= 2.5",
+         "met": v <= 2.5, "note": f"import torch alone {med['import torch']:.2f} s"},
+        {"name": "cold synth / import torch", "value": round(v / med["import torch"], 2), "unit": "x",
+         "target": "", "met": None, "note": f"t2b --help {med['t2b --help']:.2f} s"},
+    ])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,150 @@
+"""Warm end-to-end real-time factor without video on one thread, and each stage's time against
+its FLOP bound, measured in one run.
+
+    .venv/bin/python benchmarks/rtf_flops.py [--reps 3] [--threads 1] [--models DIR]
+
+Stages: tts (frontend + acoustic model), vocoder (Griffin-Lim: mel inversion + phase
+retrieval), gesture (control features + MoGlow sampling). FLOPs: torch's FlopCounterMode for
+the matrix products of the models and the mel inversion, plus counted-by-hand terms for what it
+does not see (LSTM layers: 8 H (I + H) per step and direction; Griffin-Lim's FFTs at
+2.5 N log2 N per real transform of N points, and its per-bin elementwise work; the control
+features' FFTs). The bound of a stage is FLOPs / peak, where peak is this process's measured
+single-thread float32 matrix-product rate (the CPU's practical limit, taken in the same run so
+that machine load affects both). Targets (issue 16): warm RTF <= 0.05, no stage > 10x its bound.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import PARAGRAPH_600, SENTENCE, machine, median, summary  # noqa: E402
+
+
+def peak_flops(torch, n: int = 512, seconds: float = 1.0) -> float:
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    reps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        a @ b
+        reps += 1
+    return 2 * n**3 * reps / (time.perf_counter() - t0)
+
+
+def lstm_flops(torch, model, fn):
+    """Run fn() under FlopCounterMode, adding the LSTM layers' FLOPs it cannot see."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    extra = [0]
+
+    def hook(mod, inp, out):
+        x = inp[0]
+        if isinstance(x, torch.nn.utils.rnn.PackedSequence):
+            steps_x_batch = x.data.shape[0]  # the sum of the sequence lengths
+        else:
+            steps_x_batch = x.shape[0] * x.shape[1]
+        dirs = 2 if mod.bidirectional else 1
+        size_in = mod.input_size
+        for _ in range(mod.num_layers):
+            extra[0] += dirs * steps_x_batch * 8 * mod.hidden_size * (size_in + mod.hidden_size)
+            size_in = mod.hidden_size * dirs
+
+    hooks = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, torch.nn.LSTM)]
+    try:
+        with FlopCounterMode(display=False) as fc:
+            out = fn()
+    finally:
+        for h in hooks:
+            h.remove()
+    return fc.get_total_flops() + extra[0], out
+
+
+def griffin_lim_flops(frames: int, n_fft: int, n_iter: int, context_overhead: float) -> float:
+    """Per frame and iteration: one irfft + one rfft of n_fft points, window products and
+    overlap-add (3 n_fft), and per bin the phase (|z|, divide: 5), magnitude product (2) and
+    momentum (6); one more irfft at the end. Blocks recompute their context frames."""
+    fft = 2.5 * n_fft * math.log2(n_fft)
+    bins = n_fft // 2 + 1
+    per_iter = 2 * fft + 3 * n_fft + 13 * bins
+    return frames * context_overhead * (n_iter * per_iter + fft + 3 * n_fft + 7 * bins)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--models", default=None)
+    a = ap.parse_args()
+    import numpy as np
+    import torch
+
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+    from text2behaviour.vocoder.griffinlim import block_context
+
+    torch.set_num_threads(a.threads)
+    s = Synthesizer.load(a.models)
+    voc, g = s.vocoder, s.gesture_model
+    s.speak("Warm up.")
+    texts = {"sentence": SENTENCE, "paragraph": PARAGRAPH_600}
+    times = {k: {"tts": [], "vocoder": [], "gesture": []} for k in texts}
+    audio, frames_of = {}, {}
+    for _ in range(a.reps):  # interleaved: every text and stage once per repetition
+        for k, text in texts.items():
+            t0 = time.perf_counter()
+            out = s.tts.synthesize(text)
+            t1 = time.perf_counter()
+            with torch.no_grad():
+                wav = voc(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].numpy()
+            t2 = time.perf_counter()
+            s.gesture(wav, voc.sample_rate, seed=0)
+            t3 = time.perf_counter()
+            for st, dt in zip(("tts", "vocoder", "gesture"), (t1 - t0, t2 - t1, t3 - t2), strict=True):
+                times[k][st].append(dt)
+            audio[k], frames_of[k] = len(wav) / voc.sample_rate, out.mel.shape[1]
+    peak = peak_flops(torch)
+    print(machine())
+    print(f"{a.threads} thread(s), vocoder {voc.name}, {a.reps} interleaved repetitions; "
+          f"peak (float32 matmul, this run): {peak / 1e9:.1f} GFLOP/s")
+    rows = []
+    for k, text in texts.items():
+        mel_t = frames_of[k]
+        with torch.no_grad():
+            f_tts, out = lstm_flops(torch, s.tts.model, lambda text=text: s.tts.synthesize(text))
+            mel = torch.from_numpy(np.ascontiguousarray(out.mel))[None]
+            f_inv, mag = lstm_flops(torch, s.tts.model, lambda mel=mel: voc.magnitude(mel))
+            cfg = voc.config
+            t = mel.shape[-1]
+            blocks = max(1, math.ceil(t / cfg.block))
+            covered = sum(min(t, (b + 1) * cfg.block + block_context(voc.melspec, cfg.n_iter))
+                          - max(0, b * cfg.block - block_context(voc.melspec, cfg.n_iter)) for b in range(blocks))
+            f_voc = f_inv + griffin_lim_flops(t, voc.melspec.n_fft, cfg.n_iter, covered / t)
+            wav = voc(mel)[0].numpy()
+            f_ges, _ = lstm_flops(torch, g.model, lambda wav=wav: s.gesture(wav, voc.sample_rate, seed=0))
+        n_fft = g.control_cfg.n_fft
+        f_ges += round(audio[k] * g.fps) * (2.5 * n_fft * math.log2(n_fft) + 60 * n_fft)
+        flops = {"tts": f_tts, "vocoder": f_voc, "gesture": f_ges}
+        meas = {st: median(v) for st, v in times[k].items()}
+        total = sum(meas.values())
+        print(f"\n{k}: {len(text)} characters, {audio[k]:.1f} s of audio, {mel_t} mel frames")
+        print(f"  {'stage':8s} {'measured s':>10s} {'RTF':>7s} {'GFLOP':>8s} {'bound s':>9s} {'x bound':>8s}")
+        for st in ("tts", "vocoder", "gesture"):
+            bound = flops[st] / peak
+            print(f"  {st:8s} {meas[st]:10.3f} {meas[st] / audio[k]:7.4f} {flops[st] / 1e9:8.2f} {bound:9.4f} "
+                  f"{meas[st] / bound:8.1f}")
+            rows.append({"name": f"{st} time / FLOP bound ({k})", "value": round(meas[st] / bound, 1), "unit": "x",
+                         "target": "<= 10", "met": meas[st] / bound <= 10, "note": f"{flops[st] / 1e9:.2f} GFLOP"})
+        fbound = sum(flops.values()) / peak
+        rtf = total / audio[k]
+        print(f"  {'total':8s} {total:10.3f} {rtf:7.4f} {sum(flops.values()) / 1e9:8.2f} {fbound:9.4f} "
+              f"{total / fbound:8.1f}   (RTF bound {fbound / audio[k]:.4f})")
+        rows.append({"name": f"warm RTF, no video, {a.threads} thread ({k})", "value": round(rtf, 4), "unit": "",
+                     "target": "<= 0.05", "met": rtf <= 0.05, "note": f"FLOP bound RTF {fbound / audio[k]:.4f}"})
+    summary(rows)
+
+
+if __name__ == "__main__":
+    main()
