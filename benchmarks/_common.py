@@ -31,7 +31,8 @@ def t2b_exe() -> str:
 
 
 def machine() -> str:
-    """One line: CPU model, logical CPUs, load average now."""
+    """One line: CPU model, logical CPUs, load average now (runnable processes: above the CPU
+    count, every process waits for a core)."""
     model = platform.processor() or "unknown CPU"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -52,8 +53,12 @@ def bench_env() -> dict[str, str]:
     return env
 
 
-def run_process(cmd: list[str], env: dict[str, str] | None = None, stdin: bytes | None = None) -> tuple[float, float]:
-    """Run `cmd` to completion; (wall seconds, peak RSS in MB of that child)."""
+def run_process(cmd: list[str], env: dict[str, str] | None = None,
+                stdin: bytes | None = None) -> tuple[float, float, float]:
+    """Run `cmd` to completion; (wall seconds, peak RSS in MB, CPU seconds) of that child.
+
+    On a shared machine the CPU seconds (user + system, all threads) are the steadier
+    figure: wall time there is mostly waiting for a core."""
     t0 = time.perf_counter()
     p = subprocess.Popen(cmd, env=env or bench_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                          stdin=subprocess.PIPE if stdin is not None else None)
@@ -66,7 +71,7 @@ def run_process(cmd: list[str], env: dict[str, str] | None = None, stdin: bytes 
     p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd[:3])}... failed ({p.returncode}): {err.strip()[-400:]}")
-    return wall, usage.ru_maxrss / 1024
+    return wall, usage.ru_maxrss / 1024, usage.ru_utime + usage.ru_stime
 
 
 def median(xs) -> float:

@@ -47,7 +47,7 @@ def main() -> None:
                 n += 1
                 cmd = [t2b_exe(), "batch", str(prompts), "-o", str(d / f"out{n}"), "--no-video", "--jobs", str(jobs)]
                 cmd += ["--models", a.models] if a.models else []
-                res[jobs].append(run_process(cmd)[0])
+                res[jobs].append(run_process(cmd)[0])  # wall: throughput is what jobs buy
     print(machine())
     ipm = {j: a.items / median(v) * 60 for j, v in res.items()}
     for j, v in res.items():

@@ -50,21 +50,26 @@ def main() -> None:
         times = {k: [] for k in cmds}
         for _ in range(a.reps):
             for k, c in cmds.items():
-                times[k].append(run_process(c)[0])
+                times[k].append(run_process(c))
         prof = import_profile(["-c", "import sys; from text2behaviour.cli import main; "
                                f"sys.argv = {synth!r}; main()"])
     print(machine())
-    med = {k: median(v) for k, v in times.items()}
+    med = {k: median(w for w, _, _ in v) for k, v in times.items()}
+    cpu = {k: median(c for _, _, c in v) for k, v in times.items()}
     for k, v in med.items():
-        print(f"  {k:22s} median {v:6.2f} s  (min {min(times[k]):.2f}, max {max(times[k]):.2f}, {a.reps} runs)")
+        walls = [w for w, _, _ in times[k]]
+        print(f"  {k:22s} median wall {v:6.2f} s (min {min(walls):.2f}, max {max(walls):.2f}), "
+              f"CPU {cpu[k]:6.2f} s, {a.reps} runs")
     beyond = med["t2b synth --no-video"] - med["import torch"]
     print(f"  synth / import torch: {med['t2b synth --no-video'] / med['import torch']:.2f}; "
           f"beyond the torch import: {beyond:.2f} s")
     print("  import self time by package (synth path): " + ", ".join(f"{n} {ms:.0f} ms" for n, ms in prof))
-    v = med["t2b synth --no-video"]
+    v, vc = med["t2b synth --no-video"], cpu["t2b synth --no-video"]
+    print(f"  CPU: synth {vc:.2f} s, import torch {cpu['import torch']:.2f} s, ratio {vc / cpu['import torch']:.2f}")
     summary([
-        {"name": "cold t2b synth \"Hello.\" --no-video", "value": round(v, 2), "unit": "s", "target": "<= 2.5",
-         "met": v <= 2.5, "note": f"import torch alone {med['import torch']:.2f} s"},
+        {"name": "cold t2b synth \"Hello.\" --no-video", "value": round(v, 2), "unit": "s wall", "target": "<= 2.5",
+         "met": v <= 2.5, "note": f"CPU {vc:.2f} s; import torch alone {med['import torch']:.2f} s wall, "
+                                  f"{cpu['import torch']:.2f} s CPU"},
         {"name": "cold synth / import torch", "value": round(v / med["import torch"], 2), "unit": "x",
          "target": "", "met": None, "note": f"t2b --help {med['t2b --help']:.2f} s"},
     ])

@@ -36,17 +36,19 @@ def main() -> None:
             for k, c in cmds.items():
                 res[k].append(run_process(c))
     print(machine())
-    wall = {k: median(w for w, _ in v) for k, v in res.items()}
-    rss = {k: max(r for _, r in v) for k, v in res.items()}
+    wall = {k: median(w for w, _, _ in v) for k, v in res.items()}
+    rss = {k: max(r for _, r, _ in v) for k, v in res.items()}
+    cpu = {k: median(c for _, _, c in v) for k, v in res.items()}
     for k in texts:
-        print(f"  {len(texts[k]):5d} characters: wall {wall[k]:7.2f} s, peak RSS {rss[k]:6.0f} MB")
-    ratio = wall["6000"] / wall["600"]
-    print(f"  wall 6000 / 600: {ratio:.2f} (10 = linear; includes the fixed start-up cost once each)")
+        print(f"  {len(texts[k]):5d} characters: wall {wall[k]:7.2f} s, CPU {cpu[k]:7.2f} s, peak RSS {rss[k]:6.0f} MB")
+    ratio = cpu["6000"] / cpu["600"]
+    print(f"  CPU 6000 / 600: {ratio:.2f}, wall {wall['6000'] / wall['600']:.2f} "
+          "(10 = linear; each includes the fixed start-up cost once)")
     summary([
         {"name": "peak RSS, t2b tts 6 000 characters", "value": round(rss["6000"]), "unit": "MB", "target": "<= 1000",
          "met": rss["6000"] <= 1000, "note": f"600 characters: {rss['600']:.0f} MB"},
-        {"name": "wall 6 000 / 600 characters", "value": round(ratio, 2), "unit": "x", "target": "<= 10 (linear)",
-         "met": ratio <= 10, "note": f"{wall['600']:.1f} s and {wall['6000']:.1f} s"},
+        {"name": "CPU time 6 000 / 600 characters", "value": round(ratio, 2), "unit": "x", "target": "<= 10 (linear)",
+         "met": ratio <= 10, "note": f"{cpu['600']:.1f} s and {cpu['6000']:.1f} s CPU"},
     ])
 
 

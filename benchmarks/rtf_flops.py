@@ -25,14 +25,15 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import PARAGRAPH_600, SENTENCE, machine, median, summary  # noqa: E402
 
 
-def peak_flops(torch, n: int = 512, seconds: float = 1.0) -> float:
+def peak_flops(torch, n: int = 512, seconds: float = 1.0) -> tuple[float, float]:
+    """Single-thread float32 matmul rate: (per wall second, per CPU second)."""
     a, b = torch.randn(n, n), torch.randn(n, n)
     a @ b
-    reps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
+    reps, t0, c0 = 0, time.perf_counter(), time.process_time()
+    while time.process_time() - c0 < seconds:
         a @ b
         reps += 1
-    return 2 * n**3 * reps / (time.perf_counter() - t0)
+    return 2 * n**3 * reps / (time.perf_counter() - t0), 2 * n**3 * reps / (time.process_time() - c0)
 
 
 def lstm_flops(torch, model, fn):
@@ -91,24 +92,27 @@ def main() -> None:
     s.speak("Warm up.")
     texts = {"sentence": SENTENCE, "paragraph": PARAGRAPH_600}
     times = {k: {"tts": [], "vocoder": [], "gesture": []} for k in texts}
+    cpus = {k: {"tts": [], "vocoder": [], "gesture": []} for k in texts}
     audio, frames_of = {}, {}
     for _ in range(a.reps):  # interleaved: every text and stage once per repetition
         for k, text in texts.items():
-            t0 = time.perf_counter()
+            clock = [(time.perf_counter(), time.process_time())]
             out = s.tts.synthesize(text)
-            t1 = time.perf_counter()
+            clock.append((time.perf_counter(), time.process_time()))
             with torch.no_grad():
                 wav = voc(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].numpy()
-            t2 = time.perf_counter()
+            clock.append((time.perf_counter(), time.process_time()))
             s.gesture(wav, voc.sample_rate, seed=0)
-            t3 = time.perf_counter()
-            for st, dt in zip(("tts", "vocoder", "gesture"), (t1 - t0, t2 - t1, t3 - t2), strict=True):
-                times[k][st].append(dt)
+            clock.append((time.perf_counter(), time.process_time()))
+            for i, st in enumerate(("tts", "vocoder", "gesture")):
+                times[k][st].append(clock[i + 1][0] - clock[i][0])
+                cpus[k][st].append(clock[i + 1][1] - clock[i][1])
             audio[k], frames_of[k] = len(wav) / voc.sample_rate, out.mel.shape[1]
-    peak = peak_flops(torch)
+    peak_wall, peak = peak_flops(torch)
     print(machine())
-    print(f"{a.threads} thread(s), vocoder {voc.name}, {a.reps} interleaved repetitions; "
-          f"peak (float32 matmul, this run): {peak / 1e9:.1f} GFLOP/s")
+    print(f"{a.threads} thread(s), vocoder {voc.name}, {a.reps} interleaved repetitions; peak (float32 matmul, "
+          f"this run): {peak / 1e9:.1f} GFLOP per CPU second ({peak_wall / 1e9:.1f} per wall second)")
+    print("CPU = this process's CPU seconds (steady on a shared machine); bounds use the CPU-second peak")
     rows = []
     for k, text in texts.items():
         mel_t = frames_of[k]
@@ -127,22 +131,24 @@ def main() -> None:
         n_fft = g.control_cfg.n_fft
         f_ges += round(audio[k] * g.fps) * (2.5 * n_fft * math.log2(n_fft) + 60 * n_fft)
         flops = {"tts": f_tts, "vocoder": f_voc, "gesture": f_ges}
-        meas = {st: median(v) for st, v in times[k].items()}
-        total = sum(meas.values())
+        meas = {st: median(v) for st, v in cpus[k].items()}
+        wall = {st: median(v) for st, v in times[k].items()}
+        total, total_wall = sum(meas.values()), sum(wall.values())
         print(f"\n{k}: {len(text)} characters, {audio[k]:.1f} s of audio, {mel_t} mel frames")
-        print(f"  {'stage':8s} {'measured s':>10s} {'RTF':>7s} {'GFLOP':>8s} {'bound s':>9s} {'x bound':>8s}")
+        print(f"  {'stage':8s} {'wall s':>8s} {'CPU s':>8s} {'CPU RTF':>8s} {'GFLOP':>8s} {'bound s':>9s} {'CPU/bound':>9s}")
         for st in ("tts", "vocoder", "gesture"):
             bound = flops[st] / peak
-            print(f"  {st:8s} {meas[st]:10.3f} {meas[st] / audio[k]:7.4f} {flops[st] / 1e9:8.2f} {bound:9.4f} "
-                  f"{meas[st] / bound:8.1f}")
-            rows.append({"name": f"{st} time / FLOP bound ({k})", "value": round(meas[st] / bound, 1), "unit": "x",
+            print(f"  {st:8s} {wall[st]:8.3f} {meas[st]:8.3f} {meas[st] / audio[k]:8.4f} {flops[st] / 1e9:8.2f} "
+                  f"{bound:9.4f} {meas[st] / bound:9.1f}")
+            rows.append({"name": f"{st} CPU time / FLOP bound ({k})", "value": round(meas[st] / bound, 1), "unit": "x",
                          "target": "<= 10", "met": meas[st] / bound <= 10, "note": f"{flops[st] / 1e9:.2f} GFLOP"})
         fbound = sum(flops.values()) / peak
-        rtf = total / audio[k]
-        print(f"  {'total':8s} {total:10.3f} {rtf:7.4f} {sum(flops.values()) / 1e9:8.2f} {fbound:9.4f} "
-              f"{total / fbound:8.1f}   (RTF bound {fbound / audio[k]:.4f})")
-        rows.append({"name": f"warm RTF, no video, {a.threads} thread ({k})", "value": round(rtf, 4), "unit": "",
-                     "target": "<= 0.05", "met": rtf <= 0.05, "note": f"FLOP bound RTF {fbound / audio[k]:.4f}"})
+        rtf, rtf_wall = total / audio[k], total_wall / audio[k]
+        print(f"  {'total':8s} {total_wall:8.3f} {total:8.3f} {rtf:8.4f} {sum(flops.values()) / 1e9:8.2f} "
+              f"{fbound:9.4f} {total / fbound:9.1f}   (RTF bound {fbound / audio[k]:.4f}; wall RTF {rtf_wall:.4f})")
+        rows.append({"name": f"warm RTF (CPU time), no video, {a.threads} thread ({k})", "value": round(rtf, 4),
+                     "unit": "", "target": "<= 0.05", "met": rtf <= 0.05,
+                     "note": f"wall RTF {rtf_wall:.4f}; FLOP bound RTF {fbound / audio[k]:.4f}"})
     summary(rows)
 
 

@@ -67,32 +67,34 @@ def main() -> None:
         t2b = [t2b_exe(), "tts", "--text-file", str(text), "-o", str(d / "t2b.wav")]
         t2b += ["--models", a.models] if a.models else []
         run_process(t2b)  # warm the file cache and the bytecode cache once
-        times: dict[str, list[float]] = {"t2b": [], "piper": []}
+        times: dict[str, list[tuple[float, float, float]]] = {"t2b": [], "piper": []}
         if exe:
             piper = [exe, "-m", voice, "-f", str(d / "piper.wav")]
             run_process(piper, stdin=PARAGRAPH_600.encode())
         for _ in range(a.reps):
-            times["t2b"].append(run_process(t2b)[0])
+            times["t2b"].append(run_process(t2b))
             if exe:
-                times["piper"].append(run_process(piper, stdin=PARAGRAPH_600.encode())[0])
-        ours = median(times["t2b"])
+                times["piper"].append(run_process(piper, stdin=PARAGRAPH_600.encode()))
+        ours, ours_cpu = median(w for w, _, _ in times["t2b"]), median(c for _, _, c in times["t2b"])
         dur = audio_seconds(d / "t2b.wav")
-        print(f"t2b tts   : median {ours:6.2f} s over {a.reps} runs, {dur:.1f} s of audio (whole-process RTF {ours / dur:.3f})")
+        print(f"t2b tts   : median wall {ours:6.2f} s, CPU {ours_cpu:6.2f} s over {a.reps} runs, {dur:.1f} s of audio "
+              f"(whole-process RTF {ours / dur:.3f} wall, {ours_cpu / dur:.3f} CPU)")
         rows = [{"name": "t2b tts, 600 characters, whole process", "value": round(ours, 2), "unit": "s",
-                 "target": "", "met": None, "note": f"{dur:.1f} s audio"}]
+                 "target": "", "met": None, "note": f"CPU {ours_cpu:.2f} s; {dur:.1f} s audio"}]
         if not exe:
             print(f"Piper skipped: {why}")
             rows.append({"name": "t2b tts / Piper (600 characters)", "value": None, "unit": "x", "target": "<= 1",
                          "met": None, "note": f"skipped: {why}"})
         else:
-            theirs = median(times["piper"])
+            theirs, theirs_cpu = median(w for w, _, _ in times["piper"]), median(c for _, _, c in times["piper"])
             pdur = audio_seconds(d / "piper.wav")
-            ratio = ours / theirs
-            print(f"Piper     : median {theirs:6.2f} s, {pdur:.1f} s of audio ({Path(voice).stem})")
-            print(f"ratio t2b/Piper wall time: {ratio:.2f} (target <= 1: {'met' if ratio <= 1 else 'not met'}); "
-                  f"per second of audio: {(ours / dur) / (theirs / pdur):.2f}")
+            ratio, cratio = ours / theirs, ours_cpu / theirs_cpu
+            print(f"Piper     : median wall {theirs:6.2f} s, CPU {theirs_cpu:6.2f} s, {pdur:.1f} s of audio ({Path(voice).stem})")
+            print(f"ratio t2b/Piper: wall {ratio:.2f} (target <= 1: {'met' if ratio <= 1 else 'not met'}), "
+                  f"CPU {cratio:.2f}; wall per second of audio: {(ours / dur) / (theirs / pdur):.2f}")
             rows.append({"name": "t2b tts / Piper wall time (600 characters)", "value": round(ratio, 2), "unit": "x",
-                         "target": "<= 1", "met": ratio <= 1, "note": f"Piper {theirs:.2f} s ({Path(voice).stem})"})
+                         "target": "<= 1", "met": ratio <= 1,
+                         "note": f"CPU ratio {cratio:.2f}; Piper {theirs:.2f} s wall, {theirs_cpu:.2f} s CPU"})
     summary(rows)
 
 

@@ -51,7 +51,15 @@ class ActNorm(nn.Module):
         return z, self.logs.sum().expand(x.shape[:-1])
 
     def reverse(self, z: torch.Tensor) -> torch.Tensor:
-        return z * torch.exp(-self.logs) - self.bias
+        if self.training or torch.is_grad_enabled():
+            return z * torch.exp(-self.logs) - self.bias
+        # streaming inference: reuse exp(-logs) until the parameters change (as InvConv1x1)
+        key = (self.logs._version, self.bias._version, z.device, z.dtype)
+        cache = getattr(self, "_rev_cache", None)
+        if cache is None or cache[0] != key:
+            cache = (key, torch.exp(-self.logs).to(z.dtype), self.bias.to(z.dtype))
+            self._rev_cache = cache
+        return z * cache[1] - cache[2]
 
 
 class InvConv1x1(nn.Module):
@@ -113,7 +121,15 @@ class AffineCoupling(nn.Module):
         nn.init.zeros_(self.out.bias)
 
     def _params(self, x1: torch.Tensor, cond: torch.Tensor, state):
-        h, state = self.rnn(torch.cat([x1, cond], dim=-1), state)
+        inp = torch.cat([x1, cond], dim=-1)
+        r = self.rnn
+        if (isinstance(r, nn.GRU) and r.num_layers == 1 and inp.shape[1] == 1 and state is not None
+                and not torch.is_grad_enabled()):
+            # one streaming step: the GRU cell itself, without nn.GRU's per-call set-up
+            h1 = torch.gru_cell(inp[:, 0], state[0], r.weight_ih_l0, r.weight_hh_l0, r.bias_ih_l0, r.bias_hh_l0)
+            h, state = h1[:, None], h1[None]
+        else:
+            h, state = r(inp, state)
         h = self.out(h)
         shift, raw = h[..., 0::2], h[..., 1::2]
         scale = torch.sigmoid(raw + 2.0) + 1e-6
