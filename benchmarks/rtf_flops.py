@@ -83,8 +83,8 @@ def main() -> None:
     import numpy as np
     import torch
 
+    from text2behaviour.core.spectral import block_context
     from text2behaviour.pipeline.synthesizer import Synthesizer
-    from text2behaviour.vocoder.griffinlim import block_context
 
     torch.set_num_threads(a.threads)
     s = Synthesizer.load(a.models)
@@ -102,7 +102,7 @@ def main() -> None:
             with torch.no_grad():
                 wav = voc(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].numpy()
             clock.append((time.perf_counter(), time.process_time()))
-            s.gesture(wav, voc.sample_rate, seed=0)
+            s.gesture(wav, voc.sample_rate)
             clock.append((time.perf_counter(), time.process_time()))
             for i, st in enumerate(("tts", "vocoder", "gesture")):
                 times[k][st].append(clock[i + 1][0] - clock[i][0])
@@ -127,7 +127,7 @@ def main() -> None:
                           - max(0, b * cfg.block - block_context(voc.melspec, cfg.n_iter)) for b in range(blocks))
             f_voc = f_inv + griffin_lim_flops(t, voc.melspec.n_fft, cfg.n_iter, covered / t)
             wav = voc(mel)[0].numpy()
-            f_ges, _ = lstm_flops(torch, g.model, lambda wav=wav: s.gesture(wav, voc.sample_rate, seed=0))
+            f_ges, _ = lstm_flops(torch, g.model, lambda wav=wav: s.gesture(wav, voc.sample_rate))
         n_fft = g.control_cfg.n_fft
         f_ges += round(audio[k] * g.fps) * (2.5 * n_fft * math.log2(n_fft) + 60 * n_fft)
         flops = {"tts": f_tts, "vocoder": f_voc, "gesture": f_ges}
