@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-# 600 characters of read prose with one breath and one filler (the issue 16 paragraph size).
+# 576 characters of read prose with one breath and one filler (about the issue 16 paragraph size).
 PARAGRAPH_600 = (
     "The old lighthouse keeper climbed the spiral stairs every evening, just as the sun dipped "
     "below the grey horizon. He had done this for nearly forty years, and, um, he knew every creak "

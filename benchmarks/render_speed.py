@@ -28,6 +28,7 @@ from _common import summary  # noqa: E402
 
 
 def _cpu() -> float:
+    """CPU seconds of this process and its finished children (ffmpeg)."""
     s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
 
@@ -112,24 +113,26 @@ def main() -> None:
         sizes = {k: os.path.getsize(Path(tmp) / f"{k[0]}.mp4") // 1024 for k in res}
     xy = project(pos)
     canvas = StickFigureCanvas(xy, parents, (480, 480), "utt")
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for f in range(n):
         for p in canvas.planes(xy[f], f / fps):
             p.tobytes()
-    draw_ms = (time.perf_counter() - t0) / n * 1e3
+    draw_ms = (time.process_time() - t0) / n * 1e3
     load = os.getloadavg()[0]
     print(f"{n} frames ({a.seconds:.0f} s at {fps:g} fps, 480x480, {len(parents)} joints), "
           f"{a.reps} interleaved reps, load average {load:.1f}")
     med = {k: (statistics.median(x for x, _ in v), statistics.median(c for _, c in v)) for k, v in res.items()}
     for k, (wall, cpu) in med.items():
         print(f"  {k:10s} wall {wall:6.2f} ms/frame  CPU {cpu:6.2f} ms/frame  mp4 {sizes[k]} KB")
-    print(f"  pillow frame drawing alone (no ffmpeg): {draw_ms:.2f} ms/frame")
+    print(f"  pillow frame drawing alone (no ffmpeg): {draw_ms:.2f} ms CPU/frame")
     print(f"  ratio pillow/matplotlib: wall {med['pillow'][0] / med['matplotlib'][0]:.3f}, "
           f"CPU {med['pillow'][1] / med['matplotlib'][1]:.3f}; target <= 1 ms/frame: "
           f"{'met' if med['pillow'][0] <= 1.0 else 'not met'} (wall {med['pillow'][0]:.2f} ms)")
     summary([
         {"name": "mp4 preview, wall per frame", "value": round(med["pillow"][0], 2), "unit": "ms", "target": "<= 1",
-         "met": med["pillow"][0] <= 1.0, "note": f"CPU {med['pillow'][1]:.2f} ms incl. ffmpeg; drawing {draw_ms:.2f} ms"},
+         "met": med["pillow"][0] <= 1.0, "note": f"CPU {med['pillow'][1]:.2f} ms incl. ffmpeg"},
+        {"name": "mp4 preview, drawing CPU per frame (our process)", "value": round(draw_ms, 2), "unit": "ms",
+         "target": "<= 1", "met": draw_ms <= 1.0, "note": "ffmpeg encodes in its own process"},
         {"name": "mp4 preview / former matplotlib render", "value": round(med["pillow"][0] / med["matplotlib"][0], 3),
          "unit": "x", "target": "", "met": None, "note": f"CPU ratio {med['pillow'][1] / med['matplotlib'][1]:.3f}"},
     ])
