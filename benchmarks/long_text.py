@@ -45,9 +45,11 @@ def main() -> None:
     print(f"  CPU 6000 / 600: {ratio:.2f}, wall {wall['6000'] / wall['600']:.2f} "
           "(10 = linear; each includes the fixed start-up cost once)")
     summary([
-        {"name": f"peak RSS, t2b tts {len(texts['6000'])} characters", "value": round(rss["6000"]), "unit": "MB", "target": "<= 1000",
+        {"name": f"peak RSS, t2b tts {len(texts['6000'])} characters", "value": round(rss["6000"]), "unit": "MB",
+         "target": "<= 1000",
          "met": rss["6000"] <= 1000, "note": f"600 characters: {rss['600']:.0f} MB"},
-        {"name": f"CPU time {len(texts['6000'])} / {len(texts['600'])} characters", "value": round(ratio, 2), "unit": "x", "target": "<= 10 (linear)",
+        {"name": f"CPU time {len(texts['6000'])} / {len(texts['600'])} characters", "value": round(ratio, 2),
+         "unit": "x", "target": "<= 10 (linear)",
          "met": ratio <= 10, "note": f"{cpu['600']:.1f} s and {cpu['6000']:.1f} s CPU"},
     ])
 

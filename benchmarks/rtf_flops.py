@@ -135,7 +135,8 @@ def main() -> None:
         wall = {st: median(v) for st, v in times[k].items()}
         total, total_wall = sum(meas.values()), sum(wall.values())
         print(f"\n{k}: {len(text)} characters, {audio[k]:.1f} s of audio, {mel_t} mel frames")
-        print(f"  {'stage':8s} {'wall s':>8s} {'CPU s':>8s} {'CPU RTF':>8s} {'GFLOP':>8s} {'bound s':>9s} {'CPU/bound':>9s}")
+        print(f"  {'stage':8s} {'wall s':>8s} {'CPU s':>8s} {'CPU RTF':>8s} {'GFLOP':>8s} {'bound s':>9s} "
+              f"{'CPU/bound':>9s}")
         for st in ("tts", "vocoder", "gesture"):
             bound = flops[st] / peak
             print(f"  {st:8s} {wall[st]:8.3f} {meas[st]:8.3f} {meas[st] / audio[k]:8.4f} {flops[st] / 1e9:8.2f} "

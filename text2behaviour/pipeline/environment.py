@@ -10,7 +10,8 @@ from importlib import metadata
 from text2behaviour import __version__
 from text2behaviour.pipeline.registry import installed_models, model_dirs
 
-_LIBS = ["torch", "numpy", "scipy", "librosa", "soundfile", "soxr", "phonemizer", "typer", "safetensors", "matplotlib", "pillow"]
+_LIBS = ["torch", "numpy", "scipy", "librosa", "soundfile", "soxr", "phonemizer", "typer", "safetensors", "matplotlib",
+         "pillow"]
 _PROGRAMS = {
     "espeak-ng": (["espeak-ng", "--version"], "apt-get install -y espeak-ng"),
     "ffmpeg": (["ffmpeg", "-version"], "apt-get install -y ffmpeg"),

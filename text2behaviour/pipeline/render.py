@@ -1,10 +1,11 @@
 """Stick-figure preview video of a skeleton, with the audio muxed in by ffmpeg.
 
 Frames are rasterised directly with Pillow (no plotting library) into raw yuv420p planes and
-piped to ffmpeg, which only encodes them (StickFigureCanvas). The picture: a white square view of the skeleton seen from 25 degrees to the side (see
-`project`), bones as round-capped dark-blue strokes, joints as red dots, a grey ground line at
-the lowest point of the motion, the title top left and the clock (seconds) top right. The view
-is fixed for the whole clip: the motion's 2-D bounding box, centred, with 20 % margin.
+piped to ffmpeg, which only encodes them (StickFigureCanvas). The picture: a white square
+view of the skeleton seen from 25 degrees to the side (see `project`), bones as round-capped
+dark-blue strokes, joints as red dots, a grey ground line at the lowest point of the motion,
+the title top left and the clock (seconds) top right. The view is fixed for the whole clip:
+the motion's 2-D bounding box, centred, with 20 % margin.
 """
 
 from __future__ import annotations
