@@ -13,13 +13,18 @@ import warnings
 import typer
 from typer.core import TyperGroup
 
-try:  # typer < 0.20 depends on click; newer releases vendor it as typer._click
-    from click.exceptions import ClickException
-except ImportError:  # pragma: no cover - depends on the installed typer
-    from typer._click.exceptions import ClickException
-
 from text2behaviour import __version__
 from text2behaviour.core.errors import T2BError
+
+# typer < 0.20 raises click's exceptions; newer releases vendor click as typer._click, and a
+# separate click may still be installed (uvicorn needs it): catch whichever classes exist.
+_CLICK = []
+for _mod in ("typer._click.exceptions", "click.exceptions"):
+    try:
+        _CLICK.append(__import__(_mod, fromlist=["ClickException"]).ClickException)
+    except ImportError:  # pragma: no cover - depends on the installed typer
+        pass
+_CLICK_ERRORS = tuple(_CLICK)
 
 _STATE = {"debug": False}
 
@@ -47,7 +52,7 @@ class _Group(TyperGroup):
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
             ctx.exit(130)
-        except (typer.Exit, typer.Abort, ClickException):
+        except (typer.Exit, typer.Abort, *_CLICK_ERRORS):
             raise
         except Exception as e:  # a bug: still one line unless --debug
             if _STATE["debug"]:

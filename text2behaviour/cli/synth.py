@@ -56,9 +56,13 @@ def synth(
     no_video: params.NoVideo = False,
     fps: params.Fps = None,
     quiet: params.Quiet = False,
+    threads: params.Threads = None,
 ) -> None:
     """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture).
     TEXT "-" reads the text from stdin."""
+    from text2behaviour.pipeline.threads import use_threads
+
+    use_threads(threads)
     from text2behaviour.pipeline.options import read_text
 
     text = read_text(params.stdin_text(text), text_file)
@@ -81,12 +85,16 @@ def tts(
     pace: params.Pace = 1.0,
     seed: params.Seed = 0,
     quiet: params.Quiet = False,
+    threads: params.Threads = None,
 ) -> None:
     """Text -> speech (.wav) and token/word timings (.json) only. TEXT "-" reads stdin;
     -o - writes the wav (16-bit PCM) to stdout and no timings."""
     import sys
 
     from text2behaviour.core.audio import wav_bytes
+    from text2behaviour.pipeline.threads import use_threads
+
+    use_threads(threads)
     from text2behaviour.core.errors import InputError
     from text2behaviour.pipeline.options import read_text
     from text2behaviour.pipeline.outputs import write_speech
@@ -127,9 +135,13 @@ def gesture_cmd(
     models: params.Models = None,
     no_video: params.NoVideo = False,
     fps: params.Fps = None,
+    threads: params.Threads = None,
 ) -> None:
     """Gesture for natural speech: NAME.bvh (+ NAME_2.bvh ..., NAME.mp4 with the audio, NAME.json)
     per recording; a folder or glob runs like `t2b batch` (resumable, summary.json)."""
+    from text2behaviour.pipeline.threads import use_threads
+
+    use_threads(threads)
     from text2behaviour.core.errors import InputError
     from text2behaviour.pipeline.gesture_batch import gesture_inputs, gesture_item, is_many
     from text2behaviour.pipeline.synthesizer import Synthesizer
@@ -176,7 +188,7 @@ def batch(
     style: params.Style = None,
     style_units: params.StyleUnits = "quantile",
     style_curve: params.StyleCurve = None,
-    temperature: params.Temperature = 1.0,
+    temperature: params.Temperature = None,
     seed: int = typer.Option(0, "--seed", help="Base of the per-item seeds: an item without its own seed uses "
                                                "(seed + CRC-32 of its id) mod 2^31."),
     samples: params.Samples = 1,
@@ -187,18 +199,27 @@ def batch(
     pace: params.Pace = 1.0,
     no_video: params.NoVideo = False,
     fps: params.Fps = None,
+    threads: params.Threads = None,
+    jobs: params.Jobs = 1,
 ) -> None:
     """Synthesise every prompt of a file; the options here are defaults that an item's own
     options override. Failures are reported in summary.json, not fatal."""
     import sys
 
-    from text2behaviour.pipeline.batch import parse_prompts, read_prompts, run_batch, synth_item
-    from text2behaviour.pipeline.synthesizer import Synthesizer
+    from text2behaviour.pipeline.batch import BatchWorker, parse_prompts, read_prompts, run_batch, synth_item
+    from text2behaviour.pipeline.threads import use_threads
 
     items = parse_prompts(sys.stdin.read(), ".jsonl", "<stdin>") if str(prompts) == "-" else read_prompts(prompts)
     opts = params.synthesis_options(
         style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, seed=seed,
         samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video, fps=fps)
+    if jobs > 1:  # the workers load the models; this process only hands out items
+        worker = BatchWorker(str(models) if models else None, opts, threads)
+        _report(run_batch(items, output, jobs=jobs, worker=worker), output)
+        return
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    use_threads(threads)
     s = Synthesizer.load(models, vocoder=opts.vocoder)
     _report(run_batch(items, output, synth_item(s, opts)), output)
 
@@ -206,6 +227,9 @@ def batch(
 @app.command()
 def demo(output: Path = typer.Option(Path("demo_out"), "-o", "--output")) -> None:
     """The main job on the shipped default models: one sentence with a breath and fillers."""
+    from text2behaviour.pipeline.threads import use_threads
+
+    use_threads(None)
     from text2behaviour.pipeline.environment import environment_report, format_report
     from text2behaviour.pipeline.registry import installed_models
 

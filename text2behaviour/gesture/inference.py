@@ -78,6 +78,19 @@ def latents(cfg: MoGlowConfig, n_frames: int, n_samples: int, temperature: float
     return z
 
 
+def gaussian_smooth(x: np.ndarray, sigma: float, axis: int = 0) -> np.ndarray:
+    """Zero-phase Gaussian filter of `x` along `axis` (standard deviation `sigma` samples, kernel
+    cut at 4 sigma, edges repeated): scipy.ndimage.gaussian_filter1d(mode="nearest") in numpy,
+    so inference does not import scipy (tests/unit/test_gesture_smoothing.py compares them)."""
+    r = int(4.0 * sigma + 0.5)
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    k /= k.sum()
+    x = np.moveaxis(np.asarray(x), axis, -1)
+    pad = np.concatenate([np.repeat(x[..., :1], r, -1), x, np.repeat(x[..., -1:], r, -1)], -1)
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * r + 1, axis=-1)
+    return np.moveaxis(win @ k[::-1], -1, axis)
+
+
 class GestureModel:
     """Inference wrapper; attributes fps, style_names, meta, skeleton, representation."""
 
@@ -225,9 +238,7 @@ class GestureModel:
                 torch.from_numpy(st).to(dev) if c.style_dim else None)
         out = out.cpu().numpy()
         if smoothing > 0 and n > 1:
-            from scipy.ndimage import gaussian_filter1d
-
-            out = gaussian_filter1d(out.astype(np.float64), smoothing, axis=1, mode="nearest")
+            out = gaussian_smooth(out.astype(np.float64), smoothing, axis=1)
         return self.pose_stats.denormalize(out).astype(np.float32)
 
     def to_bvh(self, sample: np.ndarray) -> BVH:
