@@ -9,9 +9,15 @@ Exact resume: every step reseeds torch's global RNG and the batch generator from
 (seed, step), so step s computes the same thing whether or not the run was interrupted
 before it. Checkpoints also hold the RNG states for completeness.
 
-Data parallel (torchrun/DDP): when WORLD_SIZE > 1 the loop initialises the process group,
-wraps each module in DistributedDataParallel, seeds batches per rank and writes files only on
-rank 0. Models need no change.
+Data parallel (torchrun/DDP): when WORLD_SIZE > 1 the loop joins the process group, wraps
+each module in DistributedDataParallel (BatchNorm synchronised), gives every rank the same
+batch generator so that a task draws the global batch (train.batch_size) and keeps its share
+(`Trainer.shard`), agrees on stopping across ranks, logs losses averaged over ranks and writes
+files only on rank 0; see core/distributed.py for why N ranks match one process.
+
+Speed options (GPU): train.precision = "bf16" runs forward and loss under bf16 autocast;
+train.compile = true wraps the modules in torch.compile. Both are off by default and ignored on
+a CPU device unless train.accel_on_cpu = true.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from text2behaviour.core import distributed
 from text2behaviour.core.artifacts import (
     checkpoint_path,
     latest_checkpoint,
@@ -62,8 +69,13 @@ class TrainConfig:
     seed: int = 1234
     num_threads: int | None = None
     device: str = "cpu"
+    precision: Literal["fp32", "bf16"] = "fp32"  # bf16: forward + loss under autocast
+    compile: bool = False  # torch.compile the modules
+    accel_on_cpu: bool = False  # honour precision/compile on a CPU device too
 
     def __post_init__(self) -> None:
+        if self.precision not in ("fp32", "bf16"):
+            raise ConfigError(f"train.precision must be 'fp32' or 'bf16', got {self.precision!r}")
         if self.max_steps < 1:
             raise ConfigError(f"train.max_steps must be >= 1, got {self.max_steps}")
         if self.batch_size < 1:
@@ -200,12 +212,18 @@ class Trainer:
         self.task, self.cfg = task, cfg
         self.run_dir = Path(run_dir)
         self.run_config = run_config
-        self.device = torch.device(cfg.device)
-        self.stop_requested = False
+        self.device = torch.device(distributed.device_for(cfg.device))
+        self.stop_requested = False  # this rank was asked to stop (SIGINT/SIGTERM)
+        self._stop = False  # all ranks agree to stop before the next step
         self.step = 0
-        self.world_size = int(os.environ.get("WORLD_SIZE", "1"))
-        self.rank = int(os.environ.get("RANK", "0"))
+        self.rank, self.world_size = distributed.world()
         self.is_main = self.rank == 0
+        if cfg.batch_size % self.world_size:
+            raise ConfigError(f"train.batch_size {cfg.batch_size} (the global batch) must be a multiple "
+                              f"of the {self.world_size} ranks")
+        accel = self.device.type != "cpu" or cfg.accel_on_cpu
+        self.autocast = cfg.precision == "bf16" and accel
+        self.compiled = cfg.compile and accel
         self._progress_enabled = progress and self.is_main
         self._stream = stream
         task.trainer = self
@@ -213,6 +231,10 @@ class Trainer:
             torch.set_num_threads(cfg.num_threads)
         for m in task.modules.values():
             m.to(self.device)
+        if self.world_size > 1:
+            distributed.init(cfg.device)
+            for m in task.modules.values():
+                distributed.sync_batchnorm(m)
         self.raw_modules = dict(task.modules)
         self.optimizers: dict[str, Any] = {}
         self.schedulers: dict[str, Any] = {}
@@ -224,23 +246,36 @@ class Trainer:
             opt = opt_cls(params, lr=cfg.lr, betas=tuple(cfg.betas), weight_decay=cfg.weight_decay)
             self.optimizers[name] = opt
             self.schedulers[name] = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda(cfg))
-        self._setup_distributed()
+        self._wrap_modules()
 
     # ------------------------------------------------------------------ distributed
-    def _setup_distributed(self) -> None:
-        if self.world_size <= 1:
-            return
+    def _wrap_modules(self) -> None:
+        """DDP around every trainable module under torchrun, then torch.compile if asked."""
         import torch
-        import torch.distributed as dist
-        from torch.nn.parallel import DistributedDataParallel as DDP
 
-        if not dist.is_initialized():
-            dist.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
         for name, m in list(self.task.modules.items()):
-            if any(p.requires_grad for p in m.parameters()):
+            if self.world_size > 1 and any(p.requires_grad for p in m.parameters()):
+                from torch.nn.parallel import DistributedDataParallel as DDP
+
                 ids = [self.device.index] if self.device.type == "cuda" else None
-                self.task.modules[name] = DDP(m, device_ids=ids)
-        del torch
+                m = DDP(m, device_ids=ids)
+            self.task.modules[name] = torch.compile(m) if self.compiled else m
+
+    @property
+    def local_batch_size(self) -> int:
+        """This rank's share of the global batch train.batch_size."""
+        return self.cfg.batch_size // self.world_size
+
+    def shard(self, items) -> list:
+        """This rank's contiguous share of the global batch `items` (all of it in one process).
+        Tasks draw the global batch from the step's generator (the same on every rank) and
+        load only their share."""
+        return distributed.shard(items, self.rank, self.world_size)
+
+    def _autocast(self, enabled: bool = True):
+        import torch
+
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=enabled and self.autocast)
 
     # ------------------------------------------------------------------ optimisation
     def clip(self, params) -> float | None:
@@ -257,7 +292,8 @@ class Trainer:
         """Backward `loss`, clip, step optimiser `name` and its scheduler. Returns grad norm."""
         opt = self.optimizers[name]
         opt.zero_grad(set_to_none=True)
-        loss.backward()
+        with self._autocast(enabled=False):  # backward outside autocast (its ops follow forward's dtypes)
+            loss.backward()
         gn = self.clip([p for g in opt.param_groups for p in g["params"]])
         opt.step()
         self.schedulers[name].step()
@@ -351,6 +387,30 @@ class Trainer:
             raise KeyboardInterrupt
         self.stop_requested = True
 
+    def _agree(self, losses: dict[str, float]) -> dict[str, float]:
+        """Under torchrun: losses averaged over ranks, and stop when any rank was signalled
+        (ranks that stopped at different steps would wait for each other forever)."""
+        if self.world_size <= 1:
+            self._stop = self.stop_requested
+            return losses
+        vals, self._stop = distributed.all_mean(list(losses.values()), self.stop_requested)
+        return dict(zip(losses, vals, strict=True))
+
+    def _evaluate(self, step: int) -> dict[str, float]:
+        """Task evaluation on rank 0 with the unwrapped modules (a DDP forward on one rank
+        alone would wait for the others)."""
+        import torch
+
+        wrapped = dict(self.task.modules)
+        self.task.modules.update(self.raw_modules)
+        try:
+            for m in self.task.modules.values():
+                m.eval()
+            with torch.no_grad():
+                return self.task.evaluate(step, self.run_dir / "eval" / f"step-{step:08d}")
+        finally:
+            self.task.modules.update(wrapped)
+
     def fit(self) -> TrainResult:
         import torch
 
@@ -374,18 +434,20 @@ class Trainer:
         ckpt = latest_checkpoint(self.run_dir)  # the resumed one, if a finished run is fitted again
         try:
             while self.step < self.cfg.max_steps:
-                if self.stop_requested:
+                if self._stop:
                     status = "interrupted"
                     break
                 step = self.step + 1
-                seed = step_seed(self.cfg.seed, step, self.rank)
-                torch.manual_seed(seed)
-                gen = torch.Generator().manual_seed(seed)
+                # the batch generator is the same on every rank (each keeps its share of the
+                # global batch); the global RNG (dropout) differs per rank
+                torch.manual_seed(step_seed(self.cfg.seed, step, self.rank))
+                gen = torch.Generator().manual_seed(step_seed(self.cfg.seed, step))
                 t0 = time.monotonic()
                 batch = self.task.batch(step, gen)
                 for m in self.task.modules.values():
                     m.train()
-                losses = self.task.training_step(batch, step)
+                with self._autocast():
+                    losses = self.task.training_step(batch, step)
                 if not self.task.manual_optimization:
                     loss = losses["loss"]
                     if not torch.isfinite(loss):
@@ -394,7 +456,8 @@ class Trainer:
                     if gn is not None:
                         losses = {**losses, "grad_norm": gn}
                 self.step = step
-                last = {k: float(v.detach()) if hasattr(v, 'detach') else float(v) for k, v in losses.items()}
+                last = self._agree({k: float(v.detach()) if hasattr(v, "detach") else float(v)
+                                    for k, v in losses.items()})
                 if step % self.cfg.log_every == 0 or step == self.cfg.max_steps:
                     lr = next(iter(self.optimizers.values())).param_groups[0]["lr"]
                     self._log({"step": step, **last, "lr": lr, "step_time_s": time.monotonic() - t0})
@@ -402,15 +465,12 @@ class Trainer:
                 else:
                     progress.update(step, last)
                 if step % self.cfg.eval_every == 0 and self.is_main:
-                    for m in self.task.modules.values():
-                        m.eval()
-                    with torch.no_grad():
-                        ev = self.task.evaluate(step, self.run_dir / "eval" / f"step-{step:08d}")
+                    ev = self._evaluate(step)
                     if ev:
                         self._log({"step": step, "eval": ev})
                 if step % self.cfg.ckpt_every == 0 or step == self.cfg.max_steps:
                     ckpt = self.save()
-            if status == "interrupted" or self.stop_requested:
+            if status == "interrupted" or self._stop:
                 status = "interrupted"
                 ckpt = self.save()
         except KeyboardInterrupt:
@@ -421,6 +481,7 @@ class Trainer:
             if in_main:
                 for sig, h in old.items():
                     signal.signal(sig, h)
+        distributed.shutdown()
         return TrainResult(step=self.step, status=status, checkpoint=ckpt, last_losses=last)
 
 

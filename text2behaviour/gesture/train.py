@@ -135,11 +135,9 @@ class GestureTask(TrainTask):
         L = self.cfg.window
         B = self.trainer.cfg.batch_size if self.trainer else 8
         picks = torch.multinomial(self.weights, B, replacement=True, generator=generator).tolist()
-        out = []
-        for i in picks:
-            rec = self.recs[i]
-            s = int(torch.randint(0, max(rec["frames"] - L, 0) + 1, (1,), generator=generator))
-            out.append(self.window_arrays(rec, s, L))
+        draws = [(i, int(torch.randint(0, max(self.recs[i]["frames"] - L, 0) + 1, (1,), generator=generator)))
+                 for i in picks]  # the global batch; under torchrun each rank loads its share
+        out = [self.window_arrays(self.recs[i], s, L) for i, s in (self.trainer.shard(draws) if self.trainer else draws)]
         names = ("x", "prev", "control", "style", "mask")
         return {n: torch.from_numpy(np.stack([o[k] for o in out])) for k, n in enumerate(names)}
 

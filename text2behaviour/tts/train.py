@@ -101,7 +101,8 @@ class TTSTask(TrainTask):
         self.modules["tacotron"] = self.arch.model_cls(self.model_cfg)  # key kept for checkpoint compatibility
 
     def batch(self, step: int, generator) -> dict:
-        return self.data.collate(self.data.sample(generator, self.cfg.train.batch_size), self.model_cfg.r)
+        idx = self.data.sample(generator, self.cfg.train.batch_size)  # the global batch
+        return self.data.collate(self.trainer.shard(idx) if self.trainer else idx, self.model_cfg.r)
 
     def param_groups(self) -> dict[str, list]:
         return self.arch.param_groups(self) or super().param_groups()

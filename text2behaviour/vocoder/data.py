@@ -88,14 +88,24 @@ class SegmentDataset:
 
     def batch(self, batch_size: int, generator: torch.Generator, device: str = "cpu"):
         """-> (mel (B, n_mels, S / hop), wav (B, S)); files drawn in proportion to their length."""
+        return self.load(self.draw(batch_size, generator), device)
+
+    def draw(self, batch_size: int, generator: torch.Generator) -> list[tuple[int, int]]:
+        """(file index, first frame) of each segment of a batch."""
         hop, seg = self.spec.hop_length, self.segment_size
         idx = torch.multinomial(self.lengths, batch_size, replacement=True, generator=generator)
-        wavs, mels = [], []
+        out = []
         for i in idx.tolist():
+            room = max(len(self.items[i].wav) // hop - seg // hop, 0)
+            out.append((i, int(torch.randint(room + 1, (1,), generator=generator))))
+        return out
+
+    def load(self, picks: list[tuple[int, int]], device: str | torch.device = "cpu"):
+        """The segments `picks` (from `draw`) as (mel (B, n_mels, S / hop), wav (B, S))."""
+        hop, seg = self.spec.hop_length, self.segment_size
+        wavs, mels = [], []
+        for i, f0 in picks:
             it = self.items[i]
-            n_frames = len(it.wav) // hop
-            room = max(n_frames - seg // hop, 0)
-            f0 = int(torch.randint(room + 1, (1,), generator=generator))
             w = np.zeros(seg, np.float32)
             piece = np.asarray(it.wav[f0 * hop : f0 * hop + seg], dtype=np.float32)
             w[: len(piece)] = piece

@@ -24,6 +24,7 @@ from typing import Any
 
 import torch
 
+from text2behaviour.core import distributed
 from text2behaviour.core.artifacts import load_artifact, load_checkpoint, save_artifact
 from text2behaviour.core.config import from_dict, parse_overrides, to_dict
 from text2behaviour.core.errors import ArtifactError, ConfigError, IncompatibleError
@@ -184,8 +185,10 @@ class VocoderTask(TrainTask):
 
     # ------------------------------------------------------------------ steps
     def batch(self, step: int, generator: torch.Generator):
-        device = self.trainer.cfg.device if self.trainer else "cpu"
-        return self.data.batch(self.trainer.cfg.batch_size if self.trainer else 2, generator, device)
+        if self.trainer is None:
+            return self.data.batch(2, generator)
+        picks = self.data.draw(self.trainer.cfg.batch_size, generator)  # the global batch
+        return self.data.load(self.trainer.shard(picks), self.trainer.device)
 
     def training_step(self, batch, step: int) -> dict[str, Any]:
         mel, y = batch  # (B, n_mels, S/hop), (B, S)
@@ -199,17 +202,23 @@ class VocoderTask(TrainTask):
             self._check(loss, step)
             self.trainer.optimize("generator", loss)
             return {"loss": loss, "mel_l1": mel_l1, "stft_sc": sc, "stft_logmag": lmag}
-        mpd, msd = self.modules["mpd"], self.modules["msd"]
-        # Discriminator step on a detached generator output.
-        fake = y_hat.detach()
-        d_loss = discriminator_loss(mpd(y1)[0], mpd(fake)[0]) + discriminator_loss(msd(y1)[0], msd(fake)[0])
+        # Discriminator step on a detached generator output. Real and fake go through each
+        # discriminator in one forward call (data-parallel wrappers allow one per backward).
+        B = y1.shape[0]
+        d_loss = y1.new_zeros(())
+        for name in ("mpd", "msd"):
+            outs, _ = self.modules[name](torch.cat([y1, y_hat.detach()]))
+            d_loss = d_loss + discriminator_loss([o[:B] for o in outs], [o[B:] for o in outs])
         self._check(d_loss, step)
         self.trainer.optimize("discriminator", d_loss)
-        # Generator step: adversarial + feature matching + mel L1.
-        p_real, p_fake = mpd(y1), mpd(y_hat)
-        s_real, s_fake = msd(y1), msd(y_hat)
-        adv = generator_adversarial_loss(p_fake[0]) + generator_adversarial_loss(s_fake[0])
-        fm = feature_matching_loss(p_real[1], p_fake[1]) + feature_matching_loss(s_real[1], s_fake[1])
+        # Generator step: adversarial + feature matching + mel L1. The discriminators run
+        # unwrapped: only the generator's gradients are synchronised and stepped here.
+        adv = fm = y1.new_zeros(())
+        for name in ("mpd", "msd"):
+            outs, feats = self.trainer.raw_modules[name](torch.cat([y1, y_hat]))
+            adv = adv + generator_adversarial_loss([o[B:] for o in outs])
+            fm = fm + feature_matching_loss([[f[:B] for f in fs] for fs in feats],
+                                            [[f[B:] for f in fs] for fs in feats])
         g_loss = cfg.lambda_adv * adv + cfg.lambda_fm * fm + cfg.lambda_mel * mel_l1
         self._check(g_loss, step)
         self.trainer.optimize("generator", g_loss)
@@ -230,7 +239,7 @@ class VocoderTask(TrainTask):
         n = min(len(it.wav), 4 * self.spec.sample_rate) // self.spec.hop_length * self.spec.hop_length
         if n == 0:
             return {}
-        y = torch.from_numpy(np.asarray(it.wav[:n], np.float32))[None].to(self.trainer.cfg.device)
+        y = torch.from_numpy(np.asarray(it.wav[:n], np.float32))[None].to(self.trainer.device)
         mel = y.new_tensor(np.asarray(it.mel[:, : n // self.spec.hop_length])) [None] if it.mel is not None \
             else self.spec.mel(y)
         y_hat = self.modules["generator"](mel).squeeze(1)
@@ -275,7 +284,9 @@ def train_vocoder(
     """`t2b train vocoder`: train (or resume) in run_dir; returns the loop's result."""
     cfg = load_train_config(config_path, overrides, quick)
     torch.manual_seed(cfg.train.seed)  # initial weights from the config's seed, not from whatever ran before
-    task = VocoderTask(cfg, data_dir, run_dir)
+    distributed.init(cfg.train.device)  # under torchrun: rank 0 fills the audio cache, the others read it
+    with distributed.main_first():
+        task = VocoderTask(cfg, data_dir, run_dir)
     return Trainer(task, cfg.train, run_dir, run_config=to_dict(cfg), progress=progress).fit()
 
 
