@@ -1,4 +1,5 @@
 import json
+import os
 import signal
 
 import pytest
@@ -104,3 +105,67 @@ def test_lr_schedules(schedule):
         assert f(99) == pytest.approx(1.0)
     else:
         assert f(99) < 0.5
+
+
+class DtypeTask(TinyTask):
+    """TinyTask without dropout that records the dtype its network computes in."""
+
+    def __init__(self):
+        super().__init__()
+        self.modules["net"][1].p = 0.0
+        self.dtypes = set()
+
+    def training_step(self, batch, step):
+        x, y = batch
+        out = self.modules["net"](x)
+        self.dtypes.add(out.dtype)
+        return {"loss": torch.nn.functional.mse_loss(out.float(), y)}
+
+
+def _fit(tmp_path, name, **kw):
+    task = DtypeTask()
+    Trainer(task, _cfg(**kw), tmp_path / name, progress=False).fit()
+    return task, _losses(tmp_path / name)
+
+
+def test_bf16_autocast_is_off_on_cpu_unless_forced_and_close_to_fp32(tmp_path):
+    t32, l32 = _fit(tmp_path, "fp32")
+    tcpu, lcpu = _fit(tmp_path, "ignored", precision="bf16")  # CPU device: ignored without accel_on_cpu
+    t16, l16 = _fit(tmp_path, "bf16", precision="bf16", accel_on_cpu=True)
+    assert t32.dtypes == tcpu.dtypes == {torch.float32} and lcpu == l32
+    assert t16.dtypes == {torch.bfloat16}
+    # bf16 keeps 8 mantissa bits (relative rounding 2^-9 = 0.2 %): over 20 steps the losses stay
+    # within 1 % of fp32 (measured: 0.15 %)
+    assert l16 != l32 and all(abs(a - b) <= 0.01 * abs(a) for a, b in zip(l32, l16, strict=True))
+    assert l16[-1] < 0.5 * l16[0]  # and it trains
+
+
+def test_bad_precision_is_a_config_error():
+    with pytest.raises(Exception, match="train.precision must be"):
+        TrainConfig(precision="fp16")
+
+
+def test_compile_is_off_on_cpu_unless_forced_and_matches_eager(tmp_path):
+    from torch._dynamo.eval_frame import OptimizedModule
+
+    plain = Trainer(DtypeTask(), _cfg(compile=True), tmp_path / "p", progress=False)
+    assert not isinstance(plain.task.modules["net"], OptimizedModule)
+    _, ref = _fit(tmp_path, "ref", max_steps=5)
+    # the dynamo graph capture path with the "eager" backend (no C compiler, seconds, not minutes)
+    task = DtypeTask()
+    tr = Trainer(task, _cfg(max_steps=5, compile=True, compile_backend="eager", accel_on_cpu=True), tmp_path / "c",
+                 progress=False)
+    assert isinstance(tr.task.modules["net"], OptimizedModule)
+    res = tr.fit()
+    assert _losses(tmp_path / "c") == pytest.approx(ref, rel=1e-6)
+    # checkpoints hold the plain module's weights (no "_orig_mod." prefix)
+    assert set(load_checkpoint(res.checkpoint)["modules"]["net"]) == set(tr.raw_modules["net"].state_dict())
+
+
+@pytest.mark.skipif(os.environ.get("T2B_TEST_INDUCTOR") != "1",
+                    reason="inductor compiles this 2-layer net in ~180 s on the 2-core CI box (measured); "
+                           "set T2B_TEST_INDUCTOR=1 to run")
+def test_inductor_compile_trains_like_eager(tmp_path):
+    _, ref = _fit(tmp_path, "ref", max_steps=5)
+    _, got = _fit(tmp_path, "ind", max_steps=5, compile=True, accel_on_cpu=True)
+    assert got == pytest.approx(ref, rel=1e-4)

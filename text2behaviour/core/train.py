@@ -71,6 +71,7 @@ class TrainConfig:
     device: str = "cpu"
     precision: Literal["fp32", "bf16"] = "fp32"  # bf16: forward + loss under autocast
     compile: bool = False  # torch.compile the modules
+    compile_backend: str = "inductor"  # torch.compile backend ("aot_eager", "eager": no code generation)
     accel_on_cpu: bool = False  # honour precision/compile on a CPU device too
 
     def __post_init__(self) -> None:
@@ -259,7 +260,7 @@ class Trainer:
 
                 ids = [self.device.index] if self.device.type == "cuda" else None
                 m = DDP(m, device_ids=ids)
-            self.task.modules[name] = torch.compile(m) if self.compiled else m
+            self.task.modules[name] = torch.compile(m, backend=self.cfg.compile_backend) if self.compiled else m
 
     @property
     def local_batch_size(self) -> int:

@@ -153,7 +153,9 @@ def _cached_wavs(files: list[Path], spec: MelSpec, cache_dir: Path | None, root:
                  "sr": spec.sample_rate, "samples": int(len(wav)), "rel": str(p.relative_to(root))}
         rows.append(r)
         items.append(_Item(p.stem, np.load(cache_dir / r["file"], mmap_mode="r")))
-    write_text_atomic(man_path, "".join(json.dumps(r) + "\n" for r in rows))
+    text = "".join(json.dumps(r) + "\n" for r in rows)
+    if not man_path.exists() or man_path.read_text(encoding="utf-8") != text:  # a warm cache is only read
+        write_text_atomic(man_path, text)
     return items
 
 
