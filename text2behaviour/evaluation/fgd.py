@@ -167,11 +167,10 @@ class FGDTask(TrainTask):
         L = self.model_cfg.chunk
         B = self.trainer.cfg.batch_size if self.trainer else 8
         picks = torch.multinomial(self.weights, B, replacement=True, generator=generator).tolist()
-        out = []
-        for i in picks:
-            s = int(torch.randint(0, len(self.arrays[i]) - L + 1, (1,), generator=generator))
-            out.append(self.arrays[i][s : s + L])
-        return torch.from_numpy(np.stack(out))
+        draws = [(i, int(torch.randint(0, len(self.arrays[i]) - L + 1, (1,), generator=generator))) for i in picks]
+        if self.trainer:  # the global batch; under torchrun each rank keeps its share
+            draws = self.trainer.shard(draws)
+        return torch.from_numpy(np.stack([self.arrays[i][s : s + L] for i, s in draws]))
 
     def training_step(self, batch: torch.Tensor, step: int) -> dict[str, Any]:
         dev = next(self.net.parameters()).device
