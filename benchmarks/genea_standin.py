@@ -15,8 +15,8 @@ phrase by phrase, so generating costs no more memory for 4 h than for 1 h.
 
     # generate 2 h in recordings of 10 min (GENEA 2020 has 23 of ~10 min)
     .venv/bin/python benchmarks/genea_standin.py generate --hours 2 -o /tmp/genea-standin
-    # measure prepare at 1 h and 4 h (one thread, niced); data deleted afterwards
-    .venv/bin/python benchmarks/genea_standin.py measure --hours 1 4
+    # measure prepare at 1 h and 4 h (one thread; nice it on a shared box); data deleted afterwards
+    nice -n 10 .venv/bin/python benchmarks/genea_standin.py measure --hours 1 4
 """
 
 from __future__ import annotations
@@ -138,16 +138,23 @@ print(json.dumps({"base_mib": base / 1024, "peak_mib": max(me.ru_maxrss, kids.ru
 """
 
 
-def measure(hours: float, root: Path) -> dict:
-    """Generate `hours`, run `t2b prepare genea` (1 thread, niced) in a child, delete it all."""
-    corpus = root / f"corpus-{hours:g}h"
-    t0 = time.perf_counter()
-    info = generate(corpus, hours)
-    gen_s = time.perf_counter() - t0
+def subset(corpus: Path, out: Path, n: int) -> Path:
+    """A corpus of the first n recordings of `corpus` (symlinks: no second copy on disk)."""
+    for sub, ext in (("Audio", ".wav"), ("Motion", ".bvh"), ("Transcripts", ".json")):
+        d = out / "Training_data" / sub
+        d.mkdir(parents=True, exist_ok=True)
+        for p in sorted((corpus / "Training_data" / sub).glob(f"*{ext}"))[:n]:
+            (d / p.name).symlink_to(p)
+    return out
+
+
+def measure(corpus: Path, n: int, root: Path) -> dict:
+    """`prepare genea` (one thread) in a child on the first n recordings of `corpus`."""
+    sub = subset(corpus, root / f"corpus-{n}", n)
     cfg = Path(__file__).resolve().parent.parent / "recipes" / "genea2020" / "gesture_data.toml"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     t0 = time.perf_counter()
-    r = subprocess.run(["nice", "-n", "10", sys.executable, "-c", CHILD, str(corpus), str(root / "out"), str(cfg)],
+    r = subprocess.run([sys.executable, "-c", CHILD, str(sub), str(root / "out"), str(cfg)],
                        capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
     if r.returncode != 0:
@@ -155,11 +162,17 @@ def measure(hours: float, root: Path) -> dict:
     child = json.loads(r.stdout.strip().splitlines()[-1])
     summary = json.loads((root / "out" / "summary.json").read_text())
     out_bytes = sum(p.stat().st_size for p in (root / "out").rglob("*") if p.is_file() and not p.is_symlink())
-    shutil.rmtree(corpus)
+    audio_s = sum(_wav_seconds(p) for p in (sub / "Training_data" / "Audio").glob("*.wav"))
+    shutil.rmtree(sub)
     shutil.rmtree(root / "out")
-    return {**info, "generate_s": gen_s, "prepare_s": wall, "peak_rss_mib": child["peak_mib"],
-            "base_rss_mib": child["base_mib"], "cpu_s": child["cpu_s"],
-            "x_realtime": info["hours"] * 3600 / wall, "out_bytes": out_bytes, "summary": summary}
+    return {"recordings": n, "hours": audio_s / 3600, "prepare_s": wall, "peak_rss_mib": child["peak_mib"],
+            "base_rss_mib": child["base_mib"], "cpu_s": child["cpu_s"], "out_bytes": out_bytes, "summary": summary}
+
+
+def _wav_seconds(p: Path) -> float:
+    import soundfile as sf
+
+    return sf.info(str(p)).duration
 
 
 def main() -> None:
@@ -175,19 +188,23 @@ def main() -> None:
     if a.cmd == "generate":
         print(json.dumps(generate(a.out, a.hours, a.minutes)))
         return
-    for h in a.hours:
-        root = Path(tempfile.mkdtemp(prefix="t2b-genea-standin-"))
-        try:
-            r = measure(h, root)
-        finally:
-            shutil.rmtree(root, ignore_errors=True)
-        s = r["summary"]
-        print(f"{r['hours']:.2f} h ({r['recordings']} recordings, {r['bytes'] / 2**30:.2f} GiB): generated in "
-              f"{r['generate_s']:.0f} s; prepare genea {r['prepare_s']:.0f} s wall ({r['x_realtime']:.1f}x real time), "
-              f"{r['cpu_s']:.0f} CPU s ({r['hours'] * 3600 / r['cpu_s']:.1f}x real time per core), "
-              f"peak RSS {r['peak_rss_mib']:.0f} MiB (after imports {r['base_rss_mib']:.0f}); {s.get('gesture_clips')} gesture clips, "
-              f"{s.get('speech_segments')} breath groups ({s.get('speech_hours', 0):.2f} h), "
-              f"{s.get('tts_utterances')} TTS utterances; output {r['out_bytes'] / 2**30:.2f} GiB", flush=True)
+    root = Path(tempfile.mkdtemp(prefix="t2b-genea-standin-"))
+    try:  # one corpus of the largest size; each size is prepared from its first recordings
+        t0 = time.perf_counter()
+        info = generate(root / "full", max(a.hours))
+        print(f"generated {info['hours']:.2f} h in {info['recordings']} recordings of 10 min "
+              f"({info['bytes'] / 2**30:.2f} GiB) in {time.perf_counter() - t0:.0f} s", flush=True)
+        for h in sorted(a.hours):
+            r = measure(root / "full", max(1, int(round(h * 6))), root)
+            s = r["summary"]
+            print(f"{r['hours']:.2f} h ({r['recordings']} recordings): prepare genea {r['prepare_s']:.0f} s wall "
+                  f"({r['hours'] * 3600 / r['prepare_s']:.1f}x real time), {r['cpu_s']:.0f} CPU s "
+                  f"({r['hours'] * 3600 / r['cpu_s']:.1f}x real time per core), peak RSS {r['peak_rss_mib']:.0f} MiB "
+                  f"(after imports {r['base_rss_mib']:.0f}); {s.get('gesture_clips')} gesture clips, "
+                  f"{s.get('speech_segments')} breath groups ({s.get('speech_hours', 0):.2f} h), "
+                  f"{s.get('tts_utterances')} TTS utterances; output {r['out_bytes'] / 2**30:.2f} GiB", flush=True)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
 
 
 if __name__ == "__main__":
