@@ -38,18 +38,18 @@ TINY = {  # --scale tiny: the same code paths in seconds on a CPU
 }
 
 
-def gesture_data(root: Path) -> Path:
+def gesture_data(root: Path, tiny: bool = False) -> Path:
     from text2behaviour.core.config import load_config
     from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture
     from text2behaviour.gesture.synthetic import synthetic_corpus
 
-    synthetic_corpus(root / "gcorpus", n_clips=4, seconds=40.0, fps=60.0)
+    synthetic_corpus(root / "gcorpus", n_clips=2 if tiny else 4, seconds=8.0 if tiny else 40.0, fps=60.0)
     cfg = load_config(GestureDataConfig, ROOT / "recipes/genea2020/gesture_data.toml")
     prepare_gesture(root / "gcorpus", root / "gesture", cfg)
     return root / "gesture"
 
 
-def tts_data(root: Path, n: int = 128) -> Path:
+def tts_data(root: Path, tiny: bool = False) -> Path:
     from text2behaviour.core.features import MelSpec
     from text2behaviour.tts.data import write_prepared
     from text2behaviour.tts.text.frontend import FrontendConfig
@@ -58,8 +58,8 @@ def tts_data(root: Path, n: int = 128) -> Path:
     syms = [s for s in default_symbols().to_list()[2:] if not s.startswith("[")]
     rng = np.random.default_rng(0)
     items = []
-    for k in range(n):
-        n_tok = int(rng.integers(80, 160))
+    for k in range(8 if tiny else 128):
+        n_tok = int(rng.integers(10, 20) if tiny else rng.integers(80, 160))
         toks = [syms[i] for i in rng.integers(0, len(syms), n_tok)]
         frames = int(n_tok * rng.uniform(4.5, 5.5))
         items.append({"id": f"u{k:04d}", "text": "x", "normalized": "x", "tokens": toks,
@@ -68,14 +68,14 @@ def tts_data(root: Path, n: int = 128) -> Path:
     return root / "tts"
 
 
-def vocoder_data(root: Path, sr: int = 22050) -> Path:
+def vocoder_data(root: Path, tiny: bool = False, sr: int = 22050) -> Path:
     from text2behaviour.core.audio import write_wav
 
     d = root / "wavs"
     d.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(0)
-    for k in range(6):
-        write_wav(d / f"w{k}.wav", (0.1 * rng.standard_normal(10 * sr)).astype(np.float32), sr)
+    for k in range(2 if tiny else 6):
+        write_wav(d / f"w{k}.wav", (0.1 * rng.standard_normal((1 if tiny else 10) * sr)).astype(np.float32), sr)
     return d
 
 
@@ -141,7 +141,7 @@ def main() -> None:
         root = Path(tmp)
         makers = {"gesture": gesture_data, "tts": tts_data, "vocoder": vocoder_data}
         for kind in a.only.split(","):
-            data = makers[kind](root)
+            data = makers[kind](root, a.scale == "tiny")
             for var in a.variants.split(","):
                 if var == "compile" and kind == "tts":
                     print("tts compile: skipped (the decoder is a Python loop per frame; compile unrolls it)")

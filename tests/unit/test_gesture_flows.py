@@ -173,3 +173,16 @@ def test_masked_nll_ignores_padding_after_the_clip():
     padded[:, 5:] = 0.0
     ref = model.nll(x[:, :5], cond[:, :5])
     assert abs(model.nll(padded, cond, mask).item() - ref.item()) < 1e-12
+
+
+def test_actnorm_compiles_without_a_graph_break_once_initialised_and_reinitialises_after_loading():
+    import torch._dynamo as dynamo
+
+    x = torch.randn(4, 5, 3, generator=torch.Generator().manual_seed(0)) * 2 + 1
+    a = ActNorm(3)
+    a.train()
+    a(x)
+    assert dynamo.explain(a)(x).graph_break_count == 0  # the buffer is no longer read per forward
+    a.load_state_dict(ActNorm(3).state_dict())  # an uninitialised state: the next batch initialises again
+    a(3 * x)
+    assert torch.allclose(-a.bias.detach(), (3 * x).reshape(-1, 3).mean(0), atol=1e-5)

@@ -26,11 +26,11 @@ def test_moglow_at_the_stylegestures_size():
 
 
 def test_tacotron2_at_paper_size():
-    from text2behaviour.tts.train import ARCHS, load_run_config
+    from text2behaviour.tts.train import load_run_config
 
     cfg = load_run_config(ROOT / "recipes/ljspeech/tts_paper_gpu.toml")
     assert (cfg.train.device, cfg.train.batch_size) == ("cuda", 64)
-    assert _params(ARCHS[cfg.arch][0](cfg.model_config(100, 80))) == pytest.approx(28.0, abs=0.5)
+    assert _params(cfg.tts_arch.model_cls(cfg.model_config(100, 80))) == pytest.approx(28.0, abs=0.5)
 
 
 def test_hifigan_v1():

@@ -26,6 +26,10 @@ class ActNorm(nn.Module):
         self.bias = nn.Parameter(torch.zeros(dim))
         self.logs = nn.Parameter(torch.zeros(dim))
         self.register_buffer("initialised", torch.zeros((), dtype=torch.uint8))
+        # Python copy of the flag once known to be set: torch.compile then need not read the
+        # buffer (a graph break) in every forward; loading a state dict makes it unknown again
+        self._known_initialised = False
+        self.register_load_state_dict_post_hook(lambda m, _keys: setattr(m, "_known_initialised", False))
 
     @torch.no_grad()
     def _init(self, x: torch.Tensor) -> None:
@@ -45,8 +49,10 @@ class ActNorm(nn.Module):
         self.initialised.fill_(1)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        if self.training and not bool(self.initialised):
-            self._init(x)
+        if self.training and not self._known_initialised:
+            if not bool(self.initialised):
+                self._init(x)
+            self._known_initialised = True
         z = (x + self.bias) * torch.exp(self.logs)
         return z, self.logs.sum().expand(x.shape[:-1])
 
