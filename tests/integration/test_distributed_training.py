@@ -193,6 +193,8 @@ def test_only_rank_zero_writes_checkpoints_and_logs(runs, kind):
         assert (ddp / "eval" / "step-00000004" / "sample.bvh").is_file()
     assert f"step {STEPS}/{STEPS}" in _rank_log(logs, 0, "stderr")
     assert "step " not in _rank_log(logs, 1, "stderr")
+    assert f"finished at step {STEPS}" in _rank_log(logs, 0, "stdout")  # the command's result line
+    assert _rank_log(logs, 1, "stdout").strip() == ""
 
 
 def _children(pid: int) -> list[int]:

@@ -6,6 +6,7 @@ Library errors (core.errors.T2BError) become one line on stderr and a non-zero e
 
 from __future__ import annotations
 
+import os
 import sys
 import traceback
 
@@ -89,7 +90,10 @@ def _root(
 
 
 def echo_result(res, loss_name: str = "loss") -> None:
-    """The last line of a `t2b train ...` command: status, step, last loss, checkpoint."""
+    """The last line of a `t2b train ...` command: status, step, last loss, checkpoint (printed by
+    rank 0 alone under torchrun)."""
+    if os.environ.get("RANK", "0") != "0":
+        return
     loss = res.last_losses.get("loss")
     shown = f"; {loss_name} {loss:.4g}" if loss is not None else ""
     typer.echo(f"{res.status} at step {res.step}{shown}; checkpoint {res.checkpoint}")

@@ -21,8 +21,7 @@ def train_tts_cmd(
     """Train the Tacotron-style acoustic model on the core training loop."""
     from text2behaviour.tts.train import train
 
-    res = train(config, data, run, overrides or [])
-    typer.echo(f"{res.status} at step {res.step}; checkpoint {res.checkpoint}")
+    echo_result(train(config, data, run, overrides or []), loss_name="loss")
 
 
 @train_app.command("vocoder")
