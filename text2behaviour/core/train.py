@@ -262,11 +262,6 @@ class Trainer:
                 m = DDP(m, device_ids=ids)
             self.task.modules[name] = torch.compile(m, backend=self.cfg.compile_backend) if self.compiled else m
 
-    @property
-    def local_batch_size(self) -> int:
-        """This rank's share of the global batch train.batch_size."""
-        return self.cfg.batch_size // self.world_size
-
     def shard(self, items) -> list:
         """This rank's contiguous share of the global batch `items` (all of it in one process).
         Tasks draw the global batch from the step's generator (the same on every rank) and
