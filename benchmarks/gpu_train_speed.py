@@ -28,7 +28,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = {"gesture": ROOT / "recipes/genea2020/moglow_paper_gpu.toml",
-           "tts": ROOT / "recipes/ljspeech/tts_paper_gpu.toml",
+           "tts": ROOT / "recipes/ljspeech/tacotron2_paper_gpu.toml",
            "vocoder": ROOT / "recipes/ljspeech/hifigan_v1_gpu.toml"}
 TINY = {  # --scale tiny: the same code paths in seconds on a CPU
     "gesture": ["window=20", "model.n_steps=2", "model.hidden=16", "model.rnn_layers=1", "train.batch_size=4"],
