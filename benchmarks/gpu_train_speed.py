@@ -3,7 +3,7 @@ fp32, bf16 autocast and torch.compile, on synthetic data of realistic shape. Pri
 
 Prepared for a session with a GPU (one short run; GPU time is scarce):
 
-    .venv/bin/python benchmarks/gpu_train_speed.py                    # all trainers, fp32 + bf16 (+ compile for gesture/vocoder)
+    .venv/bin/python benchmarks/gpu_train_speed.py   # all trainers, fp32 + bf16 (+ compile for gesture/vocoder)
     .venv/bin/python benchmarks/gpu_train_speed.py --only vocoder --variants fp32
     .venv/bin/python benchmarks/gpu_train_speed.py --device cpu --scale tiny --steps 3   # CPU smoke test of the script
 

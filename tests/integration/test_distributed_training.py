@@ -57,7 +57,8 @@ TOL = {"gesture": (2e-5, 2e-3), "tts": (2e-3, 0.2), "vocoder": (5e-6, 2e-5)}
 STEPS = 8
 T2B = Path(sys.executable).parent / "t2b"
 
-COMMON = [f"train.max_steps={STEPS}", "train.log_every=1", "train.warmup_steps=0", "train.ckpt_every=4", "train.schedule='constant'",
+COMMON = [f"train.max_steps={STEPS}", "train.log_every=1", "train.warmup_steps=0", "train.ckpt_every=4",
+          "train.schedule='constant'",
           "train.num_threads=1"]
 GESTURE = ["window=20", "model.n_steps=2", "model.hidden=24", "model.cond_embed=24", "model.control_past=2",
            "model.control_future=4", "model.prev_poses=2", "model.pose_dropout=0.0", "train.batch_size=8",
@@ -123,7 +124,8 @@ def torchrun(kind: str, data: Path, run: Path, overrides: list[str]) -> Path:
     logs = run.parent / f"{run.name}-logs"
     r = subprocess.run(_cmd(kind, data, run, overrides, logs), capture_output=True, text=True, timeout=300,
                        env=_env())
-    assert r.returncode == 0, r.stderr[-2000:] + _rank_log(logs, 0, "stderr")[-2000:] + _rank_log(logs, 1, "stderr")[-2000:]
+    assert r.returncode == 0, (r.stderr[-2000:] + _rank_log(logs, 0, "stderr")[-2000:]
+                               + _rank_log(logs, 1, "stderr")[-2000:])
     return logs
 
 

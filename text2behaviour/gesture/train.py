@@ -138,7 +138,8 @@ class GestureTask(TrainTask):
         picks = torch.multinomial(self.weights, B, replacement=True, generator=generator).tolist()
         draws = [(i, int(torch.randint(0, max(self.recs[i]["frames"] - L, 0) + 1, (1,), generator=generator)))
                  for i in picks]  # the global batch; under torchrun each rank loads its share
-        out = [self.window_arrays(self.recs[i], s, L) for i, s in (self.trainer.shard(draws) if self.trainer else draws)]
+        mine = self.trainer.shard(draws) if self.trainer else draws
+        out = [self.window_arrays(self.recs[i], s, L) for i, s in mine]
         names = ("x", "prev", "control", "style", "mask")
         return {n: torch.from_numpy(np.stack([o[k] for o in out])) for k, n in enumerate(names)}
 
