@@ -105,8 +105,8 @@ def test_batched_inference_equals_single_items_and_every_token_is_spoken():
     for s, b in zip(seqs, both, strict=True):
         one = tts.decode([s])[0]
         assert np.allclose(one["mel"], b["mel"], atol=1e-5)
-        assert b["alignment"].shape == (b["mel"].shape[1], len(s))
-        assert (b["alignment"].sum(0) >= 1).all() and b["coverage"] == 1.0 and b["stopped"]
+        assert b["durations"].shape == (len(s),) and int(b["durations"].sum()) == b["mel"].shape[1]
+        assert (b["durations"] >= 1).all() and b["coverage"] == 1.0 and b["stopped"]
 
 
 def test_pace_scales_durations_and_timings():

@@ -24,11 +24,13 @@ MIN_EVENT_S = 0.1
 
 
 def alignment_health(alignment: np.ndarray, chunks: list[dict], finished: bool) -> dict[str, Any]:
-    """alignment (T, N) attention per output frame (rows of silence are all zero)."""
-    a = np.asarray(alignment, dtype=np.float64)
-    rows = a[a.sum(1) > 0] if a.size else np.zeros((0, 0))
-    if len(rows) >= 2:
-        pos = rows.argmax(1)
+    """alignment: the attended token per output frame (T,) with -1 in silences
+    (TTSOutput.frame_token), or a dense (T, N) attention whose silent rows are all zero."""
+    a = np.asarray(alignment)
+    if a.ndim == 2:
+        a = np.where(a.sum(1) > 0, a.argmax(1), -1) if a.size else np.zeros(0, np.int64)
+    pos = a[a >= 0]
+    if len(pos) >= 2:
         step = np.diff(pos)
         mono = float((step >= 0).mean())
         back = int(max(0, -step.min()))

@@ -92,7 +92,7 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
                 warnings.simplefilter("ignore")
                 o = tts.synthesize(text)
             wav = voc.vocode_numpy(o.mel) if o.mel.shape[1] else np.zeros(0, np.float32)
-            it = {"text": text, "alignment": tm.alignment_health(o.alignment, o.chunks, o.finished),
+            it = {"text": text, "alignment": tm.alignment_health(o.frame_token, o.chunks, o.finished),
                   "durations": tm.duration_stats(o.tokens, o.duration_s),
                   "realisation": tm.realisation(wav, voc.sample_rate, o.tokens)}
             if wer:

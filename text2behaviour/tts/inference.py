@@ -17,6 +17,7 @@ punctuation or word boundaries), decoded in length-sorted batches and joined wit
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,7 +28,11 @@ from text2behaviour.core.features import MelSpec
 from text2behaviour.tts.text.frontend import FrontendConfig, Token, analyze
 from text2behaviour.tts.text.symbols import SymbolTable
 
-__all__ = ["TTS", "TTSOutput", "InferenceConfig", "Chunk", "split_chunks", "token_spans"]
+__all__ = ["TTS", "TTSOutput", "ChunkAttention", "InferenceConfig", "Chunk", "split_chunks", "token_spans",
+           "MAX_TEXT_CHARS", "max_text_chars"]
+
+MAX_TEXT_CHARS = 50_000  # default limit on the text of one synthesis (env T2B_MAX_TEXT_CHARS)
+MAX_DENSE_CELLS = 50_000_000  # TTSOutput.alignment refuses to build a larger dense matrix
 
 _SENTENCE = {".", "!", "?", "…"}
 _CLAUSE = {",", ";", ":", "—"}
@@ -58,19 +63,57 @@ class Chunk:
 
 
 @dataclass
+class ChunkAttention:
+    """The attention of one decoded chunk: output frames [frame, frame + weights.shape[0] * r)
+    over the utterance tokens `tokens` (weights (S, len(tokens)) at decoder steps of r frames)."""
+
+    frame: int
+    tokens: np.ndarray
+    weights: np.ndarray
+    r: int = 1
+
+
+@dataclass
 class TTSOutput:
-    """mel (n_mels, T) float32 natural-log mel at melspec.fps; alignment (T, N_tokens) over the
-    whole joined utterance at the mel frame rate (one row per output frame); tokens/words with
-    start/end seconds; finished: every chunk stopped properly and its attention passed every token."""
+    """mel (n_mels, T) float32 natural-log mel at melspec.fps; tokens/words with start/end
+    seconds; finished: every chunk stopped properly and its attention passed every token.
+
+    Timings are stored in space linear in the text length: frame_token (T,) is the utterance
+    token attended at each output frame (-1 in silences), attention the per-chunk weights.
+    `alignment` builds the dense (T, N_tokens) matrix on demand, for plots of short outputs.
+    """
 
     mel: np.ndarray
     tokens: list[dict]
     words: list[dict]
-    alignment: np.ndarray
+    frame_token: np.ndarray
     duration_s: float
     finished: bool
     normalized: str = ""
     chunks: list[dict] = field(default_factory=list)
+    attention: list[ChunkAttention] = field(default_factory=list, repr=False)
+    frame_source: np.ndarray | None = field(default=None, repr=False)  # output frame -> unscaled frame (pace)
+
+    @property
+    def alignment(self) -> np.ndarray:
+        """Dense (T, N_tokens) attention per output frame (zero rows in unattended silences)."""
+        t, n = self.mel.shape[1], len(self.tokens)
+        if t * n > MAX_DENSE_CELLS:
+            raise InputError(f"a dense alignment of {t} frames x {n} tokens is too large "
+                             f"(limit {MAX_DENSE_CELLS} cells); use TTSOutput.frame_token")
+        n_src = t if self.frame_source is None else int(self.frame_source.max(initial=-1)) + 1
+        dense = np.zeros((n_src, n), dtype=np.float32)
+        covered = np.zeros(n_src, dtype=bool)
+        for c in self.attention:
+            rows = np.repeat(c.weights, c.r, axis=0)[: max(0, n_src - c.frame)]
+            dense[c.frame : c.frame + len(rows)][:, c.tokens] = rows
+            covered[c.frame : c.frame + len(rows)] = True
+        src = np.arange(t) if self.frame_source is None else self.frame_source
+        one_hot = self.frame_token >= 0  # pause frames and duration-model frames: one-hot rows
+        out = dense[src]
+        rows = np.flatnonzero(one_hot & ~covered[src])
+        out[rows, self.frame_token[rows]] = 1.0
+        return out
 
 
 def split_chunks(tokens: list[Token], cfg: InferenceConfig) -> list[Chunk]:
@@ -150,6 +193,20 @@ def token_spans(alignment: np.ndarray, n_tokens: int) -> tuple[np.ndarray, np.nd
     return np.minimum(start, s), np.minimum(end, s)
 
 
+def max_text_chars() -> int:
+    """The text-length limit of one synthesis: $T2B_MAX_TEXT_CHARS, else MAX_TEXT_CHARS."""
+    raw = os.environ.get("T2B_MAX_TEXT_CHARS", "").strip()
+    if not raw:
+        return MAX_TEXT_CHARS
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise InputError(f"T2B_MAX_TEXT_CHARS must be a positive whole number of characters, got {raw!r}")
+    return n
+
+
 class TTS:
     """A loaded acoustic model plus its symbol table, MelSpec, statistics and front-end settings."""
 
@@ -222,7 +279,7 @@ class TTS:
         """Batched free-running decoding of id sequences (each ending in the end id).
 
         Returns per sequence: mel (n_mels, T) natural-log numpy, alignment (S, L) (S decoder
-        steps of r frames), stopped (bool: a proper stop), read (index the monotone attention
+        steps of r frames; a duration model gives durations (L,) frames instead), stopped (bool: a proper stop), read (index the monotone attention
         path reached), coverage (fraction of tokens, end symbol excluded, that were attended).
         pace scales the predicted durations of a duration-driven model (> 1 faster); the
         attention model ignores it (synthesize time-scales its output instead).
@@ -258,9 +315,7 @@ class TTS:
         for i, s in enumerate(seqs):
             d = out["durations"][i, : len(s)].long().cpu().numpy()
             t = int(d.sum())
-            a = np.zeros((t, len(s)), dtype=np.float32)
-            a[np.arange(t), np.repeat(np.arange(len(s)), d)] = 1.0
-            res.append({"mel": mel[i, :, :t].astype(np.float32), "alignment": a, "stopped": True,
+            res.append({"mel": mel[i, :, :t].astype(np.float32), "durations": d, "stopped": True,
                         "read": len(s) - 1, "coverage": float((d[:-1] > 0).mean()) if len(s) > 1 else 1.0})
         return res
 
@@ -326,6 +381,10 @@ class TTS:
 
         if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
             raise InputError(f"pace must be between 0.25 and 4, got {pace!r}")
+        limit = max_text_chars()
+        if len(text) > limit:
+            raise InputError(f"text has {len(text)} characters, more than the limit of {limit} for one synthesis "
+                             "(split it, or raise the limit with T2B_MAX_TEXT_CHARS)")
         utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice, config=self.frontend)
         chunks = split_chunks(utt.tokens, self.inference)
         speech = [c for c in chunks if c.tokens]
@@ -336,8 +395,10 @@ class TTS:
         return self._join(utt, chunks, decoded, 1.0 if self.has_durations else pace)
 
     def _join(self, utt, chunks: list[Chunk], decoded, pace: float) -> TTSOutput:
+        """Concatenate the decoded chunks and the silences between them; token timings as
+        per-token frame spans and a per-frame token index (memory linear in the text length)."""
         fps, r, n_tok = self.melspec.fps, self.config.r, len(utt.tokens)
-        mels, rows = [], []
+        mels, frame_tokens, attention = [], [], []
         start = np.zeros(n_tok)
         end = np.zeros(n_tok)
         frame = 0
@@ -346,55 +407,77 @@ class TTS:
         for c in chunks:
             if c.tokens:
                 d = next(decoded)
-                a = d["alignment"]  # (S, L) incl. end symbol
                 n = len(c.tokens)
+                idx = np.asarray(c.tokens, dtype=np.int64)
                 ok = d["stopped"] and d["read"] >= n - 1 and d["coverage"] == 1.0
                 finished &= ok
-                st, en = token_spans(a, n)
-                start[c.tokens] = frame + st * r
-                end[c.tokens] = frame + en * r
-                al = np.zeros((a.shape[0] * r, n_tok), dtype=np.float32)
-                al[:, c.tokens] = np.repeat(a[:, :n], r, axis=0)
+                t = d["mel"].shape[1]
+                if "durations" in d:  # duration model: token j holds its frames, no soft attention
+                    dur = d["durations"][:n]
+                    edges = np.concatenate([[0], np.cumsum(dur)])
+                    start[idx], end[idx] = frame + edges[:-1], frame + edges[1:]
+                    ft = np.repeat(idx, dur)
+                else:
+                    a = d["alignment"]  # (S, L) incl. end symbol
+                    st, en = token_spans(a, n)
+                    start[idx], end[idx] = frame + st * r, frame + en * r
+                    ft = np.repeat(idx[a[:, :n].argmax(axis=1)], r) if len(a) else np.zeros(0, np.int64)
+                    attention.append(ChunkAttention(frame, idx, np.ascontiguousarray(a[:, :n], dtype=np.float32), r))
+                frame_tokens.append(_fit(ft, t))
                 mels.append(d["mel"])
-                rows.append(al)
-                frame += d["mel"].shape[1]
-                info.append({"tokens": n, "frames": int(d["mel"].shape[1]), "stopped": bool(d["stopped"]),
+                frame += t
+                info.append({"tokens": n, "frames": int(t), "stopped": bool(d["stopped"]),
                              "coverage": d["coverage"], "finished": bool(ok)})
             k = int(round(c.pause_after_s * fps))
             if k:
                 mels.append(np.full((self.config.n_mels, k), self.silence_value, dtype=np.float32))
-                al = np.zeros((k, n_tok), dtype=np.float32)
+                frame_tokens.append(np.full(k, -1 if c.pause_token is None else c.pause_token, dtype=np.int64))
                 if c.pause_token is not None:
-                    al[:, c.pause_token] = 1.0
                     start[c.pause_token], end[c.pause_token] = frame, frame + k
-                rows.append(al)
                 frame += k
         # tokens outside any chunk (stripped spaces) sit at the boundary before the next token
-        covered = {i for c in chunks for i in c.tokens} | {c.pause_token for c in chunks if c.pause_token is not None}
+        covered = np.zeros(n_tok, dtype=bool)
+        for c in chunks:
+            covered[c.tokens] = True
+            if c.pause_token is not None:
+                covered[c.pause_token] = True
         nxt = frame
         for i in range(n_tok - 1, -1, -1):
-            if i in covered:
+            if covered[i]:
                 nxt = start[i]
             else:
                 start[i] = end[i] = nxt
         mel = np.concatenate(mels, axis=1) if mels else np.zeros((self.config.n_mels, 0), np.float32)
-        align = np.concatenate(rows, axis=0) if rows else np.zeros((0, n_tok), np.float32)
+        frame_token = np.concatenate(frame_tokens) if frame_tokens else np.zeros(0, np.int64)
+        source = None
         if pace != 1.0 and mel.shape[1]:
-            mel, align = _time_scale(mel, align, pace)
+            mel, source = _time_scale(mel, pace)
+            frame_token = frame_token[source]
             start, end = start / pace, end / pace
         total = mel.shape[1]
-        tokens = [{**t.to_json(), "start": float(start[i] / fps), "end": float(end[i] / fps)} for i, t in enumerate(utt.tokens)]
-        words = []
-        for wi, w in enumerate(utt.words):
-            ts = [tokens[i] for i, t in enumerate(utt.tokens) if t.word == wi]
-            if ts:
-                words.append({"text": w, "start": min(t["start"] for t in ts), "end": max(t["end"] for t in ts)})
-        return TTSOutput(mel=mel.astype(np.float32), tokens=tokens, words=words, alignment=align,
-                         duration_s=total / fps, finished=bool(finished), normalized=utt.normalized, chunks=info)
+        tokens = [{**t.to_json(), "start": float(start[i] / fps), "end": float(end[i] / fps)}
+                  for i, t in enumerate(utt.tokens)]
+        spans: dict[int, list[float]] = {}
+        for tk, t in zip(tokens, utt.tokens, strict=True):
+            if t.word is not None:
+                sp = spans.setdefault(t.word, [tk["start"], tk["end"]])
+                sp[0], sp[1] = min(sp[0], tk["start"]), max(sp[1], tk["end"])
+        words = [{"text": w, "start": spans[wi][0], "end": spans[wi][1]} for wi, w in enumerate(utt.words) if wi in spans]
+        return TTSOutput(mel=mel.astype(np.float32), tokens=tokens, words=words, frame_token=frame_token.astype(np.int32),
+                         duration_s=total / fps, finished=bool(finished), normalized=utt.normalized, chunks=info,
+                         attention=attention, frame_source=source)
 
 
-def _time_scale(mel: np.ndarray, align: np.ndarray, pace: float) -> tuple[np.ndarray, np.ndarray]:
-    """Resample (n_mels, T) to round(T / pace) frames (linear), alignment by nearest frame."""
+def _fit(a: np.ndarray, n: int) -> np.ndarray:
+    """Trim or pad a per-frame token array to n frames (-1: frames of no token, e.g. the end symbol's)."""
+    if len(a) >= n:
+        return a[:n]
+    return np.concatenate([a, np.full(n - len(a), -1, dtype=np.int64)])
+
+
+def _time_scale(mel: np.ndarray, pace: float) -> tuple[np.ndarray, np.ndarray]:
+    """Resample (n_mels, T) to round(T / pace) frames (linear); also returns the nearest source
+    frame of each output frame (per-frame timings follow it)."""
     t = mel.shape[1]
     t2 = max(1, int(round(t / pace)))
     src = np.clip((np.arange(t2) + 0.5) * pace - 0.5, 0, t - 1)
@@ -402,6 +485,6 @@ def _time_scale(mel: np.ndarray, align: np.ndarray, pace: float) -> tuple[np.nda
     hi = np.minimum(lo + 1, t - 1)
     frac = (src - lo).astype(np.float32)
     out = mel[:, lo] * (1 - frac) + mel[:, hi] * frac
-    return out.astype(np.float32), align[np.rint(src).astype(int)]
+    return out.astype(np.float32), np.rint(src).astype(np.int64)
 
 

@@ -15,7 +15,26 @@ import numpy as np
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import MelSpec
 
-__all__ = ["Vocoder", "copy_synthesis"]
+__all__ = ["Vocoder", "copy_synthesis", "block_bounds", "BLOCK_FRAMES"]
+
+BLOCK_FRAMES = 4096  # about 47 s at hop 256 / 22 050 Hz: longer mels are vocoded in blocks
+
+
+def block_bounds(mel, block: int) -> list[tuple[int, int]]:
+    """Frame ranges [a, b) of at most `block` frames covering a (B, n_mels, T) mel, each cut
+    (except the last) at the quietest frame of the block's final quarter."""
+    t = int(mel.shape[-1])
+    if t <= block:
+        return [(0, t)]
+    level = mel.mean(dim=(0, 1)) if hasattr(mel, "dim") else np.asarray(mel).mean(axis=(0, 1))
+    out, a = [], 0
+    while t - a > block:
+        lo = a + block - block // 4
+        cut = lo + int(np.asarray(level[lo : a + block]).argmin())
+        out.append((a, cut))
+        a = cut
+    out.append((a, t))
+    return out
 
 
 class Vocoder:
@@ -70,16 +89,28 @@ class Vocoder:
         return x
 
     def __call__(self, mel):
-        """(B, n_mels, T) natural-log mel tensor -> (B, T * hop) float waveform in [-1, 1] (no grad)."""
+        """(B, n_mels, T) natural-log mel tensor -> (B, T * hop) float waveform in [-1, 1] (no grad).
+
+        Mels longer than BLOCK_FRAMES are vocoded block by block, cut at the quietest frame near
+        each block end, so memory stays bounded for long texts and recordings.
+        """
         import torch
 
         x = self.check_mel(mel)
         with torch.no_grad():
-            wav = self._generate(x)
-        t = x.shape[-1] * self.hop_length
-        if wav.shape[-1] != t:  # every vocoder here is exact; guard the contract anyway
+            bounds = block_bounds(x, BLOCK_FRAMES)
+            wav = self._generate(x) if len(bounds) == 1 else torch.cat(
+                [self._fit(self._generate(x[..., a:b]), (b - a) * self.hop_length) for a, b in bounds], dim=-1)
+        return self._fit(wav, x.shape[-1] * self.hop_length).clamp(-1.0, 1.0)
+
+    @staticmethod
+    def _fit(wav, t: int):
+        """Pad or trim to t samples (every vocoder here is exact; guard the contract anyway)."""
+        import torch
+
+        if wav.shape[-1] != t:
             wav = torch.nn.functional.pad(wav, (0, max(t - wav.shape[-1], 0)))[..., :t]
-        return wav.clamp(-1.0, 1.0)
+        return wav
 
     def vocode_numpy(self, mel: np.ndarray) -> np.ndarray:
         """(n_mels, T) numpy log-mel -> (T * hop,) float32 numpy waveform."""

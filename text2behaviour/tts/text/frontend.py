@@ -115,6 +115,7 @@ def _plan_breaths(units: list, cfg: FrontendConfig) -> list:
     """Insert breath Events at sentence/clause boundaries and inside long groups."""
     out: list = []
     count = 0
+    last_spoken = max((i for i, u in enumerate(units) if _is_spoken(u)), default=-1)
     for i, u in enumerate(units):
         out.append(u)
         if isinstance(u, Event) and u.kind in ("breath", "pause"):
@@ -122,9 +123,8 @@ def _plan_breaths(units: list, cfg: FrontendConfig) -> list:
             continue
         if _is_spoken(u):
             count += 1
-        rest = units[i + 1 :]
-        more_words = any(_is_spoken(x) for x in rest)
-        nxt = rest[0] if rest else None
+        more_words = i < last_spoken  # linear time: no scan of the rest per unit
+        nxt = units[i + 1] if i + 1 < len(units) else None
         if not more_words or (isinstance(nxt, Event) and nxt.kind in ("breath", "pause")):
             continue
         if isinstance(u, tuple) and u[0] == "p" and (nxt is None or not (isinstance(nxt, tuple) and nxt[0] == "p")):

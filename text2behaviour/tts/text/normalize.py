@@ -67,6 +67,10 @@ _PUNCT_MAP = {
     "\u00de": "Th", "\u00f0": "d", "\u0131": "i", "\u00a0": " ", "\u3000": " ",
 }
 _NUM = r"\d[\d,]*(?:\.\d+)?"
+_RUN_START = r"(?<!\d)(?<!\d[.,])"  # a match may start only where a numeral starts (linear time)
+_MAX_RUN = 200  # longer runs without a space are cut into pieces of this length (linear time)
+# fillers written in capitals; not 'ER' (also the initialism of emergency room)
+_CAPS_FILLERS = {"um", "uh", "uhm", "erm"}
 _SCALE = r"(?:\s?(thousand|million|billion|trillion|k|m|bn)\b)?"
 _SCALE_WORDS = {"k": "thousand", "m": "million", "bn": "billion"}
 
@@ -121,11 +125,11 @@ def _money(m: re.Match) -> str:
         scale = _SCALE_WORDS.get(scale.lower(), scale.lower())
         return f" {number(amount)} {scale} {many} "
     whole, _, frac = amount.partition(".")
-    w = int(whole or 0)
-    out = f"{cardinal(w)} {one if w == 1 else many}"
+    w = whole.lstrip("0") or "0"
+    out = f"{number(w)} {one if w == '1' else many}"
     if frac and int(frac[:2].ljust(2, "0")):
         c = int(frac[:2].ljust(2, "0"))
-        out = (out + " and " if w else "") + f"{cardinal(c)} {sub1 if c == 1 else subn}"
+        out = (out + " and " if w != "0" else "") + f"{cardinal(c)} {sub1 if c == 1 else subn}"
     return f" {out} "
 
 
@@ -181,20 +185,32 @@ def _abbrev(m: re.Match) -> str:
 
 def _acronym(m: re.Match) -> str:
     w = m.group(0)
+    if w.lower() in _CAPS_FILLERS:
+        return w.lower()  # 'UM', 'UH' (all-caps transcripts, shouting) are fillers, not initialisms
     if w.lower() in _SPELL or not re.search(r"[AEIOUY]", w) or len(w) <= 2:
         return _spell(w)
     return w
+
+
+def _cut(run: str, warn: list[str]) -> str:
+    """A run of more than _MAX_RUN characters without a space (no word or URL is that long)
+    is read in pieces of _MAX_RUN: every rule below then costs at most O(_MAX_RUN) per
+    character, so normalisation is linear in the text length."""
+    warn.append(f"a run of {len(run)} characters without a space was read in pieces of {_MAX_RUN}")
+    return " ".join(run[i : i + _MAX_RUN] for i in range(0, len(run), _MAX_RUN))
 
 
 def normalize(text: str) -> tuple[str, list[str]]:
     """Raw English text -> (normalised text, warnings). Never raises on odd characters."""
     warn: list[str] = []
     s = _unicode(text, warn)
-    s = re.sub(r"[\w.+-]+@[\w-]+(?:\.[\w-]+)+", _url, s)
+    s = re.sub(r"\s+", " ", s)
+    s = re.sub(r"\S{%d,}" % (_MAX_RUN + 1), lambda m: _cut(m.group(0), warn), s)
+    s = re.sub(r"(?<![\w.+-])[\w.+-]+@[\w-]+(?:\.[\w-]+)+", _url, s)
     s = re.sub(r"\b(?:(?:https?|ftp)://|www\.)[^\s,;!?\"']+[^\s,;!?\"'.]", _url, s, flags=re.I)
-    s = re.sub(r"\b[\w-]+\.(?:com|org|net|io|edu|gov|co\.uk|de|ai)\b", _url, s, flags=re.I)
+    s = re.sub(r"(?<![\w-])[\w-]+\.(?:com|org|net|io|edu|gov|co\.uk|de|ai)\b", _url, s, flags=re.I)
     s = re.sub(r"([$£€¥])\s?(" + _NUM + r")" + _SCALE, _money, s, flags=re.I)
-    s = re.sub(r"(" + _NUM + r")\s?(?:%|percent\b)", lambda m: f" {number(m.group(1))} percent ", s)
+    s = re.sub(_RUN_START + r"(" + _NUM + r")\s?(?:%|percent\b)", lambda m: f" {number(m.group(1))} percent ", s)
     s = re.sub(r"\b(\d{1,2}):(\d{2})(?::\d{2})?\s*([ap]\.?m\.?)?(?![\w])", _time, s, flags=re.I)
     s = re.sub(r"\b(\d{4})-(\d{2})-(\d{2})\b",
                lambda m: f" {_MONTHS[int(m.group(2)) - 1] if 1 <= int(m.group(2)) <= 12 else m.group(2)} "
@@ -207,13 +223,13 @@ def normalize(text: str) -> tuple[str, list[str]]:
                lambda m: f"{_month(m.group(1))} {ordinal(int(m.group(2)))}", s)
     s = re.sub(r"\b(\d{1,2})(?:st|nd|rd|th)?\s+(?:of\s+)?(" + _MONTH_RE + r")\b",
                lambda m: f"the {ordinal(int(m.group(1)))} of {_month(m.group(2))}", s)
-    s = re.sub(r"\b(\d+)(st|nd|rd|th)\b", lambda m: f" {ordinal(int(m.group(1)))} ", s, flags=re.I)
+    s = re.sub(r"\b(\d+)(st|nd|rd|th)\b", lambda m: f" {ordinal(m.group(1))} ", s, flags=re.I)
     s = re.sub(r"(?<![\w\d])-(?=\.?\d)", " minus ", s)
     s = re.sub(r"\b(\d{1,3}0)'?s\b", lambda m: " " + _plural(year(int(m.group(1))) if len(m.group(1)) == 4
                else cardinal(int(m.group(1)))) + " ", s)
-    s = re.sub(r"(?<![\w.])(\d[\d,]*(?:\.\d+)?)\s*(?:-|to)\s*(\d[\d,]*(?:\.\d+)?)(?=\s*[a-zA-Z°%]|\b)",
+    s = re.sub(r"(?<![\w.,])(\d[\d,]*(?:\.\d+)?)\s*(?:-|to)\s*(\d[\d,]*(?:\.\d+)?)(?=\s*[a-zA-Z°%]|\b)",
                lambda m: f" {m.group(1)} to {m.group(2)} ", s)
-    s = re.sub(r"(" + _NUM + r")\s?(" + "|".join(sorted(map(re.escape, _UNITS), key=len, reverse=True)) + r")(?![\w])",
+    s = re.sub(_RUN_START + r"(" + _NUM + r")\s?(" + "|".join(sorted(map(re.escape, _UNITS), key=len, reverse=True)) + r")(?![\w])",
                lambda m: f" {m.group(1)} {_UNITS[m.group(2).lower()] if not (m.group(1) == '1' and m.group(2).lower() not in ('°c', '°f')) else _UNITS[m.group(2).lower()].removesuffix('s').replace('feet', 'foot')} ",
                s, flags=re.I)
     s = re.sub(r"#(?=\d)", " number ", s)
@@ -235,7 +251,8 @@ def normalize(text: str) -> tuple[str, list[str]]:
     if bad:
         warn.append(f"dropped symbol(s) {''.join(bad)!r}")
         s = re.sub(r"[^A-Za-z' ,.!?;:—…]", " ", s)
-    s = re.sub(r"\s+([,.!?;:…])", r"\1", s)
+    s = re.sub(r"\s+", " ", s)
+    s = re.sub(r" ([,.!?;:…])", r"\1", s)
     s = re.sub(r"([,;:—])(?:\s*[,;:—])+", r"\1", s)  # ", ," -> ","
     s = re.sub(r"\s+", " ", s).strip()
     s = re.sub(r"^[,;:—\s]+", "", s)

@@ -46,9 +46,9 @@ def cardinal(n: int) -> str:
     return " ".join(parts)
 
 
-def ordinal(n: int) -> str:
-    """21 -> 'twenty-first'."""
-    words = cardinal(n)
+def ordinal(n: int | str) -> str:
+    """21 -> 'twenty-first'; a numeral string of any length is accepted too."""
+    words = number(n) if isinstance(n, str) else cardinal(n)
     head, sep, last = words.rpartition(" ")
     pre, dash, unit = last.rpartition("-")
     if unit in _ORD:
@@ -72,6 +72,12 @@ def year(n: int) -> str:
     return cardinal(hi) + " " + ("oh " + _ONES[lo] if lo < 10 else cardinal(lo))
 
 
+def _long(whole: str) -> bool:
+    """True for a whole-number string of 16+ significant digits: read digit by digit without
+    int(), which is superlinear and refuses more than 4300 digits."""
+    return len(whole.lstrip("0")) > 15
+
+
 def digits(s: str) -> str:
     """'0451' -> 'zero four five one'."""
     return " ".join(_ONES[int(c)] for c in s if c.isdigit())
@@ -80,7 +86,7 @@ def digits(s: str) -> str:
 def decimal(s: str) -> str:
     """'3.14' -> 'three point one four', '.5' -> 'point five'."""
     whole, _, frac = s.partition(".")
-    head = cardinal(int(whole)) if whole else ""
+    head = (digits(whole) if _long(whole) else cardinal(int(whole))) if whole else ""
     return (head + " point " + digits(frac)).strip() if frac else head
 
 
@@ -89,4 +95,4 @@ def number(s: str) -> str:
     s = s.replace(",", "")
     if "." in s:
         return decimal(s)
-    return cardinal(int(s))
+    return digits(s.lstrip("0") or "0") if _long(s) else cardinal(int(s))
