@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -31,12 +32,17 @@ __all__ = [
     "load_checkpoint",
     "list_checkpoints",
     "latest_checkpoint",
+    "build_model",
 ]
 
 FORMAT_VERSION = 1
 _META_KEY = "t2b"
 _REQUIRED = ("format_version", "kind", "config", "package_version")
 _CKPT_RE = re.compile(r"^ckpt-(\d{8,})\.pt$")
+MAX_HEADER_BYTES = 100_000_000  # safetensors' own limit on the JSON header
+MAX_CONFIG_INT = 1 << 16  # no layer size, count or kernel of a model here comes near this
+_DTYPE_BYTES = {"F64": 8, "F32": 4, "F16": 2, "BF16": 2, "I64": 8, "I32": 4, "I16": 2, "I8": 1, "U8": 1,
+                "BOOL": 1, "U16": 2, "U32": 4, "U64": 8, "F8_E4M3": 1, "F8_E5M2": 1}
 
 
 def package_version() -> str:
@@ -59,10 +65,15 @@ class Artifact:
     def config(self) -> dict[str, Any]:
         return self.meta["config"]
 
-    def require(self, *keys: str) -> None:
+    def require(self, *keys: str, types: dict[str, type | tuple[type, ...]] | None = None) -> None:
+        """Raise ArtifactError naming the file unless the metadata has `keys` (of `types`)."""
         missing = [k for k in keys if k not in self.meta]
         if missing:
             raise ArtifactError(f"{self.path}: {self.kind} artifact lacks metadata field(s) {', '.join(missing)}")
+        for k, t in (types or {}).items():
+            if k in self.meta and not isinstance(self.meta[k], t):
+                raise ArtifactError(f"{self.path}: metadata field '{k}' has the wrong type "
+                                    f"({type(self.meta[k]).__name__})")
 
 
 def save_artifact(
@@ -107,26 +118,37 @@ def read_artifact_metadata(path: str | os.PathLike, kind: str | None = None) -> 
                 raise ArtifactError(f"{p}: truncated or not a safetensors file (only {len(head)} bytes)")
             n = int.from_bytes(head, "little")
             size = p.stat().st_size
-            if n <= 0 or 8 + n > size:
+            if n <= 0 or 8 + n > size or n > MAX_HEADER_BYTES:
                 raise ArtifactError(f"{p}: truncated or not a safetensors file (bad header length)")
             header = json.loads(f.read(n).decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
         raise ArtifactError(f"{p}: not a safetensors file (unreadable header)") from e
-    # The data section must be as long as the header's largest offset, or the file is truncated.
-    ends = [v["data_offsets"][1] for k, v in header.items() if k != "__metadata__" and isinstance(v, dict)]
-    if ends and 8 + n + max(ends) > p.stat().st_size:
-        raise ArtifactError(f"{p}: truncated ({p.stat().st_size} bytes, header promises {8 + n + max(ends)})")
-    raw = (header.get("__metadata__") or {}).get(_META_KEY)
+    except OSError as e:
+        raise ArtifactError(f"{p}: cannot read ({e.strerror or e})") from e
+    if not isinstance(header, dict):
+        raise ArtifactError(f"{p}: not a safetensors file (the header is not a JSON object)")
+    _check_tensor_table(p, header, size - 8 - n)
+    raw = header.get("__metadata__") or {}
+    raw = raw.get(_META_KEY) if isinstance(raw, dict) else None
     if raw is None:
         raise ArtifactError(f"{p}: not a text2behaviour artifact (no '{_META_KEY}' metadata)")
+    if not isinstance(raw, str):
+        raise ArtifactError(f"{p}: corrupt metadata (the '{_META_KEY}' entry is not a JSON string)")
     try:
         meta = json.loads(raw)
     except json.JSONDecodeError as e:
         raise ArtifactError(f"{p}: corrupt metadata ({e.msg})") from e
+    except RecursionError:
+        raise ArtifactError(f"{p}: corrupt metadata (nested too deeply)") from None
+    if not isinstance(meta, dict):
+        raise ArtifactError(f"{p}: corrupt metadata (not a JSON object)")
     missing = [k for k in _REQUIRED if k not in meta]
     if missing:
         raise ArtifactError(f"{p}: artifact metadata lacks field(s) {', '.join(missing)}")
-    if not isinstance(meta["format_version"], int) or meta["format_version"] > FORMAT_VERSION:
+    if not isinstance(meta["config"], dict) or not isinstance(meta["kind"], str):
+        raise ArtifactError(f"{p}: artifact metadata has a config that is not an object or a kind that is not a name")
+    _check_config(p, meta["config"])
+    if type(meta["format_version"]) is not int or meta["format_version"] > FORMAT_VERSION:
         raise ArtifactError(
             f"{p}: artifact format version {meta['format_version']} is newer than this "
             f"text2behaviour supports ({FORMAT_VERSION}); upgrade text2behaviour"
@@ -134,6 +156,92 @@ def read_artifact_metadata(path: str | os.PathLike, kind: str | None = None) -> 
     if kind is not None and meta["kind"] != kind:
         raise ArtifactError(f"{p}: expected a '{kind}' artifact, got a '{meta['kind']}' artifact")
     return meta
+
+
+def _check_tensor_table(p: Path, header: dict, data_size: int) -> None:
+    """Every tensor entry: a known dtype, a shape of non-negative ints and data offsets inside
+    the file whose length matches the shape (checked before anything is allocated)."""
+    for name, v in header.items():
+        if name == "__metadata__":
+            continue
+        what = f"{p}: tensor {name!r}"
+        if not isinstance(v, dict) or not {"dtype", "shape", "data_offsets"} <= set(v):
+            raise ArtifactError(f"{what}: entry lacks dtype, shape or data_offsets")
+        dt, shape, offs = v["dtype"], v["shape"], v["data_offsets"]
+        if dt not in _DTYPE_BYTES:
+            raise ArtifactError(f"{what}: unknown dtype {dt!r}")
+        if not isinstance(shape, list) or not all(type(d) is int and d >= 0 for d in shape):
+            raise ArtifactError(f"{what}: shape {shape!r} is not a list of non-negative integers")
+        if not (isinstance(offs, list) and len(offs) == 2 and all(type(o) is int for o in offs)
+                and 0 <= offs[0] <= offs[1]):
+            raise ArtifactError(f"{what}: bad data offsets {offs!r}")
+        numel = 1
+        for d in shape:
+            numel *= d
+        if offs[1] > data_size:
+            raise ArtifactError(f"{p}: truncated ({8 + data_size} bytes of data, tensor {name!r} ends at {offs[1]})")
+        if numel * _DTYPE_BYTES[dt] != offs[1] - offs[0]:
+            raise ArtifactError(f"{what}: shape {shape} needs {numel * _DTYPE_BYTES[dt]} bytes, "
+                                f"its data holds {offs[1] - offs[0]}")
+
+
+def _check_config(p: Path, cfg: Any, key: str = "config", depth: int = 0) -> None:
+    """Sizes in a model config are bounded before any model is built from it."""
+    if depth > 8:
+        raise ArtifactError(f"{p}: {key} is nested too deeply")
+    if isinstance(cfg, dict):
+        for k, v in cfg.items():
+            _check_config(p, v, f"{key}.{k}", depth + 1)
+    elif isinstance(cfg, list):
+        if len(cfg) > 1024:
+            raise ArtifactError(f"{p}: {key} has {len(cfg)} entries (limit 1024)")
+        for i, v in enumerate(cfg):
+            _check_config(p, v, f"{key}[{i}]", depth + 1)
+    elif isinstance(cfg, int) and not isinstance(cfg, bool) and abs(cfg) > MAX_CONFIG_INT:
+        raise ArtifactError(f"{p}: {key} = {cfg} is out of range (at most {MAX_CONFIG_INT})")
+
+
+def build_model(art: Artifact, factory: Callable[[], Any], what: str = "model") -> Any:
+    """factory() -> the torch module the artifact's weights belong to, loaded with them.
+
+    The module is first built on torch's meta device (nothing allocated) and its parameter and
+    buffer shapes compared with the artifact's tensors, so a config that does not fit the
+    weights (or asks for huge layers) fails with ArtifactError naming the file before any
+    memory is allocated for it.
+    """
+    import torch
+
+    try:
+        with torch.device("meta"):
+            ghost = factory()
+        expected = {k: tuple(v.shape) for k, v in ghost.state_dict().items()}
+        del ghost
+    except ArtifactError:
+        raise
+    except Exception as e:
+        raise ArtifactError(f"{art.path}: cannot build the {what} from its config ({_first_line(e)})") from e
+    have = {k: tuple(v.shape) for k, v in art.tensors.items()}
+    missing = sorted(set(expected) - set(have))
+    extra = sorted(set(have) - set(expected))
+    if missing or extra:
+        names = ", ".join((missing or extra)[:3])
+        raise ArtifactError(f"{art.path}: the {what} weights do not fit the stored config "
+                            f"({'missing' if missing else 'unexpected'} tensor(s) {names})")
+    for k, shape in expected.items():
+        if have[k] != shape:
+            raise ArtifactError(f"{art.path}: the {what} weights do not fit the stored config "
+                                f"(tensor {k} has shape {list(have[k])}, the config needs {list(shape)})")
+    try:
+        model = factory()
+        model.load_state_dict(art.tensors)
+    except Exception as e:
+        raise ArtifactError(f"{art.path}: cannot load the {what} weights ({_first_line(e)})") from e
+    return model
+
+
+def _first_line(e: BaseException) -> str:
+    s = str(e).strip()
+    return s.splitlines()[0] if s else type(e).__name__
 
 
 def load_artifact(path: str | os.PathLike, kind: str | None = None, device: str = "cpu") -> Artifact:
@@ -144,8 +252,8 @@ def load_artifact(path: str | os.PathLike, kind: str | None = None, device: str 
     meta = read_artifact_metadata(path, kind)
     try:
         tensors = load_file(str(path), device=device)
-    except (SafetensorError, OSError, ValueError) as e:
-        raise ArtifactError(f"{path}: cannot read tensors ({e})") from e
+    except (SafetensorError, OSError, ValueError, MemoryError) as e:
+        raise ArtifactError(f"{path}: cannot read tensors ({_first_line(e)})") from e
     return Artifact(path=Path(path), kind=meta["kind"], meta=meta, tensors=tensors)
 
 

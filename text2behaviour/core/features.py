@@ -69,6 +69,17 @@ class MelSpec:
     mel_norm: str | None = "slaney"
 
     def __post_init__(self) -> None:
+        for name, hi in (("sample_rate", 384_000), ("n_fft", 65_536), ("hop_length", 65_536),
+                         ("win_length", 65_536), ("n_mels", 512)):
+            v = getattr(self, name)
+            if type(v) is not int or not 0 < v <= hi:
+                raise InputError(f"MelSpec: {name} must be a whole number in 1..{hi}, got {v!r}")
+        for name in ("fmin", "fmax", "power", "log_floor"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"MelSpec: {name} must be a finite number, got {v!r}")
+        if not (0 <= self.fmin < self.fmax) or self.power <= 0 or self.log_floor <= 0:
+            raise InputError("MelSpec: needs 0 <= fmin < fmax, power > 0 and log_floor > 0")
         if self.win_length > self.n_fft:
             raise InputError(f"MelSpec: win_length {self.win_length} > n_fft {self.n_fft}")
         if self.fmax > self.sample_rate / 2:

@@ -23,7 +23,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from text2behaviour.core.config import from_dict, to_dict
-from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
+from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError, T2BError
 from text2behaviour.core.train import TrainConfig, TrainTask
 
 __all__ = ["FGDConfig", "GestureAutoencoder", "FGDTrainConfig", "FGDTask", "FGDModel", "train_fgd",
@@ -229,17 +229,17 @@ class FGDModel:
 
     @classmethod
     def from_artifact(cls, path: str | os.PathLike) -> FGDModel:
-        from text2behaviour.core.artifacts import load_artifact
+        from text2behaviour.core.artifacts import build_model, load_artifact
 
         if not Path(path).is_file():
             raise InputError(f"{path}: FGD model file not found")
         art = load_artifact(path, kind="fgd")
-        art.require("joints", "mean", "std")
+        art.require("joints", "mean", "std", types={"joints": list, "mean": list, "std": list})
         try:
-            net = GestureAutoencoder(from_dict(FGDConfig, art.config))
-            net.load_state_dict(art.tensors)
-        except Exception as e:
-            raise ArtifactError(f"{path}: cannot build the FGD model ({str(e).splitlines()[0]})") from e
+            cfg = from_dict(FGDConfig, art.config)
+        except T2BError as e:
+            raise ArtifactError(f"{path}: cannot build the FGD model ({e})") from e
+        net = build_model(art, lambda: GestureAutoencoder(cfg), "FGD model")
         return cls(net, art.meta["joints"], np.asarray(art.meta["mean"]), np.asarray(art.meta["std"]))
 
     def features(self, positions: list[np.ndarray], fps: float, joints: list[str] | None = None) -> np.ndarray:

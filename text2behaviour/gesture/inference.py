@@ -12,6 +12,7 @@ with silence features beyond the audio (no look-ahead truncation).
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any
 
@@ -88,9 +89,11 @@ class GestureModel:
             self.control_stats = FeatureStats.from_dict(meta["control_stats"])
             self.quantiles = StyleQuantiles.from_dict(meta["style"]["quantiles"])
             self.root_position = np.asarray(meta.get("root_position", self.skeleton.offsets[0]), dtype=np.float64)
-        except (KeyError, TypeError, ValueError) as e:
+            self.style_names: list[str] = [str(n) for n in meta["style"]["names"]]
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, InputError) as e:
             raise ArtifactError(f"gesture metadata is incomplete or invalid ({type(e).__name__}: {e})") from e
-        self.style_names: list[str] = list(meta["style"]["names"])
+        if not (math.isfinite(self.fps) and 0 < self.fps <= 1000):
+            raise ArtifactError(f"gesture metadata: fps must be in (0, 1000], got {meta['fps']!r}")
         c = model.cfg
         if (c.pose_dim != self.pose_stats.dim or c.control_dim != self.control_stats.dim
                 or c.style_dim != len(self.style_names)):
@@ -99,20 +102,21 @@ class GestureModel:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_artifact(cls, path: str | os.PathLike, device: str = "cpu") -> GestureModel:
-        from text2behaviour.core.artifacts import load_artifact
+        from text2behaviour.core.artifacts import build_model, load_artifact
 
         art = load_artifact(path, kind="gesture", device=device)
-        art.require("fps", "skeleton", "representation", "pose_stats", "control", "control_stats", "style")
+        art.require("fps", "skeleton", "representation", "pose_stats", "control", "control_stats", "style",
+                    types={"fps": (int, float), "skeleton": dict, "representation": dict, "pose_stats": dict,
+                           "control": dict, "control_stats": dict, "style": dict})
         try:
             cfg = MoGlowConfig(**art.config)
-        except (TypeError, ValueError) as e:
+        except (TypeError, ValueError, InputError) as e:
             raise ArtifactError(f"{path}: bad gesture model config ({e})") from e
-        model = MoGlow(cfg)
+        model = build_model(art, lambda: MoGlow(cfg), "gesture model")
         try:
-            model.load_state_dict(art.tensors)
-        except RuntimeError as e:
-            raise ArtifactError(f"{path}: weights do not fit the stored config ({str(e).splitlines()[0]})") from e
-        return cls(model, art.meta, device)
+            return cls(model, art.meta, device)
+        except ArtifactError as e:
+            raise ArtifactError(f"{path}: {e}") from e
 
     @classmethod
     def from_model(cls, model: MoGlow, meta: dict[str, Any] | None = None, skeleton: Skeleton | None = None,

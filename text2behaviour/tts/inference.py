@@ -193,6 +193,19 @@ def token_spans(alignment: np.ndarray, n_tokens: int) -> tuple[np.ndarray, np.nd
     return np.minimum(start, s), np.minimum(end, s)
 
 
+def _check_stats(stats: dict | None, n_mels: int) -> dict | None:
+    """mel_mean / mel_std: n_mels finite numbers each (std positive), or no statistics."""
+    if stats is None:
+        return None
+    for key in ("mel_mean", "mel_std"):
+        v = stats.get(key)
+        ok = isinstance(v, list) and len(v) == n_mels and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+        if not ok or (key == "mel_std" and min(v) <= 0):
+            raise InputError(f"stats.{key} must be {n_mels} finite numbers" + (" above 0" if key == "mel_std" else ""))
+    return stats
+
+
 def max_text_chars() -> int:
     """The text-length limit of one synthesis: $T2B_MAX_TEXT_CHARS, else MAX_TEXT_CHARS."""
     raw = os.environ.get("T2B_MAX_TEXT_CHARS", "").strip()
@@ -237,8 +250,9 @@ class TTS:
 
     @classmethod
     def from_artifact(cls, path: str | Path, device: str = "cpu") -> TTS:
-        from text2behaviour.core.artifacts import load_artifact
+        from text2behaviour.core.artifacts import build_model, load_artifact
         from text2behaviour.core.config import from_dict
+        from text2behaviour.core.errors import T2BError
         from text2behaviour.tts.model import (
             DurationTacotron,
             DurationTacotronConfig,
@@ -247,19 +261,23 @@ class TTS:
         )
 
         art = load_artifact(path, kind="tts", device=device)
-        art.require("symbols", "melspec")
+        art.require("symbols", "melspec", types={"symbols": list, "melspec": dict, "stats": dict, "frontend": dict})
         try:
             if art.config.get("arch") == "durations":
                 cfg, model_cls = from_dict(DurationTacotronConfig, art.config), DurationTacotron
             else:
                 cfg, model_cls = from_dict(TacotronConfig, art.config), Tacotron
-            model = model_cls(cfg)
-            model.load_state_dict(art.tensors)
-        except Exception as e:
-            raise ArtifactError(f"{path}: cannot build the TTS model from the artifact ({str(e).splitlines()[0]})") from e
-        fe = from_dict(FrontendConfig, art.meta.get("frontend", {}))
-        return cls(model, cfg, SymbolTable(art.meta["symbols"]), MelSpec.from_dict(art.meta["melspec"]),
-                   art.meta.get("stats"), fe, art.meta, device)
+            symbols = SymbolTable(art.meta["symbols"])
+            melspec = MelSpec.from_dict(art.meta["melspec"])
+            fe = from_dict(FrontendConfig, art.meta.get("frontend", {}))
+            stats = _check_stats(art.meta.get("stats"), cfg.n_mels)
+        except T2BError as e:
+            raise ArtifactError(f"{path}: invalid TTS metadata ({e})") from e
+        if len(symbols) != cfg.n_symbols or melspec.n_mels != cfg.n_mels:
+            raise ArtifactError(f"{path}: the config ({cfg.n_symbols} symbols, {cfg.n_mels} mels) does not match the "
+                                f"symbol table ({len(symbols)}) or MelSpec ({melspec.n_mels} mels)")
+        model = build_model(art, lambda: model_cls(cfg), "TTS model")
+        return cls(model, cfg, symbols, melspec, stats, fe, art.meta, device)
 
     # ------------------------------------------------------------------ helpers
     def denormalize(self, mel):

@@ -8,7 +8,7 @@ from typing import Any
 
 import torch
 
-from text2behaviour.core.artifacts import load_artifact
+from text2behaviour.core.artifacts import build_model, load_artifact
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
 from text2behaviour.vocoder.base import Vocoder
@@ -49,7 +49,7 @@ class HiFiGANVocoder(Vocoder):
     @classmethod
     def from_artifact(cls, path: str | os.PathLike, device: str = "cpu") -> HiFiGANVocoder:
         art = load_artifact(path, kind="vocoder")
-        art.require("melspec")
+        art.require("melspec", types={"melspec": dict})
         arch = art.meta.get("architecture", "hifigan")
         if arch != "hifigan":
             raise ArtifactError(f"{path}: unknown vocoder architecture {arch!r}")
@@ -58,12 +58,7 @@ class HiFiGANVocoder(Vocoder):
             spec = MelSpec.from_dict(art.meta["melspec"])
         except (TypeError, ValueError, InputError) as e:
             raise ArtifactError(f"{path}: bad vocoder config or melspec in metadata ({e})") from e
-        g = HiFiGANGenerator(gcfg, weight_norm=False)
-        try:
-            g.load_state_dict(art.tensors)
-        except RuntimeError as e:
-            first = str(e).strip().splitlines()
-            raise ArtifactError(f"{path}: weights do not match the stored config ({first[0] if first else e})") from e
+        g = build_model(art, lambda: HiFiGANGenerator(gcfg, weight_norm=False), "vocoder")
         meta = {**art.meta, "path": str(path)}
         return cls(g, spec, name=str(art.meta.get("name", Path(path).stem)), device=device, meta=meta)
 
