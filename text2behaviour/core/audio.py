@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
 import numpy as np
 
 from text2behaviour.core.errors import AudioError
-from text2behaviour.core.io import atomic_path
+from text2behaviour.core.io import write_bytes_atomic
 
 __all__ = ["read_audio", "resample", "write_wav", "audio_info"]
 
@@ -79,9 +80,9 @@ def write_wav(path: str | os.PathLike, wav: np.ndarray, sample_rate: int, subtyp
     if not np.all(np.isfinite(x)):
         raise AudioError(f"{path}: refusing to write a waveform with NaN or infinite samples")
     x = np.clip(x, -1.0, 1.0)
-    with atomic_path(path, suffix=".wav") as tmp:
-        sf.write(str(tmp), x, int(sample_rate), format="WAV", subtype=subtype)
-    return Path(path)
+    buf = io.BytesIO()  # encode in memory: a full disk then raises OSError (ENOSPC), not "System error"
+    sf.write(buf, x, int(sample_rate), format="WAV", subtype=subtype)
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 def _check_file(p: Path) -> None:

@@ -43,6 +43,12 @@ class IncompatibleError(T2BError):
     exit_code = 4
 
 
+class OutputError(T2BError):
+    """An output file cannot be written (no space left on the device, quota, read-only)."""
+
+    exit_code = 6
+
+
 class DependencyError(T2BError):
     """A required external program or optional package is missing."""
 

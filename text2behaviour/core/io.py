@@ -1,18 +1,32 @@
-"""Atomic file writes: write to a temporary file beside the target, then rename over it."""
+"""Atomic file writes: write to a temporary file beside the target, then rename over it.
+
+Temporary files are named `.t2b-tmp.PID.RANDOM.NAME` (PID: the writing process), so a run
+recognises its own leftovers and those of killed runs (`clean_stale_temps`) and never touches
+other files. `OutputSet` writes the files of one output item under such names and renames them
+together, marker file (the item's JSON) last.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
+import re
+import secrets
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-from text2behaviour.core.errors import InputError
+from text2behaviour.core.errors import InputError, OutputError
 
-__all__ = ["atomic_path", "write_text_atomic", "write_json_atomic", "write_bytes_atomic", "ensure_dir"]
+__all__ = ["atomic_path", "write_text_atomic", "write_json_atomic", "write_bytes_atomic", "ensure_dir",
+           "OutputSet", "clean_stale_temps", "output_error", "TMP_PREFIX"]
+
+TMP_PREFIX = ".t2b-tmp."
+_TMP_RE = re.compile(r"^\.t2b-tmp\.(\d+)\.")
+_FULL = (errno.ENOSPC, errno.EDQUOT)
 
 
 def ensure_dir(path: str | os.PathLike) -> Path:
@@ -21,10 +35,29 @@ def ensure_dir(path: str | os.PathLike) -> Path:
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
+        if e.errno in _FULL:
+            raise output_error(e, p) from e
         raise InputError(f"{p}: cannot create output folder ({e.strerror or e})") from e
     if not os.access(p, os.W_OK):
         raise InputError(f"{p}: output folder is not writable")
     return p
+
+
+def output_error(e: OSError, path: str | os.PathLike) -> OutputError:
+    """An OSError of a write -> OutputError naming the file ('no space left on device writing PATH')."""
+    if e.errno == errno.ENOSPC:
+        return OutputError(f"no space left on device writing {path}")
+    if e.errno == errno.EDQUOT:
+        return OutputError(f"disk quota exceeded writing {path}")
+    return OutputError(f"cannot write {path} ({e.strerror or e})")
+
+
+def _tmp_name(target: Path, suffix: str | None) -> tuple[str, str]:
+    """mkstemp prefix and suffix: .t2b-tmp.PID.<random>.NAME[SUFFIX] (ends in the target's suffix)."""
+    tail = "." + target.name
+    if suffix is not None and not target.name.endswith(suffix):
+        tail += suffix
+    return f"{TMP_PREFIX}{os.getpid()}.", tail
 
 
 @contextlib.contextmanager
@@ -32,16 +65,18 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     """Yield a temporary path in the target's folder; on success rename it to `path`.
 
     On any exception the temporary file is removed and `path` is left untouched, so a reader
-    never sees a partial file. `suffix` defaults to the target's suffix (libraries such as
-    soundfile pick the format from it).
+    never sees a partial file. The temporary name ends in the target's name (libraries such as
+    soundfile pick the format from the suffix), or in `suffix` when the target lacks it. A full
+    disk raises OutputError naming `path`.
     """
     target = Path(path)
     parent = target.parent if str(target.parent) else Path(".")
     ensure_dir(parent)
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{target.name}.", suffix=(target.suffix if suffix is None else suffix) + ".tmp",
-        dir=parent,
-    )
+    prefix, tail = _tmp_name(target, suffix)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=tail, dir=parent)
+    except OSError as e:
+        raise output_error(e, target) from e
     os.close(fd)
     tmp_path = Path(tmp)
     # mkstemp creates 0600 files; give the output the mode a plain open() would (0666 & ~umask),
@@ -49,9 +84,14 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     mode = 0o666 & ~_umask()
     os.chmod(tmp_path, mode)
     try:
-        yield tmp_path
-        os.chmod(tmp_path, mode)
-        os.replace(tmp_path, target)
+        try:
+            yield tmp_path
+            os.chmod(tmp_path, mode)
+            os.replace(tmp_path, target)
+        except OSError as e:
+            if e.errno in _FULL:
+                raise output_error(e, target) from e
+            raise
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
@@ -79,3 +119,127 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
 
 def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int | None = 2) -> Path:
     return write_text_atomic(path, json.dumps(obj, indent=indent, ensure_ascii=False) + "\n")
+
+
+# ---------------------------------------------------------------------------- output sets
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def clean_stale_temps(folder: str | os.PathLike) -> list[Path]:
+    """Remove `.t2b-tmp.PID.*` files of processes that no longer run (killed runs); files of
+    live runs and every other file are left alone. Returns the removed paths."""
+    d = Path(folder)
+    gone = []
+    try:
+        names = os.listdir(d)
+    except OSError:
+        return gone
+    for n in names:
+        m = _TMP_RE.match(n)
+        if m and int(m.group(1)) != os.getpid() and not _alive(int(m.group(1))):
+            with contextlib.suppress(FileNotFoundError, IsADirectoryError, PermissionError):
+                (d / n).unlink()
+                gone.append(d / n)
+    return gone
+
+
+def _fsync(path: Path, directory: bool = False) -> None:
+    fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def _folder_lock(folder: Path) -> Iterator[None]:
+    """An exclusive flock on the folder itself while a set is renamed (concurrent runs)."""
+    import fcntl
+
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+class OutputSet:
+    """The files of one output item, written under temporary names owned by this run and
+    renamed together by `commit`.
+
+        with OutputSet(out_dir) as files:
+            write_wav(files.path("utt.wav"), ...)
+            write_json_atomic(files.path("utt.json"), record)
+            files.commit("utt.json", stale=["utt_2.bvh"])
+
+    commit fsyncs every file, removes the old marker first (the item reads as unfinished until
+    the new marker is in place), renames the others, removes `stale` files of the previous set
+    that the new one lacks, then renames the marker. Concurrent commits into one folder are
+    serialised. Leaving the block without commit (an error) removes the temporary files and
+    leaves the previous set as it was. Leftovers of killed runs are removed when a later run
+    first writes into the folder.
+    """
+
+    _cleaned: set[str] = set()
+
+    def __init__(self, folder: str | os.PathLike) -> None:
+        self.folder = ensure_dir(folder)
+        self.token = f"{os.getpid()}.{secrets.token_hex(4)}"
+        self.files: dict[str, Path] = {}
+        key = str(self.folder.resolve())
+        if key not in OutputSet._cleaned:
+            clean_stale_temps(self.folder)
+            OutputSet._cleaned.add(key)
+
+    def path(self, name: str) -> Path:
+        """The temporary path of final file `name` (a plain file name in the folder)."""
+        if Path(name).name != name:
+            raise InputError(f"output file name {name!r} must not contain a folder")
+        p = self.folder / f"{TMP_PREFIX}{self.token}.{name}"
+        self.files[name] = p
+        return p
+
+    def commit(self, marker: str, stale: Iterable[str] = ()) -> dict[str, Path]:
+        """Rename the set into place (marker last); returns final name -> final path."""
+        if marker not in self.files:
+            raise ValueError(f"marker {marker!r} is not part of the set")
+        final = {n: self.folder / n for n in self.files}
+        try:
+            for p in self.files.values():
+                _fsync(p)
+            with _folder_lock(self.folder):
+                final[marker].unlink(missing_ok=True)
+                for n, p in self.files.items():
+                    if n != marker:
+                        os.replace(p, final[n])
+                for n in stale:
+                    if n not in self.files and Path(n).name == n:
+                        (self.folder / n).unlink(missing_ok=True)
+                os.replace(self.files[marker], final[marker])
+                _fsync(self.folder, directory=True)
+        except OSError as e:
+            raise output_error(e, final[marker]) from e
+        self.files = {}
+        return final
+
+    def discard(self) -> None:
+        for p in self.files.values():
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
+        self.files = {}
+
+    def __enter__(self) -> OutputSet:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.discard()

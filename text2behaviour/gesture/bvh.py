@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from text2behaviour.core.errors import MotionError
-from text2behaviour.core.io import atomic_path
+from text2behaviour.core.io import write_text_atomic
 from text2behaviour.gesture.rotations import check_order, convert_euler, euler_to_matrix
 from text2behaviour.gesture.skeleton import Skeleton, canonical_channel, forward_kinematics
 
@@ -351,7 +351,4 @@ def format_bvh(bvh: BVH, precision: int = 6) -> str:
 
 def write_bvh(path: str | os.PathLike, bvh: BVH) -> Path:
     """Write `bvh` atomically (temporary file + rename)."""
-    text = format_bvh(bvh)
-    with atomic_path(path, suffix=".bvh") as tmp:
-        tmp.write_text(text, encoding="utf-8", newline="\n")
-    return Path(path)
+    return write_text_atomic(path, format_bvh(bvh))  # fsynced before the rename

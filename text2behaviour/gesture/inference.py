@@ -130,6 +130,17 @@ class GestureModel:
         return cls(model, meta, device)
 
     # ------------------------------------------------------------------ style
+    def check_style(self, style: dict | None, units: str = "quantile", curve: bool = False) -> None:
+        """Raise InputError for unknown style names, bad units or values, before any synthesis."""
+        if not style:
+            if units not in ("quantile", "physical"):
+                raise InputError(f"style units must be 'quantile' or 'physical', got {units!r}")
+            return
+        if curve:
+            self._style_inputs(1, None, units, {k: np.asarray(v, dtype=np.float64)[:1] for k, v in style.items()})
+        else:
+            self._style_inputs(1, style, units, None)
+
     def _style_inputs(self, n: int, style: dict[str, float] | None, units: str,
                       curve: dict[str, np.ndarray] | None) -> np.ndarray:
         if units not in ("quantile", "physical"):

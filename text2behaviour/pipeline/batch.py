@@ -1,7 +1,10 @@
 """Batch synthesis over a prompt file (txt, jsonl or csv), resumable and failure-tolerant.
 
 An item is done when its NAME.json exists (written last, atomically): a rerun skips it. A
-failing item is recorded in the summary and the run goes on.
+failing item (a malformed line, a bad option, an error while synthesising or writing) is
+recorded in summary.json with its line number and the run goes on; summary.json is always
+written. Only problems with the file as a whole (missing, not UTF-8, no prompts) stop the run
+before it starts.
 """
 
 from __future__ import annotations
@@ -9,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import sys
 import time
 from collections.abc import Callable
@@ -17,6 +21,7 @@ from typing import Any
 
 from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
+from text2behaviour.pipeline.options import check_values
 from text2behaviour.pipeline.outputs import safe_name
 
 __all__ = ["read_prompts", "run_batch", "synth_item", "ITEM_OPTIONS"]
@@ -32,68 +37,131 @@ ITEM_OPTIONS: dict[str, type] = {
     "seed": int,
     "samples": int,
 }
+_INT_RE = re.compile(r"^\s*\+?\d{1,20}\s*$")
+_SUFFIXES = (".txt", ".jsonl", ".csv")
+
+
+def _value(kind: type, v: Any) -> Any:
+    """A prompt-file value as `kind`, strictly: 1.5 is not an int, True is not a number."""
+    if kind is str:
+        if not isinstance(v, str):
+            raise ValueError
+        return v
+    if isinstance(v, bool):
+        raise ValueError
+    if kind is int:
+        if isinstance(v, int):
+            return v
+        if isinstance(v, str) and _INT_RE.match(v):
+            return int(v)
+        raise ValueError
+    if isinstance(v, (int, float)):
+        return float(v)
+    if isinstance(v, str):
+        return float(v)
+    raise ValueError
 
 
 def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
-    text = raw.get("text")
-    if not isinstance(text, str) or not text.strip():
-        raise InputError(f"{where}: item {index} has no 'text'")
-    item_id = str(raw.get("id") or f"{index:04d}")
-    safe_name(item_id)
-    opts = {}
-    for k, v in raw.items():
-        if k in ("id", "text") or v in (None, ""):
-            continue
-        if k not in ITEM_OPTIONS:
-            raise InputError(f"{where}: item {item_id}: unknown option '{k}' (valid: {', '.join(ITEM_OPTIONS)})")
-        try:
-            opts[k] = ITEM_OPTIONS[k](v)
-        except (TypeError, ValueError):
-            raise InputError(f"{where}: item {item_id}: option '{k}' has a bad value {v!r}") from None
-    return {"id": item_id, "text": text.strip(), "options": opts}
+    """One prompt -> {"id", "text", "options", "where"}, or the same with "error" (a failed item)."""
+    item_id = raw.get("id")
+    item_id = f"{index:04d}" if item_id in (None, "") else str(item_id) if isinstance(item_id, (str, int)) else None
+    out: dict[str, Any] = {"id": item_id if item_id is not None else f"{index:04d}", "where": where, "options": {}}
+    try:
+        if item_id is None:
+            raise InputError(f"{where}: item {index}: 'id' must be a name")
+        safe_name(item_id)
+        text = raw.get("text")
+        if not isinstance(text, str) or not text.strip():
+            raise InputError(f"{where}: item {item_id} has no 'text'")
+        out["text"] = text.strip()
+        opts = {}
+        for k, v in raw.items():
+            if k in ("id", "text") or v in (None, ""):
+                continue
+            if k not in ITEM_OPTIONS:
+                raise InputError(f"{where}: item {item_id}: unknown option {k!r} (valid: {', '.join(ITEM_OPTIONS)})")
+            try:
+                opts[k] = _value(ITEM_OPTIONS[k], v)
+            except (TypeError, ValueError, OverflowError):
+                raise InputError(f"{where}: item {item_id}: option '{k}' has a bad value {v!r}") from None
+        check_values(**{k: opts[k] for k in ("seed", "samples", "temperature", "pace") if k in opts},
+                     label=lambda k: f"{where}: item {item_id}: option '{k}'")
+        out["options"] = opts
+    except InputError as e:
+        out["error"] = str(e)
+    return out
+
+
+def _failed(where: str, index: int, error: str) -> dict[str, Any]:
+    return {"id": f"{index:04d}", "where": where, "options": {}, "error": error}
 
 
 def read_prompts(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """Prompt file -> [{"id", "text", "options"}]. .txt: one prompt per line (blank lines and
-    lines starting with # skipped); .jsonl: objects with text (+ id, options); .csv: header row
-    with a text column (+ id, option columns)."""
+    """Prompt file -> [{"id", "text", "options", "where"}]. .txt: one prompt per line (blank lines
+    and lines starting with # skipped); .jsonl: objects with text (+ id, options); .csv: header
+    row with a text column (+ id, option columns). Suffixes in any case; a UTF-8 BOM is allowed.
+
+    A line that cannot be used (malformed JSON, a bad option, a duplicate id) is an item with an
+    "error" (and its line in "where"): run_batch records it as failed without synthesising it.
+    """
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: prompt file not found")
+    suffix = p.suffix.lower()
+    if suffix not in _SUFFIXES:
+        raise InputError(f"{p}: prompt files must be .txt, .jsonl or .csv")
     try:
-        content = p.read_text(encoding="utf-8")
+        content = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise InputError(f"{p}: prompt file is not UTF-8 text") from None
-    items = []
-    if p.suffix == ".txt":
-        for line in content.splitlines():
+    except OSError as e:
+        raise InputError(f"{p}: cannot read the prompt file ({e.strerror or e})") from None
+    items: list[dict[str, Any]] = []
+    if suffix == ".txt":
+        for n, line in enumerate(content.splitlines(), start=1):
             if line.strip() and not line.lstrip().startswith("#"):
-                items.append(_item({"text": line}, str(p), len(items) + 1))
-    elif p.suffix == ".jsonl":
+                items.append(_item({"text": line}, f"{p}:{n}", len(items) + 1))
+    elif suffix == ".jsonl":
         for n, line in enumerate(content.splitlines(), start=1):
             if not line.strip():
                 continue
+            where = f"{p}:{n}"
             try:
                 raw = json.loads(line)
             except json.JSONDecodeError as e:
-                raise InputError(f"{p}:{n}: not valid JSON ({e.msg})") from None
+                items.append(_failed(where, len(items) + 1, f"{where}: not valid JSON ({e.msg})"))
+                continue
+            except RecursionError:
+                items.append(_failed(where, len(items) + 1, f"{where}: JSON nested too deeply"))
+                continue
             if not isinstance(raw, dict):
-                raise InputError(f"{p}:{n}: each line must be a JSON object")
-            items.append(_item(raw, f"{p}:{n}", len(items) + 1))
-    elif p.suffix == ".csv":
-        rows = list(csv.DictReader(content.splitlines()))
-        if rows and "text" not in rows[0]:
+                items.append(_failed(where, len(items) + 1, f"{where}: each line must be a JSON object"))
+                continue
+            items.append(_item(raw, where, len(items) + 1))
+    else:
+        try:
+            reader = csv.DictReader(content.splitlines())
+            rows = list(reader)
+        except csv.Error as e:
+            raise InputError(f"{p}: not a readable CSV file ({e})") from None
+        if reader.fieldnames is None or "text" not in reader.fieldnames:
             raise InputError(f"{p}: CSV needs a 'text' column")
         for n, row in enumerate(rows, start=2):
-            items.append(_item(dict(row), f"{p}:{n}", len(items) + 1))
-    else:
-        raise InputError(f"{p}: prompt files must be .txt, .jsonl or .csv")
+            where = f"{p}:{n}"
+            if None in row:  # more cells than header columns
+                items.append(_failed(where, len(items) + 1, f"{where}: {len(row) - 1 + len(row[None])} cells for "
+                                                             f"{len(reader.fieldnames)} columns"))
+                continue
+            items.append(_item(dict(row), where, len(items) + 1))
     if not items:
         raise InputError(f"{p}: no prompts in file")
-    ids = [it["id"] for it in items]
-    dup = sorted({i for i in ids if ids.count(i) > 1})
-    if dup:
-        raise InputError(f"{p}: duplicate item id(s) {', '.join(dup)}")
+    first: dict[str, str] = {}
+    for it in items:
+        if it["id"] in first:
+            it["error"] = f"{it['where']}: duplicate item id {it['id']!r} (first at {first[it['id']]})"
+        else:
+            first[it["id"]] = it["where"]
     return items
 
 
@@ -104,31 +172,42 @@ def run_batch(
     progress: bool = True,
     stream=None,
 ) -> dict[str, Any]:
-    """Run `synth_item(item, out_dir)` for every item not yet done; write summary.json."""
+    """Run `synth_item(item, out_dir)` for every item not yet done; write summary.json.
+
+    Item errors never stop the run: typed errors are recorded with their message, anything else
+    as an internal error with its type. summary.json is written even when the run is interrupted.
+    Leftover temporary files of killed runs are removed by the output writer (core.io.OutputSet).
+    """
     out = ensure_dir(out_dir)
     stream = stream or sys.stderr
-    # A killed run can leave hidden temporary files (.NAME.*.tmp) behind; never partial outputs.
-    for tmp in out.glob(".*.tmp"):
-        tmp.unlink(missing_ok=True)
     done, skipped, failed = [], [], []
     t0 = time.monotonic()
-    for i, item in enumerate(items, start=1):
-        if (out / f"{item['id']}.json").exists():
-            skipped.append(item["id"])
-        else:
-            try:
-                synth_item(item, out)
-                done.append(item["id"])
-            except T2BError as e:
-                failed.append({"id": item["id"], "error": str(e)})
-        if progress:
-            el = time.monotonic() - t0
-            stream.write(f"\r[{i}/{len(items)}] done {len(done)} skipped {len(skipped)} failed {len(failed)} | {el:.0f}s")
-            stream.flush()
-    if progress:
-        stream.write("\n")
     summary = {"total": len(items), "done": done, "skipped": skipped, "failed": failed}
-    write_json_atomic(out / "summary.json", summary)
+    try:
+        for i, item in enumerate(items, start=1):
+            if "error" in item:
+                failed.append({"id": item["id"], "where": item.get("where"), "error": item["error"]})
+            elif (out / f"{item['id']}.json").exists():
+                skipped.append(item["id"])
+            else:
+                try:
+                    synth_item(item, out)
+                    done.append(item["id"])
+                except T2BError as e:
+                    failed.append({"id": item["id"], "where": item.get("where"), "error": str(e)})
+                except Exception as e:  # a bug or memory exhaustion in one item: the run goes on
+                    msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
+                    failed.append({"id": item["id"], "where": item.get("where"),
+                                   "error": f"internal error: {type(e).__name__}: {msg}".rstrip(": ")})
+            if progress:
+                el = time.monotonic() - t0
+                stream.write(f"\r[{i}/{len(items)}] done {len(done)} skipped {len(skipped)} failed {len(failed)} | {el:.0f}s")
+                stream.flush()
+    finally:
+        if progress:
+            stream.write("\n")
+        summary["interrupted"] = len(done) + len(skipped) + len(failed) < len(items)
+        write_json_atomic(out / "summary.json", summary)
     return summary
 
 
@@ -144,6 +223,8 @@ def synth_item(synth, vocoder: str = "griffinlim", video: bool = True, seed: int
                   style_units=o.get("style_units", "quantile"), temperature=o.get("temperature", 1.0),
                   seed=o.get("seed", seed), n_samples=o.get("samples", 1))
         check_options(kw["breaths"], kw["fillers"], vocoder, kw["style_units"])
+        check_values(kw["seed"], kw["n_samples"], kw["temperature"], kw["pace"],
+                     label=lambda k: f"{item.get('where', item['id'])}: item {item['id']}: option '{k}'")
         res = synth.synthesize(item["text"], style=parse_style(o.get("style")), **kw)
         write_outputs(res, synth, out, item["id"], video=video, extra={**o, "vocoder": vocoder})
 

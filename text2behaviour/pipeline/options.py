@@ -2,14 +2,46 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from pathlib import Path
 
 from text2behaviour.core.errors import InputError
 
-__all__ = ["MODES", "STYLE_UNITS", "check_options", "read_text"]
+__all__ = ["MODES", "STYLE_UNITS", "check_options", "check_values", "read_text", "MAX_SEED", "MAX_SAMPLES",
+           "MAX_TEMPERATURE", "PACE_RANGE"]
 
 MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
+MAX_SEED = 2**32 - 1  # numpy and torch both take it; sample i uses seed + i, so seed + samples - 1 <= MAX_SEED
+MAX_SAMPLES = 64
+MAX_TEMPERATURE = 5.0  # beyond about 2 the motion is noise; far beyond, garbage
+PACE_RANGE = (0.25, 4.0)
+
+
+def _flag(key: str) -> str:
+    return "--" + key.replace("_", "-")
+
+
+def check_values(seed: int = 0, samples: int = 1, temperature: float = 1.0, pace: float = 1.0,
+                 label: Callable[[str], str] = _flag) -> None:
+    """Seed, sample count, temperature and pace, checked before any synthesis runs.
+
+    Raises InputError naming the option (label(key): '--seed' on the CLI, "option 'seed'" in a
+    batch item), the value and the allowed range.
+    """
+    def whole(key: str, v, lo: int, hi: int) -> None:
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise InputError(f"{label(key)} must be a whole number in {lo}..{hi}, got {v!r}")
+
+    def real(key: str, v, lo: float, hi: float) -> None:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+            raise InputError(f"{label(key)} must be a number in {lo:g}..{hi:g}, got {v!r}")
+
+    whole("samples", samples, 1, MAX_SAMPLES)
+    whole("seed", seed, 0, MAX_SEED - samples + 1)
+    real("temperature", temperature, 0.0, MAX_TEMPERATURE)
+    real("pace", pace, *PACE_RANGE)
 
 
 def check_options(breaths: str = "marked", fillers: str = "marked", vocoder: str = "griffinlim",

@@ -1,11 +1,15 @@
 """Writing a synthesis result: NAME.wav, NAME.bvh (NAME_2.bvh ... for extra samples), NAME.json, NAME.mp4.
 
-Every file is written atomically, so an interrupted run leaves either the whole file or none.
-The JSON is written last: its presence marks a finished item (batch runs rely on this).
+The files of one item form a set: they are written under temporary names owned by this run
+(core.io.OutputSet) and renamed together when all are complete, NAME.json last; its presence
+marks a finished item (batch runs rely on this). A failed run leaves the previous set as it
+was; files of the previous set that the new one lacks (extra samples, a video) are removed
+with the rename. wav and bvh files are fsynced before the rename.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 from pathlib import Path
@@ -14,16 +18,16 @@ from typing import Any
 from text2behaviour import __version__
 from text2behaviour.core.audio import write_wav
 from text2behaviour.core.errors import InputError
-from text2behaviour.core.io import ensure_dir, write_json_atomic
+from text2behaviour.core.io import OutputSet, write_json_atomic
 
-__all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "bvh_paths"]
+__all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "bvh_paths", "previous_files"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,120}$")
 
 
 def safe_name(name: str) -> str:
-    """Validate an output base name (no folders, no odd characters)."""
-    if not _NAME_RE.match(name or ""):
+    """Validate an output base name (no folders, no odd characters, no trailing newline)."""
+    if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
         raise InputError(f"output name {name!r} must be 1-120 letters, digits, '.', '_' or '-' (no folders)")
     return name
 
@@ -32,13 +36,27 @@ def bvh_paths(out_dir: Path, name: str, n: int) -> list[Path]:
     return [out_dir / (f"{name}.bvh" if i == 0 else f"{name}_{i + 1}.bvh") for i in range(n)]
 
 
-def write_motion(gesture_model, motions, out_dir: Path, name: str) -> list[Path]:
+def previous_files(out_dir: Path, marker: str) -> list[str]:
+    """File names the item's existing JSON lists (its previous set); [] when none or unreadable."""
+    try:
+        files = json.loads((Path(out_dir) / marker).read_text(encoding="utf-8")).get("files", {})
+    except (OSError, ValueError, AttributeError):
+        return []
+    names: list[str] = []
+    if isinstance(files, dict):
+        for v in files.values():
+            names.extend(v if isinstance(v, list) else [v])
+    return [n for n in names if isinstance(n, str) and n and Path(n).name == n and n != marker]
+
+
+def write_motion(gesture_model, motions, files: OutputSet, name: str) -> list[str]:
+    """Each sample as a BVH of the set; returns the final file names."""
     from text2behaviour.gesture.bvh import write_bvh
 
-    paths = bvh_paths(out_dir, name, motions.shape[0])
-    for p, m in zip(paths, motions, strict=True):
-        write_bvh(p, gesture_model.to_bvh(m))
-    return paths
+    names = [p.name for p in bvh_paths(files.folder, name, motions.shape[0])]
+    for n, m in zip(names, motions, strict=True):
+        write_bvh(files.path(n), gesture_model.to_bvh(m))
+    return names
 
 
 def render_motion(gesture_model, motion, out_path: Path, audio_path: Path | None, title: str = "") -> Path:
@@ -51,72 +69,78 @@ def render_motion(gesture_model, motion, out_path: Path, audio_path: Path | None
 
 
 def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, video: bool = True, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write all outputs of a SynthesisResult; return the JSON record (also written to NAME.json)."""
-    out = ensure_dir(out_dir)
+    """Write all outputs of a SynthesisResult as one set; return the JSON record (also NAME.json)."""
     name = safe_name(name)
     sp = result.speech
-    wav_path = write_wav(out / f"{name}.wav", sp.wav, sp.sample_rate)
-    bvhs = write_motion(synth.gesture_model, result.motions, out, name)
-    mp4 = None
-    if video:
-        mp4 = render_motion(synth.gesture_model, result.motions[0], out / f"{name}.mp4", wav_path, title=name)
-    record = {
-        "text2behaviour": __version__,
-        "name": name,
-        "text": result.text,
-        "normalized": sp.normalized,
-        "tokens": sp.tokens,
-        "words": sp.words,
-        "style": result.style,
-        "temperature": extra.get("temperature") if extra else None,
-        "seeds": result.seeds,
-        "models": result.info,
-        "durations": {
-            "audio_s": sp.duration_s,
-            "motion_s": result.n_frames / result.fps,
-            "motion_frames": result.n_frames,
-            "fps": result.fps,
-            "sample_rate": sp.sample_rate,
-        },
-        "tts_finished": sp.finished,
-        "files": {
-            "wav": wav_path.name,
-            "bvh": [p.name for p in bvhs],
-            "mp4": mp4.name if mp4 else None,
-        },
-    }
-    if extra:
-        record["options"] = extra
-    write_json_atomic(out / f"{name}.json", record)
+    with OutputSet(out_dir) as files:
+        wav = files.path(f"{name}.wav")
+        write_wav(wav, sp.wav, sp.sample_rate)
+        bvhs = write_motion(synth.gesture_model, result.motions, files, name)
+        mp4 = None
+        if video:
+            mp4 = f"{name}.mp4"
+            render_motion(synth.gesture_model, result.motions[0], files.path(mp4), wav, title=name)
+        record = {
+            "text2behaviour": __version__,
+            "name": name,
+            "text": result.text,
+            "normalized": sp.normalized,
+            "tokens": sp.tokens,
+            "words": sp.words,
+            "style": result.style,
+            "temperature": extra.get("temperature") if extra else None,
+            "seeds": result.seeds,
+            "models": result.info,
+            "durations": {
+                "audio_s": sp.duration_s,
+                "motion_s": result.n_frames / result.fps,
+                "motion_frames": result.n_frames,
+                "fps": result.fps,
+                "sample_rate": sp.sample_rate,
+            },
+            "tts_finished": sp.finished,
+            "files": {"wav": f"{name}.wav", "bvh": bvhs, "mp4": mp4},
+        }
+        if extra:
+            record["options"] = extra
+        write_json_atomic(files.path(f"{name}.json"), record)
+        files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))
     return record
 
 
 def write_speech(synth, speech, text: str, wav_path: str | os.PathLike) -> Path:
-    """Speech only: WAV plus a JSON of token/word timings beside it (same stem)."""
+    """Speech only: WAV plus a JSON of token/word timings beside it (same stem), as one set."""
     wav_path = Path(wav_path)
     if wav_path.suffix.lower() != ".wav":
         raise InputError(f"{wav_path}: output must end in .wav")
-    write_wav(wav_path, speech.wav, speech.sample_rate)
-    write_json_atomic(wav_path.with_suffix(".json"), {
-        "text2behaviour": __version__, "text": text, "normalized": speech.normalized, "tokens": speech.tokens,
-        "words": speech.words, "duration_s": speech.duration_s, "sample_rate": speech.sample_rate,
-        "finished": speech.finished, "models": synth.describe(),
-    })
+    marker = wav_path.with_suffix(".json").name
+    with OutputSet(wav_path.parent if str(wav_path.parent) else ".") as files:
+        write_wav(files.path(wav_path.name), speech.wav, speech.sample_rate)
+        write_json_atomic(files.path(marker), {
+            "text2behaviour": __version__, "text": text, "normalized": speech.normalized, "tokens": speech.tokens,
+            "words": speech.words, "duration_s": speech.duration_s, "sample_rate": speech.sample_rate,
+            "finished": speech.finished, "models": synth.describe(),
+        })
+        files.commit(marker)
     return wav_path
 
 
 def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str | os.PathLike, name: str,
                   video: bool = True, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """Gesture for a recording: NAME.bvh (+ NAME_2.bvh ...), NAME.mp4 with the audio, NAME.json last."""
-    out = ensure_dir(out_dir)
     name = safe_name(name)
     g = synth.gesture_model
-    bvhs = write_motion(g, motions, out, name)
-    mp4 = render_motion(g, motions[0], out / f"{name}.mp4", audio_path, title=name) if video else None
-    record = {
-        "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
-        "motion_frames": int(motions.shape[1]), "fps": g.fps, **(extra or {}),
-        "files": {"bvh": [p.name for p in bvhs], "mp4": mp4.name if mp4 else None}, "models": synth.describe(),
-    }
-    write_json_atomic(out / f"{name}.json", record)
+    with OutputSet(out_dir) as files:
+        bvhs = write_motion(g, motions, files, name)
+        mp4 = None
+        if video:
+            mp4 = f"{name}.mp4"
+            render_motion(g, motions[0], files.path(mp4), audio_path, title=name)
+        record = {
+            "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
+            "motion_frames": int(motions.shape[1]), "fps": g.fps, **(extra or {}),
+            "files": {"bvh": bvhs, "mp4": mp4}, "models": synth.describe(),
+        }
+        write_json_atomic(files.path(f"{name}.json"), record)
+        files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))
     return record

@@ -31,8 +31,20 @@ def model_dirs(extra: str | os.PathLike | None = None) -> list[Path]:
     return dirs
 
 
+def check_models_dir(models: str | os.PathLike | None) -> None:
+    """A --models folder that was given must exist (InputError, exit 2), never fall back silently."""
+    if models is None:
+        return
+    p = Path(models)
+    if not p.exists():
+        raise InputError(f"{p}: models folder not found")
+    if not p.is_dir():
+        raise InputError(f"{p}: --models must be a folder of .safetensors artifacts")
+
+
 def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
     """One dict per readable artifact found in model_dirs(): path, kind, name, size."""
+    check_models_dir(extra)
     out = []
     for d in model_dirs(extra):
         if not d.is_dir():
@@ -43,12 +55,15 @@ def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
             except ArtifactError as e:
                 out.append({"path": str(p), "error": str(e)})
                 continue
+            except Exception as e:  # an unreadable file is listed with its error, never fatal to the listing
+                out.append({"path": str(p), "error": f"{p}: unreadable ({type(e).__name__}: {e})"})
+                continue
             card = d / "MODEL_CARD.md"
             out.append(
                 {
                     "path": str(p),
                     "kind": meta["kind"],
-                    "name": meta.get("name", p.stem),
+                    "name": str(meta.get("name", p.stem)),
                     "size_mb": round(p.stat().st_size / 1e6, 2),
                     "package_version": meta["package_version"],
                     "step": meta.get("train_step", meta.get("step")),

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from text2behaviour.core.errors import DependencyError, InputError
+from text2behaviour.core.errors import DependencyError, InputError, OutputError
 from text2behaviour.core.io import atomic_path
 
 __all__ = ["render_stick_figure", "project"]
@@ -77,9 +77,10 @@ def render_stick_figure(
         cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgba",
                "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "-"]
         if audio_path is not None:
-            cmd += ["-i", str(audio_path), "-c:a", "aac", "-b:a", "128k", "-map", "0:v", "-map", "1:a"]
+            # file: URLs: ffmpeg must not read 'take1:final.wav' or 'concat:a|b' as a protocol
+            cmd += ["-i", _file_url(audio_path), "-c:a", "aac", "-b:a", "128k", "-map", "0:v", "-map", "1:a"]
         cmd += ["-c:v", "libx264", "-pix_fmt", "yuv420p", "-preset", "veryfast", "-movflags", "+faststart",
-                "-t", f"{pos.shape[0] / fps:.4f}", "-f", "mp4", str(tmp)]
+                "-t", f"{pos.shape[0] / fps:.4f}", "-f", "mp4", _file_url(tmp)]
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
         try:
             for f in range(pos.shape[0]):
@@ -96,6 +97,13 @@ def render_stick_figure(
             err = proc.stderr.read().decode(errors="replace")
             rc = proc.wait()
         if rc != 0:
+            if "No space left on device" in err:
+                raise OutputError(f"no space left on device writing {out_path}")
             msg = err.strip().splitlines()[-1] if err.strip() else f"exit code {rc}"
             raise DependencyError(f"ffmpeg failed writing {out_path}: {msg}")
     return Path(out_path)
+
+
+def _file_url(path: str | os.PathLike) -> str:
+    """A path as ffmpeg's file: URL, so no part of the name is read as a protocol or option."""
+    return "file:" + os.fspath(path)

@@ -16,7 +16,8 @@ import numpy as np
 
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
 from text2behaviour.core.features import num_frames
-from text2behaviour.pipeline.registry import model_dirs
+from text2behaviour.pipeline.options import check_values
+from text2behaviour.pipeline.registry import check_models_dir, model_dirs
 
 __all__ = ["Synthesizer", "SpeechResult", "SynthesisResult", "find_model"]
 
@@ -52,7 +53,10 @@ class SynthesisResult:
 
 
 def find_model(kind: str, models: str | os.PathLike | None = None) -> Path:
-    """Newest-named `<kind>*.safetensors` in the first model folder that has one."""
+    """Newest-named `<kind>*.safetensors` in the first model folder that has one.
+
+    A `models` folder that does not exist is an InputError (never silently the defaults)."""
+    check_models_dir(models)
     for d in model_dirs(models):
         if d.is_dir():
             found = sorted(d.glob(f"{kind}*.safetensors"))
@@ -82,6 +86,7 @@ class Synthesizer:
     ) -> Synthesizer:
         """Load the models in `models` (or the shipped defaults). `need` picks the stages."""
         t = v = g = None
+        check_models_dir(models)
         if "tts" in need:
             from text2behaviour.tts.inference import TTS
 
@@ -133,7 +138,8 @@ class Synthesizer:
         import torch
 
         self._need("tts", "vocoder")
-        if not text or not text.strip():
+        check_values(seed=seed, pace=pace)
+        if not isinstance(text, str) or not text.strip():
             raise InputError("text is empty")
         out = self.tts.synthesize(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
         with torch.no_grad():
@@ -185,9 +191,19 @@ class Synthesizer:
         seed: int = 0,
         n_samples: int = 1,
     ) -> SynthesisResult:
-        """Text -> speech + N gesture samples driven by that speech."""
+        """Text -> speech + N gesture samples driven by that speech.
+
+        Every option (seed, samples, temperature, pace, style names and values, the style curve
+        file) is checked before the TTS runs, so a bad one fails in milliseconds."""
+        self._need("tts", "vocoder", "gesture")
+        check_values(seed, n_samples, temperature, pace)
+        self.gesture_model.check_style(style, style_units)
+        if style_curve_path is not None:
+            from text2behaviour.pipeline.style import read_style_curve
+
+            self.gesture_model.check_style(read_style_curve(style_curve_path, 1, self.gesture_model.fps), style_units,
+                                           curve=True)
         speech = self.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
-        self._need("gesture")
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
             short = int(np.ceil(speech.sample_rate / fps)) - len(speech.wav)
