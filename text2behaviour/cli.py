@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 import traceback
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -30,11 +31,12 @@ class _Group(TyperGroup):
     """Top-level group: turns errors into one-line messages and exit codes."""
 
     def invoke(self, ctx):
+        warnings.showwarning = _one_line_warning
         try:
             return super().invoke(ctx)
         except T2BError as e:
             if _STATE["debug"]:
-                raise
+                traceback.print_exc()  # --debug shows the traceback and keeps the exit code
             typer.echo(f"error: {e}", err=True)
             ctx.exit(e.exit_code)
         except KeyboardInterrupt:
@@ -42,15 +44,21 @@ class _Group(TyperGroup):
             ctx.exit(130)
         except (typer.Exit, typer.Abort, ClickException):
             raise
-        except Exception as e:  # a bug: still one line unless --debug
+        except Exception as e:  # a bug: still one line (and the traceback with --debug)
             if _STATE["debug"]:
-                raise
+                traceback.print_exc()
             msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
             typer.echo(
                 f"internal error: {type(e).__name__}: {msg} (rerun with t2b --debug for the traceback)",
                 err=True,
             )
             ctx.exit(70)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (ours and third-party) as one 'warning: ...' line on stderr, no source dump."""
+    text = str(message).strip().splitlines()
+    typer.echo(f"warning: {text[0] if text else category.__name__}", err=True)
 
 
 app = typer.Typer(
@@ -138,13 +146,14 @@ def synth(
 ) -> None:
     """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture)."""
     from text2behaviour.core.io import ensure_dir
-    from text2behaviour.pipeline.options import check_options, read_text
+    from text2behaviour.pipeline.options import check_options, check_values, read_text
     from text2behaviour.pipeline.outputs import safe_name, write_outputs
     from text2behaviour.pipeline.style import parse_style
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     text = read_text(text, text_file)
     check_options(breaths, fillers, vocoder, style_units)
+    check_values(seed, samples, temperature, pace)
     safe_name(name)
     ensure_dir(output)
     style_values = parse_style(style)
@@ -173,12 +182,13 @@ def tts(
 ) -> None:
     """Text -> speech (.wav) and token/word timings (.json) only."""
     from text2behaviour.core.errors import InputError
-    from text2behaviour.pipeline.options import check_options, read_text
+    from text2behaviour.pipeline.options import check_options, check_values, read_text
     from text2behaviour.pipeline.outputs import write_speech
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     text = read_text(text, text_file)
     check_options(breaths, fillers, vocoder)
+    check_values(seed=seed, pace=pace)
     if output.suffix.lower() != ".wav":
         raise InputError(f"{output}: output must end in .wav")
     s = Synthesizer.load(models, vocoder=vocoder, need=("tts", "vocoder"))
@@ -204,14 +214,15 @@ def gesture_cmd(
     """Gesture for a natural recording: NAME.bvh (+ NAME.mp4 with the audio, NAME.json)."""
     from text2behaviour.core.audio import read_audio
     from text2behaviour.core.features import num_frames
-    from text2behaviour.pipeline.options import check_options
-    from text2behaviour.pipeline.outputs import safe_name, write_gesture
+    from text2behaviour.pipeline.options import check_options, check_values
+    from text2behaviour.pipeline.outputs import default_name, safe_name, write_gesture
     from text2behaviour.pipeline.style import parse_style, read_style_curve
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    wav, sr = read_audio(speech)
-    name = safe_name(name or speech.stem)
+    check_values(seed, samples, temperature)
+    name = safe_name(name or default_name(speech.stem))
     check_options(style_units=style_units)
+    wav, sr = read_audio(speech)
     style_values = parse_style(style)
     s = Synthesizer.load(models, need=("gesture",))
     g = s.gesture_model
@@ -578,11 +589,7 @@ def main() -> None:
     """Console-script entry point."""
     if "--debug" in sys.argv[1:2]:
         _STATE["debug"] = True
-    try:
-        app()
-    except T2BError:  # only reached with --debug
-        traceback.print_exc()
-        sys.exit(1)
+    app()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import json
+import math
 import os
 import tomllib
 import types
@@ -112,6 +113,8 @@ def _coerce(tp: Any, value: Any, path: str) -> Any:
         raise ConfigError(f"{path}: expected an integer, got {value!r}")
     if tp is float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not math.isfinite(value):
+                raise ConfigError(f"{path}: expected a finite number, got {value!r}")
             return float(value)
         raise ConfigError(f"{path}: expected a number, got {value!r}")
     if tp is str:
@@ -158,7 +161,10 @@ def _merge(base: dict, over: dict) -> dict:
 def apply_overrides(cls: type[T], base: T | dict[str, Any], overrides: list[str] | None) -> T:
     """Return a new `cls` with `--set` style overrides applied and type-checked."""
     data = to_dict(base) if dataclasses.is_dataclass(base) else dict(base)
-    return from_dict(cls, _merge(data, parse_overrides(overrides)))
+    try:
+        return from_dict(cls, _merge(data, parse_overrides(overrides)))
+    except RecursionError:
+        raise ConfigError("config or override nested too deeply") from None
 
 
 def load_config(cls: type[T], path: str | os.PathLike | None = None, overrides: list[str] | None = None) -> T:
@@ -175,6 +181,14 @@ def load_config(cls: type[T], path: str | os.PathLike | None = None, overrides: 
                 data = tomllib.loads(p.read_text(encoding="utf-8"))
         except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
             raise ConfigError(f"{p}: cannot parse config ({e})") from e
+        except UnicodeDecodeError:
+            raise ConfigError(f"{p}: config is not UTF-8 text") from None
+        except RecursionError:
+            raise ConfigError(f"{p}: config is nested too deeply") from None
+        except OSError as e:
+            raise ConfigError(f"{p}: cannot read config ({e.strerror or e})") from None
+        if not isinstance(data, dict):
+            raise ConfigError(f"{p}: config must be a table (a JSON object), got {type(data).__name__}")
         try:
             base = from_dict(cls, data)
         except ConfigError as e:

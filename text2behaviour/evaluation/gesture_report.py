@@ -98,6 +98,10 @@ def evaluate_gesture(ref_dir: str | os.PathLike, sys_dirs: list[str | os.PathLik
     PNGs under out_dir; return the report dict (what report.json holds)."""
     if not sys_dirs:
         raise InputError("give at least one --sys folder")
+    if fps is not None and not (isinstance(fps, (int, float)) and 0 < fps <= 1000):
+        raise InputError(f"--fps must be a number in (0, 1000], got {fps}")
+    if not (isinstance(bin_width, (int, float)) and 0 < bin_width < 1e6):
+        raise InputError(f"--bin-width must be a positive number, got {bin_width}")
     from text2behaviour.gesture.style import body_frame_hands
 
     ref = gm.load_clips(ref_dir, fps=fps, keep_bvh=True)

@@ -23,7 +23,10 @@ from text2behaviour.core.io import write_text_atomic
 from text2behaviour.gesture.rotations import check_order, convert_euler, euler_to_matrix
 from text2behaviour.gesture.skeleton import Skeleton, canonical_channel, forward_kinematics
 
-__all__ = ["BVH", "read_bvh", "write_bvh", "parse_bvh", "format_bvh"]
+__all__ = ["BVH", "read_bvh", "write_bvh", "parse_bvh", "format_bvh", "MIN_FRAME_TIME", "MAX_FRAME_TIME"]
+
+MIN_FRAME_TIME = 1e-4  # 10 000 fps: beyond that a frame time is a corrupt file, not motion capture
+MAX_FRAME_TIME = 60.0
 
 
 @dataclass
@@ -40,8 +43,9 @@ class BVH:
             raise MotionError(
                 f"motion shape {self.motion.shape} does not match {self.skeleton.n_channels} channels"
             )
-        if not (self.frame_time > 0 and math.isfinite(self.frame_time)):
-            raise MotionError(f"frame time must be positive, got {self.frame_time}")
+        if not (MIN_FRAME_TIME <= self.frame_time <= MAX_FRAME_TIME):
+            raise MotionError(f"frame time must be {MIN_FRAME_TIME:g}..{MAX_FRAME_TIME:g} s "
+                              f"(at most {1 / MIN_FRAME_TIME:g} fps), got {self.frame_time}")
 
     # ------------------------------------------------------------------ description
     @property
@@ -266,8 +270,8 @@ def _parse_motion(t: _Tokens, skel: Skeleton) -> BVH:
         raise t.err(f"bad frame count {n_frames}")
     raw = header("Frame Time:")
     frame_time = _float(raw, t, "frame time")
-    if frame_time <= 0:
-        raise t.err(f"frame time must be positive, got {raw}")
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:
+        raise t.err(f"frame time must be {MIN_FRAME_TIME:g}..{MAX_FRAME_TIME:g} s, got {raw}")
     first = t.i  # 0-based index of the first motion line
     rows = [(k, s) for k, s in enumerate(t.lines[first:], start=first + 1) if s.strip()]
     nc = skel.n_channels

@@ -18,6 +18,7 @@ style arrays) and manifest lines are written as they are produced.
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,6 +55,10 @@ class GestureDataConfig:
     representation: RepresentationConfig = field(default_factory=RepresentationConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     style: StyleConfig = field(default_factory=StyleConfig)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.fps) and 0 < self.fps <= 1000):
+            raise InputError(f"fps must be a number in (0, 1000], got {self.fps}")
 
 
 def find_pairs(corpus: str | os.PathLike) -> list[tuple[Path, Path]]:

@@ -20,7 +20,8 @@ from text2behaviour.core.audio import write_wav
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import OutputSet, write_json_atomic
 
-__all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "bvh_paths", "previous_files"]
+__all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "default_name", "bvh_paths",
+           "previous_files"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,120}$")
 
@@ -30,6 +31,12 @@ def safe_name(name: str) -> str:
     if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
         raise InputError(f"output name {name!r} must be 1-120 letters, digits, '.', '_' or '-' (no folders)")
     return name
+
+
+def default_name(stem: str) -> str:
+    """An output base name from a file stem: odd characters become '_' ('take1:final' -> 'take1_final')."""
+    name = re.sub(r"[^A-Za-z0-9._-]", "_", stem).lstrip("._-")[:120]
+    return name or "output"
 
 
 def bvh_paths(out_dir: Path, name: str, n: int) -> list[Path]:

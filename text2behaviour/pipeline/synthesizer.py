@@ -168,6 +168,7 @@ class Synthesizer:
     ) -> np.ndarray:
         """Waveform (any sample rate) -> (n_samples, round(D * fps), D_motion) motion features."""
         self._need("gesture")
+        check_values(seed, n_samples, temperature)
         g = self.gesture_model
         motions = g.sample(
             wav, sample_rate, style=style or None, style_units=style_units, style_curve=style_curve,

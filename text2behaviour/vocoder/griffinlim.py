@@ -40,6 +40,9 @@ __all__ = [
 ]
 
 
+MAX_ITERS = 1000  # the quality sweep (docs/vocoder.md) flattens long before this
+
+
 @dataclass(frozen=True)
 class GriffinLimConfig:
     n_iter: int = 32  # chosen from the quality/time sweep in docs/vocoder.md
@@ -50,8 +53,9 @@ class GriffinLimConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.n_iter < 0:
-            raise InputError(f"griffinlim: n_iter must be >= 0, got {self.n_iter}")
+        if isinstance(self.n_iter, bool) or not isinstance(self.n_iter, int) or not 0 <= self.n_iter <= MAX_ITERS:
+            raise InputError(f"griffinlim: iterations (--iters) must be a whole number in 0..{MAX_ITERS}, "
+                             f"got {self.n_iter!r}")
         if not 0.0 <= self.momentum < 1.0:
             raise InputError(f"griffinlim: momentum must be in [0, 1), got {self.momentum}")
         if self.inversion not in ("nnls", "pinv"):

@@ -17,6 +17,7 @@ from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
 __all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path", "SHIPPED_MODELS"]
 
 SHIPPED_MODELS = Path(__file__).resolve().parent.parent / "assets" / "models"
+MAX_VOCODE_S = 3600  # one hour: input, mel and output of a call stay well under 1 GB
 
 
 class HiFiGANVocoder(Vocoder):
@@ -115,13 +116,22 @@ def vocode_file(
     resynthesise, write wav_out at the vocoder's rate. Returns a summary dict."""
     import time
 
-    from text2behaviour.core.audio import read_audio, write_wav
+    from text2behaviour.core.audio import audio_info, read_audio, write_wav
     from text2behaviour.vocoder.base import copy_synthesis
 
-    opts = {} if n_iter is None else {"n_iter": int(n_iter)}
+    opts = {} if n_iter is None else {"n_iter": n_iter}
     if opts and str(vocoder).lower() not in ("griffinlim", "griffin-lim", "gl"):
         raise InputError("--iters applies only to --vocoder griffinlim")
+    src, dst = Path(wav_in), Path(wav_out)
+    if dst.suffix.lower() != ".wav":
+        raise InputError(f"{dst}: output must end in .wav")
+    if dst.exists() and src.exists() and os.path.samefile(src, dst):
+        raise InputError(f"{dst}: refusing to overwrite the input recording; choose another output file")
     voc = load_vocoder(vocoder, device=device, **opts)
+    info = audio_info(src)
+    if info["duration_s"] > MAX_VOCODE_S:
+        raise InputError(f"{src}: {info['duration_s']:.0f} s of audio is more than the {MAX_VOCODE_S} s "
+                         "that one vocode call takes; cut it into parts")
     wav, sr = read_audio(wav_in)
     t0 = time.perf_counter()
     out = copy_synthesis(voc, wav, sr)
