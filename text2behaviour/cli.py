@@ -17,9 +17,9 @@ import typer
 from typer.core import TyperGroup
 
 try:  # typer < 0.20 depends on click; newer releases vendor it as typer._click
-    from click.exceptions import ClickException
+    from click.exceptions import ClickException, UsageError
 except ImportError:  # pragma: no cover - depends on the installed typer
-    from typer._click.exceptions import ClickException
+    from typer._click.exceptions import ClickException, UsageError
 
 from text2behaviour import __version__
 from text2behaviour.core.errors import T2BError
@@ -42,6 +42,10 @@ class _Group(TyperGroup):
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
             ctx.exit(130)
+        except UsageError as e:  # a malformed option or argument: one line, like every other error
+            typer.echo(f"error: {e.format_message()} (see t2b {ctx.invoked_subcommand or ''} --help)".replace(" )", ")"),
+                       err=True)
+            ctx.exit(e.exit_code)
         except (typer.Exit, typer.Abort, ClickException):
             raise
         except Exception as e:  # a bug: still one line (and the traceback with --debug)

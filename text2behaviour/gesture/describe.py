@@ -46,12 +46,21 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
         d: dict[str, Any] = {"type": "artifact", "path": str(p), "kind": meta["kind"], "name": meta.get("name"),
                              "format_version": meta["format_version"], "package_version": meta["package_version"],
                              "size_mb": round(p.stat().st_size / 1e6, 3), "config": meta["config"]}
-        if meta["kind"] == "gesture":
-            d.update(fps=meta.get("fps"), style_names=meta.get("style", {}).get("names"),
-                     joints=meta.get("representation", {}).get("joints"),
-                     root=meta.get("representation", {}).get("root"), step=meta.get("step"))
+        if meta["kind"] == "gesture":  # shown as stored; a hostile file may hold any JSON type here
+            d.update(fps=meta.get("fps"), style_names=_names(_field(meta, "style", "names")),
+                     joints=_names(_field(meta, "representation", "joints")),
+                     root=_field(meta, "representation", "root"), step=meta.get("step"))
         return d
     raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
+
+
+def _field(meta: dict, table: str, key: str) -> Any:
+    t = meta.get(table)
+    return t.get(key) if isinstance(t, dict) else None
+
+
+def _names(v: Any) -> list[str] | None:
+    return [str(x) for x in v] if isinstance(v, list) else None
 
 
 def format_description(d: dict[str, Any]) -> str:

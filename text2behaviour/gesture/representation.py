@@ -222,8 +222,16 @@ class FeatureStats:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FeatureStats:
-        return cls(np.asarray(d["mean"], dtype=np.float64), np.asarray(d["std"], dtype=np.float64),
-                   np.asarray(d["keep"], dtype=bool))
+        """From to_dict's lists; ValueError unless mean, std and keep are equal-length 1-D arrays
+        of finite numbers (std positive where kept)."""
+        mean, std = np.asarray(d["mean"], dtype=np.float64), np.asarray(d["std"], dtype=np.float64)
+        keep = np.asarray(d["keep"])
+        if keep.dtype != bool or not (mean.ndim == std.ndim == keep.ndim == 1 and mean.shape == std.shape == keep.shape):
+            raise ValueError(f"feature statistics need equal-length lists mean, std, keep (booleans); "
+                             f"got {mean.shape}, {std.shape}, {keep.shape}")
+        if not (np.isfinite(mean).all() and np.isfinite(std).all() and (std[keep] > 0).all()):
+            raise ValueError("feature statistics must be finite, with std > 0")
+        return cls(mean, std, keep)
 
 
 def rest_root_position(bvh: BVH) -> np.ndarray:
