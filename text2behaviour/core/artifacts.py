@@ -4,6 +4,11 @@ A release artifact holds tensors plus one metadata entry, "t2b", a JSON object w
 format_version, kind, config and package_version, and whatever tables the kind needs (symbol
 table, MelSpec, normalisation statistics, skeleton). Loading never unpickles.
 
+Installed models are found by one rule (`find_model`): the folders of `model_dirs()` are
+searched in order (an explicit folder, then $T2B_MODELS, then the shipped assets) and in the
+first that has any `<kind>*.safetensors`, the last file in name order is taken (so
+`tts-v2.safetensors` wins over `tts-v1.safetensors`).
+
 Training checkpoints are separate: a torch file with model, optimiser, scheduler, step and RNG
 states, loaded with torch.load(..., weights_only=True).
 """
@@ -19,7 +24,7 @@ from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
-from text2behaviour.core.errors import ArtifactError
+from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.io import atomic_path
 
 __all__ = [
@@ -33,6 +38,12 @@ __all__ = [
     "list_checkpoints",
     "latest_checkpoint",
     "build_model",
+    "check_models_dir",
+    "SHIPPED_MODELS",
+    "model_dirs",
+    "find_model",
+    "STEP_KEY",
+    "artifact_step",
 ]
 
 FORMAT_VERSION = 1
@@ -255,6 +266,58 @@ def load_artifact(path: str | os.PathLike, kind: str | None = None, device: str 
     except (SafetensorError, OSError, ValueError, MemoryError) as e:
         raise ArtifactError(f"{path}: cannot read tensors ({_first_line(e)})") from e
     return Artifact(path=Path(path), kind=meta["kind"], meta=meta, tensors=tensors)
+
+
+# The training step an artifact was exported at. Artifacts of every kind write "train_step";
+# gesture, vocoder and FGD artifacts exported before wrote "step" (still read).
+STEP_KEY = "train_step"
+
+
+def artifact_step(meta: dict[str, Any]) -> int | None:
+    """The training step recorded in artifact metadata (either key), or None."""
+    step = meta.get(STEP_KEY, meta.get("step"))
+    return None if step is None else int(step)
+
+
+# ---------------------------------------------------------------------------- model lookup
+
+SHIPPED_MODELS = Path(__file__).resolve().parent.parent / "assets" / "models"
+
+
+def model_dirs(extra: str | os.PathLike | None = None) -> list[Path]:
+    """Folders searched for models: `extra`, then $T2B_MODELS, then the shipped defaults."""
+    dirs = []
+    if extra is not None:
+        dirs.append(Path(extra))
+    if os.environ.get("T2B_MODELS"):
+        dirs.append(Path(os.environ["T2B_MODELS"]))
+    dirs.append(SHIPPED_MODELS)
+    return dirs
+
+
+def check_models_dir(models: str | os.PathLike | None) -> None:
+    """A models folder that was given (--models) must exist: InputError (exit 2), never a silent
+    fallback to the shipped models."""
+    if models is None:
+        return
+    p = Path(models)
+    if not p.exists():
+        raise InputError(f"{p}: models folder not found")
+    if not p.is_dir():
+        raise InputError(f"{p}: --models must be a folder of .safetensors artifacts")
+
+
+def find_model(kind: str, extra: str | os.PathLike | None = None) -> Path:
+    """The last-named `<kind>*.safetensors` in the first folder of model_dirs(extra) that has one.
+    A given `extra` folder must exist (check_models_dir)."""
+    check_models_dir(extra)
+    dirs = model_dirs(extra)
+    for d in dirs:
+        found = sorted(d.glob(f"{kind}*.safetensors")) if d.is_dir() else []
+        if found:
+            return found[-1]
+    where = ", ".join(str(d) for d in dirs)
+    raise ArtifactError(f"no {kind} model installed (searched {where}); pass --models DIR")
 
 
 # ---------------------------------------------------------------------------- checkpoints

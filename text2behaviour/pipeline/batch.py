@@ -12,7 +12,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import re
 import sys
 import time
 from collections.abc import Callable
@@ -21,45 +20,12 @@ from typing import Any
 
 from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
-from text2behaviour.pipeline.options import check_values
+from text2behaviour.pipeline.options import SynthesisOptions
 from text2behaviour.pipeline.outputs import safe_name
 
-__all__ = ["read_prompts", "run_batch", "synth_item", "ITEM_OPTIONS"]
+__all__ = ["read_prompts", "run_batch", "synth_item"]
 
-# per-item options a prompt file may set, with their types
-ITEM_OPTIONS: dict[str, type] = {
-    "breaths": str,
-    "fillers": str,
-    "pace": float,
-    "style": str,
-    "style_units": str,
-    "temperature": float,
-    "seed": int,
-    "samples": int,
-}
-_INT_RE = re.compile(r"^\s*\+?\d{1,20}\s*$")
 _SUFFIXES = (".txt", ".jsonl", ".csv")
-
-
-def _value(kind: type, v: Any) -> Any:
-    """A prompt-file value as `kind`, strictly: 1.5 is not an int, True is not a number."""
-    if kind is str:
-        if not isinstance(v, str):
-            raise ValueError
-        return v
-    if isinstance(v, bool):
-        raise ValueError
-    if kind is int:
-        if isinstance(v, int):
-            return v
-        if isinstance(v, str) and _INT_RE.match(v):
-            return int(v)
-        raise ValueError
-    if isinstance(v, (int, float)):
-        return float(v)
-    if isinstance(v, str):
-        return float(v)
-    raise ValueError
 
 
 def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
@@ -75,19 +41,12 @@ def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
         if not isinstance(text, str) or not text.strip():
             raise InputError(f"{where}: item {item_id} has no 'text'")
         out["text"] = text.strip()
-        opts = {}
-        for k, v in raw.items():
-            if k in ("id", "text") or v in (None, ""):
-                continue
-            if k not in ITEM_OPTIONS:
-                raise InputError(f"{where}: item {item_id}: unknown option {k!r} (valid: {', '.join(ITEM_OPTIONS)})")
-            try:
-                opts[k] = _value(ITEM_OPTIONS[k], v)
-            except (TypeError, ValueError, OverflowError):
-                raise InputError(f"{where}: item {item_id}: option '{k}' has a bad value {v!r}") from None
-        check_values(**{k: opts[k] for k in ("seed", "samples", "temperature", "pace") if k in opts},
-                     label=lambda k: f"{where}: item {item_id}: option '{k}'")
-        out["options"] = opts
+        given = {k: v for k, v in raw.items() if k not in ("id", "text") and v not in (None, "")}
+        label = f"{where}: item {item_id}"
+        # names, types and ranges checked now against the defaults (the run checks them again
+        # against the command line's options), so a bad item fails alone, with its line
+        SynthesisOptions().with_item(given, label)
+        out["options"] = given
     except InputError as e:
         out["error"] = str(e)
     return out
@@ -211,21 +170,15 @@ def run_batch(
     return summary
 
 
-def synth_item(synth, vocoder: str = "griffinlim", video: bool = True, seed: int = 0) -> Callable[[dict[str, Any], Path], None]:
-    """The per-item job of a batch run: synthesise one prompt with its options and write its outputs."""
-    from text2behaviour.pipeline.options import check_options
+def synth_item(synth, options: SynthesisOptions | None = None) -> Callable[[dict[str, Any], Path], None]:
+    """The per-item job of a batch run: synthesise one prompt with `options` overridden by the
+    item's own, and write its outputs."""
     from text2behaviour.pipeline.outputs import write_outputs
-    from text2behaviour.pipeline.style import parse_style
+
+    base = options or SynthesisOptions()
 
     def run(item: dict[str, Any], out: Path) -> None:
-        o = item["options"]
-        kw = dict(breaths=o.get("breaths", "marked"), fillers=o.get("fillers", "marked"), pace=o.get("pace", 1.0),
-                  style_units=o.get("style_units", "quantile"), temperature=o.get("temperature", 1.0),
-                  seed=o.get("seed", seed), n_samples=o.get("samples", 1))
-        check_options(kw["breaths"], kw["fillers"], vocoder, kw["style_units"])
-        check_values(kw["seed"], kw["n_samples"], kw["temperature"], kw["pace"],
-                     label=lambda k: f"{item.get('where', item['id'])}: item {item['id']}: option '{k}'")
-        res = synth.synthesize(item["text"], style=parse_style(o.get("style")), **kw)
-        write_outputs(res, synth, out, item["id"], video=video, extra={**o, "vocoder": vocoder})
+        opts = base.with_item(item["options"], f"{item.get('where', 'item')}: item {item['id']}")
+        write_outputs(synth.synthesize(item["text"], opts), synth, out, item["id"])
 
     return run

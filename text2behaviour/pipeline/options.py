@@ -1,58 +1,163 @@
-"""Validation of user-facing synthesis options shared by the CLI commands and batch items."""
+"""SynthesisOptions: the one typed, validated set of user-facing synthesis options.
+
+The CLI commands (synth, tts, gesture, batch, demo), batch prompt items, the Synthesizer and
+the output writers all take a SynthesisOptions; its __post_init__ is the one place where the
+values are checked (InputError naming the flag and the value).
+
+    opts = SynthesisOptions(style="height=0.8", temperature=0.7, seed=3)
+    result = Synthesizer.load(vocoder=opts.vocoder).synthesize(text, opts)
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Callable
+import re
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from text2behaviour.core.errors import InputError
+from text2behaviour.core.spectral import is_griffin_lim
 
-__all__ = ["MODES", "STYLE_UNITS", "check_options", "check_values", "read_text", "MAX_SEED", "MAX_SAMPLES",
-           "MAX_TEMPERATURE", "PACE_RANGE"]
+__all__ = ["MODES", "STYLE_UNITS", "ITEM_OPTIONS", "SynthesisOptions", "item_options", "read_text", "MAX_SEED",
+           "MAX_SAMPLES", "MAX_TEMPERATURE", "PACE_RANGE"]
 
 MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
+
 MAX_SEED = 2**32 - 1  # numpy and torch both take it; sample i uses seed + i, so seed + samples - 1 <= MAX_SEED
 MAX_SAMPLES = 64
 MAX_TEMPERATURE = 5.0  # beyond about 2 the motion is noise; far beyond, garbage
 PACE_RANGE = (0.25, 4.0)
 
-
-def _flag(key: str) -> str:
-    return "--" + key.replace("_", "-")
-
-
-def check_values(seed: int = 0, samples: int = 1, temperature: float = 1.0, pace: float = 1.0,
-                 label: Callable[[str], str] = _flag) -> None:
-    """Seed, sample count, temperature and pace, checked before any synthesis runs.
-
-    Raises InputError naming the option (label(key): '--seed' on the CLI, "option 'seed'" in a
-    batch item), the value and the allowed range.
-    """
-    def whole(key: str, v, lo: int, hi: int) -> None:
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            raise InputError(f"{label(key)} must be a whole number in {lo}..{hi}, got {v!r}")
-
-    def real(key: str, v, lo: float, hi: float) -> None:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-            raise InputError(f"{label(key)} must be a number in {lo:g}..{hi:g}, got {v!r}")
-
-    whole("samples", samples, 1, MAX_SAMPLES)
-    whole("seed", seed, 0, MAX_SEED - samples + 1)
-    real("temperature", temperature, 0.0, MAX_TEMPERATURE)
-    real("pace", pace, *PACE_RANGE)
+# options a batch prompt item may set (the other fields come from the command line)
+ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "temperature", "seed",
+                "samples")
 
 
-def check_options(breaths: str = "marked", fillers: str = "marked", vocoder: str = "griffinlim",
-                  style_units: str = "quantile") -> None:
-    """Raise InputError naming the flag whose value is not allowed."""
-    for flag, v, ok in (("--breaths", breaths, MODES), ("--fillers", fillers, MODES),
-                        ("--style-units", style_units, STYLE_UNITS)):
-        if v not in ok:
-            raise InputError(f"{flag} must be one of {', '.join(ok)}, got {v!r}")
-    if vocoder not in ("griffinlim", "hifigan") and not Path(vocoder).is_file():
-        raise InputError(f"--vocoder must be griffinlim, hifigan or an artifact path; {vocoder!r} is none of these")
+@dataclass(frozen=True)
+class SynthesisOptions:
+    """How to speak and move. `style` may be given as 'height=0.8,speed=0.2' or a dict; it is
+    stored as a dict. `style_curve` is a CSV path (time,<control>...), read against the
+    speech's duration. Sample i of `samples` uses seed `seed + i`."""
+
+    breaths: str = "marked"  # marked | auto | none
+    fillers: str = "marked"  # marked | auto | none
+    pace: float = 1.0  # speaking-rate factor (>1 faster)
+    style: dict[str, float] = field(default_factory=dict)
+    style_units: str = "quantile"  # quantile | physical
+    style_curve: Path | None = None
+    temperature: float = 1.0  # gesture sampling temperature (0 = zero latent)
+    seed: int = 0
+    samples: int = 1  # gesture samples for the one speech
+    vocoder: str = "griffinlim"  # griffinlim | hifigan | PATH
+    video: bool = True  # write the mp4 preview
+
+    def __post_init__(self) -> None:
+        from text2behaviour.pipeline.style import parse_style
+
+        for flag, v, ok in (("--breaths", self.breaths, MODES), ("--fillers", self.fillers, MODES),
+                            ("--style-units", self.style_units, STYLE_UNITS)):
+            if v not in ok:
+                raise InputError(f"{flag} must be one of {', '.join(ok)}, got {v!r}")
+        voc = self.vocoder
+        if not is_griffin_lim(voc) and voc != "hifigan" and not Path(voc).is_file():
+            raise InputError(f"--vocoder must be griffinlim, hifigan or an artifact path; "
+                             f"{voc!r} is none of these")
+        # bounded before any synthesis runs: absurd values fail here, in milliseconds
+        _whole("--samples", self.samples, 1, MAX_SAMPLES)
+        _whole("--seed", self.seed, 0, MAX_SEED - self.samples + 1)
+        _real("--temperature", self.temperature, 0.0, MAX_TEMPERATURE)
+        _real("--pace", self.pace, *PACE_RANGE)
+        style = self.style
+        if style is None or isinstance(style, str):
+            style = parse_style(style)
+        object.__setattr__(self, "style", {str(k): float(v) for k, v in dict(style).items()})
+        if self.style_curve is not None:
+            object.__setattr__(self, "style_curve", Path(self.style_curve))
+
+    @property
+    def seeds(self) -> list[int]:
+        """One seed per gesture sample."""
+        return [self.seed + i for i in range(self.samples)]
+
+    @property
+    def griffin_lim(self) -> bool:
+        return is_griffin_lim(self.vocoder)
+
+    def replace(self, **changes: Any) -> SynthesisOptions:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_item(self, options: dict[str, Any], where: str = "item") -> SynthesisOptions:
+        """These options overridden by a batch prompt item's `options` (see item_options);
+        InputError messages start with `where`."""
+        try:
+            return self.replace(**item_options(options, where))
+        except InputError as e:
+            msg = str(e)
+            raise InputError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+
+    def style_record(self) -> dict[str, Any]:
+        """The `style` entry of the output JSON."""
+        return {"values": dict(self.style), "units": self.style_units,
+                "curve": str(self.style_curve) if self.style_curve else None}
+
+    def to_record(self) -> dict[str, Any]:
+        """All options as JSON-ready values (the `options` entry of the output JSON)."""
+        d = dataclasses.asdict(self)
+        d["style_curve"] = str(self.style_curve) if self.style_curve else None
+        return d
+
+
+def _whole(flag: str, v: Any, lo: int, hi: int) -> None:
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise InputError(f"{flag} must be a whole number in {lo}..{hi}, got {v!r}")
+
+
+def _real(flag: str, v: Any, lo: float, hi: float) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+        raise InputError(f"{flag} must be a number in {lo:g}..{hi:g}, got {v!r}")
+
+
+_INT_RE = re.compile(r"^\s*\+?\d{1,20}\s*$")
+
+
+def _convert(kind: type, v: Any) -> Any:
+    """A prompt-file value as `kind`, strictly: 1.5 is not a whole number, true is not a number;
+    strings (CSV cells) are parsed."""
+    if kind is str:
+        if not isinstance(v, str):
+            raise ValueError
+        return v
+    if isinstance(v, bool):
+        raise ValueError
+    if kind is int:
+        if isinstance(v, int):
+            return v
+        if isinstance(v, str) and _INT_RE.match(v):
+            return int(v)
+        raise ValueError
+    if isinstance(v, (int, float, str)):
+        return float(v)
+    raise ValueError
+
+
+def item_options(options: dict[str, Any], where: str = "item") -> dict[str, Any]:
+    """A prompt item's options with names checked against ITEM_OPTIONS and values converted
+    strictly to the field's type; InputError naming `where` otherwise. Values are checked by
+    SynthesisOptions (batch reads check them per item, so one bad item fails alone)."""
+    types = {"pace": float, "temperature": float, "seed": int, "samples": int}
+    out = {}
+    for k, v in options.items():
+        if k not in ITEM_OPTIONS:
+            raise InputError(f"{where}: unknown option '{k}' (valid: {', '.join(ITEM_OPTIONS)})")
+        try:
+            out[k] = _convert(types.get(k, str), v)
+        except (TypeError, ValueError, OverflowError):
+            raise InputError(f"{where}: option '{k}' has a bad value {v!r}") from None
+    return out
 
 
 def read_text(text: str | None, text_file: Path | None) -> str:
@@ -69,3 +174,4 @@ def read_text(text: str | None, text_file: Path | None) -> str:
     if text is None or not text.strip():
         raise InputError("text is empty: give TEXT or --text-file")
     return text
+

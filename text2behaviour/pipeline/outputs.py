@@ -19,6 +19,7 @@ from text2behaviour import __version__
 from text2behaviour.core.audio import write_wav
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import OutputSet, write_json_atomic
+from text2behaviour.pipeline.options import SynthesisOptions
 
 __all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "default_name", "bvh_paths",
            "previous_files"]
@@ -75,10 +76,13 @@ def render_motion(gesture_model, motion, out_path: Path, audio_path: Path | None
     return render_stick_figure(pos, bvh.skeleton.parents, bvh.fps, out_path, audio_path, title=title)
 
 
-def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, video: bool = True, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write all outputs of a SynthesisResult as one set; return the JSON record (also NAME.json)."""
+def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[str, Any]:
+    """Write all outputs of a SynthesisResult as one set (the mp4 if result.options.video);
+    return the JSON record (also NAME.json)."""
     name = safe_name(name)
     sp = result.speech
+    opts = result.options
+    video = opts.video
     with OutputSet(out_dir) as files:
         wav = files.path(f"{name}.wav")
         write_wav(wav, sp.wav, sp.sample_rate)
@@ -95,7 +99,7 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, video: b
             "tokens": sp.tokens,
             "words": sp.words,
             "style": result.style,
-            "temperature": extra.get("temperature") if extra else None,
+            "temperature": opts.temperature,
             "seeds": result.seeds,
             "models": result.info,
             "durations": {
@@ -107,15 +111,15 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, video: b
             },
             "tts_finished": sp.finished,
             "files": {"wav": f"{name}.wav", "bvh": bvhs, "mp4": mp4},
+            "options": opts.to_record(),
         }
-        if extra:
-            record["options"] = extra
         write_json_atomic(files.path(f"{name}.json"), record)
         files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))
     return record
 
 
-def write_speech(synth, speech, text: str, wav_path: str | os.PathLike) -> Path:
+def write_speech(synth, speech, text: str, wav_path: str | os.PathLike,
+                 options: SynthesisOptions | None = None) -> Path:
     """Speech only: WAV plus a JSON of token/word timings beside it (same stem), as one set."""
     wav_path = Path(wav_path)
     if wav_path.suffix.lower() != ".wav":
@@ -127,15 +131,18 @@ def write_speech(synth, speech, text: str, wav_path: str | os.PathLike) -> Path:
             "text2behaviour": __version__, "text": text, "normalized": speech.normalized, "tokens": speech.tokens,
             "words": speech.words, "duration_s": speech.duration_s, "sample_rate": speech.sample_rate,
             "finished": speech.finished, "models": synth.describe(),
+            "options": (options or SynthesisOptions()).to_record(),
         })
         files.commit(marker)
     return wav_path
 
 
 def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str | os.PathLike, name: str,
-                  video: bool = True, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                  options: SynthesisOptions | None = None) -> dict[str, Any]:
     """Gesture for a recording: NAME.bvh (+ NAME_2.bvh ...), NAME.mp4 with the audio, NAME.json last."""
     name = safe_name(name)
+    opts = options or SynthesisOptions()
+    video = opts.video
     g = synth.gesture_model
     with OutputSet(out_dir) as files:
         bvhs = write_motion(g, motions, files, name)
@@ -145,8 +152,10 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
             render_motion(g, motions[0], files.path(mp4), audio_path, title=name)
         record = {
             "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
-            "motion_frames": int(motions.shape[1]), "fps": g.fps, **(extra or {}),
+            "motion_frames": int(motions.shape[1]), "fps": g.fps, "style": opts.style_record(),
+            "temperature": opts.temperature, "seeds": opts.seeds,
             "files": {"bvh": bvhs, "mp4": mp4}, "models": synth.describe(),
+            "options": opts.to_record(),
         }
         write_json_atomic(files.path(f"{name}.json"), record)
         files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))

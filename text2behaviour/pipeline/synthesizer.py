@@ -1,7 +1,7 @@
 """Synthesizer: text -> speech (TTS + vocoder) -> gesture (MoGlow) with timings.
 
 Gesture control features are computed from the *synthesised waveform*, with the same function
-used on natural audio in training (DESIGN.md). For a waveform of D seconds the motion has
+used on natural audio in training (docs/ARCHITECTURE.md). For a waveform of D seconds the motion has
 round(D * fps) frames, so the BVH and the wav last the same time within one motion frame.
 """
 
@@ -9,15 +9,15 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.artifacts import artifact_step, check_models_dir, find_model
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
 from text2behaviour.core.features import num_frames
-from text2behaviour.pipeline.options import check_values
-from text2behaviour.pipeline.registry import check_models_dir, model_dirs
+from text2behaviour.core.spectral import is_griffin_lim
+from text2behaviour.pipeline.options import SynthesisOptions
 
 __all__ = ["Synthesizer", "SpeechResult", "SynthesisResult", "find_model"]
 
@@ -43,27 +43,20 @@ class SynthesisResult:
     speech: SpeechResult
     motions: np.ndarray  # (n_samples, n_frames, D) model features
     fps: float
-    style: dict[str, Any]
-    seeds: list[int]
+    options: SynthesisOptions = field(default_factory=SynthesisOptions)
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
         return int(self.motions.shape[1])
 
+    @property
+    def seeds(self) -> list[int]:
+        return self.options.seeds
 
-def find_model(kind: str, models: str | os.PathLike | None = None) -> Path:
-    """Newest-named `<kind>*.safetensors` in the first model folder that has one.
-
-    A `models` folder that does not exist is an InputError (never silently the defaults)."""
-    check_models_dir(models)
-    for d in model_dirs(models):
-        if d.is_dir():
-            found = sorted(d.glob(f"{kind}*.safetensors"))
-            if found:
-                return found[-1]
-    where = ", ".join(str(d) for d in model_dirs(models))
-    raise ArtifactError(f"no {kind} model installed (searched {where}); pass --models DIR")
+    @property
+    def style(self) -> dict[str, Any]:
+        return self.options.style_record()
 
 
 class Synthesizer:
@@ -84,7 +77,8 @@ class Synthesizer:
         device: str = "cpu",
         need: tuple[str, ...] = ("tts", "vocoder", "gesture"),
     ) -> Synthesizer:
-        """Load the models in `models` (or the shipped defaults). `need` picks the stages."""
+        """Load the models in `models` (or the shipped defaults). `need` picks the stages.
+        A `models` folder that does not exist is an InputError, never a silent fallback."""
         t = v = g = None
         check_models_dir(models)
         if "tts" in need:
@@ -96,7 +90,7 @@ class Synthesizer:
         if "vocoder" in need:
             from text2behaviour.vocoder import load_vocoder
 
-            if vocoder in ("griffinlim", "griffin-lim", "gl"):
+            if is_griffin_lim(vocoder):
                 # Griffin-Lim inverts any MelSpec: use the TTS model's own.
                 v = load_vocoder("griffinlim", device=device, **({"melspec": t.melspec} if t is not None else {}))
             else:
@@ -118,7 +112,8 @@ class Synthesizer:
     def check(self) -> None:
         """Raise IncompatibleError naming what does not fit (MelSpec, sample rate, fps)."""
         if self.tts is not None and self.vocoder is not None:
-            self.tts.melspec.check_compatible(self.vocoder.melspec, "the TTS model", f"the vocoder '{self.vocoder.name}'")
+            voc = f"the vocoder '{self.vocoder.name}'"
+            self.tts.melspec.check_compatible(self.vocoder.melspec, "the TTS model", voc)
             if self.vocoder.sample_rate != self.tts.melspec.sample_rate:
                 raise IncompatibleError(
                     f"vocoder sample rate {self.vocoder.sample_rate} != TTS sample rate {self.tts.melspec.sample_rate}"
@@ -133,15 +128,16 @@ class Synthesizer:
             raise ArtifactError(f"this Synthesizer was loaded without a {' or '.join(missing)} model")
 
     # ------------------------------------------------------------------ stages
-    def speak(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0, seed: int = 0) -> SpeechResult:
-        """Text -> waveform at the TTS sample rate, plus token and word timings."""
+    def speak(self, text: str, options: SynthesisOptions | None = None) -> SpeechResult:
+        """Text -> waveform at the TTS sample rate, plus token and word timings
+        (uses options.breaths, fillers, pace, seed)."""
         import torch
 
+        o = options or SynthesisOptions()
         self._need("tts", "vocoder")
-        check_values(seed=seed, pace=pace)
         if not isinstance(text, str) or not text.strip():
             raise InputError("text is empty")
-        out = self.tts.synthesize(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
+        out = self.tts.synthesize(text, breaths=o.breaths, fillers=o.fillers, pace=o.pace, seed=o.seed)
         with torch.no_grad():
             wav = self.vocoder(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].cpu().numpy()
         wav = np.asarray(wav, dtype=np.float32)
@@ -155,77 +151,51 @@ class Synthesizer:
             normalized=getattr(out, "normalized", ""),
         )
 
-    def gesture(
-        self,
-        wav: np.ndarray,
-        sample_rate: int,
-        style: dict[str, float] | None = None,
-        style_units: str = "quantile",
-        style_curve: dict[str, np.ndarray] | None = None,
-        temperature: float = 1.0,
-        seed: int = 0,
-        n_samples: int = 1,
-    ) -> np.ndarray:
-        """Waveform (any sample rate) -> (n_samples, round(D * fps), D_motion) motion features."""
+    def gesture(self, wav: np.ndarray, sample_rate: int, options: SynthesisOptions | None = None) -> np.ndarray:
+        """Waveform (any sample rate) -> (samples, round(D * fps), D_motion) motion features
+        (uses options.style, style_units, style_curve, temperature, seed, samples)."""
+        o = options or SynthesisOptions()
         self._need("gesture")
-        check_values(seed, n_samples, temperature)
         g = self.gesture_model
-        motions = g.sample(
-            wav, sample_rate, style=style or None, style_units=style_units, style_curve=style_curve,
-            temperature=temperature, seed=seed, n_samples=n_samples,
-        )
         expected = num_frames(len(wav) / sample_rate, g.fps)
+        curve = None
+        if o.style_curve is not None:
+            from text2behaviour.pipeline.style import read_style_curve
+
+            curve = read_style_curve(o.style_curve, expected, g.fps)
+        motions = g.sample(
+            wav, sample_rate, style=o.style or None, style_units=o.style_units, style_curve=curve,
+            temperature=o.temperature, seed=o.seed, n_samples=o.samples,
+        )
         if motions.shape[1] != expected:  # the contract every output relies on
             raise IncompatibleError(f"gesture model returned {motions.shape[1]} frames, expected {expected}")
         return motions
 
-    def synthesize(
-        self,
-        text: str,
-        breaths: str = "marked",
-        fillers: str = "marked",
-        pace: float = 1.0,
-        style: dict[str, float] | None = None,
-        style_units: str = "quantile",
-        style_curve_path: str | os.PathLike | None = None,
-        temperature: float = 1.0,
-        seed: int = 0,
-        n_samples: int = 1,
-    ) -> SynthesisResult:
-        """Text -> speech + N gesture samples driven by that speech.
+    def synthesize(self, text: str, options: SynthesisOptions | None = None) -> SynthesisResult:
+        """Text -> speech + options.samples gesture samples driven by that speech.
 
-        Every option (seed, samples, temperature, pace, style names and values, the style curve
-        file) is checked before the TTS runs, so a bad one fails in milliseconds."""
+        The options were validated by SynthesisOptions; the style names and values and the
+        style curve file are checked against the gesture model here, before the TTS runs."""
+        o = options or SynthesisOptions()
         self._need("tts", "vocoder", "gesture")
-        check_values(seed, n_samples, temperature, pace)
-        self.gesture_model.check_style(style, style_units)
-        if style_curve_path is not None:
+        self.gesture_model.check_style(o.style, o.style_units)
+        if o.style_curve is not None:
             from text2behaviour.pipeline.style import read_style_curve
 
-            self.gesture_model.check_style(read_style_curve(style_curve_path, 1, self.gesture_model.fps), style_units,
+            self.gesture_model.check_style(read_style_curve(o.style_curve, 1, self.gesture_model.fps), o.style_units,
                                            curve=True)
-        speech = self.speak(text, breaths=breaths, fillers=fillers, pace=pace, seed=seed)
+        speech = self.speak(text, o)
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
             short = int(np.ceil(speech.sample_rate / fps)) - len(speech.wav)
             speech.wav = np.concatenate([speech.wav, np.zeros(short, dtype=speech.wav.dtype)])
-        curve = None
-        if style_curve_path is not None:
-            from text2behaviour.pipeline.style import read_style_curve
-
-            n = num_frames(speech.duration_s, self.gesture_model.fps)
-            curve = read_style_curve(style_curve_path, n, self.gesture_model.fps)
-        motions = self.gesture(
-            speech.wav, speech.sample_rate, style=style, style_units=style_units, style_curve=curve,
-            temperature=temperature, seed=seed, n_samples=n_samples,
-        )
+        motions = self.gesture(speech.wav, speech.sample_rate, o)
         return SynthesisResult(
             text=text,
             speech=speech,
             motions=motions,
-            fps=self.gesture_model.fps,
-            style={"values": style or {}, "units": style_units, "curve": str(style_curve_path) if style_curve_path else None},
-            seeds=[seed + i for i in range(n_samples)],
+            fps=fps,
+            options=o,
             info=self.describe(),
         )
 
@@ -240,10 +210,10 @@ class Synthesizer:
                     "path": str(getattr(m, "path", "") or meta.get("path", "")),
                     "package_version": meta.get("package_version"),
                     "format_version": meta.get("format_version"),
-                    "train_step": meta.get("train_step", meta.get("step")),
+                    "train_step": artifact_step(meta),
                 }
-                if key == "tts":  # which acoustic model: "attention" (Tacotron 2) or "durations"
-                    d[key]["arch"] = (meta.get("config") or {}).get("arch", "attention")
+                if key == "tts":  # which acoustic model (tts/archs.py): "attention" or "durations"
+                    d[key]["arch"] = m.arch.name
         if self.vocoder is not None:
             d["vocoder"] = {"name": self.vocoder.name}
         return d
