@@ -97,11 +97,15 @@ class Vocoder:
         import torch
 
         x = self.check_mel(mel)
+        hop = self.hop_length
         with torch.no_grad():
             bounds = block_bounds(x, BLOCK_FRAMES)
-            wav = self._generate(x) if len(bounds) == 1 else torch.cat(
-                [self._fit(self._generate(x[..., a:b]), (b - a) * self.hop_length) for a, b in bounds], dim=-1)
-        return self._fit(wav, x.shape[-1] * self.hop_length).clamp(-1.0, 1.0)
+            if len(bounds) == 1:
+                return self._fit(self._generate(x), x.shape[-1] * hop).clamp(-1.0, 1.0)
+            wav = torch.empty(x.shape[0], x.shape[-1] * hop, dtype=x.dtype, device=x.device)
+            for a, b in bounds:  # each block straight into the output: no list of parts, no concatenated copy
+                wav[:, a * hop : b * hop] = self._fit(self._generate(x[..., a:b]), (b - a) * hop).clamp_(-1.0, 1.0)
+        return wav
 
     @staticmethod
     def _fit(wav, t: int):
