@@ -1,0 +1,130 @@
+"""Output sets: atomic per item, stale files removed, killed runs' leftovers cleaned, other
+files untouched, disk full named, two concurrent batch runs into one folder."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from typer.testing import CliRunner
+
+from text2behaviour.cli import app
+from text2behaviour.core import io as core_io
+from text2behaviour.core.errors import OutputError
+from text2behaviour.core.io import OutputSet, clean_stale_temps, write_bytes_atomic
+
+from . import hostile
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    return hostile.tiny_models(tmp_path_factory.mktemp("sets") / "models")
+
+
+def _synth(models, out, text, *extra):
+    return runner.invoke(app, ["synth", text, "-o", str(out), "--models", str(models), "--name", "utt", *extra])
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_rerun_with_fewer_samples_and_no_video_removes_the_stale_files(models, tmp_path):
+    r = _synth(models, tmp_path, "Hello there.", "--samples", "3")
+    assert r.exit_code == 0, r.output
+    assert {"utt.wav", "utt.bvh", "utt_2.bvh", "utt_3.bvh", "utt.mp4", "utt.json"} <= {p.name for p in tmp_path.iterdir()}
+    r = _synth(models, tmp_path, "Second text.", "--no-video")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["utt.bvh", "utt.json", "utt.wav"]
+    assert json.loads((tmp_path / "utt.json").read_text())["text"] == "Second text."
+
+
+def test_a_failed_rerun_leaves_the_previous_set_intact(models, tmp_path, monkeypatch):
+    assert _synth(models, tmp_path, "First text.", "--no-video").exit_code == 0
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    import text2behaviour.gesture.bvh as bvh
+
+    def full(path, text):  # the disk fills up while the BVH is written (after the new wav)
+        raise core_io.output_error(OSError(errno.ENOSPC, "No space left on device"), path)
+
+    monkeypatch.setattr(bvh, "write_text_atomic", full)
+    r = _synth(models, tmp_path, "A different text.", "--no-video")
+    assert r.exit_code == 6 and "no space left on device writing" in r.stderr, r.output
+    after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert after == before  # same names (no temporary leftovers), same bytes: never a mix
+
+
+def test_disk_full_names_the_file(tmp_path, monkeypatch):
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(core_io.os, "fsync", full)
+    with pytest.raises(OutputError, match=r"^no space left on device writing .*x\.wav$"):
+        write_bytes_atomic(tmp_path / "x.wav", b"RIFF")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_disk_full_through_the_cli_is_one_line(models, tmp_path, monkeypatch):
+    monkeypatch.setattr(core_io.os, "fsync", lambda fd: (_ for _ in ()).throw(OSError(errno.ENOSPC, "full")))
+    r = _synth(models, tmp_path / "o", "Hello.", "--no-video")
+    assert r.exit_code == 6, r.output
+    assert r.stderr.strip().startswith("error: no space left on device writing ") and len(r.stderr.splitlines()) == 1
+
+
+def test_leftovers_of_dead_runs_are_removed_and_nothing_else(models, tmp_path):
+    dead = _dead_pid()
+    stale = tmp_path / f".t2b-tmp.{dead}.abcd1234.utt.wav"
+    live = tmp_path / f".t2b-tmp.{os.getppid()}.abcd1234.other.wav"  # a live process (pytest's parent)
+    other = [tmp_path / ".notes.tmp", tmp_path / ".utt.wav.x.tmp", tmp_path / "keep.txt"]
+    for p in [stale, live, *other]:
+        p.write_text("x")
+    OutputSet._cleaned.discard(str(tmp_path.resolve()))
+    assert _synth(models, tmp_path, "Hello.", "--no-video").exit_code == 0
+    assert not stale.exists() and live.exists() and all(p.exists() for p in other)
+    assert clean_stale_temps(tmp_path) == []
+
+
+def test_output_set_commit_is_all_or_nothing(tmp_path):
+    (tmp_path / "a.json").write_text("old")
+    (tmp_path / "a.wav").write_text("old")
+    with OutputSet(tmp_path) as s:
+        s.path("a.wav").write_text("new")
+        s.path("a.json").write_text("new")
+        # leaving the block without commit: the old set stays, temporaries go
+    assert (tmp_path / "a.wav").read_text() == "old" and (tmp_path / "a.json").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "a.wav"]
+    with OutputSet(tmp_path) as s:
+        s.path("a.wav").write_text("new")
+        s.path("a.json").write_text("new")
+        s.commit("a.json", stale=["a_2.bvh", "../escape"])
+    assert {p.name: p.read_text() for p in tmp_path.iterdir()} == {"a.json": "new", "a.wav": "new"}
+
+
+def test_two_concurrent_batch_runs_into_one_folder_both_finish(models, tmp_path):
+    prompts = tmp_path / "p.jsonl"
+    items = [{"id": f"i{k}", "text": f"Prompt number {k}, um, here.", "seed": k} for k in range(4)]
+    prompts.write_text("\n".join(json.dumps(i) for i in items) + "\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".notes.tmp").write_text("someone else's file")
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "text2behaviour.cli", "batch", str(prompts), "-o", str(out), "--models", str(models),
+           "--no-video"]
+    procs = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], results
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted([".notes.tmp", "summary.json"] + [f"i{k}.{e}" for k in range(4) for e in ("bvh", "json", "wav")])
+    assert (out / ".notes.tmp").read_text() == "someone else's file"
+    for k in range(4):  # every set is complete and consistent: the JSON describes the files beside it
+        rec = json.loads((out / f"i{k}.json").read_text())
+        assert rec["text"] == f"Prompt number {k}, um, here." and rec["files"]["bvh"] == [f"i{k}.bvh"]
+        assert (out / f"i{k}.wav").stat().st_size > 44 and (out / f"i{k}.bvh").read_text().startswith("HIERARCHY")
