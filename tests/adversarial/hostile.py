@@ -29,13 +29,22 @@ def tiny_models(folder: Path) -> Path:
     torch.manual_seed(0)
     syms = default_symbols()
     cfg = DurationTacotronConfig.preset("tiny", n_symbols=len(syms))
-    save_artifact(folder / "tts-tiny.safetensors", DurationTacotron(cfg).state_dict(), "tts", to_dict(cfg),
-                  symbols=syms.symbols, melspec=MelSpec().to_dict(),
-                  stats={"mel_mean": [-6.0] * 80, "mel_std": [2.0] * 80}, frontend={}, name="tts-tiny")
+    save_artifact(
+        folder / "tts-tiny.safetensors",
+        DurationTacotron(cfg).state_dict(),
+        "tts",
+        to_dict(cfg),
+        symbols=syms.symbols,
+        melspec=MelSpec().to_dict(),
+        stats={"mel_mean": [-6.0] * 80, "mel_std": [2.0] * 80},
+        frontend={},
+        name="tts-tiny",
+    )
     skel = humanoid_skeleton()
     dim = MotionRepresentation(skel, RepresentationConfig()).dim
-    g = MoGlowConfig(pose_dim=dim, style_dim=4, n_steps=2, hidden=16, cond_embed=16, control_past=2,
-                     control_future=4, prev_poses=2)
+    g = MoGlowConfig(
+        pose_dim=dim, style_dim=4, n_steps=2, hidden=16, cond_embed=16, control_past=2, control_future=4, prev_poses=2
+    )
     meta = default_meta(g, skel, fps=20.0, name="gesture-tiny")
     save_artifact(folder / "gesture-tiny.safetensors", MoGlow(g).state_dict(), "gesture", meta.pop("config"), **meta)
     return folder
@@ -76,8 +85,11 @@ def first_tensor(header: dict) -> str:
 
 def wav(path: Path, seconds: float = 1.0, sr: int = 16000, value: float | None = None, subtype="PCM_16") -> Path:
     n = int(seconds * sr)
-    x = np.full(n, value, np.float32) if value is not None else \
-        (0.3 * np.sin(2 * np.pi * 220 * np.arange(n) / sr)).astype(np.float32)
+    x = (
+        np.full(n, value, np.float32)
+        if value is not None
+        else (0.3 * np.sin(2 * np.pi * 220 * np.arange(n) / sr)).astype(np.float32)
+    )
     sf.write(str(path), x, sr, subtype=subtype)
     return path
 
@@ -85,8 +97,14 @@ def wav(path: Path, seconds: float = 1.0, sr: int = 16000, value: float | None =
 def long_wav_header(path: Path, seconds: float, sr: int = 8000) -> Path:
     """A PCM wav that claims `seconds` of audio, stored sparsely (a hole of zeros, no disk use)."""
     n = int(seconds * sr) * 2
-    hdr = (b"RIFF" + struct.pack("<I", 36 + n) + b"WAVEfmt " + struct.pack("<IHHIIHH", 16, 1, 1, sr, sr * 2, 2, 16)
-           + b"data" + struct.pack("<I", n))
+    hdr = (
+        b"RIFF"
+        + struct.pack("<I", 36 + n)
+        + b"WAVEfmt "
+        + struct.pack("<IHHIIHH", 16, 1, 1, sr, sr * 2, 2, 16)
+        + b"data"
+        + struct.pack("<I", n)
+    )
     with open(path, "wb") as f:
         f.write(hdr)
         f.truncate(len(hdr) + n)
@@ -95,7 +113,10 @@ def long_wav_header(path: Path, seconds: float, sr: int = 8000) -> Path:
 
 def bvh_text(frame_time: str = "0.05", frames: int = 3, rows: int | None = None, extra: str = "") -> str:
     body = "\n".join(["0 95 0 0 0 0 0 0 0"] * (frames if rows is None else rows))
-    return ("HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 0 0\n\tCHANNELS 6 Xposition Yposition Zposition Zrotation "
-            "Xrotation Yrotation\n\tJOINT Spine\n\t{\n\t\tOFFSET 0 10 0\n\t\tCHANNELS 3 Zrotation Xrotation "
-            "Yrotation\n\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 10 0\n\t\t}\n\t}\n}\n" + extra
-            + f"MOTION\nFrames: {frames}\nFrame Time: {frame_time}\n{body}\n")
+    return (
+        "HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 0 0\n\tCHANNELS 6 Xposition Yposition Zposition Zrotation "
+        "Xrotation Yrotation\n\tJOINT Spine\n\t{\n\t\tOFFSET 0 10 0\n\t\tCHANNELS 3 Zrotation Xrotation "
+        "Yrotation\n\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 10 0\n\t\t}\n\t}\n}\n"
+        + extra
+        + f"MOTION\nFrames: {frames}\nFrame Time: {frame_time}\n{body}\n"
+    )

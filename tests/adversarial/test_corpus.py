@@ -24,8 +24,24 @@ def models(tmp_path_factory):
 def test_corpus_is_large_and_covers_every_class():
     assert len(CASES) >= 200
     prefixes = {c.id.split("-")[0].split("--")[0] for c in CASES}
-    assert {"synth", "name", "style", "text", "artifact", "gesture", "vocode", "bvh", "render", "config", "batch",
-            "debug", "info", "models", "evaluate", "works"} <= prefixes
+    assert {
+        "synth",
+        "name",
+        "style",
+        "text",
+        "artifact",
+        "gesture",
+        "vocode",
+        "bvh",
+        "render",
+        "config",
+        "batch",
+        "debug",
+        "info",
+        "models",
+        "evaluate",
+        "works",
+    } <= prefixes
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])

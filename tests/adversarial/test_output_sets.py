@@ -40,7 +40,9 @@ def _dead_pid() -> int:
 def test_rerun_with_fewer_samples_and_no_video_removes_the_stale_files(models, tmp_path):
     r = _synth(models, tmp_path, "Hello there.", "--samples", "3")
     assert r.exit_code == 0, r.output
-    assert {"utt.wav", "utt.bvh", "utt_2.bvh", "utt_3.bvh", "utt.mp4", "utt.json"} <= {p.name for p in tmp_path.iterdir()}
+    assert {"utt.wav", "utt.bvh", "utt_2.bvh", "utt_3.bvh", "utt.mp4", "utt.json"} <= {
+        p.name for p in tmp_path.iterdir()
+    }
     r = _synth(models, tmp_path, "Second text.", "--no-video")
     assert r.exit_code == 0, r.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["utt.bvh", "utt.json", "utt.wav"]
@@ -116,13 +118,27 @@ def test_two_concurrent_batch_runs_into_one_folder_both_finish(models, tmp_path)
     out.mkdir()
     (out / ".notes.tmp").write_text("someone else's file")
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "text2behaviour.cli", "batch", str(prompts), "-o", str(out), "--models", str(models),
-           "--no-video"]
-    procs = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "text2behaviour.cli",
+        "batch",
+        str(prompts),
+        "-o",
+        str(out),
+        "--models",
+        str(models),
+        "--no-video",
+    ]
+    procs = [
+        subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)
+    ]
     results = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], results
     names = sorted(p.name for p in out.iterdir())
-    assert names == sorted([".notes.tmp", "summary.json"] + [f"i{k}.{e}" for k in range(4) for e in ("bvh", "json", "wav")])
+    assert names == sorted(
+        [".notes.tmp", "summary.json"] + [f"i{k}.{e}" for k in range(4) for e in ("bvh", "json", "wav")]
+    )
     assert (out / ".notes.tmp").read_text() == "someone else's file"
     for k in range(4):  # every set is complete and consistent: the JSON describes the files beside it
         rec = json.loads((out / f"i{k}.json").read_text())

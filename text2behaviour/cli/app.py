@@ -24,11 +24,19 @@ from text2behaviour.core.errors import T2BError
 _STATE = {"debug": False}
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    typer.echo(f"warning: {message}", err=True)
+
+
 class _Group(TyperGroup):
     """Top-level group: turns errors into one-line messages and exit codes."""
 
     def invoke(self, ctx):
-        warnings.showwarning = _one_line_warning
+        with warnings.catch_warnings():  # warnings (e.g. unsupported SSML) as one line each
+            warnings.showwarning = _one_line_warning
+            return self._invoke(ctx)
+
+    def _invoke(self, ctx):
         try:
             return super().invoke(ctx)
         except T2BError as e:
@@ -40,8 +48,9 @@ class _Group(TyperGroup):
             typer.echo("interrupted", err=True)
             ctx.exit(130)
         except UsageError as e:  # a malformed option or argument: one line, like every other error
-            typer.echo(f"error: {e.format_message()} (see t2b {ctx.invoked_subcommand or ''} --help)".replace(" )", ")"),
-                       err=True)
+            sub = ctx.invoked_subcommand
+            hint = f"(see t2b {sub} --help)" if sub else "(see t2b --help)"
+            typer.echo(f"error: {e.format_message()} {hint}", err=True)
             ctx.exit(e.exit_code)
         except (typer.Exit, typer.Abort, ClickException):
             raise

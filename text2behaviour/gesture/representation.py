@@ -34,7 +34,8 @@ from text2behaviour.gesture.skeleton import Skeleton
 __all__ = ["PRESETS", "RepresentationConfig", "MotionRepresentation", "FeatureStats", "select_joints"]
 
 PRESETS = {
-    "upper": [r"spine", r"chest", r"neck", r"head", r"shoulder", r"collar", r"clavicle", r"arm", r"hand", r"wrist", r"elbow"],
+    "upper": [r"spine", r"chest", r"neck", r"head", r"shoulder", r"collar", r"clavicle", r"arm", r"hand", r"wrist",
+              r"elbow"],
     "full": [r".*"],
 }
 DEFAULT_EXCLUDE = [r"thumb", r"index", r"middle", r"ring", r"pinky", r"finger", r"toe"]
@@ -226,7 +227,8 @@ class FeatureStats:
         of finite numbers (std positive where kept)."""
         mean, std = np.asarray(d["mean"], dtype=np.float64), np.asarray(d["std"], dtype=np.float64)
         keep = np.asarray(d["keep"])
-        if keep.dtype != bool or not (mean.ndim == std.ndim == keep.ndim == 1 and mean.shape == std.shape == keep.shape):
+        same = mean.ndim == std.ndim == keep.ndim == 1 and mean.shape == std.shape == keep.shape
+        if keep.dtype != bool or not same:
             raise ValueError(f"feature statistics need equal-length lists mean, std, keep (booleans); "
                              f"got {mean.shape}, {std.shape}, {keep.shape}")
         if not (np.isfinite(mean).all() and np.isfinite(std).all() and (std[keep] > 0).all()):

@@ -32,8 +32,8 @@ MAX_TEMPERATURE = 5.0  # beyond about 2 the motion is noise; far beyond, garbage
 PACE_RANGE = (0.25, 4.0)
 
 # options a batch prompt item may set (the other fields come from the command line)
-ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "temperature", "seed",
-                "samples")
+ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "style_curve", "temperature", "seed",
+                "samples", "fps")
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,7 @@ class SynthesisOptions:
     samples: int = 1  # gesture samples for the one speech
     vocoder: str = "griffinlim"  # griffinlim | hifigan | PATH
     video: bool = True  # write the mp4 preview
+    fps: float | None = None  # frame rate of the written motion (None: the gesture model's)
 
     def __post_init__(self) -> None:
         from text2behaviour.pipeline.style import parse_style
@@ -70,6 +71,9 @@ class SynthesisOptions:
         _whole("--seed", self.seed, 0, MAX_SEED - self.samples + 1)
         _real("--temperature", self.temperature, 0.0, MAX_TEMPERATURE)
         _real("--pace", self.pace, *PACE_RANGE)
+        if self.fps is not None and not (isinstance(self.fps, (int, float)) and math.isfinite(self.fps)
+                                         and 0 < self.fps <= 1000):
+            raise InputError(f"--fps must be a frame rate between 0 and 1000, got {self.fps!r}")
         style = self.style
         if style is None or isinstance(style, str):
             style = parse_style(style)
@@ -148,7 +152,7 @@ def item_options(options: dict[str, Any], where: str = "item") -> dict[str, Any]
     """A prompt item's options with names checked against ITEM_OPTIONS and values converted
     strictly to the field's type; InputError naming `where` otherwise. Values are checked by
     SynthesisOptions (batch reads check them per item, so one bad item fails alone)."""
-    types = {"pace": float, "temperature": float, "seed": int, "samples": int}
+    types = {"pace": float, "temperature": float, "seed": int, "samples": int, "fps": float}
     out = {}
     for k, v in options.items():
         if k not in ITEM_OPTIONS:

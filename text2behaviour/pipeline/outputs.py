@@ -22,7 +22,7 @@ from text2behaviour.core.io import OutputSet, write_json_atomic
 from text2behaviour.pipeline.options import SynthesisOptions
 
 __all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "default_name", "bvh_paths",
-           "previous_files"]
+           "motion_bvhs", "previous_files"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,119}$")
 
@@ -57,65 +57,83 @@ def previous_files(out_dir: Path, marker: str) -> list[str]:
     return [n for n in names if isinstance(n, str) and n and Path(n).name == n and n != marker]
 
 
-def write_motion(gesture_model, motions, files: OutputSet, name: str) -> list[str]:
-    """Each sample as a BVH of the set; returns the final file names."""
+def motion_bvhs(gesture_model, motions, fps: float | None = None, audio_s: float | None = None) -> list:
+    """One BVH per (frames, D) sample: at the model's rate, or retimed to `fps` with
+    round(audio_s x fps) frames (gesture.augment.retime: slerp rotations, linear positions)."""
+    from text2behaviour.core.features import num_frames
+    from text2behaviour.gesture.augment import retime
+
+    out = []
+    for m in motions:
+        b = gesture_model.to_bvh(m)
+        if fps is not None:
+            n = max(1, num_frames(audio_s, fps)) if audio_s is not None else None
+            b = retime(b, fps, n)
+        out.append(b)
+    return out
+
+
+def write_motion(bvhs: list, files: OutputSet, name: str) -> list[str]:
+    """Each BVH as a file of the set; returns the final file names."""
     from text2behaviour.gesture.bvh import write_bvh
 
-    names = [p.name for p in bvh_paths(files.folder, name, motions.shape[0])]
-    for n, m in zip(names, motions, strict=True):
-        write_bvh(files.path(n), gesture_model.to_bvh(m))
+    names = [p.name for p in bvh_paths(files.folder, name, len(bvhs))]
+    for n, b in zip(names, bvhs, strict=True):
+        write_bvh(files.path(n), b)
     return names
 
 
-def render_motion(gesture_model, motion, out_path: Path, audio_path: Path | None, title: str = "") -> Path:
-    """Stick-figure mp4 of one (frames, D) motion, with audio."""
+def render_bvh(bvh, out_path: Path, audio_path: Path | None, title: str = "") -> Path:
+    """Stick-figure mp4 of a BVH at its own frame rate, with audio."""
     from text2behaviour.pipeline.render import render_stick_figure
 
-    bvh = gesture_model.to_bvh(motion)
-    pos = bvh.positions()  # (frames, J, 3)
-    return render_stick_figure(pos, bvh.skeleton.parents, bvh.fps, out_path, audio_path, title=title)
+    return render_stick_figure(bvh.positions(), bvh.skeleton.parents, bvh.fps, out_path, audio_path, title=title)
 
 
 def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[str, Any]:
-    """Write all outputs of a SynthesisResult as one set (the mp4 if result.options.video);
-    return the JSON record (also NAME.json)."""
+    """Write all outputs of a SynthesisResult (the mp4 if result.options.video, the motion
+    retimed to result.options.fps when set), as one set; return the JSON record (also NAME.json)."""
     name = safe_name(name)
     sp = result.speech
     opts = result.options
-    video = opts.video
     with OutputSet(out_dir) as files:
         wav = files.path(f"{name}.wav")
         write_wav(wav, sp.wav, sp.sample_rate)
-        bvhs = write_motion(synth.gesture_model, result.motions, files, name)
-        mp4 = None
-        if video:
-            mp4 = f"{name}.mp4"
-            render_motion(synth.gesture_model, result.motions[0], files.path(mp4), wav, title=name)
-        record = {
-            "text2behaviour": __version__,
-            "name": name,
-            "text": result.text,
-            "normalized": sp.normalized,
-            "tokens": sp.tokens,
-            "words": sp.words,
-            "style": result.style,
-            "temperature": opts.temperature,
-            "seeds": result.seeds,
-            "models": result.info,
-            "durations": {
-                "audio_s": sp.duration_s,
-                "motion_s": result.n_frames / result.fps,
-                "motion_frames": result.n_frames,
-                "fps": result.fps,
-                "sample_rate": sp.sample_rate,
-            },
-            "tts_finished": sp.finished,
-            "files": {"wav": f"{name}.wav", "bvh": bvhs, "mp4": mp4},
-            "options": opts.to_record(),
-        }
+        bvhs = motion_bvhs(synth.gesture_model, result.motions, opts.fps, sp.duration_s)
+        paths = write_motion(bvhs, files, name)
+        mp4 = f"{name}.mp4" if opts.video else None
+        if mp4:
+            render_bvh(bvhs[0], files.path(mp4), wav, title=name)
+        record = _record(result, sp, opts, bvhs, name, paths, mp4)
         write_json_atomic(files.path(f"{name}.json"), record)
         files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))
     return record
+
+
+def _record(result, sp, opts, bvhs, name: str, paths: list[str], mp4: str | None) -> dict[str, Any]:
+    return {
+        "text2behaviour": __version__,
+        "name": name,
+        "text": result.text,
+        "normalized": sp.normalized,
+        "tokens": sp.tokens,
+        "words": sp.words,
+        "style": result.style,
+        "temperature": opts.temperature,
+        "seeds": result.seeds,
+        "models": result.info,
+        "durations": {
+            "audio_s": sp.duration_s,
+            "motion_s": bvhs[0].n_frames / bvhs[0].fps,
+            "motion_frames": bvhs[0].n_frames,
+            "fps": bvhs[0].fps,
+            "model_fps": result.fps,
+            "sample_rate": sp.sample_rate,
+        },
+        "tts_finished": sp.finished,
+        "files": {"wav": f"{name}.wav", "bvh": paths, "mp4": mp4},
+        "options": opts.to_record(),
+    }
 
 
 def write_speech(synth, speech, text: str, wav_path: str | os.PathLike,
@@ -142,19 +160,18 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
     """Gesture for a recording: NAME.bvh (+ NAME_2.bvh ...), NAME.mp4 with the audio, NAME.json last."""
     name = safe_name(name)
     opts = options or SynthesisOptions()
-    video = opts.video
     g = synth.gesture_model
     with OutputSet(out_dir) as files:
-        bvhs = write_motion(g, motions, files, name)
-        mp4 = None
-        if video:
-            mp4 = f"{name}.mp4"
-            render_motion(g, motions[0], files.path(mp4), audio_path, title=name)
+        bvhs = motion_bvhs(g, motions, opts.fps, audio_s)
+        paths = write_motion(bvhs, files, name)
+        mp4 = f"{name}.mp4" if opts.video else None
+        if mp4:
+            render_bvh(bvhs[0], files.path(mp4), audio_path, title=name)
         record = {
             "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
-            "motion_frames": int(motions.shape[1]), "fps": g.fps, "style": opts.style_record(),
+            "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(),
             "temperature": opts.temperature, "seeds": opts.seeds,
-            "files": {"bvh": bvhs, "mp4": mp4}, "models": synth.describe(),
+            "files": {"bvh": paths, "mp4": mp4}, "models": synth.describe(),
             "options": opts.to_record(),
         }
         write_json_atomic(files.path(f"{name}.json"), record)

@@ -274,7 +274,12 @@ class TTS:
         if len(text) > limit:
             raise InputError(f"text has {len(text)} characters, more than the limit of {limit} for one synthesis "
                              "(split it, or raise the limit with T2B_MAX_TEXT_CHARS)")
-        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice, config=self.frontend)
+        utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice,
+                      config=self.frontend)
+        if utt.rate != 1.0:  # SSML <prosody rate>
+            pace = pace * utt.rate
+            if not 0.25 <= pace <= 4.0:
+                raise InputError(f"pace {pace / utt.rate:g} x SSML rate {utt.rate:g} must stay between 0.25 and 4")
         chunks = split_chunks(utt.tokens, self.inference)
         speech = [c for c in chunks if c.tokens]
         seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
@@ -348,10 +353,11 @@ class TTS:
             if t.word is not None:
                 sp = spans.setdefault(t.word, [tk["start"], tk["end"]])
                 sp[0], sp[1] = min(sp[0], tk["start"]), max(sp[1], tk["end"])
-        words = [{"text": w, "start": spans[wi][0], "end": spans[wi][1]} for wi, w in enumerate(utt.words) if wi in spans]
-        return TTSOutput(mel=mel.astype(np.float32), tokens=tokens, words=words, frame_token=frame_token.astype(np.int32),
-                         duration_s=total / fps, finished=bool(finished), normalized=utt.normalized, chunks=info,
-                         attention=attention, frame_source=source)
+        words = [{"text": w, "start": spans[wi][0], "end": spans[wi][1]}
+                 for wi, w in enumerate(utt.words) if wi in spans]
+        return TTSOutput(mel=mel.astype(np.float32), tokens=tokens, words=words,
+                         frame_token=frame_token.astype(np.int32), duration_s=total / fps, finished=bool(finished),
+                         normalized=utt.normalized, chunks=info, attention=attention, frame_source=source)
 
 
 def _fit(a: np.ndarray, n: int) -> np.ndarray:
