@@ -11,9 +11,14 @@ from text2behaviour.pipeline.options import SynthesisOptions, item_options
     ({"fillers": "x"}, "--fillers must be one of"),
     ({"style_units": "cm"}, "--style-units must be one of quantile, physical"),
     ({"vocoder": "wavenet"}, "--vocoder must be griffinlim, hifigan or an artifact path"),
-    ({"temperature": -0.1}, "--temperature must be >= 0"),
-    ({"samples": 0}, "--samples must be >= 1"),
-    ({"pace": float("nan")}, "--pace must be a finite number"),
+    ({"temperature": -0.1}, "--temperature must be a number in 0..5, got -0.1"),
+    ({"temperature": 1e30}, "--temperature must be a number in 0..5"),
+    ({"samples": 0}, "--samples must be a whole number in 1..64, got 0"),
+    ({"samples": 1.5}, "--samples must be a whole number"),
+    ({"seed": -5}, "--seed must be a whole number in 0..4294967295, got -5"),
+    ({"seed": 2**64}, "--seed must be a whole number"),
+    ({"seed": 2**32 - 1, "samples": 2}, "--seed must be a whole number in 0..4294967294"),
+    ({"pace": float("nan")}, "--pace must be a number in 0.25..4, got nan"),
     ({"style": "height=high"}, "not a number"),
 ])
 def test_bad_values_name_the_flag(kw, message):
