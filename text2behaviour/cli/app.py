@@ -1,7 +1,7 @@
 """The `t2b` typer app, its sub-groups and its error handling (commands: the sibling modules).
 
 Library errors (core.errors.T2BError) become one line on stderr and a non-zero exit code;
-`t2b --debug ...` shows the traceback instead.
+`t2b --debug ...` shows the traceback as well (same exit code). Warnings are one line each.
 """
 
 from __future__ import annotations
@@ -19,13 +19,15 @@ from text2behaviour.core.errors import T2BError
 
 # typer < 0.20 raises click's exceptions; newer releases vendor click as typer._click, and a
 # separate click may still be installed (uvicorn needs it): catch whichever classes exist.
-_CLICK = []
+_CLICK, _USAGE = [], []
 for _mod in ("typer._click.exceptions", "click.exceptions"):
     try:
-        _CLICK.append(__import__(_mod, fromlist=["ClickException"]).ClickException)
+        _m = __import__(_mod, fromlist=["ClickException", "UsageError"])
     except ImportError:  # pragma: no cover - depends on the installed typer
-        pass
-_CLICK_ERRORS = tuple(_CLICK)
+        continue
+    _CLICK.append(_m.ClickException)
+    _USAGE.append(_m.UsageError)
+_CLICK_ERRORS, _USAGE_ERRORS = tuple(_CLICK), tuple(_USAGE)
 
 _STATE = {"debug": False}
 
@@ -47,23 +49,34 @@ class _Group(TyperGroup):
             return super().invoke(ctx)
         except T2BError as e:
             if _STATE["debug"]:
-                raise
+                traceback.print_exc()  # --debug shows the traceback and keeps the exit code
             typer.echo(f"error: {e}", err=True)
             ctx.exit(e.exit_code)
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
             ctx.exit(130)
+        except _USAGE_ERRORS as e:  # a malformed option or argument: one line, like every other error
+            sub = ctx.invoked_subcommand
+            hint = f"(see t2b {sub} --help)" if sub else "(see t2b --help)"
+            typer.echo(f"error: {e.format_message()} {hint}", err=True)
+            ctx.exit(e.exit_code)
         except (typer.Exit, typer.Abort, *_CLICK_ERRORS):
             raise
-        except Exception as e:  # a bug: still one line unless --debug
+        except Exception as e:  # a bug: still one line (and the traceback with --debug)
             if _STATE["debug"]:
-                raise
+                traceback.print_exc()
             msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
             typer.echo(
                 f"internal error: {type(e).__name__}: {msg} (rerun with t2b --debug for the traceback)",
                 err=True,
             )
             ctx.exit(70)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (ours and third-party) as one 'warning: ...' line on stderr, no source dump."""
+    text = str(message).strip().splitlines()
+    typer.echo(f"warning: {text[0] if text else category.__name__}", err=True)
 
 
 app = typer.Typer(
@@ -123,8 +136,4 @@ def main() -> None:
     """Console-script entry point."""
     if "--debug" in sys.argv[1:2]:
         _STATE["debug"] = True
-    try:
-        app()
-    except T2BError:  # only reached with --debug
-        traceback.print_exc()
-        sys.exit(1)
+    app()  # errors, --debug included, end in _Group.invoke with their exit code

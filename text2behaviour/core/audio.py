@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
@@ -73,7 +74,6 @@ def resample(wav: np.ndarray, sr_in: int, sr_out: int) -> np.ndarray:
 
 def wav_bytes(wav: np.ndarray, sample_rate: int, subtype: str = "PCM_16", where: str = "wav") -> bytes:
     """A mono (samples,) float waveform as the bytes of a wav file. Values are clipped to [-1, 1]."""
-    import io
 
     import soundfile as sf
 

@@ -56,6 +56,9 @@ def is_griffin_lim(name: object) -> bool:
     return str(name).lower() in GRIFFIN_LIM_NAMES
 
 
+MAX_ITERS = 1000  # the quality sweep (docs/vocoder.md) flattens long before this
+
+
 @dataclass(frozen=True)
 class GriffinLimConfig:
     n_iter: int = 32  # chosen from the quality/time sweep in docs/vocoder.md
@@ -67,8 +70,9 @@ class GriffinLimConfig:
     block: int = 1024  # frames per Griffin-Lim block (plus context); the result does not depend on it
 
     def __post_init__(self) -> None:
-        if self.n_iter < 0:
-            raise InputError(f"griffinlim: n_iter must be >= 0, got {self.n_iter}")
+        if isinstance(self.n_iter, bool) or not isinstance(self.n_iter, int) or not 0 <= self.n_iter <= MAX_ITERS:
+            raise InputError(f"griffinlim: iterations (--iters) must be a whole number in 0..{MAX_ITERS}, "
+                             f"got {self.n_iter!r}")
         if not 0.0 <= self.momentum < 1.0:
             raise InputError(f"griffinlim: momentum must be in [0, 1), got {self.momentum}")
         if self.inversion not in ("nnls", "pinv"):

@@ -12,6 +12,7 @@ with silence features beyond the audio (no look-ahead truncation).
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any
 
@@ -105,6 +106,8 @@ class GestureModel:
         self.pose_stats, self.control_cfg, self.control_stats = p.pose_stats, p.control, p.control_stats
         self.quantiles, self.root_position = p.quantiles, p.root_position
         self.style_names: list[str] = p.style_names
+        if not (math.isfinite(self.fps) and 0 < self.fps <= 1000):
+            raise ArtifactError(f"gesture metadata: fps must be in (0, 1000], got {meta['fps']!r}")
         c = model.cfg
         if (c.pose_dim != self.pose_stats.dim or c.control_dim != self.control_stats.dim
                 or c.style_dim != len(self.style_names)):
@@ -113,20 +116,21 @@ class GestureModel:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_artifact(cls, path: str | os.PathLike, device: str = "cpu") -> GestureModel:
-        from text2behaviour.core.artifacts import load_artifact
+        from text2behaviour.core.artifacts import build_model, load_artifact
 
         art = load_artifact(path, kind="gesture", device=device)
-        art.require(*GestureMeta.REQUIRED)
+        art.require(*GestureMeta.REQUIRED,
+                    types={"fps": (int, float), "skeleton": dict, "representation": dict, "pose_stats": dict,
+                           "control": dict, "control_stats": dict, "style": dict})
         try:
             cfg = MoGlowConfig(**art.config)
-        except (TypeError, ValueError) as e:
+        except (TypeError, ValueError, InputError) as e:
             raise ArtifactError(f"{path}: bad gesture model config ({e})") from e
-        model = MoGlow(cfg)
+        model = build_model(art, lambda: MoGlow(cfg), "gesture model")
         try:
-            model.load_state_dict(art.tensors)
-        except RuntimeError as e:
-            raise ArtifactError(f"{path}: weights do not fit the stored config ({str(e).splitlines()[0]})") from e
-        return cls(model, art.meta, device)
+            return cls(model, art.meta, device)
+        except ArtifactError as e:
+            raise ArtifactError(f"{path}: {e}") from e
 
     @classmethod
     def from_model(cls, model: MoGlow, meta: dict[str, Any] | None = None, skeleton: Skeleton | None = None,
@@ -159,6 +163,17 @@ class GestureModel:
                 raise InputError(f"style {name!r}: quantiles must lie in 0..1, got {v:.3g}")
             out[name] = v
         return out, clamped
+
+    def check_style(self, style: dict | None, units: str = "quantile", curve: bool = False) -> None:
+        """Raise InputError for unknown style names, bad units or values, before any synthesis."""
+        if not style:
+            if units not in ("quantile", "physical"):
+                raise InputError(f"style units must be 'quantile' or 'physical', got {units!r}")
+            return
+        if curve:
+            self._style_inputs(1, None, units, {k: np.asarray(v, dtype=np.float64)[:1] for k, v in style.items()})
+        else:
+            self._style_inputs(1, style, units, None)
 
     def _style_inputs(self, n: int, style: dict[str, float] | None, units: str,
                       curve: dict[str, np.ndarray] | None) -> np.ndarray:

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from text2behaviour.core.errors import ArtifactError
+from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.gesture.control import ControlConfig
 from text2behaviour.gesture.representation import FeatureStats, MotionRepresentation
 from text2behaviour.gesture.skeleton import Skeleton
@@ -84,8 +84,8 @@ class GestureMeta:
                 control=ControlConfig.from_dict(self.control),
                 control_stats=FeatureStats.from_dict(self.control_stats),
                 quantiles=StyleQuantiles.from_dict(self.style["quantiles"]),
-                style_names=list(self.style["names"]),
+                style_names=[str(n) for n in self.style["names"]],
                 root_position=np.asarray(root, dtype=np.float64),
             )
-        except (KeyError, TypeError, ValueError) as e:
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, InputError) as e:
             raise ArtifactError(f"gesture metadata is incomplete or invalid ({type(e).__name__}: {e})") from e

@@ -1,7 +1,10 @@
 """Batch synthesis over a prompt file (txt, jsonl or csv), resumable and failure-tolerant.
 
 An item is done when its NAME.json exists (written last, atomically): a rerun skips it. A
-failing item is recorded in the summary and the run goes on.
+failing item (a malformed line, a bad option, an error while synthesising or writing) is
+recorded in summary.json with its line number and the run goes on; summary.json is always
+written. Only problems with the file as a whole (missing, not UTF-8, no prompts) stop the run
+before it starts.
 """
 
 from __future__ import annotations
@@ -19,71 +22,116 @@ from typing import Any
 
 from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
-from text2behaviour.pipeline.options import SynthesisOptions, item_options
+from text2behaviour.pipeline.options import SynthesisOptions
 from text2behaviour.pipeline.outputs import safe_name
 
 __all__ = ["read_prompts", "parse_prompts", "run_batch", "synth_item", "item_seed", "BatchWorker"]
 
 
+_SUFFIXES = (".txt", ".jsonl", ".csv")
+
+
 def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
-    text = raw.get("text")
-    if not isinstance(text, str) or not text.strip():
-        raise InputError(f"{where}: item {index} has no 'text'")
-    item_id = str(raw.get("id") or f"{index:04d}")
-    safe_name(item_id)
-    given = {k: v for k, v in raw.items() if k not in ("id", "text") and v not in (None, "")}
-    opts = item_options(given, f"{where}: item {item_id}")
-    return {"id": item_id, "text": text.strip(), "options": opts}
+    """One prompt -> {"id", "text", "options", "where"}, or the same with "error" (a failed item)."""
+    item_id = raw.get("id")
+    item_id = f"{index:04d}" if item_id in (None, "") else str(item_id) if isinstance(item_id, (str, int)) else None
+    out: dict[str, Any] = {"id": item_id if item_id is not None else f"{index:04d}", "where": where, "options": {}}
+    try:
+        if item_id is None:
+            raise InputError(f"{where}: item {index}: 'id' must be a name")
+        safe_name(item_id)
+        text = raw.get("text")
+        if not isinstance(text, str) or not text.strip():
+            raise InputError(f"{where}: item {item_id} has no 'text'")
+        out["text"] = text.strip()
+        given = {k: v for k, v in raw.items() if k not in ("id", "text") and v not in (None, "")}
+        label = f"{where}: item {item_id}"
+        # names, types and ranges checked now against the defaults (the run checks them again
+        # against the command line's options), so a bad item fails alone, with its line
+        SynthesisOptions().with_item(given, label)
+        out["options"] = given
+    except InputError as e:
+        out["error"] = str(e)
+    return out
+
+
+def _failed(where: str, index: int, error: str) -> dict[str, Any]:
+    return {"id": f"{index:04d}", "where": where, "options": {}, "error": error}
 
 
 def read_prompts(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """Prompt file -> [{"id", "text", "options"}]. .txt: one prompt per line (blank lines and
-    lines starting with # skipped); .jsonl: objects with text (+ id, options); .csv: header row
-    with a text column (+ id, option columns)."""
+    """Prompt file -> [{"id", "text", "options", "where"}]. .txt: one prompt per line (blank lines
+    and lines starting with # skipped); .jsonl: objects with text (+ id, options); .csv: header
+    row with a text column (+ id, option columns). Suffixes in any case; a UTF-8 BOM is allowed.
+
+    A line that cannot be used (malformed JSON, a bad option, a duplicate id) is an item with an
+    "error" (and its line in "where"): run_batch records it as failed without synthesising it.
+    """
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: prompt file not found")
+    suffix = p.suffix.lower()
+    if suffix not in _SUFFIXES:
+        raise InputError(f"{p}: prompt files must be .txt, .jsonl or .csv")
     try:
-        content = p.read_text(encoding="utf-8")
+        content = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise InputError(f"{p}: prompt file is not UTF-8 text") from None
-    return parse_prompts(content, p.suffix, str(p))
+    except OSError as e:
+        raise InputError(f"{p}: cannot read the prompt file ({e.strerror or e})") from None
+    return parse_prompts(content, suffix, str(p))
 
 
 def parse_prompts(content: str, suffix: str, where: str = "<stdin>") -> list[dict[str, Any]]:
     """Prompt text in the format of `suffix` (.txt, .jsonl, .csv) -> items, as read_prompts;
-    `where` names the source in errors (`t2b batch -` reads JSONL from stdin)."""
+    `where` names the source in errors (`t2b batch -` reads JSONL from stdin). Malformed
+    lines or rows become failed items naming their line."""
     p = where
-    items = []
+    items: list[dict[str, Any]] = []
     if suffix == ".txt":
-        for line in content.splitlines():
+        for n, line in enumerate(content.splitlines(), start=1):
             if line.strip() and not line.lstrip().startswith("#"):
-                items.append(_item({"text": line}, p, len(items) + 1))
+                items.append(_item({"text": line}, f"{p}:{n}", len(items) + 1))
     elif suffix == ".jsonl":
         for n, line in enumerate(content.splitlines(), start=1):
             if not line.strip():
                 continue
+            where = f"{p}:{n}"
             try:
                 raw = json.loads(line)
             except json.JSONDecodeError as e:
-                raise InputError(f"{p}:{n}: not valid JSON ({e.msg})") from None
+                items.append(_failed(where, len(items) + 1, f"{where}: not valid JSON ({e.msg})"))
+                continue
+            except RecursionError:
+                items.append(_failed(where, len(items) + 1, f"{where}: JSON nested too deeply"))
+                continue
             if not isinstance(raw, dict):
-                raise InputError(f"{p}:{n}: each line must be a JSON object")
-            items.append(_item(raw, f"{p}:{n}", len(items) + 1))
-    elif suffix == ".csv":
-        rows = list(csv.DictReader(content.splitlines()))
-        if rows and "text" not in rows[0]:
+                items.append(_failed(where, len(items) + 1, f"{where}: each line must be a JSON object"))
+                continue
+            items.append(_item(raw, where, len(items) + 1))
+    else:
+        try:
+            reader = csv.DictReader(content.splitlines())
+            rows = list(reader)
+        except csv.Error as e:
+            raise InputError(f"{p}: not a readable CSV file ({e})") from None
+        if reader.fieldnames is None or "text" not in reader.fieldnames:
             raise InputError(f"{p}: CSV needs a 'text' column")
         for n, row in enumerate(rows, start=2):
-            items.append(_item(dict(row), f"{p}:{n}", len(items) + 1))
-    else:
-        raise InputError(f"{p}: prompt files must be .txt, .jsonl or .csv")
+            where = f"{p}:{n}"
+            if None in row:  # more cells than header columns
+                items.append(_failed(where, len(items) + 1, f"{where}: {len(row) - 1 + len(row[None])} cells for "
+                                                             f"{len(reader.fieldnames)} columns"))
+                continue
+            items.append(_item(dict(row), where, len(items) + 1))
     if not items:
         raise InputError(f"{p}: no prompts in file")
-    ids = [it["id"] for it in items]
-    dup = sorted({i for i in ids if ids.count(i) > 1})
-    if dup:
-        raise InputError(f"{p}: duplicate item id(s) {', '.join(dup)}")
+    first: dict[str, str] = {}
+    for it in items:
+        if it["id"] in first:
+            it["error"] = f"{it['where']}: duplicate item id {it['id']!r} (first at {first[it['id']]})"
+        else:
+            first[it["id"]] = it["where"]
     return items
 
 
@@ -116,10 +164,19 @@ def _init_worker(spec: BatchWorker) -> None:
 def _run_in_worker(item: dict[str, Any], out: str) -> str | None:
     if "error" in _WORKER:
         return _WORKER["error"]
+    return _attempt(_WORKER["run"], item, Path(out))
+
+
+def _attempt(job, item: dict[str, Any], out: Path) -> str | None:
+    """Run one item: None when it worked, else its one-line error (a bug or memory exhaustion
+    in one item is an internal error of that item; the run goes on)."""
     try:
-        _WORKER["run"](item, Path(out))
+        job(item, out)
     except T2BError as e:
         return str(e)
+    except Exception as e:
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
+        return f"internal error: {type(e).__name__}: {msg}".rstrip(": ")
     return None
 
 
@@ -127,11 +184,7 @@ def _outcomes(todo, out: Path, synth_item, jobs: int, worker: BatchWorker | None
     """(item, error or None) per item, in completion order."""
     if jobs <= 1:
         for item in todo:
-            try:
-                synth_item(item, out)
-                yield item, None
-            except T2BError as e:
-                yield item, str(e)
+            yield item, _attempt(synth_item, item, out)
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -159,32 +212,40 @@ def run_batch(
 
     jobs > 1 runs the items in that many worker processes, each loading its own models from
     `worker` (synth_item is then unused); the summary lists items in input order either way.
+    Item errors never stop the run: typed errors are recorded with their message, anything else
+    as an internal error with its type. summary.json is written even when the run is interrupted.
+    Leftover temporary files of killed runs are removed by the output writer (core.io.OutputSet).
     """
     if jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
     out = ensure_dir(out_dir)
     stream = stream or sys.stderr
-    # A killed run can leave hidden temporary files (.NAME.*.tmp) behind; never partial outputs.
-    for tmp in out.glob(".*.tmp"):
-        tmp.unlink(missing_ok=True)
-    skipped = [it["id"] for it in items if (out / f"{it['id']}.json").exists()]
-    todo = [it for it in items if it["id"] not in set(skipped)]
+    # by position: a duplicate id is a failed item of its own, beside the first use that runs
+    bad = {i: it["error"] for i, it in enumerate(items) if "error" in it}
+    fine = [it for i, it in enumerate(items) if i not in bad]
+    skipped = [it["id"] for it in fine if (out / f"{it['id']}.json").exists()]
+    todo = [it for it in fine if it["id"] not in set(skipped)]
     errors: dict[str, str | None] = {}
     t0 = time.monotonic()
-    for n, (item, err) in enumerate(_outcomes(todo, out, synth_item, jobs, worker), start=1):
-        errors[item["id"]] = err
+    summary: dict[str, Any] = {"total": len(items), "done": [], "skipped": skipped, "failed": []}
+    try:
+        for n, (item, err) in enumerate(_outcomes(todo, out, synth_item, jobs, worker), start=1):
+            errors[item["id"]] = err
+            if progress:
+                el = time.monotonic() - t0
+                failed = sum(e is not None for e in errors.values()) + len(bad)
+                stream.write(f"\r[{n + len(skipped) + len(bad)}/{len(items)}] done {n - failed + len(bad)} "
+                             f"skipped {len(skipped)} failed {failed} | {el:.0f}s")
+                stream.flush()
+    finally:
         if progress:
-            el = time.monotonic() - t0
-            failed = sum(e is not None for e in errors.values())
-            stream.write(f"\r[{n + len(skipped)}/{len(items)}] done {n - failed} skipped {len(skipped)} "
-                         f"failed {failed} | {el:.0f}s")
-            stream.flush()
-    if progress:
-        stream.write("\n")
-    done = [it["id"] for it in todo if errors.get(it["id"], "") is None]
-    failed = [{"id": it["id"], "error": errors[it["id"]]} for it in todo if errors.get(it["id"]) is not None]
-    summary = {"total": len(items), "done": done, "skipped": skipped, "failed": failed}
-    write_json_atomic(out / "summary.json", summary)
+            stream.write("\n")
+        summary["done"] = [it["id"] for it in todo if errors.get(it["id"], "") is None]
+        summary["failed"] = [{"id": it["id"], "where": it.get("where"),
+                              "error": bad[i] if i in bad else errors[it["id"]]}
+                             for i, it in enumerate(items) if i in bad or errors.get(it["id"]) is not None]
+        summary["interrupted"] = len(errors) < len(todo)
+        write_json_atomic(out / "summary.json", summary)
     return summary
 
 
@@ -206,7 +267,7 @@ def synth_item(synth, options: SynthesisOptions | None = None) -> Callable[[dict
     def run(item: dict[str, Any], out: Path) -> None:
         own = dict(item["options"])
         own.setdefault("seed", item_seed(item["id"], base.seed))
-        opts = base.with_item(own, f"item {item['id']}")
+        opts = base.with_item(own, f"{item.get('where', 'item')}: item {item['id']}")
         write_outputs(synth.synthesize(item["text"], opts), synth, out, item["id"])
 
     return run

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,10 +22,15 @@ from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.gesture.defaults import DEFAULT_TEMPERATURE
 
 __all__ = ["MODES", "STYLE_UNITS", "ITEM_OPTIONS", "DEFAULT_TEMPERATURE", "SynthesisOptions", "item_options",
-           "read_text"]
+           "read_text", "MAX_SEED", "MAX_SAMPLES", "MAX_TEMPERATURE", "PACE_RANGE"]
 
 MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
+
+MAX_SEED = 2**32 - 1  # numpy and torch both take it; sample i uses seed + i, so seed + samples - 1 <= MAX_SEED
+MAX_SAMPLES = 64
+MAX_TEMPERATURE = 5.0  # beyond about 2 the motion is noise; far beyond, garbage
+PACE_RANGE = (0.25, 4.0)
 
 # options a batch prompt item may set (the other fields come from the command line)
 ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "style_curve", "temperature", "seed",
@@ -64,16 +70,14 @@ class SynthesisOptions:
         if not is_griffin_lim(voc) and voc != "hifigan" and not Path(voc).is_file():
             raise InputError(f"--vocoder must be griffinlim, hifigan or an artifact path; "
                              f"{voc!r} is none of these")
-        for flag, v in (("--pace", self.pace), ("--temperature", self.temperature)):
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InputError(f"{flag} must be a finite number, got {v!r}")
-        if self.temperature < 0:
-            raise InputError(f"--temperature must be >= 0, got {self.temperature}")
+        # bounded before any synthesis runs: absurd values fail here, in milliseconds
+        _whole("--samples", self.samples, 1, MAX_SAMPLES)
+        _whole("--seed", self.seed, 0, MAX_SEED - self.samples + 1)
+        _real("--temperature", self.temperature, 0.0, MAX_TEMPERATURE)
+        _real("--pace", self.pace, *PACE_RANGE)
         if self.fps is not None and not (isinstance(self.fps, (int, float)) and math.isfinite(self.fps)
                                          and 0 < self.fps <= 1000):
             raise InputError(f"--fps must be a frame rate between 0 and 1000, got {self.fps!r}")
-        if not isinstance(self.samples, int) or self.samples < 1:
-            raise InputError(f"--samples must be >= 1, got {self.samples!r}")
         style = self.style
         if style is None or isinstance(style, str):
             style = parse_style(style)
@@ -95,8 +99,13 @@ class SynthesisOptions:
         return dataclasses.replace(self, **changes)
 
     def with_item(self, options: dict[str, Any], where: str = "item") -> SynthesisOptions:
-        """These options overridden by a batch prompt item's `options` (see item_options)."""
-        return self.replace(**item_options(options, where))
+        """These options overridden by a batch prompt item's `options` (see item_options);
+        InputError messages start with `where`."""
+        try:
+            return self.replace(**item_options(options, where))
+        except InputError as e:
+            msg = str(e)
+            raise InputError(msg if msg.startswith(where) else f"{where}: {msg}") from None
 
     def style_record(self) -> dict[str, Any]:
         """The `style` entry of the output JSON."""
@@ -111,18 +120,51 @@ class SynthesisOptions:
         return d
 
 
+def _whole(flag: str, v: Any, lo: int, hi: int) -> None:
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise InputError(f"{flag} must be a whole number in {lo}..{hi}, got {v!r}")
+
+
+def _real(flag: str, v: Any, lo: float, hi: float) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+        raise InputError(f"{flag} must be a number in {lo:g}..{hi:g}, got {v!r}")
+
+
+_INT_RE = re.compile(r"^\s*\+?\d{1,20}\s*$")
+
+
+def _convert(kind: type, v: Any) -> Any:
+    """A prompt-file value as `kind`, strictly: 1.5 is not a whole number, true is not a number;
+    strings (CSV cells) are parsed."""
+    if kind is str:
+        if not isinstance(v, str):
+            raise ValueError
+        return v
+    if isinstance(v, bool):
+        raise ValueError
+    if kind is int:
+        if isinstance(v, int):
+            return v
+        if isinstance(v, str) and _INT_RE.match(v):
+            return int(v)
+        raise ValueError
+    if isinstance(v, (int, float, str)):
+        return float(v)
+    raise ValueError
+
+
 def item_options(options: dict[str, Any], where: str = "item") -> dict[str, Any]:
-    """A prompt item's options with names checked against ITEM_OPTIONS and values converted to
-    the field's type; InputError naming `where` otherwise. Values are checked by
-    SynthesisOptions when the item runs (so one bad item fails alone)."""
+    """A prompt item's options with names checked against ITEM_OPTIONS and values converted
+    strictly to the field's type; InputError naming `where` otherwise. Values are checked by
+    SynthesisOptions (batch reads check them per item, so one bad item fails alone)."""
     types = {"pace": float, "temperature": float, "seed": int, "samples": int, "fps": float}
     out = {}
     for k, v in options.items():
         if k not in ITEM_OPTIONS:
             raise InputError(f"{where}: unknown option '{k}' (valid: {', '.join(ITEM_OPTIONS)})")
         try:
-            out[k] = types[k](v) if k in types else str(v)
-        except (TypeError, ValueError):
+            out[k] = _convert(types.get(k, str), v)
+        except (TypeError, ValueError, OverflowError):
             raise InputError(f"{where}: option '{k}' has a bad value {v!r}") from None
     return out
 

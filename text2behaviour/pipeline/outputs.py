@@ -1,11 +1,15 @@
 """Writing a synthesis result: NAME.wav, NAME.bvh (NAME_2.bvh ... for extra samples), NAME.json, NAME.mp4.
 
-Every file is written atomically, so an interrupted run leaves either the whole file or none.
-The JSON is written last: its presence marks a finished item (batch runs rely on this).
+The files of one item form a set: they are written under temporary names owned by this run
+(core.io.OutputSet) and renamed together when all are complete, NAME.json last; its presence
+marks a finished item (batch runs rely on this). A failed run leaves the previous set as it
+was; files of the previous set that the new one lacks (extra samples, a video) are removed
+with the rename. wav and bvh files are fsynced before the rename.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 from pathlib import Path
@@ -14,23 +18,43 @@ from typing import Any
 from text2behaviour import __version__
 from text2behaviour.core.audio import write_wav
 from text2behaviour.core.errors import InputError
-from text2behaviour.core.io import ensure_dir, write_json_atomic
+from text2behaviour.core.io import OutputSet, write_json_atomic
 from text2behaviour.pipeline.options import SynthesisOptions
 
-__all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "bvh_paths", "motion_bvhs"]
+__all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "default_name", "bvh_paths",
+           "motion_bvhs", "previous_files"]
 
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,120}$")
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,119}$")
 
 
 def safe_name(name: str) -> str:
-    """Validate an output base name (no folders, no odd characters)."""
-    if not _NAME_RE.match(name or ""):
+    """Validate an output base name (no folders, no odd characters, no trailing newline)."""
+    if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
         raise InputError(f"output name {name!r} must be 1-120 letters, digits, '.', '_' or '-' (no folders)")
     return name
 
 
+def default_name(stem: str) -> str:
+    """An output base name from a file stem: odd characters become '_' ('take1:final' -> 'take1_final')."""
+    name = re.sub(r"[^A-Za-z0-9._-]", "_", stem).lstrip("._-")[:120]
+    return name or "output"
+
+
 def bvh_paths(out_dir: Path, name: str, n: int) -> list[Path]:
     return [out_dir / (f"{name}.bvh" if i == 0 else f"{name}_{i + 1}.bvh") for i in range(n)]
+
+
+def previous_files(out_dir: Path, marker: str) -> list[str]:
+    """File names the item's existing JSON lists (its previous set); [] when none or unreadable."""
+    try:
+        files = json.loads((Path(out_dir) / marker).read_text(encoding="utf-8")).get("files", {})
+    except (OSError, ValueError, AttributeError):
+        return []
+    names: list[str] = []
+    if isinstance(files, dict):
+        for v in files.values():
+            names.extend(v if isinstance(v, list) else [v])
+    return [n for n in names if isinstance(n, str) and n and Path(n).name == n and n != marker]
 
 
 def motion_bvhs(gesture_model, motions, fps: float | None = None, audio_s: float | None = None) -> list:
@@ -49,13 +73,14 @@ def motion_bvhs(gesture_model, motions, fps: float | None = None, audio_s: float
     return out
 
 
-def write_motion(bvhs: list, out_dir: Path, name: str) -> list[Path]:
+def write_motion(bvhs: list, files: OutputSet, name: str) -> list[str]:
+    """Each BVH as a file of the set; returns the final file names."""
     from text2behaviour.gesture.bvh import write_bvh
 
-    paths = bvh_paths(out_dir, name, len(bvhs))
-    for p, b in zip(paths, bvhs, strict=True):
-        write_bvh(p, b)
-    return paths
+    names = [p.name for p in bvh_paths(files.folder, name, len(bvhs))]
+    for n, b in zip(names, bvhs, strict=True):
+        write_bvh(files.path(n), b)
+    return names
 
 
 def render_bvh(bvh, out_path: Path, audio_path: Path | None, title: str = "") -> Path:
@@ -67,16 +92,26 @@ def render_bvh(bvh, out_path: Path, audio_path: Path | None, title: str = "") ->
 
 def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[str, Any]:
     """Write all outputs of a SynthesisResult (the mp4 if result.options.video, the motion
-    retimed to result.options.fps when set); return the JSON record (also written to NAME.json)."""
-    out = ensure_dir(out_dir)
+    retimed to result.options.fps when set), as one set; return the JSON record (also NAME.json)."""
     name = safe_name(name)
     sp = result.speech
     opts = result.options
-    wav_path = write_wav(out / f"{name}.wav", sp.wav, sp.sample_rate)
-    bvhs = motion_bvhs(synth.gesture_model, result.motions, opts.fps, sp.duration_s)
-    paths = write_motion(bvhs, out, name)
-    mp4 = render_bvh(bvhs[0], out / f"{name}.mp4", wav_path, title=name) if opts.video else None
-    record = {
+    with OutputSet(out_dir) as files:
+        wav = files.path(f"{name}.wav")
+        write_wav(wav, sp.wav, sp.sample_rate)
+        bvhs = motion_bvhs(synth.gesture_model, result.motions, opts.fps, sp.duration_s)
+        paths = write_motion(bvhs, files, name)
+        mp4 = f"{name}.mp4" if opts.video else None
+        if mp4:
+            render_bvh(bvhs[0], files.path(mp4), wav, title=name)
+        record = _record(result, sp, opts, bvhs, name, paths, mp4)
+        write_json_atomic(files.path(f"{name}.json"), record)
+        files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))
+    return record
+
+
+def _record(result, sp, opts, bvhs, name: str, paths: list[str], mp4: str | None) -> dict[str, Any]:
+    return {
         "text2behaviour": __version__,
         "name": name,
         "text": result.text,
@@ -96,49 +131,49 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[
             "sample_rate": sp.sample_rate,
         },
         "tts_finished": sp.finished,
-        "files": {
-            "wav": wav_path.name,
-            "bvh": [p.name for p in paths],
-            "mp4": mp4.name if mp4 else None,
-        },
+        "files": {"wav": f"{name}.wav", "bvh": paths, "mp4": mp4},
         "options": opts.to_record(),
     }
-    write_json_atomic(out / f"{name}.json", record)
-    return record
 
 
 def write_speech(synth, speech, text: str, wav_path: str | os.PathLike,
                  options: SynthesisOptions | None = None) -> Path:
-    """Speech only: WAV plus a JSON of token/word timings beside it (same stem)."""
+    """Speech only: WAV plus a JSON of token/word timings beside it (same stem), as one set."""
     wav_path = Path(wav_path)
     if wav_path.suffix.lower() != ".wav":
         raise InputError(f"{wav_path}: output must end in .wav")
-    write_wav(wav_path, speech.wav, speech.sample_rate)
-    write_json_atomic(wav_path.with_suffix(".json"), {
-        "text2behaviour": __version__, "text": text, "normalized": speech.normalized, "tokens": speech.tokens,
-        "words": speech.words, "duration_s": speech.duration_s, "sample_rate": speech.sample_rate,
-        "finished": speech.finished, "models": synth.describe(),
-        "options": (options or SynthesisOptions()).to_record(),
-    })
+    marker = wav_path.with_suffix(".json").name
+    with OutputSet(wav_path.parent if str(wav_path.parent) else ".") as files:
+        write_wav(files.path(wav_path.name), speech.wav, speech.sample_rate)
+        write_json_atomic(files.path(marker), {
+            "text2behaviour": __version__, "text": text, "normalized": speech.normalized, "tokens": speech.tokens,
+            "words": speech.words, "duration_s": speech.duration_s, "sample_rate": speech.sample_rate,
+            "finished": speech.finished, "models": synth.describe(),
+            "options": (options or SynthesisOptions()).to_record(),
+        })
+        files.commit(marker)
     return wav_path
 
 
 def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str | os.PathLike, name: str,
                   options: SynthesisOptions | None = None) -> dict[str, Any]:
     """Gesture for a recording: NAME.bvh (+ NAME_2.bvh ...), NAME.mp4 with the audio, NAME.json last."""
-    out = ensure_dir(out_dir)
     name = safe_name(name)
     opts = synth.resolve(options)
     g = synth.gesture_model
-    bvhs = motion_bvhs(g, motions, opts.fps, audio_s)
-    paths = write_motion(bvhs, out, name)
-    mp4 = render_bvh(bvhs[0], out / f"{name}.mp4", audio_path, title=name) if opts.video else None
-    record = {
-        "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
-        "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(),
-        "temperature": opts.temperature, "seeds": opts.seeds,
-        "files": {"bvh": [p.name for p in paths], "mp4": mp4.name if mp4 else None}, "models": synth.describe(),
-        "options": opts.to_record(),
-    }
-    write_json_atomic(out / f"{name}.json", record)
+    with OutputSet(out_dir) as files:
+        bvhs = motion_bvhs(g, motions, opts.fps, audio_s)
+        paths = write_motion(bvhs, files, name)
+        mp4 = f"{name}.mp4" if opts.video else None
+        if mp4:
+            render_bvh(bvhs[0], files.path(mp4), audio_path, title=name)
+        record = {
+            "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
+            "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(),
+            "temperature": opts.temperature, "seeds": opts.seeds,
+            "files": {"bvh": paths, "mp4": mp4}, "models": synth.describe(),
+            "options": opts.to_record(),
+        }
+        write_json_atomic(files.path(f"{name}.json"), record)
+        files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))
     return record

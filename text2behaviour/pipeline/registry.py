@@ -9,6 +9,7 @@ from pathlib import Path
 
 from text2behaviour.core.artifacts import (
     artifact_step,
+    check_models_dir,
     find_model,
     latest_checkpoint,
     load_checkpoint,
@@ -28,9 +29,11 @@ EXPORTERS = {
 }
 SYNTH_KINDS = ("tts", "gesture")  # the model kinds `t2b synth` loads by default
 
+
 def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
     """One dict per readable artifact found in model_dirs(): path, kind, name, size, and
     `default`: True for the TTS and gesture models `t2b synth` loads (core.artifacts.find_model)."""
+    check_models_dir(extra)
     defaults = set()
     for kind in SYNTH_KINDS:
         try:
@@ -47,12 +50,15 @@ def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
             except ArtifactError as e:
                 out.append({"path": str(p), "error": str(e)})
                 continue
+            except Exception as e:  # an unreadable file is listed with its error, never fatal to the listing
+                out.append({"path": str(p), "error": f"{p}: unreadable ({type(e).__name__}: {e})"})
+                continue
             card = d / "MODEL_CARD.md"
             out.append(
                 {
                     "path": str(p),
                     "kind": meta["kind"],
-                    "name": meta.get("name", p.stem),
+                    "name": str(meta.get("name", p.stem)),
                     "size_mb": round(p.stat().st_size / 1e6, 2),
                     "package_version": meta["package_version"],
                     "step": artifact_step(meta),

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from text2behaviour.core.artifacts import artifact_step, find_model
+from text2behaviour.core.artifacts import artifact_step, check_models_dir, find_model
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
 from text2behaviour.core.features import num_frames
 from text2behaviour.core.spectral import is_griffin_lim
@@ -93,8 +93,10 @@ class Synthesizer:
         device: str = "cpu",
         need: tuple[str, ...] = ("tts", "vocoder", "gesture"),
     ) -> Synthesizer:
-        """Load the models in `models` (or the shipped defaults). `need` picks the stages."""
+        """Load the models in `models` (or the shipped defaults). `need` picks the stages.
+        A `models` folder that does not exist is an InputError, never a silent fallback."""
         t = v = g = None
+        check_models_dir(models)
         if "tts" in need:
             from text2behaviour.tts.inference import TTS
 
@@ -150,7 +152,7 @@ class Synthesizer:
 
         o = options or SynthesisOptions()
         self._need("tts", "vocoder")
-        if not text or not text.strip():
+        if not isinstance(text, str) or not text.strip():
             raise InputError("text is empty")
         tell = progress or (lambda _m: None)
         out = self.tts.synthesize(text, breaths=o.breaths, fillers=o.fillers, pace=o.pace, seed=o.seed,
@@ -199,8 +201,18 @@ class Synthesizer:
         return o.replace(style=used, clamped_from={**o.clamped_from, **clamped}) if clamped else o
 
     def synthesize(self, text: str, options: SynthesisOptions | None = None, progress=None) -> SynthesisResult:
-        """Text -> speech + options.samples gesture samples driven by that speech (progress: see speak)."""
+        """Text -> speech + options.samples gesture samples driven by that speech (progress: see speak).
+
+        The options were validated by SynthesisOptions; the style names and values and the
+        style curve file are checked against the gesture model here, before the TTS runs."""
+        self._need("tts", "vocoder", "gesture")
         o = self.resolve(options)
+        self.gesture_model.check_style(o.style, o.style_units)
+        if o.style_curve is not None:
+            from text2behaviour.pipeline.style import read_style_curve
+
+            self.gesture_model.check_style(read_style_curve(o.style_curve, 1, self.gesture_model.fps), o.style_units,
+                                           curve=True)
         speech = self.speak(text, o, progress)
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH

@@ -17,8 +17,9 @@ punctuation or word boundaries), decoded in length-sorted batches and joined wit
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +27,14 @@ import numpy as np
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
 from text2behaviour.tts.decoding import DecodedChunk
+from text2behaviour.tts.output import ChunkAttention, TTSOutput
 from text2behaviour.tts.text.frontend import FrontendConfig, Token, analyze
 from text2behaviour.tts.text.symbols import SymbolTable
 
-__all__ = ["TTS", "TTSOutput", "InferenceConfig", "Chunk", "split_chunks", "token_spans"]
+__all__ = ["TTS", "TTSOutput", "ChunkAttention", "InferenceConfig", "Chunk", "split_chunks", "token_spans",
+           "MAX_TEXT_CHARS", "max_text_chars"]
+
+MAX_TEXT_CHARS = 50_000  # default limit on the text of one synthesis (env T2B_MAX_TEXT_CHARS)
 
 _SENTENCE = {".", "!", "?", "…"}
 _CLAUSE = {",", ";", ":", "—"}
@@ -57,22 +62,6 @@ class Chunk:
     tokens: list[int]
     pause_after_s: float = 0.0
     pause_token: int | None = None  # the [pause] token that the silence belongs to
-
-
-@dataclass
-class TTSOutput:
-    """mel (n_mels, T) float32 natural-log mel at melspec.fps; alignment (T, N_tokens) over the
-    whole joined utterance at the mel frame rate (one row per output frame); tokens/words with
-    start/end seconds; finished: every chunk stopped properly and its attention passed every token."""
-
-    mel: np.ndarray
-    tokens: list[dict]
-    words: list[dict]
-    alignment: np.ndarray
-    duration_s: float
-    finished: bool
-    normalized: str = ""
-    chunks: list[dict] = field(default_factory=list)
 
 
 def split_chunks(tokens: list[Token], cfg: InferenceConfig) -> list[Chunk]:
@@ -152,6 +141,33 @@ def token_spans(alignment: np.ndarray, n_tokens: int) -> tuple[np.ndarray, np.nd
     return np.minimum(start, s), np.minimum(end, s)
 
 
+def _check_stats(stats: dict | None, n_mels: int) -> dict | None:
+    """mel_mean / mel_std: n_mels finite numbers each (std positive), or no statistics."""
+    if stats is None:
+        return None
+    for key in ("mel_mean", "mel_std"):
+        v = stats.get(key)
+        ok = isinstance(v, list) and len(v) == n_mels and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+        if not ok or (key == "mel_std" and min(v) <= 0):
+            raise InputError(f"stats.{key} must be {n_mels} finite numbers" + (" above 0" if key == "mel_std" else ""))
+    return stats
+
+
+def max_text_chars() -> int:
+    """The text-length limit of one synthesis: $T2B_MAX_TEXT_CHARS, else MAX_TEXT_CHARS."""
+    raw = os.environ.get("T2B_MAX_TEXT_CHARS", "").strip()
+    if not raw:
+        return MAX_TEXT_CHARS
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise InputError(f"T2B_MAX_TEXT_CHARS must be a positive whole number of characters, got {raw!r}")
+    return n
+
+
 class TTS:
     """A loaded acoustic model plus its symbol table, MelSpec, statistics and front-end settings."""
 
@@ -182,23 +198,27 @@ class TTS:
 
     @classmethod
     def from_artifact(cls, path: str | Path, device: str = "cpu") -> TTS:
-        from text2behaviour.core.artifacts import load_artifact
+        from text2behaviour.core.artifacts import build_model, load_artifact
         from text2behaviour.core.config import from_dict
+        from text2behaviour.core.errors import T2BError
         from text2behaviour.tts.archs import arch_of
 
         art = load_artifact(path, kind="tts", device=device)
-        art.require("symbols", "melspec")
+        art.require("symbols", "melspec", types={"symbols": list, "melspec": dict, "stats": dict, "frontend": dict})
         try:
             arch = arch_of(art.config)
             cfg = from_dict(arch.config_cls, art.config)
-            model = arch.model_cls(cfg)
-            model.load_state_dict(art.tensors)
-        except Exception as e:
-            first = str(e).splitlines()[0]
-            raise ArtifactError(f"{path}: cannot build the TTS model from the artifact ({first})") from e
-        fe = from_dict(FrontendConfig, art.meta.get("frontend", {}))
-        return cls(model, cfg, SymbolTable(art.meta["symbols"]), MelSpec.from_dict(art.meta["melspec"]),
-                   art.meta.get("stats"), fe, art.meta, device)
+            symbols = SymbolTable(art.meta["symbols"])
+            melspec = MelSpec.from_dict(art.meta["melspec"])
+            fe = from_dict(FrontendConfig, art.meta.get("frontend", {}))
+            stats = _check_stats(art.meta.get("stats"), cfg.n_mels)
+        except (T2BError, TypeError, ValueError) as e:
+            raise ArtifactError(f"{path}: invalid TTS metadata ({str(e).splitlines()[0]})") from e
+        if len(symbols) != cfg.n_symbols or melspec.n_mels != cfg.n_mels:
+            raise ArtifactError(f"{path}: the config ({cfg.n_symbols} symbols, {cfg.n_mels} mels) does not match the "
+                                f"symbol table ({len(symbols)}) or MelSpec ({melspec.n_mels} mels)")
+        model = build_model(art, lambda: arch.model_cls(cfg), "TTS model")
+        return cls(model, cfg, symbols, melspec, stats, fe, art.meta, device)
 
     # ------------------------------------------------------------------ helpers
     def denormalize(self, mel):
@@ -263,6 +283,10 @@ class TTS:
     def _plan(self, text: str, breaths: str, fillers: str, pace: float, seed: int):
         if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
             raise InputError(f"pace must be between 0.25 and 4, got {pace!r}")
+        limit = max_text_chars()
+        if len(text) > limit:
+            raise InputError(f"text has {len(text)} characters, more than the limit of {limit} for one synthesis "
+                             "(split it, or raise the limit with T2B_MAX_TEXT_CHARS)")
         utt = analyze(text, breaths=breaths, fillers=fillers, seed=seed, voice=self.frontend.voice,
                       config=self.frontend)
         if utt.rate != 1.0:  # SSML <prosody rate>
@@ -294,8 +318,10 @@ class TTS:
             yield out
 
     def _join(self, utt, chunks: list[Chunk], decoded, pace: float) -> TTSOutput:
+        """Concatenate the decoded chunks and the silences between them; token timings as
+        per-token frame spans and a per-frame token index (memory linear in the text length)."""
         fps, r, n_tok = self.melspec.fps, self.config.r, len(utt.tokens)
-        mels, rows = [], []
+        mels, frame_tokens, attention = [], [], []
         start = np.zeros(n_tok)
         end = np.zeros(n_tok)
         frame = 0
@@ -304,56 +330,75 @@ class TTS:
         for c in chunks:
             if c.tokens:
                 d = next(decoded)
-                a = d.alignment  # (S, L) incl. end symbol
                 n = len(c.tokens)
+                idx = np.asarray(c.tokens, dtype=np.int64)
                 ok = d.stopped and d.read >= n - 1 and d.coverage == 1.0
                 finished &= ok
+                t = d.mel.shape[1]
+                a = d.alignment  # (S, L) incl. end symbol; one-hot for a duration model
                 st, en = token_spans(a, n)
-                start[c.tokens] = frame + st * r
-                end[c.tokens] = frame + en * r
-                al = np.zeros((a.shape[0] * r, n_tok), dtype=np.float32)
-                al[:, c.tokens] = np.repeat(a[:, :n], r, axis=0)
+                start[idx], end[idx] = frame + st * r, frame + en * r
+                w = a[:, :n]
+                ft = np.where(w.sum(axis=1) > 0, idx[w.argmax(axis=1)], -1) if len(a) and n else np.zeros(0, np.int64)
+                ft = np.repeat(ft, r)
+                if not self.has_durations:  # a duration model's one-hot rows are frame_token itself
+                    attention.append(ChunkAttention(frame, idx, np.ascontiguousarray(w, dtype=np.float32), r))
+                frame_tokens.append(_fit(ft, t))
                 mels.append(d.mel)
-                rows.append(al)
-                frame += d.mel.shape[1]
-                info.append({"tokens": n, "frames": int(d.mel.shape[1]), "stopped": bool(d.stopped),
+                frame += t
+                info.append({"tokens": n, "frames": int(t), "stopped": bool(d.stopped),
                              "coverage": d.coverage, "finished": bool(ok)})
             k = int(round(c.pause_after_s * fps))
             if k:
                 mels.append(np.full((self.config.n_mels, k), self.silence_value, dtype=np.float32))
-                al = np.zeros((k, n_tok), dtype=np.float32)
+                frame_tokens.append(np.full(k, -1 if c.pause_token is None else c.pause_token, dtype=np.int64))
                 if c.pause_token is not None:
-                    al[:, c.pause_token] = 1.0
                     start[c.pause_token], end[c.pause_token] = frame, frame + k
-                rows.append(al)
                 frame += k
         # tokens outside any chunk (stripped spaces) sit at the boundary before the next token
-        covered = {i for c in chunks for i in c.tokens} | {c.pause_token for c in chunks if c.pause_token is not None}
+        covered = np.zeros(n_tok, dtype=bool)
+        for c in chunks:
+            covered[c.tokens] = True
+            if c.pause_token is not None:
+                covered[c.pause_token] = True
         nxt = frame
         for i in range(n_tok - 1, -1, -1):
-            if i in covered:
+            if covered[i]:
                 nxt = start[i]
             else:
                 start[i] = end[i] = nxt
         mel = np.concatenate(mels, axis=1) if mels else np.zeros((self.config.n_mels, 0), np.float32)
-        align = np.concatenate(rows, axis=0) if rows else np.zeros((0, n_tok), np.float32)
+        frame_token = np.concatenate(frame_tokens) if frame_tokens else np.zeros(0, np.int64)
+        source = None
         if pace != 1.0 and mel.shape[1]:
-            mel, align = _time_scale(mel, align, pace)
+            mel, source = _time_scale(mel, pace)
+            frame_token = frame_token[source]
             start, end = start / pace, end / pace
         total = mel.shape[1]
         tokens = [{**t.to_json(), "start": float(start[i] / fps), "end": float(end[i] / fps)}
                   for i, t in enumerate(utt.tokens)]
-        words = []
-        for wi, w in enumerate(utt.words):
-            ts = [tokens[i] for i, t in enumerate(utt.tokens) if t.word == wi]
-            if ts:
-                words.append({"text": w, "start": min(t["start"] for t in ts), "end": max(t["end"] for t in ts)})
-        return TTSOutput(mel=mel.astype(np.float32), tokens=tokens, words=words, alignment=align,
-                         duration_s=total / fps, finished=bool(finished), normalized=utt.normalized, chunks=info)
+        spans: dict[int, list[float]] = {}
+        for tk, t in zip(tokens, utt.tokens, strict=True):
+            if t.word is not None:
+                sp = spans.setdefault(t.word, [tk["start"], tk["end"]])
+                sp[0], sp[1] = min(sp[0], tk["start"]), max(sp[1], tk["end"])
+        words = [{"text": w, "start": spans[wi][0], "end": spans[wi][1]}
+                 for wi, w in enumerate(utt.words) if wi in spans]
+        return TTSOutput(mel=mel.astype(np.float32), tokens=tokens, words=words,
+                         frame_token=frame_token.astype(np.int32), duration_s=total / fps, finished=bool(finished),
+                         normalized=utt.normalized, chunks=info, attention=attention, frame_source=source)
 
 
-def _time_scale(mel: np.ndarray, align: np.ndarray, pace: float) -> tuple[np.ndarray, np.ndarray]:
-    """Resample (n_mels, T) to round(T / pace) frames (linear), alignment by nearest frame."""
+def _fit(a: np.ndarray, n: int) -> np.ndarray:
+    """Trim or pad a per-frame token array to n frames (-1: frames of no token, e.g. the end symbol's)."""
+    if len(a) >= n:
+        return a[:n]
+    return np.concatenate([a, np.full(n - len(a), -1, dtype=np.int64)])
+
+
+def _time_scale(mel: np.ndarray, pace: float) -> tuple[np.ndarray, np.ndarray]:
+    """Resample (n_mels, T) to round(T / pace) frames (linear); also returns the nearest source
+    frame of each output frame (per-frame timings follow it)."""
     t = mel.shape[1]
     t2 = max(1, int(round(t / pace)))
     src = np.clip((np.arange(t2) + 0.5) * pace - 0.5, 0, t - 1)
@@ -361,6 +406,6 @@ def _time_scale(mel: np.ndarray, align: np.ndarray, pace: float) -> tuple[np.nda
     hi = np.minimum(lo + 1, t - 1)
     frac = (src - lo).astype(np.float32)
     out = mel[:, lo] * (1 - frac) + mel[:, hi] * frac
-    return out.astype(np.float32), align[np.rint(src).astype(int)]
+    return out.astype(np.float32), np.rint(src).astype(np.int64)
 
 

@@ -8,14 +8,17 @@ from typing import Any
 
 import torch
 
-from text2behaviour.core.artifacts import find_model, load_artifact, model_dirs
+from text2behaviour.core.artifacts import build_model, find_model, load_artifact, model_dirs
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.vocoder.base import Vocoder
 from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
 
-__all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path"]
+__all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path", "MAX_VOCODE_S"]
+
+MAX_VOCODE_S = 3600  # one hour: input, mel and output of a call stay well under 1 GB
+
 
 class HiFiGANVocoder(Vocoder):
     """A trained HiFi-GAN generator (weight norm already folded) with its MelSpec."""
@@ -47,7 +50,7 @@ class HiFiGANVocoder(Vocoder):
     @classmethod
     def from_artifact(cls, path: str | os.PathLike, device: str = "cpu") -> HiFiGANVocoder:
         art = load_artifact(path, kind="vocoder")
-        art.require("melspec")
+        art.require("melspec", types={"melspec": dict})
         arch = art.meta.get("architecture", "hifigan")
         if arch != "hifigan":
             raise ArtifactError(f"{path}: unknown vocoder architecture {arch!r}")
@@ -56,12 +59,7 @@ class HiFiGANVocoder(Vocoder):
             spec = MelSpec.from_dict(art.meta["melspec"])
         except (TypeError, ValueError, InputError) as e:
             raise ArtifactError(f"{path}: bad vocoder config or melspec in metadata ({e})") from e
-        g = HiFiGANGenerator(gcfg, weight_norm=False)
-        try:
-            g.load_state_dict(art.tensors)
-        except RuntimeError as e:
-            first = str(e).strip().splitlines()
-            raise ArtifactError(f"{path}: weights do not match the stored config ({first[0] if first else e})") from e
+        g = build_model(art, lambda: HiFiGANGenerator(gcfg, weight_norm=False), "vocoder")
         meta = {**art.meta, "path": str(path)}
         return cls(g, spec, name=str(art.meta.get("name", Path(path).stem)), device=device, meta=meta)
 
@@ -116,13 +114,22 @@ def vocode_file(
     resynthesise, write wav_out at the vocoder's rate. Returns a summary dict."""
     import time
 
-    from text2behaviour.core.audio import read_audio, write_wav
+    from text2behaviour.core.audio import audio_info, read_audio, write_wav
     from text2behaviour.vocoder.base import copy_synthesis
 
-    opts = {} if n_iter is None else {"n_iter": int(n_iter)}
+    opts = {} if n_iter is None else {"n_iter": n_iter}
     if opts and not is_griffin_lim(vocoder):
         raise InputError("--iters applies only to --vocoder griffinlim")
+    src, dst = Path(wav_in), Path(wav_out)
+    if dst.suffix.lower() != ".wav":
+        raise InputError(f"{dst}: output must end in .wav")
+    if dst.exists() and src.exists() and os.path.samefile(src, dst):
+        raise InputError(f"{dst}: refusing to overwrite the input recording; choose another output file")
     voc = load_vocoder(vocoder, device=device, **opts)
+    info = audio_info(src)
+    if info["duration_s"] > MAX_VOCODE_S:
+        raise InputError(f"{src}: {info['duration_s']:.0f} s of audio is more than the {MAX_VOCODE_S} s "
+                         "that one vocode call takes; cut it into parts")
     wav, sr = read_audio(wav_in)
     t0 = time.perf_counter()
     out = copy_synthesis(voc, wav, sr)
