@@ -55,7 +55,8 @@ def test_synth_reads_stdin_and_batch_reads_jsonl(models, tmp_path):
     assert sorted(summary["done"]) == ["0002", "one"], summary
     assert json.loads((tmp_path / "b" / "0002.json").read_text())["seeds"] == [2]
     r = runner.invoke(app, ["batch", "-", "-o", str(tmp_path / "c"), "--models", str(models)], input="{oops\n")
-    assert r.exit_code == 2 and "<stdin>:1: not valid JSON" in r.output
+    assert r.exit_code == 1 and "<stdin>:1: not valid JSON" in r.output  # a failed item, not a fatal error
+    assert json.loads((tmp_path / "c" / "summary.json").read_text())["failed"][0]["where"] == "<stdin>:1"
 
 
 def _stderr_on_a_terminal(args):

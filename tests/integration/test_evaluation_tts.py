@@ -63,7 +63,12 @@ def test_evaluate_tts_cli(tmp_path):
                             str(tmp_path / "prompts.txt"), "--no-wer", "--json", "-o", str(out)])
     assert r.exit_code == 0, r.output
     s = json.loads(r.stdout)["tts-tiny"]
-    assert "tts-tiny: 1/2 prompts" in r.stderr and "tts-tiny: 2/2 prompts" in r.stderr  # progress
+    assert "prompts" not in r.stderr  # progress is for terminals only (CliRunner's stderr is not one)
+    from text2behaviour.evaluation.tts_report import evaluate_tts
+
+    shown: list[str] = []
+    evaluate_tts(tmp_path / "models", tmp_path / "prompts.txt", tmp_path / "rep2", wer=False, log=shown.append)
+    assert "tts-tiny: 1/2 prompts" in shown and "tts-tiny: 2/2 prompts" in shown  # the progress the CLI shows
     assert s["prompts"] == 2 and 0 <= s["stop_success_rate"] <= 1 and 0 <= s["monotonicity_mean"] <= 1
     assert s["breaths"] == 1 and s["fillers"] == 1 and "wer" not in s
     rep = json.loads((out / "report.json").read_text())

@@ -46,7 +46,8 @@ def _stream(gm, wav, sr, cuts, **kw):
 @pytest.mark.parametrize("sr, cuts", [(22050, [9000, 20000, 41000]), (16000, [100, 30000])])
 def test_stream_equals_offline_sampling(gm, sr, cuts):
     wav = _speechlike(3.1, sr)
-    offline = gm.sample(wav, sr, seed=5, temperature=0.8, style={"height": 0.7})[0]
+    # the stream does not smooth its output; sampling does by default
+    offline = gm.sample(wav, sr, seed=5, temperature=0.8, style={"height": 0.7}, smoothing=0)[0]
     streamed, sizes = _stream(gm, wav, sr, cuts, seed=5, temperature=0.8, style={"height": 0.7})
     assert streamed.shape == offline.shape == (round(3.1 * 20), gm.representation.dim)
     assert np.abs(streamed - offline).max() < 1e-4
@@ -66,7 +67,7 @@ def test_style_change_applies_from_the_next_frame(gm):
     ms.set_style({"height": 0.95})
     ms.add_audio(wav[32000:])
     rest = ms.generate(final=True)
-    same = gm.sample(wav, sr, seed=1, style={"height": 0.1})[0]
+    same = gm.sample(wav, sr, seed=1, style={"height": 0.1}, smoothing=0)[0]
     n = len(first)
     assert n > 5 and np.abs(first - same[:n]).max() < 1e-4  # before the change: untouched
     assert np.abs(rest[0] - same[n]).max() > 1e-3  # the very next frame follows the new style

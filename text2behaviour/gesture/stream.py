@@ -20,6 +20,7 @@ import numpy as np
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import num_frames
 from text2behaviour.gesture.control import silence_features, speech_features
+from text2behaviour.gesture.defaults import DEFAULT_TEMPERATURE
 
 __all__ = ["MotionStream"]
 
@@ -29,7 +30,7 @@ RESAMPLE_MARGIN_S = 0.05  # the resampler's filter reaches this far back from a 
 class MotionStream:
     """Incremental sampler for one motion sample (see module docstring)."""
 
-    def __init__(self, gesture, sample_rate: int, temperature: float = 1.0, seed: int = 0,
+    def __init__(self, gesture, sample_rate: int, temperature: float = DEFAULT_TEMPERATURE, seed: int = 0,
                  style: dict[str, float] | None = None, style_units: str = "quantile") -> None:
         import torch
 
