@@ -17,13 +17,16 @@ test: setup
 setup: sysdeps $(STAMP)
 
 # espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite and
-# wordnet-base, the teacher voice and text source of the demo recipe (its tests use them).
+# wordnet-base, the teacher voice and text source of the demo recipe (its tests use them), and
+# pocketsphinx-testdata, whose five LibriVox clips are the real-speech yardstick of the
+# naturalness tests and the vocoder benchmark.
 sysdeps:
 	@missing=""; \
 	command -v espeak-ng >/dev/null 2>&1 || missing="$$missing espeak-ng"; \
 	command -v ffmpeg >/dev/null 2>&1 || missing="$$missing ffmpeg"; \
 	command -v flite >/dev/null 2>&1 || missing="$$missing flite"; \
 	test -f /usr/share/wordnet/data.noun || missing="$$missing wordnet-base"; \
+	test -f /usr/share/pocketsphinx/test/data/librivox/transcription || missing="$$missing pocketsphinx-testdata"; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = "0" ]; then \
 	    echo "installing system packages:$$missing"; \
@@ -34,11 +37,15 @@ sysdeps:
 	fi
 
 # torch first, pinned to the CPU build on disk, so pip never resolves a CUDA build.
+# Distill-MOS (the naturalness measure of the eval tools) without its declared dependencies:
+# they would pull a torchaudio built for another torch, and the predictor needs none of them
+# (text2behaviour/evaluation/mos.py).
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q torch==2.13.0
 	$(PIP) install -q -e '.[dev]'
+	$(PIP) install -q --no-deps distillmos==0.9.1 xls-r-sqa==0.1.0
 	@touch $(STAMP)
 
 lint: setup

@@ -40,13 +40,16 @@ def evaluate_tts_cmd(
     vocoder: Optional[str] = typer.Option(
         None, "--vocoder", help="griffinlim | PATH (default: the folder's vocoder, else griffinlim)."),
     wer: Optional[bool] = typer.Option(None, "--wer/--no-wer", help="Pocketsphinx WER (default: when installed)."),
+    mos: Optional[bool] = typer.Option(None, "--mos/--no-mos", help="Distill-MOS naturalness (default: when installed)."),
+    references: Optional[Path] = typer.Option(
+        None, "--references", help="Folder of reference recordings (*.wav, NAME.txt transcripts) measured alike."),
     json_out: bool = typer.Option(False, "--json", help="Also print the model summaries as JSON."),
 ) -> None:
-    """Alignment health, durations, breath/filler realisation and (optional) WER over a prompt set."""
+    """Alignment health, durations, breath/filler realisation, (optional) WER and Distill-MOS over a prompt set."""
     import json
 
     from text2behaviour.evaluation.tts_report import evaluate_tts
 
-    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer)
+    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer, mos=mos, references=references)
     typer.echo(json.dumps({n: m["summary"] for n, m in r["models"].items()}, indent=2) if json_out
                else f"wrote {output / 'report.md'} ({len(r['models'])} models, {r['prompts']} prompts)")

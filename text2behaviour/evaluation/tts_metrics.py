@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["alignment_health", "duration_stats", "realisation", "level_db", "summarise"]
+__all__ = ["alignment_health", "duration_stats", "realisation", "level_db", "mos_mean", "summarise"]
 
 MIN_EVENT_S = 0.1
 
@@ -80,6 +80,13 @@ def realisation(wav: np.ndarray, sample_rate: int, tokens: list[dict]) -> dict[s
     return out
 
 
+def mos_mean(items: list[dict[str, Any]]) -> float | None:
+    """Mean of the items' Distill-MOS ("mos"), None when any item lacks one."""
+    if not items or not all("mos" in it for it in items):
+        return None
+    return float(np.mean([it["mos"] for it in items]))
+
+
 def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
     """Per-prompt results (keys alignment, durations, realisation[, hyp/ref]) -> model summary."""
     n = len(items)
@@ -102,6 +109,8 @@ def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
         "breaths": bn, "breath_rate": b / bn if bn else None,
         "fillers": fn, "filler_rate": f / fn if fn else None,
     }
+    if all("mos" in it for it in items):
+        out["mos_mean"] = mos_mean(items)
     if all("hyp" in it for it in items):
         from text2behaviour.evaluation.asr import wer
 

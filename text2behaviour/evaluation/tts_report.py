@@ -64,11 +64,15 @@ def _models(models_dir: Path) -> tuple[list[Path], Path | None]:
 
 def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike, out_dir: str | os.PathLike,
                  vocoder: str | None = None, wer: bool | None = None, plots_on: bool = True,
-                 log=None) -> dict[str, Any]:
+                 log=None, mos: bool | None = None,
+                 references: str | os.PathLike | None = None) -> dict[str, Any]:
     """Synthesise every prompt with every TTS model in models_dir (vocoder: the folder's
     vocoder artifact, else Griffin-Lim; or `vocoder` = griffinlim | PATH) and measure.
-    wer: None = when pocketsphinx is installed; True = required; False = skip."""
+    wer / mos: None = when pocketsphinx / distillmos is installed; True = required; False = skip.
+    references: a folder of recordings (*.wav, a NAME.txt beside one is its transcript for
+    WER) measured the same way, so the system's figures have a yardstick."""
     from text2behaviour.evaluation import asr
+    from text2behaviour.evaluation import mos as mos_
     from text2behaviour.tts.inference import TTS
     from text2behaviour.vocoder.load import load_vocoder
 
@@ -78,9 +82,14 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
         wer = asr.available()
     elif wer and not asr.available():
         raise InputError("--wer needs pocketsphinx: pip install 'text2behaviour[eval]'")
+    if mos is None:
+        mos = mos_.available()
+    elif mos:
+        mos_.require("--mos")
+    refs = _reference_files(Path(references)) if references is not None else []
     out = ensure_dir(out_dir)
     report: dict[str, Any] = {"prompts_file": str(prompts_file), "prompts": len(prompts), "models": {},
-                              "wer_measured": bool(wer)}
+                              "wer_measured": bool(wer), "mos_measured": bool(mos)}
     durs, files = {}, []
     for tp in tts_paths:
         tts = TTS.from_artifact(tp)
@@ -98,6 +107,8 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
                   "realisation": tm.realisation(wav, voc.sample_rate, o.tokens)}
             if wer:
                 it["ref"], it["hyp"] = text, asr.transcribe(wav, voc.sample_rate) if wav.size else ""
+            if mos:
+                it["mos"] = mos_.score(wav, voc.sample_rate)
             items.append(it)
             if i == 0 and plots_on:
                 files.append(plots.alignment_plot(o.alignment, out / f"alignment_{tp.stem}.png", f"{tp.stem}: {text[:50]}").name)
@@ -105,6 +116,8 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
                 log(f"{tp.stem}: {i + 1}/{len(prompts)}")
             durs.setdefault(tp.stem, []).extend(t["end"] - t["start"] for t in o.tokens if t["kind"] == "phone")
         report["models"][tp.stem] = {"path": str(tp), "vocoder": voc.name, "summary": tm.summarise(items), "items": items}
+    if refs:
+        report["references"] = _measure_references(refs, wer, mos)
     if plots_on:
         files.append(plots.phone_durations({k: np.array(v) for k, v in durs.items()}, out / "phone_durations.png").name)
     report["plots"] = files
@@ -113,21 +126,71 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
     return report
 
 
+def _reference_files(folder: Path) -> list[Path]:
+    if not folder.is_dir():
+        raise InputError(f"{folder}: reference folder not found")
+    wavs = sorted(folder.glob("*.wav"))
+    if not wavs:
+        raise InputError(f"{folder}: no *.wav reference recordings")
+    return wavs
+
+
+def _measure_references(wavs: list[Path], wer: bool, mos: bool) -> dict[str, Any]:
+    """Per recording: duration, Distill-MOS and (with a NAME.txt transcript) the ASR result."""
+    from text2behaviour.core.audio import read_audio
+    from text2behaviour.evaluation import asr
+    from text2behaviour.evaluation import mos as mos_
+
+    items = []
+    for p in wavs:
+        wav, sr = read_audio(p)
+        it: dict[str, Any] = {"file": p.name, "duration_s": len(wav) / sr}
+        if mos:
+            it["mos"] = mos_.score(wav, sr)
+        txt = p.with_suffix(".txt")
+        if wer and txt.is_file():
+            it["ref"], it["hyp"] = txt.read_text(encoding="utf-8").strip(), asr.transcribe(wav, sr)
+        items.append(it)
+    summary: dict[str, Any] = {"files": len(items), "mos_mean": tm.mos_mean(items)}
+    scored = [it for it in items if "hyp" in it]
+    if scored:
+        summary["wer"] = asr.wer([it["ref"] for it in scored], [it["hyp"] for it in scored])
+        summary["wer_files"] = len(scored)
+    return {"folder": str(wavs[0].parent), "summary": summary, "items": items}
+
+
 def _f(v, nd: int = 3) -> str:
     return "-" if v is None else f"{v:.{nd}f}"
 
 
 def format_tts_report(r: dict[str, Any]) -> str:
     lines = ["# TTS evaluation", "", f"{r['prompts']} prompts from `{r['prompts_file']}`.", "",
-             "| model | vocoder | stop success | monotonicity | coverage | mean dur (s) | phones/s | breaths realised | fillers realised | WER |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| model | vocoder | stop success | monotonicity | coverage | mean dur (s) | phones/s | breaths realised | fillers realised | WER | Distill-MOS |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for n, m in r["models"].items():
         s = m["summary"]
         lines.append(f"| {n} | {m['vocoder']} | {_f(s['stop_success_rate'])} | {_f(s['monotonicity_mean'])} | "
                      f"{_f(s['coverage_mean'])} | {_f(s['duration_s_mean'], 2)} | {_f(s['phones_per_s_mean'], 1)} | "
-                     f"{_f(s['breath_rate'])} ({s['breaths']}) | {_f(s['filler_rate'])} ({s['fillers']}) | {_f(s.get('wer'))} |")
+                     f"{_f(s['breath_rate'])} ({s['breaths']}) | {_f(s['filler_rate'])} ({s['fillers']}) | {_f(s.get('wer'))} | {_f(s.get('mos_mean'), 2)} |")
     if not r["wer_measured"]:
         lines += ["", "WER not measured (pocketsphinx not installed: pip install 'text2behaviour[eval]')."]
+    if not r.get("mos_measured"):
+        from text2behaviour.evaluation.mos import INSTALL
+
+        lines += ["", f"Distill-MOS not measured (distillmos not installed: {INSTALL})."]
+    if r.get("models") and r.get("mos_measured"):
+        lines += ["", "## Distill-MOS per prompt", "", "| model | prompt | Distill-MOS |", "|---|---|---|"]
+        lines += [f"| {n} | {it['text'][:60]} | {it['mos']:.2f} |"
+                  for n, m in r["models"].items() for it in m["items"]]
+    if r.get("references"):
+        ref = r["references"]
+        s = ref["summary"]
+        lines += ["", f"## Reference recordings (`{ref['folder']}`)", "",
+                  f"{s['files']} files, mean Distill-MOS {_f(s['mos_mean'], 2)}, "
+                  f"WER {_f(s.get('wer'))} ({s.get('wer_files', 0)} with transcripts).", "",
+                  "| file | duration (s) | Distill-MOS | ASR |", "|---|---|---|---|"]
+        lines += [f"| {it['file']} | {it['duration_s']:.2f} | {_f(it.get('mos'), 2)} | {it.get('hyp', '-')} |"
+                  for it in ref["items"]]
     if r.get("plots"):
         lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in r["plots"]]
     return "\n".join(lines) + "\n"
