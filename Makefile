@@ -16,8 +16,9 @@ test: setup
 
 setup: sysdeps $(STAMP)
 
-# espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite and
-# wordnet-base, the teacher voice and text source of the demo recipe (its tests use them), and
+# espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite,
+# festival + festvox-us-slt-hts (the demo recipe's teacher voice: docs/DECISIONS.md) and
+# wordnet-base (its text source); the recipe's tests use them; and
 # pocketsphinx-testdata, whose five LibriVox clips are the real-speech yardstick of the
 # naturalness tests and the vocoder benchmark.
 sysdeps:
@@ -25,6 +26,8 @@ sysdeps:
 	command -v espeak-ng >/dev/null 2>&1 || missing="$$missing espeak-ng"; \
 	command -v ffmpeg >/dev/null 2>&1 || missing="$$missing ffmpeg"; \
 	command -v flite >/dev/null 2>&1 || missing="$$missing flite"; \
+	command -v festival >/dev/null 2>&1 || missing="$$missing festival"; \
+	test -d /usr/share/festival/voices/us/cmu_us_slt_arctic_hts || missing="$$missing festvox-us-slt-hts"; \
 	test -f /usr/share/wordnet/data.noun || missing="$$missing wordnet-base"; \
 	test -f /usr/share/pocketsphinx/test/data/librivox/transcription || missing="$$missing pocketsphinx-testdata"; \
 	if [ -n "$$missing" ]; then \

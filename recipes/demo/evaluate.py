@@ -81,25 +81,44 @@ def stop_test(s: Synthesizer, texts: list[str]) -> dict:
             "seconds_per_char_min_max": [min(rate), max(rate)], "longest_phone_s": longest_phone}
 
 
-def wer_test(s: Synthesizer, heldout: list[str]) -> dict:
-    from teachers import DEFAULT_TEACHER, Teacher
+def corpus_teacher(data: str) -> str:
+    """The teacher that spoke the training corpus (its corpus.json), else the recipe default."""
+    import json
 
+    from teachers import DEFAULT_TEACHER
+
+    path = os.path.join(data, "speech", "corpus.json")
+    if os.path.isfile(path):
+        with open(path, encoding="utf-8") as f:
+            return json.load(f).get("teacher", DEFAULT_TEACHER)
+    return DEFAULT_TEACHER
+
+
+def wer_test(s: Synthesizer, heldout: list[str], teacher: str) -> dict:
+    """WER (pocketsphinx) and, with distillmos installed, Distill-MOS of our speech, of the
+    teacher's and of the teacher's through our MelSpec and vocoder (the ceiling the TTS can reach)."""
+    from teachers import Teacher
+
+    from text2behaviour.evaluation import mos
     from text2behaviour.evaluation.asr import norm_words, transcribe, wer
-
-    hyps, refs = [], []
-    for sent in heldout:
-        sp = s.speak(sent)
-        hyps.append(transcribe(sp.wav, sp.sample_rate))
-        refs.append(" ".join(norm_words(sent)))
     from text2behaviour.vocoder.base import copy_synthesis
 
-    audio = Teacher(DEFAULT_TEACHER).synth(list(heldout))
-    tea = [transcribe(w, sr) for w, sr in audio]
-    # the teacher's audio through our MelSpec and vocoder: the ceiling the TTS can reach
-    tea_voc = [transcribe(copy_synthesis(s.vocoder, w, sr), s.vocoder.sample_rate) for w, sr in audio]
-    return {"sentences": len(heldout), "words": sum(len(r.split()) for r in refs),
-            "wer_ours": wer(refs, hyps), "wer_teacher": wer(refs, tea), "wer_teacher_vocoded": wer(refs, tea_voc),
-            "examples": list(zip(refs[:3], hyps[:3], strict=True))}
+    ours, hyps, refs = [], [], []
+    for sent in heldout:
+        sp = s.speak(sent)
+        ours.append((sp.wav, sp.sample_rate))
+        hyps.append(transcribe(sp.wav, sp.sample_rate))
+        refs.append(" ".join(norm_words(sent)))
+    audio = Teacher(teacher).synth(list(heldout))
+    voc = [(copy_synthesis(s.vocoder, w, sr), s.vocoder.sample_rate) for w, sr in audio]
+    out = {"sentences": len(heldout), "words": sum(len(r.split()) for r in refs), "teacher": teacher,
+           "wer_ours": wer(refs, hyps), "wer_teacher": wer(refs, [transcribe(w, sr) for w, sr in audio]),
+           "wer_teacher_vocoded": wer(refs, [transcribe(w, sr) for w, sr in voc]),
+           "examples": list(zip(refs[:3], hyps[:3], strict=True))}
+    if mos.available():
+        for key, items in (("mos_ours", ours), ("mos_teacher", audio), ("mos_teacher_vocoded", voc)):
+            out[key] = float(np.mean(mos.score_many(items)))
+    return out
 
 
 def _span(sp, tok: dict) -> np.ndarray:
@@ -176,7 +195,7 @@ def main() -> None:
         figures["stop"] = stop_test(s, texts)
         print("stop", figures["stop"], flush=True)
     if "wer" not in a.skip:
-        figures["intelligibility"] = wer_test(s, split_sentences(0)[1][: a.wer])
+        figures["intelligibility"] = wer_test(s, split_sentences(0)[1][: a.wer], corpus_teacher(a.data))
         print("wer", figures["intelligibility"], flush=True)
     if "breath" not in a.skip:
         figures["breath_filler"] = breath_filler_test(s, [t for t in texts if "[breath]" in t][:30])

@@ -1,9 +1,10 @@
 """Render planned spontaneous utterances to audio with the teacher.
 
-Each words/filler event is synthesised as its own chunk (fillers slowed down, so "uh"
-becomes a lengthened hesitation), trimmed of its edge silence, resampled to 22050 Hz and
-placed on a timeline with breaths (inhalation noise) and pauses (silence). The time span
-of every breath, filler, pause and phrase is known exactly from the placement.
+Each words/filler event is synthesised as its own chunk, trimmed of its edge silence,
+resampled to 22050 Hz and placed on a timeline with breaths (inhalation noise) and pauses
+(silence). The time span of every breath, filler, pause and phrase is known exactly from the
+placement. A filler gets a realistic length drawn from FILLER_S: the teacher speaks it once at
+its normal rate (filler_base_s) and then at the stretch that gives the drawn length.
 """
 
 from __future__ import annotations
@@ -16,6 +17,11 @@ from teachers import Teacher
 SR = 22050
 TARGET_DBFS = -20.0  # active-speech RMS after normalisation
 MAX_S, MIN_S = 12.0, 1.0
+# Filler lengths (s): in conversational English "uh" and "um" last roughly 0.2-0.7 s, "um"
+# longer than "uh" (its nasal coda); a teacher's bare "uh" is much longer at its normal rate.
+FILLER_S = {"uh": (0.2, 0.5), "um": (0.3, 0.7)}
+STRETCH_RANGE = (0.3, 3.0)
+_BASE_S: dict[str, dict[str, tuple[float, float]]] = {}
 
 
 def _trim(x: np.ndarray, sr: int, floor_db: float = 40.0) -> np.ndarray:
@@ -38,23 +44,53 @@ def _trim(x: np.ndarray, sr: int, floor_db: float = 40.0) -> np.ndarray:
     return y
 
 
-def synth_chunks(plans: list[Plan], teacher: Teacher, seed: int) -> list[list[np.ndarray]]:
-    """For each plan, one 22050 Hz trimmed waveform per words/filler event (others: empty)."""
+def _to_chunk(wav: np.ndarray, sr: int) -> np.ndarray:
     import soxr
 
+    y = soxr.resample(wav, sr, SR) if sr != SR else wav
+    return _trim(np.asarray(y, np.float32), SR)
+
+
+def filler_base_s(teacher: Teacher) -> dict[str, tuple[float, float]]:
+    """Per filler token, for this teacher (measured once): (trimmed length at stretch 1,
+    exponent k of length ~ stretch^k from a second rendering at stretch 2; engines differ)."""
+    if teacher.name not in _BASE_S:
+        toks = sorted(FILLER_S)
+        w = teacher.synth(toks + toks, [1.0] * len(toks) + [2.0] * len(toks))
+        n = [len(_to_chunk(x, sr)) / SR for x, sr in w]
+        _BASE_S[teacher.name] = {t: (n[i], float(np.clip(np.log2(max(n[i + len(toks)], 1e-3) / max(n[i], 1e-3)), 0.2, 3.0)))
+                                 for i, t in enumerate(toks)}
+    return _BASE_S[teacher.name]
+
+
+def filler_stretch(token: str, target_s: float, base: dict[str, tuple[float, float]]) -> float:
+    """The teacher stretch that makes `token` last about target_s."""
+    length, k = base[token]
+    lo, hi = STRETCH_RANGE
+    return float(np.clip((target_s / max(length, 1e-3)) ** (1.0 / k), lo, hi))
+
+
+def synth_chunks(plans: list[Plan], teacher: Teacher, seed: int) -> list[list[np.ndarray]]:
+    """For each plan, one 22050 Hz trimmed waveform per words/filler event (others: empty)."""
     phrases, stretch, where = [], [], []
+    base = filler_base_s(teacher) if any(e.kind == "filler" for p in plans for e in p.events) else {}
     for p_i, plan in enumerate(plans):
         rng = np.random.default_rng([seed, int(plan.uid.rsplit("_", 1)[-1]), 1])
         rate = float(rng.uniform(0.95, 1.1))  # per-utterance speaking-rate jitter
         for e_i, ev in enumerate(plan.events):
-            if ev.kind in ("words", "filler"):
-                phrases.append(ev.text.rstrip(",").lower() if ev.kind == "filler" else ev.text)
-                stretch.append(float(rng.uniform(1.6, 2.4)) if ev.kind == "filler" else rate)
-                where.append((p_i, e_i))
+            if ev.kind == "words":
+                phrases.append(ev.text)
+                stretch.append(rate)
+            elif ev.kind == "filler":
+                tok = ev.text.rstrip(",").lower()
+                phrases.append(tok)
+                stretch.append(filler_stretch(tok, float(rng.uniform(*FILLER_S[tok])), base))
+            else:
+                continue
+            where.append((p_i, e_i))
     out = [[np.zeros(0, np.float32) for _ in plan.events] for plan in plans]
     for (p_i, e_i), (wav, sr) in zip(where, teacher.synth(phrases, stretch), strict=True):
-        y = soxr.resample(wav, sr, SR) if sr != SR else wav
-        out[p_i][e_i] = _trim(np.asarray(y, np.float32), SR)
+        out[p_i][e_i] = _to_chunk(wav, sr)
     return out
 
 

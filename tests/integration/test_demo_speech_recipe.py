@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -17,9 +16,12 @@ import soundfile as sf
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "recipes" / "demo" / "make_speech.py"
 
+sys.path.insert(0, str(ROOT / "recipes" / "demo"))
+from render import FILLER_S, filler_stretch  # noqa: E402
+from teachers import DEFAULT_TEACHER, missing  # noqa: E402
+
 pytestmark = [
-    pytest.mark.skipif(shutil.which("flite") is None,
-                       reason="teacher flite not installed: apt-get update && apt-get install -y flite"),
+    pytest.mark.skipif(missing(DEFAULT_TEACHER) is not None, reason=str(missing(DEFAULT_TEACHER))),
     pytest.mark.skipif(not os.path.exists("/usr/share/wordnet/data.noun"),
                        reason="text source missing: apt-get update && apt-get install -y wordnet-base"),
 ]
@@ -72,6 +74,21 @@ def test_fillers_and_breaths_present(corpus: Path) -> None:
     fillers = [e for a in anns for e in a["events"] if e["type"] == "filler"]
     assert fillers and all(re.search(rf"\b{e['token']}\b", a["text"]) for a in anns for e in a["events"]
                            if e["type"] == "filler")
+
+
+def test_filler_durations_realistic(corpus: Path) -> None:
+    fillers = [e for line in (corpus / "annotations.jsonl").read_text().splitlines()
+               for e in json.loads(line)["events"] if e["type"] == "filler"]
+    assert fillers
+    for e in fillers:  # drawn from FILLER_S, realised within ~0.1 s of it by the teacher
+        lo, hi = FILLER_S[e["token"]]
+        assert lo - 0.08 <= e["end"] - e["start"] <= hi + 0.15, e
+
+
+def test_filler_stretch_inverts_the_teacher_length_law() -> None:
+    assert filler_stretch("uh", 0.45, {"uh": (0.3, 1.0)}) == pytest.approx(1.5)
+    assert filler_stretch("uh", 0.45, {"uh": (0.3, 2.0)}) == pytest.approx(1.5 ** 0.5)
+    assert filler_stretch("um", 0.2, {"um": (1.2, 1.0)}) == pytest.approx(0.3)  # clamped
 
 
 def test_breath_energy_between_silence_and_speech(corpus: Path) -> None:

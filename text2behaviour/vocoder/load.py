@@ -14,13 +14,14 @@ from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.vocoder.base import Vocoder
 from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
+from text2behaviour.vocoder.vocos import VocosConfig, VocosGenerator
 
 __all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path"]
 
 class HiFiGANVocoder(Vocoder):
-    """A trained HiFi-GAN generator (weight norm already folded) with its MelSpec."""
+    """A trained neural generator, HiFi-GAN (weight norm already folded) or Vocos, with its MelSpec."""
 
-    def __init__(self, generator: HiFiGANGenerator, melspec: MelSpec, name: str = "hifigan",
+    def __init__(self, generator: HiFiGANGenerator | VocosGenerator, melspec: MelSpec, name: str = "hifigan",
                  device: str = "cpu", meta: dict[str, Any] | None = None) -> None:
         if generator.config.hop_length != melspec.hop_length or generator.config.n_mels != melspec.n_mels:
             raise ArtifactError(
@@ -49,14 +50,14 @@ class HiFiGANVocoder(Vocoder):
         art = load_artifact(path, kind="vocoder")
         art.require("melspec")
         arch = art.meta.get("architecture", "hifigan")
-        if arch != "hifigan":
+        if arch not in ("hifigan", "vocos"):
             raise ArtifactError(f"{path}: unknown vocoder architecture {arch!r}")
         try:
-            gcfg = HiFiGANConfig(**art.config)
+            gcfg = VocosConfig(**art.config) if arch == "vocos" else HiFiGANConfig(**art.config)
             spec = MelSpec.from_dict(art.meta["melspec"])
         except (TypeError, ValueError, InputError) as e:
             raise ArtifactError(f"{path}: bad vocoder config or melspec in metadata ({e})") from e
-        g = HiFiGANGenerator(gcfg, weight_norm=False)
+        g = VocosGenerator(gcfg) if arch == "vocos" else HiFiGANGenerator(gcfg, weight_norm=False)
         try:
             g.load_state_dict(art.tensors)
         except RuntimeError as e:

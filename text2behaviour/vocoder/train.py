@@ -39,6 +39,7 @@ from text2behaviour.vocoder.losses import (
     generator_adversarial_loss,
     mel_l1_loss,
 )
+from text2behaviour.vocoder.vocos import VocosConfig, VocosGenerator
 
 __all__ = ["VocoderTrainConfig", "VocoderTask", "load_train_config", "train_vocoder", "export_checkpoint"]
 
@@ -54,8 +55,9 @@ def _gan_train() -> TrainConfig:
 @dataclass
 class VocoderTrainConfig:
     name: str = "hifigan-v1"
+    architecture: str = "hifigan"  # hifigan | vocos (ConvNeXt at the frame rate + ISTFT head: vocos.py)
     preset: str = "v1"  # v1 | v2 | v3: generator shape, refined by `generator`
-    generator: dict[str, Any] = field(default_factory=dict)  # HiFiGANConfig fields over the preset
+    generator: dict[str, Any] = field(default_factory=dict)  # HiFiGANConfig (or VocosConfig) fields over the preset
     melspec: dict[str, Any] = field(default_factory=dict)  # MelSpec fields over the default
     data_mode: str = "auto"  # auto | wav | pairs (teacher-forced TTS mels)
     segment_size: int = 8192
@@ -99,9 +101,7 @@ def _merge(base: dict, over: dict) -> dict:
 def load_train_config(path: str | os.PathLike | None = None, overrides: list[str] | None = None,
                       quick: bool = False) -> VocoderTrainConfig:
     """Defaults < quick-mode defaults < TOML/JSON file < `--set` overrides (nested keys merge)."""
-    data = to_dict(VocoderTrainConfig())
-    if quick:
-        data = _merge(data, QUICK_DEFAULTS)
+    file_data: dict = {}
     if path is not None:
         p = Path(path)
         if not p.is_file():
@@ -111,11 +111,41 @@ def load_train_config(path: str | os.PathLike | None = None, overrides: list[str
             file_data = json.loads(raw) if p.suffix == ".json" else tomllib.loads(raw)
         except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
             raise ConfigError(f"{p}: cannot parse config ({e})") from e
-        data = _merge(data, file_data)
-    return from_dict(VocoderTrainConfig, _merge(data, parse_overrides(overrides)))
+    over = parse_overrides(overrides)
+    data = to_dict(VocoderTrainConfig())
+    if quick:
+        arch = over.get("architecture", file_data.get("architecture", "hifigan"))
+        # the quick generator shape is HiFi-GAN's; a quick Vocos keeps its own (small) defaults
+        data = _merge(data, QUICK_DEFAULTS if arch == "hifigan" else
+                      {k: v for k, v in QUICK_DEFAULTS.items() if k not in ("generator", "preset", "name")})
+    return from_dict(VocoderTrainConfig, _merge(_merge(data, file_data), over))
 
 
-def resolve_generator(cfg: VocoderTrainConfig, spec: MelSpec) -> HiFiGANConfig:
+ARCHITECTURES = ("hifigan", "vocos")
+
+
+def generator_for(arch: str, gcfg) -> HiFiGANGenerator | VocosGenerator:
+    return VocosGenerator(gcfg) if arch == "vocos" else HiFiGANGenerator(gcfg)
+
+
+def config_for(arch: str, d: dict) -> HiFiGANConfig | VocosConfig:
+    if arch not in ARCHITECTURES:
+        raise ConfigError(f"architecture must be one of {', '.join(ARCHITECTURES)}, got {arch!r}")
+    return VocosConfig(**d) if arch == "vocos" else HiFiGANConfig(**d)
+
+
+def resolve_generator(cfg: VocoderTrainConfig, spec: MelSpec) -> HiFiGANConfig | VocosConfig:
+    if cfg.architecture == "vocos":
+        try:  # the STFT frame of the head follows the MelSpec unless the config says otherwise
+            gcfg = from_dict(VocosConfig, {"n_mels": spec.n_mels, "n_fft": spec.n_fft, "hop": spec.hop_length,
+                                           "win_length": spec.win_length, **cfg.generator})
+        except (ValueError, TypeError) as e:
+            raise ConfigError(f"generator: {e}") from e
+        if gcfg.hop != spec.hop_length or gcfg.n_mels != spec.n_mels:
+            raise ConfigError(f"generator hop {gcfg.hop} / n_mels {gcfg.n_mels} differ from the melspec's "
+                              f"{spec.hop_length} / {spec.n_mels}")
+        return gcfg
+    config_for(cfg.architecture, {})  # unknown architecture -> ConfigError
     try:
         base = HiFiGANConfig.preset(cfg.preset)
         gcfg = from_dict(HiFiGANConfig, {**base.to_dict(), "n_mels": spec.n_mels, **cfg.generator})
@@ -134,7 +164,7 @@ def _melspec(cfg: VocoderTrainConfig) -> MelSpec:
 
 
 class VocoderTask(TrainTask):
-    """HiFi-GAN generator (+ discriminators unless quick) trained on random segments."""
+    """HiFi-GAN or Vocos generator (+ discriminators unless quick) trained on random segments."""
 
     kind = "vocoder"
     manual_optimization = True
@@ -144,18 +174,20 @@ class VocoderTask(TrainTask):
         self.cfg = cfg
         self.spec = _melspec(cfg)
         init = _read_init(cfg.init_from) if cfg.init_from else None
+        self.arch = cfg.architecture
         if init is not None:
             src_spec = MelSpec.from_dict(init["melspec"])
             if cfg.melspec:
                 src_spec.check_compatible(self.spec, cfg.init_from, "this run's melspec")
             self.spec = src_spec
-            self.gcfg = HiFiGANConfig(**init["config"])
+            self.arch = init["architecture"]
+            self.gcfg = config_for(self.arch, init["config"])
         else:
             self.gcfg = resolve_generator(cfg, self.spec)
         cache = Path(run_dir) / "audio-cache" if cfg.cache else None
         self.data, self.valid = open_dataset(data_dir, self.spec, cfg.segment_size, cfg.data_mode, cache,
                                              cfg.valid_files)
-        self.modules["generator"] = HiFiGANGenerator(self.gcfg)
+        self.modules["generator"] = generator_for(self.arch, self.gcfg)
         if not cfg.quick:
             self.modules["mpd"] = MultiPeriodDiscriminator(cfg.mpd_periods, cfg.mpd_width)
             self.modules["msd"] = MultiScaleDiscriminator(cfg.msd_scales, cfg.msd_width)
@@ -166,7 +198,7 @@ class VocoderTask(TrainTask):
     # ------------------------------------------------------------------ init_from
     def _load_init(self, init: dict) -> None:
         g = self.modules["generator"]
-        if init["weight_norm"]:
+        if init["weight_norm"] or self.arch == "vocos":
             g.load_state_dict(init["modules"]["generator"])
         else:  # an exported artifact: folded weights; re-derive weight norm from them
             g.remove_weight_norm()
@@ -239,7 +271,7 @@ class VocoderTask(TrainTask):
 
     def checkpoint_meta(self) -> dict[str, Any]:
         return {
-            "architecture": "hifigan",
+            "architecture": self.arch,
             "config": self.gcfg.to_dict(),
             "melspec": self.spec.to_dict(),
             "name": self.cfg.name,
@@ -256,12 +288,13 @@ def _read_init(path: str) -> dict:
         art = load_artifact(p, kind="vocoder")
         art.require("melspec")
         return {"config": art.config, "melspec": art.meta["melspec"], "weight_norm": False,
-                "modules": {"generator": art.tensors}}
+                "architecture": art.meta.get("architecture", "hifigan"), "modules": {"generator": art.tensors}}
     state = load_checkpoint(p)
     if state.get("kind") != "vocoder":
         raise ArtifactError(f"{p}: init_from needs a vocoder checkpoint, got kind {state.get('kind')!r}")
     meta = json.loads(state["meta"])
-    return {"config": meta["config"], "melspec": meta["melspec"], "weight_norm": True, "modules": state["modules"]}
+    return {"config": meta["config"], "melspec": meta["melspec"], "weight_norm": True,
+            "architecture": meta.get("architecture", "hifigan"), "modules": state["modules"]}
 
 
 def train_vocoder(
@@ -283,18 +316,19 @@ def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     """Training checkpoint -> generator-only artifact (kind "vocoder", weight norm removed)."""
     try:
         meta = json.loads(state["meta"])
-        gcfg = HiFiGANConfig(**meta["config"])
+        arch = meta.get("architecture", "hifigan")
+        gcfg = config_for(arch, meta["config"])
         spec = MelSpec.from_dict(meta["melspec"])
         weights = state["modules"]["generator"]
-    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as e:
+    except (KeyError, TypeError, ValueError, ConfigError, json.JSONDecodeError) as e:
         raise ArtifactError(f"vocoder checkpoint lacks generator weights or metadata ({e})") from e
     if gcfg.hop_length != spec.hop_length:
         raise IncompatibleError(f"generator hop {gcfg.hop_length} != melspec hop {spec.hop_length}")
-    g = HiFiGANGenerator(gcfg, weight_norm=True)
+    g = VocosGenerator(gcfg) if arch == "vocos" else HiFiGANGenerator(gcfg, weight_norm=True)
     g.load_state_dict(weights)
     g.remove_weight_norm()
     return save_artifact(
         out, dict(g.state_dict()), kind="vocoder", config=dataclasses.asdict(gcfg),
-        melspec=spec.to_dict(), name=meta.get("name", "hifigan"), architecture="hifigan",
+        melspec=spec.to_dict(), name=meta.get("name", arch), architecture=arch,
         quick=bool(meta.get("quick", False)), train_step=int(state.get("step", 0)),
     )
