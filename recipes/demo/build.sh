@@ -4,7 +4,9 @@
 # Every stage is resumable: rerun the same command after any interruption.
 #
 #   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-gesture export evaluate
-#                                               (and train-tts-attention: the previous default TTS, for comparison)
+#                                               (and train-tts-attention: the previous default TTS, for comparison;
+#                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours)
+#   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
 #   TTS_STEPS=20000 GESTURE_STEPS=8000 bash recipes/demo/build.sh train-tts
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -18,9 +20,13 @@ TTS_STEPS=${TTS_STEPS:-7000}  # the shipped model's step
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
 ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
 GESTURE_STEPS=${GESTURE_STEPS:-8000}
+VOCODER_STEPS=${VOCODER_STEPS:-400000}
+TEACHER=${TEACHER:-}   # empty: the recipe default (teachers.DEFAULT_TEACHER)
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 
-stage_speech()  { $PY recipes/demo/make_speech.py --out "$DATA/speech" --hours "$HOURS" --seed 0 --jobs 1; }
+stage_speech()  {
+  $PY recipes/demo/make_speech.py --out "$DATA/speech" --hours "$HOURS" --seed 0 --jobs 1 ${TEACHER:+--teacher "$TEACHER"}
+}
 stage_motion()  { $PY recipes/demo/make_motion.py --speech "$DATA/speech" --out "$DATA/gesture" --fps 20 --seed 0; }
 stage_prepare() {
   [ -f "$DATA/tts-prep/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$DATA/tts-prep"
@@ -51,6 +57,13 @@ stage_train_gesture() {
   OMP_NUM_THREADS=$THREADS $T2B train gesture --config recipes/demo/gesture.toml --data "$DATA/gesture-prep" \
     --run "$RUNS/gesture" --set train.max_steps="$GESTURE_STEPS" --set train.num_threads="$THREADS"
 }
+# The neural vocoder on the teacher corpus (recipes/demo/vocoder.toml): long; resumes exactly.
+stage_train_vocoder() {
+  OMP_NUM_THREADS=$THREADS $T2B train vocoder --config recipes/demo/vocoder.toml --data "$DATA/speech/wavs" \
+    --run "$RUNS/vocoder" --set train.max_steps="$VOCODER_STEPS" --set train.num_threads="$THREADS"
+}
+# Not part of the default stages: it ships only if it beats Griffin-Lim (docs/vocoder.md).
+stage_export_vocoder() { mkdir -p "$MODELS"; $T2B export "$RUNS/vocoder" -o "$MODELS/vocoder-demo.safetensors"; }
 stage_export() {
   mkdir -p "$MODELS"
   $T2B export "$RUNS/tts-durations" -o "$MODELS/tts-demo.safetensors"

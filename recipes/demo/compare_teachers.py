@@ -96,7 +96,9 @@ def main() -> None:
     ap.add_argument("--sentences", default=os.path.join(HERE, "everyday.txt"))
     ap.add_argument("--teachers", default=",".join(TEACHERS))
     ap.add_argument("--models", default=None, help="models folder for the `t2b tts` row (default: shipped)")
-    ap.add_argument("--no-ours", action="store_true", help="skip the `t2b tts` row")
+    ap.add_argument("--resynth", default="flite-rms,festival-slt-hts,rhvoice-bdl,piper-joe",
+                    help="teachers also measured through our MelSpec + Griffin-Lim ('all' for every one)")
+    ap.add_argument("--no-ours", action="store_true", help="skip the `t2b tts` and LibriVox rows")
     ap.add_argument("--json", default=None, help="write all rows here")
     ap.add_argument("--wavs", default=None, help="write the first 3 clips of every row here, for listening")
     args = ap.parse_args()
@@ -122,7 +124,7 @@ def main() -> None:
         t0 = time.perf_counter()
         audio = Teacher(name).synth(sents)
         dt = time.perf_counter() - t0
-        row = measure(name, audio, sents, gl, args.wavs)
+        row = measure(name, audio, sents, gl, args.wavs, resynth=args.resynth == "all" or name in args.resynth.split(","))
         row["synth_rtf"] = dt / row["audio_s"]
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -134,7 +136,7 @@ def main() -> None:
         row["note"] = "recipes/demo: trained on flite-rms speech of WordNet sentences"
         rows.append(row)
         print(json.dumps(row), flush=True)
-    clips = mos.librivox_clips()
+    clips = [] if args.no_ours else mos.librivox_clips()
     if clips:
         audio = [read_audio(p) for p, _ in clips]
         row = measure("LibriVox (real read speech)", audio, None, gl, args.wavs)

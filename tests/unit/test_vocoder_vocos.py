@@ -103,3 +103,18 @@ def test_gan_resume_is_exact_and_export_loads(tmp_path):
     mel = torch.randn(1, 20, 10)
     with torch.no_grad():
         assert torch.equal(voc(mel), g.eval()(mel).squeeze(1).clamp(-1, 1))
+
+
+def test_recipe_config_builds_for_the_shared_melspec():
+    from pathlib import Path
+
+    from text2behaviour.core.features import MelSpec
+    from text2behaviour.vocoder.train import resolve_generator
+
+    path = Path(__file__).resolve().parents[2] / "recipes" / "demo" / "vocoder.toml"
+    cfg = load_train_config(path)
+    assert cfg.architecture == "vocos" and not cfg.quick and cfg.train.ckpt_every <= 1000
+    gcfg = resolve_generator(cfg, MelSpec())
+    assert (gcfg.n_fft, gcfg.hop, gcfg.n_mels, gcfg.dim, gcfg.layers) == (1024, 256, 80, 384, 8)
+    with torch.no_grad():
+        assert VocosGenerator(gcfg)(torch.zeros(1, 80, 3)).shape == (1, 1, 768)
