@@ -9,10 +9,10 @@ import pytest
 from typer.testing import CliRunner
 
 from text2behaviour.cli import app
+from text2behaviour.core.artifacts import SHIPPED_MODELS as SHIPPED
 from text2behaviour.core.audio import read_audio, resample
 from text2behaviour.core.errors import DependencyError
 from text2behaviour.evaluation import mos
-from text2behaviour.pipeline.registry import PACKAGE_MODELS as SHIPPED
 
 CLIPS = mos.librivox_clips()
 
