@@ -14,6 +14,7 @@ Griffin-Lim at 16, 32 (the default) and 100 iterations; any vocoder artifact pas
 
     nice -n 10 env OMP_NUM_THREADS=1 .venv/bin/python benchmarks/vocoder_quality.py \
         [--teachers flite-rms,festival-slt-hts] [--vocoder runs/vocoder.safetensors ...] [--json out.json]
+    ... benchmarks/vocoder_quality.py --speed 3     # RTF: Griffin-Lim vs the recipe Vocos shape
 """
 
 from __future__ import annotations
@@ -68,6 +69,27 @@ def run(voc, wavs: list[np.ndarray], repeats: int) -> tuple[list[np.ndarray], fl
     return outs, best / (sum(len(w) for w in wavs) / spec.sample_rate)
 
 
+def speed(wavs: list[np.ndarray], spec: MelSpec, rounds: int) -> None:
+    """RTF of Griffin-Lim (32 it) and of an untrained Vocos generator (recipes/demo/vocoder.toml's
+    shape; speed does not depend on the weights), interleaved round by round on a shared machine."""
+    from text2behaviour.vocoder.load import HiFiGANVocoder
+    from text2behaviour.vocoder.train import load_train_config, resolve_generator
+    from text2behaviour.vocoder.vocos import VocosGenerator
+
+    cfg = load_train_config(os.path.join(ROOT, "recipes", "demo", "vocoder.toml"))
+    torch.manual_seed(0)
+    g = VocosGenerator(resolve_generator(cfg, spec))
+    vocs = {"Griffin-Lim 32 it": load_vocoder("griffinlim"),
+            f"Vocos {sum(p.numel() for p in g.parameters()) / 1e6:.1f} M (untrained)": HiFiGANVocoder(g, spec, "vocos")}
+    best = {k: float("inf") for k in vocs}
+    for _ in range(rounds):
+        for k, v in vocs.items():
+            best[k] = min(best[k], run(v, wavs, 1)[1])
+    print("| vocoder | RTF (best of rounds) | relative to Griffin-Lim |\n|---|---|---|")
+    for k, r in best.items():
+        print(f"| {k} | {r:.4f} | {r / best['Griffin-Lim 32 it']:.2f} |")
+
+
 def main() -> None:
     from teachers import DEFAULT_TEACHER
 
@@ -78,8 +100,14 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--speed", type=int, default=0, metavar="ROUNDS",
+                    help="only time Griffin-Lim vs an untrained Vocos on the LibriVox clips, interleaved")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    if args.speed:
+        spec = MelSpec()
+        speed([read_audio(p, spec.sample_rate)[0] for p, _ in mos.librivox_clips()], spec, args.speed)
+        return
     mos.require("vocoder_quality.py")
     spec = MelSpec()
     vocs = [(f"Griffin-Lim {n} it" + (" (default)" if n == 32 else ""), load_vocoder("griffinlim", n_iter=n))

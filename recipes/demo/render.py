@@ -4,7 +4,8 @@ Each words/filler event is synthesised as its own chunk, trimmed of its edge sil
 resampled to 22050 Hz and placed on a timeline with breaths (inhalation noise) and pauses
 (silence). The time span of every breath, filler, pause and phrase is known exactly from the
 placement. A filler gets a realistic length drawn from FILLER_S: the teacher speaks it once at
-its normal rate (filler_base_s) and then at the stretch that gives the drawn length.
+its normal rate (filler_base_s) and then at the stretch that gives the drawn length. Chunks are
+level-matched within an utterance (level_match) before placement.
 """
 
 from __future__ import annotations
@@ -98,9 +99,25 @@ def _sentence_ends(events: list[Event]) -> list[int]:
     return [i for i, e in enumerate(events) if e.kind == "words" and e.text.endswith((".", "?", "!"))]
 
 
+def level_match(events: list[Event], chunks: list[np.ndarray], max_db: float = 6.0) -> list[np.ndarray]:
+    """Bring every words/filler chunk to the median RMS of the utterance's word chunks (gain
+    limited to +-max_db). Teachers speak one-word chunks and bare fillers at levels of their own
+    (festival's HTS voice: "uh" 6 dB above a sentence), which would jump at every join."""
+    rms = {i: float(np.sqrt(np.mean(c.astype(np.float64) ** 2))) for i, (e, c) in enumerate(zip(events, chunks, strict=False))
+           if e.kind in ("words", "filler") and len(c)}
+    words = [r for i, r in rms.items() if events[i].kind == "words" and r > 0]
+    if not words:
+        return chunks
+    ref = float(np.median(words))
+    lim = 10 ** (max_db / 20)
+    return [c * np.float32(np.clip(ref / rms[i], 1 / lim, lim)) if rms.get(i, 0) > 0 else c
+            for i, c in enumerate(chunks)]
+
+
 def assemble(plan: Plan, chunks: list[np.ndarray], seed: int) -> tuple[np.ndarray, dict]:
     """Timeline for one utterance -> (float32 wav at 22050 Hz, annotation dict)."""
     events = list(plan.events)
+    chunks = level_match(events, chunks)
     while True:
         wav, ann = _place(plan.uid, events, chunks, seed)
         ends = _sentence_ends(events)

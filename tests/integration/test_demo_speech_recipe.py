@@ -17,7 +17,8 @@ ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "recipes" / "demo" / "make_speech.py"
 
 sys.path.insert(0, str(ROOT / "recipes" / "demo"))
-from render import FILLER_S, filler_stretch  # noqa: E402
+from render import FILLER_S, filler_stretch, level_match  # noqa: E402
+from spontaneous import Event  # noqa: E402
 from teachers import DEFAULT_TEACHER, missing  # noqa: E402
 
 pytestmark = [
@@ -89,6 +90,16 @@ def test_filler_stretch_inverts_the_teacher_length_law() -> None:
     assert filler_stretch("uh", 0.45, {"uh": (0.3, 1.0)}) == pytest.approx(1.5)
     assert filler_stretch("uh", 0.45, {"uh": (0.3, 2.0)}) == pytest.approx(1.5 ** 0.5)
     assert filler_stretch("um", 0.2, {"um": (1.2, 1.0)}) == pytest.approx(0.3)  # clamped
+
+
+def test_level_match_brings_chunks_to_the_word_median() -> None:
+    ev = [Event("words", "a b"), Event("filler", "uh"), Event("words", "c"), Event("breath"), Event("words", "d")]
+    ch = [np.full(100, v, np.float32) for v in (0.1, 0.4, 0.1, 0.0, 0.011)]
+    out = level_match(ev, ch)
+    assert np.allclose(out[0], 0.1) and np.allclose(out[2], 0.1)  # already at the median
+    assert np.allclose(out[1], 0.4 / 10 ** (6 / 20))  # -12 dB wanted, -6 dB allowed
+    assert np.allclose(out[4], 0.011 * 10 ** (6 / 20))  # +19 dB wanted, +6 dB allowed
+    assert out[3] is ch[3]
 
 
 def test_breath_energy_between_silence_and_speech(corpus: Path) -> None:
