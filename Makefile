@@ -6,7 +6,7 @@ PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.installed
 PYTHON ?= python3
 
-.PHONY: demo test setup sysdeps lint bench clean
+.PHONY: demo test setup sysdeps rhvoice lint bench clean
 
 demo: setup
 	$(VENV)/bin/t2b demo -o demo_out
@@ -16,9 +16,8 @@ test: setup
 
 setup: sysdeps $(STAMP)
 
-# espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite,
-# festival + festvox-us-slt-hts (the demo recipe's teacher voice: docs/DECISIONS.md) and
-# wordnet-base (its text source); the recipe's tests use them; and
+# espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite (the
+# forced-alignment tests' voice) and wordnet-base (the demo recipe's text source), and
 # pocketsphinx-testdata, whose five LibriVox clips are the real-speech yardstick of the
 # naturalness tests and the vocoder benchmark.
 sysdeps:
@@ -26,8 +25,6 @@ sysdeps:
 	command -v espeak-ng >/dev/null 2>&1 || missing="$$missing espeak-ng"; \
 	command -v ffmpeg >/dev/null 2>&1 || missing="$$missing ffmpeg"; \
 	command -v flite >/dev/null 2>&1 || missing="$$missing flite"; \
-	command -v festival >/dev/null 2>&1 || missing="$$missing festival"; \
-	test -d /usr/share/festival/voices/us/cmu_us_slt_arctic_hts || missing="$$missing festvox-us-slt-hts"; \
 	test -f /usr/share/wordnet/data.noun || missing="$$missing wordnet-base"; \
 	test -f /usr/share/pocketsphinx/test/data/librivox/transcription || missing="$$missing pocketsphinx-testdata"; \
 	if [ -n "$$missing" ]; then \
@@ -38,6 +35,24 @@ sysdeps:
 	    echo "missing system packages:$$missing. Run: sudo apt-get update && sudo apt-get install -y$$missing"; exit 1; \
 	  fi; \
 	fi
+	@test -d /usr/share/RHVoice/voices/bdl || $(MAKE) --no-print-directory rhvoice
+
+# RHVoice and its English voices (the demo recipe's default teacher, docs/DECISIONS.md) are in
+# Debian's non-free section. Fetched through a private apt list of that section only (the
+# machine's own mirror, from its debian.sources), so the system's apt sources stay as they are;
+# apt-get then installs the .debs and their dependencies from main.
+rhvoice:
+	@if [ "$$(id -u)" != "0" ]; then echo "missing RHVoice (Debian non-free): rhvoice rhvoice-english"; exit 1; fi
+	@set -e; d=$$(mktemp -d); mkdir -p $$d/lists/partial $$d/cache/archives/partial $$d/parts; \
+	uri=$$(awk '/^URIs:/{print $$2; exit}' /etc/apt/sources.list.d/debian.sources); \
+	suite=$$(. /etc/os-release; echo $$VERSION_CODENAME); \
+	printf 'Types: deb\nURIs: %s\nSuites: %s\nComponents: non-free\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n' \
+	  "$$uri" "$$suite" > $$d/parts/non-free.sources; \
+	o="-o Dir::Etc::SourceList=/dev/null -o Dir::Etc::SourceParts=$$d/parts -o Dir::State::Lists=$$d/lists -o Dir::Cache=$$d/cache"; \
+	echo "installing RHVoice from Debian's non-free section"; \
+	apt-get $$o update -qq; \
+	(cd $$d && apt-get $$o download -qq rhvoice rhvoice-english librhvoice-core7 librhvoice5 librhvoice-audio2 2>/dev/null); \
+	DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$d/*.deb >/dev/null; rm -rf $$d
 
 # torch first, pinned to the CPU build on disk, so pip never resolves a CUDA build.
 # Distill-MOS (the naturalness measure of the eval tools) without its declared dependencies:

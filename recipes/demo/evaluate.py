@@ -5,8 +5,9 @@
 
 1. Stop/alignment: `--prompts` prompts (single sentences, markup, long paragraphs of 600-1500
    characters) through the TTS; a prompt succeeds when every chunk stopped with all tokens attended.
-2. Intelligibility: pocketsphinx WER of our TTS (Griffin-Lim) on the held-out sentences, against
-   the teacher's own audio of the same sentences.
+2. Intelligibility and naturalness: pocketsphinx WER and (with distillmos) Distill-MOS of our TTS
+   (Griffin-Lim) on the held-out sentences, against the teacher's own audio of the same sentences
+   (the teacher recorded in the corpus's corpus.json) and that audio through our vocoder.
 3. Breath/filler realisation: on prompts with [breath] and fillers, the share of breath tokens
    whose time span is 0.1 s or longer and sounds like a breath (level between -65 dBFS and
    6 dB under the utterance's speech level), and of fillers 0.1 s or longer and voiced.
