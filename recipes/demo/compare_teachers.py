@@ -81,7 +81,8 @@ def _f(r: dict, k: str, pct: bool = False) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    out = ["| speech | Distill-MOS | WER % | via MelSpec + GL: MOS | WER % | synth RTF | sr | clean licence | data lineage |",
+    out = ["| speech | Distill-MOS | WER % | via MelSpec + GL: MOS | WER % | synth RTF | sr | clean licence "
+           "| data lineage |",
            "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lic = LICENCES.get(r["name"])
@@ -112,7 +113,8 @@ def main() -> None:
         raise SystemExit(f"error: {seen} of {args.sentences} are WordNet (training) sentences")
     synth = Synthesizer.load(args.models, vocoder="griffinlim")
     gl = synth.vocoder
-    print(f"{len(sents)} sentences from {args.sentences} (WordNet overlap: {seen}); torch {torch.get_num_threads()} thread",
+    print(f"{len(sents)} sentences from {args.sentences} (WordNet overlap: {seen}); "
+          f"torch {torch.get_num_threads()} thread",
           flush=True)
     rows = []
     for name in args.teachers.split(","):
@@ -124,7 +126,8 @@ def main() -> None:
         t0 = time.perf_counter()
         audio = Teacher(name).synth(sents)
         dt = time.perf_counter() - t0
-        row = measure(name, audio, sents, gl, args.wavs, resynth=args.resynth == "all" or name in args.resynth.split(","))
+        resynth = args.resynth == "all" or name in args.resynth.split(",")
+        row = measure(name, audio, sents, gl, args.wavs, resynth=resynth)
         row["synth_rtf"] = dt / row["audio_s"]
         rows.append(row)
         print(json.dumps(row), flush=True)

@@ -59,8 +59,9 @@ def filler_base_s(teacher: Teacher) -> dict[str, tuple[float, float]]:
         toks = sorted(FILLER_S)
         w = teacher.synth(toks + toks, [1.0] * len(toks) + [2.0] * len(toks))
         n = [len(_to_chunk(x, sr)) / SR for x, sr in w]
-        _BASE_S[teacher.name] = {t: (n[i], float(np.clip(np.log2(max(n[i + len(toks)], 1e-3) / max(n[i], 1e-3)), 0.2, 3.0)))
-                                 for i, t in enumerate(toks)}
+        k = [float(np.clip(np.log2(max(n[i + len(toks)], 1e-3) / max(n[i], 1e-3)), 0.2, 3.0))
+             for i in range(len(toks))]
+        _BASE_S[teacher.name] = {t: (n[i], k[i]) for i, t in enumerate(toks)}
     return _BASE_S[teacher.name]
 
 
@@ -103,8 +104,8 @@ def level_match(events: list[Event], chunks: list[np.ndarray], max_db: float = 6
     """Bring every words/filler chunk to the median RMS of the utterance's word chunks (gain
     limited to +-max_db). Teachers speak one-word chunks and bare fillers at levels of their own
     (festival's HTS voice: "uh" 6 dB above a sentence), which would jump at every join."""
-    rms = {i: float(np.sqrt(np.mean(c.astype(np.float64) ** 2))) for i, (e, c) in enumerate(zip(events, chunks, strict=False))
-           if e.kind in ("words", "filler") and len(c)}
+    rms = {i: float(np.sqrt(np.mean(c.astype(np.float64) ** 2)))
+           for i, (e, c) in enumerate(zip(events, chunks, strict=False)) if e.kind in ("words", "filler") and len(c)}
     words = [r for i, r in rms.items() if events[i].kind == "words" and r > 0]
     if not words:
         return chunks

@@ -105,17 +105,20 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
             it = {"text": text, "alignment": tm.alignment_health(o.alignment, o.chunks, o.finished),
                   "durations": tm.duration_stats(o.tokens, o.duration_s),
                   "realisation": tm.realisation(wav, voc.sample_rate, o.tokens)}
-            if wer:
-                it["ref"], it["hyp"] = text, asr.transcribe(wav, voc.sample_rate) if wav.size else ""
+            if wer:  # scored against the text as read (normalised: "$5" -> "five dollars"), and as written
+                it["ref"], it["ref_raw"] = o.normalized or text, text
+                it["hyp"] = asr.transcribe(wav, voc.sample_rate) if wav.size else ""
             if mos:
                 it["mos"] = mos_.score(wav, voc.sample_rate)
             items.append(it)
             if i == 0 and plots_on:
-                files.append(plots.alignment_plot(o.alignment, out / f"alignment_{tp.stem}.png", f"{tp.stem}: {text[:50]}").name)
+                png = plots.alignment_plot(o.alignment, out / f"alignment_{tp.stem}.png", f"{tp.stem}: {text[:50]}")
+                files.append(png.name)
             if log:
-                log(f"{tp.stem}: {i + 1}/{len(prompts)}")
+                log(f"{tp.stem}: {i + 1}/{len(prompts)} prompts")
             durs.setdefault(tp.stem, []).extend(t["end"] - t["start"] for t in o.tokens if t["kind"] == "phone")
-        report["models"][tp.stem] = {"path": str(tp), "vocoder": voc.name, "summary": tm.summarise(items), "items": items}
+        report["models"][tp.stem] = {"path": str(tp), "vocoder": voc.name, "summary": tm.summarise(items),
+                                     "items": items}
     if refs:
         report["references"] = _measure_references(refs, wer, mos)
     if plots_on:
@@ -165,14 +168,19 @@ def _f(v, nd: int = 3) -> str:
 
 def format_tts_report(r: dict[str, Any]) -> str:
     lines = ["# TTS evaluation", "", f"{r['prompts']} prompts from `{r['prompts_file']}`.", "",
-             "| model | vocoder | stop success | monotonicity | coverage | mean dur (s) | phones/s | breaths realised | fillers realised | WER | Distill-MOS |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| model | vocoder | stop success | monotonicity | coverage | mean dur (s) | phones/s "
+             "| breaths realised | fillers realised | WER | WER raw | Distill-MOS |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for n, m in r["models"].items():
         s = m["summary"]
         lines.append(f"| {n} | {m['vocoder']} | {_f(s['stop_success_rate'])} | {_f(s['monotonicity_mean'])} | "
                      f"{_f(s['coverage_mean'])} | {_f(s['duration_s_mean'], 2)} | {_f(s['phones_per_s_mean'], 1)} | "
-                     f"{_f(s['breath_rate'])} ({s['breaths']}) | {_f(s['filler_rate'])} ({s['fillers']}) | {_f(s.get('wer'))} | {_f(s.get('mos_mean'), 2)} |")
-    if not r["wer_measured"]:
+                     f"{_f(s['breath_rate'])} ({s['breaths']}) | {_f(s['filler_rate'])} ({s['fillers']}) | "
+                     f"{_f(s.get('wer'))} | {_f(s.get('wer_raw'))} | {_f(s.get('mos_mean'), 2)} |")
+    if r["wer_measured"]:
+        lines += ["", "WER: pocketsphinx against the normalised text (what the model was asked to say: "
+                  "\"$5\" -> \"five dollars\"); WER raw: against the prompt as written."]
+    else:
         lines += ["", "WER not measured (pocketsphinx not installed: pip install 'text2behaviour[eval]')."]
     if not r.get("mos_measured"):
         from text2behaviour.evaluation.mos import INSTALL

@@ -25,8 +25,8 @@ MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
 
 # options a batch prompt item may set (the other fields come from the command line)
-ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "temperature", "seed",
-                "samples")
+ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "style_curve", "temperature", "seed",
+                "samples", "fps")
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,7 @@ class SynthesisOptions:
     samples: int = 1  # gesture samples for the one speech
     vocoder: str = "griffinlim"  # griffinlim | hifigan | PATH
     video: bool = True  # write the mp4 preview
+    fps: float | None = None  # frame rate of the written motion (None: the gesture model's)
 
     def __post_init__(self) -> None:
         from text2behaviour.pipeline.style import parse_style
@@ -63,6 +64,9 @@ class SynthesisOptions:
                 raise InputError(f"{flag} must be a finite number, got {v!r}")
         if self.temperature < 0:
             raise InputError(f"--temperature must be >= 0, got {self.temperature}")
+        if self.fps is not None and not (isinstance(self.fps, (int, float)) and math.isfinite(self.fps)
+                                         and 0 < self.fps <= 1000):
+            raise InputError(f"--fps must be a frame rate between 0 and 1000, got {self.fps!r}")
         if not isinstance(self.samples, int) or self.samples < 1:
             raise InputError(f"--samples must be >= 1, got {self.samples!r}")
         style = self.style
@@ -105,7 +109,7 @@ def item_options(options: dict[str, Any], where: str = "item") -> dict[str, Any]
     """A prompt item's options with names checked against ITEM_OPTIONS and values converted to
     the field's type; InputError naming `where` otherwise. Values are checked by
     SynthesisOptions when the item runs (so one bad item fails alone)."""
-    types = {"pace": float, "temperature": float, "seed": int, "samples": int}
+    types = {"pace": float, "temperature": float, "seed": int, "samples": int, "fps": float}
     out = {}
     for k, v in options.items():
         if k not in ITEM_OPTIONS:
