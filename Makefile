@@ -17,9 +17,10 @@ test: setup
 setup: sysdeps $(STAMP)
 
 # espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite (the
-# forced-alignment tests' voice) and wordnet-base (the demo recipe's text source), and
+# forced-alignment tests' voice) and wordnet-base (the demo recipe's text source),
 # pocketsphinx-testdata, whose five LibriVox clips are the real-speech yardstick of the
-# naturalness tests and the vocoder benchmark.
+# naturalness tests and the vocoder benchmark, chromium (the viewer's real-browser test,
+# driven by Playwright) and nodejs + npm (the test that reads our BVH with three.js' BVHLoader).
 sysdeps:
 	@missing=""; \
 	command -v espeak-ng >/dev/null 2>&1 || missing="$$missing espeak-ng"; \
@@ -27,6 +28,9 @@ sysdeps:
 	command -v flite >/dev/null 2>&1 || missing="$$missing flite"; \
 	test -f /usr/share/wordnet/data.noun || missing="$$missing wordnet-base"; \
 	test -f /usr/share/pocketsphinx/test/data/librivox/transcription || missing="$$missing pocketsphinx-testdata"; \
+	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
+	command -v node >/dev/null 2>&1 || missing="$$missing nodejs"; \
+	command -v npm >/dev/null 2>&1 || missing="$$missing npm"; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = "0" ]; then \
 	    echo "installing system packages:$$missing"; \

@@ -7,7 +7,7 @@
 #                                               (and train-tts-attention: the previous default TTS, for comparison;
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours)
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
-#   TTS_STEPS=20000 GESTURE_STEPS=8000 bash recipes/demo/build.sh train-tts
+#   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 PY=.venv/bin/python
@@ -19,7 +19,8 @@ HOURS=${HOURS:-2}
 TTS_STEPS=${TTS_STEPS:-7000}  # the shipped model's step
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
 ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
-GESTURE_STEPS=${GESTURE_STEPS:-8000}
+GESTURE_STEPS=${GESTURE_STEPS:-10000}  # the shipped gesture model's step (about 90 min on one thread)
+GESTURE_HOLDOUT=${GESTURE_HOLDOUT:-40}
 VOCODER_STEPS=${VOCODER_STEPS:-400000}
 TEACHER=${TEACHER:-}   # empty: the recipe default (teachers.DEFAULT_TEACHER)
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
@@ -27,7 +28,9 @@ THREADS=${THREADS:-1}   # per training job; the two trainings can run side by si
 stage_speech()  {
   $PY recipes/demo/make_speech.py --out "$DATA/speech" --hours "$HOURS" --seed 0 --jobs 1 ${TEACHER:+--teacher "$TEACHER"}
 }
-stage_motion()  { $PY recipes/demo/make_motion.py --speech "$DATA/speech" --out "$DATA/gesture" --fps 20 --seed 0; }
+# the last GESTURE_HOLDOUT utterances get no motion: unseen natural speech for evaluate-gesture
+stage_motion()  { $PY recipes/demo/make_motion.py --speech "$DATA/speech" --out "$DATA/gesture" --fps 20 --seed 0 \
+  --holdout "$GESTURE_HOLDOUT"; }
 stage_prepare() {
   [ -f "$DATA/tts-prep/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$DATA/tts-prep"
   [ -f "$DATA/gesture-prep/manifest.jsonl" ] || $T2B prepare gesture "$DATA/gesture" -o "$DATA/gesture-prep"

@@ -7,6 +7,7 @@
     data.py      prepare tts | gesture | genea | recordings | zeggs
     train.py     train tts | vocoder | gesture | fgd, and export
     evaluate.py  evaluate tts | gesture
+    serve.py     serve (the HTTP/WebSocket server and browser viewer of text2behaviour/serve/)
 
 A command module registers its commands by decorating `app` (or a sub-group) from app.py and
 is imported below. Heavy imports (torch, librosa, models) happen inside the commands, so
@@ -15,7 +16,7 @@ is imported below. Heavy imports (torch, librosa, models) happen inside the comm
 
 from __future__ import annotations
 
-from text2behaviour.cli import data, evaluate, synth, tools, train  # noqa: F401  (registers the commands)
+from text2behaviour.cli import data, evaluate, serve, synth, tools, train  # noqa: F401  (registers the commands)
 from text2behaviour.cli.app import app, main
 
 __all__ = ["app", "main"]

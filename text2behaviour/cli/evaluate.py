@@ -45,13 +45,15 @@ def evaluate_tts_cmd(
     references: Optional[Path] = typer.Option(
         None, "--references", help="Folder of reference recordings (*.wav, NAME.txt transcripts) measured alike."),
     json_out: bool = typer.Option(False, "--json", help="Also print the model summaries as JSON."),
+    quiet: params.Quiet = False,
 ) -> None:
     """Alignment health, durations, breath/filler realisation, (optional) WER and Distill-MOS over a prompt set."""
     import json
 
     from text2behaviour.evaluation.tts_report import evaluate_tts
 
-    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer, mos=mos, references=references,
-                     log=lambda m: typer.echo(m, err=True))
+    shown = params.progress(quiet)
+    r = evaluate_tts(models, prompts, output, vocoder=vocoder, wer=wer, mos=mos, references=references, log=shown)
+    params.done(shown)
     typer.echo(json.dumps({n: m["summary"] for n, m in r["models"].items()}, indent=2) if json_out
                else f"wrote {output / 'report.md'} ({len(r['models'])} models, {r['prompts']} prompts)")

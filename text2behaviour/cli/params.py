@@ -22,8 +22,9 @@ StyleUnits = Annotated[str, typer.Option(
     "--style-units", help="quantile (0-1 of training data) or physical.")]
 StyleCurve = Annotated[Optional[Path], typer.Option(
     "--style-curve", help="CSV: time,<control>... (time-varying style).")]
-Temperature = Annotated[float, typer.Option(
-    "--temperature", help="Gesture sampling temperature (0 = zero latent).")]
+Temperature = Annotated[Optional[float], typer.Option(
+    "--temperature", help="Gesture sampling temperature (0 = zero latent; default: the measured "
+    "default, docs/gesture.md).")]
 Seed = Annotated[int, typer.Option("--seed", help="Random seed (sample i uses seed + i).")]
 Samples = Annotated[int, typer.Option("--samples", help="Number of gesture samples for the one speech.")]
 Breaths = Annotated[str, typer.Option("--breaths", help="marked | auto | none")]
@@ -48,6 +49,8 @@ Workers = Annotated[int, typer.Option("--workers", help="Processes working in pa
 NoTTS = Annotated[bool, typer.Option(
     "--no-tts", help="Stop after the breath-group corpus (skip t2b prepare tts).")]
 Json = Annotated[bool, typer.Option("--json", help="Machine-readable output.")]
+Quiet = Annotated[bool, typer.Option(
+    "--quiet", "-q", help="No progress on stderr (shown only when it is a terminal).")]
 
 
 def synthesis_options(**flags):
@@ -56,4 +59,33 @@ def synthesis_options(**flags):
 
     if "no_video" in flags:
         flags["video"] = not flags.pop("no_video")
+    if flags.get("temperature", 0.0) is None:  # not given: SynthesisOptions' default
+        flags.pop("temperature")
     return SynthesisOptions(**flags)
+
+
+def stdin_text(text: str | None) -> str | None:
+    """TEXT "-" means: read the text from stdin (`echo hi | t2b synth -`)."""
+    import sys
+
+    return sys.stdin.read() if text == "-" else text
+
+
+def progress(quiet: bool):
+    """progress(message) rewriting one stderr line when stderr is a terminal and not --quiet;
+    progress(None) clears it. None when there is nothing to show."""
+    import sys
+
+    if quiet or not sys.stderr.isatty():
+        return None
+
+    def show(message: str | None) -> None:
+        sys.stderr.write("\r\x1b[K" + (message or ""))
+        sys.stderr.flush()
+
+    return show
+
+
+def done(shown) -> None:
+    if shown is not None:
+        shown(None)

@@ -14,8 +14,9 @@ DEMO_TEXT = ("So, uh, I was thinking about this the other day. [breath] And, um,
              "you know.")
 
 
-def run_synth(text: str, output: Path, name: str, opts, models: Optional[Path] = None) -> None:
-    """Text -> NAME.wav/.bvh/.json/.mp4 in `output` with SynthesisOptions `opts`; one summary line."""
+def run_synth(text: str, output: Path, name: str, opts, models: Optional[Path] = None, quiet: bool = True) -> None:
+    """Text -> NAME.wav/.bvh/.json/.mp4 in `output` with SynthesisOptions `opts`; one summary line
+    (and progress on a terminal unless `quiet`)."""
     from text2behaviour.core.io import ensure_dir
     from text2behaviour.pipeline.outputs import safe_name, write_outputs
     from text2behaviour.pipeline.synthesizer import Synthesizer
@@ -23,7 +24,12 @@ def run_synth(text: str, output: Path, name: str, opts, models: Optional[Path] =
     safe_name(name)
     ensure_dir(output)
     s = Synthesizer.load(models, vocoder=opts.vocoder)
-    rec = write_outputs(s.synthesize(text, opts), s, output, name)
+    shown = params.progress(quiet)
+    res = s.synthesize(text, opts, progress=shown)
+    if shown is not None and opts.video:
+        shown("rendering the mp4 preview")
+    rec = write_outputs(res, s, output, name)
+    params.done(shown)
     f = rec["files"]
     files = [f["wav"], *f["bvh"], f"{name}.json"] + ([f["mp4"]] if f["mp4"] else [])
     typer.echo(f"wrote {', '.join(str(output / p) for p in files)} ({rec['durations']['audio_s']:.2f} s)")
@@ -39,7 +45,7 @@ def synth(
     style: params.Style = None,
     style_units: params.StyleUnits = "quantile",
     style_curve: params.StyleCurve = None,
-    temperature: params.Temperature = 1.0,
+    temperature: params.Temperature = None,
     seed: params.Seed = 0,
     samples: params.Samples = 1,
     breaths: params.Breaths = "marked",
@@ -49,21 +55,24 @@ def synth(
     pace: params.Pace = 1.0,
     no_video: params.NoVideo = False,
     fps: params.Fps = None,
+    quiet: params.Quiet = False,
 ) -> None:
-    """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture)."""
+    """Text -> NAME.wav, NAME.bvh, NAME.json and NAME.mp4 (speech and synchronised gesture).
+    TEXT "-" reads the text from stdin."""
     from text2behaviour.pipeline.options import read_text
 
-    text = read_text(text, text_file)
+    text = read_text(params.stdin_text(text), text_file)
     opts = params.synthesis_options(
         style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, seed=seed,
         samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video, fps=fps)
-    run_synth(text, output, name, opts, models)
+    run_synth(text, output, name, opts, models, quiet)
 
 
 @app.command()
 def tts(
     text: Optional[str] = typer.Argument(None, help="Text to speak."),
-    output: Path = typer.Option(..., "-o", "--output", help="Output .wav (timings go beside it as .json)."),
+    output: Path = typer.Option(..., "-o", "--output",
+                                help="Output .wav (timings go beside it as .json); - writes the wav to stdout."),
     text_file: params.TextFile = None,
     breaths: params.Breaths = "marked",
     fillers: params.Fillers = "marked",
@@ -71,19 +80,34 @@ def tts(
     models: params.Models = None,
     pace: params.Pace = 1.0,
     seed: params.Seed = 0,
+    quiet: params.Quiet = False,
 ) -> None:
-    """Text -> speech (.wav) and token/word timings (.json) only."""
+    """Text -> speech (.wav) and token/word timings (.json) only. TEXT "-" reads stdin;
+    -o - writes the wav (16-bit PCM) to stdout and no timings."""
+    import sys
+
+    from text2behaviour.core.audio import wav_bytes
     from text2behaviour.core.errors import InputError
     from text2behaviour.pipeline.options import read_text
     from text2behaviour.pipeline.outputs import write_speech
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    text = read_text(text, text_file)
+    text = read_text(params.stdin_text(text), text_file)
     opts = params.synthesis_options(breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, seed=seed)
-    if output.suffix.lower() != ".wav":
+    to_stdout = str(output) == "-"
+    if to_stdout and sys.stdout.isatty():
+        raise InputError("-o -: refusing to write a wav to the terminal; redirect stdout to a file or a pipe")
+    if not to_stdout and output.suffix.lower() != ".wav":
         raise InputError(f"{output}: output must end in .wav")
     s = Synthesizer.load(models, vocoder=opts.vocoder, need=("tts", "vocoder"))
-    sp = s.speak(text, opts)
+    shown = params.progress(quiet)
+    sp = s.speak(text, opts, progress=shown)
+    params.done(shown)
+    if to_stdout:
+        sys.stdout.buffer.write(wav_bytes(sp.wav, sp.sample_rate, where="stdout"))
+        sys.stdout.buffer.flush()
+        typer.echo(f"wrote {sp.duration_s:.2f} s of wav to stdout", err=True)
+        return
     write_speech(s, sp, text, output, opts)
     typer.echo(f"wrote {output} and {output.with_suffix('.json')} ({sp.duration_s:.2f} s)")
 
@@ -97,7 +121,7 @@ def gesture_cmd(
     style: params.Style = None,
     style_units: params.StyleUnits = "quantile",
     style_curve: params.StyleCurve = None,
-    temperature: params.Temperature = 1.0,
+    temperature: params.Temperature = None,
     seed: params.Seed = 0,
     samples: params.Samples = 1,
     models: params.Models = None,
@@ -146,7 +170,8 @@ def _report(summary, output: Path) -> None:
 
 @app.command()
 def batch(
-    prompts: Path = typer.Argument(..., help="Prompts: .txt (one per line), .jsonl or .csv (id, text, options)."),
+    prompts: Path = typer.Argument(
+        ..., help="Prompts: .txt (one per line), .jsonl or .csv (id, text, options); - reads JSONL from stdin."),
     output: Path = typer.Option(..., "-o", "--output", help="Output folder (resumable: done items are skipped)."),
     style: params.Style = None,
     style_units: params.StyleUnits = "quantile",
@@ -165,10 +190,12 @@ def batch(
 ) -> None:
     """Synthesise every prompt of a file; the options here are defaults that an item's own
     options override. Failures are reported in summary.json, not fatal."""
-    from text2behaviour.pipeline.batch import read_prompts, run_batch, synth_item
+    import sys
+
+    from text2behaviour.pipeline.batch import parse_prompts, read_prompts, run_batch, synth_item
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    items = read_prompts(prompts)
+    items = parse_prompts(sys.stdin.read(), ".jsonl", "<stdin>") if str(prompts) == "-" else read_prompts(prompts)
     opts = params.synthesis_options(
         style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, seed=seed,
         samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video, fps=fps)
@@ -187,4 +214,4 @@ def demo(output: Path = typer.Option(Path("demo_out"), "-o", "--output")) -> Non
         typer.echo(format_report(environment_report()))
         typer.echo("default models are not installed yet: see recipes/demo/README.md")
         return
-    run_synth(DEMO_TEXT, output, "demo", params.synthesis_options(temperature=0.8))
+    run_synth(DEMO_TEXT, output, "demo", params.synthesis_options(), quiet=False)

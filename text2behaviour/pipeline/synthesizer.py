@@ -142,16 +142,20 @@ class Synthesizer:
             raise ArtifactError(f"this Synthesizer was loaded without a {' or '.join(missing)} model")
 
     # ------------------------------------------------------------------ stages
-    def speak(self, text: str, options: SynthesisOptions | None = None) -> SpeechResult:
+    def speak(self, text: str, options: SynthesisOptions | None = None, progress=None) -> SpeechResult:
         """Text -> waveform at the TTS sample rate, plus token and word timings
-        (uses options.breaths, fillers, pace, seed)."""
+        (uses options.breaths, fillers, pace, seed). progress(message), when given, hears how
+        far the work is (for a terminal)."""
         import torch
 
         o = options or SynthesisOptions()
         self._need("tts", "vocoder")
         if not text or not text.strip():
             raise InputError("text is empty")
-        out = self.tts.synthesize(text, breaths=o.breaths, fillers=o.fillers, pace=o.pace, seed=o.seed)
+        tell = progress or (lambda _m: None)
+        out = self.tts.synthesize(text, breaths=o.breaths, fillers=o.fillers, pace=o.pace, seed=o.seed,
+                                  progress=lambda d, n: tell(f"speech: {d}/{n} chunks"))
+        tell(f"vocoding {out.duration_s:.1f} s of speech ({self.vocoder.name})")
         with torch.no_grad():
             wav = self.vocoder(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].cpu().numpy()
         wav = np.asarray(wav, dtype=np.float32)
@@ -185,15 +189,25 @@ class Synthesizer:
             raise IncompatibleError(f"gesture model returned {motions.shape[1]} frames, expected {expected}")
         return motions
 
-    def synthesize(self, text: str, options: SynthesisOptions | None = None) -> SynthesisResult:
-        """Text -> speech + options.samples gesture samples driven by that speech."""
+    def resolve(self, options: SynthesisOptions | None = None) -> SynthesisOptions:
+        """The options as the gesture model uses them: physical style values clamped to its
+        training range (the requests kept in `clamped_from`); InputError for unknown styles
+        and quantiles outside 0..1."""
         o = options or SynthesisOptions()
-        speech = self.speak(text, o)
         self._need("gesture")
+        used, clamped = self.gesture_model.clamp_style(o.style, o.style_units)
+        return o.replace(style=used, clamped_from={**o.clamped_from, **clamped}) if clamped else o
+
+    def synthesize(self, text: str, options: SynthesisOptions | None = None, progress=None) -> SynthesisResult:
+        """Text -> speech + options.samples gesture samples driven by that speech (progress: see speak)."""
+        o = self.resolve(options)
+        speech = self.speak(text, o, progress)
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
             short = int(np.ceil(speech.sample_rate / fps)) - len(speech.wav)
             speech.wav = np.concatenate([speech.wav, np.zeros(short, dtype=speech.wav.dtype)])
+        if progress is not None:
+            progress(f"gesture: {o.samples} sample(s) of {num_frames(speech.duration_s, fps)} frames")
         motions = self.gesture(speech.wav, speech.sample_rate, o)
         return SynthesisResult(
             text=text,
