@@ -6,6 +6,7 @@ Library errors (core.errors.T2BError) become one line on stderr and a non-zero e
 
 from __future__ import annotations
 
+import os
 import sys
 import traceback
 import warnings
@@ -13,13 +14,18 @@ import warnings
 import typer
 from typer.core import TyperGroup
 
-try:  # typer < 0.20 depends on click; newer releases vendor it as typer._click
-    from click.exceptions import ClickException
-except ImportError:  # pragma: no cover - depends on the installed typer
-    from typer._click.exceptions import ClickException
-
 from text2behaviour import __version__
 from text2behaviour.core.errors import T2BError
+
+# typer < 0.20 raises click's exceptions; newer releases vendor click as typer._click, and a
+# separate click may still be installed (uvicorn needs it): catch whichever classes exist.
+_CLICK = []
+for _mod in ("typer._click.exceptions", "click.exceptions"):
+    try:
+        _CLICK.append(__import__(_mod, fromlist=["ClickException"]).ClickException)
+    except ImportError:  # pragma: no cover - depends on the installed typer
+        pass
+_CLICK_ERRORS = tuple(_CLICK)
 
 _STATE = {"debug": False}
 
@@ -47,7 +53,7 @@ class _Group(TyperGroup):
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
             ctx.exit(130)
-        except (typer.Exit, typer.Abort, ClickException):
+        except (typer.Exit, typer.Abort, *_CLICK_ERRORS):
             raise
         except Exception as e:  # a bug: still one line unless --debug
             if _STATE["debug"]:
@@ -99,7 +105,10 @@ def _root(
 
 
 def echo_result(res, loss_name: str = "loss") -> None:
-    """The last line of a `t2b train ...` command: status, step, last loss, checkpoint."""
+    """The last line of a `t2b train ...` command: status, step, last loss, checkpoint (printed by
+    rank 0 alone under torchrun)."""
+    if os.environ.get("RANK", "0") != "0":
+        return
     loss = res.last_losses.get("loss")
     shown = f"; {loss_name} {loss:.4g}" if loss is not None else ""
     typer.echo(f"{res.status} at step {res.step}{shown}; checkpoint {res.checkpoint}")

@@ -26,6 +26,10 @@ class ActNorm(nn.Module):
         self.bias = nn.Parameter(torch.zeros(dim))
         self.logs = nn.Parameter(torch.zeros(dim))
         self.register_buffer("initialised", torch.zeros((), dtype=torch.uint8))
+        # Python copy of the flag once known to be set: torch.compile then need not read the
+        # buffer (a graph break) in every forward; loading a state dict makes it unknown again
+        self._known_initialised = False
+        self.register_load_state_dict_post_hook(lambda m, _keys: setattr(m, "_known_initialised", False))
 
     @torch.no_grad()
     def _init(self, x: torch.Tensor) -> None:
@@ -45,13 +49,23 @@ class ActNorm(nn.Module):
         self.initialised.fill_(1)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        if self.training and not bool(self.initialised):
-            self._init(x)
+        if self.training and not self._known_initialised:
+            if not bool(self.initialised):
+                self._init(x)
+            self._known_initialised = True
         z = (x + self.bias) * torch.exp(self.logs)
         return z, self.logs.sum().expand(x.shape[:-1])
 
     def reverse(self, z: torch.Tensor) -> torch.Tensor:
-        return z * torch.exp(-self.logs) - self.bias
+        if self.training or torch.is_grad_enabled():
+            return z * torch.exp(-self.logs) - self.bias
+        # streaming inference: reuse exp(-logs) until the parameters change (as InvConv1x1)
+        key = (self.logs._version, self.bias._version, z.device, z.dtype)
+        cache = getattr(self, "_rev_cache", None)
+        if cache is None or cache[0] != key:
+            cache = (key, torch.exp(-self.logs).to(z.dtype), self.bias.to(z.dtype))
+            self._rev_cache = cache
+        return z * cache[1] - cache[2]
 
 
 class InvConv1x1(nn.Module):
@@ -113,7 +127,15 @@ class AffineCoupling(nn.Module):
         nn.init.zeros_(self.out.bias)
 
     def _params(self, x1: torch.Tensor, cond: torch.Tensor, state):
-        h, state = self.rnn(torch.cat([x1, cond], dim=-1), state)
+        inp = torch.cat([x1, cond], dim=-1)
+        r = self.rnn
+        if (isinstance(r, nn.GRU) and r.num_layers == 1 and inp.shape[1] == 1 and state is not None
+                and not torch.is_grad_enabled()):
+            # one streaming step: the GRU cell itself, without nn.GRU's per-call set-up
+            h1 = torch.gru_cell(inp[:, 0], state[0], r.weight_ih_l0, r.weight_hh_l0, r.bias_ih_l0, r.bias_hh_l0)
+            h, state = h1[:, None], h1[None]
+        else:
+            h, state = r(inp, state)
         h = self.out(h)
         shift, raw = h[..., 0::2], h[..., 1::2]
         scale = torch.sigmoid(raw + 2.0) + 1e-6

@@ -1,0 +1,24 @@
+"""The numpy Gaussian smoothing of sampled gesture features equals scipy's gaussian_filter1d."""
+
+import numpy as np
+import pytest
+from scipy.ndimage import gaussian_filter1d
+
+from text2behaviour.gesture.inference import gaussian_smooth
+
+
+@pytest.mark.parametrize("sigma", [0.5, 1.0, 2.7])
+@pytest.mark.parametrize("n", [1, 3, 40])
+def test_matches_scipy_nearest(sigma, n):
+    x = np.random.default_rng(0).normal(size=(2, n, 5))
+    ours = gaussian_smooth(x, sigma, axis=1)
+    assert ours.shape == x.shape
+    np.testing.assert_allclose(ours, gaussian_filter1d(x, sigma, axis=1, mode="nearest"), rtol=0, atol=1e-12)
+
+
+def test_smooths_and_keeps_constants():
+    x = np.zeros((50, 1))
+    x[25] = 1.0
+    y = gaussian_smooth(x, 1.0, axis=0)
+    assert y[25, 0] < 0.5 and abs(y.sum() - 1.0) < 1e-12 and y[22, 0] > 0 and y[20, 0] == 0  # cut at 4 sigma
+    np.testing.assert_allclose(gaussian_smooth(np.full((30, 2), 3.0), 2.0), 3.0, atol=1e-12)
