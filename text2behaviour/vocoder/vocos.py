@@ -20,11 +20,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from types import SimpleNamespace
 
 import torch
 from torch import nn
 
+from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import istft
 
 __all__ = ["VocosConfig", "VocosGenerator"]
@@ -87,8 +87,8 @@ class VocosGenerator(nn.Module):
                                     for _ in range(c.layers))
         self.norm_out = nn.LayerNorm(c.dim, eps=1e-6)
         self.head = nn.Linear(c.dim, c.n_fft + 2)
-        self.frame = SimpleNamespace(n_fft=c.n_fft, hop_length=c.hop, win_length=c.win_length,
-                                     pad=(c.n_fft - c.hop) // 2)
+        # the STFT frame of the head (istft reads only its framing fields)
+        self.frame = MelSpec(n_fft=c.n_fft, hop_length=c.hop, win_length=c.win_length, n_mels=c.n_mels)
         for m in self.modules():
             if isinstance(m, (nn.Conv1d, nn.Linear)):
                 nn.init.trunc_normal_(m.weight, std=0.02)
