@@ -6,7 +6,7 @@ PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.installed
 PYTHON ?= python3
 
-.PHONY: demo test setup sysdeps lint bench bench-all clean
+.PHONY: demo test setup sysdeps rhvoice lint bench bench-all clean
 
 demo: setup
 	$(VENV)/bin/t2b demo -o demo_out
@@ -16,16 +16,18 @@ test: setup
 
 setup: sysdeps $(STAMP)
 
-# espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite and
-# wordnet-base, the teacher voice and text source of the demo recipe (its tests use them),
-# chromium (the viewer's real-browser test, driven by Playwright) and nodejs + npm (the test
-# that reads our BVH with three.js' BVHLoader).
+# espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite (the
+# forced-alignment tests' voice) and wordnet-base (the demo recipe's text source),
+# pocketsphinx-testdata, whose five LibriVox clips are the real-speech yardstick of the
+# naturalness tests and the vocoder benchmark, chromium (the viewer's real-browser test,
+# driven by Playwright) and nodejs + npm (the test that reads our BVH with three.js' BVHLoader).
 sysdeps:
 	@missing=""; \
 	command -v espeak-ng >/dev/null 2>&1 || missing="$$missing espeak-ng"; \
 	command -v ffmpeg >/dev/null 2>&1 || missing="$$missing ffmpeg"; \
 	command -v flite >/dev/null 2>&1 || missing="$$missing flite"; \
 	test -f /usr/share/wordnet/data.noun || missing="$$missing wordnet-base"; \
+	test -f /usr/share/pocketsphinx/test/data/librivox/transcription || missing="$$missing pocketsphinx-testdata"; \
 	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
 	command -v node >/dev/null 2>&1 || missing="$$missing nodejs"; \
 	command -v npm >/dev/null 2>&1 || missing="$$missing npm"; \
@@ -38,12 +40,33 @@ sysdeps:
 	  fi; \
 	fi
 
+# RHVoice and its English voices (the demo recipe's default teacher, docs/DECISIONS.md) are in
+# Debian's non-free section. Fetched through a private apt list of that section only (the
+# machine's own mirror, from its debian.sources), so the system's apt sources stay as they are;
+# apt-get then installs the .debs and their dependencies from main.
+rhvoice:
+	@test -d /usr/share/RHVoice/voices/bdl || if [ "$$(id -u)" != "0" ]; then echo "missing RHVoice (Debian non-free): rhvoice rhvoice-english"; exit 1; fi
+	@test ! -d /usr/share/RHVoice/voices/bdl || exit 0; set -e; d=$$(mktemp -d); mkdir -p $$d/lists/partial $$d/cache/archives/partial $$d/parts; \
+	uri=$$(awk '/^URIs:/{print $$2; exit}' /etc/apt/sources.list.d/debian.sources); \
+	suite=$$(. /etc/os-release; echo $$VERSION_CODENAME); \
+	printf 'Types: deb\nURIs: %s\nSuites: %s\nComponents: non-free\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n' \
+	  "$$uri" "$$suite" > $$d/parts/non-free.sources; \
+	o="-o Dir::Etc::SourceList=/dev/null -o Dir::Etc::SourceParts=$$d/parts -o Dir::State::Lists=$$d/lists -o Dir::Cache=$$d/cache"; \
+	echo "installing RHVoice from Debian's non-free section"; \
+	apt-get $$o update -qq; \
+	(cd $$d && apt-get $$o download -qq rhvoice rhvoice-english librhvoice-core7 librhvoice5 librhvoice-audio2 2>/dev/null); \
+	DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$d/*.deb >/dev/null; rm -rf $$d
+
 # torch first, pinned to the CPU build on disk, so pip never resolves a CUDA build.
+# Distill-MOS (the naturalness measure of the eval tools) without its declared dependencies:
+# they would pull a torchaudio built for another torch, and the predictor needs none of them
+# (text2behaviour/evaluation/mos.py).
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q torch==2.13.0
 	$(PIP) install -q -e '.[dev]'
+	$(PIP) install -q --no-deps distillmos==0.9.1 xls-r-sqa==0.1.0
 	@touch $(STAMP)
 
 lint: setup

@@ -14,6 +14,7 @@ from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.vocoder.base import Vocoder
 from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
+from text2behaviour.vocoder.vocos import VocosConfig, VocosGenerator
 
 __all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path", "MAX_VOCODE_S"]
 
@@ -21,9 +22,9 @@ MAX_VOCODE_S = 3600  # one hour: input, mel and output of a call stay well under
 
 
 class HiFiGANVocoder(Vocoder):
-    """A trained HiFi-GAN generator (weight norm already folded) with its MelSpec."""
+    """A trained neural generator, HiFi-GAN (weight norm already folded) or Vocos, with its MelSpec."""
 
-    def __init__(self, generator: HiFiGANGenerator, melspec: MelSpec, name: str = "hifigan",
+    def __init__(self, generator: HiFiGANGenerator | VocosGenerator, melspec: MelSpec, name: str = "hifigan",
                  device: str = "cpu", meta: dict[str, Any] | None = None) -> None:
         if generator.config.hop_length != melspec.hop_length or generator.config.n_mels != melspec.n_mels:
             raise ArtifactError(
@@ -52,14 +53,15 @@ class HiFiGANVocoder(Vocoder):
         art = load_artifact(path, kind="vocoder")
         art.require("melspec", types={"melspec": dict})
         arch = art.meta.get("architecture", "hifigan")
-        if arch != "hifigan":
+        if arch not in ("hifigan", "vocos"):
             raise ArtifactError(f"{path}: unknown vocoder architecture {arch!r}")
         try:
-            gcfg = HiFiGANConfig(**art.config)
+            gcfg = VocosConfig(**art.config) if arch == "vocos" else HiFiGANConfig(**art.config)
             spec = MelSpec.from_dict(art.meta["melspec"])
         except (TypeError, ValueError, InputError) as e:
             raise ArtifactError(f"{path}: bad vocoder config or melspec in metadata ({e})") from e
-        g = build_model(art, lambda: HiFiGANGenerator(gcfg, weight_norm=False), "vocoder")
+        g = build_model(art, lambda: VocosGenerator(gcfg) if arch == "vocos"
+                        else HiFiGANGenerator(gcfg, weight_norm=False), "vocoder")
         meta = {**art.meta, "path": str(path)}
         return cls(g, spec, name=str(art.meta.get("name", Path(path).stem)), device=device, meta=meta)
 
