@@ -15,19 +15,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import machine, median, run_process, summary, t2b_exe  # noqa: E402
+from pipeline_e2e import SENTENCES  # noqa: E402
 
-PROMPTS = [
-    "Hello, and welcome to the demonstration.",
-    "So, uh, I was thinking about this the other day.",
-    "The weather was fine, and we walked to the river.",
-    "Um, could you pass me the salt, please?",
-    "[breath] It is, you know, quite simple once you see it.",
-    "She read the letter twice before answering.",
-    "We should leave early tomorrow morning.",
-    "The committee approved the new budget on Monday.",
-    "Right, [pause=0.4] let me explain how this works.",
-    "And that, uh, is the end of the story.",
-]
+PROMPTS = SENTENCES  # the same ten sentences as the end-to-end benchmark
 
 
 def main() -> None:
