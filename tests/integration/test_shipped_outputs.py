@@ -2,8 +2,9 @@
 channels) equal the committed fixture: refactors must not change what users get.
 
 Bit-identical on a machine whose fingerprint (torch, numpy, CPU model) matches the one that
-wrote the fixture; elsewhere (another CPU can sum floats in another order) within
-rtol = atol = 1e-6. Regenerate with `.venv/bin/python -m tests.integration.shipped_outputs`
+wrote the fixture; elsewhere (another CPU sums float32 in another order, and 40 recurrent
+gesture frames carry the difference along) within rtol = atol = 1e-4, still far below any
+change of model or code (a retrained model moves them by O(1)). Regenerate with `.venv/bin/python -m tests.integration.shipped_outputs`
 only for an intended change (see that module)."""
 
 import numpy as np
@@ -11,7 +12,7 @@ import pytest
 
 from tests.integration.shipped_outputs import FIXTURE, MODELS, compute, fingerprint
 
-TOL = 1e-6
+TOL = 1e-4  # across machines only
 
 
 @pytest.fixture(scope="module")
