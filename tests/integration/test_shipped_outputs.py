@@ -4,7 +4,8 @@ channels) equal the committed fixture: refactors must not change what users get.
 Bit-identical on a machine whose fingerprint (torch, numpy, CPU model) matches the one that
 wrote the fixture; elsewhere (another CPU sums float32 in another order, and 40 recurrent
 gesture frames carry the difference along) within rtol = atol = 1e-4, still far below any
-change of model or code (a retrained model moves them by O(1)). Regenerate with `.venv/bin/python -m tests.integration.shipped_outputs`
+change of model or code (a retrained model moves them by O(1)).
+Regenerate with `.venv/bin/python -m tests.integration.shipped_outputs`
 only for an intended change (see that module)."""
 
 import numpy as np
