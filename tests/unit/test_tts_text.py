@@ -196,3 +196,13 @@ def test_cli_text_json():
     assert [t["kind"] for t in d["tokens"] if t["kind"] in ("breath", "filler")] == ["breath", "filler"]
     r = CliRunner().invoke(app, ["text", "hi", "--breaths", "bad"])
     assert r.exit_code == 2 and "breaths" in r.output
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("on the 2nd of May", "on the second of May"),
+    ("The 3rd of June", "The third of June"),
+    ("on 4 July", "on the fourth of July"),
+    ("May 2nd", "May second"),
+])
+def test_day_of_month_has_one_article(text, expected):
+    assert " ".join(normalize(text)[0].split()) == expected

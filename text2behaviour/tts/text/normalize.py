@@ -229,8 +229,9 @@ def normalize(text: str) -> tuple[str, list[str]]:
                if 1 <= int(m.group(1)) <= 12 and 1 <= int(m.group(2)) <= 31 else m.group(0).replace("/", " slash "), s)
     s = re.sub(r"\b(" + _MONTH_RE + r")\s+(\d{1,2})(?:st|nd|rd|th)?\b(?!:)",
                lambda m: f"{_month(m.group(1))} {ordinal(int(m.group(2)))}", s)
-    s = re.sub(r"\b(\d{1,2})(?:st|nd|rd|th)?\s+(?:of\s+)?(" + _MONTH_RE + r")\b",
-               lambda m: f"the {ordinal(int(m.group(1)))} of {_month(m.group(2))}", s)
+    # "the 2nd of May" keeps its one article: a written "the" before the day is absorbed
+    s = re.sub(r"(?:\b([Tt]he)\s+)?\b(\d{1,2})(?:st|nd|rd|th)?\s+(?:of\s+)?(" + _MONTH_RE + r")\b",
+               lambda m: f"{m.group(1) or 'the'} {ordinal(int(m.group(2)))} of {_month(m.group(3))}", s)
     s = re.sub(r"\b(\d+)(st|nd|rd|th)\b", lambda m: f" {ordinal(m.group(1))} ", s, flags=re.I)
     s = re.sub(r"(?<![\w\d])-(?=\.?\d)", " minus ", s)
     s = re.sub(r"\b(\d{1,3}0)'?s\b", lambda m: " " + _plural(year(int(m.group(1))) if len(m.group(1)) == 4
