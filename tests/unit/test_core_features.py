@@ -105,6 +105,27 @@ def test_num_frames_matches_output():
         assert spec.mel_numpy(np.zeros(n, np.float32) + 0.1).shape[1] == spec.num_frames(n)
 
 
+@pytest.mark.parametrize("spec", [MelSpec(), MelSpec(n_fft=1024, win_length=1024, hop_length=512)])
+@pytest.mark.parametrize("n", [1, 100, 255, 256, 300, 384, 385, 511, 700])
+def test_short_inputs_one_framing_rule(spec, n):
+    """Shorter than spec.min_samples: zero-extended at the end to that length, then framed as
+    usual; MelSpec.magnitude and core.spectral.stft are one code path, so they agree exactly."""
+    from text2behaviour.core.spectral import stft
+
+    x = torch.from_numpy(np.random.default_rng(n).standard_normal((2, n)).astype(np.float32) * 0.1)
+    mag = spec.magnitude(x)
+    assert mag.shape[-1] == spec.num_frames(n) == max(n // spec.hop_length, 1)
+    z = stft(x, spec)
+    assert torch.equal(mag, torch.sqrt(z.real.square() + z.imag.square() + 1e-9))
+    # the rule itself: the same frames as the explicitly zero-extended signal
+    m = spec.min_samples
+    ext = torch.nn.functional.pad(x, (0, max(m - n, 0)))
+    xp = torch.nn.functional.pad(ext[:, None], (spec.pad, spec.pad), mode="reflect")[:, 0]
+    ref = torch.stft(xp, spec.n_fft, spec.hop_length, spec.win_length, torch.hann_window(spec.win_length),
+                     center=False, return_complex=True).abs()
+    assert torch.allclose(mag, ref, rtol=0, atol=1e-5)
+
+
 def test_dict_round_trip_and_diff():
     a = MelSpec()
     assert MelSpec.from_dict(a.to_dict()) == a

@@ -155,9 +155,16 @@ class MelSpec:
     def pad(self) -> int:
         return (self.n_fft - self.hop_length) // 2
 
+    @property
+    def min_samples(self) -> int:
+        """Shorter signals are zero-extended at the end to this many samples before framing:
+        reflect padding needs more samples than the pad, and a frame needs a hop's worth."""
+        return max(self.pad + 1, self.hop_length)
+
     def num_frames(self, n_samples: int) -> int:
-        """Frames produced for a signal of `n_samples` samples."""
-        return (n_samples + 2 * self.pad - self.n_fft) // self.hop_length + 1
+        """Frames produced for a signal of `n_samples` samples (n // hop, at least 1)."""
+        n = max(n_samples, self.min_samples)
+        return (n + 2 * self.pad - self.n_fft) // self.hop_length + 1
 
     def to_dict(self) -> dict[str, Any]:
         return to_dict(self)
@@ -207,8 +214,11 @@ class MelSpec:
         return cache[key]
 
     def magnitude(self, wav):
-        """(B, samples) or (samples,) waveform tensor -> (B, n_fft//2+1, T) STFT magnitude**power."""
+        """(B, samples) or (samples,) waveform tensor -> (B, n_fft//2+1, T) STFT magnitude**power
+        (framing and the short-input rule: core.spectral.stft)."""
         import torch
+
+        from text2behaviour.core.spectral import stft  # spectral imports this module
 
         x = torch.as_tensor(wav)
         if not x.is_floating_point():
@@ -218,19 +228,7 @@ class MelSpec:
             x = x.unsqueeze(0)
         if x.dim() != 2:
             raise InputError(f"MelSpec: expected (B, samples) waveform, got shape {tuple(x.shape)}")
-        if x.shape[-1] <= self.pad:
-            # reflect padding needs more samples than the pad; zero-pad very short inputs.
-            x = torch.nn.functional.pad(x, (0, self.pad + 1 - x.shape[-1]))
-        x = torch.nn.functional.pad(x.unsqueeze(1), (self.pad, self.pad), mode="reflect").squeeze(1)
-        spec = torch.stft(
-            x,
-            n_fft=self.n_fft,
-            hop_length=self.hop_length,
-            win_length=self.win_length,
-            window=self._window(x.device, x.dtype),
-            center=False,
-            return_complex=True,
-        )
+        spec = stft(x, self)
         # sqrt(re^2 + im^2 + eps) as in HiFi-GAN keeps the gradient finite at zero magnitude.
         mag = torch.sqrt(spec.real.square() + spec.imag.square() + 1e-9)
         if self.power != 1.0:

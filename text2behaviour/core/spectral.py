@@ -131,12 +131,16 @@ def window_envelope(spec: MelSpec, t: int, device=None, dtype=None) -> torch.Ten
 
 
 def stft(x: torch.Tensor, spec: MelSpec) -> torch.Tensor:
-    """(B, samples) waveform -> (B, n_fft//2+1, T) complex STFT, MelSpec.magnitude's framing."""
+    """(B, samples) waveform -> (B, n_fft//2+1, T) complex STFT: the framing of MelSpec (which
+    calls this). Reflect padding of spec.pad on both sides, frames without centring; a signal
+    shorter than spec.min_samples is first zero-extended at the end to that length, so any
+    input gives spec.num_frames(samples) >= 1 frames."""
     import torch
 
     pad = spec.pad
-    mode = "reflect" if x.shape[-1] > pad else "constant"
-    xp = torch.nn.functional.pad(x.unsqueeze(1), (pad, pad), mode=mode).squeeze(1)
+    if x.shape[-1] < spec.min_samples:
+        x = torch.nn.functional.pad(x, (0, spec.min_samples - x.shape[-1]))
+    xp = torch.nn.functional.pad(x.unsqueeze(1), (pad, pad), mode="reflect").squeeze(1)
     return torch.stft(
         xp,
         n_fft=spec.n_fft,
