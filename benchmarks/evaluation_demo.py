@@ -18,7 +18,8 @@ import numpy as np
 from text2behaviour.core.artifacts import load_checkpoint
 from text2behaviour.core.train import TrainConfig
 from text2behaviour.evaluation import gesture_metrics as gm
-from text2behaviour.evaluation.fgd import FGDModel, FGDTrainConfig, export_checkpoint, train_fgd
+from text2behaviour.evaluation.fgd import FGDModel, FGDTrainConfig, export_checkpoint
+from text2behaviour.evaluation.fgd import train as train_fgd
 from text2behaviour.gesture.bvh import read_bvh, write_bvh
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,7 +53,7 @@ def main() -> None:
     cfg = FGDTrainConfig(train=TrainConfig(max_steps=a.steps, batch_size=32, lr=1e-3, schedule="cosine",
                                            log_every=100, ckpt_every=a.steps, eval_every=a.steps, num_threads=1))
     t0 = time.perf_counter()
-    res = train_fgd(work / "train", work / "run", cfg, progress=False)
+    res = train_fgd(cfg, work / "train", work / "run", progress=False)
     t_train = time.perf_counter() - t0
     export_checkpoint(load_checkpoint(res.checkpoint), work / "fgd.safetensors")
     model = FGDModel.from_artifact(work / "fgd.safetensors")

@@ -32,7 +32,8 @@ def main() -> None:
     from text2behaviour.gesture.inference import GestureModel
     from text2behaviour.gesture.style import StyleConfig, style_features
     from text2behaviour.gesture.synthetic import synthetic_corpus
-    from text2behaviour.gesture.train import GestureTrainConfig, export_checkpoint, train_gesture
+    from text2behaviour.gesture.train import GestureTrainConfig, export_checkpoint
+    from text2behaviour.gesture.train import train as train_gesture
 
     torch.set_num_threads(1)
     d = Path(tempfile.mkdtemp(prefix="t2b-gesture-sanity-"))
@@ -44,7 +45,7 @@ def main() -> None:
         f"train.max_steps={args.steps}", "train.batch_size=16", "train.lr=2e-3", "train.warmup_steps=50",
         f"train.ckpt_every={args.steps}", "train.log_every=50", *args.overrides])
     t0 = time.perf_counter()
-    res = train_gesture(d / "prep", d / "run", cfg, progress=False)
+    res = train_gesture(cfg, d / "prep", d / "run", progress=False)
     print(f"trained {res.step} steps in {time.perf_counter() - t0:.0f} s, last nll {res.last_losses['loss']:.3f}")
     g = GestureModel.from_artifact(export_checkpoint(load_checkpoint(res.checkpoint), d / "g.safetensors"))
     sr, secs = 16000, 10.0

@@ -94,9 +94,9 @@ def run(kind: str, data: Path, run_dir: Path, overrides: list[str]) -> dict:
         task = GestureTask(data, cfg)
     elif kind == "tts":
         from text2behaviour.tts.data import TTSDataset
-        from text2behaviour.tts.train import TTSTask, load_run_config
+        from text2behaviour.tts.train import TTSTask, load_train_config
 
-        cfg = load_run_config(cfg_path, overrides)
+        cfg = load_train_config(cfg_path, overrides)
         task = TTSTask(cfg, TTSDataset(data, cfg.data.max_frames, cfg.data.max_tokens))
     else:
         from text2behaviour.vocoder.train import VocoderTask, load_train_config

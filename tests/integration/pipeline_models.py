@@ -7,8 +7,9 @@ from text2behaviour.core.train import TrainConfig
 from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture
 from text2behaviour.gesture.model import MoGlowConfig
 from text2behaviour.gesture.synthetic import synthetic_corpus
-from text2behaviour.gesture.train import GestureTrainConfig, train_gesture
+from text2behaviour.gesture.train import GestureTrainConfig
 from text2behaviour.gesture.train import export_checkpoint as export_gesture
+from text2behaviour.gesture.train import train as train_gesture
 from text2behaviour.tts.train import export_checkpoint as export_tts
 from text2behaviour.tts.train import train as train_tts
 
@@ -30,6 +31,6 @@ def build_models(root: Path) -> Path:
     prepare_gesture(root / "g_corpus", root / "g_prep", GestureDataConfig())
     cfg = GestureTrainConfig(window=10, model=GESTURE_TINY,
                              train=TrainConfig(max_steps=2, batch_size=2, log_every=1, ckpt_every=2))
-    res = train_gesture(root / "g_prep", root / "g_run", cfg, progress=False)
+    res = train_gesture(cfg, root / "g_prep", root / "g_run", progress=False)
     export_gesture(load_checkpoint(res.checkpoint), models / "gesture-tiny.safetensors")
     return models

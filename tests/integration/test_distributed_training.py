@@ -34,16 +34,15 @@ from test_vocoder_train import make_corpus  # noqa: E402
 from tts_synthetic import TEXTS  # noqa: E402
 
 from text2behaviour.core.artifacts import latest_checkpoint, list_checkpoints, load_checkpoint  # noqa: E402
-from text2behaviour.core.config import load_config  # noqa: E402
 from text2behaviour.core.features import MelSpec  # noqa: E402
+from text2behaviour.gesture import train as gesture_train  # noqa: E402
 from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture  # noqa: E402
 from text2behaviour.gesture.synthetic import synthetic_corpus  # noqa: E402
-from text2behaviour.gesture.train import GestureTrainConfig, train_gesture  # noqa: E402
+from text2behaviour.tts import train as tts_train  # noqa: E402
 from text2behaviour.tts.data import write_prepared  # noqa: E402
 from text2behaviour.tts.text.frontend import FrontendConfig, analyze  # noqa: E402
 from text2behaviour.tts.text.symbols import default_symbols  # noqa: E402
-from text2behaviour.tts.train import train as train_tts  # noqa: E402
-from text2behaviour.vocoder.train import train_vocoder  # noqa: E402
+from text2behaviour.vocoder import train as vocoder_train  # noqa: E402
 
 pytestmark = pytest.mark.distributed
 
@@ -96,12 +95,11 @@ def data(tmp_path_factory):
     return {"gesture": d / "gesture", "tts": _equal_length_tts(d / "tts"), "vocoder": d / "wavs"}
 
 
+TRAINERS = {"gesture": gesture_train, "tts": tts_train, "vocoder": vocoder_train}  # one entry shape
+
+
 def _single(kind: str, data: Path, run: Path, overrides: list[str]):
-    if kind == "gesture":
-        return train_gesture(data, run, load_config(GestureTrainConfig, None, overrides), progress=False)
-    if kind == "tts":
-        return train_tts(None, data, run, overrides, progress=False)
-    return train_vocoder(data, run, None, False, overrides, progress=False)
+    return TRAINERS[kind].train(None, data, run, overrides, progress=False)
 
 
 def _cmd(kind: str, data: Path, run: Path, overrides: list[str], logs: Path) -> list[str]:
@@ -287,17 +285,15 @@ def _task(kind: str, data: Path, run: Path, overrides: list[str]):
     from text2behaviour.core.train import Trainer
     from text2behaviour.gesture.train import GestureTask
     from text2behaviour.tts.data import TTSDataset
-    from text2behaviour.tts.train import TTSTask, load_run_config
-    from text2behaviour.vocoder.train import VocoderTask, load_train_config
+    from text2behaviour.tts.train import TTSTask
+    from text2behaviour.vocoder.train import VocoderTask
 
+    cfg = TRAINERS[kind].load_train_config(None, overrides)
     if kind == "gesture":
-        cfg = load_config(GestureTrainConfig, None, overrides)
         task = GestureTask(data, cfg)
     elif kind == "tts":
-        cfg = load_run_config(None, overrides)
         task = TTSTask(cfg, TTSDataset(data, cfg.data.max_frames, cfg.data.max_tokens))
     else:
-        cfg = load_train_config(None, overrides)
         task = VocoderTask(cfg, data, run)
     return task, Trainer(task, cfg.train, run, progress=False)
 

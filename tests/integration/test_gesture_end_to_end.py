@@ -12,7 +12,8 @@ from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture
 from text2behaviour.gesture.inference import GestureModel
 from text2behaviour.gesture.model import MoGlowConfig
 from text2behaviour.gesture.synthetic import synthetic_corpus
-from text2behaviour.gesture.train import GestureTrainConfig, export_checkpoint, train_gesture
+from text2behaviour.gesture.train import GestureTrainConfig, export_checkpoint
+from text2behaviour.gesture.train import train as train_gesture
 
 TINY = MoGlowConfig(n_steps=2, hidden=24, cond_embed=24, control_past=2, control_future=4, prev_poses=2)
 
@@ -43,7 +44,7 @@ def test_train_nll_drops_export_and_sample(prepared, tmp_path):
     cfg = GestureTrainConfig(window=20, model=TINY,
                              train=TrainConfig(max_steps=80, batch_size=8, lr=3e-3, log_every=1, ckpt_every=80,
                                                eval_every=40))
-    res = train_gesture(prepared / "prep", tmp_path / "run", cfg, progress=False)
+    res = train_gesture(cfg, prepared / "prep", tmp_path / "run", progress=False)
     assert res.status == "finished" and res.step == 80
     lines = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
     losses = [x["loss"] for x in lines if "loss" in x]
@@ -109,7 +110,7 @@ def test_velocity_root_lstm_student_t_with_energy_and_pitch(prepared, tmp_path):
     cfg = load_config(GestureTrainConfig, None, ["window=16", "model.rnn=lstm", "model.prior=student_t",
                                                  "model.n_steps=2", "model.hidden=8", "model.cond_embed=0",
                                                  "train.max_steps=4", "train.batch_size=2", "train.ckpt_every=4"])
-    res = train_gesture(tmp_path / "p", tmp_path / "run", cfg, progress=False)
+    res = train_gesture(cfg, tmp_path / "p", tmp_path / "run", progress=False)
     g = GestureModel.from_artifact(export_checkpoint(load_checkpoint(res.checkpoint), tmp_path / "v.safetensors"))
     assert g.style_names == ["speed", "symmetry"] and g.model.cfg.control_dim == 29
     assert g.representation.feature_names[:4] == ["root.v_side", "root.v_fwd", "root.height", "root.yaw_rate"]
@@ -130,9 +131,9 @@ def test_training_resumes_exactly(prepared, tmp_path):
     def losses(run):
         return [json.loads(x)["loss"] for x in (run / "metrics.jsonl").read_text().splitlines()]
 
-    train_gesture(prepared / "prep", tmp_path / "a", cfg(6), progress=False)
-    train_gesture(prepared / "prep", tmp_path / "b", cfg(3), progress=False)
-    train_gesture(prepared / "prep", tmp_path / "b", cfg(6), progress=False)
+    train_gesture(cfg(6), prepared / "prep", tmp_path / "a", progress=False)
+    train_gesture(cfg(3), prepared / "prep", tmp_path / "b", progress=False)
+    train_gesture(cfg(6), prepared / "prep", tmp_path / "b", progress=False)
     assert losses(tmp_path / "a") == losses(tmp_path / "b") and len(losses(tmp_path / "a")) == 6
 
 
@@ -145,5 +146,5 @@ def test_clips_shorter_than_the_window_are_used_whole(prepared, tmp_path):
     b = task.batch(1, __import__("torch").Generator().manual_seed(0))
     assert b["x"].shape[:2] == (8, 100) and b["mask"].sum(1).tolist() == [80.0] * 8  # no trainer: batch 8
     assert float(b["x"][:, 80:].abs().max()) == 0.0
-    res = train_gesture(prepared / "prep", tmp_path / "run", cfg, progress=False)
+    res = train_gesture(cfg, prepared / "prep", tmp_path / "run", progress=False)
     assert res.status == "finished" and np.isfinite(res.last_losses["loss"])

@@ -112,13 +112,13 @@ def test_every_recipe_tts_config_builds_its_model():
     from pathlib import Path
 
     from text2behaviour.tts.model import DurationTacotron, Tacotron
-    from text2behaviour.tts.train import load_run_config
+    from text2behaviour.tts.train import load_train_config
 
     root = Path(__file__).resolve().parents[2] / "recipes"
     configs = sorted(p for p in root.glob("*/tts*.toml"))
     assert {p.name for p in configs} >= {"tts.toml", "tts_durations.toml", "tts_small.toml"}
     for p in configs:
-        cfg = load_run_config(p)
+        cfg = load_train_config(p)
         model = cfg.tts_arch.model_cls(cfg.model_config(170, 80))
         assert isinstance(model, DurationTacotron if cfg.arch == "durations" else Tacotron), p
         assert 1e6 < model.num_parameters() < 6e6, (p, model.num_parameters())

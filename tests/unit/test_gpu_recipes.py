@@ -26,9 +26,9 @@ def test_moglow_at_the_stylegestures_size():
 
 
 def test_tacotron2_at_paper_size():
-    from text2behaviour.tts.train import load_run_config
+    from text2behaviour.tts.train import load_train_config
 
-    cfg = load_run_config(ROOT / "recipes/ljspeech/tacotron2_paper_gpu.toml")
+    cfg = load_train_config(ROOT / "recipes/ljspeech/tacotron2_paper_gpu.toml")
     assert (cfg.train.device, cfg.train.batch_size) == ("cuda", 64)
     assert _params(cfg.tts_arch.model_cls(cfg.model_config(100, 80))) == pytest.approx(28.0, abs=0.5)
 

@@ -49,7 +49,7 @@ def losses(run):
 
 def test_quick_generator_loss_falls(tmp_path):
     data = make_corpus(tmp_path / "wavs")
-    cfg = load_train_config(None, TINY + ["train.max_steps=25", "train.lr=3e-3"], quick=True)
+    cfg = load_train_config(None, TINY + ["train.max_steps=25", "train.lr=3e-3", "quick=true"])
     assert cfg.quick and cfg.segment_size == 1024 and cfg.train.batch_size == 4
     task = VocoderTask(cfg, data, tmp_path / "run")
     assert set(task.modules) == {"generator"}
@@ -102,7 +102,7 @@ def test_pairs_mode_uses_tts_mels_as_input(tmp_path):
     mel, wav = ds.batch(2, torch.Generator().manual_seed(0))
     # frames whose window lies inside the segment agree (the edges see the segment padding)
     assert torch.allclose(mel[..., 2:14], spec.mel(wav)[..., 2:14] + 0.5, atol=1e-3)
-    cfg = load_train_config(None, TINY + ["train.max_steps=2"], quick=True)
+    cfg = load_train_config(None, TINY + ["train.max_steps=2", "quick=true"])
     task = VocoderTask(cfg, data, tmp_path / "run")
     Trainer(task, cfg.train, tmp_path / "run", progress=False).fit()
     # a mel that does not belong to its wav is refused, naming the file
@@ -130,12 +130,12 @@ def test_config_layers_and_errors(tmp_path):
 
 def test_init_from_checks_melspec(tmp_path):
     data = make_corpus(tmp_path / "wavs", n=1)
-    cfg = load_train_config(None, TINY + ["train.max_steps=1"], quick=True)
+    cfg = load_train_config(None, TINY + ["train.max_steps=1", "quick=true"])
     res = Trainer(VocoderTask(cfg, data, tmp_path / "a"), cfg.train, tmp_path / "a", progress=False).fit()
-    ok = load_train_config(None, TINY + ["train.max_steps=1", f"init_from={str(res.checkpoint)!r}"], quick=True)
+    ok = load_train_config(None, TINY + ["train.max_steps=1", f"init_from={str(res.checkpoint)!r}", "quick=true"])
     t2 = VocoderTask(ok, data, tmp_path / "b")
     sd = torch.load(res.checkpoint, weights_only=True)["modules"]["generator"]
     assert all(torch.equal(v, t2.modules["generator"].state_dict()[k]) for k, v in sd.items())
-    bad = load_train_config(None, TINY + [f"init_from={str(res.checkpoint)!r}", "melspec.fmax=3000.0"], quick=True)
+    bad = load_train_config(None, TINY + [f"init_from={str(res.checkpoint)!r}", "melspec.fmax=3000.0", "quick=true"])
     with pytest.raises(IncompatibleError, match="fmax"):
         VocoderTask(bad, data, tmp_path / "c")

@@ -14,7 +14,7 @@ from text2behaviour.vocoder.train import (
     VocoderTask,
     export_checkpoint,
     load_train_config,
-    train_vocoder,
+    train,
 )
 from text2behaviour.vocoder.vocos import VocosConfig, VocosGenerator
 
@@ -76,7 +76,7 @@ def _losses(run):
 
 def test_quick_training_loss_falls(tmp_path):
     data = make_corpus(tmp_path / "wavs")
-    cfg = load_train_config(None, TINY + ["train.max_steps=30", "train.lr=3e-3"], quick=True)
+    cfg = load_train_config(None, TINY + ["train.max_steps=30", "train.lr=3e-3", "quick=true"])
     assert cfg.architecture == "vocos" and cfg.quick and "upsample_initial_channel" not in cfg.generator
     res = Trainer(VocoderTask(cfg, data, tmp_path / "run"), cfg.train, tmp_path / "run", progress=False).fit()
     ls = _losses(tmp_path / "run")
@@ -86,9 +86,9 @@ def test_quick_training_loss_falls(tmp_path):
 
 def test_gan_resume_is_exact_and_export_loads(tmp_path):
     data = make_corpus(tmp_path / "wavs")
-    full = train_vocoder(data, tmp_path / "a", overrides=TINY + ["train.max_steps=4"], progress=False)
-    train_vocoder(data, tmp_path / "b", overrides=TINY + ["train.max_steps=2"], progress=False)
-    resumed = train_vocoder(data, tmp_path / "b", overrides=TINY + ["train.max_steps=4"], progress=False)
+    full = train(None, data, tmp_path / "a", overrides=TINY + ["train.max_steps=4"], progress=False)
+    train(None, data, tmp_path / "b", overrides=TINY + ["train.max_steps=2"], progress=False)
+    resumed = train(None, data, tmp_path / "b", overrides=TINY + ["train.max_steps=4"], progress=False)
     assert full.step == resumed.step == 4
     assert _losses(tmp_path / "a") == _losses(tmp_path / "b")  # bit-exact, step for step
     sa = torch.load(full.checkpoint, weights_only=True)

@@ -35,12 +35,12 @@ def train_vocoder_cmd(
     overrides: params.Overrides = None,
 ) -> None:
     """Train a HiFi-GAN vocoder on the core training loop (`--quick` for the CPU quick mode)."""
-    from text2behaviour.vocoder.train import train_vocoder
+    from text2behaviour.vocoder.train import train
 
     if quick:
         typer.echo("QUICK MODE: generator only, mel + multi-resolution STFT losses (not HiFi-GAN quality)",
                    err=True)
-    echo_result(train_vocoder(data, run, config, quick, overrides or []))
+    echo_result(train(config, data, run, (overrides or []) + (["quick=true"] if quick else [])))
 
 
 @train_app.command("gesture")
@@ -52,11 +52,9 @@ def train_gesture_cmd(
     overrides: params.Overrides = None,
 ) -> None:
     """Train the MoGlow gesture model (NLL on random windows) on the core training loop."""
-    from text2behaviour.core.config import load_config
-    from text2behaviour.gesture.train import GestureTrainConfig, train_gesture
+    from text2behaviour.gesture.train import train
 
-    cfg = load_config(GestureTrainConfig, config, overrides or [])
-    echo_result(train_gesture(data, run, cfg), "nll")
+    echo_result(train(config, data, run, overrides or []), "nll")
 
 
 @train_app.command("fgd")
@@ -68,10 +66,9 @@ def train_fgd_cmd(
     overrides: params.Overrides = None,
 ) -> None:
     """Train the Fréchet Gesture Distance autoencoder (export it with `t2b export RUN -o fgd.safetensors`)."""
-    from text2behaviour.core.config import load_config
-    from text2behaviour.evaluation.fgd import FGDTrainConfig, train_fgd
+    from text2behaviour.evaluation.fgd import train
 
-    echo_result(train_fgd(data, run, load_config(FGDTrainConfig, config, overrides or [])))
+    echo_result(train(config, data, run, overrides or []))
 
 
 @app.command()

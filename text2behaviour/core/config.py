@@ -1,6 +1,11 @@
 """Dataclass configs <-> dict / TOML / JSON, with typed `--set a.b=value` overrides.
 
-Unknown keys are rejected with the closest valid name suggested.
+The one dict protocol of the package: `to_dict(obj)` and `from_dict(cls, d)` for any dataclass,
+nested dataclasses included; numpy array fields (annotated `np.ndarray`) are written as
+(nested) lists and read back with `np.asarray`, the class's `__post_init__` fixing dtype and
+shape. Classes that offer `.to_dict()` / `.from_dict(d)` methods get them from `DictMixin`
+(which calls these two), never by hand. Unknown keys are rejected with the closest valid
+name suggested, missing required ones are named.
 """
 
 from __future__ import annotations
@@ -19,11 +24,14 @@ from typing import Any, TypeVar
 from text2behaviour.core.errors import ConfigError
 
 __all__ = [
+    "DictMixin",
     "to_dict",
     "from_dict",
     "load_config",
+    "read_config_file",
     "save_config",
     "apply_overrides",
+    "merge",
     "parse_overrides",
     "dumps_toml",
 ]
@@ -31,11 +39,18 @@ __all__ = [
 T = TypeVar("T")
 
 
+def _jsonable(o: Any) -> Any:
+    """json.dumps hook: numpy arrays and scalars as lists / Python numbers."""
+    if hasattr(o, "tolist") and type(o).__module__ == "numpy":
+        return o.tolist()
+    raise TypeError(f"{type(o).__name__} is not a config value")
+
+
 def to_dict(cfg: Any) -> dict[str, Any]:
-    """Dataclass (possibly nested) -> plain dict of JSON types."""
+    """Dataclass (possibly nested, numpy arrays as lists) -> plain dict of JSON types."""
     if not dataclasses.is_dataclass(cfg):
         raise ConfigError(f"not a dataclass config: {type(cfg).__name__}")
-    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+    return json.loads(json.dumps(dataclasses.asdict(cfg), default=_jsonable))
 
 
 def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
@@ -50,10 +65,28 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
         if key not in fields:
             raise ConfigError(_unknown(path, key, list(fields)))
         kwargs[key] = _coerce(hints[key], value, path)
+    missing = [k for k, f in fields.items() if k not in kwargs and f.default is dataclasses.MISSING
+               and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise ConfigError(f"{where or cls.__name__}: missing field(s) {', '.join(missing)}")
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as e:
         raise ConfigError(f"{where or cls.__name__}: {e}") from e
+
+
+class DictMixin:
+    """`.to_dict()` and `.from_dict(d)` methods for a dataclass, through `to_dict` / `from_dict`
+    (keys and types checked, errors naming `dict_name` or the class)."""
+
+    dict_name = ""  # the table's name in error messages
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str = ""):
+        return from_dict(cls, d, where or cls.dict_name or cls.__name__)
 
 
 def _unknown(path: str, key: str, valid: list[str]) -> str:
@@ -87,6 +120,15 @@ def _coerce(tp: Any, value: Any, path: str) -> Any:
         if dataclasses.is_dataclass(value):
             return value
         return from_dict(tp, value, path)
+    if tp is not None and getattr(tp, "__name__", "") == "ndarray" and getattr(tp, "__module__", "") == "numpy":
+        if not isinstance(value, (list, tuple)) and type(value).__module__ != "numpy":
+            raise ConfigError(f"{path}: expected a list of numbers, got {value!r}")
+        import numpy as np
+
+        try:
+            return np.asarray(value)
+        except ValueError as e:  # ragged nesting
+            raise ConfigError(f"{path}: not an array ({e})") from None
     if origin in (list, tuple):
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{path}: expected a list, got {value!r}")
@@ -148,11 +190,12 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
-def _merge(base: dict, over: dict) -> dict:
+def merge(base: dict, over: dict) -> dict:
+    """`over` laid over `base`: nested tables merge key by key, other values replace."""
     out = dict(base)
     for k, v in over.items():
         if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
+            out[k] = merge(out[k], v)
         else:
             out[k] = v
     return out
@@ -162,37 +205,45 @@ def apply_overrides(cls: type[T], base: T | dict[str, Any], overrides: list[str]
     """Return a new `cls` with `--set` style overrides applied and type-checked."""
     data = to_dict(base) if dataclasses.is_dataclass(base) else dict(base)
     try:
-        return from_dict(cls, _merge(data, parse_overrides(overrides)))
+        return from_dict(cls, merge(data, parse_overrides(overrides)))
     except RecursionError:
         raise ConfigError("config or override nested too deeply") from None
 
 
-def load_config(cls: type[T], path: str | os.PathLike | None = None, overrides: list[str] | None = None) -> T:
-    """Load a TOML or JSON file into `cls` (defaults when path is None), then apply overrides."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"{p}: config file not found")
-        try:
-            if p.suffix == ".json":
-                data = json.loads(p.read_text(encoding="utf-8"))
-            else:
-                data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
-            raise ConfigError(f"{p}: cannot parse config ({e})") from e
-        except UnicodeDecodeError:
-            raise ConfigError(f"{p}: config is not UTF-8 text") from None
-        except RecursionError:
-            raise ConfigError(f"{p}: config is nested too deeply") from None
-        except OSError as e:
-            raise ConfigError(f"{p}: cannot read config ({e.strerror or e})") from None
-        if not isinstance(data, dict):
-            raise ConfigError(f"{p}: config must be a table (a JSON object), got {type(data).__name__}")
+def read_config_file(path: str | os.PathLike) -> dict[str, Any]:
+    """A TOML or JSON config file as a dict; ConfigError naming the file when it cannot be read."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{p}: config file not found")
+    try:
+        if p.suffix == ".json":
+            data = json.loads(p.read_text(encoding="utf-8"))
+        else:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError(f"{p}: cannot parse config ({e})") from e
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: config is not UTF-8 text") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: config is nested too deeply") from None
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read config ({e.strerror or e})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: config must be a table (a JSON object), got {type(data).__name__}")
+    return data
+
+
+def load_config(cls: type[T], path: T | str | os.PathLike | None = None, overrides: list[str] | None = None) -> T:
+    """Load a TOML or JSON file into `cls` (defaults when path is None; an instance of `cls` is
+    taken as it is), then apply overrides."""
+    if isinstance(path, cls):
+        base = path
+    elif path is not None:
+        data = read_config_file(path)
         try:
             base = from_dict(cls, data)
         except ConfigError as e:
-            raise ConfigError(f"{p}: {e}") from e
+            raise ConfigError(f"{Path(path)}: {e}") from e
     else:
         base = cls()
     return apply_overrides(cls, base, overrides)

@@ -44,7 +44,7 @@ from text2behaviour.core.artifacts import (
 from text2behaviour.core.errors import ArtifactError, ConfigError
 from text2behaviour.core.io import ensure_dir, write_text_atomic
 
-__all__ = ["TrainConfig", "TrainTask", "Trainer", "TrainResult", "lr_lambda", "step_seed"]
+__all__ = ["TrainConfig", "TrainTask", "Trainer", "TrainResult", "fit_task", "lr_lambda", "step_seed"]
 
 
 @dataclass
@@ -485,3 +485,19 @@ def _is_main_thread() -> bool:
     import threading
 
     return threading.current_thread() is threading.main_thread()
+
+
+def fit_task(build: Callable[[], TrainTask], cfg: TrainConfig, run_dir: str | os.PathLike,
+             run_config: dict[str, Any] | None = None, progress: bool = True) -> TrainResult:
+    """The end of every trainer's `train(config, data, run_dir, overrides, progress)`: seed torch
+    from cfg.seed (initial weights do not depend on what ran before), join the torchrun process
+    group, build the task (rank 0 first, so that it may fill caches the other ranks then read)
+    and fit it in run_dir, resuming from the newest checkpoint there. run_config is written to
+    run_dir/config.toml (usable again as --config)."""
+    import torch
+
+    torch.manual_seed(cfg.seed)
+    distributed.init(cfg.device)
+    with distributed.main_first():
+        task = build()
+    return Trainer(task, cfg, run_dir, run_config=run_config, progress=progress).fit()

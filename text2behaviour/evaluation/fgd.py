@@ -22,11 +22,11 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from text2behaviour.core.config import from_dict, to_dict
+from text2behaviour.core.config import from_dict, load_config, to_dict
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError, T2BError
-from text2behaviour.core.train import TrainConfig, TrainTask
+from text2behaviour.core.train import TrainConfig, TrainResult, TrainTask, fit_task
 
-__all__ = ["FGDConfig", "GestureAutoencoder", "FGDTrainConfig", "FGDTask", "FGDModel", "train_fgd",
+__all__ = ["FGDConfig", "GestureAutoencoder", "FGDTrainConfig", "FGDTask", "FGDModel", "load_train_config", "train",
            "export_checkpoint", "frechet_distance", "chunk_frames", "flatten_positions"]
 
 
@@ -188,15 +188,18 @@ class FGDTask(TrainTask):
                 "mean": self.mean.tolist(), "std": self.std.tolist(), "clips": len(self.arrays)}
 
 
-def train_fgd(data_dir: str | os.PathLike, run_dir: str | os.PathLike, cfg: FGDTrainConfig | None = None,
-              progress: bool = True):
-    """Train (or resume) the FGD autoencoder in run_dir; returns core.train.TrainResult."""
-    from text2behaviour.core.train import Trainer
+def load_train_config(config: FGDTrainConfig | str | os.PathLike | None = None,
+                      overrides: list[str] | None = None) -> FGDTrainConfig:
+    """Defaults < TOML/JSON file (or an FGDTrainConfig as it is) < `--set` overrides."""
+    return load_config(FGDTrainConfig, config, overrides)
 
-    cfg = cfg or FGDTrainConfig()
-    task = FGDTask(data_dir, cfg)
-    return Trainer(task, cfg.train, run_dir, run_config={**to_dict(cfg), "data": str(data_dir)},
-                   progress=progress).fit()
+
+def train(config: FGDTrainConfig | str | os.PathLike | None, data: str | os.PathLike, run_dir: str | os.PathLike,
+          overrides: list[str] | None = None, progress: bool = True) -> TrainResult:
+    """`t2b train fgd`: train (or resume) the FGD autoencoder on the BVH files under data in
+    run_dir."""
+    cfg = load_train_config(config, overrides)
+    return fit_task(lambda: FGDTask(data, cfg), cfg.train, run_dir, to_dict(cfg), progress)
 
 
 def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:

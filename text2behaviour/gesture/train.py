@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 from torch import nn
 
-from text2behaviour.core.config import to_dict
+from text2behaviour.core.config import load_config, to_dict
 from text2behaviour.core.errors import ArtifactError, InputError
-from text2behaviour.core.train import TrainConfig, TrainTask
+from text2behaviour.core.train import TrainConfig, TrainResult, TrainTask, fit_task
 from text2behaviour.gesture.control import ControlConfig, silence_features
 from text2behaviour.gesture.data import load_prepared
 from text2behaviour.gesture.meta import GestureMeta
@@ -29,7 +29,7 @@ from text2behaviour.gesture.model import MoGlow, MoGlowConfig
 from text2behaviour.gesture.representation import FeatureStats
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
 
-__all__ = ["GestureTrainConfig", "GestureTask", "train_gesture", "export_checkpoint"]
+__all__ = ["GestureTrainConfig", "GestureTask", "load_train_config", "train", "export_checkpoint"]
 
 
 def _default_train() -> TrainConfig:
@@ -195,18 +195,17 @@ class GestureTask(TrainTask):
         ).to_dict()
 
 
-def train_gesture(data_dir: str | os.PathLike, run_dir: str | os.PathLike,
-                  cfg: GestureTrainConfig | None = None, progress: bool = True):
-    """Train (or resume) in run_dir; returns core.train.TrainResult."""
-    import torch
+def load_train_config(config: GestureTrainConfig | str | os.PathLike | None = None,
+                      overrides: list[str] | None = None) -> GestureTrainConfig:
+    """Defaults < TOML/JSON file (or a GestureTrainConfig as it is) < `--set` overrides."""
+    return load_config(GestureTrainConfig, config, overrides)
 
-    from text2behaviour.core.train import Trainer
 
-    cfg = cfg or GestureTrainConfig()
-    torch.manual_seed(cfg.train.seed)  # initial weights from the config's seed, not from whatever ran before
-    task = GestureTask(data_dir, cfg)
-    run_cfg = {**to_dict(cfg), "data": str(data_dir)}
-    return Trainer(task, cfg.train, run_dir, run_config=run_cfg, progress=progress).fit()
+def train(config: GestureTrainConfig | str | os.PathLike | None, data: str | os.PathLike,
+          run_dir: str | os.PathLike, overrides: list[str] | None = None, progress: bool = True) -> TrainResult:
+    """`t2b train gesture`: train (or resume) on a prepared folder in run_dir."""
+    cfg = load_train_config(config, overrides)
+    return fit_task(lambda: GestureTask(data, cfg), cfg.train, run_dir, to_dict(cfg), progress)
 
 
 def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:

@@ -20,12 +20,13 @@ from text2behaviour.core.config import from_dict, load_config, to_dict
 from text2behaviour.core.errors import ArtifactError, ConfigError
 from text2behaviour.core.plots import alignment_plot
 from text2behaviour.core.spectral import GriffinLimConfig, mel_to_wav
-from text2behaviour.core.train import TrainConfig, Trainer, TrainResult, TrainTask
+from text2behaviour.core.train import TrainConfig, TrainResult, TrainTask, fit_task
 from text2behaviour.tts.archs import TTSArch, get_arch
 from text2behaviour.tts.data import TTSDataset
 from text2behaviour.tts.losses import LossConfig, alignment_metrics
 
-__all__ = ["DataConfig", "TeacherConfig", "TTSRunConfig", "TTSTask", "train", "export_checkpoint"]
+__all__ = ["DataConfig", "TeacherConfig", "TTSTrainConfig", "TTSTask", "load_train_config", "train",
+           "export_checkpoint"]
 
 
 @dataclass
@@ -58,7 +59,7 @@ class TeacherConfig:
 
 
 @dataclass
-class TTSRunConfig:
+class TTSTrainConfig:
     name: str = "tts"
     arch: str = "attention"
     preset: str = "small"
@@ -92,7 +93,7 @@ class TTSRunConfig:
 class TTSTask(TrainTask):
     kind = "tts"
 
-    def __init__(self, cfg: TTSRunConfig, data: TTSDataset) -> None:
+    def __init__(self, cfg: TTSTrainConfig, data: TTSDataset) -> None:
         super().__init__()
         self.cfg, self.data = cfg, data
         self.arch = cfg.tts_arch
@@ -176,20 +177,18 @@ def _save_npy(path: Path, arr: np.ndarray) -> None:
         np.save(f, arr)
 
 
-def load_run_config(config: str | os.PathLike | None, overrides: list[str] | None = None) -> TTSRunConfig:
-    return load_config(TTSRunConfig, config, overrides)
+def load_train_config(config: TTSTrainConfig | str | os.PathLike | None = None,
+                      overrides: list[str] | None = None) -> TTSTrainConfig:
+    """Defaults < TOML/JSON file (or a TTSTrainConfig as it is) < `--set` overrides."""
+    return load_config(TTSTrainConfig, config, overrides)
 
 
-def train(config: str | os.PathLike | None, data: str | os.PathLike, run: str | os.PathLike,
+def train(config: TTSTrainConfig | str | os.PathLike | None, data: str | os.PathLike, run_dir: str | os.PathLike,
           overrides: list[str] | None = None, progress: bool = True) -> TrainResult:
-    """`t2b train tts`: build the task from a prepared folder and run (or resume) training."""
-    import torch
-
-    cfg = load_run_config(config, overrides)
-    ds = TTSDataset(data, cfg.data.max_frames, cfg.data.max_tokens)
-    torch.manual_seed(cfg.train.seed)  # initial weights from the config's seed, not from whatever ran before
-    task = TTSTask(cfg, ds)
-    return Trainer(task, cfg.train, run, run_config=to_dict(cfg), progress=progress).fit()
+    """`t2b train tts`: train (or resume) on a prepared folder in run_dir."""
+    cfg = load_train_config(config, overrides)
+    return fit_task(lambda: TTSTask(cfg, TTSDataset(data, cfg.data.max_frames, cfg.data.max_tokens)), cfg.train,
+                    run_dir, to_dict(cfg), progress)
 
 
 def export_checkpoint(state: dict, out: str | os.PathLike) -> Path:

@@ -17,19 +17,17 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from text2behaviour.core import distributed
 from text2behaviour.core.artifacts import load_artifact, load_checkpoint, save_artifact
-from text2behaviour.core.config import from_dict, parse_overrides, to_dict
+from text2behaviour.core.config import from_dict, load_config, merge, parse_overrides, read_config_file, to_dict
 from text2behaviour.core.errors import ArtifactError, ConfigError, IncompatibleError
 from text2behaviour.core.features import MelSpec
-from text2behaviour.core.train import TrainConfig, Trainer, TrainResult, TrainTask
+from text2behaviour.core.train import TrainConfig, TrainResult, TrainTask, fit_task
 from text2behaviour.vocoder.data import open_dataset
 from text2behaviour.vocoder.discriminators import MultiPeriodDiscriminator, MultiScaleDiscriminator
 from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
@@ -42,7 +40,7 @@ from text2behaviour.vocoder.losses import (
 )
 from text2behaviour.vocoder.vocos import VocosConfig, VocosGenerator
 
-__all__ = ["VocoderTrainConfig", "VocoderTask", "load_train_config", "train_vocoder", "export_checkpoint"]
+__all__ = ["VocoderTrainConfig", "VocoderTask", "load_train_config", "train", "export_checkpoint"]
 
 
 def _gan_train() -> TrainConfig:
@@ -92,34 +90,22 @@ QUICK_DEFAULTS: dict[str, Any] = {
 }
 
 
-def _merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def load_train_config(path: str | os.PathLike | None = None, overrides: list[str] | None = None,
-                      quick: bool = False) -> VocoderTrainConfig:
-    """Defaults < quick-mode defaults < TOML/JSON file < `--set` overrides (nested keys merge)."""
-    file_data: dict = {}
-    if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"{p}: config file not found")
-        try:
-            raw = p.read_text(encoding="utf-8")
-            file_data = json.loads(raw) if p.suffix == ".json" else tomllib.loads(raw)
-        except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
-            raise ConfigError(f"{p}: cannot parse config ({e})") from e
+def load_train_config(config: VocoderTrainConfig | str | os.PathLike | None = None,
+                      overrides: list[str] | None = None) -> VocoderTrainConfig:
+    """Defaults < quick-mode defaults (when the file or an override sets quick = true; `--quick`
+    is `--set quick=true`) < TOML/JSON file (or a VocoderTrainConfig as it is) < `--set`
+    overrides (nested keys merge)."""
+    if isinstance(config, VocoderTrainConfig):
+        return load_config(VocoderTrainConfig, config, overrides)
+    file_data = read_config_file(config) if config is not None else {}
     over = parse_overrides(overrides)
     data = to_dict(VocoderTrainConfig())
-    if quick:
+    if over.get("quick", file_data.get("quick", False)) is True:
         arch = over.get("architecture", file_data.get("architecture", "hifigan"))
         # the quick generator shape is HiFi-GAN's; a quick Vocos keeps its own (small) defaults
-        data = _merge(data, QUICK_DEFAULTS if arch == "hifigan" else
-                      {k: v for k, v in QUICK_DEFAULTS.items() if k not in ("generator", "preset", "name")})
-    return from_dict(VocoderTrainConfig, _merge(_merge(data, file_data), over))
+        data = merge(data, QUICK_DEFAULTS if arch == "hifigan" else
+                     {k: v for k, v in QUICK_DEFAULTS.items() if k not in ("generator", "preset", "name")})
+    return from_dict(VocoderTrainConfig, merge(merge(data, file_data), over))
 
 
 ARCHITECTURES = ("hifigan", "vocos")
@@ -306,21 +292,12 @@ def _read_init(path: str) -> dict:
             "architecture": meta.get("architecture", "hifigan"), "modules": state["modules"]}
 
 
-def train_vocoder(
-    data_dir: str | os.PathLike,
-    run_dir: str | os.PathLike,
-    config_path: str | os.PathLike | None = None,
-    quick: bool = False,
-    overrides: list[str] | None = None,
-    progress: bool = True,
-) -> TrainResult:
-    """`t2b train vocoder`: train (or resume) in run_dir; returns the loop's result."""
-    cfg = load_train_config(config_path, overrides, quick)
-    torch.manual_seed(cfg.train.seed)  # initial weights from the config's seed, not from whatever ran before
-    distributed.init(cfg.train.device)  # under torchrun: rank 0 fills the audio cache, the others read it
-    with distributed.main_first():
-        task = VocoderTask(cfg, data_dir, run_dir)
-    return Trainer(task, cfg.train, run_dir, run_config=to_dict(cfg), progress=progress).fit()
+def train(config: VocoderTrainConfig | str | os.PathLike | None, data: str | os.PathLike,
+          run_dir: str | os.PathLike, overrides: list[str] | None = None, progress: bool = True) -> TrainResult:
+    """`t2b train vocoder`: train (or resume) in run_dir on a folder of audio (or mel/wav pairs).
+    Under torchrun rank 0 fills the audio cache first, the others read it."""
+    cfg = load_train_config(config, overrides)
+    return fit_task(lambda: VocoderTask(cfg, data, run_dir), cfg.train, run_dir, to_dict(cfg), progress)
 
 
 def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
