@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from text2behaviour.core.config import from_dict, to_dict
+from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import IncompatibleError, InputError
 
 __all__ = [
@@ -106,8 +106,10 @@ def mel_filterbank(sr: float, n_fft: int, n_mels: int, fmin: float = 0.0, fmax: 
 
 
 @dataclass(frozen=True)
-class MelSpec:
+class MelSpec(DictMixin):
     """Mel-spectrogram analysis settings; stored in every artifact that makes or eats mels."""
+
+    dict_name = "MelSpec"
 
     sample_rate: int = 22050
     n_fft: int = 1024
@@ -165,14 +167,6 @@ class MelSpec:
         """Frames produced for a signal of `n_samples` samples (n // hop, at least 1)."""
         n = max(n_samples, self.min_samples)
         return (n + 2 * self.pad - self.n_fft) // self.hop_length + 1
-
-    def to_dict(self) -> dict[str, Any]:
-        return to_dict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> MelSpec:
-        """Checked keys and types (core.config.from_dict): ConfigError naming the field."""
-        return from_dict(cls, d, "MelSpec")
 
     def diff(self, other: MelSpec) -> list[str]:
         """Names of fields that differ, each as 'name: mine != theirs'."""

@@ -11,6 +11,7 @@ Features: the flattened encoder output, (latent_channels * (chunk // 2 // 2)) va
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from dataclasses import dataclass, field
@@ -156,7 +157,7 @@ class FGDTask(TrainTask):
         self.mean = allx.mean(0).astype(np.float32)
         self.std = np.where(allx.std(0) > 1e-3, allx.std(0), 1.0).astype(np.float32)
         self.arrays = [(a - self.mean) / self.std for a in self.arrays]
-        self.model_cfg = FGDConfig(**{**to_dict(m), "input_dim": int(allx.shape[1])})
+        self.model_cfg = dataclasses.replace(m, input_dim=int(allx.shape[1]))
         self.weights = torch.tensor([len(a) - m.chunk + 1 for a in self.arrays], dtype=torch.float64)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.cfg.train.seed)

@@ -15,11 +15,10 @@ always a frame for every motion frame). Features per frame:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from text2behaviour.core.config import from_dict, to_dict
+from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import AudioError, ConfigError
 from text2behaviour.core.features import mel_filterbank
 
@@ -29,7 +28,9 @@ _CHUNK = 2048  # frames analysed at once: bounds memory for long recordings
 
 
 @dataclass(frozen=True)
-class ControlConfig:
+class ControlConfig(DictMixin):
+    dict_name = "control"
+
     n_mels: int = 27
     sample_rate: int = 16000
     n_fft: int = 1024
@@ -57,14 +58,6 @@ class ControlConfig:
     @property
     def n_features(self) -> int:
         return self.n_mels + int(self.energy) + int(self.pitch)
-
-    def to_dict(self) -> dict[str, Any]:
-        return to_dict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> ControlConfig:
-        """Checked keys and types (core.config.from_dict): ConfigError naming the field."""
-        return from_dict(cls, d, "control")
 
 
 _MEL_CACHE: dict[ControlConfig, np.ndarray] = {}

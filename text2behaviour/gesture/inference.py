@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.config import from_dict
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import num_frames
 from text2behaviour.gesture.bvh import BVH
@@ -123,7 +124,7 @@ class GestureModel:
                     types={"fps": (int, float), "skeleton": dict, "representation": dict, "pose_stats": dict,
                            "control": dict, "control_stats": dict, "style": dict})
         try:
-            cfg = MoGlowConfig(**art.config)
+            cfg = from_dict(MoGlowConfig, art.config, "config")
         except (TypeError, ValueError, InputError) as e:
             raise ArtifactError(f"{path}: bad gesture model config ({e})") from e
         model = build_model(art, lambda: MoGlow(cfg), "gesture model")

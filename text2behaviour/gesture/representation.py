@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.config import DictMixin, from_dict, to_dict
 from text2behaviour.core.errors import ConfigError, MotionError
 from text2behaviour.gesture.bvh import BVH
 from text2behaviour.gesture.rotations import (
@@ -164,15 +165,17 @@ class MotionRepresentation:
             bvh.motion[:, sk.rotation_columns(j)] = matrix_to_euler(m, sk.rotation_order(j))
         return bvh
 
+    DERIVED = ("joints", "feature_names")  # stored beside the config, checked on reading
+
     def to_dict(self) -> dict[str, Any]:
-        return {"preset": self.cfg.preset, "include": list(self.cfg.include), "exclude": list(self.cfg.exclude),
-                "root": self.cfg.root, "joints": [self.skeleton.names[j] for j in self.joints],
+        """The RepresentationConfig's dict (core.config) plus the joints and feature names it
+        selects on this skeleton."""
+        return {**to_dict(self.cfg), "joints": [self.skeleton.names[j] for j in self.joints],
                 "feature_names": list(self.feature_names)}
 
     @classmethod
     def from_dict(cls, skeleton: Skeleton, d: dict[str, Any]) -> MotionRepresentation:
-        cfg = RepresentationConfig(preset=d["preset"], include=list(d["include"]),
-                                   exclude=list(d["exclude"]), root=d["root"])
+        cfg = from_dict(RepresentationConfig, {k: v for k, v in d.items() if k not in cls.DERIVED}, "representation")
         rep = cls(skeleton, cfg)
         if "joints" in d and d["joints"] != [skeleton.names[j] for j in rep.joints]:
             raise MotionError("stored representation joints do not match the skeleton")
@@ -180,12 +183,26 @@ class MotionRepresentation:
 
 
 @dataclass
-class FeatureStats:
+class FeatureStats(DictMixin):
     """Per-channel mean/std over training data; channels with std < `eps` are dropped (constant)."""
 
-    mean: np.ndarray
-    std: np.ndarray
-    keep: np.ndarray  # bool (dim,)
+    dict_name = "feature statistics"
+    mean: np.ndarray  # (dim,) float64
+    std: np.ndarray  # (dim,) float64
+    keep: np.ndarray  # (dim,) bool
+
+    def __post_init__(self) -> None:
+        """MotionError unless mean, std and keep are equal-length 1-D arrays of finite numbers
+        (keep booleans, std positive where kept)."""
+        self.mean, self.std = np.asarray(self.mean, dtype=np.float64), np.asarray(self.std, dtype=np.float64)
+        self.keep = np.asarray(self.keep)
+        mean, std, keep = self.mean, self.std, self.keep
+        same = mean.ndim == std.ndim == keep.ndim == 1 and mean.shape == std.shape == keep.shape
+        if keep.dtype != bool or not same:
+            raise MotionError(f"feature statistics need equal-length lists mean, std, keep (booleans); "
+                              f"got {mean.shape}, {std.shape}, {keep.shape}")
+        if not (np.isfinite(mean).all() and np.isfinite(std).all() and (std[keep] > 0).all()):
+            raise MotionError("feature statistics must be finite, with std > 0")
 
     @classmethod
     def from_moments(cls, n: int, s1: np.ndarray, s2: np.ndarray, eps: float = 1e-6) -> FeatureStats:
@@ -218,22 +235,6 @@ class FeatureStats:
         out[..., self.keep] = z * self.std[self.keep] + self.mean[self.keep]
         return out
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"mean": self.mean.tolist(), "std": self.std.tolist(), "keep": self.keep.astype(bool).tolist()}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> FeatureStats:
-        """From to_dict's lists; ValueError unless mean, std and keep are equal-length 1-D arrays
-        of finite numbers (std positive where kept)."""
-        mean, std = np.asarray(d["mean"], dtype=np.float64), np.asarray(d["std"], dtype=np.float64)
-        keep = np.asarray(d["keep"])
-        same = mean.ndim == std.ndim == keep.ndim == 1 and mean.shape == std.shape == keep.shape
-        if keep.dtype != bool or not same:
-            raise ValueError(f"feature statistics need equal-length lists mean, std, keep (booleans); "
-                             f"got {mean.shape}, {std.shape}, {keep.shape}")
-        if not (np.isfinite(mean).all() and np.isfinite(std).all() and (std[keep] > 0).all()):
-            raise ValueError("feature statistics must be finite, with std > 0")
-        return cls(mean, std, keep)
 
 
 def rest_root_position(bvh: BVH) -> np.ndarray:

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import MotionError
 from text2behaviour.gesture.rotations import euler_to_matrix
 
@@ -35,8 +36,11 @@ def canonical_channel(name: str) -> str | None:
 
 
 @dataclass
-class Skeleton:
-    """Joint hierarchy. offsets: (J, 3) float64; parents[j] < j, -1 for the root."""
+class Skeleton(DictMixin):
+    """Joint hierarchy. offsets: (J, 3) float64; parents[j] < j, -1 for the root. Its dict form
+    (to_dict / from_dict, core.config) is stored in gesture artifacts and prepared folders."""
+
+    dict_name = "skeleton"
 
     names: list[str]
     parents: list[int]
@@ -125,26 +129,6 @@ class Skeleton:
             if cols:
                 m[:, cols] = self.offsets[j]
         return m
-
-    # ------------------------------------------------------------------ (de)serialise
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "names": list(self.names),
-            "parents": [int(p) for p in self.parents],
-            "offsets": self.offsets.tolist(),
-            "channels": [list(c) for c in self.channels],
-            "end_site": [bool(e) for e in self.end_site],
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Skeleton:
-        try:
-            return cls(
-                names=list(d["names"]), parents=list(d["parents"]), offsets=np.asarray(d["offsets"]),
-                channels=[list(c) for c in d["channels"]], end_site=list(d.get("end_site", [])),
-            )
-        except KeyError as e:
-            raise MotionError(f"skeleton description lacks field {e.args[0]!r}") from None
 
     def copy(self) -> Skeleton:
         return Skeleton.from_dict(self.to_dict())

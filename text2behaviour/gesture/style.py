@@ -28,10 +28,10 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import ConfigError, InputError, MotionError
 from text2behaviour.gesture.bvh import BVH
 from text2behaviour.gesture.representation import heading
@@ -173,12 +173,18 @@ class QuantileHistogram:
 
 
 @dataclass
-class StyleQuantiles:
+class StyleQuantiles(DictMixin):
     """Quantile tables of the training style values: values[i] at `levels` for names[i]."""
 
+    dict_name = "style quantiles"
     names: list[str]
-    levels: np.ndarray  # (L,) increasing 0..1
-    values: np.ndarray  # (S, L) non-decreasing per row
+    levels: np.ndarray  # (L,) increasing 0..1, float64
+    values: np.ndarray  # (S, L) non-decreasing per row, float64
+
+    def __post_init__(self) -> None:
+        self.names = list(self.names)
+        self.levels = np.asarray(self.levels, dtype=np.float64)
+        self.values = np.asarray(self.values, dtype=np.float64).reshape(len(self.names), self.levels.size)
 
     @classmethod
     def from_samples(cls, names: list[str], x: np.ndarray, n_levels: int = 101) -> StyleQuantiles:
@@ -205,10 +211,3 @@ class StyleQuantiles:
         grid = row + np.arange(row.size) * 1e-12 * max(1.0, float(np.abs(row).max()))
         return np.interp(x, grid, self.levels)
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"names": list(self.names), "levels": self.levels.tolist(), "values": self.values.tolist()}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> StyleQuantiles:
-        return cls(list(d["names"]), np.asarray(d["levels"], dtype=np.float64),
-                   np.asarray(d["values"], dtype=np.float64).reshape(len(d["names"]), -1))

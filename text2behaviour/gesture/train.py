@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from torch import nn
 
-from text2behaviour.core.config import load_config, to_dict
+from text2behaviour.core.config import from_dict, load_config, to_dict
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.train import TrainConfig, TrainResult, TrainTask, fit_task
 from text2behaviour.gesture.control import ControlConfig, silence_features
@@ -215,7 +215,7 @@ def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     if state.get("kind") != "gesture":
         raise ArtifactError(f"expected a gesture checkpoint, got kind {state.get('kind')!r}")
     meta = json.loads(state["meta"])
-    cfg = MoGlowConfig(**meta["config"])
+    cfg = from_dict(MoGlowConfig, meta["config"], "config")
     model = MoGlow(cfg)
     try:
         sd = state["modules"]["model"]

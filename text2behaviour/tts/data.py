@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.config import from_dict, to_dict
 from text2behaviour.core.errors import AudioError, InputError, TextError
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.io import atomic_path, ensure_dir, write_json_atomic, write_text_atomic
@@ -86,7 +87,7 @@ class _Writer:
         stats = {
             "utterances": len(self.lines), "frames": self.frames, "hours": self.frames / self.melspec.fps / 3600,
             "mel_mean": mean.round(6).tolist(), "mel_std": std.round(6).tolist(), "melspec": self.melspec.to_dict(),
-            "frontend": frontend.__dict__, "skipped": len(skipped), "skipped_examples": skipped[:20],
+            "frontend": to_dict(frontend), "skipped": len(skipped), "skipped_examples": skipped[:20],
         }
         write_text_atomic(self.out / "manifest.jsonl", "".join(x + "\n" for x in self.lines))
         write_json_atomic(self.out / "symbols.json", symbols.to_list())
@@ -246,7 +247,7 @@ class TTSDataset:
         self.stats = json.loads((self.root / "stats.json").read_text(encoding="utf-8"))
         self.symbols = SymbolTable(json.loads((self.root / "symbols.json").read_text(encoding="utf-8")))
         self.melspec = MelSpec.from_dict(self.stats["melspec"])
-        self.frontend = FrontendConfig(**self.stats.get("frontend", {}))
+        self.frontend = from_dict(FrontendConfig, self.stats.get("frontend", {}), "frontend")
         items = [json.loads(x) for x in (self.root / "manifest.jsonl").read_text(encoding="utf-8").splitlines() if x]
         self.items = [it for it in items if it["frames"] <= max_frames and len(it["tokens"]) + 1 <= max_tokens]
         if not self.items:

@@ -119,7 +119,7 @@ class TTSTask(TrainTask):
             "symbols": self.data.symbols.to_list(),
             "melspec": self.data.melspec.to_dict(),
             "stats": {"mel_mean": self.data.stats["mel_mean"], "mel_std": self.data.stats["mel_std"]},
-            "frontend": dict(self.data.frontend.__dict__),
+            "frontend": to_dict(self.data.frontend),
         }
 
     def evaluate(self, step: int, out_dir: Path) -> dict[str, float]:

@@ -15,7 +15,6 @@ release (exported artifacts hold the folded weights; load them with weight_norm=
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import torch
@@ -24,14 +23,18 @@ from torch.nn import functional as F
 from torch.nn.utils import parametrize
 from torch.nn.utils.parametrizations import weight_norm as _weight_norm
 
+from text2behaviour.core.config import DictMixin
+
 __all__ = ["HiFiGANConfig", "HiFiGANGenerator", "PRESETS"]
 
 LRELU_SLOPE = 0.1
 
 
 @dataclass
-class HiFiGANConfig:
+class HiFiGANConfig(DictMixin):
     """Generator shape. Defaults are V1."""
+
+    dict_name = "generator"
 
     n_mels: int = 80
     upsample_rates: list[int] = field(default_factory=lambda: [8, 8, 2, 2])
@@ -66,9 +69,6 @@ class HiFiGANConfig:
         for u in self.upsample_rates:
             h *= u
         return h
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
 
     @classmethod
     def preset(cls, name: str, **over) -> HiFiGANConfig:

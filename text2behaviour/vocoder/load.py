@@ -56,7 +56,7 @@ class HiFiGANVocoder(Vocoder):
         if arch not in ("hifigan", "vocos"):
             raise ArtifactError(f"{path}: unknown vocoder architecture {arch!r}")
         try:
-            gcfg = VocosConfig(**art.config) if arch == "vocos" else HiFiGANConfig(**art.config)
+            gcfg = (VocosConfig if arch == "vocos" else HiFiGANConfig).from_dict(art.config)
             spec = MelSpec.from_dict(art.meta["melspec"])
         except (TypeError, ValueError, InputError) as e:
             raise ArtifactError(f"{path}: bad vocoder config or melspec in metadata ({e})") from e

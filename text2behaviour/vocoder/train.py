@@ -118,7 +118,7 @@ def generator_for(arch: str, gcfg) -> HiFiGANGenerator | VocosGenerator:
 def config_for(arch: str, d: dict) -> HiFiGANConfig | VocosConfig:
     if arch not in ARCHITECTURES:
         raise ConfigError(f"architecture must be one of {', '.join(ARCHITECTURES)}, got {arch!r}")
-    return VocosConfig(**d) if arch == "vocos" else HiFiGANConfig(**d)
+    return (VocosConfig if arch == "vocos" else HiFiGANConfig).from_dict(d)
 
 
 def resolve_generator(cfg: VocoderTrainConfig, spec: MelSpec) -> HiFiGANConfig | VocosConfig:

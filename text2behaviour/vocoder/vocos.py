@@ -17,13 +17,13 @@ discriminators and losses (vocoder/train.py, `architecture = "vocos"`).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 import torch
 from torch import nn
 
+from text2behaviour.core.config import DictMixin
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import istft
 
@@ -33,7 +33,9 @@ MAX_LOG_MAG = math.log(100.0)
 
 
 @dataclass
-class VocosConfig:
+class VocosConfig(DictMixin):
+    dict_name = "generator"
+
     n_mels: int = 80
     n_fft: int = 1024
     hop: int = 256
@@ -55,9 +57,6 @@ class VocosConfig:
     @property
     def hop_length(self) -> int:  # the name the vocoder wrapper checks against the MelSpec
         return self.hop
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
 
 
 class ConvNeXtBlock(nn.Module):

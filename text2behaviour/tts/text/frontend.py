@@ -15,6 +15,7 @@ dropped. Modes:
 
 from __future__ import annotations
 
+import dataclasses
 import random
 import re
 import warnings
@@ -203,7 +204,7 @@ def analyze(
     _check_mode("breaths", breaths)
     _check_mode("fillers", fillers)
     cfg = config or FrontendConfig()
-    cfg = FrontendConfig(**{**cfg.__dict__, "breaths": breaths, "fillers": fillers, "voice": voice})
+    cfg = dataclasses.replace(cfg, breaths=breaths, fillers=fillers, voice=voice)
     warn: list[str] = []
     rate = 1.0
     source = text
