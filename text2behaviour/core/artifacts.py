@@ -31,6 +31,7 @@ __all__ = [
     "FORMAT_VERSION",
     "Artifact",
     "save_artifact",
+    "export_weights",
     "load_artifact",
     "read_artifact_metadata",
     "save_checkpoint",
@@ -248,6 +249,24 @@ def build_model(art: Artifact, factory: Callable[[], Any], what: str = "model") 
     except Exception as e:
         raise ArtifactError(f"{art.path}: cannot load the {what} weights ({_first_line(e)})") from e
     return model
+
+
+def export_weights(state: dict[str, Any], out: str | os.PathLike, kind: str, build: Callable[[dict], Any],
+                   module: str = "model", prefix: str = "") -> Path:
+    """A training checkpoint of a `kind` task -> its release artifact: the weights of
+    state["modules"][module] (keys less `prefix`) loaded into build(config) (ArtifactError when
+    they do not fit), saved with the checkpoint's metadata and its step as train_step."""
+    if state.get("kind") != kind:
+        raise ArtifactError(f"expected a {kind!r} checkpoint, got kind {state.get('kind')!r}")
+    meta = json.loads(state["meta"])
+    model = build(meta["config"])
+    try:
+        model.load_state_dict({k.removeprefix(prefix): v for k, v in state["modules"][module].items()})
+    except (KeyError, RuntimeError) as e:
+        raise ArtifactError(f"checkpoint weights do not fit the stored config ({_first_line(e)})") from e
+    rest = {k: v for k, v in meta.items() if k != "config"}
+    rest[STEP_KEY] = int(state.get("step", 0))
+    return save_artifact(out, model.state_dict(), kind=kind, config=meta["config"], **rest)
 
 
 def _first_line(e: BaseException) -> str:

@@ -12,7 +12,6 @@ Features: the flattened encoder output, (latent_channels * (chunk // 2 // 2)) va
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -205,19 +204,10 @@ def train(config: FGDTrainConfig | str | os.PathLike | None, data: str | os.Path
 
 def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     """Training checkpoint dict (kind "fgd") -> release artifact (kind "fgd")."""
-    from text2behaviour.core.artifacts import STEP_KEY, save_artifact
+    from text2behaviour.core.artifacts import export_weights
 
-    if state.get("kind") != "fgd":
-        raise ArtifactError(f"expected an fgd checkpoint, got kind {state.get('kind')!r}")
-    meta = json.loads(state["meta"])
-    net = GestureAutoencoder(from_dict(FGDConfig, meta["config"]))
-    try:
-        net.load_state_dict({k.removeprefix("net."): v for k, v in state["modules"]["model"].items()})
-    except (KeyError, RuntimeError) as e:
-        raise ArtifactError(f"checkpoint weights do not fit the stored config ({str(e).splitlines()[0]})") from e
-    rest = {k: v for k, v in meta.items() if k != "config"}
-    rest[STEP_KEY] = int(state.get("step", 0))
-    return save_artifact(out, net.state_dict(), kind="fgd", config=meta["config"], **rest)
+    return export_weights(state, out, "fgd", lambda c: GestureAutoencoder(from_dict(FGDConfig, c, "config")),
+                          prefix="net.")
 
 
 class FGDModel:

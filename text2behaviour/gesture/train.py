@@ -10,7 +10,6 @@ pose dimension (nats), teacher-forced, recurrent state zero at the start of each
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +19,7 @@ import numpy as np
 from torch import nn
 
 from text2behaviour.core.config import from_dict, load_config, to_dict
-from text2behaviour.core.errors import ArtifactError, InputError
+from text2behaviour.core.errors import InputError
 from text2behaviour.core.train import TrainConfig, TrainResult, TrainTask, fit_task
 from text2behaviour.gesture.control import ControlConfig, silence_features
 from text2behaviour.gesture.data import load_prepared
@@ -210,18 +209,7 @@ def train(config: GestureTrainConfig | str | os.PathLike | None, data: str | os.
 
 def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     """Training checkpoint dict (kind "gesture") -> release artifact (one safetensors file)."""
-    from text2behaviour.core.artifacts import STEP_KEY, save_artifact
+    from text2behaviour.core.artifacts import export_weights
 
-    if state.get("kind") != "gesture":
-        raise ArtifactError(f"expected a gesture checkpoint, got kind {state.get('kind')!r}")
-    meta = json.loads(state["meta"])
-    cfg = from_dict(MoGlowConfig, meta["config"], "config")
-    model = MoGlow(cfg)
-    try:
-        sd = state["modules"]["model"]
-        model.load_state_dict({k.removeprefix("flow."): v for k, v in sd.items()})
-    except (KeyError, RuntimeError) as e:
-        raise ArtifactError(f"checkpoint weights do not fit the stored config ({str(e).splitlines()[0]})") from e
-    rest = {k: v for k, v in meta.items() if k != "config"}
-    rest[STEP_KEY] = int(state.get("step", 0))
-    return save_artifact(out, model.state_dict(), kind="gesture", config=meta["config"], **rest)
+    return export_weights(state, out, "gesture", lambda c: MoGlow(from_dict(MoGlowConfig, c, "config")),
+                          prefix="flow.")
