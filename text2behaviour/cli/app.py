@@ -32,10 +32,6 @@ _CLICK_ERRORS, _USAGE_ERRORS = tuple(_CLICK), tuple(_USAGE)
 _STATE = {"debug": False}
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    typer.echo(f"warning: {message}", err=True)
-
-
 class _Group(TyperGroup):
     """Top-level group: turns errors into one-line messages and exit codes."""
 

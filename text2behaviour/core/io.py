@@ -21,8 +21,8 @@ from typing import Any
 
 from text2behaviour.core.errors import InputError, OutputError
 
-__all__ = ["atomic_path", "write_text_atomic", "write_json_atomic", "write_bytes_atomic", "ensure_dir",
-           "OutputSet", "clean_stale_temps", "output_error", "TMP_PREFIX"]
+__all__ = ["atomic_path", "write_text_atomic", "write_json_atomic", "write_bytes_atomic", "write_npy_atomic",
+           "ensure_dir", "OutputSet", "clean_stale_temps", "output_error", "TMP_PREFIX"]
 
 TMP_PREFIX = ".t2b-tmp."
 _TMP_RE = re.compile(r"^\.t2b-tmp\.(\d+)\.")
@@ -119,6 +119,15 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
 
 def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int | None = 2) -> Path:
     return write_text_atomic(path, json.dumps(obj, indent=indent, ensure_ascii=False) + "\n")
+
+
+def write_npy_atomic(path: str | os.PathLike, arr: Any) -> Path:
+    """np.save to `path`, atomically."""
+    import numpy as np
+
+    with atomic_path(path, suffix=".npy") as tmp, open(tmp, "wb") as f:
+        np.save(f, arr)  # a file object: np.save would append ".npy" to the temporary name
+    return Path(path)
 
 
 # ---------------------------------------------------------------------------- output sets

@@ -30,7 +30,7 @@ import numpy as np
 
 from text2behaviour.core.config import to_dict
 from text2behaviour.core.errors import InputError
-from text2behaviour.core.io import atomic_path, ensure_dir, write_json_atomic
+from text2behaviour.core.io import atomic_path, ensure_dir, write_json_atomic, write_npy_atomic
 from text2behaviour.gesture.augment import downsample_phases, mirror, resample
 from text2behaviour.gesture.bvh import BVH, read_bvh
 from text2behaviour.gesture.control import ControlConfig, speech_features
@@ -102,11 +102,6 @@ def _clips(bvh: BVH, fps: float, all_phases: bool) -> list[tuple[float, BVH]]:
     return [(0.0, resample(bvh, fps))]
 
 
-def _save(path: Path, arr: np.ndarray) -> None:
-    with atomic_path(path, suffix=".npy") as tmp, open(tmp, "wb") as f:
-        np.save(f, arr)  # a file object: np.save would append ".npy" to a temporary name
-
-
 def prepare_gesture(corpus: str | os.PathLike, out_dir: str | os.PathLike,
                     cfg: GestureDataConfig | None = None, log=None) -> Path:
     """Prepare `corpus` into `out_dir`; returns the manifest path. `log(msg)` reports progress."""
@@ -137,7 +132,7 @@ def prepare_gesture(corpus: str | os.PathLike, out_dir: str | os.PathLike,
                     continue
                 base = f"{bpath.stem}_p{k}"
                 ctrl = speech_features(wav, sr, cfg.fps, cfg.control, n_frames=clip.n_frames, offset_s=offset)
-                _save(cache / f"{base}.control.npy", ctrl)
+                write_npy_atomic(cache / f"{base}.control.npy", ctrl)
                 c64 = ctrl.astype(np.float64)
                 c1 = c64.sum(0) if c1 is None else c1 + c64.sum(0)
                 c2 = (c64 * c64).sum(0) if c2 is None else c2 + (c64 * c64).sum(0)
@@ -146,8 +141,8 @@ def prepare_gesture(corpus: str | os.PathLike, out_dir: str | os.PathLike,
                     cid = base + ("_m" if mirrored else "")
                     pose = rep.encode(v)
                     style = style_features(v, cfg.style)
-                    _save(cache / f"{cid}.pose.npy", pose)
-                    _save(cache / f"{cid}.style.npy", style)
+                    write_npy_atomic(cache / f"{cid}.pose.npy", pose)
+                    write_npy_atomic(cache / f"{cid}.style.npy", style)
                     p64 = pose.astype(np.float64)
                     s1 = p64.sum(0) if s1 is None else s1 + p64.sum(0)
                     s2 = (p64 * p64).sum(0) if s2 is None else s2 + (p64 * p64).sum(0)

@@ -23,7 +23,7 @@ import numpy as np
 from text2behaviour.core.config import from_dict, to_dict
 from text2behaviour.core.errors import AudioError, InputError, TextError
 from text2behaviour.core.features import MelSpec
-from text2behaviour.core.io import atomic_path, ensure_dir, write_json_atomic, write_text_atomic
+from text2behaviour.core.io import ensure_dir, write_json_atomic, write_npy_atomic, write_text_atomic
 from text2behaviour.tts.text.frontend import FrontendConfig, analyze, warm_cache
 from text2behaviour.tts.text.symbols import SymbolTable, default_symbols
 
@@ -51,12 +51,6 @@ def read_metadata(path: str | os.PathLike, text_column: int = 1) -> list[tuple[s
     if not out:
         raise InputError(f"{p}: no utterances")
     return out
-
-
-def _save_npy(path: Path, arr: np.ndarray) -> None:
-    with atomic_path(path, suffix=".npy") as tmp:
-        with open(tmp, "wb") as f:
-            np.save(f, arr)
 
 
 class _Writer:
@@ -107,7 +101,7 @@ def write_prepared(out: str | os.PathLike, items: Iterable[dict], melspec: MelSp
     for it in items:
         mel = np.asarray(it["mel"], dtype=np.float32)
         symbols.encode(it["tokens"])  # fail early on an unknown symbol
-        _save_npy(w.out / "mels" / f"{it['id']}.npy", mel)
+        write_npy_atomic(w.out / "mels" / f"{it['id']}.npy", mel)
         w.add(it, *_band_stats(mel))
     return w.finish(frontend, symbols, skipped or [])
 
@@ -125,7 +119,7 @@ def _mel_job(job: tuple[str, str, dict]) -> tuple[int, np.ndarray, np.ndarray] |
     if len(audio) < melspec.n_fft:
         return "audio too short"
     mel = melspec.mel_numpy(audio)
-    _save_npy(Path(dest), mel)
+    write_npy_atomic(Path(dest), mel)
     return _band_stats(mel)
 
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from text2behaviour.core.config import from_dict, load_config, to_dict
 from text2behaviour.core.errors import ArtifactError, ConfigError
+from text2behaviour.core.io import write_npy_atomic
 from text2behaviour.core.plots import alignment_plot
 from text2behaviour.core.spectral import GriffinLimConfig, mel_to_wav
 from text2behaviour.core.train import TrainConfig, TrainResult, TrainTask, fit_task
@@ -151,7 +152,7 @@ class TTSTask(TrainTask):
             dec = tts.decode([self.data.ids[i]])[0]
             metrics["finished"].append(float(dec.finished))
             alignment_plot(dec.alignment, out_dir / f"{uid}-free.png", f"step {step} {uid} (free running)")
-            _save_npy(out_dir / f"{uid}.npy", dec.mel)
+            write_npy_atomic(out_dir / f"{uid}.npy", dec.mel)
             if self.cfg.data.griffin_lim_iters > 0:
                 from text2behaviour.core.audio import write_wav
 
@@ -168,13 +169,6 @@ class TTSTask(TrainTask):
 def _to(batch: dict, dev) -> dict:
     """A collated batch with its tensors on `dev` (index lists stay as they are)."""
     return {k: (v.to(dev) if hasattr(v, "to") else v) for k, v in batch.items()}
-
-
-def _save_npy(path: Path, arr: np.ndarray) -> None:
-    from text2behaviour.core.io import atomic_path
-
-    with atomic_path(path, suffix=".npy") as tmp, open(tmp, "wb") as f:
-        np.save(f, arr)
 
 
 def load_train_config(config: TTSTrainConfig | str | os.PathLike | None = None,
