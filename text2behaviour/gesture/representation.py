@@ -236,7 +236,6 @@ class FeatureStats(DictMixin):
         return out
 
 
-
 def rest_root_position(bvh: BVH) -> np.ndarray:
     """Mean root position of a clip (3,), used to place a hip-centric root."""
     return bvh.get_root_position().mean(0)
