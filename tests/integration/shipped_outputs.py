@@ -2,18 +2,26 @@
 
 `compute()` runs the shipped TTS on two fixed sentences (log-mel, token timings), Griffin-Lim
 on the first mel (waveform), and the shipped gesture model on a fixed synthetic waveform (two
-samples with fixed seeds: model features and the BVH channels). The fixture
-tests/fixtures/shipped_outputs.npz holds those arrays plus a fingerprint of the machine that
-wrote it; test_shipped_outputs.py compares against it.
+samples with fixed seeds: model features and the BVH channels). Each file
+tests/fixtures/shipped_outputs/<machine>.npz holds those arrays as one machine computed them,
+with its fingerprint (library versions, CPU model); test_shipped_outputs.py compares against the
+file of the machine it runs on (exactly) or, on a machine without one, against another's
+(within float32 summation-order differences).
 
-Regenerate it (only when a change of outputs is intended, e.g. a retrained shipped model or a
-new BVH root convention; say so in the commit message):
+Add this machine's file when outputs are unchanged (run the test first: it must pass within the
+cross-machine tolerance):
 
-    .venv/bin/python -m tests.integration.shipped_outputs
+    .venv/bin/python -m tests.integration.shipped_outputs --add
+
+Regenerate (only when a change of outputs is intended, e.g. a retrained shipped model or a new
+BVH root convention; say so in the commit message): without --add, this machine's file is
+written and every other machine's file is removed, since it pins the old outputs.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 import platform
 import sys
 from pathlib import Path
@@ -21,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-FIXTURE = ROOT / "tests" / "fixtures" / "shipped_outputs.npz"
+FIXTURES = ROOT / "tests" / "fixtures" / "shipped_outputs"
 MODELS = ROOT / "text2behaviour" / "assets" / "models"
 SENTENCES = ("Hello, this is a test.", "Um, well. [breath] Yes.")
 GESTURE_SR, GESTURE_SECONDS, GESTURE_SEED = 16000, 2.0, 7
@@ -40,6 +48,22 @@ def fingerprint() -> str:
     except OSError:
         pass
     return f"torch {torch.__version__}; numpy {np.__version__}; {platform.machine()}; {cpu}"
+
+
+def fixture_path(print_: str) -> Path:
+    """This fingerprint's file: a short hash, so CPU names need no escaping."""
+    return FIXTURES / f"{hashlib.sha1(print_.encode()).hexdigest()[:12]}.npz"
+
+
+def reference() -> tuple[dict[str, np.ndarray], bool]:
+    """The pinned arrays and whether they came from this very machine (then they must be equal)."""
+    own = fixture_path(fingerprint())
+    files = sorted(FIXTURES.glob("*.npz"))
+    if not files:
+        raise FileNotFoundError(f"no fixture in {FIXTURES}")
+    path = own if own.is_file() else files[0]
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}, path == own
 
 
 def fixed_wav() -> np.ndarray:
@@ -84,13 +108,23 @@ def _compute() -> dict[str, np.ndarray]:
     return out
 
 
-def main() -> None:
+def main(argv: list[str]) -> None:
+    # As under pytest (tests/conftest.py): OpenMP/OpenBLAS read their thread count when they load,
+    # and on some CPUs (an AMD EPYC) numpy's 2-thread sums differ from its 1-thread ones (the
+    # gesture samples by 8e-6), so restart with one thread set before anything is imported.
+    if os.environ.get("OMP_NUM_THREADS") != "1":
+        os.environ["OMP_NUM_THREADS"] = "1"
+        os.execv(sys.executable, [sys.executable, "-m", "tests.integration.shipped_outputs", *argv])
     arrays = compute()
-    FIXTURE.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(FIXTURE, fingerprint=np.array(fingerprint()), **arrays)
+    path = fixture_path(fingerprint())
+    FIXTURES.mkdir(parents=True, exist_ok=True)
+    if "--add" not in argv:
+        for stale in FIXTURES.glob("*.npz"):
+            stale.unlink()
+    np.savez_compressed(path, fingerprint=np.array(fingerprint()), **arrays)
     sizes = ", ".join(f"{k} {v.shape}" for k, v in arrays.items())
-    print(f"wrote {FIXTURE} ({FIXTURE.stat().st_size / 1e3:.0f} kB): {sizes}", file=sys.stderr)
+    print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB): {sizes}", file=sys.stderr)
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

@@ -238,7 +238,10 @@ def test_commands_run_on_one_thread_unless_told(models, tmp_path):
         r = _run("tts", "Hello.", "-o", tmp_path / "b.wav", "--models", models, "--threads", "2")
         assert r.exit_code == 0, r.output
         assert torch.get_num_threads() == 2
-        assert (tmp_path / "a.wav").read_bytes() == (tmp_path / "b.wav").read_bytes()
+        # The same speech: two threads may sum float32 in another order (on an AMD EPYC the
+        # samples differ by up to 1e-4 of the peak; same bytes on an Intel Xeon), nothing more.
+        a, b = sf.read(tmp_path / "a.wav")[0], sf.read(tmp_path / "b.wav")[0]
+        assert a.shape == b.shape and np.abs(a - b).max() <= 2e-3 * np.abs(a).max()
         r = _run("tts", "Hello.", "-o", tmp_path / "c.wav", "--models", models, "--threads", "0")
         assert r.exit_code == 2 and "--threads" in r.output
     finally:

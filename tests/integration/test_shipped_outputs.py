@@ -1,42 +1,51 @@
 """The shipped models' outputs (TTS mel + timings, Griffin-Lim wav, gesture samples and BVH
 channels) equal the committed fixture: refactors must not change what users get.
 
-Bit-identical on a machine whose fingerprint (torch, numpy, CPU model) matches the one that
-wrote the fixture; elsewhere (another CPU sums float32 in another order, and 40 recurrent
-gesture frames carry the difference along) within rtol = atol = 1e-4, still far below any
-change of model or code (a retrained model moves them by O(1)).
-Regenerate with `.venv/bin/python -m tests.integration.shipped_outputs`
-only for an intended change (see that module)."""
+Bit-identical on a machine that has its own file in tests/fixtures/shipped_outputs/ (same
+torch, numpy and CPU model). Elsewhere another CPU sums float32 in another order, so the arrays
+are compared within a fraction of each array's range: 1e-4 of it for the mels, timings and
+motion (measured across an Intel Xeon and an AMD EPYC: up to 3e-5), 2e-3 for the Griffin-Lim
+waveform, whose 32 phase-retrieval iterations amplify a 6e-6 mel difference to 4e-4 of a 0.41
+peak. Any change of model or code moves them by orders of magnitude more (a retrained model by
+O(1) of the range). Add a machine, or regenerate after an intended change, with
+`.venv/bin/python -m tests.integration.shipped_outputs` (see that module)."""
 
 import numpy as np
 import pytest
 
-from tests.integration.shipped_outputs import FIXTURE, MODELS, compute, fingerprint
+from tests.integration.shipped_outputs import FIXTURES, MODELS, compute, reference
 
-TOL = 1e-4  # across machines only
+KEYS = ["mel0", "timings0", "mel1", "timings1", "wav0", "motion", "bvh"]
+TOL = {"wav0": 2e-3}  # fraction of the array's peak, across machines only
+DEFAULT_TOL = 1e-4
 
 
 @pytest.fixture(scope="module")
 def pinned():
     if not (MODELS / "tts-demo.safetensors").is_file() or not (MODELS / "gesture-demo.safetensors").is_file():
         pytest.skip("no shipped models in this checkout")
-    ref = np.load(FIXTURE)
-    return ref, compute()
+    ref, own = reference()
+    return ref, own, compute()
 
 
-@pytest.mark.parametrize("key", ["mel0", "timings0", "mel1", "timings1", "wav0", "motion", "bvh"])
+@pytest.mark.parametrize("key", KEYS)
 def test_shipped_outputs_match_the_fixture(pinned, key):
-    ref, now = pinned
+    ref, own, now = pinned
     want, got = ref[key], now[key]
     assert got.shape == want.shape, f"{key}: shape {got.shape} != {want.shape}"
-    if str(ref["fingerprint"]) == fingerprint():
-        assert np.array_equal(got, want), f"{key}: max |diff| {np.abs(got - want).max():.3g} (must be 0 here)"
+    diff = float(np.abs(got - want).max())
+    if own:
+        assert diff == 0, f"{key}: max |diff| {diff:.3g} (must be 0 on the machine that wrote the fixture)"
     else:
-        np.testing.assert_allclose(got, want, rtol=TOL, atol=TOL, err_msg=key)
+        bound = TOL.get(key, DEFAULT_TOL) * float(np.abs(want).max())
+        assert diff <= bound, f"{key}: max |diff| {diff:.3g} > {bound:.3g} (machine {ref['fingerprint']} wrote it)"
 
 
-def test_fixture_covers_breaths_fillers_and_motion():
-    ref = np.load(FIXTURE)
-    assert set(ref.files) >= {"mel0", "mel1", "wav0", "motion", "bvh", "fingerprint"}
-    assert ref["wav0"].size == ref["mel0"].shape[1] * 256  # T mel frames -> T * hop samples
-    assert ref["motion"].shape[:2] == (2, 40) and not np.array_equal(ref["motion"][0], ref["motion"][1])
+def test_fixtures_cover_breaths_fillers_and_motion():
+    files = sorted(FIXTURES.glob("*.npz"))
+    assert files
+    for path in files:
+        with np.load(path) as ref:
+            assert set(ref.files) >= {*KEYS, "fingerprint"}, path.name
+            assert ref["wav0"].size == ref["mel0"].shape[1] * 256  # T mel frames -> T * hop samples
+            assert ref["motion"].shape[:2] == (2, 40) and not np.array_equal(ref["motion"][0], ref["motion"][1])
