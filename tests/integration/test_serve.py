@@ -163,6 +163,28 @@ def test_stream_is_in_order_gap_free_and_matches_its_files(client):
     assert parse_bvh(head["bvh_header"]).skeleton.names == b.skeleton.names
 
 
+def test_streamed_audio_and_motion_equal_offline_work_on_the_same_mel(synth):
+    """No seams: the streamed audio is the whole mel vocoded at once (GriffinLimVocoder.generate_at);
+    the streamed motion is GestureModel.sample of that audio with its defaults (smoothing included)."""
+    import torch
+
+    from text2behaviour.pipeline.options import SynthesisOptions
+    from text2behaviour.pipeline.stream import BehaviourStream
+
+    text = "Hello there. [breath] How are you, my friend? I am fine, thank you. And you?"
+    st = BehaviourStream(synth, text, SynthesisOptions(seed=3, temperature=0.7, style={"height": 0.3}))
+    kinds = [ev["type"] for ev in st]
+    res = st.result
+    assert kinds.count("audio") >= 3 and kinds.count("motion") >= 3  # several blocks, so several seams
+    wav = synth.vocoder.generate_at(torch.from_numpy(res.speech.mel)[None], 0)[0].numpy()
+    assert len(res.speech.wav) == len(wav) and np.abs(res.speech.wav - wav).max() < 1e-4
+    g = synth.gesture_model
+    offline = g.sample(res.speech.wav, res.speech.sample_rate, style={"height": 0.3}, temperature=0.7, seed=3)
+    assert res.motions.shape == offline.shape and np.abs(res.motions - offline).max() < 1e-4
+    assert set(st.timings) == {"tts", "vocoder", "first_audio", "first_motion"}
+    assert st.timings["tts"] <= st.timings["vocoder"] <= st.timings["first_audio"] <= st.timings["first_motion"]
+
+
 def test_stream_style_change_and_errors(client):
     text = "Hello there. [breath] How are you, my friend? I am fine."
     with client.websocket_connect("/api/stream") as ws:
@@ -175,7 +197,10 @@ def test_stream_style_change_and_errors(client):
     (change,) = rec["style"]["changes"]
     k = change["frame"]
     assert change["values"] == {"height": 0.95} and 0 < k < len(base)
-    assert np.abs(changed[:k] - base[:k]).max() < 1e-9 and np.abs(changed[k:] - base[k:]).max() > 1e-3
+    # the new style drives frames k on; the smoothing (4 frames each way) blends the 4 before
+    r = 4
+    assert np.abs(changed[: k - r] - base[: k - r]).max() < 1e-9
+    assert np.abs(changed[k - r : k] - base[k - r : k]).max() > 0 and np.abs(changed[k:] - base[k:]).max() > 1e-3
     with client.websocket_connect("/api/stream") as ws:
         ws.send_json({"text": "hi", "temperature": "hot"})
         m = ws.receive_json()

@@ -1,51 +1,106 @@
+"""BlockVocoder (pipeline/stream.py): gap-free, seamless blocks that equal vocoding the whole mel."""
+
 import numpy as np
+import pytest
 import torch
 
+from text2behaviour.core.features import MelSpec
+from text2behaviour.core.spectral import block_context
 from text2behaviour.pipeline.stream import BlockVocoder
-from text2behaviour.vocoder.griffinlim import GriffinLimConfig, GriffinLimVocoder
+from text2behaviour.vocoder.griffinlim import GriffinLimConfig, GriffinLimVocoder, frame_phase
+
+HOP = 256
 
 
-def _voc():
-    return GriffinLimVocoder(config=GriffinLimConfig(n_iter=4))
+def _speech_mel(seconds=3.5, seed=0):
+    """The mel of speech-like audio: harmonics of a gliding pitch under a syllable envelope, with
+    a pause, so blocks meet loud and quiet frames alike."""
+    sr = 22050
+    t = np.arange(int(seconds * sr)) / sr
+    f0 = 120 + 30 * np.sin(2 * np.pi * 0.7 * t)
+    ph = 2 * np.pi * np.cumsum(f0) / sr
+    x = sum(np.sin(k * ph) / k for k in range(1, 12))
+    env = np.clip(np.sin(2 * np.pi * 3.1 * t), 0, None) * ((t < 1.6) | (t > 2.1))
+    x = 0.3 * env * x + 0.01 * np.random.default_rng(seed).normal(size=t.size)
+    return MelSpec().mel_numpy(x.astype(np.float32))
 
 
-def _mel(T, seed=0):
-    g = np.random.default_rng(seed)
-    m = g.normal(-4, 1, (80, T)).astype(np.float32)
-    m[:, [q for q in (60, 125) if q < T]] = -11.5  # quiet frames: where the cuts should go
-    return m
+def _stream(bv, mel, steps):
+    """Feed the mel in `steps` frame counts; (pieces, their concatenation)."""
+    pieces, a = [], 0
+    for b in [*steps, mel.shape[1]]:
+        bv.add(mel[:, a:b])
+        pieces += bv.pop(final=b == mel.shape[1])
+        a = b
+    return pieces, np.concatenate(pieces)
 
 
-def _whole(v, mel):
-    return v(torch.from_numpy(mel)[None])[0].numpy()
+def test_frame_phase_depends_on_the_frame_only():
+    whole = frame_phase(3, 0, 300, 513)
+    assert whole.shape == (513, 300) and whole.dtype == np.float32
+    assert 0 <= whole.min() and whole.max() < 2 * np.pi
+    np.testing.assert_array_equal(frame_phase(3, 50, 170, 513), whole[:, 50:170])
+    assert np.abs(frame_phase(4, 0, 300, 513) - whole).mean() > 1.0  # another seed, another phase
 
 
-def test_one_block_equals_vocoding_the_whole_mel():
-    v = _voc()
-    mel = _mel(50)
-    bv = BlockVocoder(v, first_frames=40, ctx=4, slack=8)
-    bv.add(mel[:, :20])
-    assert bv.pop() == []  # not enough for a cut yet, not final
-    bv.add(mel[:, 20:])
-    out = np.concatenate(bv.pop(final=True))
-    assert len(out) == 50 * 256 and np.abs(out - _whole(v, mel)).max() < 1e-6
+def test_griffin_lim_blocks_with_exact_context_equal_the_whole_mel():
+    # 4 iterations: block_context = 24 frames is the proven bound, so the cores are exact
+    v = GriffinLimVocoder(config=GriffinLimConfig(n_iter=4))
+    mel = _speech_mel()
+    ctx = block_context(v.melspec, 4)
+    bv = BlockVocoder(v, first_frames=60, block_frames=100, ctx=ctx)
+    pieces, out = _stream(bv, mel, [50, 83, 90, 200])
+    whole = v.generate_at(torch.from_numpy(mel)[None], 0)[0].numpy()
+    assert len(out) == mel.shape[1] * HOP == len(whole)
+    # cuts at 60, then doubling (120) up to 100 frames: 160, 260; each piece ends FADE frames
+    # before its cut (the crossfade), the first piece as soon as frame 60 + ctx had arrived
+    assert len(pieces[0]) == (60 - BlockVocoder.FADE) * HOP
+    assert np.abs(out - whole).max() < 1e-5
 
 
-def test_blocks_cut_at_quiet_frames_gap_free():
-    v = _voc()
-    mel = _mel(200)
-    bv = BlockVocoder(v, first_frames=55, block_frames=60, ctx=4, slack=8)
-    bv.add(mel[:, :66])
-    assert bv.pop() == []  # a cut in 55..63 needs 63 + ctx frames: 67
-    bv.add(mel[:, 66:70])
-    (first,) = bv.pop()
-    # cut at the quiet frame 60: the first piece is block [0, 64) up to the crossfade (frame 56)
-    assert len(first) == 56 * 256 and np.abs(first - _whole(v, mel[:, :64])[: 56 * 256]).max() < 1e-6
-    bv.add(mel[:, 70:])
-    rest = bv.pop(final=True)
-    out = np.concatenate([first, *rest])
-    assert len(out) == 200 * 256
-    # second cut at the quiet frame 125 (60 + 60 .. + 8): samples between the crossfades come from
-    # block [56, 129) alone
-    mid = _whole(v, mel[:, 56:129])
-    assert np.abs(out[64 * 256 : 121 * 256] - mid[8 * 256 : 65 * 256]).max() < 1e-6
+def test_default_griffin_lim_streams_without_seams():
+    v = GriffinLimVocoder()  # 32 iterations: 32 frames of context reach float noise (module docstring)
+    mel = _speech_mel()
+    whole = v.generate_at(torch.from_numpy(mel)[None], 0)[0].numpy()
+    _, out = _stream(BlockVocoder(v, first_frames=70, block_frames=90), mel, [100, 180])
+    cuts = [70, 160, 250]
+    err = np.abs(out - whole).max()
+    assert len(out) == len(whole) and err < 1e-4
+    # no energy dip: the RMS of every frame next to a cut is that of the whole-mel audio
+    for c in cuts:
+        for f in range(c - 3, c + 3):
+            s = slice(f * HOP, (f + 1) * HOP)
+            ref = np.sqrt(np.mean(whole[s] ** 2))
+            assert abs(np.sqrt(np.mean(out[s] ** 2)) - ref) <= 1e-3 * ref + 1e-6
+    # the bound is tight: a short context leaves audible seams
+    _, short = _stream(BlockVocoder(v, first_frames=70, block_frames=90, ctx=6), mel, [100, 180])
+    assert np.abs(short - whole).max() > 100 * max(err, 1e-6)
+
+
+class _Local:
+    """A position-independent stand-in for a neural vocoder: each frame's samples are its mean level."""
+
+    melspec = MelSpec()
+
+    def __call__(self, mel):
+        return torch.repeat_interleave(mel.mean(1), HOP, dim=-1)
+
+
+def test_a_vocoder_without_generate_at_is_called_per_block():
+    mel = _speech_mel(2.0)
+    v = _Local()
+    pieces, out = _stream(BlockVocoder(v, first_frames=40, block_frames=50, ctx=5, fade=3), mel, [30, 47, 120])
+    np.testing.assert_allclose(out, v(torch.from_numpy(mel)[None])[0].numpy(), rtol=0, atol=1e-6)
+    assert len(pieces[0]) == 37 * HOP and len(out) == mel.shape[1] * HOP
+
+
+def test_short_mels_and_bad_settings():
+    v = GriffinLimVocoder(config=GriffinLimConfig(n_iter=2))
+    mel = _speech_mel(0.3)
+    bv = BlockVocoder(v, first_frames=60)
+    bv.add(mel)
+    assert bv.pop() == []  # not enough for the first cut yet, not final
+    (only,) = bv.pop(final=True)
+    np.testing.assert_allclose(only, v.generate_at(torch.from_numpy(mel)[None], 0)[0].numpy(), rtol=0, atol=1e-6)
+    with pytest.raises(Exception, match="fade"):
+        BlockVocoder(v, first_frames=4, fade=2)

@@ -6,11 +6,15 @@
         st.set_style({"height": 0.2})   # from any thread: applies to the next motion frames
 
 The TTS decodes one chunk (sentence, breath group or pause) at a time. Its mel goes to a
-BlockVocoder that vocodes it in blocks (the first one short, so the first audio comes early)
-and crossfades the blocks over a few frames; the audio goes to a MotionStream (gesture/stream.py)
-that samples every frame as soon as the audio under its one-second look-ahead exists. Audio
-pieces and motion blocks are gap-free: piece k starts at the sample where piece k - 1 ended,
-motion block k at the frame where block k - 1 ended; the motion has round(D * fps) frames.
+BlockVocoder that vocodes it in blocks with context (the first one just long enough for the
+first motion block, so both come early), which equal vocoding the whole mel at once: no seams.
+The audio goes to a MotionStream (gesture/stream.py) that samples every frame as soon as the
+audio under its one-second look-ahead exists, and its frames through a StreamSmoother
+(gesture/smoothing.py: GestureModel.sample's default smoothing, which holds back 4 frames).
+So with a constant style the streamed motion equals GestureModel.sample on the streamed audio
+with its defaults. Audio pieces and motion blocks are gap-free: piece k starts at the sample
+where piece k - 1 ended, motion block k at the frame where block k - 1 ended; the motion has
+round(D * fps) frames.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import numpy as np
 
 from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.features import num_frames
+from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING
 from text2behaviour.pipeline.options import SynthesisOptions
 from text2behaviour.pipeline.synthesizer import SpeechResult, SynthesisResult
 
@@ -47,24 +52,32 @@ class StreamCancelled(T2BError):
 
 
 class BlockVocoder:
-    """Vocode a mel that grows chunk by chunk, in blocks cut at quiet frames.
+    """Vocode a mel that grows chunk by chunk, in blocks with context on both sides.
 
-    Block k covers mel frames [cut_k, cut_k+1) plus `ctx` frames of context on each side; the
-    2 * ctx frames around a cut are a linear crossfade of the two blocks. The first cut lies in
-    [first_frames, first_frames + slack], later ones `block_frames` apart (+ slack), each at the
-    frame of least energy in that range. Without a cut the output equals vocoding the whole mel.
+    Block k covers mel frames [cut_k, cut_k+1): it is vocoded with `ctx` frames of context each
+    side, and consecutive blocks are crossfaded over the 2 * fade frames around their cut. The
+    first cut is at `first_frames`, later blocks double in size up to `block_frames`. A vocoder
+    with `generate_at` (Griffin-Lim) starts every block from the same phase per frame, so with
+    CTX frames of context a block equals vocoding the whole mel at once (generate_at(mel, 0))
+    to float noise: measured on the shipped TTS' mels at 32 iterations, the worst difference near
+    a cut is 1.2e-5 with 28 frames, 5e-6 with 32 (9.5e-4 with 24, 0.11 with 16). The pieces
+    are gap-free and without seams; a position-independent (neural) vocoder is called per block.
     """
 
-    CTX = 8  # frames of context each side of a cut (93 ms at 22 050 Hz, hop 256)
+    CTX = 32  # frames of context each side of a cut (0.37 s at 22 050 Hz, hop 256)
+    FADE = 2  # crossfade: this many frames each side of a cut
 
     def __init__(self, vocoder, first_frames: int = 110, block_frames: int = 344, ctx: int = CTX,
-                 slack: int = 24) -> None:
+                 fade: int = FADE) -> None:
+        if not 0 <= fade <= ctx or first_frames <= 2 * fade:
+            raise InputError(f"BlockVocoder: need 0 <= fade <= ctx and first_frames > 2 * fade "
+                             f"(got fade {fade}, ctx {ctx}, first_frames {first_frames})")
         self.v, self.hop = vocoder, vocoder.melspec.hop_length
-        self.first, self.block, self.ctx, self.slack = first_frames, block_frames, ctx, slack
+        self.first, self.block, self.ctx, self.fade = first_frames, max(block_frames, first_frames), ctx, fade
         self._mel: list[np.ndarray] = []
         self._n = 0
-        self._a = 0  # first frame not yet vocoded
-        self._tail: np.ndarray | None = None  # previous block's last 2 * ctx frames of audio
+        self._a = 0  # first frame not yet vocoded (the last cut)
+        self._tail: np.ndarray | None = None  # the previous block's audio of the 2 * fade frames around _a
 
     def add(self, mel: np.ndarray) -> None:
         """Append (n_mels, k) natural-log mel frames."""
@@ -76,37 +89,33 @@ class BlockVocoder:
 
         mel = np.concatenate(self._mel, axis=1) if len(self._mel) > 1 else self._mel[0]
         self._mel = [mel]
+        x = torch.from_numpy(np.ascontiguousarray(mel[:, lo:hi]))[None]
         with torch.no_grad():
-            wav = self.v(torch.from_numpy(np.ascontiguousarray(mel[:, lo:hi]))[None])[0]
-        return np.asarray(wav.cpu().numpy(), np.float32)
+            gen = getattr(self.v, "generate_at", None)
+            wav = gen(x, lo) if gen is not None else self.v(x)
+        return np.asarray(wav[0].cpu().numpy(), np.float32)
 
     def pop(self, final: bool = False) -> list[np.ndarray]:
         """Audio pieces now complete, in order (after final=True: everything)."""
         out: list[np.ndarray] = []
-        c, x = self.ctx, 2 * self.ctx * self.hop
+        c, f, hop = self.ctx, self.fade, self.hop
         while self._a < self._n:
-            target = (self.first if self._a == 0 else self._a + self.block)
-            if self._n >= target + self.slack + c:
-                mel = np.concatenate(self._mel, axis=1)
-                self._mel = [mel]
-                energy = mel[:, target : target + self.slack + 1].mean(0)
-                b, last = target + int(np.argmin(energy)), False
-            elif final:
-                b, last = self._n, True
-            else:
+            b = self._a + min(self.block, max(self.first, 2 * self._a))
+            last = self._n < b + c
+            if last and not final:
                 break
-            lo = self._a - c if self._tail is not None else self._a
-            wav = self._vocode(lo, b if last else b + c)
-            if self._tail is not None:
-                w = np.linspace(0.0, 1.0, x, endpoint=False, dtype=np.float32)
-                out.append(self._tail * (1 - w) + wav[:x] * w)
-                wav = wav[x:]
             if last:
-                out.append(wav)
-                self._tail = None
-            else:
-                out.append(wav[:-x])
-                self._tail = wav[-x:]
+                b = self._n
+            lo = max(0, self._a - c)
+            wav = self._vocode(lo, b if last else b + c)
+            i = lambda frame, lo=lo: (frame - lo) * hop  # noqa: E731 - wav's sample index of a mel frame
+            start = self._a
+            if self._tail is not None:
+                w = np.linspace(0.0, 1.0, len(self._tail) + 2, dtype=np.float32)[1:-1]
+                out.append(self._tail * (1 - w) + wav[i(start - f) : i(start + f)] * w)
+                start += f
+            out.append(wav[i(start) : i(b if last else b - f)])
+            self._tail = None if last else wav[i(b - f) : i(b + f)]
             self._a = b
         return [p for p in out if len(p)]
 
@@ -118,11 +127,15 @@ class BehaviourStream:
     the first audio piece), so a style change reaches the figure within lead_s of playback;
     None makes everything as fast as possible (tests, benchmarks, files).
     deadline_s: wall-clock budget; past it the stream raises StreamCancelled.
+    timings: after the first chunk, its stages in seconds since iteration began (see _mark).
     """
+
+    FIRST_MOTION = 2  # frames in the first motion block: early motion
 
     def __init__(self, synth, text: str, options: SynthesisOptions | None = None, *,
                  motion_block: int = 10, lead_s: float | None = None,
                  deadline_s: float | None = None) -> None:
+        from text2behaviour.gesture.smoothing import StreamSmoother
         from text2behaviour.gesture.stream import MotionStream
 
         o = options or SynthesisOptions()
@@ -139,15 +152,20 @@ class BehaviourStream:
         self.units = o.style_units
         self.motion = MotionStream(self.g, self.sr, temperature=o.temperature, seed=o.seed,
                                    style=o.style or None, style_units=o.style_units)
-        # the first block ends just past the audio that the first motion frame's look-ahead needs
-        first = int(np.ceil(self.motion.reach_s(0) * synth.tts.melspec.fps)) + BlockVocoder.CTX
-        self.vocoder = BlockVocoder(synth.vocoder, first_frames=first, slack=16)
+        self.smoother = StreamSmoother(DEFAULT_SMOOTHING)  # as GestureModel.sample smooths
+        # the first motion block: FIRST_MOTION frames, which need `lookahead` more frames sampled;
+        # the first audio block ends just past the audio under the last one's look-ahead
+        self._first_raw = self.FIRST_MOTION + self.smoother.lookahead
+        need = self.motion.reach_s(self._first_raw - 1) * synth.tts.melspec.fps
+        self.vocoder = BlockVocoder(synth.vocoder, first_frames=int(np.ceil(need)) + BlockVocoder.FADE)
+        self.timings: dict[str, float] = {}  # seconds from the start of iteration, see _mark
         self.motion_block, self.lead_s = max(1, int(motion_block)), lead_s
         self._deadline = None if deadline_s is None else time.monotonic() + deadline_s
         self._pending: tuple[dict, str] | None = None
         self._lock = threading.Lock()
         self._cancelled = False
         self._clock: float | None = None
+        self._t0: float | None = None
         self.result: SynthesisResult | None = None
 
     # ------------------------------------------------------------------ control (any thread)
@@ -177,6 +195,7 @@ class BehaviourStream:
                 "style_names": list(self.g.style_names)}
 
     def __iter__(self) -> Iterator[dict[str, Any]]:
+        self._t0 = time.perf_counter()
         yield self.header()
         tts = self.synth.tts
         wavs, feats, mels, tokens, words = [], [], [], [], []
@@ -190,8 +209,12 @@ class BehaviourStream:
             state["normalized"] = out.normalized
             state["mel"] += out.mel.shape[1]
             mels.append(out.mel)
+            self._mark("tts")
             self.vocoder.add(out.mel)
-            yield from self._audio(self.vocoder.pop(), wavs, feats, state, final=False)
+            pieces = self.vocoder.pop()
+            if pieces:
+                self._mark("vocoder")
+            yield from self._audio(pieces, wavs, feats, state, final=False)
         yield from self._audio(self.vocoder.pop(final=True), wavs, feats, state, final=True)
         wav = np.concatenate(wavs) if wavs else np.zeros(0, np.float32)
         speech = SpeechResult(wav=wav, sample_rate=self.sr, mel=np.concatenate(mels, axis=1), tokens=tokens,
@@ -210,6 +233,8 @@ class BehaviourStream:
             self._check()
             if self._clock is None:
                 self._clock = time.monotonic()
+            self._mark("vocoder")
+            self._mark("first_audio")
             yield {"type": "audio", "start_sample": state["samples"], "samples": p}
             state["samples"] += len(p)
             wavs.append(p)
@@ -219,7 +244,7 @@ class BehaviourStream:
             yield from self._motion(feats, state, final=True)
 
     def _motion(self, feats, state, final: bool):
-        while not self.motion.finished:
+        while not self.smoother.finished:
             self._check()
             with self._lock:
                 pending, self._pending = self._pending, None
@@ -231,14 +256,24 @@ class BehaviourStream:
                 if ahead > self.lead_s:
                     time.sleep(min(ahead - self.lead_s, 0.5))
                     continue
-            n = self.motion_block if self.motion.frame else 2  # a small first block: early motion
-            block = self.motion.generate(final=final, max_frames=n)
-            if not len(block):
+            raw = self.motion.generate(final=final, max_frames=self.motion_block if self.motion.frame
+                                       else self._first_raw)
+            if not len(raw) and not self.motion.finished:
                 return
+            block = self.smoother.push(raw, final=self.motion.finished)  # holds back `lookahead` frames
+            if not len(block):
+                continue
             feats.append(block)
             rows = self._rows(feats, len(block))
+            self._mark("first_motion")
             yield {"type": "motion", "start_frame": state["frames"], "frames": rows}
             state["frames"] += len(block)
+
+    def _mark(self, stage: str) -> None:
+        """Record the first time `stage` is reached: tts (the first chunk's mel), vocoder (its first
+        audio block), first_audio (handed out), first_motion (the first motion block handed out)."""
+        if stage not in self.timings and self._t0 is not None:
+            self.timings[stage] = time.perf_counter() - self._t0
 
     def _rows(self, feats, k: int) -> np.ndarray:
         """(k, n_channels) BVH motion rows of the newest k frames."""

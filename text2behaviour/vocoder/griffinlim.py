@@ -3,13 +3,31 @@ Griffin-Lim (the algorithm, its configuration and the STFT pair live in core/spe
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import torch
 
 from text2behaviour.core.features import MelSpec
-from text2behaviour.core.spectral import GriffinLimConfig, mel_to_linear, mel_to_wav
+from text2behaviour.core.spectral import GriffinLimConfig, griffin_lim_from, mel_to_linear, mel_to_wav
 from text2behaviour.vocoder.base import Vocoder
 
-__all__ = ["GriffinLimConfig", "GriffinLimVocoder"]
+__all__ = ["GriffinLimConfig", "GriffinLimVocoder", "frame_phase"]
+
+PHASE_GROUP = 64  # frames per seeded draw of frame_phase
+
+
+def frame_phase(seed: int, start: int, stop: int, n_bins: int) -> np.ndarray:
+    """(n_bins, stop - start) float32 initial phases in [0, 2 pi) of frames [start, stop): frame t's
+    column depends on (seed, t) only (group t // PHASE_GROUP drawn from default_rng([seed, group])),
+    so any two frame ranges agree where they overlap."""
+    cols = []
+    for g in range(start // PHASE_GROUP, -(-stop // PHASE_GROUP)):
+        draw = np.random.default_rng([seed, g]).random((PHASE_GROUP, n_bins), dtype=np.float32)
+        a, b = max(start, g * PHASE_GROUP), min(stop, (g + 1) * PHASE_GROUP)
+        cols.append(draw[a - g * PHASE_GROUP : b - g * PHASE_GROUP])
+    out = np.concatenate(cols) if cols else np.zeros((0, n_bins), np.float32)
+    return np.ascontiguousarray(out.T) * np.float32(2 * math.pi)
 
 
 class GriffinLimVocoder(Vocoder):
@@ -40,3 +58,21 @@ class GriffinLimVocoder(Vocoder):
 
     def _generate(self, mel: torch.Tensor) -> torch.Tensor:
         return mel_to_wav(mel, self.melspec, self.config)
+
+    def generate_at(self, mel, start: int) -> torch.Tensor:
+        """(B, n_mels, T) log-mel of frames [start, start + T) of a longer mel -> (B, T * hop)
+        waveform in [-1, 1], in one block started from frame_phase (the same phase for a frame
+        in every block that holds it; init "zeros": zero phase). So a block with enough context
+        equals vocoding the whole mel this way, up to float noise, away from its ends
+        (pipeline/stream.py BlockVocoder; tests/unit/test_pipeline_stream.py)."""
+        x = self.check_mel(mel)
+        mag = self.magnitude(x)
+        t = mag.shape[-1]
+        if self.config.init == "zeros":
+            phase = torch.zeros_like(mag)
+        else:
+            phase = torch.from_numpy(frame_phase(self.config.seed, start, start + t, mag.shape[1]))
+            phase = phase[None].expand(mag.shape[0], -1, -1)
+        with torch.no_grad():
+            wav = griffin_lim_from(mag, phase, self.melspec, self.config.n_iter, self.config.momentum)
+        return self._fit(wav, t * self.hop_length).clamp(-1.0, 1.0)
