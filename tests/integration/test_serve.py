@@ -154,6 +154,7 @@ def test_stream_is_in_order_gap_free_and_matches_its_files(client):
     assert events.index("audio") < events.index("motion")
     assert motion.shape == (round(len(audio) / sr * fps), head["channels"])
     assert done["frames"] == len(motion) and abs(done["duration_s"] - len(audio) / sr) < 1e-9
+    assert 0 < done["timings"]["tts"] <= done["timings"]["vocoder"] <= done["timings"]["first_motion"]
     import io
 
     wav, _ = sf.read(io.BytesIO(client.get(done["wav_url"]).content), dtype="float32")
@@ -163,16 +164,37 @@ def test_stream_is_in_order_gap_free_and_matches_its_files(client):
     assert parse_bvh(head["bvh_header"]).skeleton.names == b.skeleton.names
 
 
-def test_streamed_audio_and_motion_equal_offline_work_on_the_same_mel(synth):
+def _duration_synth(synth):
+    """The serve fixture's vocoder and gesture model behind an untrained tiny duration TTS."""
+    import torch
+
+    from text2behaviour.tts.inference import TTS
+    from text2behaviour.tts.model import DurationTacotron, DurationTacotronConfig
+
+    t = synth.tts
+    torch.manual_seed(0)
+    cfg = DurationTacotronConfig.preset("tiny", n_symbols=len(t.symbols), n_mels=t.config.n_mels)
+    return Synthesizer(TTS.from_model(DurationTacotron(cfg).eval(), cfg, t.symbols, t.melspec), synth.vocoder,
+                       synth.gesture_model)
+
+
+@pytest.mark.parametrize("arch", ["attention", "durations"])
+def test_streamed_audio_and_motion_equal_offline_work_on_the_same_mel(synth, arch):
     """No seams: the streamed audio is the whole mel vocoded at once (GriffinLimVocoder.generate_at);
-    the streamed motion is GestureModel.sample of that audio with its defaults (smoothing included)."""
+    the streamed motion is GestureModel.sample of that audio with its defaults (smoothing included).
+    A duration TTS decodes the first audio block's mel on its own first (TTS.first_frames)."""
     import torch
 
     from text2behaviour.pipeline.options import SynthesisOptions
     from text2behaviour.pipeline.stream import BehaviourStream
 
-    text = "Hello there. [breath] How are you, my friend? I am fine, thank you. And you?"
-    st = BehaviourStream(synth, text, SynthesisOptions(seed=3, temperature=0.7, style={"height": 0.3}))
+    text = ("Hello there, how are you today, my good friend, and how is the family? [breath] "
+            "I am fine, thank you. And you?")
+    o = SynthesisOptions(seed=3, temperature=0.7, style={"height": 0.3}, pace=0.25 if arch == "durations" else 1.0)
+    synth = _duration_synth(synth) if arch == "durations" else synth
+    st = BehaviourStream(synth, text, o)
+    head = synth.tts.first_frames(text, st.vocoder.first + st.vocoder.ctx, pace=o.pace, seed=3)
+    assert (head is None) == (arch == "attention")
     kinds = [ev["type"] for ev in st]
     res = st.result
     assert kinds.count("audio") >= 3 and kinds.count("motion") >= 3  # several blocks, so several seams
@@ -181,8 +203,8 @@ def test_streamed_audio_and_motion_equal_offline_work_on_the_same_mel(synth):
     g = synth.gesture_model
     offline = g.sample(res.speech.wav, res.speech.sample_rate, style={"height": 0.3}, temperature=0.7, seed=3)
     assert res.motions.shape == offline.shape and np.abs(res.motions - offline).max() < 1e-4
-    assert set(st.timings) == {"tts", "vocoder", "first_audio", "first_motion"}
-    assert st.timings["tts"] <= st.timings["vocoder"] <= st.timings["first_audio"] <= st.timings["first_motion"]
+    assert set(st.timings) == {"tts", "vocoder", "first_motion", "first_motion_cpu"}
+    assert 0 < st.timings["tts"] <= st.timings["vocoder"] <= st.timings["first_motion"]
 
 
 def test_stream_style_change_and_errors(client):

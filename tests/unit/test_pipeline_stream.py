@@ -99,7 +99,7 @@ def test_short_mels_and_bad_settings():
     mel = _speech_mel(0.3)
     bv = BlockVocoder(v, first_frames=60)
     bv.add(mel)
-    assert bv.pop() == []  # not enough for the first cut yet, not final
+    assert list(bv.pop()) == []  # not enough for the first cut yet, not final
     (only,) = bv.pop(final=True)
     np.testing.assert_allclose(only, v.generate_at(torch.from_numpy(mel)[None], 0)[0].numpy(), rtol=0, atol=1e-6)
     with pytest.raises(Exception, match="fade"):

@@ -131,3 +131,20 @@ def test_config_validates():
     with pytest.raises(ValueError, match="arch"):
         DurationTacotronConfig(arch="attention")
     assert DurationTacotronConfig().r == 1
+
+
+def test_first_frames_are_the_start_of_the_streamed_first_chunk():
+    model, cfg = _tiny()
+    tts = TTS.from_model(model, cfg, SYMS, MelSpec())
+    text = "Hello there, how are you today, my good friend? [breath] Fine, thanks."
+    first = next(tts.stream(text, pace=0.5, seed=2)).mel
+    rf = model.receptive_field
+    assert rf == 2 * (1 + 2) + 2 * 2  # the tiny preset: dilations 1, 2 (kernel 5), 2 postnet layers (kernel 5)
+    speech = first.shape[1] - round(0.25 * MelSpec().fps)  # the chunk's mel ends with the sentence pause
+    n = speech - rf - 3
+    head = tts.first_frames(text, n, pace=0.5, seed=2)
+    assert head.shape == (cfg.n_mels, n)
+    np.testing.assert_allclose(head, first[:, :n], rtol=0, atol=1e-5)
+    # a prefix that needs (nearly) the whole chunk saves nothing
+    assert tts.first_frames(text, speech - rf, pace=0.5, seed=2) is None
+    assert tts.first_frames("[pause=0.5] Hi.", 5) is None  # the first chunk is a silence

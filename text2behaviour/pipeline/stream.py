@@ -67,7 +67,7 @@ class BlockVocoder:
     CTX = 32  # frames of context each side of a cut (0.37 s at 22 050 Hz, hop 256)
     FADE = 2  # crossfade: this many frames each side of a cut
 
-    def __init__(self, vocoder, first_frames: int = 110, block_frames: int = 344, ctx: int = CTX,
+    def __init__(self, vocoder, first_frames: int = 110, block_frames: int = 512, ctx: int = CTX,
                  fade: int = FADE) -> None:
         if not 0 <= fade <= ctx or first_frames <= 2 * fade:
             raise InputError(f"BlockVocoder: need 0 <= fade <= ctx and first_frames > 2 * fade "
@@ -95,9 +95,9 @@ class BlockVocoder:
             wav = gen(x, lo) if gen is not None else self.v(x)
         return np.asarray(wav[0].cpu().numpy(), np.float32)
 
-    def pop(self, final: bool = False) -> list[np.ndarray]:
-        """Audio pieces now complete, in order (after final=True: everything)."""
-        out: list[np.ndarray] = []
+    def pop(self, final: bool = False) -> Iterator[np.ndarray]:
+        """Audio pieces now complete, in order (after final=True: everything), each vocoded when
+        the previous one has been taken."""
         c, f, hop = self.ctx, self.fade, self.hop
         while self._a < self._n:
             b = self._a + min(self.block, max(self.first, 2 * self._a))
@@ -112,12 +112,15 @@ class BlockVocoder:
             start = self._a
             if self._tail is not None:
                 w = np.linspace(0.0, 1.0, len(self._tail) + 2, dtype=np.float32)[1:-1]
-                out.append(self._tail * (1 - w) + wav[i(start - f) : i(start + f)] * w)
+                head = self._tail * (1 - w) + wav[i(start - f) : i(start + f)] * w
                 start += f
-            out.append(wav[i(start) : i(b if last else b - f)])
+            else:
+                head = wav[:0]
+            body = wav[i(start) : i(b if last else b - f)]
             self._tail = None if last else wav[i(b - f) : i(b + f)]
             self._a = b
-        return [p for p in out if len(p)]
+            if len(head) + len(body):
+                yield np.concatenate([head, body])
 
 
 class BehaviourStream:
@@ -130,7 +133,7 @@ class BehaviourStream:
     timings: after the first chunk, its stages in seconds since iteration began (see _mark).
     """
 
-    FIRST_MOTION = 2  # frames in the first motion block: early motion
+    FIRST_MOTION = 1  # frames in the first motion block: early motion
 
     def __init__(self, synth, text: str, options: SynthesisOptions | None = None, *,
                  motion_block: int = 10, lead_s: float | None = None,
@@ -195,11 +198,18 @@ class BehaviourStream:
                 "style_names": list(self.g.style_names)}
 
     def __iter__(self) -> Iterator[dict[str, Any]]:
-        self._t0 = time.perf_counter()
+        self._t0, self._c0 = time.perf_counter(), time.thread_time()
         yield self.header()
         tts = self.synth.tts
         wavs, feats, mels, tokens, words = [], [], [], [], []
         state = {"samples": 0, "frames": 0, "mel": 0, "finished": True, "normalized": ""}
+        # the mel the first audio block needs, decoded alone when that is quicker (a duration TTS)
+        head = tts.first_frames(self.text, self.vocoder.first + self.vocoder.ctx, **self.opts)
+        if head is not None:
+            self._mark("tts")
+            self.vocoder.add(head)
+            yield from self._audio(self.vocoder.pop(), wavs, feats, state, final=False)
+        skip = 0 if head is None else head.shape[1]  # frames of the first chunk the vocoder has
         for out in tts.stream(self.text, **self.opts):
             self._check()
             t0 = state["mel"] / tts.melspec.fps
@@ -207,14 +217,15 @@ class BehaviourStream:
             words += [{**w, "start": w["start"] + t0, "end": w["end"] + t0} for w in out.words]
             state["finished"] &= out.finished
             state["normalized"] = out.normalized
-            state["mel"] += out.mel.shape[1]
-            mels.append(out.mel)
+            mel = out.mel
+            if skip:  # the first frames as vocoded (the same decode, alone: equal to float rounding)
+                mel = np.concatenate([head, mel[:, skip:]], axis=1)
+            state["mel"] += mel.shape[1]
+            mels.append(mel)
             self._mark("tts")
-            self.vocoder.add(out.mel)
-            pieces = self.vocoder.pop()
-            if pieces:
-                self._mark("vocoder")
-            yield from self._audio(pieces, wavs, feats, state, final=False)
+            self.vocoder.add(mel[:, skip:])
+            skip = 0
+            yield from self._audio(self.vocoder.pop(), wavs, feats, state, final=False)
         yield from self._audio(self.vocoder.pop(final=True), wavs, feats, state, final=True)
         wav = np.concatenate(wavs) if wavs else np.zeros(0, np.float32)
         speech = SpeechResult(wav=wav, sample_rate=self.sr, mel=np.concatenate(mels, axis=1), tokens=tokens,
@@ -227,19 +238,19 @@ class BehaviourStream:
                "tokens": tokens, "words": words, "result": self.result}
 
     def _audio(self, pieces, wavs, feats, state, final: bool):
-        if final and num_frames((state["samples"] + sum(map(len, pieces))) / self.sr, self.g.fps) < 1:
-            pieces = [*pieces, np.zeros(int(np.ceil(self.sr / self.g.fps)), np.float32)]  # never an empty BVH
-        for p in pieces:
+        for p in pieces:  # each piece goes out (and drives the motion) before the next is vocoded
             self._check()
             if self._clock is None:
                 self._clock = time.monotonic()
             self._mark("vocoder")
-            self._mark("first_audio")
             yield {"type": "audio", "start_sample": state["samples"], "samples": p}
             state["samples"] += len(p)
             wavs.append(p)
             self.motion.add_audio(p)
             yield from self._motion(feats, state, final=False)
+        if final and num_frames(state["samples"] / self.sr, self.g.fps) < 1:  # never an empty BVH
+            yield from self._audio([np.zeros(int(np.ceil(self.sr / self.g.fps)), np.float32)], wavs, feats, state,
+                                   final=False)
         if final:
             yield from self._motion(feats, state, final=True)
 
@@ -270,10 +281,13 @@ class BehaviourStream:
             state["frames"] += len(block)
 
     def _mark(self, stage: str) -> None:
-        """Record the first time `stage` is reached: tts (the first chunk's mel), vocoder (its first
-        audio block), first_audio (handed out), first_motion (the first motion block handed out)."""
+        """Record the first time `stage` is reached: tts (the first chunk's mel), vocoder (the first
+        audio block, handed out at once), first_motion (the first motion block handed out; also
+        first_motion_cpu, the CPU time this thread spent until then)."""
         if stage not in self.timings and self._t0 is not None:
             self.timings[stage] = time.perf_counter() - self._t0
+            if stage == "first_motion":  # this thread's CPU time: about what a quiet machine takes
+                self.timings["first_motion_cpu"] = time.thread_time() - self._c0
 
     def _rows(self, feats, k: int) -> np.ndarray:
         """(k, n_channels) BVH motion rows of the newest k frames."""

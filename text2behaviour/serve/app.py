@@ -206,7 +206,7 @@ async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> N
     def work() -> None:
         try:
             for ev in st:
-                put(srv.store(st.result) | {"type": "done"} if ev["type"] == "done" else ev)
+                put(srv.store(st.result) | {"type": "done", "timings": st.timings} if ev["type"] == "done" else ev)
         except StreamCancelled as e:
             put({"type": "error", "status": 504 if "time" in str(e) else 499, "error": str(e)})
         except T2BError as e:

@@ -62,6 +62,15 @@ def decode_durations(tts, seqs: list[list[int]], pace: float = 1.0) -> list[Deco
     return res
 
 
+def decode_durations_prefix(tts, seq: list[int], t_max: int, pace: float = 1.0) -> tuple[np.ndarray, int]:
+    """Duration-driven model, one sequence: its first t_max mel frames (n_mels, <= t_max), natural
+    log, decoded alone (DurationTacotron.infer's t_max), and the sequence's full frame count."""
+    ids, lens = _ids(tts, [seq])
+    out = tts.model.infer(ids, lens.to(tts.device), pace, t_max=t_max)
+    total = int(out["mel_lens"][0])
+    return tts.denormalize(out["mel_post"])[0, :, : min(t_max, total)].cpu().numpy().astype(np.float32), total
+
+
 def decode_attention(tts, seqs: list[list[int]], pace: float = 1.0) -> list[DecodedChunk]:
     """Attention model: free-running decoding with the stopping policy described in tts/inference.py
     (pace is ignored: TTS.synthesize time-scales the joined mel instead)."""

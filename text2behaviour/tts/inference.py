@@ -26,7 +26,7 @@ import numpy as np
 
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
-from text2behaviour.tts.decoding import DecodedChunk
+from text2behaviour.tts.decoding import DecodedChunk, decode_durations_prefix
 from text2behaviour.tts.output import ChunkAttention, TTSOutput
 from text2behaviour.tts.text.frontend import FrontendConfig, Token, analyze
 from text2behaviour.tts.text.symbols import SymbolTable
@@ -316,6 +316,25 @@ class TTS:
             out.words = [{"text": utt.words[w], "start": min(t["start"] for t in out.tokens if t["word"] == w),
                           "end": max(t["end"] for t in out.tokens if t["word"] == w)} for w in ids]
             yield out
+
+    def first_frames(self, text: str, n_frames: int, breaths: str = "marked", fillers: str = "marked",
+                     pace: float = 1.0, seed: int = 0):
+        """(n_mels, n_frames) mel: the start of stream(...)'s first chunk, decoding only as many
+        frames as they need, so a stream's first audio comes early; None when that saves
+        nothing (a model without durations, a first chunk that is silent or not longer)."""
+        import torch
+
+        rf = getattr(self.model, "receptive_field", None)
+        if not self.arch.paces_itself or rf is None:
+            return None
+        utt, chunks, pace = self._plan(text, breaths, fillers, pace, seed)
+        if not chunks or not chunks[0].tokens:
+            return None
+        seq = self.symbols.encode([utt.tokens[j].symbol for j in chunks[0].tokens])
+        with torch.no_grad(), torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)  # as stream seeds chunk 0
+            mel, total = decode_durations_prefix(self, seq, n_frames + rf, pace)
+        return mel[:, :n_frames] if total > n_frames + rf else None
 
     def _join(self, utt, chunks: list[Chunk], decoded, pace: float) -> TTSOutput:
         """Concatenate the decoded chunks and the silences between them; token timings as

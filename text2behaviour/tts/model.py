@@ -365,12 +365,20 @@ class DurationTacotron(_MelModel):
                 "durations": durations, "align_logp": logp, "alignment": hard}
 
     @torch.no_grad()
-    def infer(self, tokens: torch.Tensor, token_lens: torch.Tensor, pace: float = 1.0) -> dict[str, torch.Tensor]:
+    def infer(self, tokens: torch.Tensor, token_lens: torch.Tensor, pace: float = 1.0,
+              t_max: int | None = None) -> dict[str, torch.Tensor]:
         """tokens (B, N), token_lens (B,) -> mel_post (B, n_mels, T), durations (B, N) frames
-        (>= 1 for every real token, so every token is spoken), mel_lens (B,)."""
+        (>= 1 for every real token, so every token is spoken), mel_lens (B,). t_max decodes only
+        the first t_max frames: all but the last `receptive_field` of them equal the full decode's."""
         memory = self.encode(tokens, token_lens)
         mask = sequence_mask(token_lens, tokens.shape[1])
         d = torch.expm1(self.log_durations(memory, mask)).clamp_min(1.0)
         d = torch.round(d / pace).clamp_min(1.0) * mask
-        mel = self.postnet_residual(*self.decode(memory, d))
+        mel = self.postnet_residual(*self.decode(memory, d, t_max))
         return {"mel_post": mel, "durations": d, "mel_lens": d.sum(1).long()}
+
+    @property
+    def receptive_field(self) -> int:
+        """Frames each side that one output frame of the decoder + postnet depends on."""
+        c = self.cfg
+        return (c.dec_kernel // 2) * sum(c.dec_dilations) + (c.postnet_kernel // 2) * c.postnet_layers
