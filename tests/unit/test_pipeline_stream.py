@@ -94,6 +94,18 @@ def test_a_vocoder_without_generate_at_is_called_per_block():
     assert len(pieces[0]) == 37 * HOP and len(out) == mel.shape[1] * HOP
 
 
+def test_a_neural_vocoder_streams_equal_to_one_shot():
+    from text2behaviour.vocoder.load import HiFiGANVocoder
+    from text2behaviour.vocoder.vocos import VocosConfig, VocosGenerator
+
+    torch.manual_seed(0)
+    v = HiFiGANVocoder(VocosGenerator(VocosConfig()), MelSpec(), name="vocos")  # untrained: the same receptive field
+    mel = _speech_mel(2.5)
+    _, out = _stream(BlockVocoder(v, first_frames=70, block_frames=90), mel, [100, 180])
+    whole = v(torch.from_numpy(mel)[None])[0].numpy()
+    assert len(out) == len(whole) and np.abs(out - whole).max() < 1e-5  # peak 0.06
+
+
 def test_short_mels_and_bad_settings():
     v = GriffinLimVocoder(config=GriffinLimConfig(n_iter=2))
     mel = _speech_mel(0.3)
