@@ -58,17 +58,20 @@ class BlockVocoder:
     side, and consecutive blocks are crossfaded over the 2 * fade frames around their cut. The
     first cut is at `first_frames`, later blocks double in size up to `block_frames`. A vocoder
     with `generate_at` (Griffin-Lim) starts every block from the same phase per frame, so with
-    CTX frames of context a block equals vocoding the whole mel at once (generate_at(mel, 0))
-    to float noise: measured on the shipped TTS' mels at 32 iterations, the worst difference near
-    a cut is 1.2e-5 with 28 frames, 5e-6 with 32 (9.5e-4 with 24, 0.11 with 16). The pieces
-    are gap-free and without seams; a position-independent (neural) vocoder is called per block.
+    enough context a block equals vocoding the whole mel at once (generate_at(mel, 0)) to float
+    noise: on a shipped-TTS mel at 32 iterations the worst difference near a cut is
+    5.2e-6 with 32 frames (2.6e-5 with 28, 8.5e-4 with 24, 0.11 with 16; benchmarks/stream_seams.py).
+    The pieces are gap-free and without seams; a position-independent (neural) vocoder is called
+    per block.
     """
 
-    CTX = 32  # frames of context each side of a cut (0.37 s at 22 050 Hz, hop 256)
+    CTX = 32  # frames of context each side of a cut (0.37 s at 22 050 Hz, hop 256) unless the
+    # vocoder says how many it needs (GriffinLimVocoder.stream_context: 32 at its 32 iterations)
     FADE = 2  # crossfade: this many frames each side of a cut
 
-    def __init__(self, vocoder, first_frames: int = 110, block_frames: int = 512, ctx: int = CTX,
+    def __init__(self, vocoder, first_frames: int = 110, block_frames: int = 512, ctx: int | None = None,
                  fade: int = FADE) -> None:
+        ctx = int(getattr(vocoder, "stream_context", self.CTX)) if ctx is None else ctx
         if not 0 <= fade <= ctx or first_frames <= 2 * fade:
             raise InputError(f"BlockVocoder: need 0 <= fade <= ctx and first_frames > 2 * fade "
                              f"(got fade {fade}, ctx {ctx}, first_frames {first_frames})")

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from text2behaviour.core.features import MelSpec
-from text2behaviour.core.spectral import GriffinLimConfig, griffin_lim_from, mel_to_linear, mel_to_wav
+from text2behaviour.core.spectral import GriffinLimConfig, block_context, griffin_lim_from, mel_to_linear, mel_to_wav
 from text2behaviour.vocoder.base import Vocoder
 
 __all__ = ["GriffinLimConfig", "GriffinLimVocoder", "frame_phase"]
@@ -58,6 +58,14 @@ class GriffinLimVocoder(Vocoder):
 
     def _generate(self, mel: torch.Tensor) -> torch.Tensor:
         return mel_to_wav(mel, self.melspec, self.config)
+
+    @property
+    def stream_context(self) -> int:
+        """Frames of context each side that a generate_at block needs for its middle to equal the
+        whole mel's to below 5e-5 of full scale: measured on a shipped-TTS mel, 20 at 16
+        iterations, 32 at 32, 56 at 64 (benchmarks/stream_seams.py); never above the proven
+        bound, block_context."""
+        return min(block_context(self.melspec, self.config.n_iter), 8 + 3 * self.config.n_iter // 4)
 
     def generate_at(self, mel, start: int) -> torch.Tensor:
         """(B, n_mels, T) log-mel of frames [start, start + T) of a longer mel -> (B, T * hop)
