@@ -35,6 +35,7 @@ from text2behaviour.gesture.representation import (
     MotionRepresentation,
     RepresentationConfig,
 )
+from text2behaviour.gesture.sampler import FrameSampler
 from text2behaviour.gesture.skeleton import Skeleton
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
 
@@ -247,10 +248,13 @@ class GestureModel:
         ctrl = self.control_windows(wav, sr, n)
         z = latents(c, n, n_samples, temperature, seed)
         dev = self.device
-        with torch.no_grad():
-            out = self.model.generate(
-                torch.from_numpy(z).to(dev), torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev),
-                torch.from_numpy(st).to(dev) if c.style_dim else None)
+        with torch.inference_mode():  # MoGlow.generate's loop, through the FrameSampler (bit-identical)
+            zt = torch.from_numpy(z).to(dev)
+            ct = torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev)
+            stt = torch.from_numpy(st).to(dev) if c.style_dim else None
+            fs, out = FrameSampler(self.model, n_samples, dev), torch.empty_like(zt)
+            for t in range(n):
+                out[:, t] = fs.step(zt[:, t], ct[t], stt[t] if stt is not None else None)
         out = out.cpu().numpy()
         if smoothing > 0 and n > 1:
             out = gaussian_smooth(out.astype(np.float64), smoothing, axis=1)

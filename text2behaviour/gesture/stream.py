@@ -32,7 +32,7 @@ class MotionStream:
 
     def __init__(self, gesture, sample_rate: int, temperature: float = DEFAULT_TEMPERATURE, seed: int = 0,
                  style: dict[str, float] | None = None, style_units: str = "quantile") -> None:
-        import torch
+        from text2behaviour.gesture.sampler import FrameSampler
 
         if not sample_rate > 0:
             raise InputError(f"sample rate must be positive, got {sample_rate}")
@@ -45,8 +45,8 @@ class MotionStream:
         self._n_audio = 0
         self.frame = 0  # frames generated so far
         self.finished = False
-        self._prev = torch.zeros(1, 1, self.cfg.prev_poses, self.cfg.pose_dim, device=gesture.device)
-        self._state = None
+        # previous poses and recurrent state, carried between calls
+        self._sampler = FrameSampler(gesture.model, 1, gesture.device)
         self._style = self._style_row(style, style_units)
 
     # ------------------------------------------------------------------ inputs
@@ -125,11 +125,9 @@ class MotionStream:
         zt = torch.from_numpy(z)
         out = np.empty(shape, np.float32)
         with torch.no_grad():
+            ctrl, zt = ctrl.to(g.device), zt.to(g.device)
+            style = style.to(g.device) if style is not None else None
             for i in range(k):
-                w = ctrl[i : i + c.control_window].to(g.device)
-                x, self._prev, self._state = g.model.step(
-                    zt[i : i + 1].to(g.device), w, style.to(g.device) if style is not None else None,
-                    self._prev, self._state)
-                out[i] = x[0].cpu().numpy()
+                out[i] = self._sampler.step(zt[i : i + 1], ctrl[i : i + c.control_window], style)[0].cpu().numpy()
         self.frame = stop
         return g.pose_stats.denormalize(out).astype(np.float32)
