@@ -56,14 +56,7 @@ def test_reconstruction_under_bound_and_broken_variants_fail(signal, monkeypatch
     # Broken 2: output misaligned by half a hop (a framing/padding bug).
     assert mel_sc(x, torch.roll(y, SPEC.hop_length // 2)) > BOUND
     # Broken 3: overlap-add without dividing by the summed squared window.
-    def istft_without_envelope(z, spec, envelope=None):
-        t, hop = z.shape[-1], spec.hop_length
-        frames = torch.fft.irfft(z, n=spec.n_fft, dim=1) * gl._full_window(spec, "cpu", torch.float32)[None, :, None]
-        length = spec.n_fft + hop * (t - 1)
-        y = torch.nn.functional.fold(frames, (1, length), (1, spec.n_fft), stride=(1, hop)).reshape(z.shape[0], -1)
-        return y[:, spec.pad : spec.pad + t * hop]
-
-    monkeypatch.setattr(gl, "istft", istft_without_envelope)
+    monkeypatch.setattr(gl, "window_envelope", lambda spec, t, device=None, dtype=None: torch.ones(t * spec.hop_length))
     assert mel_sc(x, voc(mel)[0]) > BOUND
 
 
@@ -162,6 +155,34 @@ def test_blocks_equal_the_whole_signal_so_there_is_no_seam(monkeypatch):
         _gl(mag, 0)
     with pytest.raises(InputError, match="block"):
         GriffinLimConfig(block=0)
+
+
+def _reference_block(mag, c, spec, n_iter, momentum):
+    """Fast Griffin-Lim as the formula reads, on (B, F, T) tensors with the public STFT pair."""
+    env = gl.window_envelope(spec, mag.shape[-1])
+    prev = None
+    for _ in range(n_iter):
+        t = gl.stft(gl.istft(mag * torch.sgn(c), spec, env), spec)
+        c = t if prev is None or momentum == 0 else t + momentum * (t - prev)
+        prev = t
+    return gl.istft(mag * torch.sgn(c), spec, env)
+
+
+@pytest.mark.parametrize("n_fft, hop, win, momentum, init", [
+    (1024, 256, 1024, 0.99, "random"), (1024, 300, 1024, 0.99, "random"), (512, 128, 400, 0.99, "random"),
+    (1024, 256, 1024, 0.0, "zeros"), (1024, 256, 1024, 0.5, "zeros")])
+def test_block_equals_the_formula_exactly(n_fft, hop, win, momentum, init):
+    """_griffin_lim_block works in another memory layout with in-place steps: the same values."""
+    spec = MelSpec(n_fft=n_fft, hop_length=hop, win_length=win, n_mels=40, fmax=7600)
+    x = torch.stack([vowel(SR // 4), chirp(SR // 4)])
+    mag = gl.mel_to_linear(spec.mel(x), spec)
+    g = torch.Generator().manual_seed(1)
+    c = (torch.polar(torch.ones_like(mag), torch.rand(mag.shape, generator=g) * 6.28) if init == "random"
+         else torch.ones_like(mag, dtype=torch.complex64))
+    want = _reference_block(mag, c, spec, 6, momentum)
+    got = gl._griffin_lim_block(mag, c, spec, 6, momentum)
+    assert (want - _reference_block(mag, c, spec, 5, momentum)).abs().max() > 1e-4  # iterations matter
+    assert torch.equal(got, want), f"max |diff| {(got - want).abs().max():.3g}"
 
 
 def test_block_context_covers_the_iterations():

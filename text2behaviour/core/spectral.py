@@ -253,16 +253,58 @@ def griffin_lim(
 
 def _griffin_lim_block(mag: torch.Tensor, c: torch.Tensor, spec: MelSpec, n_iter: int,
                        momentum: float) -> torch.Tensor:
+    """Fast Griffin-Lim on one block: (B, F, T) magnitude and initial spectrogram -> (B, T * hop).
+
+    It works on (B, T, F) tensors with bins contiguous, the layout torch.stft computes in: the
+    projections are then contiguous elementwise loops (with `mag` in its (B, F, T) layout they
+    were strided over 513 bins, most of the time of an iteration), the FFTs run along the
+    contiguous axis and overlap-add reshapes without a copy. Every value is computed by the
+    same kernels as `stft(istft(mag * sgn(c)))`; tests/unit/test_vocoder_griffinlim.py holds
+    it equal to that formulation."""
     import torch
 
-    env = window_envelope(spec, mag.shape[-1], mag.device, mag.dtype)  # once, not per iteration
-    t_prev = None
+    n_fft, hop = spec.n_fft, spec.hop_length
+    t = mag.shape[-1]
+    env = window_envelope(spec, t, mag.device, mag.dtype)  # once, not per iteration
+    win = _full_window(spec, mag.device, mag.dtype)
+    # (B, T, F, 2): each magnitude twice, against the (re, im) pairs of the phases; a real
+    # product on contiguous tensors gives mag * sgn(c)'s values (sgn's imaginary part is 0)
+    mag2 = mag.transpose(1, 2)[..., None].expand(*mag.shape[:1], t, mag.shape[1], 2).contiguous()
+    r = n_fft // hop if n_fft % hop == 0 else 0
+
+    def project(ph: torch.Tensor) -> torch.Tensor:
+        """(B, T, F) unit phases -> (B, T * hop) waveform of magnitude mag (istft)."""
+        x = torch.view_as_complex(torch.view_as_real(ph).mul_(mag2))
+        frames = torch.fft.irfft(x, n=n_fft, dim=-1).mul_(win)  # (B, T, n_fft)
+        if r:
+            out = frames.new_zeros(frames.shape[0], t + r - 1, hop)
+            slabs = frames.view(frames.shape[0], t, r, hop)
+            for i in range(r):
+                out[:, i : i + t] += slabs[:, :, i]
+            y = out.view(frames.shape[0], -1)
+        else:
+            y = _overlap_add(frames.transpose(1, 2), hop)
+        return y[:, spec.pad : spec.pad + t * hop].div_(env)
+
+    def analyse(y: torch.Tensor) -> torch.Tensor:
+        """(B, T * hop) -> (B, T, F) STFT (torch.stft's framing, window product and transform)."""
+        mode = "reflect" if y.shape[-1] > spec.pad else "constant"
+        yp = torch.nn.functional.pad(y.unsqueeze(1), (spec.pad, spec.pad), mode=mode).squeeze(1)
+        return torch.fft.rfft(yp.unfold(-1, n_fft, hop) * win, dim=-1)
+
+    ph = torch.sgn(c).transpose(1, 2).contiguous()  # the first phase in c's own layout, as before
+    prev = None
     for _ in range(n_iter):
         # Project onto the target magnitude, then onto consistent spectrograms.
-        t = stft(istft(mag * torch.sgn(c), spec, env), spec)
-        c = t if t_prev is None or momentum == 0 else t + momentum * (t - t_prev)
-        t_prev = t
-    return istft(mag * torch.sgn(c), spec, env)
+        est = analyse(project(ph))
+        if prev is None or momentum == 0:
+            c = est
+        else:  # est + momentum * (est - prev), in place on (re, im) pairs: the same roundings
+            c = torch.view_as_complex(torch.view_as_real(prev).neg_().add_(torch.view_as_real(est))
+                                      .mul_(momentum).add_(torch.view_as_real(est)))
+        prev = est
+        ph = torch.sgn(c)
+    return project(ph)
 
 
 def mel_to_wav(mel, spec: MelSpec, config: GriffinLimConfig | None = None):
