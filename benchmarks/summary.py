@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -42,11 +43,20 @@ def main() -> None:
             table.append((name, {"name": "(failed)", "value": None, "unit": "", "target": "", "met": None,
                                  "note": r.stderr.strip().splitlines()[-1][:80] if r.stderr.strip() else ""}))
     print("\nmachine: " + (machines[0] if machines else "?") + "; torch threads: 1 per process unless stated")
-    print("\n| benchmark | measure | value | target | met | note |\n|---|---|---|---|---|---|")
+    print("\n| benchmark | measure | value | target | value / target | met | note |\n|---|---|---|---|---|---|---|")
     for name, row in table:
         met = {True: "met", False: "not met", None: ""}[row["met"]]
         value = "-" if row["value"] is None else f"{row['value']} {row['unit']}".strip()
-        print(f"| {name} | {row['name']} | {value} | {row['target']} | {met} | {row['note']} |")
+        ratio = ratio_to_target(row)
+        print(f"| {name} | {row['name']} | {value} | {row['target']} | {ratio} | {met} | {row['note']} |")
+
+
+def ratio_to_target(row: dict) -> str:
+    """value / limit for a numeric `<= limit` target (below 1: met with that margin), else ''."""
+    m = re.fullmatch(r"\s*<=\s*([0-9.]+)\b.*", str(row.get("target") or ""))
+    if not m or row.get("value") is None or float(m.group(1)) == 0:
+        return ""
+    return f"{float(row['value']) / float(m.group(1)):.2f}"
 
 
 if __name__ == "__main__":
