@@ -115,8 +115,7 @@ def main() -> None:
     canvas = StickFigureCanvas(xy, parents, (480, 480), "utt")
     t0 = time.process_time()
     for f in range(n):
-        for p in canvas.planes(xy[f], f / fps):
-            p.tobytes()
+        canvas.frame(xy[f], f / fps)
     draw_ms = (time.process_time() - t0) / n * 1e3
     load = os.getloadavg()[0]
     print(f"{n} frames ({a.seconds:.0f} s at {fps:g} fps, 480x480, {len(parents)} joints), "

@@ -120,3 +120,39 @@ def test_bad_positions_are_refused(tmp_path, bad, match):
         render_stick_figure(_motion(3), [-1, 0], FPS, tmp_path / "x.mp4")
     with pytest.raises(InputError, match="even"):
         render_stick_figure(_motion(3), PARENTS, FPS, tmp_path / "x.mp4", size=(481, 480))
+
+
+def _straightforward_frame(c, xy, seconds):
+    """The frame drawn the plain way (what StickFigureCanvas.frame optimises): a fresh copy of
+    the background, the figure, chroma by a nearest-neighbour halving of the whole luma plane,
+    then the title and clock on luma."""
+    from PIL import Image, ImageDraw
+
+    img = c._background.copy()
+    d = ImageDraw.Draw(img)
+    px = c.pixels(xy).tolist()
+    for p, j in c._bones:
+        d.line((*px[p], *px[j]), fill=c._luma[BONE_RGB], width=c._bone_w)
+    for x, y in px:
+        d.ellipse((x - c._dot_r, y - c._dot_r, x + c._dot_r, y + c._dot_r), fill=c._luma[JOINT_RGB])
+    sub = img.resize((c.w // 2, c.h // 2), Image.Resampling.NEAREST, reducing_gap=None)
+    if c._title:
+        d.text((0.02 * c.w, c._text_y), c._title, fill=c._text_luma, font=c._font, anchor="la")
+    d.text((c.w - 0.02 * c.w, c._text_y), f"{seconds:5.2f} s", fill=c._text_luma, font=c._font, anchor="ra")
+    return img.tobytes() + sub.point(c._lut_cb).tobytes() + sub.point(c._lut_cr).tobytes()
+
+
+@pytest.mark.parametrize("size, title, wide, on_background", [
+    ((480, 480), "clip", False, False), ((480, 480), "clip", True, True), ((480, 480), None, False, False),
+    ((640, 480), "a title", True, True), ((320, 480), "t", False, True), ((96, 96), "title", True, True),
+    ((96, 96), "title", False, False)])
+def test_frame_buffer_equals_the_straightforward_drawing(size, title, wide, on_background):
+    pos = _motion(20)
+    pos[:, 3, 2] = 0.3 * np.sin(np.arange(20))  # some depth, so the view rotation matters too
+    if wide:  # a wide motion leaves room above the figure: the title is drawn on the background once
+        pos[..., 0] *= 3.0
+    xy = project(pos)
+    c = StickFigureCanvas(xy, PARENTS, size, title=title)
+    for f in (0, 3, 7, 12, 19):
+        assert bytes(c.frame(xy[f], f / FPS)) == _straightforward_frame(c, xy[f], f / FPS), f
+    assert c._title_drawn == on_background  # both ways of drawing the title are covered

@@ -71,7 +71,8 @@ class StickFigureCanvas:
 
     The figure is drawn on the luma plane, each colour with its own luma value (white,
     bone, joint and ground luma are distinct), so the chroma planes follow from the luma by a
-    lookup table at every second pixel (chroma sited at the top-left pixel of each 2x2 block).
+    lookup table at every second pixel (the one a nearest-neighbour halving keeps: the lower
+    right pixel of each 2x2 block). The planes live in one buffer reused for every frame.
     Black text is drawn last, anti-aliased, on the luma plane only (its chroma is neutral).
     xy: (frames, J, 2) projected positions (data units, Y up), used to fix the view.
     """
@@ -109,18 +110,45 @@ class StickFigureCanvas:
         ImageDraw.Draw(bg).line((0, self.ground_row, self.w, self.ground_row), fill=self._luma[GROUND_RGB],
                                 width=max(1, round(_GROUND_PX * k)))
         self._background = bg
+        # One reused yuv420p frame buffer; the luma plane is also the Pillow image drawn on
+        # (frombuffer shares the memory; it is marked read-only only to protect foreign buffers)
+        n = self.w * self.h
+        self._frame = np.empty(n + 2 * (n // 4), np.uint8)
+        self._y = self._frame[:n].reshape(self.h, self.w)
+        self._cb = self._frame[n : n + n // 4].reshape(self.h // 2, self.w // 2)
+        self._cr = self._frame[n + n // 4 :].reshape(self.h // 2, self.w // 2)
+        self._img = Image.frombuffer("L", (self.w, self.h), self._y, "raw", "L", 0, 1)
+        self._img.readonly = 0
+        self._draw = ImageDraw.Draw(self._img)
+        self._lut = (np.array(lut_cb, np.uint8), np.array(lut_cr, np.uint8))
+        bg_y = np.asarray(bg)
+        self._bg_y = bg_y
+        # chroma of the background; per frame only the figure's bounding box is looked up again
+        self._bg_c = (self._lut[0][bg_y[1::2, 1::2]], self._lut[1][bg_y[1::2, 1::2]])
+        self._reach = self._dot_r + self._bone_w + 2  # beyond the joints' pixels: dots, strokes, rounding
+        # The title never changes: when it cannot touch the figure (the view keeps a 20 %
+        # margin), it is drawn on the background once; its pixels stay out of the chroma
+        # lookups (chroma is taken before any text is drawn, as for the clock).
+        self._title_drawn = False
+        if self._title:
+            box = self._draw.textbbox((0.02 * self.w, self._text_y), self._title, font=self._font, anchor="la")
+            fig_top = min(self.pixels(np.array([0.0, hi[1]]))[1], self.pixels(np.array([0.0, lo[1]]))[1])
+            if box[3] + 2 < fig_top - self._reach:
+                self._y[:] = bg_y
+                self._draw.text((0.02 * self.w, self._text_y), self._title, fill=self._text_luma, font=self._font,
+                                anchor="la")
+                self._bg_y = self._y.copy()
+                self._title_drawn = True
 
     def pixels(self, xy: np.ndarray) -> np.ndarray:
         """(..., 2) data coordinates (Y up) -> (..., 2) pixel coordinates (Y down)."""
         return np.stack([xy[..., 0] * self._scale + self._offset[0], self._offset[1] - xy[..., 1] * self._scale], -1)
 
-    def planes(self, xy: np.ndarray, seconds: float):
-        """(J, 2) projected positions of one frame -> (Y, Cb, Cr) PIL "L" images, (w, h) and
-        (w/2, h/2); `b"".join(p.tobytes() for p in planes)` is one raw yuv420p frame."""
-        from PIL import Image, ImageDraw
-
-        img = self._background.copy()
-        d = ImageDraw.Draw(img)
+    def frame(self, xy: np.ndarray, seconds: float) -> memoryview:
+        """(J, 2) projected positions of one frame -> one raw yuv420p frame (Y, then Cb, Cr at
+        half size). The memory is reused by the next call: write or copy it first."""
+        self._y[:] = self._bg_y
+        d = self._draw
         px = self.pixels(xy).tolist()
         bone, joint = self._luma[BONE_RGB], self._luma[JOINT_RGB]
         for p, j in self._bones:
@@ -128,12 +156,31 @@ class StickFigureCanvas:
         r = self._dot_r
         for x, y in px:
             d.ellipse((x - r, y - r, x + r, y + r), fill=joint)
-        sub = img.resize((self.w // 2, self.h // 2), Image.Resampling.NEAREST, reducing_gap=None)
+        # chroma: the palette colour of the pixel a nearest-neighbour halving keeps of each 2x2
+        # block (luma row and column 2 i + 1), inside the figure's box; the background's elsewhere
+        self._cb[:], self._cr[:] = self._bg_c
+        a = np.asarray(px)
+        x0, y0 = np.floor(a.min(0) - self._reach).astype(int)
+        x1, y1 = np.ceil(a.max(0) + self._reach).astype(int)
+        i0, i1 = max(0, (y0 - 1) // 2), min(self.h // 2, y1 // 2 + 1)
+        j0, j1 = max(0, (x0 - 1) // 2), min(self.w // 2, x1 // 2 + 1)
+        if i0 < i1 and j0 < j1:
+            sub = self._y[2 * i0 + 1 : 2 * i1 : 2, 2 * j0 + 1 : 2 * j1 : 2]
+            self._cb[i0:i1, j0:j1] = self._lut[0][sub]
+            self._cr[i0:i1, j0:j1] = self._lut[1][sub]
         ty, tl = self._text_luma, self._text_y
-        if self._title:
+        if self._title and not self._title_drawn:
             d.text((0.02 * self.w, tl), self._title, fill=ty, font=self._font, anchor="la")
         d.text((self.w - 0.02 * self.w, tl), f"{seconds:5.2f} s", fill=ty, font=self._font, anchor="ra")
-        return img, sub.point(self._lut_cb), sub.point(self._lut_cr)
+        return memoryview(self._frame)
+
+    def planes(self, xy: np.ndarray, seconds: float):
+        """(J, 2) projected positions of one frame -> (Y, Cb, Cr) PIL "L" images, (w, h) and
+        (w/2, h/2): the planes of `frame`, copied."""
+        from PIL import Image
+
+        self.frame(xy, seconds)
+        return (Image.fromarray(self._y.copy()), Image.fromarray(self._cb.copy()), Image.fromarray(self._cr.copy()))
 
     def rgb(self, xy: np.ndarray, seconds: float) -> np.ndarray:
         """One frame as (h, w, 3) uint8 RGB, decoded from its planes as a player would (for
@@ -191,8 +238,7 @@ def render_stick_figure(
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
         try:
             for f in range(pos.shape[0]):
-                for plane in canvas.planes(xy[f], f / fps):
-                    proc.stdin.write(plane.tobytes())
+                proc.stdin.write(canvas.frame(xy[f], f / fps))
             proc.stdin.close()
         except BrokenPipeError:
             pass
