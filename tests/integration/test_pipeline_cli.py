@@ -256,12 +256,14 @@ try:
     main()
 except SystemExit as e:
     assert not e.code, e.code
-heavy = sorted(m for m in ("librosa", "matplotlib", "scipy", "numba", "PIL") if m in sys.modules)
+heavy = sorted(m for m in ("librosa", "matplotlib", "scipy", "numba", "PIL", "torch._dynamo", "sympy")
+               if m in sys.modules)
 print("HEAVY", heavy)
 """
 
 
 def test_synth_does_not_import_librosa_or_plotting(models, tmp_path):
+    """Nor torch._dynamo and sympy (~1 s of CPU), which building a model on the meta device pulls in."""
     r = subprocess.run([sys.executable, "-c", _INFERENCE_IMPORTS, str(tmp_path), str(models)],
                        capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=300)
     assert r.returncode == 0, r.stderr

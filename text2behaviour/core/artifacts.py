@@ -15,6 +15,7 @@ states, loaded with torch.load(..., weights_only=True).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -212,6 +213,25 @@ def _check_config(p: Path, cfg: Any, key: str = "config", depth: int = 0) -> Non
         raise ArtifactError(f"{p}: {key} = {cfg} is out of range (at most {MAX_CONFIG_INT})")
 
 
+@contextlib.contextmanager
+def _values_skipped_on_meta(torch):
+    """nn.init.normal_ (nn.Embedding's initialisation) has no meta kernel: on a meta tensor it
+    runs a Python reference that imports torch._dynamo and sympy, about a second of CPU at
+    start-up (benchmarks/cold_start.py). The ghost's values are never read, so for meta
+    tensors it returns them untouched while the ghost is built."""
+    init = torch.nn.init
+    orig = init.normal_
+
+    def normal_(tensor, *args, **kwargs):
+        return tensor if tensor.is_meta else orig(tensor, *args, **kwargs)
+
+    init.normal_ = normal_
+    try:
+        yield
+    finally:
+        init.normal_ = orig
+
+
 def build_model(art: Artifact, factory: Callable[[], Any], what: str = "model") -> Any:
     """factory() -> the torch module the artifact's weights belong to, loaded with them.
 
@@ -223,7 +243,8 @@ def build_model(art: Artifact, factory: Callable[[], Any], what: str = "model") 
     import torch
 
     try:
-        with torch.device("meta"):
+        # fork_rng: a module's CPU-side initialisation (InvConv1x1) leaves the caller's RNG as it was
+        with torch.random.fork_rng(devices=[]), torch.device("meta"), _values_skipped_on_meta(torch):
             ghost = factory()
         expected = {k: tuple(v.shape) for k, v in ghost.state_dict().items()}
         del ghost

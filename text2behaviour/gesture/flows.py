@@ -74,13 +74,15 @@ class InvConv1x1(nn.Module):
 
     def __init__(self, dim: int) -> None:
         super().__init__()
-        w = torch.linalg.qr(torch.randn(dim, dim))[0]
+        # on the CPU whatever the default device: artifacts.build_model builds a shape-only ghost
+        # on "meta", where QR, LU and sign run Python references that import torch._dynamo
+        w = torch.linalg.qr(torch.randn(dim, dim, device="cpu"))[0]
         p, lower, upper = torch.linalg.lu(w)
         s = torch.diagonal(upper)
         self.register_buffer("perm", p)
         self.register_buffer("sign_s", torch.sign(s))
-        self.register_buffer("lower_mask", torch.tril(torch.ones(dim, dim), -1))
-        self.register_buffer("eye", torch.eye(dim))
+        self.register_buffer("lower_mask", torch.tril(torch.ones(dim, dim, device="cpu"), -1))
+        self.register_buffer("eye", torch.eye(dim, device="cpu"))
         self.lower = nn.Parameter(lower)
         self.upper = nn.Parameter(torch.triu(upper, 1))
         self.log_s = nn.Parameter(torch.log(torch.abs(s)))
