@@ -130,26 +130,49 @@ def run_pairs(g, wavs, kw, n_samples):
     return out
 
 
+def _crossing(f: np.ndarray, t0: int, w: int, fps: float) -> tuple[float, float]:
+    """(following time in s, realised change): when f crosses halfway between its means 2-6 s
+    before and after frame t0."""
+    before, after = f[max(0, t0 - 3 * w): t0 - w].mean(), f[t0 + w: t0 + 3 * w].mean()
+    mid, sgn = 0.5 * (before + after), np.sign(after - before)
+    cross = np.flatnonzero(sgn * (f[t0 - w:] - mid) > 0)
+    return ((cross[0] - w) / fps if cross.size and sgn != 0 else float("inf")), float(after - before)
+
+
 def run_steps(g, long_wav, sr, ref, kw, n_samples):
+    """Each control stepped 0.1 -> 0.9 and 0.9 -> 0.1 in the middle. The speech differs on the two
+    sides of the step and moves the realised value by itself, the same way for both directions,
+    so the change is also given relative to a run with the control held at 0.5 (same seeds):
+    `corrected` = step run minus that baseline."""
     n = int(round(len(long_wav) / sr * g.fps))
-    t0 = n // 2
+    t0, w = n // 2, int(2 * g.fps)
     out = {}
     for ci, name in enumerate(sm.NAMES):
-        lat, size = [], []
-        for lo, hi in ((0.1, 0.9), (0.9, 0.1)):
-            curve = np.where(np.arange(n) < t0, lo, hi).astype(np.float64)
+        def realised_q(curve, name=name, ci=ci):
             ms = g.sample(long_wav, sr, style_curve={name: curve}, seed=11, n_samples=n_samples, **kw)
-            f = np.mean([ref.q.to_quantile(ci, realise(g, m)[0][:, ci]) for m in ms], axis=0)
-            w = int(2 * g.fps)
-            before, after = f[max(0, t0 - 3 * w): t0 - w].mean(), f[t0 + w: t0 + 3 * w].mean()
-            mid = 0.5 * (before + after)
-            sgn = np.sign(after - before)
-            seg = sgn * (f[t0 - w:] - mid)
-            cross = np.flatnonzero(seg > 0)
-            lat.append((cross[0] - w) / g.fps if cross.size and sgn != 0 else float("inf"))
-            size.append(float(after - before))
-        out[name] = {"latency_s": max(lat), "up_s": lat[0], "down_s": lat[1], "size_up": size[0], "size_down": size[1]}
+            return np.mean([ref.q.to_quantile(ci, realise(g, m)[0][:, ci]) for m in ms], axis=0)
+
+        base = realised_q(np.full(n, 0.5))
+        r = {"baseline_change": _crossing(base, t0, w, g.fps)[1]}
+        for key, (lo, hi) in (("up", (0.1, 0.9)), ("down", (0.9, 0.1))):
+            f = realised_q(np.where(np.arange(n) < t0, lo, hi).astype(np.float64))
+            r[f"{key}_s"], r[f"size_{key}"] = _crossing(f, t0, w, g.fps)
+            r[f"{key}_corrected_s"], r[f"size_{key}_corrected"] = _crossing(f - base, t0, w, g.fps)
+        r["latency_s"] = max(r["up_s"], r["down_s"])
+        r["latency_corrected_s"] = max(r["up_corrected_s"], r["down_corrected_s"])
+        out[name] = r
     return out
+
+
+def run_default(g, wavs, kw, n_samples) -> tuple[float, float]:
+    """Mean hand speed and jerk of unstyled output."""
+    spd, jrk = [], []
+    for k, (wav, sr) in enumerate(wavs):
+        for m in g.sample(wav, sr, seed=100 * k, n_samples=n_samples, **kw):
+            _, s, j = realise(g, m)
+            spd.append(s)
+            jrk.append(j)
+    return float(np.concatenate(spd).mean()), float(np.concatenate(jrk).mean())
 
 
 def run_temperatures(g, wavs, ref, temps, smoothings, n_samples):
@@ -223,11 +246,10 @@ def main(argv=None) -> int:
         for n, r in alone.items():
             _print(f"| {n} | {r['spearman']:.2f} | " + " / ".join(f"{r['mean'][q]:.2f}" for q in LEVELS)
                   + f" | {r['calibration_error']:.2f} | {r['jerk_ratio']:.2f} | {r['hellinger_ratio']:.2f} |")
-        med = [r["quality"][0.5] for r in alone.values()]  # every control at the median = the default output
-        sp, jk = np.mean([m["hand_speed"] for m in med]), np.mean([m["jerk"] for m in med])
+        sp, jk = run_default(g, wavs, kw, a.samples)  # no style given (a calibrated q = 0.5 may differ)
         res["default_output"] = {"hand_speed": sp, "jerk": jk, "speed_ratio": sp / ref.speed.mean(),
                                  "jerk_ratio": jk / ref.jerk.mean()}
-        _print(f"\ndefault output (all controls at the median): hand speed {sp:.1f} cm/s "
+        _print(f"\ndefault output (no style given): hand speed {sp:.1f} cm/s "
                f"({sp / ref.speed.mean():.2f} x training), jerk {jk:.0f} cm/s^3 "
                f"({jk / ref.jerk.mean():.2f} x training)")
         if "pairs" not in a.skip:
@@ -239,9 +261,12 @@ def main(argv=None) -> int:
             long = np.concatenate([w if sr == wavs[0][1] else resample(w, sr, wavs[0][1]) for w, sr in wavs[:4]])
             res["steps"] = run_steps(g, long, wavs[0][1], ref, kw, a.samples)
             _print(f"\n| step change ({len(long) / wavs[0][1]:.1f} s of speech, step in the middle) | "
-                  "following time up / down (s) | realised change (quantile units) up / down |\n|---|---|---|")
+                   "following time up / down (s) | realised change up / down (quantile units) | "
+                   "the same relative to the control held at 0.5 |\n|---|---|---|---|")
             for n, r in res["steps"].items():
-                _print(f"| {n} | {r['up_s']:.2f} / {r['down_s']:.2f} | {r['size_up']:+.2f} / {r['size_down']:+.2f} |")
+                _print(f"| {n} | {r['up_s']:.2f} / {r['down_s']:.2f} | {r['size_up']:+.2f} / {r['size_down']:+.2f} | "
+                       f"{r['up_corrected_s']:.2f} / {r['down_corrected_s']:.2f} s, "
+                       f"{r['size_up_corrected']:+.2f} / {r['size_down_corrected']:+.2f} |")
     sys.stdout.flush()
     res["wall_s"] = time.time() - t_start
     _print(f"\n({res['wall_s']:.0f} s wall)")

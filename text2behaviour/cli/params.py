@@ -25,6 +25,9 @@ StyleCurve = Annotated[Optional[Path], typer.Option(
 Temperature = Annotated[Optional[float], typer.Option(
     "--temperature", help="Gesture sampling temperature (0 = zero latent; default: the measured "
     "default, docs/gesture.md).")]
+Smoothing = Annotated[Optional[float], typer.Option(
+    "--smoothing", help="Gesture output smoothing: standard deviation in frames of a Gaussian over time "
+    "(0 = none; default: the measured default, docs/gesture.md).")]
 Seed = Annotated[int, typer.Option("--seed", help="Random seed (sample i uses seed + i).")]
 Samples = Annotated[int, typer.Option("--samples", help="Number of gesture samples for the one speech.")]
 Breaths = Annotated[str, typer.Option("--breaths", help="marked | auto | none")]
@@ -62,8 +65,9 @@ def synthesis_options(**flags):
 
     if "no_video" in flags:
         flags["video"] = not flags.pop("no_video")
-    if flags.get("temperature", 0.0) is None:  # not given: SynthesisOptions' default
-        flags.pop("temperature")
+    for k in ("temperature", "smoothing"):
+        if k in flags and flags[k] is None:  # not given: SynthesisOptions' default
+            flags.pop(k)
     return SynthesisOptions(**flags)
 
 

@@ -46,6 +46,7 @@ def synth(
     style_units: params.StyleUnits = "quantile",
     style_curve: params.StyleCurve = None,
     temperature: params.Temperature = None,
+    smoothing: params.Smoothing = None,
     seed: params.Seed = 0,
     samples: params.Samples = 1,
     breaths: params.Breaths = "marked",
@@ -67,7 +68,8 @@ def synth(
 
     text = read_text(params.stdin_text(text), text_file)
     opts = params.synthesis_options(
-        style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, seed=seed,
+        style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, smoothing=smoothing,
+        seed=seed,
         samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video, fps=fps)
     run_synth(text, output, name, opts, models, quiet)
 
@@ -130,6 +132,7 @@ def gesture_cmd(
     style_units: params.StyleUnits = "quantile",
     style_curve: params.StyleCurve = None,
     temperature: params.Temperature = None,
+    smoothing: params.Smoothing = None,
     seed: params.Seed = 0,
     samples: params.Samples = 1,
     models: params.Models = None,
@@ -147,7 +150,8 @@ def gesture_cmd(
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     opts = params.synthesis_options(style=style, style_units=style_units, style_curve=style_curve,
-                                    temperature=temperature, seed=seed, samples=samples, no_video=no_video, fps=fps)
+                                    temperature=temperature, smoothing=smoothing, seed=seed, samples=samples,
+                                    no_video=no_video, fps=fps)
     many = is_many(speech)
     if many and name is not None:
         raise InputError("--name is for one recording; a folder or glob names each output after its recording")
@@ -189,6 +193,7 @@ def batch(
     style_units: params.StyleUnits = "quantile",
     style_curve: params.StyleCurve = None,
     temperature: params.Temperature = None,
+    smoothing: params.Smoothing = None,
     seed: int = typer.Option(0, "--seed", help="Base of the per-item seeds: an item without its own seed uses "
                                                "(seed + CRC-32 of its id) mod 2^31."),
     samples: params.Samples = 1,
@@ -211,7 +216,8 @@ def batch(
 
     items = parse_prompts(sys.stdin.read(), ".jsonl", "<stdin>") if str(prompts) == "-" else read_prompts(prompts)
     opts = params.synthesis_options(
-        style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, seed=seed,
+        style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, smoothing=smoothing,
+        seed=seed,
         samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video, fps=fps)
     if jobs > 1:  # the workers load the models; this process only hands out items
         worker = BatchWorker(str(models) if models else None, opts, threads)

@@ -105,6 +105,7 @@ class GestureModel:
         self.fps, self.skeleton, self.representation = p.fps, p.skeleton, p.representation
         self.pose_stats, self.control_cfg, self.control_stats = p.pose_stats, p.control, p.control_stats
         self.quantiles, self.root_position = p.quantiles, p.root_position
+        self.calibration = p.calibration  # StyleCalibration or None (gesture/calibration.py)
         self.style_names: list[str] = p.style_names
         if not (math.isfinite(self.fps) and 0 < self.fps <= 1000):
             raise ArtifactError(f"gesture metadata: fps must be in (0, 1000], got {meta['fps']!r}")
@@ -196,7 +197,9 @@ class GestureModel:
                 elif not np.isfinite(arr).all() or np.any((arr < 0) | (arr > 1)):
                     raise InputError(f"style {name!r}: quantiles must lie in 0..1, "
                                      f"got {arr.min():.3g}..{arr.max():.3g}")
-                q[:, self.style_names.index(name)] = arr
+                # a given control goes through the artifact's calibration map; one not given stays at
+                # the neutral input (0.5 -> 0), so unstyled output does not depend on the map
+                q[:, self.style_names.index(name)] = self.calibration.apply(name, arr) if self.calibration else arr
         return style_to_input(q)
 
     # ------------------------------------------------------------------ sampling

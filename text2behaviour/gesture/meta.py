@@ -2,7 +2,8 @@
 artifact) and by default_meta (untrained models), read by GestureModel.
 
 Each part is the dict form of its own typed class (Skeleton, RepresentationConfig via
-MotionRepresentation, FeatureStats, ControlConfig, StyleQuantiles); `parts()` rebuilds them.
+MotionRepresentation, FeatureStats, ControlConfig, StyleQuantiles, StyleCalibration);
+`parts()` rebuilds them. `style_calibration` is optional (artifacts before it: the identity).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from text2behaviour.core.errors import ArtifactError, InputError
+from text2behaviour.gesture.calibration import StyleCalibration
 from text2behaviour.gesture.control import ControlConfig
 from text2behaviour.gesture.representation import FeatureStats, MotionRepresentation
 from text2behaviour.gesture.skeleton import Skeleton
@@ -35,6 +37,7 @@ class GestureParts:
     quantiles: StyleQuantiles
     style_names: list[str]
     root_position: np.ndarray
+    calibration: StyleCalibration | None = None  # None: requested quantiles go to the model as they are
 
 
 @dataclass
@@ -50,6 +53,7 @@ class GestureMeta:
     style: dict[str, Any]  # names, window_s, left_hand, right_hand, quantiles
     root_position: list[float] | None = None
     train: dict[str, Any] | None = None  # window, frames, clips of the training run
+    style_calibration: dict[str, Any] | None = None  # StyleCalibration (recipes/demo/calibrate_style.py)
     extra: dict[str, Any] = field(default_factory=dict)  # artifact fields (format_version, ...)
 
     REQUIRED = ("config", "fps", "skeleton", "representation", "pose_stats", "control", "control_stats",
@@ -57,8 +61,9 @@ class GestureMeta:
 
     def to_dict(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "extra"}
-        if d["train"] is None:
-            del d["train"]
+        for k in ("train", "style_calibration"):
+            if d[k] is None:
+                del d[k]
         return {**self.extra, **d}
 
     @classmethod
@@ -76,6 +81,13 @@ class GestureMeta:
         try:
             skeleton = Skeleton.from_dict(self.skeleton)
             root = self.root_position if self.root_position is not None else skeleton.offsets[0]
+            names = [str(n) for n in self.style["names"]]
+            cal = None
+            if self.style_calibration is not None:
+                cal = StyleCalibration.from_dict(self.style_calibration)
+                unknown = [n for n in cal.names if n not in names]
+                if unknown:
+                    raise ArtifactError(f"style calibration names unknown style {unknown[0]!r}")
             return GestureParts(
                 fps=float(self.fps),
                 skeleton=skeleton,
@@ -84,8 +96,11 @@ class GestureMeta:
                 control=ControlConfig.from_dict(self.control),
                 control_stats=FeatureStats.from_dict(self.control_stats),
                 quantiles=StyleQuantiles.from_dict(self.style["quantiles"]),
-                style_names=[str(n) for n in self.style["names"]],
+                style_names=names,
                 root_position=np.asarray(root, dtype=np.float64),
+                calibration=cal,
             )
+        except ArtifactError as e:
+            raise ArtifactError(f"gesture metadata is invalid ({e})") from e
         except (KeyError, TypeError, ValueError, IndexError, AttributeError, InputError) as e:
             raise ArtifactError(f"gesture metadata is incomplete or invalid ({type(e).__name__}: {e})") from e

@@ -19,10 +19,10 @@ from typing import Any
 
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.spectral import is_griffin_lim
-from text2behaviour.gesture.defaults import DEFAULT_TEMPERATURE
+from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATURE
 
 __all__ = ["MODES", "STYLE_UNITS", "ITEM_OPTIONS", "DEFAULT_TEMPERATURE", "SynthesisOptions", "item_options",
-           "read_text", "MAX_SEED", "MAX_SAMPLES", "MAX_TEMPERATURE", "PACE_RANGE"]
+           "read_text", "MAX_SEED", "MAX_SAMPLES", "MAX_TEMPERATURE", "MAX_SMOOTHING", "PACE_RANGE"]
 
 MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
@@ -30,11 +30,12 @@ STYLE_UNITS = ("quantile", "physical")
 MAX_SEED = 2**32 - 1  # numpy and torch both take it; sample i uses seed + i, so seed + samples - 1 <= MAX_SEED
 MAX_SAMPLES = 64
 MAX_TEMPERATURE = 5.0  # beyond about 2 the motion is noise; far beyond, garbage
+MAX_SMOOTHING = 20.0  # frames (1 s at 20 fps): far beyond any useful output smoothing
 PACE_RANGE = (0.25, 4.0)
 
 # options a batch prompt item may set (the other fields come from the command line)
-ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "style_curve", "temperature", "seed",
-                "samples", "fps")
+ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "style_curve", "temperature", "smoothing",
+                "seed", "samples", "fps")
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,7 @@ class SynthesisOptions:
     style_units: str = "quantile"  # quantile | physical
     style_curve: Path | None = None
     temperature: float = DEFAULT_TEMPERATURE  # gesture sampling temperature (0 = zero latent)
+    smoothing: float = DEFAULT_SMOOTHING  # gesture output smoothing, Gaussian sd in frames (0 = none)
     seed: int = 0
     samples: int = 1  # gesture samples for the one speech
     vocoder: str = "griffinlim"  # griffinlim | hifigan | PATH
@@ -74,6 +76,7 @@ class SynthesisOptions:
         _whole("--samples", self.samples, 1, MAX_SAMPLES)
         _whole("--seed", self.seed, 0, MAX_SEED - self.samples + 1)
         _real("--temperature", self.temperature, 0.0, MAX_TEMPERATURE)
+        _real("--smoothing", self.smoothing, 0.0, MAX_SMOOTHING)
         _real("--pace", self.pace, *PACE_RANGE)
         if self.fps is not None and not (isinstance(self.fps, (int, float)) and math.isfinite(self.fps)
                                          and 0 < self.fps <= 1000):
@@ -157,7 +160,7 @@ def item_options(options: dict[str, Any], where: str = "item") -> dict[str, Any]
     """A prompt item's options with names checked against ITEM_OPTIONS and values converted
     strictly to the field's type; InputError naming `where` otherwise. Values are checked by
     SynthesisOptions (batch reads check them per item, so one bad item fails alone)."""
-    types = {"pace": float, "temperature": float, "seed": int, "samples": int, "fps": float}
+    types = {"pace": float, "temperature": float, "smoothing": float, "seed": int, "samples": int, "fps": float}
     out = {}
     for k, v in options.items():
         if k not in ITEM_OPTIONS:

@@ -120,6 +120,7 @@ def _record(result, sp, opts, bvhs, name: str, paths: list[str], mp4: str | None
         "words": sp.words,
         "style": result.style,
         "temperature": opts.temperature,
+        "smoothing": opts.smoothing,
         "seeds": result.seeds,
         "models": result.info,
         "durations": {
@@ -170,7 +171,7 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
         record = {
             "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
             "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(),
-            "temperature": opts.temperature, "seeds": opts.seeds,
+            "temperature": opts.temperature, "smoothing": opts.smoothing, "seeds": opts.seeds,
             "files": {"bvh": paths, "mp4": mp4}, "models": synth.describe(),
             "options": opts.to_record(),
         }

@@ -173,7 +173,7 @@ class Synthesizer:
 
     def gesture(self, wav: np.ndarray, sample_rate: int, options: SynthesisOptions | None = None) -> np.ndarray:
         """Waveform (any sample rate) -> (samples, round(D * fps), D_motion) motion features
-        (uses options.style, style_units, style_curve, temperature, seed, samples)."""
+        (uses options.style, style_units, style_curve, temperature, smoothing, seed, samples)."""
         o = options or SynthesisOptions()
         self._need("gesture")
         g = self.gesture_model
@@ -185,7 +185,7 @@ class Synthesizer:
             curve = read_style_curve(o.style_curve, expected, g.fps)
         motions = g.sample(
             wav, sample_rate, style=o.style or None, style_units=o.style_units, style_curve=curve,
-            temperature=o.temperature, seed=o.seed, n_samples=o.samples,
+            temperature=o.temperature, smoothing=o.smoothing, seed=o.seed, n_samples=o.samples,
         )
         if motions.shape[1] != expected:  # the contract every output relies on
             raise IncompatibleError(f"gesture model returned {motions.shape[1]} frames, expected {expected}")

@@ -1,0 +1,182 @@
+"""Fit the style calibration map of a gesture artifact and write it into its metadata.
+
+    nice -n 10 .venv/bin/python recipes/demo/calibrate_style.py \
+        --model text2behaviour/assets/models/gesture-demo.safetensors --recordings DATA/gesture \
+        --exclude DATA/gesture-heldout.txt [--clips 8 --samples 2] [--out OTHER.safetensors] [--json fit.json]
+
+For each control alone (the others not given: neutral), the model is sampled at a grid of
+conditioning quantiles u (model input 2u - 1, u beyond 0..1 extrapolates) on `--clips`
+training-side recordings (the longest wavs of --recordings, a motion corpus folder: speech the
+model was trained with, never the held-out utterances or other recordings the evaluation uses;
+--exclude lists ids that must not be used and the fit fails if one is). Each sample's realised
+style is measured with the model's own definition (gesture/style.py) in quantiles of the
+artifact's training table; the mean over frames, samples and recordings is the response R(u).
+Grid points whose hand jerk exceeds --max-jerk-ratio x the neutral setting's are dropped
+(extrapolation only as far as the motion stays clean). The map is the inverse of the monotone
+(isotonic) response at 21 requested levels (gesture/calibration.py), stored as the metadata field
+`style_calibration`; tensors are copied unchanged (their SHA-256 is checked before and after).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from text2behaviour.core.artifacts import read_artifact_metadata, save_artifact
+from text2behaviour.core.audio import read_audio
+from text2behaviour.core.errors import InputError
+from text2behaviour.gesture.calibration import StyleCalibration, invert_response
+from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATURE
+from text2behaviour.gesture.inference import GestureModel
+from text2behaviour.gesture.style import StyleConfig, body_frame_hands, style_features
+
+GRID = (-1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
+LEVELS = np.linspace(0.0, 1.0, 21)
+
+
+def tensor_digest(path: Path) -> str:
+    """SHA-256 over every tensor's name, dtype, shape and bytes, in name order."""
+    import torch
+    from safetensors import safe_open
+
+    h = hashlib.sha256()
+    with safe_open(str(path), framework="pt") as f:
+        for k in sorted(f.keys()):
+            t = f.get_tensor(k).contiguous()
+            h.update(f"{k}|{t.dtype}|{tuple(t.shape)}|".encode())
+            h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
+def pick_recordings(folder: Path, n: int, exclude: set[str]) -> list[Path]:
+    import soundfile as sf
+
+    wavs = sorted(folder.glob("*.wav"))
+    if not wavs:
+        raise InputError(f"{folder}: no .wav recordings")
+    bad = [p.stem for p in wavs if p.stem in exclude]
+    if bad:
+        raise InputError(f"{folder}: holds excluded (evaluation) recording {bad[0]!r}")
+    return sorted(wavs, key=lambda p: (-sf.info(str(p)).frames, p.name))[:n]
+
+
+def realised(g: GestureModel, m: np.ndarray, ci: int, cfg: StyleConfig) -> tuple[float, float]:
+    """(mean realised training quantile of control ci, mean hand jerk in cm/s^3) of one sample."""
+    b = g.to_bvh(m)
+    f = style_features(b, cfg)[:, ci]
+    q = float(np.mean(g.quantiles.to_quantile(g.style_names[ci], f)))
+    h = body_frame_hands(b, cfg)
+    jerk = float(np.linalg.norm(np.diff(h, 3, axis=0), axis=-1).mean() * b.fps**3) if len(h) > 3 else 0.0
+    return q, jerk
+
+
+def response(g: GestureModel, wavs, name: str, grid, samples: int, kw: dict, max_ratio: float,
+             reach: float = 0.05) -> dict:
+    """Measure control `name` alone outward from the neutral input u = 0.5, each way until a grid
+    point's hand jerk exceeds max_ratio x the neutral's (that point is measured, not kept) or the
+    realised quantile is within `reach` of 0 or 1 (kept; nothing further is needed)."""
+    ci = g.style_names.index(name)
+    st = g.meta["style"]
+    cfg = StyleConfig(names=list(g.style_names), window_s=float(st.get("window_s", 4.0)),
+                      left_hand=st.get("left_hand", ""), right_hand=st.get("right_hand", ""))
+    saved, done = g.calibration, {}
+
+    def measure(u: float) -> tuple[float, float]:
+        g.calibration = StyleCalibration([name], [0.0, 1.0], [[u, u]])  # any request -> u
+        vals = [realised(g, m, ci, cfg) for k, (wav, sr) in enumerate(wavs)
+                for m in g.sample(wav, sr, style={name: 0.5}, seed=1000 + 10 * k, n_samples=samples, **kw)]
+        r, j = float(np.mean([v[0] for v in vals])), float(np.mean([v[1] for v in vals]))
+        print(f"  {name} u={u:+.2f}: realised quantile {r:.3f}, jerk {j:.0f}", flush=True)
+        return r, j
+
+    try:
+        grid = sorted(grid)
+        c = grid.index(0.5)
+        r0, j0 = done[0.5] = (*measure(0.5), True)
+        for step in (-1, 1):
+            k = c + step
+            while 0 <= k < len(grid):
+                r, j = measure(grid[k])
+                ok = j <= max_ratio * j0
+                done[grid[k]] = (r, j, ok)
+                if not ok or (r <= reach if step < 0 else r >= 1 - reach):
+                    break
+                k += step
+    finally:
+        g.calibration = saved
+    us = sorted(done)
+    return {"grid": us, "realised_quantile": [done[u][0] for u in us], "jerk": [done[u][1] for u in us],
+            "kept": [done[u][2] for u in us], "neutral_jerk": j0}
+
+
+def write_calibration(src: Path, dst: Path, cal: StyleCalibration) -> str:
+    """Copy src to dst with `style_calibration` set; the tensors' digest (identical, checked)."""
+    from safetensors.torch import load_file
+
+    before = tensor_digest(src)
+    meta = read_artifact_metadata(src, kind="gesture")
+    tensors = load_file(str(src))
+    rest = {k: v for k, v in meta.items() if k not in ("kind", "config")}
+    rest["style_calibration"] = cal.to_dict()
+    save_artifact(dst, tensors, meta["kind"], meta["config"], **rest)
+    after = tensor_digest(dst)
+    if after != before:
+        raise RuntimeError(f"{dst}: tensors changed while rewriting the metadata ({before} -> {after})")
+    GestureModel.from_artifact(dst)  # loads, map validated
+    return after
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--model", type=Path, required=True)
+    ap.add_argument("--out", type=Path, default=None, help="default: rewrite --model in place (atomically)")
+    ap.add_argument("--recordings", type=Path, required=True, help="folder of training-side wavs (a motion corpus)")
+    ap.add_argument("--exclude", type=Path, default=None, help="ids (one per line) the fit must not use")
+    ap.add_argument("--clips", type=int, default=8)
+    ap.add_argument("--samples", type=int, default=2)
+    ap.add_argument("--grid", default=",".join(f"{u:g}" for u in GRID), help="conditioning quantiles to measure")
+    ap.add_argument("--max-jerk-ratio", type=float, default=1.15)
+    ap.add_argument("--json", type=Path, default=None, help="also write the measured responses here")
+    a = ap.parse_args(argv)
+    grid = sorted(float(x) for x in a.grid.split(","))
+    if 0.5 not in grid:
+        raise SystemExit("--grid must contain 0.5 (the neutral input)")
+    exclude = set()
+    if a.exclude:
+        exclude = {x.strip() for x in a.exclude.read_text().splitlines() if x.strip()}
+    paths = pick_recordings(a.recordings, a.clips, exclude)
+    wavs = [read_audio(p) for p in paths]
+    g = GestureModel.from_artifact(a.model)
+    kw = {"temperature": DEFAULT_TEMPERATURE, "smoothing": DEFAULT_SMOOTHING}
+    print(f"fitting on {len(wavs)} recordings ({sum(w.size / sr for w, sr in wavs):.1f} s), "
+          f"{a.samples} samples, grid {grid}", flush=True)
+    rows, report = [], {}
+    for name in g.style_names:
+        res = response(g, wavs, name, grid, a.samples, kw, a.max_jerk_ratio)
+        keep = np.asarray(res["kept"])
+        u = invert_response(np.asarray(res["grid"])[keep], np.asarray(res["realised_quantile"])[keep], LEVELS)
+        rows.append(u)
+        report[name] = {**res, "map": dict(zip((f"{q:.2f}" for q in LEVELS), u.tolist(), strict=True))}
+        print(f"{name}: map q 0.1/0.3/0.5/0.7/0.9 -> " + " / ".join(f"{np.interp(q, LEVELS, u):.2f}"
+                                                                      for q in (0.1, 0.3, 0.5, 0.7, 0.9)), flush=True)
+    info = {"command": "recipes/demo/calibrate_style.py " + " ".join(shlex.quote(x) for x in (argv or sys.argv[1:])),
+            "measurement": "gesture/style.py features, quantiles of the artifact's training table",
+            "recordings": [p.stem for p in paths], "samples": a.samples, **kw, "grid": grid,
+            "max_jerk_ratio": a.max_jerk_ratio}
+    cal = StyleCalibration(list(g.style_names), LEVELS, np.stack(rows), info)
+    out = a.out or a.model
+    digest = write_calibration(a.model, out, cal)
+    print(f"wrote {out} (tensors unchanged, sha256 {digest})")
+    if a.json:
+        a.json.write_text(json.dumps({"info": info, "controls": report, "tensor_sha256": digest}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,120 @@
+"""Style calibration: a measured, monotone map from the requested style quantile to the
+conditioning quantile the model is fed, one per control.
+
+A trained model realises a compressed range of some controls (asked for the 10 % quantile it
+produces the 30 %), so the artifact may carry a map, fitted by sampling the model on speech the
+evaluation never sees (recipes/demo/calibrate_style.py, docs/gesture.md):
+
+    requested quantile q (0..1, from the user or from a physical value) -> u = map(q)
+    model style input = 2u - 1
+
+`u` may lie outside 0..1 (within INPUT_RANGE): a model conditioned on 2u - 1 beyond +-1
+extrapolates, which the fit uses only where the measured quality allows it.
+
+Only controls that are *given* go through the map: a control not named stays at the model's
+neutral input (u = 0.5, input 0), so unstyled output is the same with or without a map.
+Artifacts without a map behave as the identity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from text2behaviour.core.errors import ArtifactError
+
+__all__ = ["StyleCalibration", "INPUT_RANGE", "isotonic", "invert_response"]
+
+INPUT_RANGE = (-1.0, 3.0)  # conditioning quantiles a map may use (model inputs -3 .. 5)
+
+
+@dataclass
+class StyleCalibration:
+    """inputs[i] at `levels` for names[i]: the conditioning quantile for each requested one."""
+
+    names: list[str]
+    levels: np.ndarray  # (L,) strictly increasing, from 0 to 1
+    inputs: np.ndarray  # (S, L) non-decreasing per row, within INPUT_RANGE
+    info: dict[str, Any] = field(default_factory=dict)  # how it was fitted (command, recordings, ...)
+
+    def __post_init__(self) -> None:
+        self.levels = np.asarray(self.levels, dtype=np.float64)
+        self.inputs = np.asarray(self.inputs, dtype=np.float64)
+        lv, x = self.levels, self.inputs
+        if lv.ndim != 1 or lv.size < 2 or not np.all(np.isfinite(lv)) or lv[0] != 0.0 or lv[-1] != 1.0 \
+                or np.any(np.diff(lv) <= 0):
+            raise ArtifactError("style calibration: levels must increase strictly from 0 to 1")
+        if x.shape != (len(self.names), lv.size):
+            raise ArtifactError(f"style calibration: inputs have shape {x.shape}, expected "
+                                f"({len(self.names)}, {lv.size})")
+        if not np.all(np.isfinite(x)) or x.min(initial=0) < INPUT_RANGE[0] or x.max(initial=0) > INPUT_RANGE[1]:
+            raise ArtifactError(f"style calibration: inputs must be finite and within "
+                                f"{INPUT_RANGE[0]:g}..{INPUT_RANGE[1]:g}")
+        if np.any(np.diff(x, axis=1) < 0):
+            raise ArtifactError("style calibration: each control's map must be non-decreasing")
+
+    @classmethod
+    def identity(cls, names: list[str]) -> StyleCalibration:
+        lv = np.array([0.0, 1.0])
+        return cls(list(names), lv, np.tile(lv, (len(names), 1)))
+
+    def apply(self, name: str, q: np.ndarray | float) -> np.ndarray:
+        """Requested quantile(s) of control `name` -> conditioning quantile(s); a name the map
+        does not cover passes unchanged."""
+        q = np.asarray(q, dtype=np.float64)
+        if name not in self.names:
+            return q
+        return np.interp(q, self.levels, self.inputs[self.names.index(name)])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"names": list(self.names), "levels": self.levels.tolist(), "inputs": self.inputs.tolist(),
+                "info": dict(self.info)}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> StyleCalibration:
+        try:
+            return cls([str(n) for n in d["names"]], np.asarray(d["levels"], dtype=np.float64),
+                       np.asarray(d["inputs"], dtype=np.float64), dict(d.get("info", {})))
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise ArtifactError(f"style calibration is incomplete or invalid ({type(e).__name__}: {e})") from e
+
+
+def isotonic(y: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
+    """Non-decreasing least-squares fit to y (pool adjacent violators), weights w."""
+    y = np.asarray(y, dtype=np.float64)
+    w = np.ones_like(y) if w is None else np.asarray(w, dtype=np.float64)
+    vals, wts, sizes = [], [], []
+    for yi, wi in zip(y, w, strict=True):
+        vals.append(yi)
+        wts.append(wi)
+        sizes.append(1)
+        while len(vals) > 1 and vals[-2] > vals[-1]:
+            v2, w2, s2 = vals.pop(), wts.pop(), sizes.pop()
+            vals[-1] = (vals[-1] * wts[-1] + v2 * w2) / (wts[-1] + w2)
+            wts[-1] += w2
+            sizes[-1] += s2
+    return np.repeat(vals, sizes)
+
+
+def invert_response(inputs: np.ndarray, realised: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """The conditioning quantile per requested level, from a measured response: `realised[k]` is
+    the mean realised quantile when the model was fed `inputs[k]` (increasing). The response is
+    made monotone (isotonic), then inverted by linear interpolation; levels beyond what the
+    response reaches get the nearest end of `inputs` (the map never extrapolates the
+    measurement). A flat stretch of the response maps to its middle."""
+    u = np.asarray(inputs, dtype=np.float64)
+    r = isotonic(realised)
+    out = np.empty(len(levels))
+    for i, q in enumerate(np.asarray(levels, dtype=np.float64)):
+        if q <= r[0]:
+            out[i] = u[0]
+        elif q >= r[-1]:
+            out[i] = u[-1]
+        elif np.any(r == q):
+            out[i] = 0.5 * (u[r == q].min() + u[r == q].max())
+        else:
+            k = int(np.searchsorted(r, q, side="right"))  # r[k-1] < q < r[k]
+            out[i] = u[k - 1] + (q - r[k - 1]) / (r[k] - r[k - 1]) * (u[k] - u[k - 1])
+    return np.maximum.accumulate(out)
