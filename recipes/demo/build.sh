@@ -3,7 +3,8 @@
 #   speech corpus -> motion corpus -> prepare -> train TTS + gesture -> export -> evaluate.
 # Every stage is resumable: rerun the same command after any interruption.
 #
-#   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-gesture export evaluate
+#   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-gesture export calibrate
+#                                               evaluate
 #                                               (and train-tts-attention: the previous default TTS, for comparison;
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours)
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
@@ -73,10 +74,16 @@ stage_export() {
   $T2B export "$RUNS/tts-durations" -o "$MODELS/tts-demo.safetensors"
   $T2B export "$RUNS/gesture" -o "$MODELS/gesture-demo.safetensors"
 }
+# The style calibration map, fitted on training-side speech (never the held-out utterances the
+# evaluation uses) and written into the gesture artifact's metadata; its tensors stay unchanged.
+stage_calibrate() {
+  $PY recipes/demo/calibrate_style.py --model "$MODELS/gesture-demo.safetensors" --recordings "$DATA/speech/wavs" \
+    --exclude "$DATA/gesture-heldout.txt" --clips 4 --samples 2 --json docs/figures/style_calibration_demo.json
+}
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
 
 stages=("$@")
-[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-gesture export evaluate)
+[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-gesture export calibrate evaluate)
 for s in "${stages[@]}"; do
   echo "== $s"
   "stage_${s//-/_}"

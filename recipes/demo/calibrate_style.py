@@ -8,7 +8,7 @@ For each control alone (the others not given: neutral), the model is sampled at 
 conditioning quantiles u (model input 2u - 1, u beyond 0..1 extrapolates) on `--clips`
 training-side recordings (the longest wavs of --recordings, a motion corpus folder: speech the
 model was trained with, never the held-out utterances or other recordings the evaluation uses;
---exclude lists ids that must not be used and the fit fails if one is). Each sample's realised
+--exclude lists ids never to use, e.g. the held-out list, so a speech folder can be given too). Each sample's realised
 style is measured with the model's own definition (gesture/style.py) in quantiles of the
 artifact's training table; the mean over frames, samples and recordings is the response R(u).
 Grid points whose hand jerk exceeds --max-jerk-ratio x the neutral setting's are dropped
@@ -36,7 +36,7 @@ from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATU
 from text2behaviour.gesture.inference import GestureModel
 from text2behaviour.gesture.style import StyleConfig, body_frame_hands, style_features
 
-GRID = (-1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
+GRID = (-1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
 LEVELS = np.linspace(0.0, 1.0, 21)
 
 
@@ -55,14 +55,12 @@ def tensor_digest(path: Path) -> str:
 
 
 def pick_recordings(folder: Path, n: int, exclude: set[str]) -> list[Path]:
+    """The n longest wavs of folder whose stem is not in exclude."""
     import soundfile as sf
 
-    wavs = sorted(folder.glob("*.wav"))
+    wavs = [p for p in sorted(folder.glob("*.wav")) if p.stem not in exclude]
     if not wavs:
-        raise InputError(f"{folder}: no .wav recordings")
-    bad = [p.stem for p in wavs if p.stem in exclude]
-    if bad:
-        raise InputError(f"{folder}: holds excluded (evaluation) recording {bad[0]!r}")
+        raise InputError(f"{folder}: no .wav recordings (after --exclude)")
     return sorted(wavs, key=lambda p: (-sf.info(str(p)).frames, p.name))[:n]
 
 
@@ -79,8 +77,9 @@ def realised(g: GestureModel, m: np.ndarray, ci: int, cfg: StyleConfig) -> tuple
 def response(g: GestureModel, wavs, name: str, grid, samples: int, kw: dict, max_ratio: float,
              reach: float = 0.05) -> dict:
     """Measure control `name` alone outward from the neutral input u = 0.5, each way until a grid
-    point's hand jerk exceeds max_ratio x the neutral's (that point is measured, not kept) or the
-    realised quantile is within `reach` of 0 or 1 (kept; nothing further is needed)."""
+    point's hand jerk exceeds max_ratio x the neutral's (that point is measured, not kept), the
+    realised quantile is within `reach` of 0 or 1, or it moved less than 0.01 over each of the last
+    two steps (saturated; both kept, nothing further is needed)."""
     ci = g.style_names.index(name)
     st = g.meta["style"]
     cfg = StyleConfig(names=list(g.style_names), window_s=float(st.get("window_s", 4.0)),
@@ -98,15 +97,19 @@ def response(g: GestureModel, wavs, name: str, grid, samples: int, kw: dict, max
     try:
         grid = sorted(grid)
         c = grid.index(0.5)
-        r0, j0 = done[0.5] = (*measure(0.5), True)
+        r0, j0 = measure(0.5)
+        done[0.5] = (r0, j0, True)
         for step in (-1, 1):
             k = c + step
             while 0 <= k < len(grid):
                 r, j = measure(grid[k])
                 ok = j <= max_ratio * j0
                 done[grid[k]] = (r, j, ok)
-                if not ok or (r <= reach if step < 0 else r >= 1 - reach):
-                    break
+                gains = [step * (done[grid[i]][0] - done[grid[i - step]][0]) for i in (k, k - step)
+                         if 0 <= i - step < len(grid) and grid[i - step] in done and grid[i] in done]
+                flat = len(gains) == 2 and max(gains) < 0.01
+                if not ok or (r <= reach if step < 0 else r >= 1 - reach) or flat:
+                    break  # too jerky, far enough, or saturated
                 k += step
     finally:
         g.calibration = saved
@@ -137,19 +140,18 @@ def main(argv=None) -> int:
     ap.add_argument("--model", type=Path, required=True)
     ap.add_argument("--out", type=Path, default=None, help="default: rewrite --model in place (atomically)")
     ap.add_argument("--recordings", type=Path, required=True, help="folder of training-side wavs (a motion corpus)")
-    ap.add_argument("--exclude", type=Path, default=None, help="ids (one per line) the fit must not use")
-    ap.add_argument("--clips", type=int, default=8)
+    ap.add_argument("--exclude", type=Path, nargs="*", default=[], help="files of ids (one per line) never used")
+    ap.add_argument("--clips", type=int, default=4)
     ap.add_argument("--samples", type=int, default=2)
     ap.add_argument("--grid", default=",".join(f"{u:g}" for u in GRID), help="conditioning quantiles to measure")
-    ap.add_argument("--max-jerk-ratio", type=float, default=1.15)
+    ap.add_argument("--max-jerk-ratio", type=float, default=1.25,
+                    help="keep grid points whose hand jerk is at most this x the neutral's (issue 14: 1.25)")
     ap.add_argument("--json", type=Path, default=None, help="also write the measured responses here")
     a = ap.parse_args(argv)
     grid = sorted(float(x) for x in a.grid.split(","))
     if 0.5 not in grid:
         raise SystemExit("--grid must contain 0.5 (the neutral input)")
-    exclude = set()
-    if a.exclude:
-        exclude = {x.strip() for x in a.exclude.read_text().splitlines() if x.strip()}
+    exclude = {x.strip() for f in a.exclude for x in f.read_text().splitlines() if x.strip()}
     paths = pick_recordings(a.recordings, a.clips, exclude)
     wavs = [read_audio(p) for p in paths]
     g = GestureModel.from_artifact(a.model)

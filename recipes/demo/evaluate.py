@@ -11,8 +11,12 @@
 3. Breath/filler realisation: on prompts with [breath] and fillers, the share of breath tokens
    whose time span is 0.1 s or longer and sounds like a breath (level between -65 dBFS and
    6 dB under the utterance's speech level), and of fillers 0.1 s or longer and voiced.
-4. Gesture style adherence: for each control, gestures sampled at requested quantiles
-   0.1 ... 0.9 on held-out speech; Pearson correlation of requested quantile vs realised value.
+4. Gesture style adherence: for each control alone, gestures sampled at requested quantiles
+   0.1 ... 0.9 on the last `--style-clips` utterances of the corpus (held out from the gesture
+   training and from the style calibration fit) at the default temperature and smoothing, measured
+   with gesture/style.py: Pearson and Spearman correlation of requested quantile vs realised value,
+   the realised mean and mean realised quantile (the artifact's training table) per level. The
+   independent measurement with LibriVox readings is benchmarks/style_adherence.py.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from text2behaviour.core.io import write_json_atomic  # noqa: E402
+from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATURE  # noqa: E402
 from text2behaviour.pipeline.options import SynthesisOptions  # noqa: E402
 from text2behaviour.pipeline.synthesizer import Synthesizer  # noqa: E402
 
@@ -149,22 +154,31 @@ def breath_filler_test(s: Synthesizer, texts: list[str]) -> dict:
 
 
 def style_test(s: Synthesizer, wavs: list[tuple[np.ndarray, int]]) -> dict:
+    from scipy.stats import spearmanr
+
     from text2behaviour.gesture.style import style_features
 
     g = s.gesture_model
     levels = [0.1, 0.3, 0.5, 0.7, 0.9]
     res = {}
     for ci, name in enumerate(g.style_names):
-        req, got = [], []
+        req, got, gotq = [], [], []
         for k, (wav, sr) in enumerate(wavs):
             for q in levels:
-                m = s.gesture(wav, sr, SynthesisOptions(style={name: q}, temperature=0.8, seed=k))[0]
-                feat = style_features(g.to_bvh(m))
+                m = s.gesture(wav, sr, SynthesisOptions(style={name: q}, seed=k))[0]  # default T and smoothing
+                feat = style_features(g.to_bvh(m))[:, ci]
                 req.append(q)
-                got.append(float(feat[:, ci].mean()))
-        r = float(np.corrcoef(req, got)[0, 1])
-        per_level = {str(q): float(np.mean([v for rq, v in zip(req, got, strict=True) if rq == q])) for q in levels}
-        res[name] = {"pearson_r": r, "mean_realised_by_quantile": per_level}
+                got.append(float(feat.mean()))
+                gotq.append(float(np.mean(g.quantiles.to_quantile(name, feat))))
+        req, got, gotq = map(np.asarray, (req, got, gotq))
+        mq = {str(q): float(gotq[req == q].mean()) for q in levels}
+        res[name] = {"pearson_r": float(np.corrcoef(req, got)[0, 1]),
+                     "spearman": float(spearmanr(req, got).statistic),
+                     "mean_realised_by_quantile": {str(q): float(got[req == q].mean()) for q in levels},
+                     "mean_realised_quantile": mq,
+                     "calibration_error": max(abs(v - float(q)) for q, v in mq.items())}
+    res["settings"] = {"temperature": DEFAULT_TEMPERATURE, "smoothing": DEFAULT_SMOOTHING, "clips": len(wavs),
+                       "calibrated": g.calibration is not None}
     return res
 
 

@@ -40,13 +40,15 @@ def _synchronous(wav_path, bvh_path):
 
 def test_synth_writes_four_synchronous_files(models, tmp_path):
     r = _run("synth", "So, uh, hello [breath] there, um, friend.", "-o", tmp_path, "--models", models,
-             "--name", "hi", "--style", "height=0.8,speed=0.2", "--seed", "3", "--temperature", "0.7")
+             "--name", "hi", "--style", "height=0.8,speed=0.2", "--seed", "3", "--temperature", "0.7",
+             "--smoothing", "0.5")
     assert r.exit_code == 0, r.output
     for ext in ("wav", "bvh", "json", "mp4"):
         assert (tmp_path / f"hi.{ext}").stat().st_size > 0
     b = _synchronous(tmp_path / "hi.wav", tmp_path / "hi.bvh")
     rec = json.loads((tmp_path / "hi.json").read_text())
     assert rec["text"].startswith("So, uh") and rec["seeds"] == [3] and rec["temperature"] == 0.7
+    assert rec["smoothing"] == 0.5 and rec["options"]["smoothing"] == 0.5
     assert rec["style"]["values"] == {"height": 0.8, "speed": 0.2}
     kinds = [t["kind"] for t in rec["tokens"]]
     assert "breath" in kinds and kinds.count("filler") == 2

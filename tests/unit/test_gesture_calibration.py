@@ -91,3 +91,15 @@ def test_a_bad_map_in_an_artifact_is_an_artifact_error(gm):
     meta["style_calibration"] = {"names": ["height"], "levels": [0.0, 1.0], "inputs": [[1.0, 0.0]]}
     with pytest.raises(ArtifactError, match="non-decreasing"):
         GestureModel(gm.model, meta)
+
+
+def test_synthesizer_passes_smoothing_to_the_sampler(gm):
+    from text2behaviour.pipeline.options import SynthesisOptions
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    s, wav = Synthesizer(gesture=gm), _wav(1.0, 16000)
+    for sigma in (0.0, 2.0):
+        got = s.gesture(wav, 16000, SynthesisOptions(smoothing=sigma, seed=2, temperature=1.0))
+        assert np.array_equal(got, gm.sample(wav, 16000, seed=2, temperature=1.0, smoothing=sigma))
+    assert not np.array_equal(s.gesture(wav, 16000, SynthesisOptions(smoothing=0.0, seed=2)),
+                              s.gesture(wav, 16000, SynthesisOptions(smoothing=2.0, seed=2)))

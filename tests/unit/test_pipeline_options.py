@@ -13,6 +13,8 @@ from text2behaviour.pipeline.options import SynthesisOptions, item_options
     ({"vocoder": "wavenet"}, "--vocoder must be griffinlim, hifigan or an artifact path"),
     ({"temperature": -0.1}, "--temperature must be a number in 0..5, got -0.1"),
     ({"temperature": 1e30}, "--temperature must be a number in 0..5"),
+    ({"smoothing": -1.0}, "--smoothing must be a number in 0..20, got -1.0"),
+    ({"smoothing": float("inf")}, "--smoothing must be a number in 0..20"),
     ({"samples": 0}, "--samples must be a whole number in 1..64, got 0"),
     ({"samples": 1.5}, "--samples must be a whole number"),
     ({"seed": -5}, "--seed must be a whole number in 0..4294967295, got -5"),
@@ -41,6 +43,7 @@ def test_batch_item_options_are_converted_then_validated():
     base = SynthesisOptions(seed=5, vocoder="gl")
     o = base.with_item(item_options({"seed": "4", "pace": "1.5", "style": "radius=0.9"}))
     assert (o.seed, o.pace, o.style, o.vocoder) == (4, 1.5, {"radius": 0.9}, "gl")
+    assert base.with_item(item_options({"smoothing": "0"})).smoothing == 0.0 and base.smoothing == 1.0
     with pytest.raises(InputError, match="item 7: unknown option 'volume'"):
         item_options({"volume": 3}, "item 7")
     with pytest.raises(InputError, match="option 'samples' has a bad value 'two'"):

@@ -49,7 +49,8 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
         if meta["kind"] == "gesture":  # shown as stored; a hostile file may hold any JSON type here
             d.update(fps=meta.get("fps"), style_names=_names(_field(meta, "style", "names")),
                      joints=_names(_field(meta, "representation", "joints")),
-                     root=_field(meta, "representation", "root"), step=artifact_step(meta))
+                     root=_field(meta, "representation", "root"), step=artifact_step(meta),
+                     style_calibration=_names(_field(meta, "style_calibration", "names")))
         return d
     raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
 
@@ -78,7 +79,9 @@ def format_description(d: dict[str, Any]) -> str:
         extra = []
         if d["kind"] == "gesture":
             styles = ", ".join(d.get("style_names") or []) or "-"
+            cal = ", ".join(d.get("style_calibration") or []) or "none (identity)"
             extra = [f"  fps {d.get('fps')}, styles {styles}, root {d.get('root')}",
+                     f"  style calibration map: {cal}",
                      f"  joints: {', '.join(d.get('joints') or [])}"]
         return "\n".join([head, *extra])
     skip = {"type", "path"}
