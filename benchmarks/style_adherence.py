@@ -206,7 +206,7 @@ def main(argv=None) -> int:
     ap.add_argument("--smoothing", type=float, default=None, help="output smoothing (frames); default: the default")
     ap.add_argument("--temperatures", default="", help="comma list: run only the temperature sweep")
     ap.add_argument("--smoothings", default="0", help="comma list of output smoothings for the sweep (frames)")
-    ap.add_argument("--skip", nargs="*", default=[], choices=["pairs", "steps"])
+    ap.add_argument("--skip", nargs="*", default=[], choices=["alone", "pairs", "steps"])
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
     t_start = time.time()
@@ -237,21 +237,23 @@ def main(argv=None) -> int:
         kw = {"temperature": DEFAULT_TEMPERATURE if a.temperature is None else a.temperature,
               "smoothing": DEFAULT_SMOOTHING if a.smoothing is None else a.smoothing}
         res.update(kw)
-        res["alone"] = alone = run_alone(g, wavs, ref, kw, a.samples)
-        _print(f"temperature {kw['temperature']:g}, smoothing {kw['smoothing']:g} frames, "
-               f"{a.samples} samples per setting\n")
-        _print("| control | Spearman | realised mean at q = " + " / ".join(f"{q:g}" for q in LEVELS)
-              + " | calibration error (max over q) | jerk ratio | Hellinger ratio |")
-        _print("|---|---|---|---|---|---|")
-        for n, r in alone.items():
-            _print(f"| {n} | {r['spearman']:.2f} | " + " / ".join(f"{r['mean'][q]:.2f}" for q in LEVELS)
-                  + f" | {r['calibration_error']:.2f} | {r['jerk_ratio']:.2f} | {r['hellinger_ratio']:.2f} |")
-        sp, jk = run_default(g, wavs, kw, a.samples)  # no style given (a calibrated q = 0.5 may differ)
-        res["default_output"] = {"hand_speed": sp, "jerk": jk, "speed_ratio": sp / ref.speed.mean(),
-                                 "jerk_ratio": jk / ref.jerk.mean()}
-        _print(f"\ndefault output (no style given): hand speed {sp:.1f} cm/s "
-               f"({sp / ref.speed.mean():.2f} x training), jerk {jk:.0f} cm/s^3 "
-               f"({jk / ref.jerk.mean():.2f} x training)")
+        if "alone" not in a.skip:
+            res["alone"] = alone = run_alone(g, wavs, ref, kw, a.samples)
+            _print(f"temperature {kw['temperature']:g}, smoothing {kw['smoothing']:g} frames, "
+                   f"{a.samples} samples per setting\n")
+            _print("| control | Spearman | realised mean at q = " + " / ".join(f"{q:g}" for q in LEVELS)
+                   + " | mean realised quantile | calibration error (max over q) | jerk ratio | Hellinger ratio |")
+            _print("|---|---|---|---|---|---|---|")
+            for n, r in alone.items():
+                _print(f"| {n} | {r['spearman']:.2f} | " + " / ".join(f"{r['mean'][q]:.2f}" for q in LEVELS)
+                       + " | " + " / ".join(f"{r['mean_quantile'][q]:.2f}" for q in LEVELS)
+                       + f" | {r['calibration_error']:.2f} | {r['jerk_ratio']:.2f} | {r['hellinger_ratio']:.2f} |")
+            sp, jk = run_default(g, wavs, kw, a.samples)  # no style given (a calibrated q = 0.5 may differ)
+            res["default_output"] = {"hand_speed": sp, "jerk": jk, "speed_ratio": sp / ref.speed.mean(),
+                                     "jerk_ratio": jk / ref.jerk.mean()}
+            _print(f"\ndefault output (no style given): hand speed {sp:.1f} cm/s "
+                   f"({sp / ref.speed.mean():.2f} x training), jerk {jk:.0f} cm/s^3 "
+                   f"({jk / ref.jerk.mean():.2f} x training)")
         if "pairs" not in a.skip:
             res["pairs"] = run_pairs(g, wavs[:4], kw, a.samples)
             _print("\n| two controls at once | Spearman each |\n|---|---|")

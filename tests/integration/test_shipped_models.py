@@ -89,3 +89,22 @@ def test_shipped_speech_is_intelligible():
         refs.append(" ".join(norm_words(text)))
         hyps.append(transcribe(sp.wav, sp.sample_rate))
     assert wer(refs, hyps) < 0.35, list(zip(refs, hyps, strict=True))
+
+
+def test_shipped_gesture_model_carries_a_fitted_style_calibration():
+    """The shipped map (recipes/demo/calibrate_style.py) covers every control, stays monotone and
+    within the model's measured range, and leaves the neutral input to unstyled output."""
+    from pathlib import Path
+
+    from text2behaviour.gesture.inference import GestureModel
+
+    path = Path(__file__).resolve().parents[2] / "text2behaviour" / "assets" / "models" / "gesture-demo.safetensors"
+    if not path.is_file():
+        pytest.skip("no shipped gesture model in this checkout")
+    g = GestureModel.from_artifact(path)
+    cal = g.calibration
+    assert cal is not None and cal.names == g.style_names
+    assert np.all(np.diff(cal.inputs, axis=1) >= 0) and cal.levels[0] == 0 and cal.levels[-1] == 1
+    assert cal.info["command"].startswith("recipes/demo/calibrate_style.py")
+    assert "gesture-heldout.txt" in cal.info["command"]  # fitted away from the evaluation's utterances
+    assert g._style_inputs(1, None, "quantile", None).tolist() == [[0.0] * len(g.style_names)]
