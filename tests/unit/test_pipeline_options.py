@@ -27,6 +27,7 @@ def test_bad_values_name_the_flag(kw, message):
 
 
 def test_style_string_becomes_a_dict_and_records_are_json_ready(tmp_path):
+    (tmp_path / "c.csv").write_text("time,height\n0,0.5\n")
     o = SynthesisOptions(style="height=0.8, speed=0.2", seed=3, samples=2, style_curve=str(tmp_path / "c.csv"))
     assert o.style == {"height": 0.8, "speed": 0.2} and o.seeds == [3, 4]
     assert o.style_record() == {"values": {"height": 0.8, "speed": 0.2}, "units": "quantile",

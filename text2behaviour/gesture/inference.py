@@ -170,8 +170,9 @@ class GestureModel:
             if units not in ("quantile", "physical"):
                 raise InputError(f"style units must be 'quantile' or 'physical', got {units!r}")
             return
-        if curve:
-            self._style_inputs(1, None, units, {k: np.asarray(v, dtype=np.float64)[:1] for k, v in style.items()})
+        if curve:  # every value of every column (a style curve's points, each column as long)
+            cols = {k: np.asarray(v, dtype=np.float64).reshape(-1) for k, v in style.items()}
+            self._style_inputs(len(next(iter(cols.values()))), None, units, cols)
         else:
             self._style_inputs(1, style, units, None)
 

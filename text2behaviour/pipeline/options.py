@@ -82,8 +82,11 @@ class SynthesisOptions:
         if style is None or isinstance(style, str):
             style = parse_style(style)
         object.__setattr__(self, "style", {str(k): float(v) for k, v in dict(style).items()})
-        if self.style_curve is not None:
+        if self.style_curve is not None:  # the file's format now; its values against the model in Synthesizer
+            from text2behaviour.pipeline.style import style_curve_points
+
             object.__setattr__(self, "style_curve", Path(self.style_curve))
+            style_curve_points(self.style_curve)
 
     @property
     def seeds(self) -> list[int]:

@@ -203,16 +203,16 @@ class Synthesizer:
     def synthesize(self, text: str, options: SynthesisOptions | None = None, progress=None) -> SynthesisResult:
         """Text -> speech + options.samples gesture samples driven by that speech (progress: see speak).
 
-        The options were validated by SynthesisOptions; the style names and values and the
-        style curve file are checked against the gesture model here, before the TTS runs."""
+        The options were validated by SynthesisOptions (the style curve file's format too); the
+        style names and every style and curve value are checked against the gesture model here,
+        before the TTS runs."""
         self._need("tts", "vocoder", "gesture")
         o = self.resolve(options)
         self.gesture_model.check_style(o.style, o.style_units)
-        if o.style_curve is not None:
-            from text2behaviour.pipeline.style import read_style_curve
+        if o.style_curve is not None:  # every written value: interpolation stays between them
+            from text2behaviour.pipeline.style import style_curve_points
 
-            self.gesture_model.check_style(read_style_curve(o.style_curve, 1, self.gesture_model.fps), o.style_units,
-                                           curve=True)
+            self.gesture_model.check_style(style_curve_points(o.style_curve)[1], o.style_units, curve=True)
         speech = self.speak(text, o, progress)
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
