@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
 import resource
 import subprocess
@@ -40,40 +41,94 @@ def prose(n_chars: int, seed: int = 0) -> str:
     return " ".join(out)[:n_chars].rsplit(" ", 1)[0] + "."
 
 
+class Sampler:
+    """Resident set size sampled every 20 ms in a thread; the peak per named stage."""
+
+    def __init__(self) -> None:
+        import threading
+
+        self.stage, self.peaks, self._stop = "load", {}, threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    @staticmethod
+    def rss() -> float:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.02):
+            self.mark()
+
+    def mark(self) -> None:
+        s, r = self.stage, self.rss()
+        self.peaks[s] = max(self.peaks.get(s, 0.0), r)
+
+    def enter(self, stage: str) -> None:
+        self.mark()
+        self.stage = stage
+        self.mark()
+
+    def close(self) -> dict:
+        self.mark()
+        self._stop.set()
+        self._t.join()
+        return {k: round(v, 1) for k, v in self.peaks.items()}
+
+
 def child(n_chars: int, stages: str) -> dict:
+    """One synthesis as `t2b synth --no-video` makes it (TTS once, vocoder, gesture, files),
+    with the peak RSS of each stage (sampled) and of the process (ru_maxrss)."""
+    import tempfile
     import warnings
 
     from text2behaviour.core.errors import T2BError
+    from text2behaviour.pipeline.options import SynthesisOptions
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     warnings.simplefilter("ignore")
     text = prose(n_chars)
     rec: dict = {"chars": len(text)}
+    mon = Sampler()
 
     def peak() -> float:
         return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
 
+    times: dict = {}
+    last = [0.0]
+
+    def progress(msg: str) -> None:
+        stage = next((k for k in ("vocoder", "gesture", "files") if msg.startswith(k[:5])), "tts")
+        if stage != mon.stage:
+            now = time.perf_counter()
+            times[mon.stage] = round(now - last[0], 1)
+            last[0] = now
+            mon.enter(stage)
+
     s = Synthesizer.load()
     rec["loaded_mb"] = peak()
-    t0 = time.perf_counter()
+    opts = SynthesisOptions(video=False)
+    t0 = last[0] = time.perf_counter()
     try:
-        out = s.tts.synthesize(text)
-        rec.update(tts_s=round(time.perf_counter() - t0, 1), tts_peak_mb=peak(), audio_s=round(out.duration_s, 1),
-                   frames=int(out.mel.shape[1]), tokens=len(out.tokens), finished=out.finished)
-        del out
-        if stages in ("speech", "full"):
-            t0 = time.perf_counter()
-            sp = s.speak(text)
-            rec.update(speech_s=round(time.perf_counter() - t0, 1), speech_peak_mb=peak())
-            if stages == "full":
-                t0 = time.perf_counter()
-                m = s.gesture(sp.wav, sp.sample_rate)
-                rec.update(gesture_s=round(time.perf_counter() - t0, 1), full_peak_mb=peak(),
-                           motion_frames=int(m.shape[1]))
+        mon.enter("tts")
+        if stages == "tts":
+            out = s.tts.synthesize(text)
+            rec.update(audio_s=round(out.duration_s, 1), frames=int(out.mel.shape[1]), finished=out.finished)
+        elif stages == "speech":
+            rec["audio_s"] = round(s.speak(text, opts, progress=progress).duration_s, 1)
+        else:
+            res = s.synthesize(text, opts, progress=progress)
+            rec.update(audio_s=round(res.speech.duration_s, 1), motion_frames=res.n_frames)
+            progress("files")
+            with tempfile.TemporaryDirectory() as d:
+                res.save(d, "long")
+                rec["files_mb"] = {f: round(os.path.getsize(os.path.join(d, f)) / 2**20, 1)
+                                   for f in sorted(os.listdir(d))}
+        times[mon.stage] = round(time.perf_counter() - last[0], 1)
     except T2BError as e:
         rec["error"] = str(e)
         rec["error_after_s"] = round(time.perf_counter() - t0, 2)
-        rec["peak_mb"] = peak()
+    rec.update(total_s=round(time.perf_counter() - t0, 1), stage_s=times, stage_peak_mb=mon.close(), peak_mb=peak())
     return rec
 
 

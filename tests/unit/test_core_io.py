@@ -75,6 +75,29 @@ def test_write_wav_atomic_and_round_trip(tmp_path):
     assert not (tmp_path / "n.wav").exists()
 
 
+def test_blocked_wav_writer_gives_libsndfile_s_bytes(tmp_path, monkeypatch):
+    """write_wav converts 16-bit PCM block by block (no whole-signal copy); the file is byte for
+    byte what soundfile writes, across block edges, clipping and values near one LSB."""
+    import io
+
+    import soundfile as sf
+
+    from text2behaviour.core import audio
+
+    monkeypatch.setattr(audio, "_BLOCK", 1000)
+    rng = np.random.default_rng(0)
+    lsb = 1 / 32768
+    x = np.concatenate([rng.uniform(-1.3, 1.3, 3500), rng.uniform(-3 * lsb, 3 * lsb, 2000),
+                        [1.0, -1.0, 0.5 * lsb, -0.5 * lsb, 1.5 * lsb, -1.5 * lsb]]).astype(np.float32)
+    ref = io.BytesIO()
+    sf.write(ref, np.clip(x, -1, 1), 22050, format="WAV", subtype="PCM_16")
+    assert write_wav(tmp_path / "b.wav", x, 22050).read_bytes() == ref.getvalue()
+    assert audio.wav_bytes(x, 22050) == ref.getvalue()
+    with pytest.raises(AudioError, match="NaN"):  # a bad sample in a later block: nothing written
+        write_wav(tmp_path / "late.wav", np.concatenate([x, [np.inf]]).astype(np.float32), 22050)
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["b.wav"]
+
+
 def test_atomic_path_leaves_target_on_failure(tmp_path):
     target = tmp_path / "keep.json"
     write_json_atomic(target, {"a": 1})

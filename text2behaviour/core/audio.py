@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from text2behaviour.core.errors import AudioError
-from text2behaviour.core.io import write_bytes_atomic
+from text2behaviour.core.io import atomic_path, write_bytes_atomic
 
 __all__ = ["read_audio", "resample", "write_wav", "wav_bytes", "audio_info"]
 
@@ -72,22 +72,65 @@ def resample(wav: np.ndarray, sr_in: int, sr_out: int) -> np.ndarray:
     )
 
 
+_BLOCK = 1 << 18  # samples converted at a time when writing: memory does not grow with the length
+
+
+def _pcm16(x: np.ndarray) -> bytes:
+    """float samples -> little-endian 16-bit PCM bytes, exactly as libsndfile converts them
+    (clip to [-1, 1], round x * 2^31 to a 32-bit integer, keep its top 16 bits)."""
+    y = np.rint(np.clip(x, -1.0, 1.0).astype(np.float64) * 2147483648.0)
+    return (np.clip(y, -2147483648.0, 2147483647.0).astype(np.int64) >> 16).astype("<i2").tobytes()
+
+
+def _checked(wav: np.ndarray, sample_rate: int, where: str) -> np.ndarray:
+    x = np.asarray(wav, dtype=np.float32).reshape(-1)
+    for s in range(0, len(x), _BLOCK):
+        if not np.isfinite(x[s : s + _BLOCK]).all():
+            raise AudioError(f"{where}: refusing to write a waveform with NaN or infinite samples")
+    if int(sample_rate) < 1:
+        raise AudioError(f"{where}: invalid sample rate {sample_rate}")
+    return x
+
+
+def _write_pcm16(f, x: np.ndarray, sample_rate: int) -> None:
+    """A 16-bit mono wav of x into the binary file object f, block by block."""
+    import wave
+
+    with wave.open(f, "wb") as w:  # closing the writer leaves f open
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(int(sample_rate))
+        w.setnframes(len(x))
+        for s in range(0, len(x), _BLOCK):
+            w.writeframesraw(_pcm16(x[s : s + _BLOCK]))
+
+
 def wav_bytes(wav: np.ndarray, sample_rate: int, subtype: str = "PCM_16", where: str = "wav") -> bytes:
     """A mono (samples,) float waveform as the bytes of a wav file. Values are clipped to [-1, 1]."""
-
-    import soundfile as sf
-
-    x = np.asarray(wav, dtype=np.float32).reshape(-1)
-    if not np.all(np.isfinite(x)):
-        raise AudioError(f"{where}: refusing to write a waveform with NaN or infinite samples")
+    x = _checked(wav, sample_rate, where)
     buf = io.BytesIO()
-    sf.write(buf, np.clip(x, -1.0, 1.0), int(sample_rate), format="WAV", subtype=subtype)
+    if subtype == "PCM_16":
+        _write_pcm16(buf, x, sample_rate)
+    else:
+        import soundfile as sf
+
+        sf.write(buf, np.clip(x, -1.0, 1.0), int(sample_rate), format="WAV", subtype=subtype)
     return buf.getvalue()
 
 
 def write_wav(path: str | os.PathLike, wav: np.ndarray, sample_rate: int, subtype: str = "PCM_16") -> Path:
-    """Write a mono (samples,) float waveform as wav, atomically. Values are clipped to [-1, 1]."""
-    return write_bytes_atomic(path, wav_bytes(wav, sample_rate, subtype, where=str(path)))
+    """Write a mono (samples,) float waveform as wav, atomically and fsynced. Values are clipped
+    to [-1, 1]. 16-bit PCM (the default) is converted and written in blocks, so writing an
+    hour of audio needs no second copy of it."""
+    if subtype != "PCM_16":
+        return write_bytes_atomic(path, wav_bytes(wav, sample_rate, subtype, where=str(path)))
+    x = _checked(wav, sample_rate, str(path))
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            _write_pcm16(f, x, sample_rate)
+            f.flush()
+            os.fsync(f.fileno())
+    return Path(path)
 
 
 def _check_file(p: Path) -> None:

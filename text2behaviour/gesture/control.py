@@ -103,19 +103,20 @@ def speech_features(
     if sr != cfg.sample_rate and len(x):
         import soxr
 
-        x = soxr.resample(x, sr, cfg.sample_rate).astype(np.float32)
+        x = soxr.resample(x, sr, cfg.sample_rate).astype(np.float32, copy=False)
     sra = cfg.sample_rate
     half = cfg.n_fft // 2
     win = np.hanning(cfg.n_fft + 1)[:-1].astype(np.float32)
     basis = _mel_basis(cfg)
     centres = np.rint((offset_s + np.arange(n_frames) / fps) * sra).astype(np.int64)
-    padded = np.concatenate([np.zeros(half, np.float32), x, np.zeros(half + cfg.n_fft, np.float32)])
     out = np.empty((n_frames, cfg.n_features), dtype=np.float32)
     rms_all = np.empty(n_frames, dtype=np.float32)
-    ar = np.arange(cfg.n_fft)
+    ar = np.arange(cfg.n_fft) - half
+    src = x if len(x) else np.zeros(1, np.float32)
     for s in range(0, n_frames, _CHUNK):
         c = np.clip(centres[s : s + _CHUNK], -half, len(x) + half)
-        frames = padded[(c[:, None] + ar[None, :]).clip(0, len(padded) - 1)] * win
+        q = c[:, None] + ar[None, :]  # sample indices; zeros outside the signal (no padded copy of it)
+        frames = np.where((q >= 0) & (q < len(x)), src[q.clip(0, len(src) - 1)], np.float32(0)) * win
         mag = np.abs(np.fft.rfft(frames, axis=-1)).astype(np.float32)
         out[s : s + _CHUNK, : cfg.n_mels] = np.log(np.maximum(mag @ basis.T, cfg.log_floor))
         rms_all[s : s + _CHUNK] = np.sqrt((frames**2).mean(-1))

@@ -95,8 +95,11 @@ class Synthesizer:
     ) -> Synthesizer:
         """Load the models in `models` (or the shipped defaults). `need` picks the stages.
         A `models` folder that does not exist is an InputError, never a silent fallback."""
+        from text2behaviour.pipeline.threads import map_large_buffers
+
         t = v = g = None
         check_models_dir(models)
+        map_large_buffers()  # long texts: freed large buffers leave the resident set (pipeline/threads.py)
         if "tts" in need:
             from text2behaviour.tts.inference import TTS
 
