@@ -50,4 +50,4 @@ def test_console_script_one_line_error_and_debug_traceback(tmp_path):
     assert r.returncode == 3 and r.stderr.strip() == f"error: {tmp_path / 'nope.pt'}: file not found"
     assert "Traceback" not in r.stderr
     r = subprocess.run(exe + ["--debug"] + args, capture_output=True, text=True)
-    assert r.returncode != 0 and "Traceback" in r.stderr
+    assert r.returncode == 3 and "Traceback" in r.stderr  # --debug keeps the exit code

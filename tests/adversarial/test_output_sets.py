@@ -54,10 +54,11 @@ def test_a_failed_rerun_leaves_the_previous_set_intact(models, tmp_path, monkeyp
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     import text2behaviour.gesture.bvh as bvh
 
-    def full(path, text):  # the disk fills up while the BVH is written (after the new wav)
-        raise core_io.output_error(OSError(errno.ENOSPC, "No space left on device"), path)
+    def full(f, b, precision):  # the disk fills up while the BVH rows are written (after the new wav)
+        f.write("0.0 " * 100)
+        raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(bvh, "write_text_atomic", full)
+    monkeypatch.setattr(bvh, "_write_rows", full)
     r = _synth(models, tmp_path, "A different text.", "--no-video")
     assert r.exit_code == 6 and "no space left on device writing" in r.stderr, r.output
     after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
@@ -144,3 +145,28 @@ def test_two_concurrent_batch_runs_into_one_folder_both_finish(models, tmp_path)
         rec = json.loads((out / f"i{k}.json").read_text())
         assert rec["text"] == f"Prompt number {k}, um, here." and rec["files"]["bvh"] == [f"i{k}.bvh"]
         assert (out / f"i{k}.wav").stat().st_size > 44 and (out / f"i{k}.bvh").read_text().startswith("HIERARCHY")
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A real 256 KiB tmpfs (needs the right to mount, e.g. root; skipped elsewhere: the
+    monkeypatched ENOSPC tests above cover the same path without it)."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", str(mnt)], check=True)
+
+
+def test_a_really_full_disk_is_one_line_and_leaves_nothing(models, tiny_disk):
+    filler = tiny_disk / "filler.bin"
+    with open(filler, "wb") as f:  # leave about 8 KiB: less than any wav of speech
+        f.write(b"\0" * (248 * 1024))
+    r = _synth(models, tiny_disk, "Hello there, this is a sentence that fills the disk.", "--no-video")
+    assert r.exit_code == 6, r.output
+    assert r.stderr.startswith("error: no space left on device writing ") and len(r.stderr.splitlines()) == 1
+    assert [p.name for p in tiny_disk.iterdir()] == ["filler.bin"]  # no partial file, no temporary

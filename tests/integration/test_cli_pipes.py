@@ -34,12 +34,18 @@ def _t2b():
 
 
 def test_tts_reads_stdin_and_writes_wav_to_stdout(models):
-    r = subprocess.run([_t2b(), "tts", "-", "-o", "-", "--models", str(models)], input=b"Hello, um, there.",
+    text = b"<speak>Hello, um, <emphasis>there</emphasis>.</speak>"  # one warning (the unsupported tag)
+    r = subprocess.run([_t2b(), "tts", "-", "-o", "-", "--models", str(models)], input=text,
                        capture_output=True, timeout=300)
     assert r.returncode == 0, r.stderr.decode()
     wav, sr = sf.read(io.BytesIO(r.stdout))
     assert sr == 22050 and len(wav) > 0.1 * sr
     assert b"of wav to stdout" in r.stderr and b"\x1b[K" not in r.stderr  # no progress: not a terminal
+    # a real process (no pytest warning capture): warnings are one 'warning:' line each, never raw
+    lines = r.stderr.decode().splitlines()
+    assert [x for x in lines if x.startswith("warning: ")] == [
+        "warning: SSML tag(s) <emphasis> not supported: their text is read plainly"]
+    assert all(x.startswith(("warning: ", "wrote ")) for x in lines), lines
 
 
 def test_synth_reads_stdin_and_batch_reads_jsonl(models, tmp_path):

@@ -1,6 +1,8 @@
 """Library-level robustness: long numerals, long runs, capitalised fillers, linear-memory timings,
 the text-length limit, block-wise vocoding."""
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -96,3 +98,22 @@ def test_blockwise_vocoding_keeps_the_length(monkeypatch):
     monkeypatch.setattr(base, "BLOCK_FRAMES", 100)
     wav = voc(mel)
     assert wav.shape == (1, 300 * voc.hop_length) and torch.isfinite(wav).all()
+
+
+def test_release_memory_gives_freed_heap_pages_back():
+    """The resident set keeps freed heap holes (a live block above them pins the heap's top)
+    until release_memory hands their pages back."""
+    from text2behaviour.core.memory import release_memory
+
+    def rss_mb() -> float:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+    if not os.path.exists("/proc/self/statm") or not release_memory():
+        pytest.skip("needs glibc and /proc")
+    blocks = [np.ones(8192) for _ in range(1000)]  # 64 KiB each: heap, not mmap; 62.5 MiB
+    pin = np.ones(8192)  # noqa: F841  (keeps the heap's top in use)
+    del blocks
+    before = rss_mb()
+    assert release_memory()
+    assert before - rss_mb() > 40, (before, rss_mb())

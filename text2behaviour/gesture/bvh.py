@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from text2behaviour.core.errors import MotionError
-from text2behaviour.core.io import write_text_atomic
+from text2behaviour.core.io import atomic_path
 from text2behaviour.gesture.rotations import check_order, convert_euler, euler_to_matrix
 from text2behaviour.gesture.skeleton import Skeleton, canonical_channel, forward_kinematics
 
@@ -327,8 +327,8 @@ def _fmt(v: float) -> str:
     return f"{v:.6f}"
 
 
-def format_bvh(bvh: BVH, precision: int = 6) -> str:
-    """BVH text for `bvh` (tabs, LF line ends, `precision` decimals)."""
+def _header(bvh: BVH) -> str:
+    """The HIERARCHY and MOTION header lines of `bvh`, up to and including the Frame Time line."""
     sk = bvh.skeleton
     if not np.isfinite(bvh.motion).all():
         raise MotionError("motion contains NaN or infinite values; refusing to write it")
@@ -351,14 +351,33 @@ def format_bvh(bvh: BVH, precision: int = 6) -> str:
 
     emit(0, 0)
     out += ["MOTION", f"Frames: {bvh.n_frames}", f"Frame Time: {bvh.frame_time:.8g}"]
-    buf = io.StringIO()
-    if bvh.n_frames and sk.n_channels:
-        np.savetxt(buf, bvh.motion, fmt=f"%.{precision}f", delimiter=" ")
+    return "\n".join(out) + "\n"
+
+
+def _write_rows(f, bvh: BVH, precision: int) -> None:
+    """The motion rows of `bvh` into the text file f (one line per frame)."""
+    if bvh.n_frames and bvh.skeleton.n_channels:
+        np.savetxt(f, bvh.motion, fmt=f"%.{precision}f", delimiter=" ")
     elif bvh.n_frames:
-        buf.write("\n" * bvh.n_frames)
-    return "\n".join(out) + "\n" + buf.getvalue()
+        f.write("\n" * bvh.n_frames)
 
 
-def write_bvh(path: str | os.PathLike, bvh: BVH) -> Path:
-    """Write `bvh` atomically (temporary file + rename)."""
-    return write_text_atomic(path, format_bvh(bvh))  # fsynced before the rename
+def format_bvh(bvh: BVH, precision: int = 6) -> str:
+    """BVH text for `bvh` (tabs, LF line ends, `precision` decimals)."""
+    head = _header(bvh)
+    buf = io.StringIO()
+    _write_rows(buf, bvh, precision)
+    return head + buf.getvalue()
+
+
+def write_bvh(path: str | os.PathLike, bvh: BVH, precision: int = 6) -> Path:
+    """Write `bvh` atomically (temporary file + rename, fsynced before the rename), the same
+    text as format_bvh; the rows go to the file as they are formatted (no whole-file string)."""
+    head = _header(bvh)
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="\n") as f:
+            f.write(head)
+            _write_rows(f, bvh, precision)
+            f.flush()
+            os.fsync(f.fileno())
+    return Path(path)

@@ -17,6 +17,7 @@ import numpy as np
 from text2behaviour.core.artifacts import artifact_step, check_models_dir, find_model
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
 from text2behaviour.core.features import num_frames
+from text2behaviour.core.memory import release_memory
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.pipeline.options import SynthesisOptions
 
@@ -95,11 +96,8 @@ class Synthesizer:
     ) -> Synthesizer:
         """Load the models in `models` (or the shipped defaults). `need` picks the stages.
         A `models` folder that does not exist is an InputError, never a silent fallback."""
-        from text2behaviour.pipeline.threads import map_large_buffers
-
         t = v = g = None
         check_models_dir(models)
-        map_large_buffers()  # long texts: freed large buffers leave the resident set (pipeline/threads.py)
         if "tts" in need:
             from text2behaviour.tts.inference import TTS
 
@@ -161,9 +159,11 @@ class Synthesizer:
         out = self.tts.synthesize(text, breaths=o.breaths, fillers=o.fillers, pace=o.pace, seed=o.seed,
                                   progress=lambda d, n: tell(f"speech: {d}/{n} chunks"))
         tell(f"vocoding {out.duration_s:.1f} s of speech ({self.vocoder.name})")
+        release_memory()  # the TTS's freed buffers, before the vocoder's (core/memory.py)
         with torch.no_grad():
             wav = self.vocoder(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].cpu().numpy()
         wav = np.asarray(wav, dtype=np.float32)
+        release_memory()
         return SpeechResult(
             wav=wav,
             sample_rate=self.vocoder.sample_rate,
@@ -224,6 +224,7 @@ class Synthesizer:
         if progress is not None:
             progress(f"gesture: {o.samples} sample(s) of {num_frames(speech.duration_s, fps)} frames")
         motions = self.gesture(speech.wav, speech.sample_rate, o)
+        release_memory()
         return SynthesisResult(
             text=text,
             speech=speech,

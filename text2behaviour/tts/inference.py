@@ -26,6 +26,7 @@ import numpy as np
 
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
+from text2behaviour.core.memory import release_memory
 from text2behaviour.tts.decoding import DecodedChunk
 from text2behaviour.tts.output import ChunkAttention, TTSOutput
 from text2behaviour.tts.text.frontend import FrontendConfig, Token, analyze
@@ -261,6 +262,7 @@ class TTS:
                 res = decode_batch(self, batch, pace)
                 for i, r in zip(idx, res, strict=False):
                     results[i] = r
+                release_memory()  # long texts: batches grow, freed ones must not pile up (core/memory.py)
                 if progress is not None:
                     progress(min(b0 + cfg.batch_size, len(seqs)), len(seqs))
         return results  # type: ignore[return-value]
@@ -277,7 +279,7 @@ class TTS:
         seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)  # prenet dropout is on at inference: make it reproducible
-            decoded = iter(self.decode(seqs, pace, progress))
+            decoded = _drain(self.decode(seqs, pace, progress))
         return self._join(utt, chunks, decoded, 1.0 if self.arch.paces_itself else pace)
 
     def _plan(self, text: str, breaths: str, fillers: str, pace: float, seed: int):
@@ -369,6 +371,7 @@ class TTS:
                 start[i] = end[i] = nxt
         mel = np.concatenate(mels, axis=1) if mels else np.zeros((self.config.n_mels, 0), np.float32)
         frame_token = np.concatenate(frame_tokens) if frame_tokens else np.zeros(0, np.int64)
+        del mels, frame_tokens  # the parts: only the joined arrays stay
         source = None
         if pace != 1.0 and mel.shape[1]:
             mel, source = _time_scale(mel, pace)
@@ -384,9 +387,17 @@ class TTS:
                 sp[0], sp[1] = min(sp[0], tk["start"]), max(sp[1], tk["end"])
         words = [{"text": w, "start": spans[wi][0], "end": spans[wi][1]}
                  for wi, w in enumerate(utt.words) if wi in spans]
-        return TTSOutput(mel=mel.astype(np.float32), tokens=tokens, words=words,
+        return TTSOutput(mel=mel.astype(np.float32, copy=False), tokens=tokens, words=words,
                          frame_token=frame_token.astype(np.int32), duration_s=total / fps, finished=bool(finished),
                          normalized=utt.normalized, chunks=info, attention=attention, frame_source=source)
+
+
+def _drain(items: list):
+    """Yield the items of a list, dropping the list's reference to each as it goes (a long
+    text's decoded chunks are freed one by one while they are joined, not all at the end)."""
+    for i in range(len(items)):
+        item, items[i] = items[i], None
+        yield item
 
 
 def _fit(a: np.ndarray, n: int) -> np.ndarray:

@@ -14,6 +14,7 @@ import numpy as np
 
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import MelSpec
+from text2behaviour.core.memory import release_memory
 
 __all__ = ["Vocoder", "copy_synthesis", "block_bounds", "BLOCK_FRAMES"]
 
@@ -105,6 +106,7 @@ class Vocoder:
             wav = torch.empty(x.shape[0], x.shape[-1] * hop, dtype=x.dtype, device=x.device)
             for a, b in bounds:  # each block straight into the output: no list of parts, no concatenated copy
                 wav[:, a * hop : b * hop] = self._fit(self._generate(x[..., a:b]), (b - a) * hop).clamp_(-1.0, 1.0)
+                release_memory()  # the block's freed working set (core/memory.py)
         return wav
 
     @staticmethod
