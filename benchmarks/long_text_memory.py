@@ -3,7 +3,9 @@ process (the peak resident set size only grows, so a shared process would hide t
 
     .venv/bin/python benchmarks/long_text_memory.py [--chars 6000 20000 100000] [--stages tts,speech,full]
 
-Stages: tts (text -> mel and timings), speech (+ Griffin-Lim vocoder), full (+ gesture, no video).
+Stages: tts (text -> mel and timings), speech (+ Griffin-Lim vocoder), full (+ gesture and the
+output files, as `t2b synth --no-video`: the TTS runs once). A thread samples the resident set
+every 20 ms and reports the peak of each stage (stage_peak_mb) beside the process's (peak_mb).
 The text is ordinary prose (sentences of 8-20 words with commas, numbers, a breath every few
 sentences). Above the text-length limit (T2B_MAX_TEXT_CHARS, default 50 000) synthesis stops
 with a one-line error before any work; the script reports that error.
