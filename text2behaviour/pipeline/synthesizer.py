@@ -17,6 +17,7 @@ import numpy as np
 from text2behaviour.core.artifacts import artifact_step, check_models_dir, find_model
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
 from text2behaviour.core.features import num_frames
+from text2behaviour.core.memory import release_memory
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.pipeline.options import SynthesisOptions
 
@@ -158,9 +159,11 @@ class Synthesizer:
         out = self.tts.synthesize(text, breaths=o.breaths, fillers=o.fillers, pace=o.pace, seed=o.seed,
                                   progress=lambda d, n: tell(f"speech: {d}/{n} chunks"))
         tell(f"vocoding {out.duration_s:.1f} s of speech ({self.vocoder.name})")
+        release_memory()  # the TTS's freed buffers, before the vocoder's (core/memory.py)
         with torch.no_grad():
             wav = self.vocoder(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].cpu().numpy()
         wav = np.asarray(wav, dtype=np.float32)
+        release_memory()
         return SpeechResult(
             wav=wav,
             sample_rate=self.vocoder.sample_rate,
@@ -203,16 +206,16 @@ class Synthesizer:
     def synthesize(self, text: str, options: SynthesisOptions | None = None, progress=None) -> SynthesisResult:
         """Text -> speech + options.samples gesture samples driven by that speech (progress: see speak).
 
-        The options were validated by SynthesisOptions; the style names and values and the
-        style curve file are checked against the gesture model here, before the TTS runs."""
+        The options were validated by SynthesisOptions (the style curve file's format too); the
+        style names and every style and curve value are checked against the gesture model here,
+        before the TTS runs."""
         self._need("tts", "vocoder", "gesture")
         o = self.resolve(options)
         self.gesture_model.check_style(o.style, o.style_units)
-        if o.style_curve is not None:
-            from text2behaviour.pipeline.style import read_style_curve
+        if o.style_curve is not None:  # every written value: interpolation stays between them
+            from text2behaviour.pipeline.style import style_curve_points
 
-            self.gesture_model.check_style(read_style_curve(o.style_curve, 1, self.gesture_model.fps), o.style_units,
-                                           curve=True)
+            self.gesture_model.check_style(style_curve_points(o.style_curve)[1], o.style_units, curve=True)
         speech = self.speak(text, o, progress)
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
@@ -221,6 +224,7 @@ class Synthesizer:
         if progress is not None:
             progress(f"gesture: {o.samples} sample(s) of {num_frames(speech.duration_s, fps)} frames")
         motions = self.gesture(speech.wav, speech.sample_rate, o)
+        release_memory()
         return SynthesisResult(
             text=text,
             speech=speech,
