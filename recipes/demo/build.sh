@@ -22,6 +22,9 @@ ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then th
 GESTURE_STEPS=${GESTURE_STEPS:-10000}  # the shipped gesture model's step (about 90 min on one thread)
 GESTURE_HOLDOUT=${GESTURE_HOLDOUT:-40}
 VOCODER_STEPS=${VOCODER_STEPS:-400000}
+VOCODER_CONFIG=${VOCODER_CONFIG:-recipes/demo/vocoder.toml}  # or vocos.toml: the CPU-sized generator-only recipe
+VOCODER_DATA=${VOCODER_DATA:-$DATA/speech/wavs}  # a folder of wavs, or of NAME.npy + NAME.wav pairs (tts-mels)
+VOCODER_RUN=${VOCODER_RUN:-$RUNS/vocoder}
 TEACHER=${TEACHER:-}   # empty: the recipe default (teachers.DEFAULT_TEACHER)
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 
@@ -63,11 +66,11 @@ stage_train_gesture() {
 }
 # The neural vocoder on the teacher corpus (recipes/demo/vocoder.toml): long; resumes exactly.
 stage_train_vocoder() {
-  OMP_NUM_THREADS=$THREADS $T2B train vocoder --config recipes/demo/vocoder.toml --data "$DATA/speech/wavs" \
-    --run "$RUNS/vocoder" --set train.max_steps="$VOCODER_STEPS" --set train.num_threads="$THREADS"
+  OMP_NUM_THREADS=$THREADS $T2B train vocoder --config "$VOCODER_CONFIG" --data "$VOCODER_DATA" \
+    --run "$VOCODER_RUN" --set train.max_steps="$VOCODER_STEPS" --set train.num_threads="$THREADS"
 }
 # Not part of the default stages: it ships only if it beats Griffin-Lim (docs/vocoder.md).
-stage_export_vocoder() { mkdir -p "$MODELS"; $T2B export "$RUNS/vocoder" -o "$MODELS/vocoder-demo.safetensors"; }
+stage_export_vocoder() { mkdir -p "$MODELS"; $T2B export "$VOCODER_RUN" -o "$MODELS/vocoder-demo.safetensors"; }
 stage_export() {
   mkdir -p "$MODELS"
   $T2B export "$RUNS/tts-durations" -o "$MODELS/tts-demo.safetensors"
