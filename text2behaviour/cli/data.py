@@ -1,4 +1,4 @@
-"""Corpus preprocessing: prepare tts | gesture | genea | recordings | zeggs."""
+"""Corpus preprocessing: prepare tts | vocoder-pairs | gesture | genea | recordings | zeggs."""
 
 from __future__ import annotations
 
@@ -38,6 +38,30 @@ def prepare_tts_cmd(
     typer.echo(
         f"wrote {summary['utterances']} utterances ({summary['hours']:.2f} h, {summary['skipped']} skipped) to {out}"
     )
+
+
+@prepare_app.command("vocoder-pairs")
+def prepare_vocoder_pairs_cmd(
+    prepared: Path = typer.Argument(..., help="A prepared TTS folder (`t2b prepare tts`) of the corpus."),
+    corpus: Path = typer.Option(..., "--corpus", help="The corpus it was prepared from (metadata.csv + wavs/)."),
+    model: Path = typer.Option(..., "--model", help="TTS artifact (.safetensors) whose mels the vocoder will meet."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output folder of NAME.npy + NAME.wav pairs."),
+    limit: Optional[int] = typer.Option(None, min=1, help="Only the first N utterances."),
+    batch_size: int = typer.Option(8, "--batch-size", min=1, help="Utterances per forward pass."),
+    prior_sigma: float = typer.Option(0.1, "--prior-sigma", min=0.0,
+                                      help="Alignment prior of the durations model (0 = none; training's value)."),
+) -> None:
+    """Ground-truth-aligned TTS mels for vocoder fine-tuning: the TTS teacher-forced on each
+    recording, written as NAME.npy (its predicted mel) beside NAME.wav (resumable)."""
+    from text2behaviour.tts.inference import TTS
+    from text2behaviour.tts.teacher_forced import write_vocoder_pairs
+
+    tts = TTS.from_artifact(model)
+    tts.path = str(model)
+    s = write_vocoder_pairs(tts, prepared, corpus, out, batch_size=batch_size, limit=limit,
+                            prior_sigma=prior_sigma, log=log)
+    l1 = "" if s["mel_l1"] is None else f", mel L1 to the real mels {s['mel_l1']:.3f}"
+    typer.echo(f"wrote {s['written']} pairs ({s['skipped_existing']} already there{l1}) to {out}")
 
 
 @prepare_app.command("gesture")
