@@ -5,7 +5,8 @@
 #
 #   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-gesture export evaluate
 #                                               (and train-tts-attention: the previous default TTS, for comparison;
-#                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours)
+#                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours;
+#                                               tts-mels + finetune-vocoder: fine-tune it on the TTS's own mels)
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
 #   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
 set -euo pipefail
@@ -25,6 +26,8 @@ VOCODER_STEPS=${VOCODER_STEPS:-400000}
 VOCODER_CONFIG=${VOCODER_CONFIG:-recipes/demo/vocoder.toml}  # or vocos.toml: the CPU-sized generator-only recipe
 VOCODER_DATA=${VOCODER_DATA:-$DATA/speech/wavs}  # a folder of wavs, or of NAME.npy + NAME.wav pairs (tts-mels)
 VOCODER_RUN=${VOCODER_RUN:-$RUNS/vocoder}
+VOCODER_FT_STEPS=${VOCODER_FT_STEPS:-20000}  # finetune-vocoder: steps on the TTS's teacher-forced mels
+TTS_MODEL=${TTS_MODEL:-$MODELS/tts-demo.safetensors}  # tts-mels: the TTS whose mels the vocoder will meet
 TEACHER=${TEACHER:-}   # empty: the recipe default (teachers.DEFAULT_TEACHER)
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 
@@ -68,6 +71,22 @@ stage_train_gesture() {
 stage_train_vocoder() {
   OMP_NUM_THREADS=$THREADS $T2B train vocoder --config "$VOCODER_CONFIG" --data "$VOCODER_DATA" \
     --run "$VOCODER_RUN" --set train.max_steps="$VOCODER_STEPS" --set train.num_threads="$THREADS"
+}
+# Ground-truth-aligned TTS mels: the TTS teacher-forced on every corpus recording, written as
+# NAME.npy (its predicted mel) beside NAME.wav: the pairs layout finetune-vocoder trains on.
+stage_tts_mels() {
+  stage_prepare
+  $T2B prepare vocoder-pairs "$DATA/tts-prep" --corpus "$DATA/speech" --model "$TTS_MODEL" -o "$DATA/vocoder-pairs"
+}
+# Fine-tunes the trained vocoder (VOCODER_RUN's latest checkpoint, exported once so that a resumed
+# run starts from the same weights) to map the TTS's mels to the real audio.
+stage_finetune_vocoder() {
+  local ft="$VOCODER_RUN-ft"
+  mkdir -p "$ft"
+  [ -f "$ft/init.safetensors" ] || $T2B export "$VOCODER_RUN" -o "$ft/init.safetensors"
+  OMP_NUM_THREADS=$THREADS $T2B train vocoder --config "$VOCODER_CONFIG" --data "$DATA/vocoder-pairs" --run "$ft" \
+    --set init_from="'$ft/init.safetensors'" --set data_mode=pairs --set train.max_steps="$VOCODER_FT_STEPS" \
+    --set train.num_threads="$THREADS"
 }
 # Not part of the default stages: it ships only if it beats Griffin-Lim (docs/vocoder.md).
 stage_export_vocoder() { mkdir -p "$MODELS"; $T2B export "$VOCODER_RUN" -o "$MODELS/vocoder-demo.safetensors"; }

@@ -10,7 +10,7 @@ from text2behaviour.pipeline.options import SynthesisOptions, item_options
     ({"breaths": "loud"}, "--breaths must be one of marked, auto, none, got 'loud'"),
     ({"fillers": "x"}, "--fillers must be one of"),
     ({"style_units": "cm"}, "--style-units must be one of quantile, physical"),
-    ({"vocoder": "wavenet"}, "--vocoder must be griffinlim, hifigan or an artifact path"),
+    ({"vocoder": "wavenet"}, "--vocoder must be griffinlim, hifigan, vocos or an artifact path"),
     ({"temperature": -0.1}, "--temperature must be a number in 0..5, got -0.1"),
     ({"temperature": 1e30}, "--temperature must be a number in 0..5"),
     ({"samples": 0}, "--samples must be a whole number in 1..64, got 0"),

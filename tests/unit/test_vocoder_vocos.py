@@ -118,3 +118,61 @@ def test_recipe_config_builds_for_the_shared_melspec():
     assert (gcfg.n_fft, gcfg.hop, gcfg.n_mels, gcfg.dim, gcfg.layers) == (1024, 256, 80, 384, 8)
     with torch.no_grad():
         assert VocosGenerator(gcfg)(torch.zeros(1, 80, 3)).shape == (1, 1, 768)
+
+
+def test_cpu_recipe_config_is_generator_only_at_the_melspec_frame():
+    from pathlib import Path
+
+    from text2behaviour.core.features import MelSpec
+    from text2behaviour.vocoder.train import resolve_generator
+
+    path = Path(__file__).resolve().parents[2] / "recipes" / "demo" / "vocos.toml"
+    cfg = load_train_config(path)
+    assert cfg.architecture == "vocos" and cfg.quick and cfg.segment_size % 256 == 0
+    gcfg = resolve_generator(cfg, MelSpec())
+    assert (gcfg.n_fft, gcfg.hop, gcfg.win_length, gcfg.dim, gcfg.layers) == (1024, 256, 1024, 192, 6)
+    with torch.no_grad():
+        assert VocosGenerator(gcfg)(torch.zeros(1, 80, 5)).shape == (1, 1, 5 * 256)
+
+
+def test_generator_only_resume_is_exact(tmp_path):
+    """The CPU recipe's mode (quick = true in the file, no --quick: mel + STFT losses, no GAN)."""
+    data = make_corpus(tmp_path / "wavs")
+    sets = TINY + ["quick=true", "train.lr=1e-3"]
+    full = train_vocoder(data, tmp_path / "a", overrides=sets + ["train.max_steps=4"], progress=False)
+    train_vocoder(data, tmp_path / "b", overrides=sets + ["train.max_steps=2"], progress=False)
+    resumed = train_vocoder(data, tmp_path / "b", overrides=sets + ["train.max_steps=4"], progress=False)
+    assert _losses(tmp_path / "a") == _losses(tmp_path / "b") and len(_losses(tmp_path / "a")) == 4
+    sa = torch.load(full.checkpoint, weights_only=True)
+    sb = torch.load(resumed.checkpoint, weights_only=True)
+    assert set(sa["modules"]) == {"generator"}
+    assert all(torch.equal(v, sb["modules"]["generator"][k]) for k, v in sa["modules"]["generator"].items())
+
+
+def test_vocos_spec_finds_the_installed_vocos_and_the_pipeline_refuses_another_melspec(tmp_path, monkeypatch):
+    from text2behaviour.core import artifacts
+    from text2behaviour.core.errors import ArtifactError, IncompatibleError
+    from text2behaviour.core.features import MelSpec
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    models = tmp_path / "models"
+    models.mkdir()
+    monkeypatch.setattr(artifacts, "SHIPPED_MODELS", tmp_path / "none")
+    monkeypatch.setenv("T2B_MODELS", str(models))
+    with pytest.raises(ArtifactError, match="no Vocos vocoder is installed"):
+        load_vocoder("vocos")
+    data = make_corpus(tmp_path / "wavs")
+    res = train_vocoder(data, tmp_path / "run", overrides=TINY + ["quick=true", "train.max_steps=1"], progress=False)
+    export_checkpoint(torch.load(res.checkpoint, weights_only=True), models / "vocoder-a-vocos.safetensors")
+    voc = load_vocoder("vocos")
+    assert voc.meta["architecture"] == "vocos" and voc.melspec.sample_rate == 8000
+    # a TTS at the shared MelSpec (22050 Hz) must not be paired with this 8 kHz vocoder
+    from text2behaviour.tts.inference import TTS
+    from text2behaviour.tts.model import DurationTacotron, DurationTacotronConfig
+    from text2behaviour.tts.text.symbols import default_symbols
+
+    syms = default_symbols()
+    cfg = DurationTacotronConfig.preset("tiny", n_symbols=len(syms))
+    with pytest.raises(IncompatibleError, match="sample_rate") as e:
+        Synthesizer(TTS.from_model(DurationTacotron(cfg), cfg, syms, MelSpec()), voc, None)
+    assert "n_fft" in str(e.value) and "hop_length" in str(e.value) and "n_mels" in str(e.value)

@@ -29,7 +29,7 @@ Seed = Annotated[int, typer.Option("--seed", help="Random seed (sample i uses se
 Samples = Annotated[int, typer.Option("--samples", help="Number of gesture samples for the one speech.")]
 Breaths = Annotated[str, typer.Option("--breaths", help="marked | auto | none")]
 Fillers = Annotated[str, typer.Option("--fillers", help="marked | auto | none")]
-Vocoder = Annotated[str, typer.Option("--vocoder", help="griffinlim | hifigan | PATH")]
+Vocoder = Annotated[str, typer.Option("--vocoder", help="griffinlim | hifigan | vocos | PATH")]
 Models = Annotated[Optional[Path], typer.Option(
     "--models", help="Folder with tts/vocoder/gesture artifacts.")]
 Pace = Annotated[float, typer.Option("--pace", help="Speaking-rate factor (>1 faster).")]

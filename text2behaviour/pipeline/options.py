@@ -52,7 +52,7 @@ class SynthesisOptions:
     temperature: float = DEFAULT_TEMPERATURE  # gesture sampling temperature (0 = zero latent)
     seed: int = 0
     samples: int = 1  # gesture samples for the one speech
-    vocoder: str = "griffinlim"  # griffinlim | hifigan | PATH
+    vocoder: str = "griffinlim"  # griffinlim | hifigan | vocos | PATH
     video: bool = True  # write the mp4 preview
     fps: float | None = None  # frame rate of the written motion (None: the gesture model's)
     # physical style values beyond the model's training range -> the requests (the style holds
@@ -67,8 +67,8 @@ class SynthesisOptions:
             if v not in ok:
                 raise InputError(f"{flag} must be one of {', '.join(ok)}, got {v!r}")
         voc = self.vocoder
-        if not is_griffin_lim(voc) and voc != "hifigan" and not Path(voc).is_file():
-            raise InputError(f"--vocoder must be griffinlim, hifigan or an artifact path; "
+        if not is_griffin_lim(voc) and voc not in ("hifigan", "vocos") and not Path(voc).is_file():
+            raise InputError(f"--vocoder must be griffinlim, hifigan, vocos or an artifact path; "
                              f"{voc!r} is none of these")
         # bounded before any synthesis runs: absurd values fail here, in milliseconds
         _whole("--samples", self.samples, 1, MAX_SAMPLES)

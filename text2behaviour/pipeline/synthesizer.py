@@ -116,6 +116,10 @@ class Synthesizer:
                         spec = str(find_model("vocoder", models))
                     except ArtifactError:
                         spec = "hifigan"
+                elif vocoder == "vocos" and models is not None:
+                    from text2behaviour.vocoder.load import default_vocos_path
+
+                    spec = str(default_vocos_path(models))
                 v = load_vocoder(spec, device=device)
         if "gesture" in need:
             from text2behaviour.gesture.inference import GestureModel

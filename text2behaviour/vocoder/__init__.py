@@ -19,7 +19,7 @@ __all__ = ["load_vocoder", "copy_synthesis"]
 
 
 def load_vocoder(spec: str = "griffinlim", device: str = "cpu", **opts: Any) -> Vocoder:
-    """"griffinlim" | "hifigan" (installed default) | artifact path -> Vocoder (see vocoder.load)."""
+    """"griffinlim" | "hifigan" (installed default) | "vocos" | artifact path -> Vocoder (see vocoder.load)."""
     from text2behaviour.vocoder.load import load_vocoder as _load
 
     return _load(spec, device=device, **opts)

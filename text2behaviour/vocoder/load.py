@@ -1,4 +1,5 @@
-"""Build a Vocoder from a spec string: "griffinlim", "hifigan" (the installed default) or a path."""
+"""Build a Vocoder from a spec string: "griffinlim", "hifigan" (the installed default), "vocos" (the
+installed Vocos-style one) or a path."""
 
 from __future__ import annotations
 
@@ -8,7 +9,14 @@ from typing import Any
 
 import torch
 
-from text2behaviour.core.artifacts import build_model, find_model, load_artifact, model_dirs
+from text2behaviour.core.artifacts import (
+    build_model,
+    check_models_dir,
+    find_model,
+    load_artifact,
+    model_dirs,
+    read_artifact_metadata,
+)
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import is_griffin_lim
@@ -16,7 +24,7 @@ from text2behaviour.vocoder.base import Vocoder
 from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
 from text2behaviour.vocoder.vocos import VocosConfig, VocosGenerator
 
-__all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path", "MAX_VOCODE_S"]
+__all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path", "default_vocos_path", "MAX_VOCODE_S"]
 
 MAX_VOCODE_S = 3600  # one hour: input, mel and output of a call stay well under 1 GB
 
@@ -79,8 +87,35 @@ def default_hifigan_path() -> Path:
         ) from None
 
 
+def default_vocos_path(extra: str | os.PathLike | None = None) -> Path:
+    """The installed Vocos-style vocoder: the last-named vocoder*.safetensors whose architecture is
+    "vocos", in the first folder of model_dirs(extra) that has one."""
+    check_models_dir(extra)
+    dirs = model_dirs(extra)
+    for d in dirs:
+        found = [p for p in (sorted(d.glob("vocoder*.safetensors")) if d.is_dir() else [])
+                 if _architecture(p) == "vocos"]
+        if found:
+            return found[-1]
+    raise ArtifactError(
+        f"no Vocos vocoder is installed (no vocoder*.safetensors of architecture vocos in "
+        f"{' or '.join(str(d) for d in dirs)}); use --vocoder griffinlim, pass an artifact path, or train one "
+        "with `bash recipes/demo/build.sh train-vocoder`"
+    )
+
+
+def _architecture(path: Path) -> str | None:
+    try:
+        return read_artifact_metadata(path, "vocoder").get("architecture", "hifigan")
+    except ArtifactError:
+        return None
+
+
 def load_vocoder(spec: str = "griffinlim", device: str = "cpu", **opts: Any) -> Vocoder:
-    """"griffinlim" | "hifigan" | path to a vocoder artifact -> Vocoder.
+    """"griffinlim" | "hifigan" | "vocos" | path to a vocoder artifact -> Vocoder.
+
+    "hifigan" is the installed neural vocoder (whatever its architecture, as before "vocos"
+    existed); "vocos" the installed one of architecture vocos (default_vocos_path).
 
     Griffin-Lim options: melspec (MelSpec, default MelSpec()), n_iter, momentum, inversion,
     nnls_iters, init, seed. HiFi-GAN takes no options (its MelSpec comes from the artifact).
@@ -99,9 +134,11 @@ def load_vocoder(spec: str = "griffinlim", device: str = "cpu", **opts: Any) -> 
         raise InputError(f"vocoder {key}: unexpected option(s) {', '.join(sorted(opts))} (Griffin-Lim only)")
     if key.lower() == "hifigan":
         return HiFiGANVocoder.from_artifact(default_hifigan_path(), device=device)
+    if key.lower() == "vocos":
+        return HiFiGANVocoder.from_artifact(default_vocos_path(), device=device)
     p = Path(key)
     if not p.exists():
-        raise ArtifactError(f"{p}: vocoder not found (expected griffinlim, hifigan or an artifact path)")
+        raise ArtifactError(f"{p}: vocoder not found (expected griffinlim, hifigan, vocos or an artifact path)")
     return HiFiGANVocoder.from_artifact(p, device=device)
 
 
