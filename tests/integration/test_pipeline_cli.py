@@ -40,13 +40,15 @@ def _synchronous(wav_path, bvh_path):
 
 def test_synth_writes_four_synchronous_files(models, tmp_path):
     r = _run("synth", "So, uh, hello [breath] there, um, friend.", "-o", tmp_path, "--models", models,
-             "--name", "hi", "--style", "height=0.8,speed=0.2", "--seed", "3", "--temperature", "0.7")
+             "--name", "hi", "--style", "height=0.8,speed=0.2", "--seed", "3", "--temperature", "0.7",
+             "--smoothing", "0.5")
     assert r.exit_code == 0, r.output
     for ext in ("wav", "bvh", "json", "mp4"):
         assert (tmp_path / f"hi.{ext}").stat().st_size > 0
     b = _synchronous(tmp_path / "hi.wav", tmp_path / "hi.bvh")
     rec = json.loads((tmp_path / "hi.json").read_text())
     assert rec["text"].startswith("So, uh") and rec["seeds"] == [3] and rec["temperature"] == 0.7
+    assert rec["smoothing"] == 0.5 and rec["options"]["smoothing"] == 0.5
     assert rec["style"]["values"] == {"height": 0.8, "speed": 0.2}
     kinds = [t["kind"] for t in rec["tokens"]]
     assert "breath" in kinds and kinds.count("filler") == 2
@@ -238,7 +240,10 @@ def test_commands_run_on_one_thread_unless_told(models, tmp_path):
         r = _run("tts", "Hello.", "-o", tmp_path / "b.wav", "--models", models, "--threads", "2")
         assert r.exit_code == 0, r.output
         assert torch.get_num_threads() == 2
-        assert (tmp_path / "a.wav").read_bytes() == (tmp_path / "b.wav").read_bytes()
+        # The same speech: two threads may sum float32 in another order (on an AMD EPYC the
+        # samples differ by up to 1e-4 of the peak; same bytes on an Intel Xeon), nothing more.
+        a, b = sf.read(tmp_path / "a.wav")[0], sf.read(tmp_path / "b.wav")[0]
+        assert a.shape == b.shape and np.abs(a - b).max() <= 2e-3 * np.abs(a).max()
         r = _run("tts", "Hello.", "-o", tmp_path / "c.wav", "--models", models, "--threads", "0")
         assert r.exit_code == 2 and "--threads" in r.output
     finally:
@@ -256,12 +261,14 @@ try:
     main()
 except SystemExit as e:
     assert not e.code, e.code
-heavy = sorted(m for m in ("librosa", "matplotlib", "scipy", "numba", "PIL") if m in sys.modules)
+heavy = sorted(m for m in ("librosa", "matplotlib", "scipy", "numba", "PIL", "torch._dynamo", "sympy")
+               if m in sys.modules)
 print("HEAVY", heavy)
 """
 
 
 def test_synth_does_not_import_librosa_or_plotting(models, tmp_path):
+    """Nor torch._dynamo and sympy (~1 s of CPU), which building a model on the meta device pulls in."""
     r = subprocess.run([sys.executable, "-c", _INFERENCE_IMPORTS, str(tmp_path), str(models)],
                        capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=300)
     assert r.returncode == 0, r.stderr

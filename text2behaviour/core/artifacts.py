@@ -15,6 +15,7 @@ states, loaded with torch.load(..., weights_only=True).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -31,6 +32,7 @@ __all__ = [
     "FORMAT_VERSION",
     "Artifact",
     "save_artifact",
+    "export_weights",
     "load_artifact",
     "read_artifact_metadata",
     "save_checkpoint",
@@ -212,6 +214,25 @@ def _check_config(p: Path, cfg: Any, key: str = "config", depth: int = 0) -> Non
         raise ArtifactError(f"{p}: {key} = {cfg} is out of range (at most {MAX_CONFIG_INT})")
 
 
+@contextlib.contextmanager
+def _values_skipped_on_meta(torch):
+    """nn.init.normal_ (nn.Embedding's initialisation) has no meta kernel: on a meta tensor it
+    runs a Python reference that imports torch._dynamo and sympy, about a second of CPU at
+    start-up (benchmarks/cold_start.py). The ghost's values are never read, so for meta
+    tensors it returns them untouched while the ghost is built."""
+    init = torch.nn.init
+    orig = init.normal_
+
+    def normal_(tensor, *args, **kwargs):
+        return tensor if tensor.is_meta else orig(tensor, *args, **kwargs)
+
+    init.normal_ = normal_
+    try:
+        yield
+    finally:
+        init.normal_ = orig
+
+
 def build_model(art: Artifact, factory: Callable[[], Any], what: str = "model") -> Any:
     """factory() -> the torch module the artifact's weights belong to, loaded with them.
 
@@ -223,7 +244,8 @@ def build_model(art: Artifact, factory: Callable[[], Any], what: str = "model") 
     import torch
 
     try:
-        with torch.device("meta"):
+        # fork_rng: a module's CPU-side initialisation (InvConv1x1) leaves the caller's RNG as it was
+        with torch.random.fork_rng(devices=[]), torch.device("meta"), _values_skipped_on_meta(torch):
             ghost = factory()
         expected = {k: tuple(v.shape) for k, v in ghost.state_dict().items()}
         del ghost
@@ -248,6 +270,24 @@ def build_model(art: Artifact, factory: Callable[[], Any], what: str = "model") 
     except Exception as e:
         raise ArtifactError(f"{art.path}: cannot load the {what} weights ({_first_line(e)})") from e
     return model
+
+
+def export_weights(state: dict[str, Any], out: str | os.PathLike, kind: str, build: Callable[[dict], Any],
+                   module: str = "model", prefix: str = "") -> Path:
+    """A training checkpoint of a `kind` task -> its release artifact: the weights of
+    state["modules"][module] (keys less `prefix`) loaded into build(config) (ArtifactError when
+    they do not fit), saved with the checkpoint's metadata and its step as train_step."""
+    if state.get("kind") != kind:
+        raise ArtifactError(f"expected a {kind!r} checkpoint, got kind {state.get('kind')!r}")
+    meta = json.loads(state["meta"])
+    model = build(meta["config"])
+    try:
+        model.load_state_dict({k.removeprefix(prefix): v for k, v in state["modules"][module].items()})
+    except (KeyError, RuntimeError) as e:
+        raise ArtifactError(f"checkpoint weights do not fit the stored config ({_first_line(e)})") from e
+    rest = {k: v for k, v in meta.items() if k != "config"}
+    rest[STEP_KEY] = int(state.get("step", 0))
+    return save_artifact(out, model.state_dict(), kind=kind, config=meta["config"], **rest)
 
 
 def _first_line(e: BaseException) -> str:

@@ -11,7 +11,7 @@ Features: the flattened encoder output, (latent_channels * (chunk // 2 // 2)) va
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,11 +22,11 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from text2behaviour.core.config import from_dict, to_dict
+from text2behaviour.core.config import from_dict, load_config, to_dict
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError, T2BError
-from text2behaviour.core.train import TrainConfig, TrainTask
+from text2behaviour.core.train import TrainConfig, TrainResult, TrainTask, fit_task
 
-__all__ = ["FGDConfig", "GestureAutoencoder", "FGDTrainConfig", "FGDTask", "FGDModel", "train_fgd",
+__all__ = ["FGDConfig", "GestureAutoencoder", "FGDTrainConfig", "FGDTask", "FGDModel", "load_train_config", "train",
            "export_checkpoint", "frechet_distance", "chunk_frames", "flatten_positions"]
 
 
@@ -156,7 +156,7 @@ class FGDTask(TrainTask):
         self.mean = allx.mean(0).astype(np.float32)
         self.std = np.where(allx.std(0) > 1e-3, allx.std(0), 1.0).astype(np.float32)
         self.arrays = [(a - self.mean) / self.std for a in self.arrays]
-        self.model_cfg = FGDConfig(**{**to_dict(m), "input_dim": int(allx.shape[1])})
+        self.model_cfg = dataclasses.replace(m, input_dim=int(allx.shape[1]))
         self.weights = torch.tensor([len(a) - m.chunk + 1 for a in self.arrays], dtype=torch.float64)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.cfg.train.seed)
@@ -188,32 +188,26 @@ class FGDTask(TrainTask):
                 "mean": self.mean.tolist(), "std": self.std.tolist(), "clips": len(self.arrays)}
 
 
-def train_fgd(data_dir: str | os.PathLike, run_dir: str | os.PathLike, cfg: FGDTrainConfig | None = None,
-              progress: bool = True):
-    """Train (or resume) the FGD autoencoder in run_dir; returns core.train.TrainResult."""
-    from text2behaviour.core.train import Trainer
+def load_train_config(config: FGDTrainConfig | str | os.PathLike | None = None,
+                      overrides: list[str] | None = None) -> FGDTrainConfig:
+    """Defaults < TOML/JSON file (or an FGDTrainConfig as it is) < `--set` overrides."""
+    return load_config(FGDTrainConfig, config, overrides)
 
-    cfg = cfg or FGDTrainConfig()
-    task = FGDTask(data_dir, cfg)
-    return Trainer(task, cfg.train, run_dir, run_config={**to_dict(cfg), "data": str(data_dir)},
-                   progress=progress).fit()
+
+def train(config: FGDTrainConfig | str | os.PathLike | None, data: str | os.PathLike, run_dir: str | os.PathLike,
+          overrides: list[str] | None = None, progress: bool = True) -> TrainResult:
+    """`t2b train fgd`: train (or resume) the FGD autoencoder on the BVH files under data in
+    run_dir."""
+    cfg = load_train_config(config, overrides)
+    return fit_task(lambda: FGDTask(data, cfg), cfg.train, run_dir, to_dict(cfg), progress)
 
 
 def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     """Training checkpoint dict (kind "fgd") -> release artifact (kind "fgd")."""
-    from text2behaviour.core.artifacts import STEP_KEY, save_artifact
+    from text2behaviour.core.artifacts import export_weights
 
-    if state.get("kind") != "fgd":
-        raise ArtifactError(f"expected an fgd checkpoint, got kind {state.get('kind')!r}")
-    meta = json.loads(state["meta"])
-    net = GestureAutoencoder(from_dict(FGDConfig, meta["config"]))
-    try:
-        net.load_state_dict({k.removeprefix("net."): v for k, v in state["modules"]["model"].items()})
-    except (KeyError, RuntimeError) as e:
-        raise ArtifactError(f"checkpoint weights do not fit the stored config ({str(e).splitlines()[0]})") from e
-    rest = {k: v for k, v in meta.items() if k != "config"}
-    rest[STEP_KEY] = int(state.get("step", 0))
-    return save_artifact(out, net.state_dict(), kind="fgd", config=meta["config"], **rest)
+    return export_weights(state, out, "fgd", lambda c: GestureAutoencoder(from_dict(FGDConfig, c, "config")),
+                          prefix="net.")
 
 
 class FGDModel:

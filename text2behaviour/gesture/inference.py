@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.config import from_dict
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import num_frames
 from text2behaviour.gesture.bvh import BVH
@@ -35,6 +36,7 @@ from text2behaviour.gesture.representation import (
     MotionRepresentation,
     RepresentationConfig,
 )
+from text2behaviour.gesture.sampler import FrameSampler
 from text2behaviour.gesture.skeleton import Skeleton
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
 
@@ -105,6 +107,7 @@ class GestureModel:
         self.fps, self.skeleton, self.representation = p.fps, p.skeleton, p.representation
         self.pose_stats, self.control_cfg, self.control_stats = p.pose_stats, p.control, p.control_stats
         self.quantiles, self.root_position = p.quantiles, p.root_position
+        self.calibration = p.calibration  # StyleCalibration or None (gesture/calibration.py)
         self.style_names: list[str] = p.style_names
         if not (math.isfinite(self.fps) and 0 < self.fps <= 1000):
             raise ArtifactError(f"gesture metadata: fps must be in (0, 1000], got {meta['fps']!r}")
@@ -123,7 +126,7 @@ class GestureModel:
                     types={"fps": (int, float), "skeleton": dict, "representation": dict, "pose_stats": dict,
                            "control": dict, "control_stats": dict, "style": dict})
         try:
-            cfg = MoGlowConfig(**art.config)
+            cfg = from_dict(MoGlowConfig, art.config, "config")
         except (TypeError, ValueError, InputError) as e:
             raise ArtifactError(f"{path}: bad gesture model config ({e})") from e
         model = build_model(art, lambda: MoGlow(cfg), "gesture model")
@@ -196,7 +199,9 @@ class GestureModel:
                 elif not np.isfinite(arr).all() or np.any((arr < 0) | (arr > 1)):
                     raise InputError(f"style {name!r}: quantiles must lie in 0..1, "
                                      f"got {arr.min():.3g}..{arr.max():.3g}")
-                q[:, self.style_names.index(name)] = arr
+                # a given control goes through the artifact's calibration map; one not given stays at
+                # the neutral input (0.5 -> 0), so unstyled output does not depend on the map
+                q[:, self.style_names.index(name)] = self.calibration.apply(name, arr) if self.calibration else arr
         return style_to_input(q)
 
     # ------------------------------------------------------------------ sampling
@@ -247,10 +252,13 @@ class GestureModel:
         ctrl = self.control_windows(wav, sr, n)
         z = latents(c, n, n_samples, temperature, seed)
         dev = self.device
-        with torch.no_grad():
-            out = self.model.generate(
-                torch.from_numpy(z).to(dev), torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev),
-                torch.from_numpy(st).to(dev) if c.style_dim else None)
+        with torch.inference_mode():  # MoGlow.generate's loop, through the FrameSampler (bit-identical)
+            zt = torch.from_numpy(z).to(dev)
+            ct = torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev)
+            stt = torch.from_numpy(st).to(dev) if c.style_dim else None
+            fs, out = FrameSampler(self.model, n_samples, dev), torch.empty_like(zt)
+            for t in range(n):
+                out[:, t] = fs.step(zt[:, t], ct[t], stt[t] if stt is not None else None)
         out = out.cpu().numpy()
         if smoothing > 0 and n > 1:
             out = gaussian_smooth(out.astype(np.float64), smoothing, axis=1)

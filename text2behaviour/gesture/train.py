@@ -10,7 +10,6 @@ pose dimension (nats), teacher-forced, recurrent state zero at the start of each
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,9 +18,9 @@ from typing import Any
 import numpy as np
 from torch import nn
 
-from text2behaviour.core.config import to_dict
-from text2behaviour.core.errors import ArtifactError, InputError
-from text2behaviour.core.train import TrainConfig, TrainTask
+from text2behaviour.core.config import from_dict, load_config, to_dict
+from text2behaviour.core.errors import InputError
+from text2behaviour.core.train import TrainConfig, TrainResult, TrainTask, fit_task
 from text2behaviour.gesture.control import ControlConfig, silence_features
 from text2behaviour.gesture.data import load_prepared
 from text2behaviour.gesture.meta import GestureMeta
@@ -29,7 +28,7 @@ from text2behaviour.gesture.model import MoGlow, MoGlowConfig
 from text2behaviour.gesture.representation import FeatureStats
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
 
-__all__ = ["GestureTrainConfig", "GestureTask", "train_gesture", "export_checkpoint"]
+__all__ = ["GestureTrainConfig", "GestureTask", "load_train_config", "train", "export_checkpoint"]
 
 
 def _default_train() -> TrainConfig:
@@ -195,34 +194,22 @@ class GestureTask(TrainTask):
         ).to_dict()
 
 
-def train_gesture(data_dir: str | os.PathLike, run_dir: str | os.PathLike,
-                  cfg: GestureTrainConfig | None = None, progress: bool = True):
-    """Train (or resume) in run_dir; returns core.train.TrainResult."""
-    import torch
+def load_train_config(config: GestureTrainConfig | str | os.PathLike | None = None,
+                      overrides: list[str] | None = None) -> GestureTrainConfig:
+    """Defaults < TOML/JSON file (or a GestureTrainConfig as it is) < `--set` overrides."""
+    return load_config(GestureTrainConfig, config, overrides)
 
-    from text2behaviour.core.train import Trainer
 
-    cfg = cfg or GestureTrainConfig()
-    torch.manual_seed(cfg.train.seed)  # initial weights from the config's seed, not from whatever ran before
-    task = GestureTask(data_dir, cfg)
-    run_cfg = {**to_dict(cfg), "data": str(data_dir)}
-    return Trainer(task, cfg.train, run_dir, run_config=run_cfg, progress=progress).fit()
+def train(config: GestureTrainConfig | str | os.PathLike | None, data: str | os.PathLike,
+          run_dir: str | os.PathLike, overrides: list[str] | None = None, progress: bool = True) -> TrainResult:
+    """`t2b train gesture`: train (or resume) on a prepared folder in run_dir."""
+    cfg = load_train_config(config, overrides)
+    return fit_task(lambda: GestureTask(data, cfg), cfg.train, run_dir, to_dict(cfg), progress)
 
 
 def export_checkpoint(state: dict[str, Any], out: str | os.PathLike) -> Path:
     """Training checkpoint dict (kind "gesture") -> release artifact (one safetensors file)."""
-    from text2behaviour.core.artifacts import STEP_KEY, save_artifact
+    from text2behaviour.core.artifacts import export_weights
 
-    if state.get("kind") != "gesture":
-        raise ArtifactError(f"expected a gesture checkpoint, got kind {state.get('kind')!r}")
-    meta = json.loads(state["meta"])
-    cfg = MoGlowConfig(**meta["config"])
-    model = MoGlow(cfg)
-    try:
-        sd = state["modules"]["model"]
-        model.load_state_dict({k.removeprefix("flow."): v for k, v in sd.items()})
-    except (KeyError, RuntimeError) as e:
-        raise ArtifactError(f"checkpoint weights do not fit the stored config ({str(e).splitlines()[0]})") from e
-    rest = {k: v for k, v in meta.items() if k != "config"}
-    rest[STEP_KEY] = int(state.get("step", 0))
-    return save_artifact(out, model.state_dict(), kind="gesture", config=meta["config"], **rest)
+    return export_weights(state, out, "gesture", lambda c: MoGlow(from_dict(MoGlowConfig, c, "config")),
+                          prefix="flow.")

@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.config import from_dict, to_dict
 from text2behaviour.core.errors import AudioError, InputError, TextError
 from text2behaviour.core.features import MelSpec
-from text2behaviour.core.io import atomic_path, ensure_dir, write_json_atomic, write_text_atomic
+from text2behaviour.core.io import ensure_dir, write_json_atomic, write_npy_atomic, write_text_atomic
 from text2behaviour.tts.text.frontend import FrontendConfig, analyze, warm_cache
 from text2behaviour.tts.text.symbols import SymbolTable, default_symbols
 
@@ -50,12 +51,6 @@ def read_metadata(path: str | os.PathLike, text_column: int = 1) -> list[tuple[s
     if not out:
         raise InputError(f"{p}: no utterances")
     return out
-
-
-def _save_npy(path: Path, arr: np.ndarray) -> None:
-    with atomic_path(path, suffix=".npy") as tmp:
-        with open(tmp, "wb") as f:
-            np.save(f, arr)
 
 
 class _Writer:
@@ -86,7 +81,7 @@ class _Writer:
         stats = {
             "utterances": len(self.lines), "frames": self.frames, "hours": self.frames / self.melspec.fps / 3600,
             "mel_mean": mean.round(6).tolist(), "mel_std": std.round(6).tolist(), "melspec": self.melspec.to_dict(),
-            "frontend": frontend.__dict__, "skipped": len(skipped), "skipped_examples": skipped[:20],
+            "frontend": to_dict(frontend), "skipped": len(skipped), "skipped_examples": skipped[:20],
         }
         write_text_atomic(self.out / "manifest.jsonl", "".join(x + "\n" for x in self.lines))
         write_json_atomic(self.out / "symbols.json", symbols.to_list())
@@ -106,7 +101,7 @@ def write_prepared(out: str | os.PathLike, items: Iterable[dict], melspec: MelSp
     for it in items:
         mel = np.asarray(it["mel"], dtype=np.float32)
         symbols.encode(it["tokens"])  # fail early on an unknown symbol
-        _save_npy(w.out / "mels" / f"{it['id']}.npy", mel)
+        write_npy_atomic(w.out / "mels" / f"{it['id']}.npy", mel)
         w.add(it, *_band_stats(mel))
     return w.finish(frontend, symbols, skipped or [])
 
@@ -124,7 +119,7 @@ def _mel_job(job: tuple[str, str, dict]) -> tuple[int, np.ndarray, np.ndarray] |
     if len(audio) < melspec.n_fft:
         return "audio too short"
     mel = melspec.mel_numpy(audio)
-    _save_npy(Path(dest), mel)
+    write_npy_atomic(Path(dest), mel)
     return _band_stats(mel)
 
 
@@ -246,7 +241,7 @@ class TTSDataset:
         self.stats = json.loads((self.root / "stats.json").read_text(encoding="utf-8"))
         self.symbols = SymbolTable(json.loads((self.root / "symbols.json").read_text(encoding="utf-8")))
         self.melspec = MelSpec.from_dict(self.stats["melspec"])
-        self.frontend = FrontendConfig(**self.stats.get("frontend", {}))
+        self.frontend = from_dict(FrontendConfig, self.stats.get("frontend", {}), "frontend")
         items = [json.loads(x) for x in (self.root / "manifest.jsonl").read_text(encoding="utf-8").splitlines() if x]
         self.items = [it for it in items if it["frames"] <= max_frames and len(it["tokens"]) + 1 <= max_tokens]
         if not self.items:
