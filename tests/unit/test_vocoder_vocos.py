@@ -139,9 +139,9 @@ def test_generator_only_resume_is_exact(tmp_path):
     """The CPU recipe's mode (quick = true in the file, no --quick: mel + STFT losses, no GAN)."""
     data = make_corpus(tmp_path / "wavs")
     sets = TINY + ["quick=true", "train.lr=1e-3"]
-    full = train_vocoder(data, tmp_path / "a", overrides=sets + ["train.max_steps=4"], progress=False)
-    train_vocoder(data, tmp_path / "b", overrides=sets + ["train.max_steps=2"], progress=False)
-    resumed = train_vocoder(data, tmp_path / "b", overrides=sets + ["train.max_steps=4"], progress=False)
+    full = train(None, data, tmp_path / "a", overrides=sets + ["train.max_steps=4"], progress=False)
+    train(None, data, tmp_path / "b", overrides=sets + ["train.max_steps=2"], progress=False)
+    resumed = train(None, data, tmp_path / "b", overrides=sets + ["train.max_steps=4"], progress=False)
     assert _losses(tmp_path / "a") == _losses(tmp_path / "b") and len(_losses(tmp_path / "a")) == 4
     sa = torch.load(full.checkpoint, weights_only=True)
     sb = torch.load(resumed.checkpoint, weights_only=True)
@@ -162,7 +162,7 @@ def test_vocos_spec_finds_the_installed_vocos_and_the_pipeline_refuses_another_m
     with pytest.raises(ArtifactError, match="no Vocos vocoder is installed"):
         load_vocoder("vocos")
     data = make_corpus(tmp_path / "wavs")
-    res = train_vocoder(data, tmp_path / "run", overrides=TINY + ["quick=true", "train.max_steps=1"], progress=False)
+    res = train(None, data, tmp_path / "run", overrides=TINY + ["quick=true", "train.max_steps=1"], progress=False)
     export_checkpoint(torch.load(res.checkpoint, weights_only=True), models / "vocoder-a-vocos.safetensors")
     voc = load_vocoder("vocos")
     assert voc.meta["architecture"] == "vocos" and voc.melspec.sample_rate == 8000
