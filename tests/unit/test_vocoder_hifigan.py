@@ -78,7 +78,7 @@ def test_discriminators_shapes(length):
     zeros = [torch.zeros_like(o) for o in outs]
     assert float(discriminator_loss(ones, zeros)) == 0.0
     assert float(generator_adversarial_loss(ones)) == 0.0
-    assert float(feature_matching_loss(feats, feats)) == 0.0
+    assert float(feature_matching_loss(feats, feats).detach()) == 0.0
     assert float(discriminator_loss(outs, outs)) > 0
 
 
