@@ -69,7 +69,8 @@ def test_discriminators_shapes(length):
     mpd = MultiPeriodDiscriminator([2, 3, 5], width=4)
     msd = MultiScaleDiscriminator(scales=2, width=16)
     y = torch.randn(2, 1, length) * 0.1
-    outs, feats = mpd(y)
+    with torch.no_grad():  # shapes and loss values only
+        outs, feats = mpd(y)
     assert len(outs) == 3 and all(o.shape[0] == 2 for o in outs) and all(len(f) == 6 for f in feats)
     outs2, feats2 = msd(y)
     assert len(outs2) == 2 and all(len(f) == 8 for f in feats2)
@@ -78,7 +79,7 @@ def test_discriminators_shapes(length):
     zeros = [torch.zeros_like(o) for o in outs]
     assert float(discriminator_loss(ones, zeros)) == 0.0
     assert float(generator_adversarial_loss(ones)) == 0.0
-    assert float(feature_matching_loss(feats, feats).detach()) == 0.0
+    assert float(feature_matching_loss(feats, feats)) == 0.0
     assert float(discriminator_loss(outs, outs)) > 0
 
 
