@@ -97,7 +97,7 @@ def test_gan_resume_is_exact_and_export_loads(tmp_path):
         assert all(torch.equal(v, sb["modules"][m][k]) for k, v in sa["modules"][m].items()), m
     art = export_checkpoint(sa, tmp_path / "vocoder-vocos.safetensors")
     voc = load_vocoder(str(art))
-    assert voc.describe()["name"] and voc.melspec.sample_rate == 8000
+    assert voc.describe()["name"] == "vocos" and voc.melspec.sample_rate == 8000  # no name set: its architecture
     g = VocoderTask(load_train_config(None, TINY), data, tmp_path / "c").modules["generator"]
     g.load_state_dict(sa["modules"]["generator"])
     mel = torch.randn(1, 20, 10)

@@ -53,7 +53,7 @@ def _gan_train() -> TrainConfig:
 
 @dataclass
 class VocoderTrainConfig:
-    name: str = "hifigan-v1"
+    name: str = ""  # the artifact's name; "" = "hifigan-<preset>" or "vocos"
     architecture: str = "hifigan"  # hifigan | vocos (ConvNeXt at the frame rate + ISTFT head: vocos.py)
     preset: str = "v1"  # v1 | v2 | v3: generator shape, refined by `generator`
     generator: dict[str, Any] = field(default_factory=dict)  # HiFiGANConfig (or VocosConfig) fields over the preset
@@ -269,7 +269,7 @@ class VocoderTask(TrainTask):
             "architecture": self.arch,
             "config": self.gcfg.to_dict(),
             "melspec": self.spec.to_dict(),
-            "name": self.cfg.name,
+            "name": self.cfg.name or (f"hifigan-{self.cfg.preset}" if self.arch == "hifigan" else self.arch),
             "quick": self.cfg.quick,
             "data_mode": self.data.mode,
             "training": to_dict(self.cfg),
