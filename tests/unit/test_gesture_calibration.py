@@ -5,7 +5,7 @@ physical and curve paths alike) while unstyled output stays identical."""
 import numpy as np
 import pytest
 
-from text2behaviour.core.errors import ArtifactError
+from text2behaviour.core.errors import ArtifactError, ConfigError
 from text2behaviour.gesture.calibration import StyleCalibration, invert_response, isotonic
 from text2behaviour.gesture.inference import GestureModel
 from text2behaviour.gesture.meta import GestureMeta
@@ -43,8 +43,10 @@ def test_calibration_validation_and_roundtrip():
         StyleCalibration(["height"], [0.0, 1.0], [[0.0, 3.5]])
     with pytest.raises(ArtifactError, match="from 0 to 1"):
         StyleCalibration(["height"], [0.1, 1.0], [[0.0, 1.0]])
-    with pytest.raises(ArtifactError, match="incomplete"):
+    with pytest.raises(ConfigError, match="style calibration: missing field.*levels, inputs"):
         StyleCalibration.from_dict({"names": ["height"]})
+    with pytest.raises(ConfigError, match="unknown config key"):
+        StyleCalibration.from_dict({**cal.to_dict(), "extra": 1})
 
 
 def _with_map(gm: GestureModel, cal: StyleCalibration | None) -> GestureModel:

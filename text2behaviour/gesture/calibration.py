@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import ArtifactError
 
 __all__ = ["StyleCalibration", "INPUT_RANGE", "isotonic", "invert_response"]
@@ -31,8 +32,10 @@ INPUT_RANGE = (-1.0, 3.0)  # conditioning quantiles a map may use (model inputs 
 
 
 @dataclass
-class StyleCalibration:
+class StyleCalibration(DictMixin):
     """inputs[i] at `levels` for names[i]: the conditioning quantile for each requested one."""
+
+    dict_name = "style calibration"
 
     names: list[str]
     levels: np.ndarray  # (L,) strictly increasing, from 0 to 1
@@ -67,18 +70,6 @@ class StyleCalibration:
         if name not in self.names:
             return q
         return np.interp(q, self.levels, self.inputs[self.names.index(name)])
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"names": list(self.names), "levels": self.levels.tolist(), "inputs": self.inputs.tolist(),
-                "info": dict(self.info)}
-
-    @classmethod
-    def from_dict(cls, d: Any) -> StyleCalibration:
-        try:
-            return cls([str(n) for n in d["names"]], np.asarray(d["levels"], dtype=np.float64),
-                       np.asarray(d["inputs"], dtype=np.float64), dict(d.get("info", {})))
-        except (KeyError, TypeError, ValueError, AttributeError) as e:
-            raise ArtifactError(f"style calibration is incomplete or invalid ({type(e).__name__}: {e})") from e
 
 
 def isotonic(y: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
