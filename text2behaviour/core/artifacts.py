@@ -347,13 +347,16 @@ def check_models_dir(models: str | os.PathLike | None) -> None:
         raise InputError(f"{p}: --models must be a folder of .safetensors artifacts")
 
 
-def find_model(kind: str, extra: str | os.PathLike | None = None) -> Path:
-    """The last-named `<kind>*.safetensors` in the first folder of model_dirs(extra) that has one.
-    A given `extra` folder must exist (check_models_dir)."""
+def find_model(kind: str, extra: str | os.PathLike | None = None,
+               accept: Callable[[Path], bool] | None = None) -> Path:
+    """The last-named `<kind>*.safetensors` in the first folder of model_dirs(extra) that has one
+    (of those `accept` takes, when given). A given `extra` folder must exist (check_models_dir)."""
     check_models_dir(extra)
     dirs = model_dirs(extra)
     for d in dirs:
         found = sorted(d.glob(f"{kind}*.safetensors")) if d.is_dir() else []
+        if accept is not None:
+            found = [f for f in found if accept(f)]
         if found:
             return found[-1]
     where = ", ".join(str(d) for d in dirs)

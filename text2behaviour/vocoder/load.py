@@ -11,7 +11,6 @@ import torch
 
 from text2behaviour.core.artifacts import (
     build_model,
-    check_models_dir,
     find_model,
     load_artifact,
     model_dirs,
@@ -88,20 +87,16 @@ def default_hifigan_path() -> Path:
 
 
 def default_vocos_path(extra: str | os.PathLike | None = None) -> Path:
-    """The installed Vocos-style vocoder: the last-named vocoder*.safetensors whose architecture is
-    "vocos", in the first folder of model_dirs(extra) that has one."""
-    check_models_dir(extra)
-    dirs = model_dirs(extra)
-    for d in dirs:
-        found = [p for p in (sorted(d.glob("vocoder*.safetensors")) if d.is_dir() else [])
-                 if _architecture(p) == "vocos"]
-        if found:
-            return found[-1]
-    raise ArtifactError(
-        f"no Vocos vocoder is installed (no vocoder*.safetensors of architecture vocos in "
-        f"{' or '.join(str(d) for d in dirs)}); use --vocoder griffinlim, pass an artifact path, or train one "
-        "with `bash recipes/demo/build.sh train-vocoder`"
-    )
+    """The installed Vocos-style vocoder: core.artifacts.find_model("vocoder", extra) among the
+    artifacts whose architecture is "vocos" (a missing --models folder: find_model's InputError)."""
+    try:
+        return find_model("vocoder", extra, accept=lambda p: _architecture(p) == "vocos")
+    except ArtifactError:
+        raise ArtifactError(
+            f"no Vocos vocoder is installed (no vocoder*.safetensors of architecture vocos in "
+            f"{' or '.join(str(d) for d in model_dirs(extra))}); use --vocoder griffinlim, pass an artifact "
+            "path, or train one with `bash recipes/demo/build.sh train-vocoder`"
+        ) from None
 
 
 def _architecture(path: Path) -> str | None:
