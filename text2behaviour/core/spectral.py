@@ -131,6 +131,16 @@ def window_envelope(spec: MelSpec, t: int, device=None, dtype=None) -> torch.Ten
     return env[spec.pad : spec.pad + t * spec.hop_length].clamp_min(1e-8)
 
 
+def _frame_padded(x: torch.Tensor, spec: MelSpec) -> torch.Tensor:
+    """(B, samples) -> the signal the STFT frames: zero-extended at the end to spec.min_samples
+    when shorter, then reflect-padded by spec.pad on both sides."""
+    import torch
+
+    if x.shape[-1] < spec.min_samples:
+        x = torch.nn.functional.pad(x, (0, spec.min_samples - x.shape[-1]))
+    return torch.nn.functional.pad(x.unsqueeze(1), (spec.pad, spec.pad), mode="reflect").squeeze(1)
+
+
 def stft(x: torch.Tensor, spec: MelSpec) -> torch.Tensor:
     """(B, samples) waveform -> (B, n_fft//2+1, T) complex STFT: the framing of MelSpec (which
     calls this). Reflect padding of spec.pad on both sides, frames without centring; a signal
@@ -138,12 +148,8 @@ def stft(x: torch.Tensor, spec: MelSpec) -> torch.Tensor:
     input gives spec.num_frames(samples) >= 1 frames."""
     import torch
 
-    pad = spec.pad
-    if x.shape[-1] < spec.min_samples:
-        x = torch.nn.functional.pad(x, (0, spec.min_samples - x.shape[-1]))
-    xp = torch.nn.functional.pad(x.unsqueeze(1), (pad, pad), mode="reflect").squeeze(1)
     return torch.stft(
-        xp,
+        _frame_padded(x, spec),
         n_fft=spec.n_fft,
         hop_length=spec.hop_length,
         win_length=spec.win_length,
@@ -293,9 +299,7 @@ def _griffin_lim_block(mag: torch.Tensor, c: torch.Tensor, spec: MelSpec, n_iter
 
     def analyse(y: torch.Tensor) -> torch.Tensor:
         """(B, T * hop) -> (B, T, F) STFT (torch.stft's framing, window product and transform)."""
-        mode = "reflect" if y.shape[-1] > spec.pad else "constant"
-        yp = torch.nn.functional.pad(y.unsqueeze(1), (spec.pad, spec.pad), mode=mode).squeeze(1)
-        return torch.fft.rfft(yp.unfold(-1, n_fft, hop) * win, dim=-1)
+        return torch.fft.rfft(_frame_padded(y, spec).unfold(-1, n_fft, hop) * win, dim=-1)
 
     ph = torch.sgn(c).transpose(1, 2).contiguous()  # the first phase in c's own layout, as before
     prev = None
