@@ -13,7 +13,12 @@ Prints, for one temperature (default: the model's default):
 3. a step change of one control (0.1 -> 0.9 and back) in the middle of ~20 s of speech: the
    time after the step at which the realised curve (4 s centred window) crosses halfway;
 4. quality at the extremes: hand jerk and the Hellinger distance of hand-speed histograms to
-   the training motion at q = 0.1 / 0.9 as a ratio to the median setting's.
+   the training motion at q = 0.1 / 0.9 as a ratio to the median setting's. Natural motion's
+   jerk itself changes with the style (the training motion's fastest windows are about twice as
+   jerky as its median ones), so the jerk is also reported style-matched: the generated jerk at
+   a setting q divided by the training motion's mean jerk over frames whose realised quantile of
+   that control lies within 0.05 of q, as a ratio to the same figure at the median setting
+   ("excess jerk": how much jerkier than natural motion of the requested style).
 """
 
 from __future__ import annotations
@@ -61,18 +66,28 @@ class Reference:
     def __init__(self, folder: Path, limit: int) -> None:
         files = sorted(folder.glob("*.bvh"))
         files = files[:: max(1, len(files) // limit)][:limit]
-        vals, spd, jrk = [], [], []
+        vals, spd, jrk, frame_jerk = [], [], [], []
         for p in files:
             b = read_bvh(p)
             pos = b.positions()
-            vals.append(sm.measure(pos, b.skeleton.names, b.fps))
+            f = sm.measure(pos, b.skeleton.names, b.fps)
+            vals.append(f)
             s, j = sm.hand_kinematics(pos, b.skeleton.names, b.fps)
             spd.append(s.ravel())
             jrk.append(j.ravel())
+            frame_jerk.append((f[1:-2], j.mean(1)))  # jerk of frames t..t+3 beside the style at t+1..t+2
         self.q = sm.Quantiles(np.concatenate(vals))
         self.speed, self.jerk = np.concatenate(spd), np.concatenate(jrk)
         self.hist = hist(self.speed)
         self.clips = len(files)
+        fv = np.concatenate([v for v, _ in frame_jerk])
+        self._frame_jerk = np.concatenate([j for _, j in frame_jerk])
+        self._frame_q = np.stack([self.q.to_quantile(ci, fv[:, ci]) for ci in range(fv.shape[1])], 1)
+
+    def jerk_at(self, ci: int, q: float, half_width: float = 0.05) -> float:
+        """Mean hand jerk of the training frames whose quantile of control ci is within half_width of q."""
+        m = np.abs(self._frame_q[:, ci] - q) <= half_width
+        return float(self._frame_jerk[m].mean())
 
 
 def realise(g: GestureModel, m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -99,7 +114,8 @@ def run_alone(g, wavs, ref, kw, n_samples):
                     jrk.append(j)
             spd, jrk = np.concatenate(spd), np.concatenate(jrk)
             qual[q] = {"jerk": float(jrk.mean()), "hellinger": hellinger(hist(spd), ref.hist),
-                       "hand_speed": float(spd.mean())}
+                       "hand_speed": float(spd.mean()), "training_jerk": ref.jerk_at(ci, q)}
+            qual[q]["excess_jerk"] = qual[q]["jerk"] / qual[q]["training_jerk"]
         req, real_q, real_v = map(np.asarray, (req, real_q, real_v))
         means = {q: float(real_v[req == q].mean()) for q in LEVELS}
         mq = {q: float(real_q[req == q].mean()) for q in LEVELS}
@@ -107,6 +123,7 @@ def run_alone(g, wavs, ref, kw, n_samples):
         rows[name] = {"spearman": spearman(req, real_v), "mean": means, "mean_quantile": mq,
                       "calibration_error": max(abs(mq[q] - q) for q in LEVELS), "quality": qual,
                       "jerk_ratio": max(qual[q]["jerk"] / med["jerk"] for q in (0.1, 0.9)),
+                      "matched_jerk_ratio": max(qual[q]["excess_jerk"] / med["excess_jerk"] for q in (0.1, 0.9)),
                       "hellinger_ratio": max(qual[q]["hellinger"] / max(med["hellinger"], 1e-9) for q in (0.1, 0.9))}
     return rows
 
@@ -242,12 +259,17 @@ def main(argv=None) -> int:
             _print(f"temperature {kw['temperature']:g}, smoothing {kw['smoothing']:g} frames, "
                    f"{a.samples} samples per setting\n")
             _print("| control | Spearman | realised mean at q = " + " / ".join(f"{q:g}" for q in LEVELS)
-                   + " | mean realised quantile | calibration error (max over q) | jerk ratio | Hellinger ratio |")
-            _print("|---|---|---|---|---|---|---|")
+                   + " | mean realised quantile | calibration error (max over q) | jerk ratio "
+                   "| style-matched jerk ratio | Hellinger ratio |")
+            _print("|---|---|---|---|---|---|---|---|")
             for n, r in alone.items():
                 _print(f"| {n} | {r['spearman']:.2f} | " + " / ".join(f"{r['mean'][q]:.2f}" for q in LEVELS)
                        + " | " + " / ".join(f"{r['mean_quantile'][q]:.2f}" for q in LEVELS)
-                       + f" | {r['calibration_error']:.2f} | {r['jerk_ratio']:.2f} | {r['hellinger_ratio']:.2f} |")
+                       + f" | {r['calibration_error']:.2f} | {r['jerk_ratio']:.2f} | {r['matched_jerk_ratio']:.2f} "
+                       f"| {r['hellinger_ratio']:.2f} |")
+            _print("\ntraining motion's jerk (cm/s^3) at q = " + " / ".join(f"{q:g}" for q in LEVELS) + ": "
+                   + "; ".join(n + " " + " / ".join(f"{r['quality'][q]['training_jerk']:.0f}" for q in LEVELS)
+                               for n, r in alone.items()))
             sp, jk = run_default(g, wavs, kw, a.samples)  # no style given (a calibrated q = 0.5 may differ)
             res["default_output"] = {"hand_speed": sp, "jerk": jk, "speed_ratio": sp / ref.speed.mean(),
                                      "jerk_ratio": jk / ref.jerk.mean()}
