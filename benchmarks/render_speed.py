@@ -1,19 +1,26 @@
-"""MP4 preview cost per frame: the Pillow/yuv420p renderer vs the former matplotlib one, runs
-interleaved in one process so both see the same machine load (the ratio is the figure to trust
-on a shared machine).
+"""MP4 preview cost per frame: this renderer vs the previous one (session 5) and the former
+matplotlib one, runs interleaved in one process so all see the same machine load (the ratios are
+the figures to trust on a shared machine), then where the time goes and whether the picture is
+the same.
 
-    nice -n 10 .venv/bin/python benchmarks/render_speed.py [--seconds 20] [--reps 3]
+    nice -n 10 .venv/bin/python benchmarks/render_speed.py [--seconds 20] [--reps 3] [--no-matplotlib]
 
-Both write the same H.264 mp4 (with AAC audio) through ffmpeg; the matplotlib baseline draws
-each frame with matplotlib's Agg canvas, as pipeline/render.py did before (bones 3 pt, dots 3 pt,
-ground line, title and clock). Wall = elapsed ms per frame; CPU = our process + ffmpeg.
-Target (issue 16): <= 1 ms per frame.
+All write an H.264 mp4 with AAC audio through ffmpeg. "previous" is pipeline/render.py as of
+session 5 (ffmpeg started after the canvas is built, a 64 KiB pipe, AAC's default two-loop
+coder), drawing with the same canvas; "matplotlib" draws each frame with matplotlib's Agg canvas
+as the project did before (bones 3 pt, dots 3 pt, ground line, title and clock). Wall = elapsed
+ms per frame; CPU = our process + ffmpeg. Target (issue 16): <= 1 ms per frame, same picture.
+The breakdown times ffmpeg alone on the same frames read from a file (CPU of the ffmpeg process,
+best of --reps), and the drawing alone; the picture check decodes both mp4s and gives the PSNR of
+their luma against the drawn frames.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -31,6 +38,31 @@ def _cpu() -> float:
     """CPU seconds of this process and its finished children (ffmpeg)."""
     s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
+
+
+def _child_cpu() -> float:
+    c = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return c.ru_utime + c.ru_stime
+
+
+def previous_render(pos, parents, fps, out, audio, size=(480, 480), title=""):
+    """pipeline/render.py's render_stick_figure as of session 5: the canvas first, then ffmpeg
+    (x264 ultrafast, AAC 64 kb/s with the default coder), frames written to a default pipe."""
+    from text2behaviour.pipeline.render import StickFigureCanvas, project
+
+    xy = project(pos)
+    canvas = StickFigureCanvas(xy, parents, size, title)
+    w, h = size
+    cmd = ["ffmpeg", "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
+           "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "pipe:0", "-i", f"file:{audio}", "-c:a", "aac", "-b:a", "64k",
+           "-map", "0:v", "-map", "1:a", "-c:v", "libx264", "-preset", "ultrafast", "-movflags", "+faststart",
+           "-t", f"{len(pos) / fps:.4f}", "-f", "mp4", f"file:{out}"]
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE)
+    for f in range(len(pos)):
+        proc.stdin.write(canvas.frame(xy[f], f / fps))
+    proc.stdin.close()
+    if proc.wait() != 0:
+        raise RuntimeError("ffmpeg failed")
 
 
 def matplotlib_render(pos, parents, fps, out, audio, size=(480, 480), title=""):
@@ -77,64 +109,143 @@ def matplotlib_render(pos, parents, fps, out, audio, size=(480, 480), title=""):
         raise RuntimeError("ffmpeg failed")
 
 
+def _ffmpeg_cpu(args: list[str], reps: int) -> float:
+    """Best CPU seconds of one ffmpeg process over `reps` runs."""
+    best = float("inf")
+    for _ in range(reps):
+        c0 = _child_cpu()
+        subprocess.run(["ffmpeg", "-y", "-nostdin", "-loglevel", "error", *args], check=True,
+                       stdout=subprocess.DEVNULL)
+        best = min(best, _child_cpu() - c0)
+    return best
+
+
+def breakdown(raw: Path, audio: Path, fps: float, n: int, tmp: Path, reps: int) -> dict[str, float]:
+    """ms of CPU per video frame spent by each part of ffmpeg's work (best of `reps`)."""
+    video = ["-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", "480x480", "-r", f"{fps}", "-i", f"file:{raw}"]
+    out = ["-f", "mp4", f"file:{tmp / 'b.mp4'}"]
+    x264 = ["-c:v", "libx264", "-preset", "ultrafast"]
+    start = _ffmpeg_cpu(["-version"], reps)
+    read = _ffmpeg_cpu([*video, "-f", "null", "-"], reps)
+    decode = _ffmpeg_cpu(["-i", f"file:{audio}", "-f", "null", "-"], reps)
+    parts = {
+        "ffmpeg start-up": start,
+        "reading raw frames": read - start,
+        "x264 ultrafast, 1 thread": _ffmpeg_cpu([*video, *x264, "-threads", "1", *out], reps) - read,
+        "x264 ultrafast, default threads": _ffmpeg_cpu([*video, *x264, *out], reps) - read,
+        "AAC 64k, two-loop coder (previous)": _ffmpeg_cpu(["-i", f"file:{audio}", "-c:a", "aac", "-b:a", "64k",
+                                                           *out], reps) - decode,
+        "AAC 64k, fast coder (now)": _ffmpeg_cpu(["-i", f"file:{audio}", "-c:a", "aac", "-aac_coder", "fast",
+                                                  "-b:a", "64k", *out], reps) - decode,
+    }
+    return {k: v / n * 1e3 for k, v in parts.items()}
+
+
+def _decoded(path: Path) -> np.ndarray:
+    """All frames of an mp4 as raw yuv420p bytes (what a player decodes, before colour conversion)."""
+    raw = subprocess.run(["ffmpeg", "-v", "error", "-i", f"file:{path}", "-f", "rawvideo", "-pix_fmt", "yuv420p",
+                          "pipe:1"], check=True, capture_output=True).stdout
+    return np.frombuffer(raw, np.uint8)
+
+
+def _psnr(a: np.ndarray, b: np.ndarray) -> float:
+    """PSNR (dB) of two equal-length uint8 buffers, in chunks (a clip is a few hundred MB as float)."""
+    if a.shape != b.shape:
+        raise RuntimeError(f"decoded {a.size} bytes, drawn {b.size}")
+    se = sum(float(np.sum((a[i : i + (1 << 24)].astype(np.float64) - b[i : i + (1 << 24)]) ** 2))
+             for i in range(0, a.size, 1 << 24))
+    return float("inf") if se == 0 else 10 * np.log10(255.0**2 / (se / a.size))
+
+
+def _speech(seconds: float, models):
+    """`seconds` of this project's own TTS voice (the paragraph, repeated if needed), float32."""
+    from _common import PARAGRAPH_600
+
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    s = Synthesizer.load(models, need=("tts", "vocoder", "gesture"))
+    sp = s.speak(PARAGRAPH_600)
+    reps = int(np.ceil(seconds * sp.sample_rate / len(sp.wav)))
+    return s.gesture_model, np.tile(sp.wav, reps)[: int(seconds * sp.sample_rate)], sp.sample_rate
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--seconds", type=float, default=20.0, help="length of the clip (the TTS voice)")
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--models", default=None)
+    ap.add_argument("--no-matplotlib", action="store_true", help="skip the former matplotlib renderer")
     a = ap.parse_args()
-    import os
-
     import torch
 
     from text2behaviour.core.audio import write_wav
     from text2behaviour.pipeline.render import StickFigureCanvas, project, render_stick_figure
-    from text2behaviour.pipeline.synthesizer import Synthesizer
 
     torch.set_num_threads(1)
-    g = Synthesizer.load(a.models, need=("gesture",)).gesture_model
-    sr = 22050
-    t = np.arange(int(a.seconds * sr)) / sr
-    wav = (0.2 * np.sin(2 * np.pi * 150 * t) * (np.sin(2 * np.pi * 0.7 * t) > 0)).astype(np.float32)
+    g, wav, sr = _speech(a.seconds, a.models)
     bvh = g.to_bvh(g.sample(wav, sr, seed=0)[0])
     pos, parents, fps = bvh.positions(), bvh.skeleton.parents, bvh.fps
     n = len(pos)
-    res = {"pillow": [], "matplotlib": []}
-    with tempfile.TemporaryDirectory() as tmp:
-        audio = write_wav(Path(tmp) / "a.wav", wav, sr)
+    renderers = {"now": render_stick_figure, "previous": previous_render}
+    if not a.no_matplotlib:
+        renderers["matplotlib"] = matplotlib_render
+    res = {k: [] for k in renderers}
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        audio = write_wav(tmp / "a.wav", wav, sr)
         for _ in range(a.reps):
-            for name in res:
+            for name, fn in renderers.items():
                 c0, t0 = _cpu(), time.perf_counter()
-                if name == "pillow":
-                    render_stick_figure(pos, parents, fps, Path(tmp) / "p.mp4", audio, title="utt")
-                else:
-                    matplotlib_render(pos, parents, fps, Path(tmp) / "m.mp4", audio, title="utt")
+                fn(pos, parents, fps, tmp / f"{name}.mp4", audio, title="utt")
                 res[name].append(((time.perf_counter() - t0) / n * 1e3, (_cpu() - c0) / n * 1e3))
-        sizes = {k: os.path.getsize(Path(tmp) / f"{k[0]}.mp4") // 1024 for k in res}
-    xy = project(pos)
-    canvas = StickFigureCanvas(xy, parents, (480, 480), "utt")
-    t0 = time.process_time()
-    for f in range(n):
-        canvas.frame(xy[f], f / fps)
-    draw_ms = (time.process_time() - t0) / n * 1e3
-    load = os.getloadavg()[0]
+        sizes = {k: os.path.getsize(tmp / f"{k}.mp4") // 1024 for k in res}
+        xy = project(pos)
+        canvas = StickFigureCanvas(xy, parents, (480, 480), "utt")
+        t0 = time.process_time()
+        with open(tmp / "frames.yuv", "wb") as fh:
+            for f in range(n):
+                fr = canvas.frame(xy[f], f / fps)
+                fh.write(fr)
+        draw_ms = (time.process_time() - t0) / n * 1e3
+        parts = breakdown(tmp / "frames.yuv", audio, fps, n, tmp, a.reps)
+        drawn = np.fromfile(tmp / "frames.yuv", np.uint8)
+        dec = {k: _decoded(tmp / f"{k}.mp4") for k in ("now", "previous")}
+        psnr = {k: _psnr(v, drawn) for k, v in dec.items()}
+        same_video = bool(np.array_equal(dec["now"], dec["previous"]))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    load = os.getloadavg()
     print(f"{n} frames ({a.seconds:.0f} s at {fps:g} fps, 480x480, {len(parents)} joints), "
-          f"{a.reps} interleaved reps, load average {load:.1f}")
+          f"{a.reps} interleaved reps, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}")
     med = {k: (statistics.median(x for x, _ in v), statistics.median(c for _, c in v)) for k, v in res.items()}
     for k, (wall, cpu) in med.items():
-        print(f"  {k:10s} wall {wall:6.2f} ms/frame  CPU {cpu:6.2f} ms/frame  mp4 {sizes[k]} KB")
-    print(f"  pillow frame drawing alone (no ffmpeg): {draw_ms:.2f} ms CPU/frame")
-    print(f"  ratio pillow/matplotlib: wall {med['pillow'][0] / med['matplotlib'][0]:.3f}, "
-          f"CPU {med['pillow'][1] / med['matplotlib'][1]:.3f}; target <= 1 ms/frame: "
-          f"{'met' if med['pillow'][0] <= 1.0 else 'not met'} (wall {med['pillow'][0]:.2f} ms)")
-    summary([
-        {"name": "mp4 preview, wall per frame", "value": round(med["pillow"][0], 2), "unit": "ms", "target": "<= 1",
-         "met": med["pillow"][0] <= 1.0, "note": f"CPU {med['pillow'][1]:.2f} ms incl. ffmpeg"},
+        runs = ", ".join(f"{x:.2f}" for x, _ in res[k])
+        print(f"  {k:10s} wall {wall:6.2f} ms/frame  CPU {cpu:6.2f} ms/frame  mp4 {sizes[k]} KB  (wall runs {runs})")
+    ratio_w, ratio_c = med["now"][0] / med["previous"][0], med["now"][1] / med["previous"][1]
+    print(f"  ratio now/previous: wall {ratio_w:.3f}, CPU {ratio_c:.3f}")
+    if "matplotlib" in med:
+        print(f"  ratio now/matplotlib: wall {med['now'][0] / med['matplotlib'][0]:.3f}, "
+              f"CPU {med['now'][1] / med['matplotlib'][1]:.3f}")
+    print(f"  drawing alone (our process, no ffmpeg): {draw_ms:.2f} ms CPU/frame")
+    print("  ffmpeg alone on the same frames from a file, CPU ms/frame (best of reps):")
+    for k, v in parts.items():
+        print(f"    {k:36s} {v:6.3f}")
+    print(f"  picture: PSNR (Y, Cb, Cr) of the decoded mp4 against the drawn frames: now {psnr['now']:.2f} dB, "
+          f"previous {psnr['previous']:.2f} dB; decoded video identical to previous: {same_video}")
+    print(f"  target <= 1 ms/frame wall: {'met' if med['now'][0] <= 1.0 else 'not met'} (wall {med['now'][0]:.2f} ms)")
+    rows = [
+        {"name": "mp4 preview, wall per frame", "value": round(med["now"][0], 2), "unit": "ms", "target": "<= 1",
+         "met": med["now"][0] <= 1.0, "note": f"CPU {med['now'][1]:.2f} ms incl. ffmpeg"},
         {"name": "mp4 preview, drawing CPU per frame (our process)", "value": round(draw_ms, 2), "unit": "ms",
          "target": "<= 1", "met": draw_ms <= 1.0, "note": "ffmpeg encodes in its own process"},
-        {"name": "mp4 preview / former matplotlib render", "value": round(med["pillow"][0] / med["matplotlib"][0], 3),
-         "unit": "x", "target": "", "met": None, "note": f"CPU ratio {med['pillow'][1] / med['matplotlib'][1]:.3f}"},
-    ])
+        {"name": "mp4 preview / previous (session 5) render", "value": round(ratio_w, 3), "unit": "x",
+         "target": "", "met": None, "note": f"CPU ratio {ratio_c:.3f}; same video: {same_video}"},
+    ]
+    if "matplotlib" in med:
+        rows.append({"name": "mp4 preview / former matplotlib render",
+                     "value": round(med["now"][0] / med["matplotlib"][0], 3), "unit": "x", "target": "", "met": None,
+                     "note": f"CPU ratio {med['now'][1] / med['matplotlib'][1]:.3f}"})
+    summary(rows)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ import pytest
 import soundfile as sf
 
 from text2behaviour.core.errors import InputError
+from text2behaviour.pipeline import render as render_module
 from text2behaviour.pipeline.render import (
     BONE_RGB,
     JOINT_RGB,
@@ -142,17 +143,116 @@ def _straightforward_frame(c, xy, seconds):
     return img.tobytes() + sub.point(c._lut_cb).tobytes() + sub.point(c._lut_cr).tobytes()
 
 
+@pytest.mark.parametrize("core", [True, False], ids=["pillow-core", "imagedraw"])
 @pytest.mark.parametrize("size, title, wide, on_background", [
     ((480, 480), "clip", False, False), ((480, 480), "clip", True, True), ((480, 480), None, False, False),
     ((640, 480), "a title", True, True), ((320, 480), "t", False, True), ((96, 96), "title", True, True),
     ((96, 96), "title", False, False)])
-def test_frame_buffer_equals_the_straightforward_drawing(size, title, wide, on_background):
+def test_frame_buffer_equals_the_straightforward_drawing(size, title, wide, on_background, core):
     pos = _motion(20)
     pos[:, 3, 2] = 0.3 * np.sin(np.arange(20))  # some depth, so the view rotation matters too
     if wide:  # a wide motion leaves room above the figure: the title is drawn on the background once
         pos[..., 0] *= 3.0
     xy = project(pos)
     c = StickFigureCanvas(xy, PARENTS, size, title=title)
+    assert c._shapes is not None  # the installed Pillow passes the check: both ways are tested
+    if not core:
+        c._shapes = None
     for f in (0, 3, 7, 12, 19):
         assert bytes(c.frame(xy[f], f / FPS)) == _straightforward_frame(c, xy[f], f / FPS), f
     assert c._title_drawn == on_background  # both ways of drawing the title are covered
+
+
+def _yuv_frames(path, w, h):
+    raw = subprocess.run(["ffmpeg", "-v", "error", "-i", f"file:{path}", "-f", "rawvideo", "-pix_fmt", "yuv420p",
+                          "pipe:1"], check=True, capture_output=True).stdout
+    n = w * h * 3 // 2
+    assert len(raw) % n == 0
+    return np.frombuffer(raw, np.uint8).reshape(-1, n)
+
+
+def _top_level_boxes(path):
+    data, boxes, i = path.read_bytes(), [], 0
+    while i + 8 <= len(data):
+        size = int.from_bytes(data[i : i + 4], "big")
+        boxes.append(data[i + 4 : i + 8].decode("latin-1"))
+        if size == 1:
+            size = int.from_bytes(data[i + 8 : i + 16], "big")
+        assert size >= 8, (boxes, size)
+        i += size
+    return boxes
+
+
+def test_mp4_layout_frame_count_durations_and_picture(tmp_path):
+    """What every player needs: one H.264 constrained-baseline yuv420p stream with every frame,
+    one AAC-LC stream as long as the video, the index (moov) before the media, and frames that
+    decode to the drawn ones."""
+    frames, sr = 30, 16000
+    pos = _motion(frames)
+    tone = 0.2 * np.sin(2 * np.pi * 330 * np.arange(int(3.5 * sr)) / sr)  # longer than the motion: cut
+    sf.write(tmp_path / "a.wav", tone, sr)
+    out = render_stick_figure(pos, PARENTS, FPS, tmp_path / "v.mp4", tmp_path / "a.wav", title="t")
+    probe = json.loads(subprocess.run(["ffprobe", "-v", "error", "-count_frames", "-show_streams", "-show_format",
+                                       "-of", "json", f"file:{out}"], check=True, capture_output=True,
+                                      text=True).stdout)
+    streams = probe["streams"]
+    assert [s["codec_type"] for s in streams] == ["video", "audio"]
+    v, a = streams
+    assert (v["codec_name"], v["profile"], v["pix_fmt"]) == ("h264", "Constrained Baseline", "yuv420p")
+    assert int(v["nb_read_frames"]) == frames and v["r_frame_rate"] == "10/1"
+    assert (a["codec_name"], a["profile"], int(a["sample_rate"]), a["channels"]) == ("aac", "LC", sr, 1)
+    assert float(v["duration"]) == pytest.approx(frames / FPS, abs=1e-6)
+    assert float(a["duration"]) == pytest.approx(frames / FPS, abs=1e-6)  # the audio, cut to the motion
+    assert "mp4" in probe["format"]["format_name"].split(",")
+    boxes = _top_level_boxes(out)
+    assert boxes[0] == "ftyp" and boxes.index("moov") < boxes.index("mdat"), boxes  # faststart
+    # the audio decodes to the tone, aligned (AAC at 64 kb/s on a pure tone)
+    pcm = subprocess.run(["ffmpeg", "-v", "error", "-i", f"file:{out}", "-map", "0:a", "-f", "f32le", "pipe:1"],
+                         check=True, capture_output=True).stdout
+    dec = np.frombuffer(pcm, np.float32)
+    n = int(frames / FPS * sr)
+    assert 0 <= len(dec) - n < 1024, len(dec)  # whole AAC frames of 1024 samples (the edit list cuts the rest)
+    dec, ref = dec[:n], tone[:n]
+    snr = 10 * np.log10(np.sum(ref**2) / np.sum((dec - ref) ** 2))
+    assert snr > 40, snr  # 67 dB measured; one sample of misalignment gives 18 dB
+    # the picture: each decoded frame against the frame the canvas drew (Y, Cb and Cr bytes)
+    c = StickFigureCanvas(project(pos), PARENTS, (480, 480), title="t")
+    drawn = np.stack([np.frombuffer(bytes(c.frame(project(pos)[f], f / FPS)), np.uint8) for f in range(frames)])
+    got = _yuv_frames(out, 480, 480)
+    assert got.shape == drawn.shape
+    mse = np.mean((got.astype(float) - drawn) ** 2, axis=1)
+    assert (10 * np.log10(255**2 / np.maximum(mse, 1e-12)) > 50).all(), mse  # 61 dB measured
+
+
+def test_picture_does_not_depend_on_the_encoder_threads(tmp_path, monkeypatch):
+    pos = _motion(12)
+    got = []
+    for threads in (1, 0):
+        monkeypatch.setattr(render_module, "_x264_threads", lambda t=threads: t)
+        out = render_stick_figure(pos, PARENTS, FPS, tmp_path / f"t{threads}.mp4")
+        assert [s["codec_type"] for s in _probe(out).values()] == ["video"]
+        got.append(_yuv_frames(out, 480, 480))
+    assert got[0].shape[0] == 12 and np.array_equal(got[0], got[1])
+
+
+@pytest.mark.parametrize("cores, load, threads", [(2, 0.3, 0), (2, 1.2, 0), (2, 1.6, 1), (2, 3.0, 1), (1, 0.0, 1),
+                                                  (16, 4.0, 0)])
+def test_encoder_threads_follow_the_spare_cores(monkeypatch, cores, load, threads):
+    monkeypatch.setattr(render_module.os, "sched_getaffinity", lambda _pid: set(range(cores)), raising=False)
+    monkeypatch.setattr(render_module.os, "getloadavg", lambda: (load, load, load))
+    assert render_module._x264_threads() == threads
+    cmd = render_module.ffmpeg_command("ffmpeg", (480, 480), 20.0, 40, render_module.Path("/o.mp4"), None, threads)
+    assert cmd[cmd.index("-threads") + 1] == str(threads) and cmd[-1] == "file:/o.mp4"
+
+
+def test_a_failure_while_drawing_stops_ffmpeg_and_leaves_no_file(tmp_path, monkeypatch):
+    class Broken(StickFigureCanvas):
+        def frame(self, xy, seconds):
+            if seconds > 0.25:
+                raise InputError("render: broken frame")
+            return super().frame(xy, seconds)
+
+    monkeypatch.setattr(render_module, "StickFigureCanvas", Broken)
+    with pytest.raises(InputError, match="broken frame"):
+        render_stick_figure(_motion(10), PARENTS, FPS, tmp_path / "x.mp4")
+    assert list(tmp_path.iterdir()) == []

@@ -121,6 +121,7 @@ class StickFigureCanvas:
         self._img.readonly = 0
         self._draw = ImageDraw.Draw(self._img)
         self._lut = (np.array(lut_cb, np.uint8), np.array(lut_cr, np.uint8))
+        self._shapes = _core_shapes(self._draw, self._bone_w, self._dot_r)
         bg_y = np.asarray(bg)
         self._bg_y = bg_y
         # chroma of the background; per frame only the figure's bounding box is looked up again
@@ -151,11 +152,19 @@ class StickFigureCanvas:
         d = self._draw
         px = self.pixels(xy).tolist()
         bone, joint = self._luma[BONE_RGB], self._luma[JOINT_RGB]
-        for p, j in self._bones:
-            d.line((*px[p], *px[j]), fill=bone, width=self._bone_w)
         r = self._dot_r
-        for x, y in px:
-            d.ellipse((x - r, y - r, x + r, y + r), fill=joint)
+        if self._shapes is not None:  # Pillow's own drawing calls, without ImageDraw's per-call checks
+            lines, ellipse = self._shapes
+            bone, joint, bw = d.draw.draw_ink(bone), d.draw.draw_ink(joint), self._bone_w
+            for p, j in self._bones:
+                lines((*px[p], *px[j]), bone, bw)
+            for x, y in px:
+                ellipse((x - r, y - r, x + r, y + r), joint, 1)
+        else:
+            for p, j in self._bones:
+                d.line((*px[p], *px[j]), fill=bone, width=self._bone_w)
+            for x, y in px:
+                d.ellipse((x - r, y - r, x + r, y + r), fill=joint)
         # chroma: the palette colour of the pixel a nearest-neighbour halving keeps of each 2x2
         # block (luma row and column 2 i + 1), inside the figure's box; the background's elsewhere
         self._cb[:], self._cr[:] = self._bg_c
@@ -166,8 +175,8 @@ class StickFigureCanvas:
         j0, j1 = max(0, (x0 - 1) // 2), min(self.w // 2, x1 // 2 + 1)
         if i0 < i1 and j0 < j1:
             sub = self._y[2 * i0 + 1 : 2 * i1 : 2, 2 * j0 + 1 : 2 * j1 : 2]
-            self._cb[i0:i1, j0:j1] = self._lut[0][sub]
-            self._cr[i0:i1, j0:j1] = self._lut[1][sub]
+            np.take(self._lut[0], sub, out=self._cb[i0:i1, j0:j1])
+            np.take(self._lut[1], sub, out=self._cr[i0:i1, j0:j1])
         ty, tl = self._text_luma, self._text_y
         if self._title and not self._title_drawn:
             d.text((0.02 * self.w, tl), self._title, fill=ty, font=self._font, anchor="la")
@@ -192,6 +201,27 @@ class StickFigureCanvas:
         crf = np.kron(crp - 128, up) * (255 / 224)
         rgb = np.stack([yf + 1.402 * crf, yf - 0.344136 * cbf - 0.714136 * crf, yf + 1.772 * cbf], -1)
         return np.rint(rgb).clip(0, 255).astype(np.uint8)
+
+
+def _core_shapes(draw, width: int, r: float):
+    """(draw_lines, draw_ellipse) of Pillow's drawing core, the calls ImageDraw.line and
+    ImageDraw.ellipse make, when they draw exactly what those do (checked here on a scratch
+    image, once per canvas); None otherwise, and the frames are drawn through ImageDraw."""
+    from PIL import Image, ImageDraw
+
+    core = getattr(draw, "draw", None)
+    try:
+        a, b = Image.new("L", (32, 32), 255), Image.new("L", (32, 32), 255)
+        da, db = ImageDraw.Draw(a), ImageDraw.Draw(b)
+        da.line((3.3, 4.6, 27.2, 21.9), fill=40, width=width)
+        da.ellipse((15.5 - r, 9.25 - r, 15.5 + r, 9.25 + r), fill=90)
+        db.draw.draw_lines((3.3, 4.6, 27.2, 21.9), db.draw.draw_ink(40), width)
+        db.draw.draw_ellipse((15.5 - r, 9.25 - r, 15.5 + r, 9.25 + r), db.draw.draw_ink(90), 1)
+        if a.tobytes() == b.tobytes() and core is not None:
+            return core.draw_lines, core.draw_ellipse
+    except (AttributeError, TypeError, ValueError):
+        pass
+    return None
 
 
 def render_stick_figure(
@@ -222,26 +252,25 @@ def render_stick_figure(
     if w % 2 or h % 2 or w <= 0 or h <= 0:
         raise InputError(f"render: size must be positive and even (yuv420p), got {w}x{h}")
     xy = project(pos)
-    canvas = StickFigureCanvas(xy, parents, size, title)
 
     with atomic_path(out_path, suffix=".mp4") as tmp:
-        # file: URLs so that a path with a colon is never read as a protocol. The encoders are
-        # set for a preview: x264 ultrafast and 64 kb/s AAC (mono speech) cost a half and a
-        # third of veryfast and 128 kb/s (benchmarks/render_speed.py).
-        cmd = [ffmpeg, "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
-               "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "pipe:0"]
-        if audio_path is not None:
-            cmd += ["-i", _file_url(Path(audio_path).resolve()), "-c:a", "aac", "-b:a", "64k",
-                    "-map", "0:v", "-map", "1:a"]
-        cmd += ["-c:v", "libx264", "-preset", "ultrafast", "-movflags", "+faststart",
-                "-t", f"{pos.shape[0] / fps:.4f}", "-f", "mp4", _file_url(Path(tmp).resolve())]
+        cmd = ffmpeg_command(ffmpeg, (w, h), fps, pos.shape[0], Path(tmp).resolve(),
+                             None if audio_path is None else Path(audio_path).resolve(), _x264_threads())
+        # ffmpeg starts first: its start-up (loading its libraries, ~0.1 s of CPU) runs on the
+        # other core while the canvas is built; a 1 MiB pipe lets drawing run frames ahead.
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
         try:
+            _grow_pipe(proc.stdin)
+            canvas = StickFigureCanvas(xy, parents, size, title)
             for f in range(pos.shape[0]):
                 proc.stdin.write(canvas.frame(xy[f], f / fps))
             proc.stdin.close()
         except BrokenPipeError:
             pass
+        except BaseException:
+            proc.kill()
+            proc.wait()
+            raise
         err = proc.stderr.read().decode(errors="replace")
         rc = proc.wait()
         if rc != 0:
@@ -250,6 +279,57 @@ def render_stick_figure(
             msg = err.strip().splitlines()[-1] if err.strip() else f"exit code {rc}"
             raise DependencyError(f"ffmpeg failed writing {out_path}: {msg}")
     return Path(out_path)
+
+
+def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, out: Path,
+                   audio: Path | None, threads: int = 0) -> list[str]:
+    """The ffmpeg command that encodes raw yuv420p frames from stdin (and the audio file) to mp4.
+
+    Set for a preview (benchmarks/render_speed.py measures each part): x264 `ultrafast`
+    (constrained baseline, what every player decodes) on `threads` threads (0: x264's choice,
+    frame threads over every core), AAC-LC at 64 kb/s with the encoder's `fast` coder (less than
+    half the CPU of its default two-loop search on speech, at the same bitrate), `faststart` (the
+    index first, for browsers). The decoded picture does not depend on the thread count. file:
+    URLs so that a path with a colon is never read as a protocol or option."""
+    w, h = size
+    cmd = [ffmpeg, "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
+           "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "pipe:0"]
+    if audio is not None:
+        cmd += ["-i", _file_url(audio), "-c:a", "aac", "-aac_coder", "fast", "-b:a", "64k",
+                "-map", "0:v", "-map", "1:a"]
+    return cmd + ["-c:v", "libx264", "-preset", "ultrafast", "-threads", str(int(threads)), "-movflags", "+faststart",
+                  "-t", f"{frames / fps:.4f}", "-f", "mp4", _file_url(out)]
+
+
+def _x264_threads() -> int:
+    """0 (x264's frame threads on every core) when a core is to spare for them, else 1.
+
+    The encoder runs beside the drawing. On an idle 2-core machine its frame threads take the
+    other core and shorten the clip's wall time; when the cores are already taken (other work
+    or other renders: the 1-minute load average is within half a process of the core count,
+    this process included), they only add hand-offs: one thread then costs less CPU and less
+    wall time (benchmarks/render_speed.py, interleaved)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return 0
+    return 0 if cores >= 2 and load < cores - 0.5 else 1
+
+
+def _grow_pipe(stream) -> None:
+    """Make a pipe hold about three 480x480 frames (Linux: 1 MiB, the unprivileged maximum),
+    so that a frame is one write and drawing is not held up by each read of ffmpeg's; where
+    that is not possible the pipe keeps its size."""
+    try:
+        import fcntl
+
+        fcntl.fcntl(stream.fileno(), fcntl.F_SETPIPE_SZ, 1 << 20)
+    except (ImportError, AttributeError, OSError, ValueError):
+        pass
 
 
 def _file_url(path: str | os.PathLike) -> str:
