@@ -47,11 +47,14 @@ def _child_cpu() -> float:
 
 def previous_render(pos, parents, fps, out, audio, size=(480, 480), title=""):
     """pipeline/render.py's render_stick_figure as of session 5: the canvas first, then ffmpeg
-    (x264 ultrafast, AAC 64 kb/s with the default coder), frames written to a default pipe."""
+    (x264 ultrafast on its default threads, AAC 64 kb/s with the default coder), frames drawn
+    through ImageDraw and written to a default pipe. (The chroma lookup is today's np.take, which
+    gives the same bytes; the session-5 fancy indexing cost about 30 us more per frame.)"""
     from text2behaviour.pipeline.render import StickFigureCanvas, project
 
     xy = project(pos)
     canvas = StickFigureCanvas(xy, parents, size, title)
+    canvas._shapes = None  # bones and dots through ImageDraw, as then
     w, h = size
     cmd = ["ffmpeg", "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
            "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "pipe:0", "-i", f"file:{audio}", "-c:a", "aac", "-b:a", "64k",
@@ -201,12 +204,19 @@ def main() -> None:
         sizes = {k: os.path.getsize(tmp / f"{k}.mp4") // 1024 for k in res}
         xy = project(pos)
         canvas = StickFigureCanvas(xy, parents, (480, 480), "utt")
-        t0 = time.process_time()
+        old_canvas = StickFigureCanvas(xy, parents, (480, 480), "utt")
+        old_canvas._shapes = None
+        draws = {"now": [], "previous": []}
+        for _ in range(a.reps):  # drawing alone, interleaved: today's and through ImageDraw
+            for k, c in (("now", canvas), ("previous", old_canvas)):
+                t0 = time.process_time()
+                for f in range(n):
+                    c.frame(xy[f], f / fps)
+                draws[k].append((time.process_time() - t0) / n * 1e3)
+        draw_ms, old_draw_ms = statistics.median(draws["now"]), statistics.median(draws["previous"])
         with open(tmp / "frames.yuv", "wb") as fh:
             for f in range(n):
-                fr = canvas.frame(xy[f], f / fps)
-                fh.write(fr)
-        draw_ms = (time.process_time() - t0) / n * 1e3
+                fh.write(canvas.frame(xy[f], f / fps))
         parts = breakdown(tmp / "frames.yuv", audio, fps, n, tmp, a.reps)
         drawn = np.fromfile(tmp / "frames.yuv", np.uint8)
         dec = {k: _decoded(tmp / f"{k}.mp4") for k in ("now", "previous")}
@@ -226,7 +236,8 @@ def main() -> None:
     if "matplotlib" in med:
         print(f"  ratio now/matplotlib: wall {med['now'][0] / med['matplotlib'][0]:.3f}, "
               f"CPU {med['now'][1] / med['matplotlib'][1]:.3f}")
-    print(f"  drawing alone (our process, no ffmpeg): {draw_ms:.2f} ms CPU/frame")
+    print(f"  drawing alone (our process, no ffmpeg): {draw_ms:.2f} ms CPU/frame, through ImageDraw "
+          f"(previous) {old_draw_ms:.2f}")
     print("  ffmpeg alone on the same frames from a file, CPU ms/frame (best of reps):")
     for k, v in parts.items():
         print(f"    {k:36s} {v:6.3f}")

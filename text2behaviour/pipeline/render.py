@@ -292,8 +292,11 @@ def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, 
     index first, for browsers). The decoded picture does not depend on the thread count. file:
     URLs so that a path with a colon is never read as a protocol or option."""
     w, h = size
+    # With two inputs ffmpeg reads each in its own thread, through a queue of frames: a long one
+    # (about 32 MiB) lets the drawing run ahead instead of waking ffmpeg for every frame.
+    queue = min(128, max(8, (32 << 20) // (w * h * 3 // 2)))
     cmd = [ffmpeg, "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
-           "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "pipe:0"]
+           "-s", f"{w}x{h}", "-r", f"{fps}", "-thread_queue_size", str(queue), "-i", "pipe:0"]
     if audio is not None:
         cmd += ["-i", _file_url(audio), "-c:a", "aac", "-aac_coder", "fast", "-b:a", "64k",
                 "-map", "0:v", "-map", "1:a"]
