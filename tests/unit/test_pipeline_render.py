@@ -2,12 +2,14 @@
 
 import json
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
 import soundfile as sf
 
 from text2behaviour.core.errors import InputError
+from text2behaviour.pipeline import ffmpeg_video
 from text2behaviour.pipeline import render as render_module
 from text2behaviour.pipeline.render import (
     BONE_RGB,
@@ -228,21 +230,45 @@ def test_picture_does_not_depend_on_the_encoder_threads(tmp_path, monkeypatch):
     pos = _motion(12)
     got = []
     for threads in (1, 0):
-        monkeypatch.setattr(render_module, "_x264_threads", lambda t=threads: t)
+        monkeypatch.setattr(render_module, "x264_threads", lambda t=threads: t)
         out = render_stick_figure(pos, PARENTS, FPS, tmp_path / f"t{threads}.mp4")
         assert [s["codec_type"] for s in _probe(out).values()] == ["video"]
         got.append(_yuv_frames(out, 480, 480))
     assert got[0].shape[0] == 12 and np.array_equal(got[0], got[1])
 
 
-@pytest.mark.parametrize("cores, load, threads", [(2, 0.3, 0), (2, 1.2, 0), (2, 1.6, 1), (2, 3.0, 1), (1, 0.0, 1),
-                                                  (16, 4.0, 0)])
-def test_encoder_threads_follow_the_spare_cores(monkeypatch, cores, load, threads):
-    monkeypatch.setattr(render_module.os, "sched_getaffinity", lambda _pid: set(range(cores)), raising=False)
-    monkeypatch.setattr(render_module.os, "getloadavg", lambda: (load, load, load))
-    assert render_module._x264_threads() == threads
-    cmd = render_module.ffmpeg_command("ffmpeg", (480, 480), 20.0, 40, render_module.Path("/o.mp4"), None, threads)
+@pytest.mark.parametrize("cores, others, threads", [(2, 0, 0), (2, 1, 1), (2, 3, 1), (1, 0, 1), (16, 4, 0),
+                                                    (16, 15, 1)])
+def test_encoder_threads_follow_the_spare_cores(monkeypatch, cores, others, threads):
+    monkeypatch.setattr(ffmpeg_video.os, "sched_getaffinity", lambda _pid: set(range(cores)), raising=False)
+    monkeypatch.setattr(ffmpeg_video, "others_running", lambda: float(others))
+    assert ffmpeg_video.x264_threads() == threads
+    cmd = ffmpeg_video.ffmpeg_command("ffmpeg", (480, 480), 20.0, 40, Path("/o.mp4"), None, threads)
     assert cmd[cmd.index("-threads") + 1] == str(threads) and cmd[-1] == "file:/o.mp4"
+
+
+def test_others_running_reads_the_fewest_of_its_looks(monkeypatch):
+    seen = iter(["2.51 2.73 2.28 4/133 7238\n", "2.51 2.73 2.28 2/133 7238\n", "2.51 2.73 2.28 3/133 7239\n"])
+
+    class Loadavg:
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *a):
+            return False
+
+        def read(self):
+            return next(seen)
+
+    monkeypatch.setattr("builtins.open", lambda path, *a, **k: Loadavg() if path == "/proc/loadavg" else None)
+    assert ffmpeg_video.others_running(gap_s=0) == 1.0  # 2 running, this process one of them
+
+    def missing(*a, **k):
+        raise FileNotFoundError("/proc/loadavg")
+
+    monkeypatch.setattr("builtins.open", missing)
+    monkeypatch.setattr(ffmpeg_video.os, "getloadavg", lambda: (2.5, 2.0, 1.0))
+    assert ffmpeg_video.others_running(gap_s=0) == 1.5
 
 
 def test_a_failure_while_drawing_stops_ffmpeg_and_leaves_no_file(tmp_path, monkeypatch):

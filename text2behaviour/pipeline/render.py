@@ -20,6 +20,7 @@ import numpy as np
 
 from text2behaviour.core.errors import DependencyError, InputError, OutputError
 from text2behaviour.core.io import atomic_path
+from text2behaviour.pipeline.ffmpeg_video import ffmpeg_command, grow_pipe, x264_threads
 
 __all__ = ["render_stick_figure", "project", "StickFigureCanvas"]
 
@@ -255,12 +256,12 @@ def render_stick_figure(
 
     with atomic_path(out_path, suffix=".mp4") as tmp:
         cmd = ffmpeg_command(ffmpeg, (w, h), fps, pos.shape[0], Path(tmp).resolve(),
-                             None if audio_path is None else Path(audio_path).resolve(), _x264_threads())
+                             None if audio_path is None else Path(audio_path).resolve(), x264_threads())
         # ffmpeg starts first: its start-up (loading its libraries, ~0.1 s of CPU) runs on the
         # other core while the canvas is built; a 1 MiB pipe lets drawing run frames ahead.
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
         try:
-            _grow_pipe(proc.stdin)
+            grow_pipe(proc.stdin)
             canvas = StickFigureCanvas(xy, parents, size, title)
             for f in range(pos.shape[0]):
                 proc.stdin.write(canvas.frame(xy[f], f / fps))
@@ -279,62 +280,3 @@ def render_stick_figure(
             msg = err.strip().splitlines()[-1] if err.strip() else f"exit code {rc}"
             raise DependencyError(f"ffmpeg failed writing {out_path}: {msg}")
     return Path(out_path)
-
-
-def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, out: Path,
-                   audio: Path | None, threads: int = 0) -> list[str]:
-    """The ffmpeg command that encodes raw yuv420p frames from stdin (and the audio file) to mp4.
-
-    Set for a preview (benchmarks/render_speed.py measures each part): x264 `ultrafast`
-    (constrained baseline, what every player decodes) on `threads` threads (0: x264's choice,
-    frame threads over every core), AAC-LC at 64 kb/s with the encoder's `fast` coder (less than
-    half the CPU of its default two-loop search on speech, at the same bitrate), `faststart` (the
-    index first, for browsers). The decoded picture does not depend on the thread count. file:
-    URLs so that a path with a colon is never read as a protocol or option."""
-    w, h = size
-    # With two inputs ffmpeg reads each in its own thread, through a queue of frames: a long one
-    # (about 32 MiB) lets the drawing run ahead instead of waking ffmpeg for every frame.
-    queue = min(128, max(8, (32 << 20) // (w * h * 3 // 2)))
-    cmd = [ffmpeg, "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
-           "-s", f"{w}x{h}", "-r", f"{fps}", "-thread_queue_size", str(queue), "-i", "pipe:0"]
-    if audio is not None:
-        cmd += ["-i", _file_url(audio), "-c:a", "aac", "-aac_coder", "fast", "-b:a", "64k",
-                "-map", "0:v", "-map", "1:a"]
-    return cmd + ["-c:v", "libx264", "-preset", "ultrafast", "-threads", str(int(threads)), "-movflags", "+faststart",
-                  "-t", f"{frames / fps:.4f}", "-f", "mp4", _file_url(out)]
-
-
-def _x264_threads() -> int:
-    """0 (x264's frame threads on every core) when a core is to spare for them, else 1.
-
-    The encoder runs beside the drawing. On an idle 2-core machine its frame threads take the
-    other core and shorten the clip's wall time; when the cores are already taken (other work
-    or other renders: the 1-minute load average is within half a process of the core count,
-    this process included), they only add hand-offs: one thread then costs less CPU and less
-    wall time (benchmarks/render_speed.py, interleaved)."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        cores = os.cpu_count() or 1
-    try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):
-        return 0
-    return 0 if cores >= 2 and load < cores - 0.5 else 1
-
-
-def _grow_pipe(stream) -> None:
-    """Make a pipe hold about three 480x480 frames (Linux: 1 MiB, the unprivileged maximum),
-    so that a frame is one write and drawing is not held up by each read of ffmpeg's; where
-    that is not possible the pipe keeps its size."""
-    try:
-        import fcntl
-
-        fcntl.fcntl(stream.fileno(), fcntl.F_SETPIPE_SZ, 1 << 20)
-    except (ImportError, AttributeError, OSError, ValueError):
-        pass
-
-
-def _file_url(path: str | os.PathLike) -> str:
-    """A path as ffmpeg's file: URL, so no part of the name is read as a protocol or option."""
-    return "file:" + os.fspath(path)

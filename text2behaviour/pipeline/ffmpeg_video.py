@@ -1,0 +1,88 @@
+"""The ffmpeg side of the mp4 preview (pipeline/render.py draws the frames): the command that
+encodes piped yuv420p frames and an audio file to H.264 + AAC in mp4, how many threads x264
+gets, and the pipe's size."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+__all__ = ["ffmpeg_command", "grow_pipe", "x264_threads", "others_running"]
+
+
+def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, out: Path,
+                   audio: Path | None, threads: int = 0) -> list[str]:
+    """The ffmpeg command that encodes raw yuv420p frames from stdin (and the audio file) to mp4.
+
+    Set for a preview (benchmarks/render_speed.py measures each part): x264 `ultrafast`
+    (constrained baseline, what every player decodes) on `threads` threads (0: x264's choice,
+    frame threads over every core), AAC-LC at 64 kb/s with the encoder's `fast` coder (less than
+    half the CPU of its default two-loop search on speech, at the same bitrate), `faststart` (the
+    index first, for browsers). The decoded picture does not depend on the thread count. file:
+    URLs so that a path with a colon is never read as a protocol or option."""
+    w, h = size
+    # With two inputs ffmpeg reads each in its own thread, through a queue of frames: a long one
+    # (about 32 MiB) lets the drawing run ahead instead of waking ffmpeg for every frame.
+    queue = min(128, max(8, (32 << 20) // (w * h * 3 // 2)))
+    cmd = [ffmpeg, "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
+           "-s", f"{w}x{h}", "-r", f"{fps}", "-thread_queue_size", str(queue), "-i", "pipe:0"]
+    if audio is not None:
+        cmd += ["-i", _file_url(audio), "-c:a", "aac", "-aac_coder", "fast", "-b:a", "64k",
+                "-map", "0:v", "-map", "1:a"]
+    return cmd + ["-c:v", "libx264", "-preset", "ultrafast", "-threads", str(int(threads)), "-movflags", "+faststart",
+                  "-t", f"{frames / fps:.4f}", "-f", "mp4", _file_url(out)]
+
+
+def x264_threads() -> int:
+    """0 (x264's frame threads on every core) when a core is to spare for them, else 1.
+
+    The encoder runs beside the drawing. On an idle 2-core machine its frame threads take the
+    other core and shorten the clip's wall time; when the cores are already taken by other
+    work (other renders included) they only add hand-offs, and one thread costs less CPU and
+    less wall time (benchmarks/render_speed.py, interleaved). Busy = the processes running
+    besides this one (`others_running`) fill all cores but this one's."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    return 0 if cores >= 2 and others_running() <= cores - 1.5 else 1
+
+
+def others_running(looks: int = 3, gap_s: float = 0.002) -> float:
+    """How many processes run besides this one now: the fewest of `looks` readings of the
+    running count in /proc/loadavg (which counts the reader), `gap_s` apart, so that a passing
+    process is not taken for load; where that file is missing, the 1-minute load average less
+    one (this process)."""
+    counts = []
+    for k in range(looks):
+        try:
+            with open("/proc/loadavg") as f:
+                counts.append(int(f.read().split()[3].split("/")[0]) - 1)
+        except (OSError, IndexError, ValueError):
+            break
+        if k + 1 < looks:
+            time.sleep(gap_s)
+    if counts:
+        return float(min(counts))
+    try:
+        return max(0.0, os.getloadavg()[0] - 1)
+    except (AttributeError, OSError):
+        return 0.0
+
+
+def grow_pipe(stream) -> None:
+    """Make a pipe hold about three 480x480 frames (Linux: 1 MiB, the unprivileged maximum),
+    so that a frame is one write and drawing is not held up by each read of ffmpeg's; where
+    that is not possible the pipe keeps its size."""
+    try:
+        import fcntl
+
+        fcntl.fcntl(stream.fileno(), fcntl.F_SETPIPE_SZ, 1 << 20)
+    except (ImportError, AttributeError, OSError, ValueError):
+        pass
+
+
+def _file_url(path: str | os.PathLike) -> str:
+    """A path as ffmpeg's file: URL, so no part of the name is read as a protocol or option."""
+    return "file:" + os.fspath(path)
