@@ -122,6 +122,8 @@ class StickFigureCanvas:
         self._img.readonly = 0
         self._draw = ImageDraw.Draw(self._img)
         self._lut = (np.array(lut_cb, np.uint8), np.array(lut_cr, np.uint8))
+        # Cb and Cr of each luma as the two bytes of one little-endian uint16
+        self._lut_cbcr = (self._lut[0].astype("<u2") | (self._lut[1].astype("<u2") << 8)).astype("<u2")
         self._shapes = _core_shapes(self._draw, self._bone_w, self._dot_r)
         bg_y = np.asarray(bg)
         self._bg_y = bg_y
@@ -176,8 +178,9 @@ class StickFigureCanvas:
         j0, j1 = max(0, (x0 - 1) // 2), min(self.w // 2, x1 // 2 + 1)
         if i0 < i1 and j0 < j1:
             sub = self._y[2 * i0 + 1 : 2 * i1 : 2, 2 * j0 + 1 : 2 * j1 : 2]
-            np.take(self._lut[0], sub, out=self._cb[i0:i1, j0:j1])
-            np.take(self._lut[1], sub, out=self._cr[i0:i1, j0:j1])
+            both = np.take(self._lut_cbcr, sub).view(np.uint8)  # one lookup for Cb and Cr
+            self._cb[i0:i1, j0:j1] = both[:, 0::2]
+            self._cr[i0:i1, j0:j1] = both[:, 1::2]
         ty, tl = self._text_luma, self._text_y
         if self._title and not self._title_drawn:
             d.text((0.02 * self.w, tl), self._title, fill=ty, font=self._font, anchor="la")
