@@ -193,14 +193,16 @@ def main() -> None:
     if not a.no_matplotlib:
         renderers["matplotlib"] = matplotlib_render
     res = {k: [] for k in renderers}
+    ffmpeg_cpu = {k: [] for k in renderers}
     tmp = Path(tempfile.mkdtemp())
     try:
         audio = write_wav(tmp / "a.wav", wav, sr)
         for _ in range(a.reps):
             for name, fn in renderers.items():
-                c0, t0 = _cpu(), time.perf_counter()
+                c0, k0, t0 = _cpu(), _child_cpu(), time.perf_counter()
                 fn(pos, parents, fps, tmp / f"{name}.mp4", audio, title="utt")
                 res[name].append(((time.perf_counter() - t0) / n * 1e3, (_cpu() - c0) / n * 1e3))
+                ffmpeg_cpu[name].append((_child_cpu() - k0) / n * 1e3)
         sizes = {k: os.path.getsize(tmp / f"{k}.mp4") // 1024 for k in res}
         xy = project(pos)
         canvas = StickFigureCanvas(xy, parents, (480, 480), "utt")
@@ -230,7 +232,9 @@ def main() -> None:
     med = {k: (statistics.median(x for x, _ in v), statistics.median(c for _, c in v)) for k, v in res.items()}
     for k, (wall, cpu) in med.items():
         runs = ", ".join(f"{x:.2f}" for x, _ in res[k])
-        print(f"  {k:10s} wall {wall:6.2f} ms/frame  CPU {cpu:6.2f} ms/frame  mp4 {sizes[k]} KB  (wall runs {runs})")
+        ff = statistics.median(ffmpeg_cpu[k])
+        print(f"  {k:10s} wall {wall:6.2f} ms/frame  CPU {cpu:6.2f} ms/frame (ffmpeg {ff:.2f}, ours {cpu - ff:.2f})  "
+              f"mp4 {sizes[k]} KB  (wall runs {runs})")
     ratio_w, ratio_c = med["now"][0] / med["previous"][0], med["now"][1] / med["previous"][1]
     print(f"  ratio now/previous: wall {ratio_w:.3f}, CPU {ratio_c:.3f}")
     if "matplotlib" in med:
