@@ -48,8 +48,9 @@ def _child_cpu() -> float:
 def previous_render(pos, parents, fps, out, audio, size=(480, 480), title=""):
     """pipeline/render.py's render_stick_figure as of session 5: the canvas first, then ffmpeg
     (x264 ultrafast on its default threads, AAC 64 kb/s with the default coder), frames drawn
-    through ImageDraw and written to a default pipe. (The chroma lookup is today's np.take, which
-    gives the same bytes; the session-5 fancy indexing cost about 30 us more per frame.)"""
+    through ImageDraw and written to a default pipe. (The chroma lookup is today's, one uint16
+    table for Cb and Cr, which gives the same bytes; session 5's two fancy-indexed lookups cost
+    about 30-50 us more per frame.)"""
     from text2behaviour.pipeline.render import StickFigureCanvas, project
 
     xy = project(pos)
