@@ -282,3 +282,18 @@ def test_a_failure_while_drawing_stops_ffmpeg_and_leaves_no_file(tmp_path, monke
     with pytest.raises(InputError, match="broken frame"):
         render_stick_figure(_motion(10), PARENTS, FPS, tmp_path / "x.mp4")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_core_drawing_calls_are_used_only_when_they_draw_what_imagedraw_draws(monkeypatch):
+    from PIL import ImageDraw
+
+    c = StickFigureCanvas(project(_motion(5)), PARENTS, (96, 96))
+    assert render_module._core_shapes(c._draw, c._bone_w, c._dot_r) is not None
+    assert render_module._core_shapes(object(), c._bone_w, c._dot_r) is None  # no drawing core
+    real_line = ImageDraw.ImageDraw.line
+
+    def thicker(self, xy, fill=None, width=1, joint=None):  # ImageDraw no longer what the core draws
+        return real_line(self, xy, fill, width + 1, joint)
+
+    monkeypatch.setattr(ImageDraw.ImageDraw, "line", thicker)
+    assert render_module._core_shapes(c._draw, c._bone_w, c._dot_r) is None

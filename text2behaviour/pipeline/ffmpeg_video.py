@@ -17,9 +17,9 @@ def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, 
 
     Set for a preview (benchmarks/render_speed.py measures each part): x264 `ultrafast`
     (constrained baseline, what every player decodes) on `threads` threads (0: x264's choice,
-    frame threads over every core), AAC-LC at 64 kb/s with the encoder's `fast` coder (less than
-    half the CPU of its default two-loop search on speech, at the same bitrate), `faststart` (the
-    index first, for browsers). The decoded picture does not depend on the thread count. file:
+    frame threads over every core), AAC-LC at 64 kb/s with the encoder's `fast` coder (a third
+    to a half of the CPU of its default two-loop search on speech, at the same bitrate),
+    `faststart` (the index first, for browsers). The decoded picture does not depend on the thread count. file:
     URLs so that a path with a colon is never read as a protocol or option."""
     w, h = size
     # With two inputs ffmpeg reads each in its own thread, through a queue of frames: a long one

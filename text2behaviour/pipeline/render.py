@@ -125,6 +125,9 @@ class StickFigureCanvas:
         # Cb and Cr of each luma as the two bytes of one little-endian uint16
         self._lut_cbcr = (self._lut[0].astype("<u2") | (self._lut[1].astype("<u2") << 8)).astype("<u2")
         self._shapes = _core_shapes(self._draw, self._bone_w, self._dot_r)
+        if self._shapes is not None:  # the core's ink values of the two luma levels
+            ink = self._draw.draw.draw_ink
+            self._inks = (ink(self._luma[BONE_RGB]), ink(self._luma[JOINT_RGB]))
         bg_y = np.asarray(bg)
         self._bg_y = bg_y
         # chroma of the background; per frame only the figure's bounding box is looked up again
@@ -158,7 +161,7 @@ class StickFigureCanvas:
         r = self._dot_r
         if self._shapes is not None:  # Pillow's own drawing calls, without ImageDraw's per-call checks
             lines, ellipse = self._shapes
-            bone, joint, bw = d.draw.draw_ink(bone), d.draw.draw_ink(joint), self._bone_w
+            bone, joint, bw = self._inks[0], self._inks[1], self._bone_w
             for p, j in self._bones:
                 lines((*px[p], *px[j]), bone, bw)
             for x, y in px:
