@@ -12,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PKG = ROOT / "text2behaviour"
 COMPONENTS = ("tts", "vocoder", "gesture")
-MODEL_FILES = ("model.py", "layers.py", "flows.py")
+MODEL_FILES = ("model.py", "layers.py", "flows.py", "configs.py")
 STDLIB = set(sys.stdlib_module_names)
 
 

@@ -40,6 +40,7 @@ __all__ = [
     "list_checkpoints",
     "latest_checkpoint",
     "build_model",
+    "weights_error",
     "check_models_dir",
     "SHIPPED_MODELS",
     "model_dirs",
@@ -258,18 +259,21 @@ def build_model(art: Artifact, factory: Callable[[], Any], what: str = "model") 
     extra = sorted(set(have) - set(expected))
     if missing or extra:
         names = ", ".join((missing or extra)[:3])
-        raise ArtifactError(f"{art.path}: the {what} weights do not fit the stored config "
-                            f"({'missing' if missing else 'unexpected'} tensor(s) {names})")
+        raise weights_error(art, what, f"{'missing' if missing else 'unexpected'} tensor(s) {names}")
     for k, shape in expected.items():
         if have[k] != shape:
-            raise ArtifactError(f"{art.path}: the {what} weights do not fit the stored config "
-                                f"(tensor {k} has shape {list(have[k])}, the config needs {list(shape)})")
+            raise weights_error(art, what, f"tensor {k} has shape {list(have[k])}, the config needs {list(shape)}")
     try:
         model = factory()
         model.load_state_dict(art.tensors)
     except Exception as e:
         raise ArtifactError(f"{art.path}: cannot load the {what} weights ({_first_line(e)})") from e
     return model
+
+
+def weights_error(art: Artifact, what: str, detail: str) -> ArtifactError:
+    """The one-line error for weights that do not fit their config (torch and numpy loaders)."""
+    return ArtifactError(f"{art.path}: the {what} weights do not fit the stored config ({detail})")
 
 
 def export_weights(state: dict[str, Any], out: str | os.PathLike, kind: str, build: Callable[[dict], Any],
@@ -295,14 +299,22 @@ def _first_line(e: BaseException) -> str:
     return s.splitlines()[0] if s else type(e).__name__
 
 
-def load_artifact(path: str | os.PathLike, kind: str | None = None, device: str = "cpu") -> Artifact:
-    """Load and validate a release artifact. Raises ArtifactError naming the problem."""
+def load_artifact(path: str | os.PathLike, kind: str | None = None, device: str = "cpu",
+                  numpy: bool = False) -> Artifact:
+    """Load and validate a release artifact. Raises ArtifactError naming the problem. With
+    numpy, the tensors are numpy arrays (safetensors' numpy reader: torch is not imported)."""
     from safetensors import SafetensorError
-    from safetensors.torch import load_file
 
     meta = read_artifact_metadata(path, kind)
     try:
-        tensors = load_file(str(path), device=device)
+        if numpy:
+            from safetensors.numpy import load_file as load_numpy
+
+            tensors = load_numpy(str(path))
+        else:
+            from safetensors.torch import load_file
+
+            tensors = load_file(str(path), device=device)
     except (SafetensorError, OSError, ValueError, MemoryError) as e:
         raise ArtifactError(f"{path}: cannot read tensors ({_first_line(e)})") from e
     return Artifact(path=Path(path), kind=meta["kind"], meta=meta, tensors=tensors)

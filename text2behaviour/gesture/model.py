@@ -11,54 +11,14 @@ x_t (D,) to a latent z_t with a Gaussian or per-dimension Student-t prior. Recur
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import torch
 from torch import nn
 
+from text2behaviour.gesture.configs import MoGlowConfig
 from text2behaviour.gesture.flows import LOG_2PI, FlowStep
 
 __all__ = ["MoGlowConfig", "MoGlow"]
-
-
-@dataclass
-class MoGlowConfig:
-    pose_dim: int = 45  # D: normalised pose channels
-    control_dim: int = 27  # C: control features per frame
-    style_dim: int = 0  # S: style values per frame
-    prev_poses: int = 5  # P
-    control_past: int = 5
-    control_future: int = 20
-    n_steps: int = 8  # K
-    hidden: int = 192
-    rnn: str = "gru"  # "gru" or "lstm"
-    rnn_layers: int = 1
-    cond_embed: int = 256  # 0: feed the raw condition to every coupling
-    # StyleGestures: 0.4 (80 k GPU steps); 0.7 follows speech at CPU budgets (docs/gesture.md)
-    pose_dropout: float = 0.7
-    prior: str = "gaussian"  # "gaussian" or "student_t"
-    student_df: float = 50.0
-    # style inputs also bypass the embedding, straight into every coupling's conditioner (so
-    # 4 style values are not drowned among ~900 pose and speech inputs); off in older artifacts
-    style_skip: bool = False
-
-    def __post_init__(self) -> None:
-        if self.rnn not in ("gru", "lstm"):
-            raise ValueError(f"rnn must be 'gru' or 'lstm', got {self.rnn!r}")
-        if self.prior not in ("gaussian", "student_t"):
-            raise ValueError(f"prior must be 'gaussian' or 'student_t', got {self.prior!r}")
-        if not 0.0 <= self.pose_dropout < 1.0:
-            raise ValueError(f"pose_dropout must be in [0, 1), got {self.pose_dropout}")
-        if self.pose_dim < 2 or self.n_steps < 1 or self.hidden < 1 or self.prev_poses < 0:
-            raise ValueError("pose_dim >= 2, n_steps >= 1, hidden >= 1 and prev_poses >= 0 are required")
-
-    @property
-    def control_window(self) -> int:
-        return self.control_past + 1 + self.control_future
-
-    @property
-    def raw_cond_dim(self) -> int:
-        return self.prev_poses * self.pose_dim + self.control_window * self.control_dim + self.style_dim
 
 
 class MoGlow(nn.Module):

@@ -153,8 +153,6 @@ class Synthesizer:
         """Text -> waveform at the TTS sample rate, plus token and word timings
         (uses options.breaths, fillers, pace, seed). progress(message), when given, hears how
         far the work is (for a terminal)."""
-        import torch
-
         o = options or SynthesisOptions()
         self._need("tts", "vocoder")
         if not isinstance(text, str) or not text.strip():
@@ -164,9 +162,7 @@ class Synthesizer:
                                   progress=lambda d, n: tell(f"speech: {d}/{n} chunks"))
         tell(f"vocoding {out.duration_s:.1f} s of speech ({self.vocoder.name})")
         release_memory()  # the TTS's freed buffers, before the vocoder's (core/memory.py)
-        with torch.no_grad():
-            wav = self.vocoder(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].cpu().numpy()
-        wav = np.asarray(wav, dtype=np.float32)
+        wav = np.asarray(self.vocoder.vocode_numpy(out.mel), dtype=np.float32)  # Griffin-Lim: numpy, no torch
         release_memory()
         return SpeechResult(
             wav=wav,

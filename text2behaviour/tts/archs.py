@@ -4,8 +4,10 @@
     cfg = arch.config_cls(**arch.presets["small"], n_symbols=..., n_mels=...)
     model = arch.model_cls(cfg)
 
-An entry holds the config and model classes, the presets, the batched decoder (tts/decoding.py)
-and the training hooks (TTSTask in tts/train.py delegates to them). To add an architecture:
+An entry holds the config class and presets (tts/configs.py), the name of its torch model class
+in tts/model.py (imported when `model_cls` is first asked for, so that looking up an arch needs
+no torch), the batched decoder (tts/decoding.py), whether tts/runtime.py has a numpy inference
+path for it, and the training hooks (TTSTask in tts/train.py delegates to them). To add an architecture:
 write its config and model (tts/model.py conventions), a decoder returning DecodedChunk, a
 training step, and register a TTSArch here; nothing else tests the arch name.
 """
@@ -17,16 +19,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from text2behaviour.core.errors import ConfigError, InputError
+from text2behaviour.tts.configs import DURATION_PRESETS, PRESETS, DurationTacotronConfig, TacotronConfig
 from text2behaviour.tts.decoding import DecodedChunk, decode_attention, decode_durations
-from text2behaviour.tts.losses import alignment_log_prior, duration_model_loss, tacotron_loss
-from text2behaviour.tts.model import (
-    DURATION_PRESETS,
-    PRESETS,
-    DurationTacotron,
-    DurationTacotronConfig,
-    Tacotron,
-    TacotronConfig,
-)
 
 __all__ = ["TTSArch", "ARCHS", "DEFAULT_ARCH", "get_arch", "arch_of", "DecodedChunk"]
 
@@ -35,29 +29,41 @@ DEFAULT_ARCH = "attention"  # artifacts and configs without an `arch` field
 
 @dataclass(frozen=True)
 class TTSArch:
-    """name; config_cls/model_cls/presets; decode(tts, seqs, pace) -> [DecodedChunk];
+    """name; config_cls/presets; model: the torch class's name in tts/model.py (model_cls);
+    decode(tts, seqs, pace) -> [DecodedChunk];
     paces_itself: the model scales its own durations by pace (else TTS time-scales the mel);
+    numpy: tts/runtime.py runs its inference without torch (the default engine on the CPU);
     training_step(task, batch, step) -> losses; teacher_forward(task, model, batch) -> outputs
     with an "alignment" (B, S, L) for the evaluation plots, labelled `teacher_label`;
     param_groups(task) -> optimiser groups or None (one group); check_data(dataset)."""
 
     name: str
     config_cls: type
-    model_cls: type
+    model: str
     presets: dict[str, dict]
     decode: Callable[..., list[DecodedChunk]]
     paces_itself: bool
+    numpy: bool
     training_step: Callable[[Any, dict, int], dict]
     teacher_forward: Callable[[Any, Any, dict], dict]
     teacher_label: str
     param_groups: Callable[[Any], dict | None] = lambda task: None
     check_data: Callable[[Any], None] = lambda data: None
 
+    @property
+    def model_cls(self) -> type:
+        """The torch model class (imports torch)."""
+        from text2behaviour.tts import model
+
+        return getattr(model, self.model)
+
 
 # ---------------------------------------------------------------------------- attention (Tacotron 2)
 
 
 def _attention_step(task, b: dict, step: int) -> dict:
+    from text2behaviour.tts.losses import tacotron_loss
+
     p = task.cfg.teacher.at(step)
     out = task.modules["tacotron"](b["ids"], b["token_lens"], b["mels"], self_feed=p)
     losses = tacotron_loss(out, b, task.cfg.loss, task.model_cfg.r, step)
@@ -72,6 +78,8 @@ def _attention_forward(task, model, b: dict) -> dict:
 
 
 def _durations_forward(task, model, b: dict) -> dict:
+    from text2behaviour.tts.losses import alignment_log_prior
+
     sigma = task.cfg.loss.align_prior_sigma
     prior = (alignment_log_prior(b["token_pos"], b["mel_lens"], b["mels"].shape[2], sigma)
              if sigma > 0 else None)
@@ -79,6 +87,8 @@ def _durations_forward(task, model, b: dict) -> dict:
 
 
 def _durations_step(task, b: dict, step: int) -> dict:
+    from text2behaviour.tts.losses import duration_model_loss
+
     out = _durations_forward(task, task.modules["tacotron"], b)
     return duration_model_loss(out, b, task.cfg.loss, step)
 
@@ -100,10 +110,10 @@ def _durations_check(data) -> None:
 
 
 ARCHS: dict[str, TTSArch] = {
-    "attention": TTSArch("attention", TacotronConfig, Tacotron, PRESETS, decode_attention, False,
+    "attention": TTSArch("attention", TacotronConfig, "Tacotron", PRESETS, decode_attention, False, False,
                          _attention_step, _attention_forward, "teacher forced"),
-    "durations": TTSArch("durations", DurationTacotronConfig, DurationTacotron, DURATION_PRESETS,
-                         decode_durations, True, _durations_step, _durations_forward, "aligner",
+    "durations": TTSArch("durations", DurationTacotronConfig, "DurationTacotron", DURATION_PRESETS,
+                         decode_durations, True, True, _durations_step, _durations_forward, "aligner",
                          _durations_groups, _durations_check),
 }
 

@@ -46,17 +46,23 @@ def _ids(tts, seqs: list[list[int]]):
 
 def decode_durations(tts, seqs: list[list[int]], pace: float = 1.0) -> list[DecodedChunk]:
     """Duration-driven model: every token lasts its predicted frames (scaled by 1 / pace);
-    the alignment is those durations and the chunk always stops."""
-    ids, lens = _ids(tts, seqs)
-    out = tts.model.infer(ids, lens.to(tts.device), pace)
-    mel = tts.denormalize(out["mel_post"]).cpu().numpy()
+    the alignment is those durations and the chunk always stops. The numpy engine
+    (tts/runtime.py) decodes the sequences one by one, the torch model as one padded batch."""
+    if getattr(tts.model, "numpy", False):
+        parts = [tts.model.infer(s, pace) for s in seqs]
+        mels, durs = [tts.denormalize(m) for m, _ in parts], [d for _, d in parts]
+    else:
+        ids, lens = _ids(tts, seqs)
+        out = tts.model.infer(ids, lens.to(tts.device), pace)
+        mel = tts.denormalize(out["mel_post"]).cpu().numpy()
+        durs = [out["durations"][i, : len(s)].long().cpu().numpy() for i, s in enumerate(seqs)]
+        mels = [mel[i, :, : int(d.sum())] for i, d in enumerate(durs)]
     res = []
-    for i, s in enumerate(seqs):
-        d = out["durations"][i, : len(s)].long().cpu().numpy()
+    for s, m, d in zip(seqs, mels, durs, strict=True):
         t = int(d.sum())
         a = np.zeros((t, len(s)), dtype=np.float32)
         a[np.arange(t), np.repeat(np.arange(len(s)), d)] = 1.0
-        res.append(DecodedChunk(mel=mel[i, :, :t].astype(np.float32), alignment=a, stopped=True,
+        res.append(DecodedChunk(mel=m.astype(np.float32, copy=False), alignment=a, stopped=True,
                                 read=len(s) - 1,
                                 coverage=float((d[:-1] > 0).mean()) if len(s) > 1 else 1.0))
     return res
@@ -65,6 +71,10 @@ def decode_durations(tts, seqs: list[list[int]], pace: float = 1.0) -> list[Deco
 def decode_durations_prefix(tts, seq: list[int], t_max: int, pace: float = 1.0) -> tuple[np.ndarray, int]:
     """Duration-driven model, one sequence: its first t_max mel frames (n_mels, <= t_max), natural
     log, decoded alone (DurationTacotron.infer's t_max), and the sequence's full frame count."""
+    if getattr(tts.model, "numpy", False):
+        mel, d = tts.model.infer(seq, pace, t_max=t_max)
+        total = int(d.sum())
+        return tts.denormalize(mel)[:, : min(t_max, total)].astype(np.float32), total
     ids, lens = _ids(tts, [seq])
     out = tts.model.infer(ids, lens.to(tts.device), pace, t_max=t_max)
     total = int(out["mel_lens"][0])

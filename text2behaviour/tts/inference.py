@@ -16,6 +16,7 @@ punctuation or word boundaries), decoded in length-sorted batches and joined wit
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from collections.abc import Iterator
@@ -33,7 +34,9 @@ from text2behaviour.tts.text.frontend import FrontendConfig, Token, analyze
 from text2behaviour.tts.text.symbols import SymbolTable
 
 __all__ = ["TTS", "TTSOutput", "ChunkAttention", "InferenceConfig", "Chunk", "split_chunks", "token_spans",
-           "MAX_TEXT_CHARS", "max_text_chars"]
+           "MAX_TEXT_CHARS", "max_text_chars", "ENGINES"]
+
+ENGINES = ("auto", "numpy", "torch")  # "auto": numpy where tts/runtime.py has the arch and the device is the CPU
 
 MAX_TEXT_CHARS = 50_000  # default limit on the text of one synthesis (env T2B_MAX_TEXT_CHARS)
 
@@ -170,27 +173,33 @@ def max_text_chars() -> int:
 
 
 class TTS:
-    """A loaded acoustic model plus its symbol table, MelSpec, statistics and front-end settings."""
+    """A loaded acoustic model plus its symbol table, MelSpec, statistics and front-end settings.
+    `model` is a torch module or a numpy runtime (tts/runtime.py, `engine` "numpy")."""
 
     def __init__(self, model, config, symbols: SymbolTable, melspec: MelSpec, stats: dict | None = None,
                  frontend: FrontendConfig | None = None, meta: dict | None = None, device: str = "cpu",
                  inference: InferenceConfig | None = None) -> None:
-        import torch
+        self.engine = "numpy" if getattr(model, "numpy", False) else "torch"
+        if self.engine == "torch":
+            import torch
 
-        self.model = model.to(device).eval()
+            self.model = model.to(device).eval()
+            self.device = torch.device(device)
+        else:
+            self.model, self.device = model, "cpu"
         self.config = config
         self.symbols = symbols
         self.melspec = melspec
         self.stats = stats
         self.frontend = frontend or FrontendConfig()
         self.meta = meta or {}
-        self.device = torch.device(device)
         self.inference = inference or InferenceConfig()
         if stats is not None:
-            self._mean = torch.tensor(stats["mel_mean"], dtype=torch.float32, device=self.device).view(-1, 1)
-            self._std = torch.tensor(stats["mel_std"], dtype=torch.float32, device=self.device).view(-1, 1)
+            self._mean = np.asarray(stats["mel_mean"], dtype=np.float32).reshape(-1, 1)
+            self._std = np.asarray(stats["mel_std"], dtype=np.float32).reshape(-1, 1)
         else:
             self._mean = self._std = None
+        self._stats_t = None  # the statistics as torch tensors, made on first use
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -198,13 +207,25 @@ class TTS:
         return cls(model, config, symbols, melspec or MelSpec(), **kw)
 
     @classmethod
-    def from_artifact(cls, path: str | Path, device: str = "cpu") -> TTS:
-        from text2behaviour.core.artifacts import build_model, load_artifact
+    def from_artifact(cls, path: str | Path, device: str = "cpu", engine: str = "auto") -> TTS:
+        """engine: "numpy" (tts/runtime.py, no torch), "torch" (the torch module), or "auto":
+        numpy when the arch has a numpy runtime and the device is the CPU."""
+        from text2behaviour.core.artifacts import build_model, load_artifact, read_artifact_metadata
         from text2behaviour.core.config import from_dict
         from text2behaviour.core.errors import T2BError
         from text2behaviour.tts.archs import arch_of
 
-        art = load_artifact(path, kind="tts", device=device)
+        if engine not in ENGINES:
+            raise InputError(f"TTS engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        if engine != "torch":
+            try:
+                numpy_ok = arch_of(read_artifact_metadata(path, "tts")["config"]).numpy and str(device) == "cpu"
+            except T2BError:
+                numpy_ok = False  # reported below, with the path
+            if engine == "numpy" and not numpy_ok:
+                raise InputError(f"{path}: the numpy TTS engine runs only the 'durations' arch on the CPU")
+            engine = "numpy" if numpy_ok else "torch"
+        art = load_artifact(path, kind="tts", device=device, numpy=engine == "numpy")
         art.require("symbols", "melspec", types={"symbols": list, "melspec": dict, "stats": dict, "frontend": dict})
         try:
             arch = arch_of(art.config)
@@ -218,13 +239,41 @@ class TTS:
         if len(symbols) != cfg.n_symbols or melspec.n_mels != cfg.n_mels:
             raise ArtifactError(f"{path}: the config ({cfg.n_symbols} symbols, {cfg.n_mels} mels) does not match the "
                                 f"symbol table ({len(symbols)}) or MelSpec ({melspec.n_mels} mels)")
-        model = build_model(art, lambda: arch.model_cls(cfg), "TTS model")
+        if engine == "numpy":
+            from text2behaviour.tts.runtime import DurationRuntime
+
+            model = DurationRuntime.from_artifact(art, cfg)
+        else:
+            model = build_model(art, lambda: arch.model_cls(cfg), "TTS model")
         return cls(model, cfg, symbols, melspec, stats, fe, art.meta, device)
 
     # ------------------------------------------------------------------ helpers
     def denormalize(self, mel):
-        """(B, n_mels, T) model-space mel -> natural-log mel."""
-        return mel if self._mean is None else mel * self._std + self._mean
+        """(B, n_mels, T) or (n_mels, T) model-space mel (numpy or torch) -> natural-log mel."""
+        if self._mean is None:
+            return mel
+        if isinstance(mel, np.ndarray):
+            return mel * self._std + self._mean
+        if self._stats_t is None:
+            import torch
+
+            self._stats_t = tuple(torch.from_numpy(a).to(self.device) for a in (self._std, self._mean))
+        return mel * self._stats_t[0] + self._stats_t[1]
+
+    def _seeded(self, seed: int | None = None):
+        """Context for decoding with the torch engine: no autograd and, given a seed, torch's RNG
+        forked and seeded (the attention model's prenet dropout is on at inference); nothing
+        for the numpy engine."""
+        if self.engine == "numpy":
+            return contextlib.nullcontext()
+        import torch
+
+        stack = contextlib.ExitStack()
+        stack.enter_context(torch.no_grad())
+        if seed is not None:
+            stack.enter_context(torch.random.fork_rng(devices=[]))
+            torch.manual_seed(seed)
+        return stack
 
     @property
     def silence_value(self) -> float:
@@ -249,13 +298,11 @@ class TTS:
         attention model ignores it (synthesize time-scales its output instead).
         progress(done, total), when given, is called after each batch.
         """
-        import torch
-
         cfg = self.inference
         decode_batch = self.arch.decode
         results: list[DecodedChunk | None] = [None] * len(seqs)
         order = sorted(range(len(seqs)), key=lambda i: len(seqs[i]))
-        with torch.no_grad():
+        with self._seeded():
             for b0 in range(0, len(order), cfg.batch_size):
                 idx = order[b0 : b0 + cfg.batch_size]
                 batch = [seqs[i] for i in idx]
@@ -272,13 +319,10 @@ class TTS:
                    seed: int = 0, progress=None) -> TTSOutput:
         """Text -> TTSOutput. pace > 1 speaks faster (a duration model scales its durations by
         1 / pace; the attention model time-scales its mel). progress(done, total) per batch of chunks."""
-        import torch
-
         utt, chunks, pace = self._plan(text, breaths, fillers, pace, seed)
         speech = [c for c in chunks if c.tokens]
         seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)  # prenet dropout is on at inference: make it reproducible
+        with self._seeded(seed):  # prenet dropout is on at inference: make it reproducible
             decoded = _drain(self.decode(seqs, pace, progress))
         return self._join(utt, chunks, decoded, 1.0 if self.arch.paces_itself else pace)
 
@@ -302,14 +346,11 @@ class TTS:
         """One TTSOutput per chunk (sentence, breath group or pause) in order, decoded when
         asked for: its mel ends with the silence after the chunk, its tokens and words are the
         chunk's, timed from the chunk's start. Chunk i seeds the prenet dropout with seed + i."""
-        import torch
-
         utt, chunks, pace = self._plan(text, breaths, fillers, pace, seed)
         for i, c in enumerate(chunks):
             decoded = []
             if c.tokens:
-                with torch.random.fork_rng(devices=[]):
-                    torch.manual_seed(seed + i)
+                with self._seeded(seed + i):
                     decoded = self.decode([self.symbols.encode([utt.tokens[j].symbol for j in c.tokens])], pace)
             out = self._join(utt, [c], iter(decoded), 1.0 if self.arch.paces_itself else pace)
             keep = set(c.tokens) | ({c.pause_token} if c.pause_token is not None else set())
@@ -324,8 +365,6 @@ class TTS:
         """(n_mels, n_frames) mel: the start of stream(...)'s first chunk, decoding only as many
         frames as they need, so a stream's first audio comes early; None when that saves
         nothing (a model without durations, a first chunk that is silent or not longer)."""
-        import torch
-
         rf = getattr(self.model, "receptive_field", None)
         if not self.arch.paces_itself or rf is None:
             return None
@@ -333,8 +372,7 @@ class TTS:
         if not chunks or not chunks[0].tokens:
             return None
         seq = self.symbols.encode([utt.tokens[j].symbol for j in chunks[0].tokens])
-        with torch.no_grad(), torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)  # as stream seeds chunk 0
+        with self._seeded(seed):  # as stream seeds chunk 0
             mel, total = decode_durations_prefix(self, seq, n_frames + rf, pace)
         return mel[:, :n_frames] if total > n_frames + rf else None
 

@@ -118,14 +118,26 @@ class Vocoder:
             wav = torch.nn.functional.pad(wav, (0, max(t - wav.shape[-1], 0)))[..., :t]
         return wav
 
+    def check_mel_numpy(self, mel) -> np.ndarray:
+        """check_mel for one (n_mels, T) numpy mel (same errors) -> float32 C-contiguous array."""
+        m = np.ascontiguousarray(mel, dtype=np.float32)
+        if m.ndim != 2:
+            raise InputError(f"vocoder {self.name}: expected a (n_mels, T) mel, got shape {m.shape}")
+        if m.shape[0] != self.melspec.n_mels:
+            raise InputError(f"vocoder {self.name}: mel has {m.shape[0]} bands, this vocoder expects "
+                             f"{self.melspec.n_mels}")
+        if m.shape[1] < 1:
+            raise InputError(f"vocoder {self.name}: mel has no frames")
+        if not np.isfinite(m).all():
+            raise InputError(f"vocoder {self.name}: mel contains NaN or infinite values")
+        return m
+
     def vocode_numpy(self, mel: np.ndarray) -> np.ndarray:
         """(n_mels, T) numpy log-mel -> (T * hop,) float32 numpy waveform."""
         import torch
 
-        m = np.asarray(mel, dtype=np.float32)
-        if m.ndim != 2:
-            raise InputError(f"vocoder {self.name}: expected a (n_mels, T) mel, got shape {m.shape}")
-        return self(torch.from_numpy(np.ascontiguousarray(m))[None])[0].cpu().numpy()
+        m = self.check_mel_numpy(mel)
+        return self(torch.from_numpy(m)[None])[0].cpu().numpy()
 
 
 def copy_synthesis(vocoder: Vocoder, wav: np.ndarray, sample_rate: int) -> np.ndarray:

@@ -1,16 +1,22 @@
 """Griffin-Lim vocoder: the weight-free Vocoder over core.spectral's mel inversion and fast
-Griffin-Lim (the algorithm, its configuration and the STFT pair live in core/spectral.py)."""
+Griffin-Lim (the algorithm, its configuration and the STFT pair live in core/spectral.py).
+Numpy mels (`vocode_numpy`, what the Synthesizer calls) go through core/spectral_numpy.py and
+never import torch; torch tensors (`__call__`, streaming blocks) through core/spectral.py."""
 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
+from text2behaviour.core import spectral_numpy
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import GriffinLimConfig, block_context, griffin_lim_from, mel_to_linear, mel_to_wav
-from text2behaviour.vocoder.base import Vocoder
+from text2behaviour.vocoder.base import BLOCK_FRAMES, Vocoder, block_bounds
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["GriffinLimConfig", "GriffinLimVocoder", "frame_phase"]
 
@@ -59,6 +65,17 @@ class GriffinLimVocoder(Vocoder):
     def _generate(self, mel: torch.Tensor) -> torch.Tensor:
         return mel_to_wav(mel, self.melspec, self.config)
 
+    def vocode_numpy(self, mel: np.ndarray) -> np.ndarray:
+        """(n_mels, T) numpy log-mel -> (T * hop,) float32 waveform, in numpy: the same blocks
+        (BLOCK_FRAMES, cut at the quietest frame) and result as __call__ to float32 rounding."""
+        m = self.check_mel_numpy(mel)
+        hop = self.hop_length
+        wav = np.empty(m.shape[1] * hop, np.float32)
+        for a, b in block_bounds(m[None], BLOCK_FRAMES):
+            y = spectral_numpy.mel_to_wav(m[:, a:b], self.melspec, self.config)
+            wav[a * hop : b * hop] = np.clip(y[: (b - a) * hop], -1.0, 1.0)
+        return wav
+
     @property
     def stream_context(self) -> int:
         """Frames of context each side that a generate_at block needs for its middle to equal the
@@ -73,6 +90,8 @@ class GriffinLimVocoder(Vocoder):
         in every block that holds it; init "zeros": zero phase). So a block with enough context
         equals vocoding the whole mel this way, up to float noise, away from its ends
         (pipeline/stream.py BlockVocoder; tests/unit/test_pipeline_stream.py)."""
+        import torch
+
         x = self.check_mel(mel)
         mag = self.magnitude(x)
         t = mag.shape[-1]

@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
-
-import torch
+from typing import TYPE_CHECKING, Any
 
 from text2behaviour.core.artifacts import (
     build_model,
@@ -20,8 +18,12 @@ from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.vocoder.base import Vocoder
-from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
-from text2behaviour.vocoder.vocos import VocosConfig, VocosGenerator
+
+if TYPE_CHECKING:  # the neural generators (and torch) are imported when one is loaded
+    import torch
+
+    from text2behaviour.vocoder.hifigan import HiFiGANGenerator
+    from text2behaviour.vocoder.vocos import VocosGenerator
 
 __all__ = ["HiFiGANVocoder", "load_vocoder", "default_hifigan_path", "default_vocos_path", "MAX_VOCODE_S"]
 
@@ -57,6 +59,9 @@ class HiFiGANVocoder(Vocoder):
 
     @classmethod
     def from_artifact(cls, path: str | os.PathLike, device: str = "cpu") -> HiFiGANVocoder:
+        from text2behaviour.vocoder.hifigan import HiFiGANConfig, HiFiGANGenerator
+        from text2behaviour.vocoder.vocos import VocosConfig, VocosGenerator
+
         art = load_artifact(path, kind="vocoder")
         art.require("melspec", types={"melspec": dict})
         arch = art.meta.get("architecture", "hifigan")

@@ -1,0 +1,179 @@
+"""Griffin-Lim in numpy: `mel_to_wav` of core/spectral.py without torch (the default vocoder path).
+
+The same algorithm, framing and block plan as core/spectral.py (mel inversion by NNLS or the
+pseudo-inverse, fast Griffin-Lim in blocks of `block` frames with exact context), computed on
+time-major (T, F) arrays, bins contiguous, with numpy's float32 FFTs. The random initial phase
+is torch.rand's draw from a generator seeded with config.seed (torch's CPU generator is
+MT19937 with the reference seeding, and a float32 uniform is the low 24 bits of one 32-bit
+output times 2^-24), so both paths start from the same phases and agree to float32 rounding
+(tests/unit/test_spectral_numpy.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from text2behaviour.core.errors import InputError
+from text2behaviour.core.features import MelSpec
+from text2behaviour.core.spectral import GriffinLimConfig, block_context
+
+__all__ = ["torch_uniform", "window", "window_envelope", "stft", "istft", "mel_to_linear", "griffin_lim",
+           "mel_to_wav"]
+
+_TINY = np.float32(np.finfo(np.float32).tiny)
+
+
+def torch_uniform(seed: int, n: int) -> np.ndarray:
+    """The first n float32 values of torch.rand from torch.Generator().manual_seed(seed)."""
+    raw = np.random.RandomState(seed & 0xFFFFFFFF).randint(0, 2**32, size=n, dtype=np.uint32)
+    return (raw & np.uint32(0xFFFFFF)).astype(np.float32) * np.float32(2.0**-24)
+
+
+def window(spec: MelSpec) -> np.ndarray:
+    """(n_fft,) float32 periodic Hann(win_length), zero-padded to n_fft and centred (torch.stft's)."""
+    n = spec.win_length
+    w = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)
+    left = (spec.n_fft - n) // 2
+    return np.pad(w, (left, spec.n_fft - n - left)).astype(np.float32)
+
+
+def _overlap_add(frames: np.ndarray, hop: int) -> np.ndarray:
+    """(T, n_fft) frames -> (n_fft + hop * (T - 1),) overlap-added signal."""
+    t, n_fft = frames.shape
+    if n_fft % hop == 0:
+        r = n_fft // hop
+        out = np.zeros((t + r - 1, hop), frames.dtype)
+        slabs = frames.reshape(t, r, hop)
+        for i in range(r):
+            out[i : i + t] += slabs[:, i]
+        return out.reshape(-1)
+    out = np.zeros(n_fft + hop * (t - 1), frames.dtype)
+    for i in range(t):
+        out[i * hop : i * hop + n_fft] += frames[i]
+    return out
+
+
+def window_envelope(spec: MelSpec, t: int) -> np.ndarray:
+    """(t * hop,) summed squared window, cut as istft cuts (core.spectral.window_envelope)."""
+    w2 = window(spec) ** 2
+    env = _overlap_add(np.broadcast_to(w2, (t, spec.n_fft)), spec.hop_length)
+    return np.maximum(env[spec.pad : spec.pad + t * spec.hop_length], np.float32(1e-8))
+
+
+def _frames(y: np.ndarray, spec: MelSpec) -> np.ndarray:
+    """(samples,) -> (T, n_fft) frames of the padded signal (core.spectral._frame_padded's rule)."""
+    if y.shape[0] < spec.min_samples:
+        y = np.pad(y, (0, spec.min_samples - y.shape[0]))
+    yp = np.pad(y, (spec.pad, spec.pad), mode="reflect")
+    return np.lib.stride_tricks.sliding_window_view(yp, spec.n_fft)[:: spec.hop_length]
+
+
+def stft(y: np.ndarray, spec: MelSpec) -> np.ndarray:
+    """(samples,) float32 -> (T, n_fft // 2 + 1) complex STFT (core.spectral.stft, time-major)."""
+    frames = _frames(np.asarray(y, np.float32), spec) * window(spec)
+    return np.fft.rfft(frames, axis=-1, norm="forward") * np.float32(spec.n_fft)  # the fast path, see _block
+
+
+def istft(z: np.ndarray, spec: MelSpec, envelope: np.ndarray | None = None) -> np.ndarray:
+    """(T, F) complex STFT -> (T * hop,) least-squares overlap-add (core.spectral.istft)."""
+    t, hop = z.shape[0], spec.hop_length
+    frames = np.fft.irfft(z, n=spec.n_fft, axis=-1)
+    frames *= window(spec)
+    y = _overlap_add(frames, hop)[spec.pad : spec.pad + t * hop]
+    return y / (window_envelope(spec, t) if envelope is None else envelope)
+
+
+def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_iters: int = 8) -> np.ndarray:
+    """(n_mels, T) natural-log mel -> (T, F) float32 non-negative magnitude (core.spectral.mel_to_linear)."""
+    basis = spec.mel_basis()  # (n_mels, F)
+    target = np.exp(np.asarray(mel, np.float32)).T  # (T, n_mels)
+    if inversion == "pinv":
+        s = np.maximum(target @ np.linalg.pinv(basis).T.astype(np.float32), 0)
+    elif inversion == "nnls":
+        num = target @ basis  # (T, F)
+        s = np.ones_like(num)
+        for _ in range(nnls_iters + 1):  # Lee-Seung updates from S = 1
+            s *= num / np.maximum((s @ basis.T) @ basis, np.float32(1e-12))
+        s[:, basis.sum(0) <= 0] = 0
+    else:
+        raise InputError(f"griffinlim: inversion must be 'nnls' or 'pinv', got {inversion!r}")
+    if spec.power != 1.0:
+        s = np.maximum(s, 0) ** np.float32(1.0 / spec.power)
+    return s.astype(np.float32, copy=False)
+
+
+def _sgn_(c: np.ndarray) -> np.ndarray:
+    """c / |c| in place on the (re, im) pairs, 0 where c is 0 (torch.sgn); returns c."""
+    a = np.abs(c)
+    np.maximum(a, _TINY, out=a)
+    pairs = c.view(np.float32).reshape(*c.shape, 2)
+    pairs /= a[..., None]
+    return c
+
+
+def _block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int, momentum: float) -> np.ndarray:
+    """Fast Griffin-Lim on one block: (T, F) magnitude and unit phases -> (T * hop,).
+
+    The analysis FFT runs with norm="forward" (the spectrum / n_fft): numpy's pocketfft is
+    several times slower on its unscaled path, and the phase c / |c| does not depend on that
+    scale (neither does the momentum step, which is linear)."""
+    t, hop, n_fft = mag.shape[0], spec.hop_length, spec.n_fft
+    env, win = window_envelope(spec, t), window(spec)
+    mag2 = np.repeat(mag[..., None], 2, axis=-1)  # against the (re, im) pairs
+    m = np.float32(momentum)
+
+    def project(ph: np.ndarray) -> np.ndarray:
+        """(T, F) unit phases (overwritten) -> waveform of magnitude mag (istft)."""
+        ph.view(np.float32).reshape(mag2.shape)[...] *= mag2
+        frames = np.fft.irfft(ph, n=n_fft, axis=-1)
+        frames *= win
+        y = _overlap_add(frames, hop)[spec.pad : spec.pad + t * hop]
+        y /= env
+        return y
+
+    ph = np.array(ph, np.complex64, order="C")  # a copy: project works in place
+    prev = None
+    for _ in range(n_iter):
+        est = np.fft.rfft(_frames(project(ph), spec) * win, axis=-1, norm="forward")
+        if prev is None or momentum == 0:
+            ph = est.copy()
+        else:  # est + momentum * (est - prev), into prev's buffer
+            ph = np.subtract(est, prev, out=prev)
+            ph *= m
+            ph += est
+        prev = est
+        _sgn_(ph)
+    return project(ph)
+
+
+def griffin_lim(mag: np.ndarray, spec: MelSpec, n_iter: int = 32, momentum: float = 0.99, init: str = "random",
+                seed: int = 0, block: int | None = 1024) -> np.ndarray:
+    """(T, F) target magnitude -> (T * hop,) float32 waveform (core.spectral.griffin_lim: blocks
+    of `block` frames with block_context frames of context each side, no seam)."""
+    if block is not None and block < 1:
+        raise InputError(f"griffinlim: block must be positive, got {block}")
+    t, f = mag.shape
+    if init == "random":  # one (F, T) draw for the whole signal, as torch.rand(mag.shape) in core.spectral
+        ang = torch_uniform(seed, f * t).reshape(f, t).T * np.float32(2 * math.pi)
+        c0 = np.ascontiguousarray(np.cos(ang) + 1j * np.sin(ang), dtype=np.complex64)
+    else:
+        c0 = np.ones((t, f), np.complex64)
+    if block is None or t <= block:
+        return _block(mag, c0, spec, n_iter, momentum)
+    ctx, hop = block_context(spec, n_iter), spec.hop_length
+    out = np.empty(t * hop, np.float32)
+    for s in range(0, t, block):
+        e = min(s + block, t)
+        a, b = max(0, s - ctx), min(t, e + ctx)
+        y = _block(mag[a:b], c0[a:b], spec, n_iter, momentum)
+        out[s * hop : e * hop] = y[(s - a) * hop : (e - a) * hop]
+    return out
+
+
+def mel_to_wav(mel: np.ndarray, spec: MelSpec, config: GriffinLimConfig | None = None) -> np.ndarray:
+    """(n_mels, T) log-mel -> (T * hop,) float32 waveform: core.spectral.mel_to_wav in numpy."""
+    cfg = config or GriffinLimConfig()
+    mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters)
+    return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, cfg.seed, cfg.block).astype(np.float32)
