@@ -86,8 +86,7 @@ def compute() -> dict[str, np.ndarray]:
 
 
 def _compute() -> dict[str, np.ndarray]:
-    import torch
-
+    """The default engines (numpy on the CPU: tts/runtime.py, core/spectral_numpy.py, gesture/runtime.py)."""
     from text2behaviour.gesture.inference import GestureModel
     from text2behaviour.tts.inference import TTS
     from text2behaviour.vocoder import load_vocoder
@@ -99,8 +98,7 @@ def _compute() -> dict[str, np.ndarray]:
         out[f"mel{i}"] = np.asarray(o.mel, np.float32)
         out[f"timings{i}"] = np.array([[t["start"], t["end"]] for t in o.tokens], np.float64)
     voc = load_vocoder("griffinlim", melspec=tts.melspec)
-    with torch.no_grad():
-        out["wav0"] = voc(torch.from_numpy(out["mel0"])[None])[0].numpy().astype(np.float32)
+    out["wav0"] = voc.vocode_numpy(out["mel0"]).astype(np.float32)  # the Synthesizer's path (numpy)
     g = GestureModel.from_artifact(MODELS / "gesture-demo.safetensors")
     motion = g.sample(fixed_wav(), GESTURE_SR, temperature=0.8, seed=GESTURE_SEED, n_samples=2)
     out["motion"] = np.asarray(motion, np.float32)

@@ -4,7 +4,8 @@
     motions = g.sample(wav, sr, style={"height": 0.85}, seed=0, n_samples=2)  # (2, frames, D)
     write_bvh("out.bvh", g.to_bvh(motions[0]))
 
-Sampling streams frame by frame with carried recurrent state; all samples run as one batch.
+Sampling streams frame by frame with carried recurrent state; all samples run as one batch,
+in numpy by default on the CPU (gesture/runtime.py; engine "torch": gesture/sampler.py).
 Sample i draws its latents from numpy's default_rng(seed + i), so it is reproducible on its
 own. The output has exactly round(len(wav) / sr * fps) frames: control windows are padded
 with silence features beyond the audio (no look-ahead truncation).
@@ -22,6 +23,7 @@ from text2behaviour.core.config import from_dict
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import num_frames
 from text2behaviour.gesture.bvh import BVH
+from text2behaviour.gesture.configs import MoGlowConfig
 from text2behaviour.gesture.control import (
     ControlConfig,
     context_windows,
@@ -30,17 +32,17 @@ from text2behaviour.gesture.control import (
 )
 from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATURE
 from text2behaviour.gesture.meta import GestureMeta
-from text2behaviour.gesture.model import MoGlow, MoGlowConfig
 from text2behaviour.gesture.representation import (
     FeatureStats,
     MotionRepresentation,
     RepresentationConfig,
 )
-from text2behaviour.gesture.sampler import FrameSampler
 from text2behaviour.gesture.skeleton import Skeleton
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
 
-__all__ = ["GestureModel", "default_meta", "latents", "DEFAULT_TEMPERATURE"]
+__all__ = ["GestureModel", "default_meta", "latents", "DEFAULT_TEMPERATURE", "ENGINES"]
+
+ENGINES = ("auto", "numpy", "torch")  # "auto": numpy where gesture/runtime.py runs the config on the CPU
 
 
 def default_meta(cfg: MoGlowConfig, skeleton: Skeleton, fps: float = 20.0,
@@ -95,13 +97,18 @@ def gaussian_smooth(x: np.ndarray, sigma: float, axis: int = 0) -> np.ndarray:
 
 
 class GestureModel:
-    """Inference wrapper; attributes fps, style_names, meta, skeleton, representation."""
+    """Inference wrapper; attributes fps, style_names, meta, skeleton, representation. `model`
+    is a torch MoGlow or a numpy MoGlowRuntime (gesture/runtime.py, `engine` "numpy")."""
 
-    def __init__(self, model: MoGlow, meta: dict[str, Any], device: str = "cpu") -> None:
-        import torch
+    def __init__(self, model, meta: dict[str, Any], device: str = "cpu") -> None:
+        self.engine = "numpy" if getattr(model, "numpy", False) else "torch"
+        if self.engine == "torch":
+            import torch
 
-        self.device = torch.device(device)
-        self.model = model.to(self.device).eval()
+            self.device = torch.device(device)
+            self.model = model.to(self.device).eval()
+        else:
+            self.model, self.device = model, "cpu"
         self.meta = meta
         p = GestureMeta.from_dict(meta).parts()
         self.fps, self.skeleton, self.representation = p.fps, p.skeleton, p.representation
@@ -118,10 +125,24 @@ class GestureModel:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_artifact(cls, path: str | os.PathLike, device: str = "cpu") -> GestureModel:
-        from text2behaviour.core.artifacts import build_model, load_artifact
+    def from_artifact(cls, path: str | os.PathLike, device: str = "cpu", engine: str = "auto") -> GestureModel:
+        """engine: "numpy" (gesture/runtime.py, no torch), "torch", or "auto": numpy when the
+        runtime supports the config (single-layer GRU couplings) and the device is the CPU."""
+        from text2behaviour.core.artifacts import build_model, load_artifact, read_artifact_metadata
+        from text2behaviour.gesture import runtime
 
-        art = load_artifact(path, kind="gesture", device=device)
+        if engine not in ENGINES:
+            raise InputError(f"gesture engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        if engine != "torch":
+            try:
+                numpy_ok = runtime.supported(from_dict(MoGlowConfig, read_artifact_metadata(path, "gesture")["config"],
+                                                       "config")) and str(device) == "cpu"
+            except (TypeError, ValueError, InputError, ArtifactError):
+                numpy_ok = False  # reported below, with the path
+            if engine == "numpy" and not numpy_ok:
+                raise InputError(f"{path}: the numpy gesture engine runs single-layer GRU couplings on the CPU only")
+            engine = "numpy" if numpy_ok else "torch"
+        art = load_artifact(path, kind="gesture", device=device, numpy=engine == "numpy")
         art.require(*GestureMeta.REQUIRED,
                     types={"fps": (int, float), "skeleton": dict, "representation": dict, "pose_stats": dict,
                            "control": dict, "control_stats": dict, "style": dict})
@@ -129,14 +150,19 @@ class GestureModel:
             cfg = from_dict(MoGlowConfig, art.config, "config")
         except (TypeError, ValueError, InputError) as e:
             raise ArtifactError(f"{path}: bad gesture model config ({e})") from e
-        model = build_model(art, lambda: MoGlow(cfg), "gesture model")
+        if engine == "numpy":
+            model = runtime.MoGlowRuntime.from_artifact(art, cfg)
+        else:
+            from text2behaviour.gesture.model import MoGlow
+
+            model = build_model(art, lambda: MoGlow(cfg), "gesture model")
         try:
             return cls(model, art.meta, device)
         except ArtifactError as e:
             raise ArtifactError(f"{path}: {e}") from e
 
     @classmethod
-    def from_model(cls, model: MoGlow, meta: dict[str, Any] | None = None, skeleton: Skeleton | None = None,
+    def from_model(cls, model, meta: dict[str, Any] | None = None, skeleton: Skeleton | None = None,
                    fps: float = 20.0, representation: RepresentationConfig | None = None,
                    device: str = "cpu") -> GestureModel:
         """Wrap an in-memory model; without `meta`, identity statistics for `skeleton` (tests)."""
@@ -224,17 +250,19 @@ class GestureModel:
 
         num_threads: torch CPU threads for the streaming loop, restored afterwards. Per-frame
         ops are tiny, so more threads gain nothing and, on a loaded machine, cost up to 50x
-        (measured, docs/gesture.md); None leaves torch's setting alone."""
-        import torch
+        (measured, docs/gesture.md); None leaves torch's setting alone. The numpy engine runs
+        on one thread of its own."""
+        if self.engine == "torch" and num_threads is not None and self.device.type == "cpu":
+            import torch
 
-        if num_threads is not None and self.device.type == "cpu" and torch.get_num_threads() != num_threads:
             old = torch.get_num_threads()
-            torch.set_num_threads(num_threads)
-            try:
-                return self.sample(wav, sr, style, style_units, style_curve, temperature, seed, n_samples, None,
-                                   smoothing)
-            finally:
-                torch.set_num_threads(old)
+            if old != num_threads:
+                torch.set_num_threads(num_threads)
+                try:
+                    return self.sample(wav, sr, style, style_units, style_curve, temperature, seed, n_samples, None,
+                                       smoothing)
+                finally:
+                    torch.set_num_threads(old)
 
         if n_samples < 1:
             raise InputError(f"n_samples must be >= 1, got {n_samples}")
@@ -252,7 +280,20 @@ class GestureModel:
             return np.zeros((n_samples, 0, self.representation.dim), np.float32)
         ctrl = self.control_windows(wav, sr, n)
         z = latents(c, n, n_samples, temperature, seed)
-        dev = self.device
+        if self.engine == "numpy":
+            out = self.model.sampler(n_samples).run(z, ctrl, st if c.style_dim else None)
+        else:
+            out = self._sample_torch(z, ctrl, st)
+        if smoothing > 0 and n > 1:
+            out = gaussian_smooth(out.astype(np.float64), smoothing, axis=1)
+        return self.pose_stats.denormalize(out).astype(np.float32)
+
+    def _sample_torch(self, z: np.ndarray, ctrl: np.ndarray, st: np.ndarray) -> np.ndarray:
+        import torch
+
+        from text2behaviour.gesture.sampler import FrameSampler
+
+        c, dev, (n_samples, n) = self.model.cfg, self.device, z.shape[:2]
         with torch.inference_mode():  # MoGlow.generate's loop, through the FrameSampler (bit-identical)
             zt = torch.from_numpy(z).to(dev)
             ct = torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev)
@@ -260,10 +301,7 @@ class GestureModel:
             fs, out = FrameSampler(self.model, n_samples, dev), torch.empty_like(zt)
             for t in range(n):
                 out[:, t] = fs.step(zt[:, t], ct[t], stt[t] if stt is not None else None)
-        out = out.cpu().numpy()
-        if smoothing > 0 and n > 1:
-            out = gaussian_smooth(out.astype(np.float64), smoothing, axis=1)
-        return self.pose_stats.denormalize(out).astype(np.float32)
+        return out.cpu().numpy()
 
     def to_bvh(self, sample: np.ndarray) -> BVH:
         """(frames, D) sample -> full-skeleton BVH at self.fps (unmodelled joints at rest)."""

@@ -32,8 +32,6 @@ class MotionStream:
 
     def __init__(self, gesture, sample_rate: int, temperature: float = DEFAULT_TEMPERATURE, seed: int = 0,
                  style: dict[str, float] | None = None, style_units: str = "quantile") -> None:
-        from text2behaviour.gesture.sampler import FrameSampler
-
         if not sample_rate > 0:
             raise InputError(f"sample rate must be positive, got {sample_rate}")
         if not temperature >= 0:
@@ -46,7 +44,12 @@ class MotionStream:
         self.frame = 0  # frames generated so far
         self.finished = False
         # previous poses and recurrent state, carried between calls
-        self._sampler = FrameSampler(gesture.model, 1, gesture.device)
+        if getattr(gesture.model, "numpy", False):  # gesture/runtime.py
+            self._sampler = gesture.model.sampler(1)
+        else:
+            from text2behaviour.gesture.sampler import FrameSampler
+
+            self._sampler = FrameSampler(gesture.model, 1, gesture.device)
         self._style = self._style_row(style, style_units)
 
     # ------------------------------------------------------------------ inputs
@@ -89,8 +92,6 @@ class MotionStream:
         """(k, D) float32 representation features for the next frames (k may be 0). With
         final=True the stream ends: the remaining frames up to round(audio_s * fps) are made,
         their look-ahead padded with silence features as offline sampling does."""
-        import torch
-
         if self.finished:
             return np.zeros((0, self.g.representation.dim), np.float32)
         n_ready, n_feat = self._ready(final)
@@ -120,14 +121,25 @@ class MotionStream:
             z = (e * self.temperature).astype(np.float32)
         else:
             z = np.zeros(shape, np.float32)
+        if getattr(g.model, "numpy", False):
+            windows = np.lib.stride_tricks.sliding_window_view(full, c.control_window, axis=0)[:k].transpose(0, 2, 1)
+            style = np.broadcast_to(np.asarray(self._style, np.float32), (k, c.style_dim)) if c.style_dim else None
+            out = self._sampler.run(z[None], windows, style)[0]
+        else:
+            out = self._generate_torch(z, full, k)
+        self.frame = stop
+        return g.pose_stats.denormalize(out).astype(np.float32)
+
+    def _generate_torch(self, z: np.ndarray, full: np.ndarray, k: int) -> np.ndarray:
+        """The torch engine's frames: FrameSampler steps over the (k + W - 1, C) features."""
+        import torch
+
+        c, g = self.cfg, self.g
         style = torch.from_numpy(np.ascontiguousarray(self._style, np.float32)) if c.style_dim else None
-        ctrl = torch.from_numpy(np.ascontiguousarray(full))
-        zt = torch.from_numpy(z)
-        out = np.empty(shape, np.float32)
+        out = np.empty(z.shape, np.float32)
         with torch.no_grad():
-            ctrl, zt = ctrl.to(g.device), zt.to(g.device)
+            ctrl, zt = torch.from_numpy(np.ascontiguousarray(full)).to(g.device), torch.from_numpy(z).to(g.device)
             style = style.to(g.device) if style is not None else None
             for i in range(k):
                 out[i] = self._sampler.step(zt[i : i + 1], ctrl[i : i + c.control_window], style)[0].cpu().numpy()
-        self.frame = stop
-        return g.pose_stats.denormalize(out).astype(np.float32)
+        return out
