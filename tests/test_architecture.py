@@ -189,3 +189,14 @@ def test_serve_imports_pipeline_and_core_and_nothing_but_the_cli_imports_serve()
         bad += [f"{p.relative_to(ROOT)}:{line} imports {name}" for name, line, _ in _imports(p)
                 if name.startswith("text2behaviour.serve")]
     assert not bad, "\n".join(bad)
+
+
+NUMPY_RUNTIME = ("core/numpy_nn.py", "core/spectral_numpy.py", "tts/runtime.py", "tts/configs.py",
+                 "gesture/runtime.py", "gesture/configs.py")
+
+
+def test_numpy_inference_modules_never_import_torch():
+    """The default inference path (docs/ARCHITECTURE.md, "Engines") runs without torch."""
+    bad = [f"{rel}:{line} imports {name}" for rel in NUMPY_RUNTIME
+           for name, line, _ in _imports(PKG / rel) if name.split(".")[0] == "torch"]
+    assert not bad, "\n".join(bad)

@@ -274,3 +274,31 @@ def test_synth_does_not_import_librosa_or_plotting(models, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "HEAVY []" in r.stdout, r.stdout
     assert (tmp_path / "utt.wav").exists()
+
+
+_NO_TORCH = """
+import sys
+from text2behaviour.cli import main
+for argv in (["synth", "Hello.", "-o", sys.argv[1], "--no-video"], ["tts", "Hello there.", "-o", sys.argv[2]]):
+    sys.argv = ["t2b", *argv]
+    try:
+        main()
+    except SystemExit as e:
+        assert not e.code, e.code
+print("TORCH", "torch" in sys.modules)
+"""
+
+
+def test_synth_and_tts_with_the_defaults_never_import_torch(tmp_path):
+    """The shipped models run on the numpy engines (tts/runtime.py, core/spectral_numpy.py,
+    gesture/runtime.py): a cold `t2b synth` / `t2b tts` pays no torch import."""
+    from text2behaviour.core.artifacts import SHIPPED_MODELS
+
+    if not (SHIPPED_MODELS / "tts-demo.safetensors").is_file():
+        pytest.skip("no shipped models")
+    env = {k: v for k, v in os.environ.items() if k != "T2B_MODELS"}
+    r = subprocess.run([sys.executable, "-c", _NO_TORCH, str(tmp_path / "s"), str(tmp_path / "t.wav")],
+                       capture_output=True, text=True, env={**env, "OMP_NUM_THREADS": "1"}, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "TORCH False" in r.stdout, r.stdout
+    assert (tmp_path / "s" / "utt.bvh").exists() and (tmp_path / "t.wav").exists()

@@ -90,7 +90,8 @@ def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_
     basis = spec.mel_basis()  # (n_mels, F)
     target = np.exp(np.asarray(mel, np.float32)).T  # (T, n_mels)
     if inversion == "pinv":
-        s = np.maximum(target @ np.linalg.pinv(basis).T.astype(np.float32), 0)
+        rtol = np.finfo(np.float32).eps * max(basis.shape)  # torch.linalg.pinv's default cut-off
+        s = np.maximum(target @ np.linalg.pinv(basis.astype(np.float64), rtol=rtol).T.astype(np.float32), 0)
     elif inversion == "nnls":
         num = target @ basis  # (T, F)
         s = np.ones_like(num)

@@ -1,0 +1,107 @@
+"""Numpy Griffin-Lim (core/spectral_numpy.py) against the torch reference (core/spectral.py)."""
+
+import numpy as np
+import pytest
+import torch
+
+from text2behaviour.core import spectral as S
+from text2behaviour.core import spectral_numpy as N
+from text2behaviour.core.errors import InputError
+from text2behaviour.core.features import MelSpec
+from text2behaviour.core.spectral import GriffinLimConfig
+from text2behaviour.vocoder import base
+from text2behaviour.vocoder import griffinlim as gl
+from text2behaviour.vocoder.griffinlim import GriffinLimVocoder
+
+SPECS = [MelSpec(), MelSpec(n_fft=512, hop_length=128, win_length=400, n_mels=40), MelSpec(power=2.0)]
+
+
+def _mel(spec: MelSpec, t: int, seed: int = 0) -> np.ndarray:
+    """A log-mel of a chirp plus noise, so every band has structure."""
+    rng = np.random.default_rng(seed)
+    n = t * spec.hop_length
+    x = np.sin(2 * np.pi * np.cumsum(np.linspace(100, 3000, n)) / spec.sample_rate) * 0.5
+    x = (x + 0.05 * rng.standard_normal(n)).astype(np.float32)
+    return spec.mel_numpy(x)
+
+
+@pytest.mark.parametrize("seed", [0, 7, 2**32 - 1])
+def test_uniform_draw_is_torch_rand(seed):
+    want = torch.rand((3, 513, 41), generator=torch.Generator().manual_seed(seed)).numpy().ravel()
+    assert np.array_equal(N.torch_uniform(seed, want.size), want)
+
+
+@pytest.mark.parametrize("spec", SPECS)
+def test_stft_pair_and_mel_inversion_match_torch(spec):
+    y = np.random.default_rng(1).standard_normal(3000).astype(np.float32)
+    zt = S.stft(torch.from_numpy(y)[None], spec)[0].numpy().T
+    z = N.stft(y, spec)
+    assert z.shape == zt.shape and np.abs(z - zt).max() <= 1e-5 * np.abs(zt).max()
+    assert np.abs(N.istft(z, spec) - S.istft(torch.from_numpy(zt.T.copy())[None], spec)[0].numpy()).max() < 1e-5
+    env = S.window_envelope(spec, 11).numpy()
+    assert np.abs(N.window_envelope(spec, 11) - env).max() <= 1e-6
+    mel = _mel(spec, 30)
+    for inv in ("nnls", "pinv"):
+        want = S.mel_to_linear(torch.from_numpy(mel)[None], spec, inv)[0].numpy().T
+        got = N.mel_to_linear(mel, spec, inv)
+        q = spec.power  # compared before the root: a 1/power root magnifies rounding near zero
+        assert np.abs(got**q - want**q).max() <= 2e-5 * (want**q).max(), inv
+
+
+@pytest.mark.parametrize("cfg", [GriffinLimConfig(n_iter=3), GriffinLimConfig(n_iter=3, momentum=0.0),
+                                 GriffinLimConfig(n_iter=0, init="zeros"), GriffinLimConfig(n_iter=0),
+                                 GriffinLimConfig(n_iter=3, block=16, seed=5)])
+def test_griffin_lim_matches_torch(cfg):
+    """Few iterations: Griffin-Lim's iterations amplify float32 rounding (32 of them turn a 1e-7
+    difference into ~1e-3 of the peak), so the tight bound holds where that has not happened."""
+    spec = MelSpec()
+    mel = _mel(spec, 60)
+    want = S.mel_to_wav(mel, spec, cfg)
+    got = N.mel_to_wav(mel, spec, cfg)
+    assert got.shape == want.shape == (60 * spec.hop_length,) and got.dtype == np.float32
+    assert np.abs(got - want).max() <= 2e-5 * np.abs(want).max()
+
+
+def test_zero_phase_start_agrees_to_the_rounding_its_undefined_phases_amplify():
+    """From zero phase the frames are symmetric and many bins nearly vanish, where c / |c| turns
+    float32 rounding into O(1) phase changes: 2e-4 of the peak after one iteration."""
+    spec, cfg = MelSpec(), GriffinLimConfig(n_iter=1, init="zeros")
+    mel = _mel(spec, 60)
+    want = S.mel_to_wav(mel, spec, cfg)
+    assert np.abs(N.mel_to_wav(mel, spec, cfg) - want).max() <= 1e-3 * np.abs(want).max()
+
+
+def test_the_tolerance_catches_a_changed_momentum():
+    spec, cfg = MelSpec(), GriffinLimConfig(n_iter=3)
+    mel = _mel(spec, 60)
+    want = S.mel_to_wav(mel, spec, cfg)
+    got = N.mel_to_wav(mel, spec, GriffinLimConfig(n_iter=3, momentum=0.98))
+    assert np.abs(got - want).max() > 1e-3 * np.abs(want).max()
+
+
+def test_default_griffin_lim_agrees_to_rounding_amplified_by_its_iterations():
+    spec = MelSpec()
+    mel = _mel(spec, 120, seed=3)
+    want = S.mel_to_wav(mel, spec)
+    got = N.mel_to_wav(mel, spec)
+    assert np.abs(got - want).max() <= 2e-3 * np.abs(want).max()
+
+
+def test_vocoder_numpy_path_blocks_like_the_torch_path(monkeypatch):
+    """Mels longer than BLOCK_FRAMES: cut at the same frames, each block from its own phase draw."""
+    monkeypatch.setattr(base, "BLOCK_FRAMES", 40)
+    monkeypatch.setattr(gl, "BLOCK_FRAMES", 40)
+    voc = GriffinLimVocoder(config=GriffinLimConfig(n_iter=2))
+    mel = _mel(voc.melspec, 130, seed=2)
+    with torch.no_grad():
+        want = voc(torch.from_numpy(mel)[None])[0].numpy()
+    got = voc.vocode_numpy(mel)
+    assert got.shape == want.shape and np.abs(got - want).max() <= 2e-5 * np.abs(want).max()
+    assert np.abs(got).max() <= 1.0
+
+
+@pytest.mark.parametrize("mel, msg", [(np.zeros((79, 5)), "mel has 79 bands"), (np.zeros(80), "expected a"),
+                                      (np.full((80, 3), np.nan), "NaN"), (np.zeros((80, 0)), "no frames")])
+def test_bad_mels_are_one_line_input_errors(mel, msg):
+    with pytest.raises(InputError, match=msg):
+        GriffinLimVocoder().vocode_numpy(mel)

@@ -1,0 +1,127 @@
+"""The numpy DurationTacotron (tts/runtime.py) against the torch module: shipped and tiny random models."""
+
+import numpy as np
+import pytest
+import torch
+
+from text2behaviour.core.artifacts import SHIPPED_MODELS, save_artifact
+from text2behaviour.core.errors import ArtifactError, InputError
+from text2behaviour.core.features import MelSpec
+from text2behaviour.tts.configs import DURATION_PRESETS, DurationTacotronConfig
+from text2behaviour.tts.inference import TTS
+from text2behaviour.tts.model import DurationTacotron
+from text2behaviour.tts.runtime import DurationRuntime
+from text2behaviour.tts.text.symbols import default_symbols
+
+SHIPPED = SHIPPED_MODELS / "tts-demo.safetensors"
+TINY = [dict(DURATION_PRESETS["tiny"]),
+        dict(DURATION_PRESETS["tiny"], enc_conv_layers=2, enc_kernel=3, dur_layers=2, dec_kernel=3,
+             dec_dilations=[1, 3, 2], postnet_layers=3, postnet_kernel=3)]
+
+
+def _random_model(cfg: DurationTacotronConfig, seed: int) -> DurationTacotron:
+    """Every weight random, BatchNorm statistics too (at their defaults a wrong fold would not show)."""
+    g = torch.Generator().manual_seed(seed)
+    m = DurationTacotron(cfg).eval()
+    with torch.no_grad():
+        for name, t in m.state_dict().items():
+            if not t.is_floating_point():
+                continue
+            r = torch.rand(t.shape, generator=g)
+            t.copy_(0.5 + r if name.endswith(("running_var", "norm.weight")) else (r - 0.5) * 0.6)
+    return m
+
+
+def _torch_infer(model, ids, pace=1.0, t_max=None):
+    with torch.no_grad():
+        out = model.infer(torch.tensor([ids]), torch.tensor([len(ids)]), pace, t_max=t_max)
+    return out["mel_post"][0].numpy(), out["durations"][0].long().numpy()
+
+
+def _check(model, rt, ids, pace=1.0, tol=2e-5):
+    want, d_want = _torch_infer(model, ids, pace)
+    got, d = rt.infer(ids, pace)
+    assert np.array_equal(d, d_want)
+    assert got.shape == want.shape
+    err = float(np.abs(got - want).max())
+    assert err <= tol * max(1.0, float(np.abs(want).max())), err
+    return got, want
+
+
+@pytest.mark.parametrize("k", range(len(TINY)))
+def test_random_tiny_models_match_torch(k):
+    cfg = DurationTacotronConfig(n_symbols=20, n_mels=12, **TINY[k])
+    model = _random_model(cfg, k)
+    rt = DurationRuntime.from_state_dict(model.state_dict(), cfg)
+    rng = np.random.default_rng(k)
+    for n in (1, 5, 17):
+        ids = list(rng.integers(1, 20, n))
+        _check(model, rt, ids)
+        _check(model, rt, ids, pace=1.7)
+    assert rt.receptive_field == model.receptive_field
+
+
+def test_prefix_decode_matches_torch_before_and_past_the_end():
+    cfg = DurationTacotronConfig(n_symbols=20, n_mels=12, **TINY[1])
+    model = _random_model(cfg, 5)
+    rt = DurationRuntime.from_state_dict(model.state_dict(), cfg)
+    ids = list(np.random.default_rng(3).integers(1, 20, 9))
+    total = int(rt.infer(ids)[1].sum())
+    for t_max in (3, total - 1, total + 7):
+        want, _ = _torch_infer(model, ids, t_max=t_max)
+        got, _ = rt.infer(ids, t_max=t_max)
+        assert got.shape == want.shape == (12, t_max)
+        assert np.abs(got - want).max() <= 2e-5 * np.abs(want).max()
+
+
+def test_the_tolerance_catches_a_wrong_bias():
+    """A 1e-3 change of one folded conv bias is far outside the tolerance the tests use."""
+    cfg = DurationTacotronConfig(n_symbols=20, n_mels=12, **TINY[0])
+    model = _random_model(cfg, 1)
+    rt = DurationRuntime.from_state_dict(model.state_dict(), cfg)
+    rt.dec[0].b = rt.dec[0].b + np.float32(1e-3)
+    with pytest.raises(AssertionError):
+        _check(model, rt, [3, 4, 5, 6])
+
+
+@pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped TTS model")
+def test_shipped_model_numpy_engine_matches_torch():
+    a = TTS.from_artifact(SHIPPED)
+    b = TTS.from_artifact(SHIPPED, engine="torch")
+    assert (a.engine, b.engine) == ("numpy", "torch")
+    ids = a.symbols.encode(list("hello world, this is a test."))
+    _check(b.model, a.model, ids, tol=1e-5)
+    text = "Hello, this is a test. Um, well. [breath] Yes."
+    oa, ob = a.synthesize(text), b.synthesize(text)
+    assert oa.mel.shape == ob.mel.shape and np.abs(oa.mel - ob.mel).max() < 1e-4
+    assert [(t["start"], t["end"]) for t in oa.tokens] == [(t["start"], t["end"]) for t in ob.tokens]
+    long = "Hello, this is a long sentence with many words in it, so that its prefix is worth decoding."
+    fa, fb = a.first_frames(long, 20), b.first_frames(long, 20)
+    assert fa.shape == fb.shape == (a.config.n_mels, 20) and np.abs(fa - fb).max() < 1e-4
+
+
+SYMS = default_symbols()
+
+
+def _artifact(tmp_path, cfg, state):
+    syms = SYMS
+    p = tmp_path / "tts.safetensors"
+    save_artifact(p, state, "tts", {"arch": "durations", **{k: v for k, v in vars(cfg).items() if k != "arch"}},
+                  symbols=syms.symbols, melspec=MelSpec(n_mels=cfg.n_mels).to_dict())
+    return p
+
+
+def test_weights_that_do_not_fit_fail_at_load_with_one_line(tmp_path):
+    cfg = DurationTacotronConfig(n_symbols=len(SYMS), n_mels=12, **TINY[0])
+    state = DurationTacotron(cfg).state_dict()
+    p = _artifact(tmp_path, cfg, state)
+    assert TTS.from_artifact(p).engine == "numpy"
+    bad = dict(state, **{"dec_out.bias": torch.zeros(5)})
+    with pytest.raises(ArtifactError, match=r"tensor dec_out.bias has shape \[5\], the config needs \[12\]"):
+        TTS.from_artifact(_artifact(tmp_path, cfg, bad))
+    with pytest.raises(ArtifactError, match="missing tensor.*dec_out.bias"):
+        TTS.from_artifact(_artifact(tmp_path, cfg, {k: v for k, v in state.items() if k != "dec_out.bias"}))
+    with pytest.raises(ArtifactError, match="unexpected tensor.*extra"):
+        TTS.from_artifact(_artifact(tmp_path, cfg, dict(state, extra=torch.zeros(2))))
+    with pytest.raises(InputError, match="engine must be one of"):
+        TTS.from_artifact(p, engine="jax")
