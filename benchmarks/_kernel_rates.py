@@ -11,7 +11,8 @@ can also be set against the FLOPs it must do at the rate the kernels reach for i
   input and hidden matrices, the coupling's output layer and the inverse 1x1), times one row,
   in the order a frame uses them, so the weights come from wherever the real loop finds them.
   The faster of torch's addmm (what the model runs) and numpy's matmul (OpenBLAS) counts.
-- fft_rate: torch.fft.rfft + irfft on a Griffin-Lim block of 1024-point frames.
+- fft_rate: torch.fft.rfft + irfft on a Griffin-Lim block of 1024-point frames, or (numpy=True)
+  numpy's pair as core/spectral_numpy.py calls it (rfft with norm="forward", irfft).
 """
 
 from __future__ import annotations
@@ -71,8 +72,13 @@ def gesture_gemv_rate(torch, model, seconds: float = 1.0) -> tuple[float, float,
     return flops, rates[best], best
 
 
-def fft_rate(torch, n_fft: int = 1024, frames: int = 1296, seconds: float = 1.0) -> float:
+def fft_rate(torch, n_fft: int = 1024, frames: int = 1296, seconds: float = 1.0, numpy: bool = False) -> float:
     """FLOP per CPU second of a real FFT pair (2.5 N log2 N each) on a block of frames."""
-    x = torch.randn(1, frames, n_fft)
     flops = 2 * frames * 2.5 * n_fft * math.log2(n_fft)
+    if numpy:
+        import numpy as np
+
+        y = np.random.default_rng(0).standard_normal((frames, n_fft)).astype(np.float32)
+        return _rate(lambda: np.fft.irfft(np.fft.rfft(y, axis=-1, norm="forward"), n=n_fft, axis=-1), flops, seconds)
+    x = torch.randn(1, frames, n_fft)
     return _rate(lambda: torch.fft.irfft(torch.fft.rfft(x, dim=-1), n=n_fft, dim=-1), flops, seconds)

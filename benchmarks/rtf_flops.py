@@ -1,10 +1,13 @@
 """Warm end-to-end real-time factor without video on one thread, and each stage's time against
 its FLOP bound, measured in one run.
 
-    .venv/bin/python benchmarks/rtf_flops.py [--reps 3] [--threads 1] [--models DIR]
+    .venv/bin/python benchmarks/rtf_flops.py [--reps 3] [--threads 1] [--models DIR] [--compare-torch]
 
 Stages: tts (frontend + acoustic model), vocoder (Griffin-Lim: mel inversion + phase
-retrieval), gesture (control features + MoGlow sampling). FLOPs: torch's FlopCounterMode for
+retrieval), gesture (control features + MoGlow sampling), timed as the default Synthesizer runs
+them (the numpy engines); --compare-torch also times the torch engines (TTS.from_artifact and
+GestureModel.from_artifact with engine="torch", Griffin-Lim on torch tensors), interleaved, and
+prints the ratio. FLOPs: torch's FlopCounterMode on the torch engines (the same arithmetic) for
 the matrix products of the models and the mel inversion, plus counted-by-hand terms for what it
 does not see (LSTM layers: 8 H (I + H) per step and direction; Griffin-Lim's FFTs at
 2.5 N log2 N per real transform of N points, and its per-bin elementwise work; the control
@@ -84,57 +87,90 @@ def griffin_lim_flops(frames: int, n_fft: int, n_iter: int, context_overhead: fl
     return n * (n_iter * per_iter + fft + 3 * n_fft + 7 * bins), n * (2 * n_iter + 1) * fft
 
 
+def _engines(s, compare: bool) -> dict:
+    """{engine: (tts, gesture model, vocode(mel) -> wav)}: the default (numpy) and, if asked, torch."""
+    import numpy as np
+    import torch
+
+    from text2behaviour.gesture.inference import GestureModel
+    from text2behaviour.tts.inference import TTS
+
+    def vocode_torch(mel):
+        with torch.no_grad():
+            return s.vocoder(torch.from_numpy(np.ascontiguousarray(mel))[None])[0].numpy()
+
+    out = {s.tts.engine: (s.tts, s.gesture_model, s.vocoder.vocode_numpy)}
+    if compare or s.tts.engine != "torch":  # the torch engines also count the FLOPs
+        out["torch"] = (TTS.from_artifact(s.tts.path, engine="torch"),
+                        GestureModel.from_artifact(s.gesture_model.path, engine="torch"), vocode_torch)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--models", default=None)
+    ap.add_argument("--compare-torch", action="store_true", help="also time the torch engines, interleaved")
     a = ap.parse_args()
     import numpy as np
     import torch
 
     from text2behaviour.core.spectral import block_context
     from text2behaviour.pipeline.synthesizer import Synthesizer
+    from text2behaviour.pipeline.threads import use_threads
 
+    use_threads(a.threads)
     torch.set_num_threads(a.threads)
     s = Synthesizer.load(a.models)
-    voc, g = s.vocoder, s.gesture_model
-    s.speak("Warm up.")
+    voc = s.vocoder
+    engines = _engines(s, a.compare_torch)
+    timed = list(engines) if a.compare_torch else [s.tts.engine]
+    for name in timed:  # warm up
+        tts, g, vocode = engines[name]
+        g.sample(vocode(tts.synthesize("Warm up.").mel), voc.sample_rate)
     texts = {"sentence": SENTENCE, "paragraph": PARAGRAPH_600}
-    times = {k: {"tts": [], "vocoder": [], "gesture": []} for k in texts}
-    cpus = {k: {"tts": [], "vocoder": [], "gesture": []} for k in texts}
+    stages = ("tts", "vocoder", "gesture")
+    times = {(e, k): {st: [] for st in stages} for e in timed for k in texts}
+    cpus = {(e, k): {st: [] for st in stages} for e in timed for k in texts}
     audio, frames_of = {}, {}
-    for _ in range(a.reps):  # interleaved: every text and stage once per repetition
-        for k, text in texts.items():
-            clock = [(time.perf_counter(), time.process_time())]
-            out = s.tts.synthesize(text)
-            clock.append((time.perf_counter(), time.process_time()))
-            with torch.no_grad():
-                wav = voc(torch.from_numpy(np.ascontiguousarray(out.mel))[None])[0].numpy()
-            clock.append((time.perf_counter(), time.process_time()))
-            s.gesture(wav, voc.sample_rate)
-            clock.append((time.perf_counter(), time.process_time()))
-            for i, st in enumerate(("tts", "vocoder", "gesture")):
-                times[k][st].append(clock[i + 1][0] - clock[i][0])
-                cpus[k][st].append(clock[i + 1][1] - clock[i][1])
-            audio[k], frames_of[k] = len(wav) / voc.sample_rate, out.mel.shape[1]
+    for _ in range(a.reps):  # interleaved: every engine, text and stage once per repetition
+        for name in timed:
+            tts, g, vocode = engines[name]
+            for k, text in texts.items():
+                clock = [(time.perf_counter(), time.process_time())]
+                out = tts.synthesize(text)
+                clock.append((time.perf_counter(), time.process_time()))
+                wav = vocode(out.mel)
+                clock.append((time.perf_counter(), time.process_time()))
+                g.sample(wav, voc.sample_rate)
+                clock.append((time.perf_counter(), time.process_time()))
+                for i, st in enumerate(stages):
+                    times[name, k][st].append(clock[i + 1][0] - clock[i][0])
+                    cpus[name, k][st].append(clock[i + 1][1] - clock[i][1])
+                audio[k], frames_of[k] = len(wav) / voc.sample_rate, out.mel.shape[1]
+    main_engine = timed[0]
+    tts_t, g_t, _ = engines["torch"]
     peak_wall, peak = peak_flops(torch)
-    gemv_flops, gemv_rate, gemv_lib = gesture_gemv_rate(torch, g.model)
-    fft_r = fft_rate(torch, voc.melspec.n_fft, voc.config.block + 2 * block_context(voc.melspec, voc.config.n_iter))
+    gemv_flops, gemv_rate, gemv_lib = gesture_gemv_rate(torch, g_t.model)
+    fft_r = fft_rate(torch, voc.melspec.n_fft, voc.config.block + 2 * block_context(voc.melspec, voc.config.n_iter),
+                     numpy=main_engine == "numpy")
     print(machine())
-    print(f"{a.threads} thread(s), vocoder {voc.name}, {a.reps} interleaved repetitions; peak (float32 matmul, "
-          f"this run): {peak / 1e9:.1f} GFLOP per CPU second ({peak_wall / 1e9:.1f} per wall second)")
+    print(f"{a.threads} thread(s), vocoder {voc.name}, engines timed: {', '.join(timed)}; {a.reps} interleaved "
+          f"repetitions; peak (float32 matmul, this run): {peak / 1e9:.1f} GFLOP per CPU second "
+          f"({peak_wall / 1e9:.1f} per wall second)")
     print(f"kernel rates (this run, per CPU second): MoGlow's batch-1 products {gemv_rate / 1e9:.2f} GFLOP/s "
-          f"({gemv_lib}; {gemv_flops / 1e6:.2f} MFLOP per frame), 1024-point FFT pair {fft_r / 1e9:.2f} GFLOP/s")
+          f"({gemv_lib}; {gemv_flops / 1e6:.2f} MFLOP per frame), 1024-point FFT pair {fft_r / 1e9:.2f} GFLOP/s "
+          f"({main_engine})")
     print("CPU = this process's CPU seconds (steady on a shared machine); bound = FLOPs at the CPU-second peak, "
           "kernels = the same FLOPs at the kernels' rates")
     rows = []
     for k, text in texts.items():
         mel_t = frames_of[k]
         with torch.no_grad():
-            f_tts, out = lstm_flops(torch, s.tts.model, lambda text=text: s.tts.synthesize(text))
+            f_tts, out = lstm_flops(torch, tts_t.model, lambda text=text: tts_t.synthesize(text))
             mel = torch.from_numpy(np.ascontiguousarray(out.mel))[None]
-            f_inv, mag = lstm_flops(torch, s.tts.model, lambda mel=mel: voc.magnitude(mel))
+            f_inv, mag = lstm_flops(torch, tts_t.model, lambda mel=mel: voc.magnitude(mel))
             cfg = voc.config
             t = mel.shape[-1]
             blocks = max(1, math.ceil(t / cfg.block))
@@ -143,20 +179,20 @@ def main() -> None:
             f_gl, f_fft = griffin_lim_flops(t, voc.melspec.n_fft, cfg.n_iter, covered / t)
             f_voc = f_inv + f_gl
             wav = voc(mel)[0].numpy()
-            f_ges, _ = lstm_flops(torch, g.model, lambda wav=wav: s.gesture(wav, voc.sample_rate))
-        n_fft = g.control_cfg.n_fft
-        f_ges += round(audio[k] * g.fps) * (2.5 * n_fft * math.log2(n_fft) + 60 * n_fft)
+            f_ges, _ = lstm_flops(torch, g_t.model, lambda wav=wav: g_t.sample(wav, voc.sample_rate))
+        n_fft = g_t.control_cfg.n_fft
+        f_ges += round(audio[k] * g_t.fps) * (2.5 * n_fft * math.log2(n_fft) + 60 * n_fft)
         flops = {"tts": f_tts, "vocoder": f_voc, "gesture": f_ges}
-        g_mv = round(audio[k] * g.fps) * gemv_flops  # the streamed frames' matrix products
+        g_mv = round(audio[k] * g_t.fps) * gemv_flops  # the streamed frames' matrix products
         kernel_s = {"tts": f_tts / peak, "vocoder": f_fft / fft_r + (f_voc - f_fft) / peak,
                     "gesture": g_mv / gemv_rate + max(0.0, f_ges - g_mv) / peak}
-        meas = {st: median(v) for st, v in cpus[k].items()}
-        wall = {st: median(v) for st, v in times[k].items()}
+        meas = {st: median(v) for st, v in cpus[main_engine, k].items()}
+        wall = {st: median(v) for st, v in times[main_engine, k].items()}
         total, total_wall = sum(meas.values()), sum(wall.values())
-        print(f"\n{k}: {len(text)} characters, {audio[k]:.1f} s of audio, {mel_t} mel frames")
+        print(f"\n{k}: {len(text)} characters, {audio[k]:.1f} s of audio, {mel_t} mel frames ({main_engine} engines)")
         print(f"  {'stage':8s} {'wall s':>8s} {'CPU s':>8s} {'CPU RTF':>8s} {'GFLOP':>8s} {'bound s':>9s} "
               f"{'CPU/bound':>9s} {'kernels s':>9s} {'CPU/kern':>9s}")
-        for st in ("tts", "vocoder", "gesture"):
+        for st in stages:
             bound, kb = flops[st] / peak, kernel_s[st]
             print(f"  {st:8s} {wall[st]:8.3f} {meas[st]:8.3f} {meas[st] / audio[k]:8.4f} {flops[st] / 1e9:8.2f} "
                   f"{bound:9.4f} {meas[st] / bound:9.1f} {kb:9.4f} {meas[st] / kb:9.1f}")
@@ -170,6 +206,14 @@ def main() -> None:
         rows.append({"name": f"warm RTF (CPU time), no video, {a.threads} thread ({k})", "value": round(rtf, 4),
                      "unit": "", "target": "<= 0.05", "met": rtf <= 0.05,
                      "note": f"wall RTF {rtf_wall:.4f}; FLOP bound RTF {fbound / audio[k]:.4f}"})
+        for other in timed[1:]:
+            o = {st: median(v) for st, v in cpus[other, k].items()}
+            ratios = ", ".join(f"{st} {meas[st] / o[st]:.2f}" for st in stages)
+            print(f"  {main_engine} / {other} CPU time: {ratios}; total {total / sum(o.values()):.2f} "
+                  f"({other} total {sum(o.values()):.3f} s, CPU RTF {sum(o.values()) / audio[k]:.4f})")
+            rows.append({"name": f"warm CPU time, {main_engine} / {other} engines ({k})",
+                         "value": round(total / sum(o.values()), 2), "unit": "x", "target": "", "met": None,
+                         "note": ratios})
     summary(rows)
 
 

@@ -1,13 +1,16 @@
 """The shipped models' outputs (TTS mel + timings, Griffin-Lim wav, gesture samples and BVH
 channels) equal the committed fixture: refactors must not change what users get.
 
-Bit-identical on a machine that has its own file in tests/fixtures/shipped_outputs/ (same
-torch, numpy and CPU model). Elsewhere another CPU sums float32 in another order, so the arrays
-are compared within a fraction of each array's range: 1e-4 of it for the mels, timings and
-motion (measured across an Intel Xeon and an AMD EPYC: up to 3e-5), 2e-3 for the Griffin-Lim
-waveform, whose 32 phase-retrieval iterations amplify a 6e-6 mel difference to 4e-4 of a 0.41
-peak. Any change of model or code moves them by orders of magnitude more (a retrained model by
-O(1) of the range). Add a machine, or regenerate after an intended change, with
+The outputs are those of the default engines (numpy: tts/runtime.py, core/spectral_numpy.py,
+gesture/runtime.py). Bit-identical on a machine that has its own file in
+tests/fixtures/shipped_outputs/ (same numpy and CPU model). Elsewhere another CPU sums float32
+in another order, so the arrays are compared within a fraction of each array's range: 1e-4 of
+it for the mels, timings and motion (measured across an Intel Xeon and an AMD EPYC: up to 3e-5;
+numpy against torch engines: 4e-5), 5e-3 for the Griffin-Lim waveform, whose 32 phase-retrieval
+iterations amplify float32 rounding: a 6e-6 mel difference became 4e-4 of the 0.41 peak across
+those CPUs on the torch engines, and the numpy engines differ from the torch ones by 2.4e-3 to
+3.5e-3 of it. Any change of model or code moves them by orders of magnitude more (a retrained
+model by O(1) of the range). Add a machine, or regenerate after an intended change, with
 `.venv/bin/python -m tests.integration.shipped_outputs` (see that module)."""
 
 import numpy as np
@@ -16,7 +19,7 @@ import pytest
 from tests.integration.shipped_outputs import FIXTURES, MODELS, compute, reference
 
 KEYS = ["mel0", "timings0", "mel1", "timings1", "wav0", "motion", "bvh"]
-TOL = {"wav0": 2e-3}  # fraction of the array's peak, across machines only
+TOL = {"wav0": 5e-3}  # fraction of the array's peak, across machines only
 DEFAULT_TOL = 1e-4
 
 

@@ -17,7 +17,7 @@ def serve_cmd(
     port: int = typer.Option(8000, "--port"),
     models: params.Models = None,
     vocoder: params.Vocoder = "griffinlim",
-    threads: int = typer.Option(1, "--threads", help="torch CPU threads."),
+    threads: int = typer.Option(1, "--threads", help="CPU threads."),
     max_chars: int = typer.Option(2000, "--max-chars", help="Longest text a request may send."),
     workers: int = typer.Option(1, "--workers", help="Jobs (synthesis or streams) running at once."),
     queue: int = typer.Option(4, "--queue", help="Jobs that may wait for a worker; more get 429."),

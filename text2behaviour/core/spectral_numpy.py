@@ -105,48 +105,47 @@ def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_
     return s.astype(np.float32, copy=False)
 
 
-def _sgn_(c: np.ndarray) -> np.ndarray:
-    """c / |c| in place on the (re, im) pairs, 0 where c is 0 (torch.sgn); returns c."""
-    a = np.abs(c)
-    np.maximum(a, _TINY, out=a)
-    pairs = c.view(np.float32).reshape(*c.shape, 2)
-    pairs /= a[..., None]
-    return c
-
-
 def _block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int, momentum: float) -> np.ndarray:
-    """Fast Griffin-Lim on one block: (T, F) magnitude and unit phases -> (T * hop,).
+    """Fast Griffin-Lim on one block: (T, F) magnitude and initial phases -> (T * hop,).
 
-    The analysis FFT runs with norm="forward" (the spectrum / n_fft): numpy's pocketfft is
-    several times slower on its unscaled path, and the phase c / |c| does not depend on that
-    scale (neither does the momentum step, which is linear)."""
+    Each iteration: project onto the target magnitude (c * mag / |c|, torch.sgn's phase with 0
+    where c is 0, in one pass), istft, stft, momentum. The analysis FFT runs with
+    norm="forward" (the spectrum / n_fft): numpy's pocketfft is several times slower on its
+    unscaled path, and neither the phase nor the linear momentum step depends on that scale.
+    Working arrays are allocated once per block."""
     t, hop, n_fft = mag.shape[0], spec.hop_length, spec.n_fft
     env, win = window_envelope(spec, t), window(spec)
-    mag2 = np.repeat(mag[..., None], 2, axis=-1)  # against the (re, im) pairs
     m = np.float32(momentum)
+    frames = np.empty((t, n_fft), np.float32)
+    scale = np.empty(mag.shape, np.float32)
+    cur, spare = np.array(ph, np.complex64, order="C"), np.empty(mag.shape, np.complex64)  # + prev: 3 spectra
 
-    def project(ph: np.ndarray) -> np.ndarray:
-        """(T, F) unit phases (overwritten) -> waveform of magnitude mag (istft)."""
-        ph.view(np.float32).reshape(mag2.shape)[...] *= mag2
-        frames = np.fft.irfft(ph, n=n_fft, axis=-1)
-        frames *= win
+    def project(c: np.ndarray) -> np.ndarray:
+        """(T, F) spectrum (overwritten) -> waveform with its phases and magnitude mag (istft)."""
+        np.abs(c, out=scale)
+        np.maximum(scale, _TINY, out=scale)
+        np.divide(mag, scale, out=scale)
+        np.multiply(c, scale, out=c)  # a real factor: the same values as scaling (re, im) each
+        np.fft.irfft(c, n=n_fft, axis=-1, out=frames)
+        np.multiply(frames, win, out=frames)
         y = _overlap_add(frames, hop)[spec.pad : spec.pad + t * hop]
         y /= env
         return y
 
-    ph = np.array(ph, np.complex64, order="C")  # a copy: project works in place
     prev = None
     for _ in range(n_iter):
-        est = np.fft.rfft(_frames(project(ph), spec) * win, axis=-1, norm="forward")
+        np.multiply(_frames(project(cur), spec), win, out=frames)
+        est = cur  # project is done with cur's buffer
+        np.fft.rfft(frames, axis=-1, norm="forward", out=est)
         if prev is None or momentum == 0:
-            ph = est.copy()
+            cur = spare if prev is None else prev
+            np.copyto(cur, est)
         else:  # est + momentum * (est - prev), into prev's buffer
-            ph = np.subtract(est, prev, out=prev)
-            ph *= m
-            ph += est
+            cur = np.subtract(est, prev, out=prev)
+            cur *= m
+            cur += est
         prev = est
-        _sgn_(ph)
-    return project(ph)
+    return project(cur)
 
 
 def griffin_lim(mag: np.ndarray, spec: MelSpec, n_iter: int = 32, momentum: float = 0.99, init: str = "random",
