@@ -3,6 +3,9 @@ of their results (each benchmark prints its own ratios, measured in its own run,
 line this script collects).
 
     .venv/bin/python benchmarks/summary.py [--only render_speed,cold_start] [--piper PATH] [--models DIR]
+                                           [--baseline OTHER/t2b]
+
+--baseline goes to cold_start and tts_vs_piper (another installation timed in the same runs).
 """
 
 from __future__ import annotations
@@ -23,12 +26,14 @@ def main() -> None:
     ap.add_argument("--only", default=None, help="comma-separated benchmark names")
     ap.add_argument("--piper", default=None)
     ap.add_argument("--models", default=None)
+    ap.add_argument("--baseline", default=None)
     a = ap.parse_args()
     names = a.only.split(",") if a.only else BENCHMARKS
     table, machines = [], []
     for name in names:
         cmd = [sys.executable, str(HERE / f"{name}.py")] + (["--models", a.models] if a.models else [])
         cmd += ["--piper", a.piper] if a.piper and name == "tts_vs_piper" else []
+        cmd += ["--baseline", a.baseline] if a.baseline and name in ("cold_start", "tts_vs_piper") else []
         print(f"== {name}", flush=True)
         r = subprocess.run(cmd, capture_output=True, text=True)
         for line in r.stdout.splitlines():
@@ -42,7 +47,7 @@ def main() -> None:
             print(f"   FAILED ({r.returncode}): {r.stderr.strip()[-500:]}")
             table.append((name, {"name": "(failed)", "value": None, "unit": "", "target": "", "met": None,
                                  "note": r.stderr.strip().splitlines()[-1][:80] if r.stderr.strip() else ""}))
-    print("\nmachine: " + (machines[0] if machines else "?") + "; torch threads: 1 per process unless stated")
+    print("\nmachine: " + (machines[0] if machines else "?") + "; 1 thread per process unless stated")
     print("\n| benchmark | measure | value | target | value / target | met | note |\n|---|---|---|---|---|---|---|")
     for name, row in table:
         met = {True: "met", False: "not met", None: ""}[row["met"]]

@@ -54,6 +54,7 @@ def main() -> None:
     ap.add_argument("--voice", default=None)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--models", default=None)
+    ap.add_argument("--baseline", default=None, help="another t2b executable, timed interleaved")
     a = ap.parse_args()
     exe, why = find_piper(a.piper)
     voice = find_voice(exe, a.voice) if exe else None
@@ -68,7 +69,10 @@ def main() -> None:
         t2b = [t2b_exe(), "tts", "--text-file", str(text), "-o", str(d / "t2b.wav")]
         t2b += ["--models", a.models] if a.models else []
         run_process(t2b)  # warm the file cache and the bytecode cache once
-        times: dict[str, list[tuple[float, float, float]]] = {"t2b": [], "piper": []}
+        times: dict[str, list[tuple[float, float, float]]] = {"t2b": [], "piper": [], "baseline": []}
+        base = [a.baseline, *t2b[1:]] if a.baseline else None
+        if base:
+            run_process(base)
         if exe:
             piper = [exe, "-m", voice, "-f", str(d / "piper.wav")]
             run_process(piper, stdin=PARAGRAPH_600.encode())
@@ -76,6 +80,8 @@ def main() -> None:
             times["t2b"].append(run_process(t2b))
             if exe:
                 times["piper"].append(run_process(piper, stdin=PARAGRAPH_600.encode()))
+            if base:
+                times["baseline"].append(run_process(base))
         ours, ours_cpu = median(w for w, _, _ in times["t2b"]), median(c for _, _, c in times["t2b"])
         dur = audio_seconds(d / "t2b.wav")
         print(f"t2b tts   : median wall {ours:6.2f} s, CPU {ours_cpu:6.2f} s over {a.reps} runs, {dur:.1f} s of audio "
@@ -83,6 +89,12 @@ def main() -> None:
         n = len(PARAGRAPH_600)
         rows = [{"name": f"t2b tts, {n} characters, whole process", "value": round(ours, 2), "unit": "s",
                  "target": "", "met": None, "note": f"CPU {ours_cpu:.2f} s; {dur:.1f} s audio"}]
+        if base:
+            bw, bc = median(w for w, _, _ in times["baseline"]), median(c for _, _, c in times["baseline"])
+            print(f"baseline  : median wall {bw:6.2f} s, CPU {bc:6.2f} s ({a.baseline}); this / baseline: wall "
+                  f"{ours / bw:.2f}, CPU {ours_cpu / bc:.2f}")
+            rows.append({"name": f"t2b tts / baseline ({n} characters)", "value": round(ours / bw, 2), "unit": "x",
+                         "target": "", "met": None, "note": f"CPU ratio {ours_cpu / bc:.2f}; baseline {bw:.2f} s wall"})
         if not exe:
             print(f"Piper skipped: {why}")
             rows.append({"name": f"t2b tts / Piper ({n} characters)", "value": None, "unit": "x", "target": "<= 1",
