@@ -68,9 +68,8 @@ def main() -> None:
         walls = [w for w, _, _ in times[k]]
         print(f"  {k:22s} median wall {v:6.2f} s (min {min(walls):.2f}, max {max(walls):.2f}), "
               f"CPU {cpu[k]:6.2f} s, {a.reps} runs")
-    beyond = med["t2b synth --no-video"] - med["import torch"]
-    print(f"  synth / import torch: {med['t2b synth --no-video'] / med['import torch']:.2f}; "
-          f"beyond the torch import: {beyond:.2f} s")
+    print(f"  synth / import torch: {med['t2b synth --no-video'] / med['import torch']:.2f} "
+          "(the default engines import no torch)")
     print("  import self time by package (synth path): " + ", ".join(f"{n} {ms:.0f} ms" for n, ms in prof))
     v, vc = med["t2b synth --no-video"], cpu["t2b synth --no-video"]
     print(f"  CPU: synth {vc:.2f} s, import torch {cpu['import torch']:.2f} s, ratio {vc / cpu['import torch']:.2f}")
