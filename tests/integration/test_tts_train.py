@@ -181,7 +181,7 @@ def test_tiny_durations_model_learns_the_true_durations(tmp_path):
     assert losses[-1] < 0.5 * losses[0]
     state = load_checkpoint(res.checkpoint)
     art = export_checkpoint(state, tmp_path / "tts.safetensors")
-    tts = TTS.from_artifact(art)
+    tts = TTS.from_artifact(art, engine="torch")  # the teacher-forced pass below is the torch module's
     assert tts.has_durations
     ds = TTSDataset(tmp_path / "data")
     idx = list(range(len(ds)))

@@ -125,3 +125,10 @@ def test_weights_that_do_not_fit_fail_at_load_with_one_line(tmp_path):
         TTS.from_artifact(_artifact(tmp_path, cfg, dict(state, extra=torch.zeros(2))))
     with pytest.raises(InputError, match="engine must be one of"):
         TTS.from_artifact(p, engine="jax")
+    with pytest.raises(InputError, match="numpy TTS engine does not run this model on cuda"):
+        TTS.from_artifact(p, device="cuda", engine="numpy")
+    q2 = tmp_path / "att.safetensors"  # an attention model: no numpy engine
+    save_artifact(q2, {"a": torch.zeros(1)}, "tts", {"arch": "attention"}, symbols=SYMS.symbols,
+                  melspec=MelSpec(n_mels=12).to_dict())
+    with pytest.raises(InputError, match="numpy TTS engine does not run this model"):
+        TTS.from_artifact(q2, engine="numpy")

@@ -56,7 +56,7 @@ def prepare_vocoder_pairs_cmd(
     from text2behaviour.tts.inference import TTS
     from text2behaviour.tts.teacher_forced import write_vocoder_pairs
 
-    tts = TTS.from_artifact(model)
+    tts = TTS.from_artifact(model, engine="torch")  # teacher forcing runs the training forward pass
     tts.path = str(model)
     s = write_vocoder_pairs(tts, prepared, corpus, out, batch_size=batch_size, limit=limit,
                             prior_sigma=prior_sigma, log=log)

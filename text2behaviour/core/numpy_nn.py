@@ -10,13 +10,36 @@ work time-major: (T, C) arrays, channels contiguous.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import os
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
-from text2behaviour.core.artifacts import Artifact, weights_error
+from text2behaviour.core.artifacts import Artifact, read_artifact_metadata, weights_error
+from text2behaviour.core.errors import InputError, T2BError
 
-__all__ = ["Weights", "Conv1d", "fold_batchnorm", "sigmoid", "lstm", "gru_gates", "linear"]
+__all__ = ["ENGINES", "choose_engine", "Weights", "Conv1d", "fold_batchnorm", "sigmoid", "lstm", "gru_gates",
+           "linear"]
+
+ENGINES = ("auto", "numpy", "torch")  # "auto": numpy where the runtime covers the config and the device is the CPU
+
+
+def choose_engine(engine: str, path: str | os.PathLike, kind: str, device: str,
+                  covers: Callable[[dict], bool], what: str) -> str:
+    """"numpy" or "torch" for loading the `kind` artifact at `path`: `engine` checked (InputError),
+    "auto" resolved from covers(config dict) (a config that does not even parse is left to the
+    torch loader, which names the problem), an explicit "numpy" refused where it cannot run."""
+    if engine not in ENGINES:
+        raise InputError(f"{what} engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if engine == "torch":
+        return engine
+    try:
+        ok = str(device) == "cpu" and bool(covers(read_artifact_metadata(path, kind)["config"]))
+    except (T2BError, TypeError, ValueError):
+        ok = False
+    if engine == "numpy" and not ok:
+        raise InputError(f"{path}: the numpy {what} engine does not run this model on {device}")
+    return "numpy" if ok else "torch"
 
 BN_EPS = 1e-5  # torch.nn.BatchNorm1d's default, which every ConvBlock uses
 

@@ -40,9 +40,7 @@ from text2behaviour.gesture.representation import (
 from text2behaviour.gesture.skeleton import Skeleton
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
 
-__all__ = ["GestureModel", "default_meta", "latents", "DEFAULT_TEMPERATURE", "ENGINES"]
-
-ENGINES = ("auto", "numpy", "torch")  # "auto": numpy where gesture/runtime.py runs the config on the CPU
+__all__ = ["GestureModel", "default_meta", "latents", "DEFAULT_TEMPERATURE"]
 
 
 def default_meta(cfg: MoGlowConfig, skeleton: Skeleton, fps: float = 20.0,
@@ -128,20 +126,12 @@ class GestureModel:
     def from_artifact(cls, path: str | os.PathLike, device: str = "cpu", engine: str = "auto") -> GestureModel:
         """engine: "numpy" (gesture/runtime.py, no torch), "torch", or "auto": numpy when the
         runtime supports the config (single-layer GRU couplings) and the device is the CPU."""
-        from text2behaviour.core.artifacts import build_model, load_artifact, read_artifact_metadata
+        from text2behaviour.core.artifacts import build_model, load_artifact
+        from text2behaviour.core.numpy_nn import choose_engine
         from text2behaviour.gesture import runtime
 
-        if engine not in ENGINES:
-            raise InputError(f"gesture engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-        if engine != "torch":
-            try:
-                numpy_ok = runtime.supported(from_dict(MoGlowConfig, read_artifact_metadata(path, "gesture")["config"],
-                                                       "config")) and str(device) == "cpu"
-            except (TypeError, ValueError, InputError, ArtifactError):
-                numpy_ok = False  # reported below, with the path
-            if engine == "numpy" and not numpy_ok:
-                raise InputError(f"{path}: the numpy gesture engine runs single-layer GRU couplings on the CPU only")
-            engine = "numpy" if numpy_ok else "torch"
+        engine = choose_engine(engine, path, "gesture", device,
+                               lambda c: runtime.supported(from_dict(MoGlowConfig, c, "config")), "gesture")
         art = load_artifact(path, kind="gesture", device=device, numpy=engine == "numpy")
         art.require(*GestureMeta.REQUIRED,
                     types={"fps": (int, float), "skeleton": dict, "representation": dict, "pose_stats": dict,

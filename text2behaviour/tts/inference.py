@@ -34,9 +34,7 @@ from text2behaviour.tts.text.frontend import FrontendConfig, Token, analyze
 from text2behaviour.tts.text.symbols import SymbolTable
 
 __all__ = ["TTS", "TTSOutput", "ChunkAttention", "InferenceConfig", "Chunk", "split_chunks", "token_spans",
-           "MAX_TEXT_CHARS", "max_text_chars", "ENGINES"]
-
-ENGINES = ("auto", "numpy", "torch")  # "auto": numpy where tts/runtime.py has the arch and the device is the CPU
+           "MAX_TEXT_CHARS", "max_text_chars"]
 
 MAX_TEXT_CHARS = 50_000  # default limit on the text of one synthesis (env T2B_MAX_TEXT_CHARS)
 
@@ -210,21 +208,13 @@ class TTS:
     def from_artifact(cls, path: str | Path, device: str = "cpu", engine: str = "auto") -> TTS:
         """engine: "numpy" (tts/runtime.py, no torch), "torch" (the torch module), or "auto":
         numpy when the arch has a numpy runtime and the device is the CPU."""
-        from text2behaviour.core.artifacts import build_model, load_artifact, read_artifact_metadata
+        from text2behaviour.core.artifacts import build_model, load_artifact
         from text2behaviour.core.config import from_dict
         from text2behaviour.core.errors import T2BError
+        from text2behaviour.core.numpy_nn import choose_engine
         from text2behaviour.tts.archs import arch_of
 
-        if engine not in ENGINES:
-            raise InputError(f"TTS engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-        if engine != "torch":
-            try:
-                numpy_ok = arch_of(read_artifact_metadata(path, "tts")["config"]).numpy and str(device) == "cpu"
-            except T2BError:
-                numpy_ok = False  # reported below, with the path
-            if engine == "numpy" and not numpy_ok:
-                raise InputError(f"{path}: the numpy TTS engine runs only the 'durations' arch on the CPU")
-            engine = "numpy" if numpy_ok else "torch"
+        engine = choose_engine(engine, path, "tts", device, lambda c: arch_of(c).numpy, "TTS")
         art = load_artifact(path, kind="tts", device=device, numpy=engine == "numpy")
         art.require("symbols", "melspec", types={"symbols": list, "melspec": dict, "stats": dict, "frontend": dict})
         try:

@@ -64,6 +64,8 @@ def write_vocoder_pairs(tts, prepared: str | os.PathLike, corpus: str | os.PathL
 
     if batch_size < 1:
         raise InputError(f"batch size must be >= 1, got {batch_size}")
+    if tts.engine != "torch":
+        raise InputError("teacher forcing runs the torch model: load it with TTS.from_artifact(path, engine='torch')")
     ds = TTSDataset(prepared, max_frames=10**9, max_tokens=10**9)
     ds.melspec.check_compatible(tts.melspec, str(prepared), "TTS model")
     corpus, out = Path(corpus), ensure_dir(out)
@@ -76,8 +78,9 @@ def write_vocoder_pairs(tts, prepared: str | os.PathLike, corpus: str | os.PathL
     if not durations:  # its postnet sees frames past an utterance's end: batch-mates would change them
         batch_size = 1
     r = tts.config.r
-    mean = tts._mean if tts._mean is not None else torch.zeros(tts.melspec.n_mels, 1, device=dev)
-    std = tts._std if tts._std is not None else torch.ones(tts.melspec.n_mels, 1, device=dev)
+    n_mels = tts.melspec.n_mels
+    mean = torch.from_numpy(tts._mean if tts._mean is not None else np.zeros((n_mels, 1), np.float32)).to(dev)
+    std = torch.from_numpy(tts._std if tts._std is not None else np.ones((n_mels, 1), np.float32)).to(dev)
     floor = float(np.log(tts.melspec.log_floor))
     l1_sum, l1_frames = 0.0, 0
     for start in range(0, len(todo), batch_size):
