@@ -68,7 +68,8 @@ class GriffinLimConfig:
     nnls_iters: int = 8
     init: Literal["random", "zeros"] = "random"
     seed: int = 0
-    block: int = 1024  # frames per Griffin-Lim block (plus context); the result does not depend on it
+    block: int = 2048  # frames per Griffin-Lim block (plus context); the result does not depend on it (2048: about
+    # 14 % less CPU than 1024 on a 3217-frame mel, measured interleaved: fewer context frames recomputed)
 
     def __post_init__(self) -> None:
         if isinstance(self.n_iter, bool) or not isinstance(self.n_iter, int) or not 0 <= self.n_iter <= MAX_ITERS:
@@ -229,7 +230,7 @@ def griffin_lim(
     momentum: float = 0.99,
     init: str = "random",
     generator: torch.Generator | None = None,
-    block: int | None = 1024,
+    block: int | None = 2048,
 ) -> torch.Tensor:
     """(B, F, T) target STFT magnitude -> (B, T * hop) waveform whose STFT magnitude approaches it.
 

@@ -149,7 +149,7 @@ def _block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int, momentum
 
 
 def griffin_lim(mag: np.ndarray, spec: MelSpec, n_iter: int = 32, momentum: float = 0.99, init: str = "random",
-                seed: int = 0, block: int | None = 1024) -> np.ndarray:
+                seed: int = 0, block: int | None = 2048) -> np.ndarray:
     """(T, F) target magnitude -> (T * hop,) float32 waveform (core.spectral.griffin_lim: blocks
     of `block` frames with block_context frames of context each side, no seam)."""
     if block is not None and block < 1:
