@@ -279,7 +279,8 @@ def test_synth_does_not_import_librosa_or_plotting(models, tmp_path):
 _NO_TORCH = """
 import sys
 from text2behaviour.cli import main
-for argv in (["synth", "Hello.", "-o", sys.argv[1], "--no-video"], ["tts", "Hello there.", "-o", sys.argv[2]]):
+for argv in (["synth", "Hello.", "-o", sys.argv[1], "--no-video"], ["tts", "Hello there.", "-o", sys.argv[2]],
+             ["vocode", sys.argv[2], "-o", sys.argv[2] + ".copy.wav"]):
     sys.argv = ["t2b", *argv]
     try:
         main()
@@ -291,7 +292,8 @@ print("TORCH", "torch" in sys.modules)
 
 def test_synth_and_tts_with_the_defaults_never_import_torch(tmp_path):
     """The shipped models run on the numpy engines (tts/runtime.py, core/spectral_numpy.py,
-    gesture/runtime.py): a cold `t2b synth` / `t2b tts` pays no torch import."""
+    gesture/runtime.py): a cold `t2b synth` / `t2b tts` (and Griffin-Lim `t2b vocode`) pays no
+    torch import."""
     from text2behaviour.core.artifacts import SHIPPED_MODELS
 
     if not (SHIPPED_MODELS / "tts-demo.safetensors").is_file():
@@ -301,4 +303,4 @@ def test_synth_and_tts_with_the_defaults_never_import_torch(tmp_path):
                        capture_output=True, text=True, env={**env, "OMP_NUM_THREADS": "1"}, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "TORCH False" in r.stdout, r.stdout
-    assert (tmp_path / "s" / "utt.bvh").exists() and (tmp_path / "t.wav").exists()
+    assert (tmp_path / "s" / "utt.bvh").exists() and (tmp_path / "t.wav.copy.wav").exists()

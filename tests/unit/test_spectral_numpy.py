@@ -48,6 +48,18 @@ def test_stft_pair_and_mel_inversion_match_torch(spec):
         assert np.abs(got**q - want**q).max() <= 2e-5 * (want**q).max(), inv
 
 
+@pytest.mark.parametrize("spec", SPECS)
+@pytest.mark.parametrize("n", [100, 5000])
+def test_log_mel_matches_melspec(spec, n):
+    """Both sides of the floor, and a signal shorter than min_samples."""
+    y = (np.random.default_rng(n).standard_normal(n) * 0.3).astype(np.float32)
+    y[: n // 2] = 0  # silence: mel values at the floor
+    want, got = spec.mel_numpy(y), N.log_mel(y, spec)
+    assert got.shape == want.shape == (spec.n_mels, spec.num_frames(n))
+    assert np.abs(got - want).max() <= 2e-5 * np.abs(want).max()
+    assert n < 1000 or (want <= np.log(spec.log_floor) + 1e-6).any()
+
+
 @pytest.mark.parametrize("cfg", [GriffinLimConfig(n_iter=3), GriffinLimConfig(n_iter=3, momentum=0.0),
                                  GriffinLimConfig(n_iter=0, init="zeros"), GriffinLimConfig(n_iter=0),
                                  GriffinLimConfig(n_iter=3, block=16, seed=5)])

@@ -19,7 +19,7 @@ from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import GriffinLimConfig, block_context
 
-__all__ = ["torch_uniform", "window", "window_envelope", "stft", "istft", "mel_to_linear", "griffin_lim",
+__all__ = ["torch_uniform", "window", "window_envelope", "stft", "istft", "log_mel", "mel_to_linear", "griffin_lim",
            "mel_to_wav"]
 
 _TINY = np.float32(np.finfo(np.float32).tiny)
@@ -83,6 +83,17 @@ def istft(z: np.ndarray, spec: MelSpec, envelope: np.ndarray | None = None) -> n
     frames *= window(spec)
     y = _overlap_add(frames, hop)[spec.pad : spec.pad + t * hop]
     return y / (window_envelope(spec, t) if envelope is None else envelope)
+
+
+def log_mel(y: np.ndarray, spec: MelSpec) -> np.ndarray:
+    """(samples,) waveform -> (n_mels, T) float32 natural-log mel: MelSpec.mel_numpy in numpy
+    (magnitude sqrt(re^2 + im^2 + 1e-9) ** power, Slaney bank, log floored at log_floor)."""
+    z = stft(y, spec)
+    mag = np.sqrt(z.real * z.real + z.imag * z.imag + np.float32(1e-9))
+    if spec.power != 1.0:
+        mag = mag ** np.float32(spec.power)
+    mel = spec.mel_basis() @ mag.T
+    return np.log(np.maximum(mel, np.float32(spec.log_floor))).astype(np.float32, copy=False)
 
 
 def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_iters: int = 8) -> np.ndarray:

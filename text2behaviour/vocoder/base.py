@@ -146,8 +146,9 @@ def copy_synthesis(vocoder: Vocoder, wav: np.ndarray, sample_rate: int) -> np.nd
     (samples,) float32 at `sample_rate` -> (T * hop,) float32 at vocoder.sample_rate.
     """
     from text2behaviour.core.audio import resample
+    from text2behaviour.core.spectral_numpy import log_mel
 
     x = resample(np.asarray(wav, dtype=np.float32), sample_rate, vocoder.sample_rate)
     if x.shape[0] < vocoder.hop_length:
         raise InputError(f"audio is too short to vocode ({x.shape[0]} samples < one hop)")
-    return vocoder.vocode_numpy(vocoder.melspec.mel_numpy(x))
+    return vocoder.vocode_numpy(log_mel(x, vocoder.melspec))  # numpy analysis: Griffin-Lim needs no torch
