@@ -180,10 +180,9 @@ def _duration_synth(synth):
 
 @pytest.mark.parametrize("arch", ["attention", "durations"])
 def test_streamed_audio_and_motion_equal_offline_work_on_the_same_mel(synth, arch):
-    """No seams: the streamed audio is the whole mel vocoded at once (GriffinLimVocoder.generate_at);
+    """No seams: the streamed audio is the whole mel vocoded at once (GriffinLimVocoder.generate_at_numpy);
     the streamed motion is GestureModel.sample of that audio with its defaults (smoothing included).
     A duration TTS decodes the first audio block's mel on its own first (TTS.first_frames)."""
-    import torch
 
     from text2behaviour.pipeline.options import SynthesisOptions
     from text2behaviour.pipeline.stream import BehaviourStream
@@ -198,7 +197,7 @@ def test_streamed_audio_and_motion_equal_offline_work_on_the_same_mel(synth, arc
     kinds = [ev["type"] for ev in st]
     res = st.result
     assert kinds.count("audio") >= 3 and kinds.count("motion") >= 3  # several blocks, so several seams
-    wav = synth.vocoder.generate_at(torch.from_numpy(res.speech.mel)[None], 0)[0].numpy()
+    wav = synth.vocoder.generate_at_numpy(res.speech.mel, 0)  # the block vocoder's (numpy) engine
     assert len(res.speech.wav) == len(wav) and np.abs(res.speech.wav - wav).max() < 1e-4
     g = synth.gesture_model
     offline = g.sample(res.speech.wav, res.speech.sample_rate, style={"height": 0.3}, temperature=0.7, seed=3)

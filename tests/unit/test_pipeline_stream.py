@@ -50,7 +50,9 @@ def test_griffin_lim_blocks_with_exact_context_equal_the_whole_mel():
     ctx = block_context(v.melspec, 4)
     bv = BlockVocoder(v, first_frames=60, block_frames=100, ctx=ctx)
     pieces, out = _stream(bv, mel, [50, 83, 90, 200])
-    whole = v.generate_at(torch.from_numpy(mel)[None], 0)[0].numpy()
+    whole = v.generate_at_numpy(mel, 0)  # the block vocoder's engine (numpy)
+    torch_whole = v.generate_at(torch.from_numpy(mel)[None], 0)[0].numpy()
+    assert np.abs(whole - torch_whole).max() <= 2e-5 * np.abs(torch_whole).max()  # 4 iterations: rounding only
     assert len(out) == mel.shape[1] * HOP == len(whole)
     # cuts at 60, then doubling (120) up to 100 frames: 160, 260; each piece ends FADE frames
     # before its cut (the crossfade), the first piece as soon as frame 60 + ctx had arrived
@@ -64,7 +66,7 @@ def test_default_griffin_lim_streams_without_seams():
     assert GriffinLimVocoder(config=GriffinLimConfig(n_iter=64)).stream_context == 56
     assert GriffinLimVocoder(config=GriffinLimConfig(n_iter=0)).stream_context == 8  # block_context's bound
     mel = _speech_mel()
-    whole = v.generate_at(torch.from_numpy(mel)[None], 0)[0].numpy()
+    whole = v.generate_at_numpy(mel, 0)
     _, out = _stream(BlockVocoder(v, first_frames=70, block_frames=90), mel, [100, 180])
     cuts = [70, 160, 250]
     err = np.abs(out - whole).max()
@@ -116,6 +118,6 @@ def test_short_mels_and_bad_settings():
     bv.add(mel)
     assert list(bv.pop()) == []  # not enough for the first cut yet, not final
     (only,) = bv.pop(final=True)
-    np.testing.assert_allclose(only, v.generate_at(torch.from_numpy(mel)[None], 0)[0].numpy(), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(only, v.generate_at_numpy(mel, 0), rtol=0, atol=1e-6)
     with pytest.raises(Exception, match="fade"):
         BlockVocoder(v, first_frames=4, fade=2)

@@ -20,7 +20,7 @@ from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import GriffinLimConfig, block_context
 
 __all__ = ["torch_uniform", "window", "window_envelope", "stft", "istft", "log_mel", "mel_to_linear", "griffin_lim",
-           "mel_to_wav"]
+           "griffin_lim_block", "mel_to_wav"]
 
 _TINY = np.float32(np.finfo(np.float32).tiny)
 
@@ -73,7 +73,7 @@ def _frames(y: np.ndarray, spec: MelSpec) -> np.ndarray:
 def stft(y: np.ndarray, spec: MelSpec) -> np.ndarray:
     """(samples,) float32 -> (T, n_fft // 2 + 1) complex STFT (core.spectral.stft, time-major)."""
     frames = _frames(np.asarray(y, np.float32), spec) * window(spec)
-    return np.fft.rfft(frames, axis=-1, norm="forward") * np.float32(spec.n_fft)  # the fast path, see _block
+    return np.fft.rfft(frames, axis=-1, norm="forward") * np.float32(spec.n_fft)  # the fast path, see griffin_lim_block
 
 
 def istft(z: np.ndarray, spec: MelSpec, envelope: np.ndarray | None = None) -> np.ndarray:
@@ -96,27 +96,33 @@ def log_mel(y: np.ndarray, spec: MelSpec) -> np.ndarray:
     return np.log(np.maximum(mel, np.float32(spec.log_floor))).astype(np.float32, copy=False)
 
 
-def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_iters: int = 8) -> np.ndarray:
-    """(n_mels, T) natural-log mel -> (T, F) float32 non-negative magnitude (core.spectral.mel_to_linear)."""
-    basis = spec.mel_basis()  # (n_mels, F)
-    target = np.exp(np.asarray(mel, np.float32)).T  # (T, n_mels)
+def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_iters: int = 8,
+                  dtype=np.float32) -> np.ndarray:
+    """(n_mels, T) natural-log mel -> (T, F) float32 non-negative magnitude (core.spectral.mel_to_linear).
+
+    dtype float64 computes the products in double precision: BLAS rounds a frame's float32
+    result differently depending on how many frames the product holds, which Griffin-Lim's
+    iterations amplify, so the streaming vocoder (blocks of varying extent that must agree
+    frame for frame) asks for it; the one-block offline path keeps float32 (half the time)."""
+    basis = spec.mel_basis().astype(dtype)  # (n_mels, F)
+    target = np.exp(np.asarray(mel, dtype)).T  # (T, n_mels)
     if inversion == "pinv":
         rtol = np.finfo(np.float32).eps * max(basis.shape)  # torch.linalg.pinv's default cut-off
-        s = np.maximum(target @ np.linalg.pinv(basis.astype(np.float64), rtol=rtol).T.astype(np.float32), 0)
+        s = np.maximum(target @ np.linalg.pinv(basis.astype(np.float64), rtol=rtol).T.astype(dtype), 0)
     elif inversion == "nnls":
         num = target @ basis  # (T, F)
         s = np.ones_like(num)
         for _ in range(nnls_iters + 1):  # Lee-Seung updates from S = 1
-            s *= num / np.maximum((s @ basis.T) @ basis, np.float32(1e-12))
+            s *= num / np.maximum((s @ basis.T) @ basis, dtype(1e-12))
         s[:, basis.sum(0) <= 0] = 0
     else:
         raise InputError(f"griffinlim: inversion must be 'nnls' or 'pinv', got {inversion!r}")
     if spec.power != 1.0:
-        s = np.maximum(s, 0) ** np.float32(1.0 / spec.power)
+        s = np.maximum(s, 0) ** dtype(1.0 / spec.power)
     return s.astype(np.float32, copy=False)
 
 
-def _block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int, momentum: float) -> np.ndarray:
+def griffin_lim_block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int, momentum: float) -> np.ndarray:
     """Fast Griffin-Lim on one block: (T, F) magnitude and initial phases -> (T * hop,).
 
     Each iteration: project onto the target magnitude (c * mag / |c|, torch.sgn's phase with 0
@@ -172,13 +178,13 @@ def griffin_lim(mag: np.ndarray, spec: MelSpec, n_iter: int = 32, momentum: floa
     else:
         c0 = np.ones((t, f), np.complex64)
     if block is None or t <= block:
-        return _block(mag, c0, spec, n_iter, momentum)
+        return griffin_lim_block(mag, c0, spec, n_iter, momentum)
     ctx, hop = block_context(spec, n_iter), spec.hop_length
     out = np.empty(t * hop, np.float32)
     for s in range(0, t, block):
         e = min(s + block, t)
         a, b = max(0, s - ctx), min(t, e + ctx)
-        y = _block(mag[a:b], c0[a:b], spec, n_iter, momentum)
+        y = griffin_lim_block(mag[a:b], c0[a:b], spec, n_iter, momentum)
         out[s * hop : e * hop] = y[(s - a) * hop : (e - a) * hop]
     return out
 

@@ -88,10 +88,12 @@ class BlockVocoder:
         self._n += mel.shape[1]
 
     def _vocode(self, lo: int, hi: int) -> np.ndarray:
-        import torch
-
         mel = np.concatenate(self._mel, axis=1) if len(self._mel) > 1 else self._mel[0]
         self._mel = [mel]
+        if hasattr(self.v, "generate_at_numpy"):  # Griffin-Lim: numpy, no torch
+            return self.v.generate_at_numpy(mel[:, lo:hi], lo)
+        import torch
+
         x = torch.from_numpy(np.ascontiguousarray(mel[:, lo:hi]))[None]
         with torch.no_grad():
             gen = getattr(self.v, "generate_at", None)

@@ -84,6 +84,21 @@ class GriffinLimVocoder(Vocoder):
         bound, block_context."""
         return min(block_context(self.melspec, self.config.n_iter), 8 + 3 * self.config.n_iter // 4)
 
+    def generate_at_numpy(self, mel: np.ndarray, start: int) -> np.ndarray:
+        """generate_at for one (n_mels, T) numpy mel -> (T * hop,) float32, in numpy
+        (core/spectral_numpy.py; what the streaming BlockVocoder calls)."""
+        m = self.check_mel_numpy(mel)
+        mag = spectral_numpy.mel_to_linear(m, self.melspec, self.config.inversion, self.config.nnls_iters,
+                                           dtype=np.float64)  # blocks of any extent agree frame for frame
+        t = mag.shape[0]
+        if self.config.init == "zeros":
+            c0 = np.ones(mag.shape, np.complex64)
+        else:
+            ang = frame_phase(self.config.seed, start, start + t, mag.shape[1]).T
+            c0 = np.ascontiguousarray(np.cos(ang) + 1j * np.sin(ang), dtype=np.complex64)
+        wav = spectral_numpy.griffin_lim_block(mag, c0, self.melspec, self.config.n_iter, self.config.momentum)
+        return np.clip(wav[: t * self.hop_length], -1.0, 1.0)
+
     def generate_at(self, mel, start: int) -> torch.Tensor:
         """(B, n_mels, T) log-mel of frames [start, start + T) of a longer mel -> (B, T * hop)
         waveform in [-1, 1], in one block started from frame_phase (the same phase for a frame
