@@ -57,7 +57,7 @@ def _by_hand(tts, ds, i):
     t = -(-real.shape[1] // r) * r
     mel = torch.full((1, 80, t), float(np.log(tts.melspec.log_floor)))
     mel[0, :, : real.shape[1]] = torch.from_numpy(real)
-    x = (mel - tts._mean) / tts._std
+    x = (mel - torch.from_numpy(tts._mean)) / torch.from_numpy(tts._std)
     lens, mlens = torch.tensor([ids.shape[1]]), torch.tensor([real.shape[1]])
     with torch.no_grad():
         if tts.arch.name == "durations":

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterable
+from pathlib import Path
 
 import numpy as np
 
@@ -50,6 +51,12 @@ class Weights:
     def __init__(self, art: Artifact, what: str) -> None:
         self.art, self.what = art, what
         self._left = dict(art.tensors)
+
+    @classmethod
+    def from_state_dict(cls, state: dict, kind: str, what: str, name: str = "<state dict>") -> Weights:
+        """From a torch state dict (tensors or arrays), e.g. a model in memory, for tests."""
+        arrays = {k: (v.detach().cpu().numpy() if hasattr(v, "detach") else np.asarray(v)) for k, v in state.items()}
+        return cls(Artifact(Path(name), kind, {}, arrays), what)
 
     def __call__(self, name: str, *shape: int) -> np.ndarray:
         if name not in self._left:

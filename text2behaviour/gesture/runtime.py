@@ -17,8 +17,6 @@ MoGlow.step within float32 rounding (shipped and tiny random models).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from text2behaviour.core.artifacts import Artifact
@@ -97,8 +95,7 @@ class MoGlowRuntime:
     @classmethod
     def from_state_dict(cls, state: dict, cfg: MoGlowConfig, name: str = "<state dict>") -> MoGlowRuntime:
         """From a torch state dict (tensors or arrays): e.g. a model in memory, for tests."""
-        arrays = {k: (v.detach().cpu().numpy() if hasattr(v, "detach") else np.asarray(v)) for k, v in state.items()}
-        return cls(cfg, Weights(Artifact(Path(name), "gesture", {}, arrays), "gesture model"))
+        return cls(cfg, Weights.from_state_dict(state, "gesture", "gesture model", name))
 
     def sampler(self, n: int) -> RuntimeSampler:
         return RuntimeSampler(self, n)

@@ -14,8 +14,6 @@ rounding (shipped and tiny random models).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from text2behaviour.core.artifacts import Artifact
@@ -67,8 +65,7 @@ class DurationRuntime:
     @classmethod
     def from_state_dict(cls, state: dict, cfg: DurationTacotronConfig, name: str = "<state dict>") -> DurationRuntime:
         """From a torch state dict (tensors or arrays): e.g. a model in memory, for tests."""
-        arrays = {k: (v.detach().cpu().numpy() if hasattr(v, "detach") else np.asarray(v)) for k, v in state.items()}
-        return cls(cfg, Weights(Artifact(Path(name), "tts", {}, arrays), "TTS model"))
+        return cls(cfg, Weights.from_state_dict(state, "tts", "TTS model", name))
 
     @property
     def receptive_field(self) -> int:
