@@ -8,6 +8,7 @@ before joining them (MelSpec.check_compatible names the differing fields).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -71,23 +72,29 @@ class Vocoder:
         """(B, n_mels, T) log-mel on self.device -> (B, T * hop) waveform."""
         raise NotImplementedError
 
+    def _validate_mel(self, shape: tuple[int, ...], batched: bool, finite: Callable[[], bool]) -> None:
+        """The checks of check_mel and check_mel_numpy: layout, band count, frames, finite values
+        (`finite` is only called once the shape is right)."""
+        ndim, layout = (3, "(B, n_mels, T)") if batched else (2, "(n_mels, T)")
+        if len(shape) != ndim:
+            raise InputError(f"vocoder {self.name}: expected a {layout} mel, got shape {shape}")
+        if shape[-2] != self.melspec.n_mels:
+            raise InputError(
+                f"vocoder {self.name}: mel has {shape[-2]} bands, this vocoder expects {self.melspec.n_mels}"
+            )
+        if shape[-1] < 1:
+            raise InputError(f"vocoder {self.name}: mel has no frames")
+        if not finite():
+            raise InputError(f"vocoder {self.name}: mel contains NaN or infinite values")
+
     def check_mel(self, mel) -> Any:
         """Validate and move a mel batch; returns a float32 (B, n_mels, T) tensor on self.device."""
         import torch
 
         x = torch.as_tensor(mel)
-        if x.dim() != 3:
-            raise InputError(f"vocoder {self.name}: expected a (B, n_mels, T) mel, got shape {tuple(x.shape)}")
-        if x.shape[1] != self.melspec.n_mels:
-            raise InputError(
-                f"vocoder {self.name}: mel has {x.shape[1]} bands, this vocoder expects {self.melspec.n_mels}"
-            )
-        if x.shape[2] < 1:
-            raise InputError(f"vocoder {self.name}: mel has no frames")
-        x = x.to(device=self.device, dtype=torch.float32)
-        if not torch.isfinite(x).all():
-            raise InputError(f"vocoder {self.name}: mel contains NaN or infinite values")
-        return x
+        y = x.to(device=self.device, dtype=torch.float32)
+        self._validate_mel(tuple(x.shape), True, lambda: bool(torch.isfinite(y).all()))
+        return y
 
     def __call__(self, mel):
         """(B, n_mels, T) natural-log mel tensor -> (B, T * hop) float waveform in [-1, 1] (no grad).
@@ -121,15 +128,7 @@ class Vocoder:
     def check_mel_numpy(self, mel) -> np.ndarray:
         """check_mel for one (n_mels, T) numpy mel (same errors) -> float32 C-contiguous array."""
         m = np.ascontiguousarray(mel, dtype=np.float32)
-        if m.ndim != 2:
-            raise InputError(f"vocoder {self.name}: expected a (n_mels, T) mel, got shape {m.shape}")
-        if m.shape[0] != self.melspec.n_mels:
-            raise InputError(f"vocoder {self.name}: mel has {m.shape[0]} bands, this vocoder expects "
-                             f"{self.melspec.n_mels}")
-        if m.shape[1] < 1:
-            raise InputError(f"vocoder {self.name}: mel has no frames")
-        if not np.isfinite(m).all():
-            raise InputError(f"vocoder {self.name}: mel contains NaN or infinite values")
+        self._validate_mel(m.shape, False, lambda: bool(np.isfinite(m).all()))
         return m
 
     def vocode_numpy(self, mel: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ import numpy as np
 
 from text2behaviour.core import spectral_numpy
 from text2behaviour.core.features import MelSpec
+from text2behaviour.core.memory import release_memory
 from text2behaviour.core.spectral import GriffinLimConfig, block_context, griffin_lim_from, mel_to_linear, mel_to_wav
 from text2behaviour.vocoder.base import BLOCK_FRAMES, Vocoder, block_bounds
 
@@ -74,6 +75,7 @@ class GriffinLimVocoder(Vocoder):
         for a, b in block_bounds(m[None], BLOCK_FRAMES):
             y = spectral_numpy.mel_to_wav(m[:, a:b], self.melspec, self.config)
             wav[a * hop : b * hop] = np.clip(y[: (b - a) * hop], -1.0, 1.0)
+            release_memory()  # the block's freed working set, as Vocoder.__call__ does (core/memory.py)
         return wav
 
     @property
