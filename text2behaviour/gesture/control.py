@@ -155,5 +155,5 @@ def context_windows(feats: np.ndarray, past: int, future: int, pad: np.ndarray |
     T, C = f.shape
     p = np.zeros(C, f.dtype) if pad is None else np.asarray(pad, f.dtype)
     full = np.concatenate([np.broadcast_to(p, (past, C)), f, np.broadcast_to(p, (future, C))])
-    idx = np.arange(T)[:, None] + np.arange(past + 1 + future)[None, :]
-    return full[idx]
+    # a read-only view of the padded features (T + past + future rows), not a (T, W, C) copy
+    return np.lib.stride_tricks.sliding_window_view(full, past + 1 + future, axis=0).transpose(0, 2, 1)
