@@ -96,8 +96,7 @@ class BlockVocoder:
 
         x = torch.from_numpy(np.ascontiguousarray(mel[:, lo:hi]))[None]
         with torch.no_grad():
-            gen = getattr(self.v, "generate_at", None)
-            wav = gen(x, lo) if gen is not None else self.v(x)
+            wav = self.v(x)  # neural vocoders (Griffin-Lim, the one with generate_at, took the numpy path)
         return np.asarray(wav[0].cpu().numpy(), np.float32)
 
     def pop(self, final: bool = False) -> Iterator[np.ndarray]:
