@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from text2behaviour.core.audio import read_audio  # noqa: E402
 from text2behaviour.evaluation import style_measure as sm  # noqa: E402
+from text2behaviour.evaluation.tts_metrics import level_db  # noqa: E402
 from text2behaviour.gesture.bvh import BVH, read_bvh  # noqa: E402
 from text2behaviour.gesture.inference import GestureModel  # noqa: E402
 
@@ -35,14 +36,10 @@ PAUSE_DB = 35.0
 
 
 def loudness(wav: np.ndarray, sr: int, n: int, fps: float) -> np.ndarray:
-    """(n,) RMS dB of the audio within one motion frame either side of each frame's time."""
+    """(n,) RMS level (dBFS, tts_metrics.level_db) of the audio within one motion frame either side
+    of each frame's time."""
     hop = sr / fps
-    out = np.full(n, -100.0)
-    for k in range(n):
-        seg = wav[max(0, int((k - 1) * hop)): int((k + 1) * hop)]
-        if len(seg):
-            out[k] = 20 * np.log10(np.sqrt(np.mean(np.square(seg, dtype=np.float64))) + 1e-5)
-    return out
+    return np.array([level_db(wav[max(0, int((k - 1) * hop)): int((k + 1) * hop)]) for k in range(n)])
 
 
 def timing(b: BVH, wav: np.ndarray, sr: int) -> dict:
