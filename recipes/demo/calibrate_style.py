@@ -11,10 +11,13 @@ model was trained with, never the held-out utterances or other recordings the ev
 --exclude lists ids never to use, e.g. the held-out list, so a speech folder can be given too). Each sample's realised
 style is measured with the model's own definition (gesture/style.py) in quantiles of the
 artifact's training table; the mean over frames, samples and recordings is the response R(u).
-Grid points whose hand jerk exceeds --max-jerk-ratio x the neutral setting's are dropped
-(extrapolation only as far as the motion stays clean). The map is the inverse of the monotone
-(isotonic) response at 21 requested levels (gesture/calibration.py), stored as the metadata field
-`style_calibration`; tensors are copied unchanged (their SHA-256 is checked before and after).
+Grid points whose hand jerk exceeds --max-jerk-ratio x the neutral setting's (u = 0.5 at the
+default temperature) are dropped (extrapolation only as far as the motion stays clean). With
+--temperature-factors the sweep is repeated at those fractions of the default temperature, and
+a requested level the default temperature cannot realise cleanly takes the highest factor that
+can (gesture/calibration.py, compose_map). The map is the inverse of the monotone (isotonic)
+response at 21 requested levels, stored as the metadata field `style_calibration`; tensors are
+copied unchanged (their SHA-256 is checked before and after).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import numpy as np
 from text2behaviour.core.artifacts import read_artifact_metadata, save_artifact
 from text2behaviour.core.audio import read_audio
 from text2behaviour.core.errors import InputError
-from text2behaviour.gesture.calibration import StyleCalibration, invert_response
+from text2behaviour.gesture.calibration import StyleCalibration, compose_map
 from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATURE
 from text2behaviour.gesture.inference import GestureModel
 from text2behaviour.gesture.style import StyleConfig, body_frame_hands, style_features
@@ -75,9 +78,10 @@ def realised(g: GestureModel, m: np.ndarray, ci: int, cfg: StyleConfig) -> tuple
 
 
 def response(g: GestureModel, wavs, name: str, grid, samples: int, kw: dict, max_ratio: float,
-             reach: float = 0.05) -> dict:
+             reach: float = 0.05, ref_jerk: float | None = None) -> dict:
     """Measure control `name` alone outward from the neutral input u = 0.5, each way until a grid
-    point's hand jerk exceeds max_ratio x the neutral's (that point is measured, not kept), the
+    point's hand jerk exceeds max_ratio x ref_jerk (default: the neutral's at these settings; that
+    point is measured, not kept), the
     realised quantile is within `reach` of 0 or 1, or it moved less than 0.01 over each of the last
     two steps (saturated; both kept, nothing further is needed)."""
     ci = g.style_names.index(name)
@@ -98,12 +102,13 @@ def response(g: GestureModel, wavs, name: str, grid, samples: int, kw: dict, max
         grid = sorted(grid)
         c = grid.index(0.5)
         r0, j0 = measure(0.5)
-        done[0.5] = (r0, j0, True)
+        limit = max_ratio * (j0 if ref_jerk is None else ref_jerk)
+        done[0.5] = (r0, j0, j0 <= limit)
         for step in (-1, 1):
             k = c + step
             while 0 <= k < len(grid):
                 r, j = measure(grid[k])
-                ok = j <= max_ratio * j0
+                ok = j <= limit
                 done[grid[k]] = (r, j, ok)
                 gains = [step * (done[grid[i]][0] - done[grid[i - step]][0]) for i in (k, k - step)
                          if 0 <= i - step < len(grid) and grid[i - step] in done and grid[i] in done]
@@ -146,9 +151,14 @@ def main(argv=None) -> int:
     ap.add_argument("--grid", default=",".join(f"{u:g}" for u in GRID), help="conditioning quantiles to measure")
     ap.add_argument("--max-jerk-ratio", type=float, default=1.25,
                     help="keep grid points whose hand jerk is at most this x the neutral's (issue 14: 1.25)")
+    ap.add_argument("--temperature-factors", default="1",
+                    help="fractions of the default temperature to measure, e.g. 1,0.833,0.667,0.5 (first: 1)")
     ap.add_argument("--json", type=Path, default=None, help="also write the measured responses here")
     a = ap.parse_args(argv)
     grid = sorted(float(x) for x in a.grid.split(","))
+    factors = sorted((float(x) for x in a.temperature_factors.split(",")), reverse=True)
+    if factors[0] != 1.0 or factors[-1] <= 0:
+        raise SystemExit("--temperature-factors must contain 1 and lie in (0, 1]")
     if 0.5 not in grid:
         raise SystemExit("--grid must contain 0.5 (the neutral input)")
     exclude = {x.strip() for f in a.exclude for x in f.read_text().splitlines() if x.strip()}
@@ -158,20 +168,32 @@ def main(argv=None) -> int:
     kw = {"temperature": DEFAULT_TEMPERATURE, "smoothing": DEFAULT_SMOOTHING}
     print(f"fitting on {len(wavs)} recordings ({sum(w.size / sr for w, sr in wavs):.1f} s), "
           f"{a.samples} samples, grid {grid}", flush=True)
-    rows, report = [], {}
+    rows, temps, report = [], [], {}
     for name in g.style_names:
-        res = response(g, wavs, name, grid, a.samples, kw, a.max_jerk_ratio)
-        keep = np.asarray(res["kept"])
-        u = invert_response(np.asarray(res["grid"])[keep], np.asarray(res["realised_quantile"])[keep], LEVELS)
+        curves, per = [], {}
+        ref = None
+        for f in factors:
+            res = response(g, wavs, name, grid, a.samples, {**kw, "temperature": kw["temperature"] * f},
+                           a.max_jerk_ratio, ref_jerk=ref)
+            ref = res["neutral_jerk"] if ref is None else ref  # the limit stays the default's neutral jerk
+            keep = np.asarray(res["kept"])
+            curves.append((f, np.asarray(res["grid"])[keep], np.asarray(res["realised_quantile"])[keep]))
+            per[f"{f:g}"] = res
+        u, t = compose_map(curves, LEVELS)
         rows.append(u)
-        report[name] = {**res, "map": dict(zip((f"{q:.2f}" for q in LEVELS), u.tolist(), strict=True))}
-        print(f"{name}: map q 0.1/0.3/0.5/0.7/0.9 -> " + " / ".join(f"{np.interp(q, LEVELS, u):.2f}"
-                                                                      for q in (0.1, 0.3, 0.5, 0.7, 0.9)), flush=True)
+        temps.append(t)
+        report[name] = {"responses": per, "map": dict(zip((f"{q:.2f}" for q in LEVELS), u.tolist(), strict=True)),
+                        "temperature_factor": dict(zip((f"{q:.2f}" for q in LEVELS), t.tolist(), strict=True))}
+        print(f"{name}: map q 0.1/0.3/0.5/0.7/0.9 -> " + " / ".join(
+            f"{np.interp(q, LEVELS, u):.2f} (x{np.interp(q, LEVELS, t):.2f})" for q in (0.1, 0.3, 0.5, 0.7, 0.9)),
+            flush=True)
     info = {"command": "recipes/demo/calibrate_style.py " + " ".join(shlex.quote(x) for x in (argv or sys.argv[1:])),
             "measurement": "gesture/style.py features, quantiles of the artifact's training table",
             "recordings": [p.stem for p in paths], "samples": a.samples, **kw, "grid": grid,
-            "max_jerk_ratio": a.max_jerk_ratio}
-    cal = StyleCalibration(list(g.style_names), LEVELS, np.stack(rows), info)
+            "max_jerk_ratio": a.max_jerk_ratio, "temperature_factors": factors}
+    temp = np.stack(temps)
+    cal = StyleCalibration(list(g.style_names), LEVELS, np.stack(rows), info,
+                           temperature=None if np.all(temp == 1.0) else temp)
     out = a.out or a.model
     digest = write_calibration(a.model, out, cal)
     print(f"wrote {out} (tensors unchanged, sha256 {digest})")

@@ -105,3 +105,74 @@ def test_synthesizer_passes_smoothing_to_the_sampler(gm):
         assert np.array_equal(got, gm.sample(wav, 16000, seed=2, temperature=1.0, smoothing=sigma))
     assert not np.array_equal(s.gesture(wav, 16000, SynthesisOptions(smoothing=0.0, seed=2)),
                               s.gesture(wav, 16000, SynthesisOptions(smoothing=2.0, seed=2)))
+
+
+def test_compose_map_lowers_the_temperature_only_where_the_default_cannot_reach():
+    from text2behaviour.gesture.calibration import compose_map
+
+    u = np.array([0.0, 0.5, 1.0])
+    # at the default temperature the clean points realise 0.3 .. 0.7; at factor 0.8 (clean up to
+    # u 2) the motion is calmer, 0.2 .. 0.9 over u 0 .. 2
+    curves = [(0.8, np.array([0.0, 1.0, 2.0]), np.array([0.2, 0.5, 0.9])), (1.0, u, 0.3 + 0.4 * u)]
+    levels = np.array([0.0, 0.3, 0.5, 0.7, 0.8, 1.0])
+    inputs, factor = compose_map(curves, levels)
+    assert factor.tolist() == [0.8, 1.0, 1.0, 1.0, 0.8, 0.8]  # covered by the default: factor 1
+    assert np.allclose(inputs, [0.0, 0.0, 0.5, 1.0, 1.75, 2.0])  # 0.8 inverted on the 0.8 curve: u 1.75
+    # a calmer curve needing *more* input for the same level: the map steps back at the switch
+    low = [(0.5, np.array([0.0, 1.0]), np.array([0.0, 0.2])), (1.0, u, 0.3 + 0.4 * u)]
+    inputs, factor = compose_map(low, np.array([0.1, 0.3, 0.5]))
+    assert factor.tolist() == [0.5, 1.0, 1.0] and np.allclose(inputs, [0.5, 0.0, 0.5])
+    StyleCalibration(["speed"], [0.0, 0.5, 1.0], [inputs], temperature=[factor])  # valid with factors
+    with pytest.raises(ValueError, match="no measured points"):
+        compose_map([(1.0, np.array([]), np.array([]))], levels)
+
+
+def test_temperature_factors_validate_and_roundtrip():
+    cal = StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.5]], temperature=[[1.0, 0.5]])
+    back = StyleCalibration.from_dict(cal.to_dict())
+    assert np.array_equal(back.temperature, cal.temperature)
+    assert cal.temperature_factor("speed", 0.5) == pytest.approx(0.75)
+    assert cal.temperature_factor("height", 0.5) == 1.0  # not covered
+    assert StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]]).temperature_factor("speed", 0.9) == 1.0
+    old = {k: v for k, v in StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]]).to_dict().items()
+           if k != "temperature"}  # a map written before temperature factors existed
+    assert StyleCalibration.from_dict(old).temperature is None
+    with pytest.raises(ArtifactError, match=r"\(0, 1\]"):
+        StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]], temperature=[[1.0, 0.0]])
+    with pytest.raises(ArtifactError, match="non-decreasing"):  # without factors the map must not step back
+        StyleCalibration(["speed"], [0.0, 0.5, 1.0], [[0.5, 0.0, 0.5]])
+    with pytest.raises(ArtifactError, match="temperature has shape"):
+        StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]], temperature=[[1.0]])
+
+
+def test_the_map_lowers_the_temperature_for_the_frames_that_ask_for_it(gm):
+    from text2behaviour.gesture.stream import MotionStream
+
+    cal = StyleCalibration(["height", "speed"], [0.0, 0.5, 1.0], [[0.0, 0.5, 1.0], [0.0, 0.5, 1.0]],
+                           temperature=[[0.5, 1.0, 1.0], [1.0, 1.0, 0.6]])
+    mapped, wav, n = _with_map(gm, cal), _wav(1.0, 16000), 20
+    # unstyled and factor-1 requests: exactly the map-free sampling
+    assert np.array_equal(mapped.sample(wav, 16000, seed=3), gm.sample(wav, 16000, seed=3))
+    assert np.array_equal(mapped.sample(wav, 16000, seed=3, style={"height": 0.7}),
+                          gm.sample(wav, 16000, seed=3, style={"height": 0.7}))
+    # speed 1.0 -> factor 0.6; with height 0.0 (factor 0.5) as well, the smaller one (equal up to
+    # float32 rounding of e x T x f against e x (T f); the unscaled sample differs by O(0.1))
+    for style, t in (({"speed": 1.0}, 0.6), ({"speed": 1.0, "height": 0.0}, 0.5)):
+        got = mapped.sample(wav, 16000, seed=3, temperature=1.0, style=style)
+        assert np.abs(got - gm.sample(wav, 16000, seed=3, temperature=t, style=style)).max() < 1e-5
+        assert np.abs(got - gm.sample(wav, 16000, seed=3, temperature=1.0, style=style)).max() > 1e-2
+    # a curve: one factor per frame (frames asking for speed 1 are calmer, the others untouched)
+    curve = {"speed": np.r_[np.full(10, 0.5), np.full(10, 1.0)]}
+    st, factor = mapped._style_plan(n, None, "quantile", curve)
+    assert factor.tolist() == [1.0] * 10 + [0.6] * 10
+    # the stream applies the same factor, and a new style's factor from the next frame on
+    ms = MotionStream(mapped, 16000, seed=3, temperature=1.0, style={"speed": 1.0})
+    ms.add_audio(wav)
+    streamed = ms.generate(final=True)
+    offline = mapped.sample(wav, 16000, seed=3, temperature=1.0, style={"speed": 1.0}, smoothing=0)[0]
+    assert np.abs(streamed - offline).max() < 1e-4
+    ms2 = MotionStream(mapped, 16000, seed=3, temperature=1.0, style={"speed": 1.0})
+    ms2.set_style({"speed": 0.5})
+    ms2.add_audio(wav)
+    assert np.abs(ms2.generate(final=True) - gm.sample(wav, 16000, seed=3, temperature=1.0, style={"speed": 0.5},
+                                                       smoothing=0)[0]).max() < 1e-4

@@ -11,9 +11,14 @@ evaluation never sees (recipes/demo/calibrate_style.py, docs/gesture.md):
 `u` may lie outside 0..1 (within INPUT_RANGE): a model conditioned on 2u - 1 beyond +-1
 extrapolates, which the fit uses only where the measured quality allows it.
 
+A map may also carry a **temperature factor** per level (0 < f <= 1): where the model realises
+a style only with jerkier motion (fast hands, low symmetry) the fit samples it at a lower
+temperature, T x f, so the extremes stay as clean as the median setting. With several controls
+given, a frame's factor is the smallest of theirs; style curves get one per frame.
+
 Only controls that are *given* go through the map: a control not named stays at the model's
-neutral input (u = 0.5, input 0), so unstyled output is the same with or without a map.
-Artifacts without a map behave as the identity.
+neutral input (u = 0.5, input 0) and factor 1, so unstyled output is the same with or without a
+map. Artifacts without a map behave as the identity.
 """
 
 from __future__ import annotations
@@ -26,21 +31,23 @@ import numpy as np
 from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import ArtifactError
 
-__all__ = ["StyleCalibration", "INPUT_RANGE", "isotonic", "invert_response"]
+__all__ = ["StyleCalibration", "INPUT_RANGE", "isotonic", "invert_response", "compose_map"]
 
 INPUT_RANGE = (-1.0, 3.0)  # conditioning quantiles a map may use (model inputs -3 .. 5)
 
 
 @dataclass
 class StyleCalibration(DictMixin):
-    """inputs[i] at `levels` for names[i]: the conditioning quantile for each requested one."""
+    """inputs[i] at `levels` for names[i]: the conditioning quantile for each requested one;
+    temperature[i] (optional, default 1): the factor on the sampling temperature there."""
 
     dict_name = "style calibration"
 
     names: list[str]
     levels: np.ndarray  # (L,) strictly increasing, from 0 to 1
-    inputs: np.ndarray  # (S, L) non-decreasing per row, within INPUT_RANGE
+    inputs: np.ndarray  # (S, L) within INPUT_RANGE; non-decreasing per row unless temperature is given
     info: dict[str, Any] = field(default_factory=dict)  # how it was fitted (command, recordings, ...)
+    temperature: np.ndarray | None = None  # (S, L) factors in (0, 1]; None: 1 everywhere
 
     def __post_init__(self) -> None:
         self.levels = np.asarray(self.levels, dtype=np.float64)
@@ -55,8 +62,16 @@ class StyleCalibration(DictMixin):
         if not np.all(np.isfinite(x)) or x.min(initial=0) < INPUT_RANGE[0] or x.max(initial=0) > INPUT_RANGE[1]:
             raise ArtifactError(f"style calibration: inputs must be finite and within "
                                 f"{INPUT_RANGE[0]:g}..{INPUT_RANGE[1]:g}")
-        if np.any(np.diff(x, axis=1) < 0):
+        if self.temperature is None and np.any(np.diff(x, axis=1) < 0):
+            # with temperature factors the inputs may step back where the factor changes (a calmer
+            # sample realises less of a style, so needs more input); the realised response is monotone
             raise ArtifactError("style calibration: each control's map must be non-decreasing")
+        if self.temperature is not None:
+            t = self.temperature = np.asarray(self.temperature, dtype=np.float64)
+            if t.shape != x.shape:
+                raise ArtifactError(f"style calibration: temperature has shape {t.shape}, expected {x.shape}")
+            if not np.all(np.isfinite(t)) or t.min(initial=1) <= 0 or t.max(initial=1) > 1:
+                raise ArtifactError("style calibration: temperature factors must lie in (0, 1]")
 
     @classmethod
     def identity(cls, names: list[str]) -> StyleCalibration:
@@ -70,6 +85,14 @@ class StyleCalibration(DictMixin):
         if name not in self.names:
             return q
         return np.interp(q, self.levels, self.inputs[self.names.index(name)])
+
+    def temperature_factor(self, name: str, q: np.ndarray | float) -> np.ndarray:
+        """Requested quantile(s) of control `name` -> factor(s) on the sampling temperature (1
+        without a temperature row or for a name the map does not cover)."""
+        q = np.asarray(q, dtype=np.float64)
+        if self.temperature is None or name not in self.names:
+            return np.ones_like(q)
+        return np.interp(q, self.levels, self.temperature[self.names.index(name)])
 
 
 def isotonic(y: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
@@ -109,3 +132,29 @@ def invert_response(inputs: np.ndarray, realised: np.ndarray, levels: np.ndarray
             k = int(np.searchsorted(r, q, side="right"))  # r[k-1] < q < r[k]
             out[i] = u[k - 1] + (q - r[k - 1]) / (r[k] - r[k - 1]) * (u[k] - u[k - 1])
     return np.maximum.accumulate(out)
+
+
+def compose_map(curves: list[tuple[float, np.ndarray, np.ndarray]],
+                levels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One control's (inputs, temperature factors) at `levels` from responses measured at several
+    temperatures: `curves` holds (factor, inputs, realised) per temperature factor, each the points
+    kept by the quality limit. A level takes the highest factor whose (monotone) response covers
+    it, inverted there (invert_response); a level no response covers takes the response reaching
+    furthest towards it, at its end. The inputs are non-decreasing within each factor's stretch
+    but may step back where the factor changes."""
+    fits = [(float(f), np.asarray(u, np.float64), isotonic(r)) for f, u, r in
+            sorted(curves, key=lambda c: -c[0]) if len(u)]
+    if not fits:
+        raise ValueError("compose_map: no measured points")
+    us, fs = [], []
+    for q in np.asarray(levels, dtype=np.float64):
+        cover = [c for c in fits if c[2][0] <= q <= c[2][-1]]
+        if cover:
+            f, u, r = cover[0]
+        elif q > max(c[2][-1] for c in fits):
+            f, u, r = max(fits, key=lambda c: (c[2][-1], c[0]))
+        else:
+            f, u, r = min(fits, key=lambda c: (c[2][0], -c[0]))
+        us.append(invert_response(u, r, np.array([q]))[0])
+        fs.append(f)
+    return np.array(us), np.array(fs)

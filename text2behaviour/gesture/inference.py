@@ -197,10 +197,16 @@ class GestureModel:
 
     def _style_inputs(self, n: int, style: dict[str, float] | None, units: str,
                       curve: dict[str, np.ndarray] | None) -> np.ndarray:
+        return self._style_plan(n, style, units, curve)[0]
+
+    def _style_plan(self, n: int, style: dict[str, float] | None, units: str,
+                    curve: dict[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray | None]:
+        """((n, S) model style inputs, (n,) temperature factors or None for 1 everywhere)."""
         if units not in ("quantile", "physical"):
             raise InputError(f"style units must be 'quantile' or 'physical', got {units!r}")
         valid = ", ".join(self.style_names) or "(none)"
         q = np.full((n, len(self.style_names)), 0.5)
+        factor = None
         for src, vals in (("style", style or {}), ("style curve", curve or {})):
             for name, v in vals.items():
                 if name not in self.style_names:
@@ -217,9 +223,15 @@ class GestureModel:
                     raise InputError(f"style {name!r}: quantiles must lie in 0..1, "
                                      f"got {arr.min():.3g}..{arr.max():.3g}")
                 # a given control goes through the artifact's calibration map; one not given stays at
-                # the neutral input (0.5 -> 0), so unstyled output does not depend on the map
-                q[:, self.style_names.index(name)] = self.calibration.apply(name, arr) if self.calibration else arr
-        return style_to_input(q)
+                # the neutral input (0.5 -> 0) and factor 1, so unstyled output does not depend on the map
+                cal = self.calibration
+                q[:, self.style_names.index(name)] = cal.apply(name, arr) if cal else arr
+                if cal is not None and cal.temperature is not None:
+                    f = np.broadcast_to(cal.temperature_factor(name, arr), (n,))
+                    factor = f if factor is None else np.minimum(factor, f)
+        if factor is not None and np.all(factor == 1.0):
+            factor = None
+        return style_to_input(q), factor
 
     # ------------------------------------------------------------------ sampling
     def control_windows(self, wav: np.ndarray, sr: int, n: int) -> np.ndarray:
@@ -234,7 +246,8 @@ class GestureModel:
                temperature: float = DEFAULT_TEMPERATURE, seed: int = 0, n_samples: int = 1,
                num_threads: int | None = 1, smoothing: float = DEFAULT_SMOOTHING) -> np.ndarray:
         """Waveform -> (n_samples, round(len(wav)/sr*fps), D) float32 representation features
-        (pass one sample to to_bvh). temperature scales the latent (0: the zero latent);
+        (pass one sample to to_bvh). temperature scales the latent (0: the zero latent), times
+        the calibration map's factor for the given style (gesture/calibration.py);
         smoothing > 0 filters the sampled features over time with a zero-phase Gaussian of that
         standard deviation in frames (edges: the end frames repeated).
 
@@ -264,12 +277,14 @@ class GestureModel:
         if not sr > 0:
             raise InputError(f"sample rate must be positive, got {sr}")
         n = num_frames(len(wav) / sr, self.fps)
-        st = self._style_inputs(n, style, style_units, style_curve)
+        st, factor = self._style_plan(n, style, style_units, style_curve)
         c = self.model.cfg
         if n == 0:
             return np.zeros((n_samples, 0, self.representation.dim), np.float32)
         ctrl = self.control_windows(wav, sr, n)
         z = latents(c, n, n_samples, temperature, seed)
+        if factor is not None:  # the calibration's lower temperature where the style asks for it
+            z *= factor.astype(np.float32)[None, :, None]
         if self.engine == "numpy":
             out = self.model.sampler(n_samples).run(z, ctrl, st if c.style_dim else None)
         else:

@@ -50,15 +50,17 @@ class MotionStream:
             from text2behaviour.gesture.sampler import FrameSampler
 
             self._sampler = FrameSampler(gesture.model, 1, gesture.device)
-        self._style = self._style_row(style, style_units)
+        self._style, self._factor = self._style_row(style, style_units)
 
     # ------------------------------------------------------------------ inputs
-    def _style_row(self, style, units) -> np.ndarray:
-        return self.g._style_inputs(1, style, units, None)[0]
+    def _style_row(self, style, units) -> tuple[np.ndarray, float]:
+        """(model style input row, temperature factor of the calibration map)."""
+        st, factor = self.g._style_plan(1, style, units, None)
+        return st[0], 1.0 if factor is None else float(factor[0])
 
     def set_style(self, style: dict[str, float] | None, style_units: str = "quantile") -> None:
         """New style values (unnamed controls return to 0.5) from the next generated frame on."""
-        self._style = self._style_row(style, style_units)
+        self._style, self._factor = self._style_row(style, style_units)
 
     def add_audio(self, wav: np.ndarray) -> None:
         """Append (samples,) float audio at the stream's sample rate."""
@@ -119,6 +121,8 @@ class MotionStream:
             e = (self._rng.standard_t(c.student_df, shape) if c.prior == "student_t"
                  else self._rng.standard_normal(shape))
             z = (e * self.temperature).astype(np.float32)
+            if self._factor != 1.0:
+                z *= np.float32(self._factor)
         else:
             z = np.zeros(shape, np.float32)
         if getattr(g.model, "numpy", False):
