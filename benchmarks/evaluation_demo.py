@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from text2behaviour.core.artifacts import load_checkpoint
+from text2behaviour.core.checkpoints import load_checkpoint
 from text2behaviour.core.train import TrainConfig
 from text2behaviour.evaluation import gesture_metrics as gm
 from text2behaviour.evaluation.fgd import FGDModel, FGDTrainConfig, export_checkpoint

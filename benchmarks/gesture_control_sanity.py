@@ -25,7 +25,7 @@ def main() -> None:
     import numpy as np
     import torch
 
-    from text2behaviour.core.artifacts import load_checkpoint
+    from text2behaviour.core.checkpoints import load_checkpoint
     from text2behaviour.core.config import load_config
     from text2behaviour.gesture.bvh import read_bvh
     from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture

@@ -7,7 +7,7 @@ from typer.testing import CliRunner
 
 from text2behaviour import __version__
 from text2behaviour.cli import app
-from text2behaviour.core.artifacts import save_checkpoint
+from text2behaviour.core.checkpoints import save_checkpoint
 
 runner = CliRunner()
 

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from text2behaviour.core.artifacts import load_checkpoint
+from text2behaviour.core.checkpoints import load_checkpoint
 from text2behaviour.core.train import TrainConfig
 from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture
 from text2behaviour.gesture.model import MoGlowConfig

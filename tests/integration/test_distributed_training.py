@@ -33,7 +33,7 @@ from test_vocoder_train import TINY as VOCODER_TINY  # noqa: E402
 from test_vocoder_train import make_corpus  # noqa: E402
 from tts_synthetic import TEXTS  # noqa: E402
 
-from text2behaviour.core.artifacts import latest_checkpoint, list_checkpoints, load_checkpoint  # noqa: E402
+from text2behaviour.core.checkpoints import latest_checkpoint, list_checkpoints, load_checkpoint  # noqa: E402
 from text2behaviour.core.features import MelSpec  # noqa: E402
 from text2behaviour.gesture import train as gesture_train  # noqa: E402
 from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture  # noqa: E402

@@ -47,7 +47,7 @@ def test_wer_helpers():
 
 
 def test_evaluate_tts_cli(tmp_path):
-    from text2behaviour.core.artifacts import load_checkpoint
+    from text2behaviour.core.checkpoints import load_checkpoint
     from text2behaviour.tts.train import export_checkpoint, train
 
     from .pipeline_models import TTS_TINY

@@ -5,7 +5,7 @@ import pytest
 from typer.testing import CliRunner
 
 from text2behaviour.cli import app
-from text2behaviour.core.artifacts import load_checkpoint
+from text2behaviour.core.checkpoints import load_checkpoint
 from text2behaviour.core.train import TrainConfig
 from text2behaviour.gesture.bvh import read_bvh, write_bvh
 from text2behaviour.gesture.data import GestureDataConfig, prepare_gesture

@@ -294,7 +294,7 @@ def test_synth_and_tts_with_the_defaults_never_import_torch(tmp_path):
     """The shipped models run on the numpy engines (tts/runtime.py, core/spectral_numpy.py,
     gesture/runtime.py): a cold `t2b synth` / `t2b tts` (and Griffin-Lim `t2b vocode`) pays no
     torch import."""
-    from text2behaviour.core.artifacts import SHIPPED_MODELS
+    from text2behaviour.core.model_lookup import SHIPPED_MODELS
 
     if not (SHIPPED_MODELS / "tts-demo.safetensors").is_file():
         pytest.skip("no shipped models")

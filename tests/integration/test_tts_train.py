@@ -10,7 +10,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from tts_synthetic import TEXTS, write_synthetic  # noqa: E402
 
-from text2behaviour.core.artifacts import latest_checkpoint, load_checkpoint, read_artifact_metadata  # noqa: E402
+from text2behaviour.core.artifacts import read_artifact_metadata  # noqa: E402
+from text2behaviour.core.checkpoints import latest_checkpoint, load_checkpoint  # noqa: E402
 from text2behaviour.core.errors import ConfigError, InputError  # noqa: E402
 from text2behaviour.tts.data import TTSDataset, prepare  # noqa: E402
 from text2behaviour.tts.inference import TTS  # noqa: E402

@@ -9,8 +9,9 @@ import torch
 from typer.testing import CliRunner
 
 from text2behaviour.cli import app
-from text2behaviour.core import artifacts
-from text2behaviour.core.artifacts import load_artifact, load_checkpoint
+from text2behaviour.core import model_lookup
+from text2behaviour.core.artifacts import load_artifact
+from text2behaviour.core.checkpoints import load_checkpoint
 from text2behaviour.core.errors import ArtifactError
 from text2behaviour.core.features import MelSpec
 from text2behaviour.vocoder import load_vocoder
@@ -76,7 +77,7 @@ def test_vocode_griffinlim_any_rate(tmp_path):
 
 
 def test_hifigan_default_missing_is_a_clear_error(tmp_path, monkeypatch):
-    monkeypatch.setattr(artifacts, "SHIPPED_MODELS", tmp_path)
+    monkeypatch.setattr(model_lookup, "SHIPPED_MODELS", tmp_path)
     monkeypatch.delenv("T2B_MODELS", raising=False)
     with pytest.raises(ArtifactError, match="no HiFi-GAN vocoder is installed"):
         load_vocoder("hifigan")

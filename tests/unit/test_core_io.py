@@ -5,14 +5,9 @@ import pytest
 import soundfile as sf
 import torch
 
-from text2behaviour.core.artifacts import (
-    FORMAT_VERSION,
-    load_artifact,
-    load_checkpoint,
-    save_artifact,
-    save_checkpoint,
-)
+from text2behaviour.core.artifacts import FORMAT_VERSION, load_artifact, save_artifact
 from text2behaviour.core.audio import audio_info, read_audio, resample, write_wav
+from text2behaviour.core.checkpoints import load_checkpoint, save_checkpoint
 from text2behaviour.core.errors import ArtifactError, AudioError
 from text2behaviour.core.io import atomic_path, write_json_atomic
 
@@ -178,7 +173,7 @@ def test_checkpoint_round_trip_and_truncation(tmp_path):
 
 
 def test_find_model_takes_the_last_name_in_the_first_folder_that_has_one(tmp_path, monkeypatch):
-    from text2behaviour.core import artifacts
+    from text2behaviour.core import model_lookup
     from text2behaviour.core.errors import ArtifactError
 
     extra, env, shipped = (tmp_path / n for n in ("extra", "env", "shipped"))
@@ -186,11 +181,11 @@ def test_find_model_takes_the_last_name_in_the_first_folder_that_has_one(tmp_pat
         d.mkdir()
         for n in names:
             (d / f"{n}.safetensors").write_bytes(b"")
-    monkeypatch.setattr(artifacts, "SHIPPED_MODELS", shipped)
+    monkeypatch.setattr(model_lookup, "SHIPPED_MODELS", shipped)
     monkeypatch.setenv("T2B_MODELS", str(env))
-    assert artifacts.model_dirs(extra) == [extra, env, shipped]
-    assert artifacts.find_model("tts", extra) == env / "tts-b.safetensors"  # last by name, first folder
+    assert model_lookup.model_dirs(extra) == [extra, env, shipped]
+    assert model_lookup.find_model("tts", extra) == env / "tts-b.safetensors"  # last by name, first folder
     monkeypatch.delenv("T2B_MODELS")
-    assert artifacts.find_model("tts", extra) == shipped / "tts-c.safetensors"
+    assert model_lookup.find_model("tts", extra) == shipped / "tts-c.safetensors"
     with pytest.raises(ArtifactError, match="no gesture model installed"):
-        artifacts.find_model("gesture", extra)
+        model_lookup.find_model("gesture", extra)

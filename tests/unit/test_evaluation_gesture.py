@@ -125,7 +125,7 @@ def fgd_model(tmp_path_factory):
     res = Trainer(task, cfg.train, root / "run", progress=False).fit()
     after = task.evaluate(120, root)
     lines = [before, after]
-    from text2behaviour.core.artifacts import load_checkpoint
+    from text2behaviour.core.checkpoints import load_checkpoint
     from text2behaviour.evaluation.fgd import export_checkpoint
 
     path = export_checkpoint(load_checkpoint(res.checkpoint), root / "fgd.safetensors")

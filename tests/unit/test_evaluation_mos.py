@@ -9,9 +9,9 @@ import pytest
 from typer.testing import CliRunner
 
 from text2behaviour.cli import app
-from text2behaviour.core.artifacts import SHIPPED_MODELS as SHIPPED
 from text2behaviour.core.audio import read_audio, resample
 from text2behaviour.core.errors import DependencyError
+from text2behaviour.core.model_lookup import SHIPPED_MODELS as SHIPPED
 from text2behaviour.evaluation import mos
 
 CLIPS = mos.librivox_clips()

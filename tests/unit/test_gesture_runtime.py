@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from text2behaviour.core.artifacts import SHIPPED_MODELS
 from text2behaviour.core.errors import InputError
+from text2behaviour.core.model_lookup import SHIPPED_MODELS
 from text2behaviour.gesture.inference import GestureModel, latents
 from text2behaviour.gesture.runtime import MoGlowRuntime, supported
 from text2behaviour.gesture.stream import MotionStream

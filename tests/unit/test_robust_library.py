@@ -9,7 +9,8 @@ import torch
 
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import MelSpec
-from text2behaviour.tts.inference import TTS, max_text_chars
+from text2behaviour.tts.chunks import max_text_chars
+from text2behaviour.tts.inference import TTS
 from text2behaviour.tts.model import Tacotron, TacotronConfig
 from text2behaviour.tts.text.frontend import analyze
 from text2behaviour.tts.text.normalize import normalize

@@ -5,7 +5,7 @@ import signal
 import pytest
 import torch
 
-from text2behaviour.core.artifacts import list_checkpoints, load_checkpoint
+from text2behaviour.core.checkpoints import list_checkpoints, load_checkpoint
 from text2behaviour.core.errors import ArtifactError
 from text2behaviour.core.train import TrainConfig, Trainer, TrainTask, lr_lambda
 

@@ -3,7 +3,10 @@ import pytest
 import torch
 
 from text2behaviour.core.features import MelSpec
-from text2behaviour.tts.inference import TTS, InferenceConfig, split_chunks, token_spans
+from text2behaviour.tts.chunks import split_chunks
+from text2behaviour.tts.configs import InferenceConfig
+from text2behaviour.tts.inference import TTS
+from text2behaviour.tts.join import token_spans
 from text2behaviour.tts.layers import beta_binomial, guided_attention_weights
 from text2behaviour.tts.model import Tacotron, TacotronConfig
 from text2behaviour.tts.text.frontend import analyze

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from text2behaviour.core.artifacts import SHIPPED_MODELS, save_artifact
+from text2behaviour.core.artifacts import save_artifact
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
+from text2behaviour.core.model_lookup import SHIPPED_MODELS
 from text2behaviour.tts.configs import DURATION_PRESETS, DurationTacotronConfig
 from text2behaviour.tts.inference import TTS
 from text2behaviour.tts.model import DurationTacotron

@@ -150,14 +150,14 @@ def test_generator_only_resume_is_exact(tmp_path):
 
 
 def test_vocos_spec_finds_the_installed_vocos_and_the_pipeline_refuses_another_melspec(tmp_path, monkeypatch):
-    from text2behaviour.core import artifacts
+    from text2behaviour.core import model_lookup
     from text2behaviour.core.errors import ArtifactError, IncompatibleError
     from text2behaviour.core.features import MelSpec
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     models = tmp_path / "models"
     models.mkdir()
-    monkeypatch.setattr(artifacts, "SHIPPED_MODELS", tmp_path / "none")
+    monkeypatch.setattr(model_lookup, "SHIPPED_MODELS", tmp_path / "none")
     monkeypatch.setenv("T2B_MODELS", str(models))
     with pytest.raises(ArtifactError, match="no Vocos vocoder is installed"):
         load_vocoder("vocos")

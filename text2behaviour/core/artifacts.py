@@ -1,16 +1,11 @@
-"""Release artifacts (one safetensors file, JSON metadata) and training checkpoints.
+"""Release artifacts: one safetensors file, JSON metadata, loaded without unpickling.
 
 A release artifact holds tensors plus one metadata entry, "t2b", a JSON object with at least
 format_version, kind, config and package_version, and whatever tables the kind needs (symbol
-table, MelSpec, normalisation statistics, skeleton). Loading never unpickles.
-
-Installed models are found by one rule (`find_model`): the folders of `model_dirs()` are
-searched in order (an explicit folder, then $T2B_MODELS, then the shipped assets) and in the
-first that has any `<kind>*.safetensors`, the last file in name order is taken (so
-`tts-v2.safetensors` wins over `tts-v1.safetensors`).
-
-Training checkpoints are separate: a torch file with model, optimiser, scheduler, step and RNG
-states, loaded with torch.load(..., weights_only=True).
+table, MelSpec, normalisation statistics, skeleton). Its header is checked before anything is
+allocated (core/safetensors_header.py); `build_model` checks a torch module against the
+weights on the meta device, and `export_weights` turns a training checkpoint
+(core/checkpoints.py) into an artifact. Installed models are found by core/model_lookup.py.
 """
 
 from __future__ import annotations
@@ -18,15 +13,15 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
-from text2behaviour.core.errors import ArtifactError, InputError
+from text2behaviour.core.errors import ArtifactError
 from text2behaviour.core.io import atomic_path
+from text2behaviour.core.safetensors_header import check_config, read_header
 
 __all__ = [
     "FORMAT_VERSION",
@@ -35,16 +30,9 @@ __all__ = [
     "export_weights",
     "load_artifact",
     "read_artifact_metadata",
-    "save_checkpoint",
-    "load_checkpoint",
-    "list_checkpoints",
-    "latest_checkpoint",
     "build_model",
     "weights_error",
-    "check_models_dir",
-    "SHIPPED_MODELS",
-    "model_dirs",
-    "find_model",
+    "check_file",
     "STEP_KEY",
     "artifact_step",
 ]
@@ -52,11 +40,7 @@ __all__ = [
 FORMAT_VERSION = 1
 _META_KEY = "t2b"
 _REQUIRED = ("format_version", "kind", "config", "package_version")
-_CKPT_RE = re.compile(r"^ckpt-(\d{8,})\.pt$")
-MAX_HEADER_BYTES = 100_000_000  # safetensors' own limit on the JSON header
-MAX_CONFIG_INT = 1 << 16  # no layer size, count or kernel of a model here comes near this
-_DTYPE_BYTES = {"F64": 8, "F32": 4, "F16": 2, "BF16": 2, "I64": 8, "I32": 4, "I16": 2, "I8": 1, "U8": 1,
-                "BOOL": 1, "U16": 2, "U32": 4, "U64": 8, "F8_E4M3": 1, "F8_E5M2": 1}
+
 
 
 def package_version() -> str:
@@ -124,24 +108,8 @@ def save_artifact(
 def read_artifact_metadata(path: str | os.PathLike, kind: str | None = None) -> dict[str, Any]:
     """Read and validate just the metadata (cheap: reads the header only)."""
     p = Path(path)
-    _check_exists(p)
-    try:
-        with open(p, "rb") as f:
-            head = f.read(8)
-            if len(head) < 8:
-                raise ArtifactError(f"{p}: truncated or not a safetensors file (only {len(head)} bytes)")
-            n = int.from_bytes(head, "little")
-            size = p.stat().st_size
-            if n <= 0 or 8 + n > size or n > MAX_HEADER_BYTES:
-                raise ArtifactError(f"{p}: truncated or not a safetensors file (bad header length)")
-            header = json.loads(f.read(n).decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise ArtifactError(f"{p}: not a safetensors file (unreadable header)") from e
-    except OSError as e:
-        raise ArtifactError(f"{p}: cannot read ({e.strerror or e})") from e
-    if not isinstance(header, dict):
-        raise ArtifactError(f"{p}: not a safetensors file (the header is not a JSON object)")
-    _check_tensor_table(p, header, size - 8 - n)
+    check_file(p)
+    header = read_header(p)
     raw = header.get("__metadata__") or {}
     raw = raw.get(_META_KEY) if isinstance(raw, dict) else None
     if raw is None:
@@ -161,7 +129,7 @@ def read_artifact_metadata(path: str | os.PathLike, kind: str | None = None) -> 
         raise ArtifactError(f"{p}: artifact metadata lacks field(s) {', '.join(missing)}")
     if not isinstance(meta["config"], dict) or not isinstance(meta["kind"], str):
         raise ArtifactError(f"{p}: artifact metadata has a config that is not an object or a kind that is not a name")
-    _check_config(p, meta["config"])
+    check_config(p, meta["config"])
     if type(meta["format_version"]) is not int or meta["format_version"] > FORMAT_VERSION:
         raise ArtifactError(
             f"{p}: artifact format version {meta['format_version']} is newer than this "
@@ -170,49 +138,6 @@ def read_artifact_metadata(path: str | os.PathLike, kind: str | None = None) -> 
     if kind is not None and meta["kind"] != kind:
         raise ArtifactError(f"{p}: expected a '{kind}' artifact, got a '{meta['kind']}' artifact")
     return meta
-
-
-def _check_tensor_table(p: Path, header: dict, data_size: int) -> None:
-    """Every tensor entry: a known dtype, a shape of non-negative ints and data offsets inside
-    the file whose length matches the shape (checked before anything is allocated)."""
-    for name, v in header.items():
-        if name == "__metadata__":
-            continue
-        what = f"{p}: tensor {name!r}"
-        if not isinstance(v, dict) or not {"dtype", "shape", "data_offsets"} <= set(v):
-            raise ArtifactError(f"{what}: entry lacks dtype, shape or data_offsets")
-        dt, shape, offs = v["dtype"], v["shape"], v["data_offsets"]
-        if dt not in _DTYPE_BYTES:
-            raise ArtifactError(f"{what}: unknown dtype {dt!r}")
-        if not isinstance(shape, list) or not all(type(d) is int and d >= 0 for d in shape):
-            raise ArtifactError(f"{what}: shape {shape!r} is not a list of non-negative integers")
-        if not (isinstance(offs, list) and len(offs) == 2 and all(type(o) is int for o in offs)
-                and 0 <= offs[0] <= offs[1]):
-            raise ArtifactError(f"{what}: bad data offsets {offs!r}")
-        numel = 1
-        for d in shape:
-            numel *= d
-        if offs[1] > data_size:
-            raise ArtifactError(f"{p}: truncated ({8 + data_size} bytes of data, tensor {name!r} ends at {offs[1]})")
-        if numel * _DTYPE_BYTES[dt] != offs[1] - offs[0]:
-            raise ArtifactError(f"{what}: shape {shape} needs {numel * _DTYPE_BYTES[dt]} bytes, "
-                                f"its data holds {offs[1] - offs[0]}")
-
-
-def _check_config(p: Path, cfg: Any, key: str = "config", depth: int = 0) -> None:
-    """Sizes in a model config are bounded before any model is built from it."""
-    if depth > 8:
-        raise ArtifactError(f"{p}: {key} is nested too deeply")
-    if isinstance(cfg, dict):
-        for k, v in cfg.items():
-            _check_config(p, v, f"{key}.{k}", depth + 1)
-    elif isinstance(cfg, list):
-        if len(cfg) > 1024:
-            raise ArtifactError(f"{p}: {key} has {len(cfg)} entries (limit 1024)")
-        for i, v in enumerate(cfg):
-            _check_config(p, v, f"{key}[{i}]", depth + 1)
-    elif isinstance(cfg, int) and not isinstance(cfg, bool) and abs(cfg) > MAX_CONFIG_INT:
-        raise ArtifactError(f"{p}: {key} = {cfg} is out of range (at most {MAX_CONFIG_INT})")
 
 
 @contextlib.contextmanager
@@ -331,110 +256,8 @@ def artifact_step(meta: dict[str, Any]) -> int | None:
     return None if step is None else int(step)
 
 
-# ---------------------------------------------------------------------------- model lookup
-
-SHIPPED_MODELS = Path(__file__).resolve().parent.parent / "assets" / "models"
-
-
-def model_dirs(extra: str | os.PathLike | None = None) -> list[Path]:
-    """Folders searched for models: `extra`, then $T2B_MODELS, then the shipped defaults."""
-    dirs = []
-    if extra is not None:
-        dirs.append(Path(extra))
-    if os.environ.get("T2B_MODELS"):
-        dirs.append(Path(os.environ["T2B_MODELS"]))
-    dirs.append(SHIPPED_MODELS)
-    return dirs
-
-
-def check_models_dir(models: str | os.PathLike | None) -> None:
-    """A models folder that was given (--models) must exist: InputError (exit 2), never a silent
-    fallback to the shipped models."""
-    if models is None:
-        return
-    p = Path(models)
-    if not p.exists():
-        raise InputError(f"{p}: models folder not found")
-    if not p.is_dir():
-        raise InputError(f"{p}: --models must be a folder of .safetensors artifacts")
-
-
-def find_model(kind: str, extra: str | os.PathLike | None = None,
-               accept: Callable[[Path], bool] | None = None) -> Path:
-    """The last-named `<kind>*.safetensors` in the first folder of model_dirs(extra) that has one
-    (of those `accept` takes, when given). A given `extra` folder must exist (check_models_dir)."""
-    check_models_dir(extra)
-    dirs = model_dirs(extra)
-    for d in dirs:
-        found = sorted(d.glob(f"{kind}*.safetensors")) if d.is_dir() else []
-        if accept is not None:
-            found = [f for f in found if accept(f)]
-        if found:
-            return found[-1]
-    where = ", ".join(str(d) for d in dirs)
-    raise ArtifactError(f"no {kind} model installed (searched {where}); pass --models DIR")
-
-
-# ---------------------------------------------------------------------------- checkpoints
-
-
-def save_checkpoint(path: str | os.PathLike, state: dict[str, Any]) -> Path:
-    """torch.save `state` atomically (tmp + rename)."""
-    import torch
-
-    with atomic_path(path, suffix=".pt") as tmp:
-        torch.save(state, str(tmp))
-    return Path(path)
-
-
-def load_checkpoint(path: str | os.PathLike, map_location: str = "cpu") -> dict[str, Any]:
-    """Load a training checkpoint without unpickling arbitrary objects."""
-    import pickle
-
-    import torch
-
-    p = Path(path)
-    _check_exists(p)
-    try:
-        return torch.load(str(p), map_location=map_location, weights_only=True)
-    except (RuntimeError, EOFError, pickle.UnpicklingError, OSError) as e:
-        raise ArtifactError(f"{p}: unreadable or truncated checkpoint ({str(e).splitlines()[0]})") from e
-
-
-def list_checkpoints(run_dir: str | os.PathLike) -> list[tuple[int, Path]]:
-    """(step, path) of every ckpt-NNNNNNNN.pt in `run_dir`, oldest first."""
-    d = Path(run_dir)
-    if not d.is_dir():
-        return []
-    out = []
-    for p in d.iterdir():
-        m = _CKPT_RE.match(p.name)
-        if m:
-            out.append((int(m.group(1)), p))
-    return sorted(out)
-
-
-def latest_checkpoint(run_dir: str | os.PathLike) -> Path | None:
-    cks = list_checkpoints(run_dir)
-    return cks[-1][1] if cks else None
-
-
-def checkpoint_path(run_dir: str | os.PathLike, step: int) -> Path:
-    return Path(run_dir) / f"ckpt-{step:08d}.pt"
-
-
-def rotate_checkpoints(run_dir: str | os.PathLike, keep_last: int) -> list[Path]:
-    """Delete all but the newest `keep_last` checkpoints; return the deleted paths."""
-    if keep_last <= 0:
-        return []
-    cks = list_checkpoints(run_dir)
-    gone = [p for _, p in cks[:-keep_last]]
-    for p in gone:
-        p.unlink(missing_ok=True)
-    return gone
-
-
-def _check_exists(p: Path) -> None:
+def check_file(p: Path) -> None:
+    """ArtifactError unless `p` is an existing file (a model or checkpoint path)."""
     if not p.exists():
         raise ArtifactError(f"{p}: file not found")
     if p.is_dir():

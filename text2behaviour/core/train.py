@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from text2behaviour.core import distributed
-from text2behaviour.core.artifacts import (
+from text2behaviour.core.checkpoints import (
     checkpoint_path,
     latest_checkpoint,
     load_checkpoint,

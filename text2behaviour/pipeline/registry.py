@@ -1,4 +1,4 @@
-"""Installed models (found by core.artifacts.model_dirs/find_model) and which module exports
+"""Installed models (found by core.model_lookup.model_dirs/find_model) and which module exports
 each checkpoint kind."""
 
 from __future__ import annotations
@@ -7,16 +7,10 @@ import importlib
 import os
 from pathlib import Path
 
-from text2behaviour.core.artifacts import (
-    artifact_step,
-    check_models_dir,
-    find_model,
-    latest_checkpoint,
-    load_checkpoint,
-    model_dirs,
-    read_artifact_metadata,
-)
+from text2behaviour.core.artifacts import artifact_step, read_artifact_metadata
+from text2behaviour.core.checkpoints import latest_checkpoint, load_checkpoint
 from text2behaviour.core.errors import ArtifactError, InputError
+from text2behaviour.core.model_lookup import check_models_dir, find_model, model_dirs
 
 __all__ = ["EXPORTERS", "model_dirs", "find_model", "installed_models", "export_checkpoint"]
 
@@ -32,7 +26,7 @@ SYNTH_KINDS = ("tts", "gesture")  # the model kinds `t2b synth` loads by default
 
 def installed_models(extra: str | os.PathLike | None = None) -> list[dict]:
     """One dict per readable artifact found in model_dirs(): path, kind, name, size, and
-    `default`: True for the TTS and gesture models `t2b synth` loads (core.artifacts.find_model)."""
+    `default`: True for the TTS and gesture models `t2b synth` loads (core.model_lookup.find_model)."""
     check_models_dir(extra)
     defaults = set()
     for kind in SYNTH_KINDS:

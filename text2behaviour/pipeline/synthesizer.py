@@ -14,10 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from text2behaviour.core.artifacts import artifact_step, check_models_dir, find_model
+from text2behaviour.core.artifacts import artifact_step
 from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputError
 from text2behaviour.core.features import num_frames
 from text2behaviour.core.memory import release_memory
+from text2behaviour.core.model_lookup import check_models_dir, find_model
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.pipeline.options import SynthesisOptions
 

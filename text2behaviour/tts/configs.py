@@ -1,12 +1,13 @@
 """The TTS model configs and presets, torch-free: tts/model.py builds the torch modules from them,
-tts/runtime.py the numpy inference path (so loading a model for inference needs no torch)."""
+tts/runtime.py the numpy inference path (so loading a model for inference needs no torch); and
+InferenceConfig, the settings of chunking, batching and stopping at inference."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Literal
 
-__all__ = ["TacotronConfig", "PRESETS", "DurationTacotronConfig", "DURATION_PRESETS"]
+__all__ = ["TacotronConfig", "PRESETS", "DurationTacotronConfig", "DURATION_PRESETS", "InferenceConfig"]
 
 
 @dataclass
@@ -120,3 +121,21 @@ DURATION_PRESETS: dict[str, dict] = {
     "base": dict(embed_dim=512, enc_conv_channels=512, enc_lstm=256, dur_channels=256, dec_channels=512,
                  dec_dilations=[1, 2, 4, 8, 1, 2, 4, 8], postnet_layers=5, postnet_channels=512),
 }
+
+
+@dataclass
+class InferenceConfig:
+    """How TTS splits text (tts/chunks.py), batches chunks (TTS.decode) and stops the attention
+    model's decoder (tts/decoding.py)."""
+
+    gate_threshold: float = 0.5
+    min_read: float = 0.9  # fraction of tokens the attention must pass before a stop counts
+    end_tail: int = 2  # "last tokens": argmax within the final end_tail + 1 positions (end symbol included)
+    end_hold_steps: int = 10  # stop after this many steps on the last tokens even without the gate
+    max_frames_per_token: float = 25.0  # cap: frames per input token ...
+    cap_margin_frames: int = 40  # ... plus this margin
+    max_chunk_tokens: int = 150
+    min_chunk_tokens: int = 20  # do not split at a breath before this many tokens
+    batch_size: int = 8
+    sentence_pause_s: float = 0.25
+    attend_min: float = 0.2  # a token counts as attended with this much total attention (or as argmax once)

@@ -7,15 +7,10 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from text2behaviour.core.artifacts import (
-    build_model,
-    find_model,
-    load_artifact,
-    model_dirs,
-    read_artifact_metadata,
-)
+from text2behaviour.core.artifacts import build_model, load_artifact, read_artifact_metadata
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
+from text2behaviour.core.model_lookup import find_model, model_dirs
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.vocoder.base import Vocoder
 
@@ -79,7 +74,7 @@ class HiFiGANVocoder(Vocoder):
 
 
 def default_hifigan_path() -> Path:
-    """The installed HiFi-GAN: core.artifacts.find_model("vocoder") ($T2B_MODELS, then the
+    """The installed HiFi-GAN: core.model_lookup.find_model("vocoder") ($T2B_MODELS, then the
     shipped assets; the last-named vocoder*.safetensors)."""
     try:
         return find_model("vocoder")
@@ -92,7 +87,7 @@ def default_hifigan_path() -> Path:
 
 
 def default_vocos_path(extra: str | os.PathLike | None = None) -> Path:
-    """The installed Vocos-style vocoder: core.artifacts.find_model("vocoder", extra) among the
+    """The installed Vocos-style vocoder: core.model_lookup.find_model("vocoder", extra) among the
     artifacts whose architecture is "vocos" (a missing --models folder: find_model's InputError)."""
     try:
         return find_model("vocoder", extra, accept=lambda p: _architecture(p) == "vocos")

@@ -23,7 +23,8 @@ from typing import Any
 
 import torch
 
-from text2behaviour.core.artifacts import load_artifact, load_checkpoint, save_artifact
+from text2behaviour.core.artifacts import load_artifact, save_artifact
+from text2behaviour.core.checkpoints import load_checkpoint
 from text2behaviour.core.config import from_dict, load_config, merge, parse_overrides, read_config_file, to_dict
 from text2behaviour.core.errors import ArtifactError, ConfigError, IncompatibleError
 from text2behaviour.core.features import MelSpec
