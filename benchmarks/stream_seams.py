@@ -3,10 +3,11 @@
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/stream_seams.py [--iters 32] [--contexts 16,24,32]
 
 The shipped TTS speaks benchmarks/stream_latency.py's text; for every 45th frame b, the block of
-mel frames [b - c, b + c) is vocoded alone with GriffinLimVocoder.generate_at (the phase of a
-frame is the same in every block) and its 4 middle frames are compared with the whole mel
-vocoded at once. It prints the worst absolute difference (full scale 1.0) for each context c:
-the streaming vocoder (pipeline/stream.py BlockVocoder.CTX) uses the smallest at float noise.
+mel frames [b - c, b + c) is vocoded alone with GriffinLimVocoder.generate_at_numpy, the numpy
+engine the streaming BlockVocoder runs (the phase of a frame is the same in every block), and
+its 4 middle frames are compared with the whole mel vocoded at once the same way. It prints
+the worst absolute difference (full scale 1.0) for each context c: the streaming vocoder
+(pipeline/stream.py BlockVocoder.CTX) uses the smallest at float noise.
 """
 
 from __future__ import annotations
@@ -23,8 +24,6 @@ from stream_latency import TEXT  # noqa: E402
 
 
 def main() -> None:
-    import torch
-
     from text2behaviour.pipeline.synthesizer import Synthesizer
     from text2behaviour.vocoder.griffinlim import GriffinLimConfig, GriffinLimVocoder
 
@@ -32,17 +31,16 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=GriffinLimConfig().n_iter)
     ap.add_argument("--contexts", default="16,20,24,28,32,40", help="context sizes in frames, comma-separated")
     a = ap.parse_args()
-    torch.set_num_threads(1)
     tts = Synthesizer.load(need=("tts",)).tts
-    mel = torch.from_numpy(tts.synthesize(TEXT, seed=0).mel)[None]
+    mel = tts.synthesize(TEXT, seed=0).mel
     v = GriffinLimVocoder(tts.melspec, GriffinLimConfig(n_iter=a.iters))
     hop, t = v.hop_length, mel.shape[-1]
-    whole = v.generate_at(mel, 0)[0].numpy()
+    whole = v.generate_at_numpy(mel, 0)
     worst = {}
     for c in map(int, a.contexts.split(",")):
         w = 0.0
         for b in range(100, t - 60, 45):
-            y = v.generate_at(mel[..., b - c : b + c], b - c)[0].numpy()
+            y = v.generate_at_numpy(mel[:, b - c : b + c], b - c)
             w = max(w, float(np.abs(y[(c - 2) * hop : (c + 2) * hop] - whole[(b - 2) * hop : (b + 2) * hop]).max()))
         worst[c] = float(f"{w:.2g}")
     print(json.dumps({"mel_frames": t, "iterations": a.iters, "peak": round(float(np.abs(whole).max()), 3),

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from text2behaviour.core import spectral as S
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import block_context
 from text2behaviour.pipeline.stream import BlockVocoder
@@ -51,7 +52,11 @@ def test_griffin_lim_blocks_with_exact_context_equal_the_whole_mel():
     bv = BlockVocoder(v, first_frames=60, block_frames=100, ctx=ctx)
     pieces, out = _stream(bv, mel, [50, 83, 90, 200])
     whole = v.generate_at_numpy(mel, 0)  # the block vocoder's engine (numpy)
-    torch_whole = v.generate_at(torch.from_numpy(mel)[None], 0)[0].numpy()
+    # the torch reference: Griffin-Lim on the whole mel from the same per-frame phase
+    mag = S.mel_to_linear(torch.from_numpy(mel)[None], v.melspec, v.config.inversion, v.config.nnls_iters)
+    phase = torch.from_numpy(frame_phase(v.config.seed, 0, mel.shape[1], mag.shape[1]))[None]
+    torch_whole = S._griffin_lim_block(mag, torch.polar(torch.ones_like(mag), phase), v.melspec, 4,
+                                       v.config.momentum)[0].numpy()
     assert np.abs(whole - torch_whole).max() <= 2e-5 * np.abs(torch_whole).max()  # 4 iterations: rounding only
     assert len(out) == mel.shape[1] * HOP == len(whole)
     # cuts at 60, then doubling (120) up to 100 frames: 160, 260; each piece ends FADE frames

@@ -41,7 +41,6 @@ __all__ = [
     "istft",
     "mel_to_linear",
     "griffin_lim",
-    "griffin_lim_from",
     "block_context",
     "window_envelope",
     "mel_to_wav",
@@ -315,15 +314,6 @@ def _griffin_lim_block(mag: torch.Tensor, c: torch.Tensor, spec: MelSpec, n_iter
         prev = est
         ph = torch.sgn(c)
     return project(ph)
-
-
-def griffin_lim_from(mag: torch.Tensor, phase: torch.Tensor, spec: MelSpec, n_iter: int = 32,
-                     momentum: float = 0.99) -> torch.Tensor:
-    """griffin_lim in one block, started from the given (B, F, T) phase angles instead of a draw:
-    the streaming vocoder (pipeline/stream.py) gives overlapping blocks the same phase per frame."""
-    import torch
-
-    return _griffin_lim_block(mag, torch.polar(torch.ones_like(mag), phase.to(mag)), spec, n_iter, momentum)
 
 
 def mel_to_wav(mel, spec: MelSpec, config: GriffinLimConfig | None = None):

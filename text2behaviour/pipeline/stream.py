@@ -57,10 +57,10 @@ class BlockVocoder:
     Block k covers mel frames [cut_k, cut_k+1): it is vocoded with `ctx` frames of context each
     side, and consecutive blocks are crossfaded over the 2 * fade frames around their cut. The
     first cut is at `first_frames`, later blocks double in size up to `block_frames`. A vocoder
-    with `generate_at` (Griffin-Lim) starts every block from the same phase per frame, so with
-    enough context a block equals vocoding the whole mel at once (generate_at(mel, 0)) to float
-    noise: on a shipped-TTS mel at 32 iterations the worst difference near a cut is
-    5.2e-6 with 32 frames (2.6e-5 with 28, 8.5e-4 with 24, 0.11 with 16; benchmarks/stream_seams.py).
+    with `generate_at_numpy` (Griffin-Lim) starts every block from the same phase per frame, so
+    with enough context a block equals vocoding the whole mel at once (generate_at_numpy(mel, 0))
+    to float noise: on a shipped-TTS mel at 32 iterations the worst difference near a cut is
+    1.9e-6 with 32 frames (2.6e-5 with 28, 8.5e-4 with 24, 0.11 with 16; benchmarks/stream_seams.py).
     The pieces are gap-free and without seams; a position-independent (neural) vocoder is called
     per block.
     """
@@ -96,7 +96,7 @@ class BlockVocoder:
 
         x = torch.from_numpy(np.ascontiguousarray(mel[:, lo:hi]))[None]
         with torch.no_grad():
-            wav = self.v(x)  # neural vocoders (Griffin-Lim, the one with generate_at, took the numpy path)
+            wav = self.v(x)  # neural vocoders (Griffin-Lim took the numpy path above)
         return np.asarray(wav[0].cpu().numpy(), np.float32)
 
     def pop(self, final: bool = False) -> Iterator[np.ndarray]:

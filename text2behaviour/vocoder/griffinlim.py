@@ -1,7 +1,8 @@
 """Griffin-Lim vocoder: the weight-free Vocoder over core.spectral's mel inversion and fast
 Griffin-Lim (the algorithm, its configuration and the STFT pair live in core/spectral.py).
-Numpy mels (`vocode_numpy`, what the Synthesizer calls) go through core/spectral_numpy.py and
-never import torch; torch tensors (`__call__`, streaming blocks) through core/spectral.py."""
+Numpy mels (`vocode_numpy`, what the Synthesizer calls, and `generate_at_numpy`, the streaming
+blocks) go through core/spectral_numpy.py and never import torch; torch tensors (`__call__`)
+through core/spectral.py."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import numpy as np
 from text2behaviour.core import spectral_numpy
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.memory import release_memory
-from text2behaviour.core.spectral import GriffinLimConfig, block_context, griffin_lim_from, mel_to_linear, mel_to_wav
+from text2behaviour.core.spectral import GriffinLimConfig, block_context, mel_to_linear, mel_to_wav
 from text2behaviour.vocoder.base import BLOCK_FRAMES, Vocoder, block_bounds
 
 if TYPE_CHECKING:
@@ -80,15 +81,19 @@ class GriffinLimVocoder(Vocoder):
 
     @property
     def stream_context(self) -> int:
-        """Frames of context each side that a generate_at block needs for its middle to equal the
-        whole mel's to below 5e-5 of full scale: measured on a shipped-TTS mel, 20 at 16
-        iterations, 32 at 32, 56 at 64 (benchmarks/stream_seams.py); never above the proven
-        bound, block_context."""
+        """Frames of context each side that a generate_at_numpy block needs for its middle to
+        equal the whole mel's: on a shipped-TTS mel the worst difference is 2e-5 of full scale
+        with 20 at 16 iterations, 1.9e-6 with 32 at 32, 1.0e-4 with 56 at 64 (72 would give
+        5.4e-6; benchmarks/stream_seams.py); never above the proven bound, block_context."""
         return min(block_context(self.melspec, self.config.n_iter), 8 + 3 * self.config.n_iter // 4)
 
     def generate_at_numpy(self, mel: np.ndarray, start: int) -> np.ndarray:
-        """generate_at for one (n_mels, T) numpy mel -> (T * hop,) float32, in numpy
-        (core/spectral_numpy.py; what the streaming BlockVocoder calls)."""
+        """(n_mels, T) log-mel of frames [start, start + T) of a longer mel -> (T * hop,) float32
+        waveform in [-1, 1], in numpy (core/spectral_numpy.py), in one block started from
+        frame_phase (the same phase for a frame in every block that holds it; init "zeros": zero
+        phase). So a block with enough context equals vocoding the whole mel this way, up to
+        float noise, away from its ends: what the streaming BlockVocoder calls
+        (pipeline/stream.py; tests/unit/test_pipeline_stream.py)."""
         m = self.check_mel_numpy(mel)
         mag = spectral_numpy.mel_to_linear(m, self.melspec, self.config.inversion, self.config.nnls_iters,
                                            dtype=np.float64)  # blocks of any extent agree frame for frame
@@ -100,23 +105,3 @@ class GriffinLimVocoder(Vocoder):
             c0 = np.ascontiguousarray(np.cos(ang) + 1j * np.sin(ang), dtype=np.complex64)
         wav = spectral_numpy.griffin_lim_block(mag, c0, self.melspec, self.config.n_iter, self.config.momentum)
         return np.clip(wav[: t * self.hop_length], -1.0, 1.0)
-
-    def generate_at(self, mel, start: int) -> torch.Tensor:
-        """(B, n_mels, T) log-mel of frames [start, start + T) of a longer mel -> (B, T * hop)
-        waveform in [-1, 1], in one block started from frame_phase (the same phase for a frame
-        in every block that holds it; init "zeros": zero phase). So a block with enough context
-        equals vocoding the whole mel this way, up to float noise, away from its ends
-        (pipeline/stream.py BlockVocoder; tests/unit/test_pipeline_stream.py)."""
-        import torch
-
-        x = self.check_mel(mel)
-        mag = self.magnitude(x)
-        t = mag.shape[-1]
-        if self.config.init == "zeros":
-            phase = torch.zeros_like(mag)
-        else:
-            phase = torch.from_numpy(frame_phase(self.config.seed, start, start + t, mag.shape[1]))
-            phase = phase[None].expand(mag.shape[0], -1, -1)
-        with torch.no_grad():
-            wav = griffin_lim_from(mag, phase, self.melspec, self.config.n_iter, self.config.momentum)
-        return self._fit(wav, t * self.hop_length).clamp(-1.0, 1.0)
