@@ -40,6 +40,11 @@ class MoGlowConfig:
             raise ValueError("pose_dim >= 2, n_steps >= 1, hidden >= 1 and prev_poses >= 0 are required")
 
     @property
+    def single_gru(self) -> bool:
+        """Single-layer GRU couplings: what the numpy engine and FrameSampler's fast path run."""
+        return self.rnn == "gru" and self.rnn_layers == 1
+
+    @property
     def control_window(self) -> int:
         return self.control_past + 1 + self.control_future
 

@@ -296,17 +296,11 @@ class GestureModel:
     def _sample_torch(self, z: np.ndarray, ctrl: np.ndarray, st: np.ndarray) -> np.ndarray:
         import torch
 
-        from text2behaviour.gesture.sampler import FrameSampler
-
-        c, dev, (n_samples, n) = self.model.cfg, self.device, z.shape[:2]
-        with torch.inference_mode():  # MoGlow.generate's loop, through the FrameSampler (bit-identical)
-            zt = torch.from_numpy(z).to(dev)
+        dev = self.device
+        with torch.inference_mode():
+            stt = torch.from_numpy(st).to(dev) if self.model.cfg.style_dim else None
             ct = torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev)
-            stt = torch.from_numpy(st).to(dev) if c.style_dim else None
-            fs, out = FrameSampler(self.model, n_samples, dev), torch.empty_like(zt)
-            for t in range(n):
-                out[:, t] = fs.step(zt[:, t], ct[t], stt[t] if stt is not None else None)
-        return out.cpu().numpy()
+            return self.model.generate(torch.from_numpy(z).to(dev), ct, stt).cpu().numpy()
 
     def to_bvh(self, sample: np.ndarray) -> BVH:
         """(frames, D) sample -> full-skeleton BVH at self.fps (unmodelled joints at rest)."""

@@ -30,7 +30,7 @@ BLOCK = 256  # frames whose pose-independent products are computed together (bou
 
 def supported(cfg: MoGlowConfig) -> bool:
     """Whether this runtime runs the config (single-layer GRU couplings)."""
-    return cfg.rnn == "gru" and cfg.rnn_layers == 1
+    return cfg.single_gru
 
 
 class MoGlowRuntime:

@@ -37,7 +37,7 @@ class FrameSampler:
         self._pd = c.prev_poses * c.pose_dim  # width of the previous poses in the condition's input
         self._row = torch.zeros(self.n, c.raw_cond_dim, device=self.device, dtype=self.dtype)
         self._state: list | None = None
-        self._fast = c.rnn == "gru" and c.rnn_layers == 1
+        self._fast = c.single_gru
         self._steps = [self._plan(s) for s in model.steps] if self._fast else None
         emb = model.embed
         self._embed = (emb[0].weight, emb[0].bias) if isinstance(emb, torch.nn.Sequential) else None
