@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from text2behaviour.gesture.model import MoGlow, MoGlowConfig
-from text2behaviour.gesture.sampler import FrameSampler
+from text2behaviour.gesture.sampler import FrameSampler, generate
 
 
 def _model(dtype, **kw):
@@ -54,8 +54,9 @@ def test_sampler_equals_moglow_step_exactly(kw, dtype, n):
             assert torch.equal(got, want), f"frame {t}: max |diff| {(got - want).abs().max():.3g}"
             assert torch.equal(fs.prev, prev)
         ref = m.generate(z, ctrl, style if c.style_dim else None)
+        fast = generate(m, z, ctrl, style if c.style_dim else None)  # sampler.generate: the whole loop
     assert (ref[:, -1] - ref[:, 0]).abs().max() > 1e-3  # the frames differ: the test can see a wrong carry
-    assert torch.equal(got, ref[:, -1])
+    assert torch.equal(got, ref[:, -1]) and torch.equal(fast, ref)
 
 
 def test_sampler_refuses_a_missing_style():

@@ -296,11 +296,13 @@ class GestureModel:
     def _sample_torch(self, z: np.ndarray, ctrl: np.ndarray, st: np.ndarray) -> np.ndarray:
         import torch
 
+        from text2behaviour.gesture.sampler import generate
+
         dev = self.device
         with torch.inference_mode():
             stt = torch.from_numpy(st).to(dev) if self.model.cfg.style_dim else None
             ct = torch.from_numpy(np.ascontiguousarray(ctrl, np.float32)).to(dev)
-            return self.model.generate(torch.from_numpy(z).to(dev), ct, stt).cpu().numpy()
+            return generate(self.model, torch.from_numpy(z).to(dev), ct, stt).cpu().numpy()
 
     def to_bvh(self, sample: np.ndarray) -> BVH:
         """(frames, D) sample -> full-skeleton BVH at self.fps (unmodelled joints at rest)."""

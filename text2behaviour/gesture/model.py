@@ -82,15 +82,13 @@ class MoGlow(nn.Module):
     def generate(self, z: torch.Tensor, control: torch.Tensor, style: torch.Tensor | None = None) -> torch.Tensor:
         """Stream poses frame by frame. z (N, T, D) latents; control (T, W, C) windows and
         style (T, S) shared by all N samples. Previous poses start at zero (the mean pose),
-        recurrent state at zero and is carried. Returns x (N, T, D). Runs through
-        gesture/sampler.py's FrameSampler: bit-identical to a loop of `step`
-        (tests/unit/test_gesture_sampler.py) without its per-frame dispatch."""
-        from text2behaviour.gesture.sampler import FrameSampler
-
-        N, T, _ = z.shape
-        fs, out = FrameSampler(self, N, z.device), torch.empty_like(z)
+        recurrent state at zero and is carried. Returns x (N, T, D)."""
+        N, T, D = z.shape
+        prev, state = self.initial_history(N, D, z), None
+        out = torch.empty_like(z)
         for t in range(T):
-            out[:, t] = fs.step(z[:, t], control[t], style[t] if self.cfg.style_dim else None)
+            out[:, t], prev, state = self.step(z[:, t], control[t], style[t] if self.cfg.style_dim else None,
+                                               prev, state)
         return out
 
     def initial_history(self, n: int, d: int, like: torch.Tensor) -> torch.Tensor:

@@ -21,7 +21,18 @@ import torch
 
 from text2behaviour.gesture.model import MoGlow
 
-__all__ = ["FrameSampler"]
+__all__ = ["FrameSampler", "generate"]
+
+
+def generate(model: MoGlow, z: torch.Tensor, control: torch.Tensor, style: torch.Tensor | None = None) -> torch.Tensor:
+    """MoGlow.generate (z (N, T, D), control (T, W, C), style (T, S) -> x (N, T, D)) through a
+    FrameSampler: bit-identical to it (tests/unit/test_gesture_sampler.py) without its per-frame
+    dispatch. GestureModel's torch engine and training's evaluation sample use it."""
+    N, T, _ = z.shape
+    fs, out = FrameSampler(model, N, z.device), torch.empty_like(z)
+    for t in range(T):
+        out[:, t] = fs.step(z[:, t], control[t], style[t] if model.cfg.style_dim else None)
+    return out
 
 
 class FrameSampler:

@@ -155,6 +155,7 @@ class GestureTask(TrainTask):
         from text2behaviour.gesture.bvh import write_bvh
         from text2behaviour.gesture.inference import latents
         from text2behaviour.gesture.representation import MotionRepresentation
+        from text2behaviour.gesture.sampler import generate
         from text2behaviour.gesture.skeleton import Skeleton
 
         model = self.flow
@@ -168,7 +169,7 @@ class GestureTask(TrainTask):
         _, _, cwin, style = self._window(rec, 0, n)
         z = torch.from_numpy(latents(self.model_cfg, n, 1, 0.8, 0)).to(dev)
         st = torch.from_numpy(style).to(dev) if self.model_cfg.style_dim else None
-        x = model.generate(z, torch.from_numpy(np.ascontiguousarray(cwin)).to(dev), st)[0].cpu().numpy()
+        x = generate(model, z, torch.from_numpy(np.ascontiguousarray(cwin)).to(dev), st)[0].cpu().numpy()
         skel = Skeleton.from_dict(self.stats["skeleton"])
         rep = MotionRepresentation.from_dict(skel, self.stats["representation"])
         bvh = rep.decode(self.pose_stats.denormalize(x), self.stats["fps"], root_position=self.stats["root_position"])
