@@ -74,6 +74,27 @@ def test_griffin_lim_matches_torch(cfg):
     assert np.abs(got - want).max() <= 2e-5 * np.abs(want).max()
 
 
+@pytest.mark.parametrize("spec, t, chunk, momentum, n_iter", [
+    (MelSpec(), 60, 128, 0.99, 4), (MelSpec(), 300, 128, 0.99, 3), (MelSpec(), 256, 128, 0.99, 2),
+    (MelSpec(), 257, 64, 0.0, 2), (MelSpec(), 2, 4, 0.99, 3), (MelSpec(), 5, 4, 0.5, 0),
+    (MelSpec(n_fft=512, hop_length=128, win_length=400, n_mels=40), 97, 10, 0.99, 3),
+    (MelSpec(n_fft=1024, hop_length=512, n_mels=40), 33, 2, 0.9, 3)])
+def test_tiled_griffin_lim_block_is_bit_identical_to_the_whole_block_loop(spec, t, chunk, momentum, n_iter):
+    """The tiles' loop (tile edges inside and at the ends, tiles shorter than the overlap, one
+    hop per half frame) does the same operations on the same values as whole-block arrays."""
+    rng = np.random.default_rng(t)
+    f = spec.n_fft // 2 + 1
+    mag = np.abs(rng.standard_normal((t, f))).astype(np.float32)
+    mag[:, :3] = 0  # bins that stay at zero
+    ang = rng.uniform(0, 2 * np.pi, (t, f))
+    c0 = np.ascontiguousarray(np.cos(ang) + 1j * np.sin(ang), dtype=np.complex64)
+    want = N._griffin_lim_block_plain(mag, c0, spec, n_iter, momentum)
+    got = N.griffin_lim_block(mag, c0, spec, n_iter, momentum, chunk=chunk)
+    assert got.shape == want.shape == (t * spec.hop_length,) and got.dtype == np.float32
+    assert np.array_equal(got, want)
+    assert not np.array_equal(got, N._griffin_lim_block_plain(mag, c0, spec, n_iter + 1, momentum))
+
+
 def test_zero_phase_start_agrees_to_the_rounding_its_undefined_phases_amplify():
     """From zero phase the frames are symmetric and many bins nearly vanish, where c / |c| turns
     float32 rounding into O(1) phase changes: 2e-4 of the peak after one iteration."""

@@ -20,7 +20,7 @@ from text2behaviour.core.features import MelSpec
 from text2behaviour.core.spectral import GriffinLimConfig, block_context
 
 __all__ = ["torch_uniform", "window", "window_envelope", "stft", "istft", "log_mel", "mel_to_linear", "griffin_lim",
-           "griffin_lim_block", "mel_to_wav"]
+           "griffin_lim_block", "mel_to_wav", "CHUNK"]
 
 _TINY = np.float32(np.finfo(np.float32).tiny)
 
@@ -122,14 +122,92 @@ def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_
     return s.astype(np.float32, copy=False)
 
 
-def griffin_lim_block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int, momentum: float) -> np.ndarray:
+CHUNK = 128  # frames per tile of griffin_lim_block: a tile's spectra and frames stay in the core's L2 cache
+
+
+def griffin_lim_block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int, momentum: float,
+                      chunk: int = CHUNK) -> np.ndarray:
     """Fast Griffin-Lim on one block: (T, F) magnitude and initial phases -> (T * hop,).
 
     Each iteration: project onto the target magnitude (c * mag / |c|, torch.sgn's phase with 0
-    where c is 0, in one pass), istft, stft, momentum. The analysis FFT runs with
-    norm="forward" (the spectrum / n_fft): numpy's pocketfft is several times slower on its
-    unscaled path, and neither the phase nor the linear momentum step depends on that scale.
-    Working arrays are allocated once per block."""
+    where c is 0), istft, stft, momentum; the analysis FFT with norm="forward" (the spectrum /
+    n_fft): numpy's pocketfft is several times slower on its unscaled path, and neither the phase
+    nor the linear momentum step depends on that scale. Every pass runs over tiles of `chunk`
+    frames, so that a tile goes through all its steps while it is in cache (whole-block arrays of
+    2 000 frames are 4-9 MB each, and one pass over each per step was memory-bound): the
+    projection, irfft and window of a tile, then its overlap-add (each output hop summed in the
+    same order as _overlap_add, from the tile's frames and the three before it) and envelope
+    division, written into one buffer that is the reflect-padded istft; then per tile the
+    windowed frames of that buffer, rfft and momentum. The same operations on the same values as
+    _griffin_lim_block_plain: bit-identical (tests/unit/test_spectral_numpy.py)."""
+    t, hop, n_fft, pad = mag.shape[0], spec.hop_length, spec.n_fft, spec.pad
+    r = n_fft // hop
+    if n_fft % hop or r < 2 or 2 * pad != n_fft - hop or t * hop <= pad or chunk < r:
+        return _griffin_lim_block_plain(mag, ph, spec, n_iter, momentum)
+    n_sig, c, m = t * hop, int(chunk), np.float32(momentum)
+    env, win = window_envelope(spec, t), window(spec)
+    buf = np.empty(n_sig + 2 * pad, np.float32)  # overlap-add of all frames = the istft, reflect-padded
+    hops = buf.reshape(t + r - 1, hop)
+    analysis = np.lib.stride_tricks.sliding_window_view(buf, n_fft)[::hop]  # (T, n_fft) frames of buf
+    fr = np.zeros((c + r - 1, n_fft), np.float32)  # a tile's frames after the last r - 1 of the tile before
+    parts = fr.reshape(c + r - 1, r, hop)
+    scale, proj = np.empty((c, mag.shape[1]), np.float32), np.empty((c, mag.shape[1]), np.complex64)
+    cur, other = np.array(ph, np.complex64, order="C"), np.empty(mag.shape, np.complex64)
+
+    def overlap_add(k: int, n: int) -> None:
+        """Output hops [k, k + n) from fr (row j = frame k - r + 1 + j), divided by the envelope."""
+        out = hops[k : k + n]
+        np.add(parts[r - 1 : r - 1 + n, 0], parts[r - 2 : r - 2 + n, 1], out=out)
+        for i in range(2, r):
+            out += parts[r - 1 - i : r - 1 - i + n, i]
+        lo, hi = max(k * hop, pad), min((k + n) * hop, pad + n_sig)
+        if hi > lo:
+            buf[lo:hi] /= env[lo - pad : hi - pad]
+        fr[: r - 1] = fr[n : n + r - 1]
+
+    def istft(z: np.ndarray) -> None:
+        """buf = the reflect-padded istft of z's phases with magnitude mag."""
+        fr[: r - 1] = 0
+        for a in range(0, t, c):
+            n = min(c, t - a)
+            s = scale[:n]
+            np.abs(z[a : a + n], out=s)
+            s += _TINY  # = max(|z|, tiny) unless 0 < |z| < 2^-102
+            np.divide(mag[a : a + n], s, out=s)
+            np.multiply(z[a : a + n], s, out=proj[:n])
+            frames = fr[r - 1 : r - 1 + n]
+            np.fft.irfft(proj[:n], n=n_fft, axis=-1, out=frames)
+            frames *= win
+            overlap_add(a, n)
+        fr[r - 1 : 2 * (r - 1)] = 0
+        overlap_add(t, r - 1)
+        buf[:pad] = buf[2 * pad : pad : -1]  # np.pad's "reflect" (n_sig > pad)
+        buf[pad + n_sig :] = buf[pad + n_sig - 2 : n_sig - 2 : -1]
+
+    for it in range(n_iter):
+        istft(cur)
+        est = cur  # istft is done with cur's buffer
+        for a in range(0, t, c):
+            n = min(c, t - a)
+            frames, e = fr[:n], est[a : a + n]
+            np.multiply(analysis[a : a + n], win, out=frames)
+            np.fft.rfft(frames, axis=-1, norm="forward", out=e)
+            p = other[a : a + n]
+            if it == 0 or momentum == 0:
+                np.copyto(p, e)
+            else:  # est + momentum * (est - prev), into prev's buffer
+                np.subtract(e, p, out=p)
+                p *= m
+                p += e
+        cur, other = other, est
+    istft(cur)
+    return buf[pad : pad + n_sig].copy()
+
+
+def _griffin_lim_block_plain(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int,
+                             momentum: float) -> np.ndarray:
+    """griffin_lim_block's steps on whole-block arrays, for any framing (the tiled loop needs
+    hop | n_fft): the reference the tiled loop is tested bit-identical to."""
     t, hop, n_fft = mag.shape[0], spec.hop_length, spec.n_fft
     env, win = window_envelope(spec, t), window(spec)
     m = np.float32(momentum)
@@ -140,7 +218,7 @@ def griffin_lim_block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: in
     def project(c: np.ndarray) -> np.ndarray:
         """(T, F) spectrum (overwritten) -> waveform with its phases and magnitude mag (istft)."""
         np.abs(c, out=scale)
-        np.maximum(scale, _TINY, out=scale)
+        np.add(scale, _TINY, out=scale)  # = max(|c|, tiny) unless 0 < |c| < 2^-102
         np.divide(mag, scale, out=scale)
         np.multiply(c, scale, out=c)  # a real factor: the same values as scaling (re, im) each
         np.fft.irfft(c, n=n_fft, axis=-1, out=frames)
