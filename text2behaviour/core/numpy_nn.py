@@ -19,8 +19,7 @@ import numpy as np
 from text2behaviour.core.artifacts import Artifact, read_artifact_metadata, weights_error
 from text2behaviour.core.errors import InputError, T2BError
 
-__all__ = ["ENGINES", "choose_engine", "Weights", "Conv1d", "fold_batchnorm", "sigmoid", "lstm", "gru_gates",
-           "linear"]
+__all__ = ["ENGINES", "choose_engine", "Weights", "Conv1d", "fold_batchnorm", "sigmoid", "lstm", "linear"]
 
 ENGINES = ("auto", "numpy", "torch")  # "auto": numpy where the runtime covers the config and the device is the CPU
 
@@ -152,14 +151,3 @@ def lstm(x: np.ndarray, w_ih: np.ndarray, w_hh: np.ndarray, b: np.ndarray, rever
         h = s[2 * hid :] * np.tanh(c)
         out[t] = h
     return out
-
-
-def gru_gates(gi: np.ndarray, h: np.ndarray, w_hh_t: np.ndarray, b_hh: np.ndarray) -> np.ndarray:
-    """One GRU cell step (torch.gru_cell): gi (n, 3H) = input projection + b_ih, h (n, H),
-    w_hh_t (H, 3H) the transposed recurrent weights, gates r, z, n -> new h (n, H)."""
-    hid = h.shape[1]
-    gh = h @ w_hh_t
-    gh += b_hh
-    rz = sigmoid(gi[:, : 2 * hid] + gh[:, : 2 * hid])
-    n = np.tanh(gi[:, 2 * hid :] + rz[:, :hid] * gh[:, 2 * hid :])
-    return n + rz[:, hid:] * (h - n)

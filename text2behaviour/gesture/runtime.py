@@ -11,7 +11,11 @@ the inverse 1x1 times exp(-logs) as one matrix, the coupling's output rows order
 scales with the +2 in the bias, every step's GRU input weights for the condition side by side.
 What does not depend on the sampled poses is computed for a block of frames in one product
 before the frame loop: the control and style part of the condition embedding and the style
-skip's share of every coupling's GRU input. tests/unit/test_gesture_runtime.py holds it to
+skip's share of every coupling's GRU input. Per frame, the eight GRUs' recurrent products are one
+stacked product (they depend on the previous frame's states only), and the loop runs on buffers
+allocated once per call, every step an in-place ufunc or matmul with out= (~23 numpy calls per
+flow step); the r, z gates' and the coupling scales' weights are halved at load (exact in
+float32), so each sigmoid starts at its tanh. tests/unit/test_gesture_runtime.py holds it to
 MoGlow.step within float32 rounding (shipped and tiny random models).
 """
 
@@ -20,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from text2behaviour.core.artifacts import Artifact
-from text2behaviour.core.numpy_nn import Weights, gru_gates, linear, sigmoid
+from text2behaviour.core.numpy_nn import Weights, linear
 from text2behaviour.gesture.configs import MoGlowConfig
 
 __all__ = ["MoGlowRuntime", "RuntimeSampler", "supported"]
@@ -67,9 +71,16 @@ class MoGlowRuntime:
                           3 * hid, hid).T), w(f"{q}.bias_hh_l0", 3 * hid), np.ascontiguousarray(w_out[:, order]),
                           b_out, mix, bias))
             w_cond.append((w_ih[:, self.d1 :], w(f"{q}.bias_ih_l0", 3 * hid)))
-        self.steps = steps
-        gi_w = np.concatenate([a for a, _ in w_cond], axis=0).T  # (cond_dim, K * 3H)
-        self.gi_b = np.concatenate([b for _, b in w_cond])
+        # sigmoid(x) = (1 + tanh(x / 2)) / 2: every term of the r, z gates' and the scales' pre-activations
+        # is halved here, which is exact in float32 (a power of two), so the frame loop starts at the tanh
+        half = np.r_[np.full(2 * hid, 0.5), np.ones(hid)].astype(np.float32)
+        half_out = np.r_[np.ones(d - self.d1), np.full(d - self.d1, 0.5)].astype(np.float32)
+        self.w_hh = np.stack([s[1] * half for s in steps])  # (K, H, 3H): one product for all steps' h
+        self.b_hh = np.stack([s[2] * half for s in steps])[:, None]  # (K, 1, 3H)
+        self.steps = [(w_z * half, self.w_hh[i], self.b_hh[i, 0], w_out * half_out, b_out * half_out, mix, bias)
+                      for i, (w_z, _, _, w_out, b_out, mix, bias) in enumerate(steps)]
+        gi_w = np.concatenate([a for a, _ in w_cond], axis=0).T * np.tile(half, k)  # (cond_dim, K * 3H)
+        self.gi_b = np.concatenate([b for _, b in w_cond]) * np.tile(half, k)
         if self.embed:
             we, self.emb_b = linear(w, "embed.0", raw, c.cond_embed)  # (raw, E)
             self.emb_prev, self.emb_static = we[:pd], we[pd:]
@@ -109,7 +120,8 @@ class RuntimeSampler:
         c = rt.cfg
         self.rt, self.n = rt, int(n)
         self.prev = np.zeros((self.n, rt.pd), np.float32)  # oldest pose first
-        self.h = [np.zeros((self.n, c.hidden), np.float32) for _ in range(c.n_steps)]
+        self.hs = np.zeros((c.n_steps, self.n, c.hidden), np.float32)  # every step's GRU state
+        self.h = list(self.hs)  # views, updated in place
 
     def _static(self, windows: np.ndarray, style: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray]:
         """Per frame of a block: the embedding's control + style pre-activation (T, E) (None
@@ -131,37 +143,66 @@ class RuntimeSampler:
         rt, c = self.rt, self.rt.cfg
         if c.style_dim and style is None:
             raise ValueError(f"this model needs {c.style_dim} style value(s) per frame")
-        t_all = windows.shape[0]
-        out = np.empty((self.n, t_all, c.pose_dim), np.float32)
-        g3 = 3 * c.hidden
-        d1, d = rt.d1, c.pose_dim
-        zbuf = np.empty((self.n, d), np.float32)
+        t_all, n, k, hid = windows.shape[0], self.n, c.n_steps, c.hidden
+        g3, d1, d, pd = 3 * hid, rt.d1, c.pose_dim, rt.pd
+        d2 = d - d1
+        z = np.asarray(z, np.float32)
+        # every buffer of the frame loop allocated once, with the views each step uses
+        hist = np.empty((n, pd + t_all * d), np.float32)  # previous poses, then every frame's pose
+        hist[:, :pd] = self.prev
+        gh = np.empty((k, n, g3), np.float32)
+        gi_all = np.empty((n, k * g3), np.float32)
+        e = np.empty((n, c.cond_embed), np.float32)
+        gi, xb, zbuf = np.empty((n, g3), np.float32), np.empty((n, d), np.float32), np.empty((n, d), np.float32)
+        o = np.empty((n, 2 * d2), np.float32)
+        rz, nn, o_shift, o_scale = gi[:, : 2 * hid], np.empty((n, hid), np.float32), o[:, :d2], o[:, d2:]
+        r_gate, z_gate, gi_n = rz[:, :hid], rz[:, hid:], gi[:, 2 * hid :]
+        z_head, z_tail = zbuf[:, :d1], zbuf[:, d1:]
+        plan = [(w_z, gi_all[:, i * g3 : (i + 1) * g3], gh[i, :, : 2 * hid], gh[i, :, 2 * hid :], self.h[i],
+                 w_out, b_out, mix, bias) for i, (w_z, _, _, w_out, b_out, mix, bias) in enumerate(rt.steps)][::-1]
+        tiny = np.float32(1e-6)
         for b0 in range(0, t_all, BLOCK):
             b1 = min(b0 + BLOCK, t_all)
             emb, gi_static = self._static(windows[b0:b1], None if style is None else style[b0:b1])
             for t in range(b1 - b0):
+                prev = hist[:, (b0 + t) * d : (b0 + t) * d + pd]
                 if rt.embed:
-                    e = np.tanh(self.prev @ rt.emb_prev + emb[t])
-                    gi_all = e @ rt.gi_dyn + gi_static[t]
+                    np.matmul(prev, rt.emb_prev, out=e)
+                    e += emb[t]
+                    np.tanh(e, out=e)
+                    np.matmul(e, rt.gi_dyn, out=gi_all)
                 else:
-                    gi_all = self.prev @ rt.gi_dyn + gi_static[t]
-                x = z[:, b0 + t].astype(np.float32)
-                for i in range(c.n_steps - 1, -1, -1):
-                    w_z, w_hh, b_hh, w_out, b_out, mix, bias = rt.steps[i]
+                    np.matmul(prev, rt.gi_dyn, out=gi_all)
+                gi_all += gi_static[t]
+                np.matmul(self.hs, rt.w_hh, out=gh)  # the GRU's recurrent products, all steps at once
+                gh += rt.b_hh
+                x = z[:, b0 + t]
+                for w_z, gi_i, gh_rz, gh_n, h, w_out, b_out, mix, bias in plan:
                     z1 = x[:, :d1]
-                    h = gru_gates(z1 @ w_z + gi_all[:, i * g3 : (i + 1) * g3], self.h[i], w_hh, b_hh)
-                    self.h[i] = h
-                    o = h @ w_out + b_out
-                    d2 = d - d1
-                    scale = sigmoid(o[:, d2:])
-                    scale += np.float32(1e-6)
-                    zbuf[:, :d1] = z1
-                    np.divide(x[:, d1:], scale, out=zbuf[:, d1:])
-                    zbuf[:, d1:] -= o[:, :d2]
-                    x = zbuf @ mix
+                    np.matmul(z1, w_z, out=gi)
+                    gi += gi_i
+                    rz += gh_rz  # halved: rz is (r, z) * 2 - 1 after the tanh
+                    np.tanh(rz, out=rz)
+                    rz += 1
+                    rz *= np.float32(0.5)
+                    np.multiply(r_gate, gh_n, out=nn)
+                    nn += gi_n
+                    np.tanh(nn, out=nn)
+                    h -= nn  # h' = n + z (h - n), in the state's buffer
+                    h *= z_gate
+                    h += nn
+                    np.matmul(h, w_out, out=o)
+                    o += b_out
+                    np.tanh(o_scale, out=o_scale)  # halved: the coupling's scale is sigmoid + 1e-6
+                    o_scale += 1
+                    o_scale *= np.float32(0.5)
+                    o_scale += tiny
+                    z_head[...] = z1
+                    np.divide(x[:, d1:], o_scale, out=z_tail)
+                    z_tail -= o_shift
+                    x = xb
+                    np.matmul(zbuf, mix, out=x)
                     x -= bias
-                out[:, b0 + t] = x
-                if rt.pd:
-                    self.prev[:, :-d] = self.prev[:, d:].copy()
-                    self.prev[:, -d:] = x
-        return out
+                hist[:, pd + (b0 + t) * d : pd + (b0 + t + 1) * d] = x
+        self.prev = hist[:, t_all * d :].copy()
+        return np.ascontiguousarray(hist[:, pd:].reshape(n, t_all, d))
