@@ -19,7 +19,7 @@ import numpy as np
 from text2behaviour.core.artifacts import Artifact, read_artifact_metadata, weights_error
 from text2behaviour.core.errors import InputError, T2BError
 
-__all__ = ["ENGINES", "choose_engine", "Weights", "Conv1d", "fold_batchnorm", "sigmoid", "lstm", "linear"]
+__all__ = ["ENGINES", "choose_engine", "Weights", "Conv1d", "fold_batchnorm", "sigmoid", "LSTM", "linear"]
 
 ENGINES = ("auto", "numpy", "torch")  # "auto": numpy where the runtime covers the config and the device is the CPU
 
@@ -133,21 +133,29 @@ class Conv1d:
         return out
 
 
-def lstm(x: np.ndarray, w_ih: np.ndarray, w_hh: np.ndarray, b: np.ndarray, reverse: bool = False) -> np.ndarray:
-    """One LSTM direction over (T, D) -> (T, H) from zero state. Weights in torch's layout
-    ((4H, D), (4H, H), summed biases (4H,), gates i, f, g, o)."""
-    h4 = w_hh.shape[0]
-    hid = h4 // 4
-    order = np.r_[0 : 2 * hid, 3 * hid : 4 * hid, 2 * hid : 3 * hid]  # i, f, o | g: one sigmoid, one tanh
-    gx = x @ w_ih[order].T + b[order]
-    whh = np.ascontiguousarray(w_hh[order].T)
-    h = np.zeros(hid, np.float32)
-    c = np.zeros(hid, np.float32)
-    out = np.empty((x.shape[0], hid), np.float32)
-    for t in (range(x.shape[0] - 1, -1, -1) if reverse else range(x.shape[0])):
-        g = gx[t] + h @ whh
-        s = sigmoid(g[: 3 * hid])
-        c = s[hid : 2 * hid] * c + s[:hid] * np.tanh(g[3 * hid :])
-        h = s[2 * hid :] * np.tanh(c)
-        out[t] = h
-    return out
+class LSTM:
+    """One LSTM direction from torch's weights ((4H, D), (4H, H), summed biases (4H,), gates i, f,
+    g, o), reordered once at load to i, f, o | g (one sigmoid, one tanh per step)."""
+
+    def __init__(self, w_ih: np.ndarray, w_hh: np.ndarray, b: np.ndarray, reverse: bool = False) -> None:
+        hid = w_hh.shape[0] // 4
+        order = np.r_[0 : 2 * hid, 3 * hid : 4 * hid, 2 * hid : 3 * hid]
+        self.hid, self.reverse = hid, bool(reverse)
+        self.w_ih, self.b = w_ih[order], b[order]  # used as w_ih.T: the layout of the product as before
+        self.w_hh_t = np.ascontiguousarray(w_hh[order].T)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """(T, D) -> (T, H) from zero state."""
+        hid, whh = self.hid, self.w_hh_t
+        gx = x @ self.w_ih.T + self.b
+        h = np.zeros(hid, np.float32)
+        c = np.zeros(hid, np.float32)
+        out = np.empty((x.shape[0], hid), np.float32)
+        for t in (range(x.shape[0] - 1, -1, -1) if self.reverse else range(x.shape[0])):
+            g = gx[t] + h @ whh
+            s = sigmoid(g[: 3 * hid])
+            c = s[hid : 2 * hid] * c + s[:hid] * np.tanh(g[3 * hid :])
+            h = s[2 * hid :] * np.tanh(c)
+            out[t] = h
+        return out
+

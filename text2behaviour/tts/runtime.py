@@ -4,7 +4,7 @@
     mel, durations = rt.infer(ids, pace=1.0)           # (n_mels, T) model-space mel, (N,) frames
 
 The same computation as `DurationTacotron.infer` (tts/model.py) for one id sequence: encoder
-(embedding, conv blocks, bidirectional LSTM), duration predictor, length regulation, the
+(embedding, conv blocks, bidirectional LSTM, its gates reordered at load), duration predictor, length regulation, the
 residual dilated conv decoder and the postnet. BatchNorm is folded into each conv at load and
 the aligner (training only) is not loaded. One sequence at a time: the torch model masks a
 padded batch so that each item decodes as it would alone, which is what this computes, with
@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from text2behaviour.core.artifacts import Artifact
-from text2behaviour.core.numpy_nn import Conv1d, Weights, linear, lstm
+from text2behaviour.core.numpy_nn import LSTM, Conv1d, Weights, linear
 from text2behaviour.tts.configs import DurationTacotronConfig
 
 __all__ = ["DurationRuntime"]
@@ -41,8 +41,8 @@ class DurationRuntime:
         for sfx in ("", "_reverse"):
             g = lambda n, *s, sfx=sfx: w(f"encoder.lstm.{n}_l0{sfx}", *s)  # noqa: E731
             h4 = 4 * c.enc_lstm
-            self.lstm.append((g("weight_ih", h4, chans[-1]), g("weight_hh", h4, c.enc_lstm),
-                              g("bias_ih", h4) + g("bias_hh", h4), bool(sfx)))
+            self.lstm.append(LSTM(g("weight_ih", h4, chans[-1]), g("weight_hh", h4, c.enc_lstm),
+                                  g("bias_ih", h4) + g("bias_hh", h4), bool(sfx)))
         chans = [dm] + [c.dur_channels] * c.dur_layers
         self.dur = [Conv1d.block(w, f"duration.{i}", a, b, c.dur_kernel)
                     for i, (a, b) in enumerate(zip(chans[:-1], chans[1:], strict=True))]
@@ -78,7 +78,7 @@ class DurationRuntime:
         x = self.embed[np.asarray(ids, dtype=np.int64)]
         for conv in self.enc:
             x = np.maximum(conv(x), 0)
-        return np.concatenate([lstm(x, *p) for p in self.lstm], axis=1)
+        return np.concatenate([direction(x) for direction in self.lstm], axis=1)
 
     def durations(self, memory: np.ndarray, pace: float = 1.0) -> np.ndarray:
         """(N, Dm) memory -> (N,) int64 frames per token, >= 1 (DurationTacotron.infer's rule)."""
