@@ -111,9 +111,12 @@ def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_
         s = np.maximum(target @ np.linalg.pinv(basis.astype(np.float64), rtol=rtol).T.astype(dtype), 0)
     elif inversion == "nnls":
         num = target @ basis  # (T, F)
-        s = np.ones_like(num)
-        for _ in range(nnls_iters + 1):  # Lee-Seung updates from S = 1
-            s *= num / np.maximum((s @ basis.T) @ basis, dtype(1e-12))
+        s, den = np.ones_like(num), np.empty_like(num)
+        for _ in range(nnls_iters + 1):  # Lee-Seung updates from S = 1, in place
+            np.matmul(s @ basis.T, basis, out=den)
+            np.maximum(den, dtype(1e-12), out=den)
+            np.divide(num, den, out=den)
+            s *= den
         s[:, basis.sum(0) <= 0] = 0
     else:
         raise InputError(f"griffinlim: inversion must be 'nnls' or 'pinv', got {inversion!r}")
