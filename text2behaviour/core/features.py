@@ -185,9 +185,13 @@ class MelSpec(DictMixin):
 
     # ----------------------------------------------------------------- maths
     def mel_basis(self) -> np.ndarray:
-        """(n_mels, n_fft // 2 + 1) float32 mel filter bank (librosa's numbers, see mel_filterbank)."""
-        return mel_filterbank(self.sample_rate, self.n_fft, self.n_mels, self.fmin, self.fmax,
-                              htk=self.mel_scale == "htk", norm=self.mel_norm)
+        """(n_mels, n_fft // 2 + 1) float32 mel filter bank (librosa's numbers, see mel_filterbank):
+        a copy of the one computed on the first call (2 ms; Griffin-Lim asks on every block)."""
+        cache = _BASIS_CACHE.setdefault(self, {})
+        if "numpy" not in cache:
+            cache["numpy"] = mel_filterbank(self.sample_rate, self.n_fft, self.n_mels, self.fmin, self.fmax,
+                                            htk=self.mel_scale == "htk", norm=self.mel_norm)
+        return cache["numpy"].copy()
 
     def _basis_tensor(self, device, dtype):
         import torch
@@ -252,4 +256,4 @@ class MelSpec(DictMixin):
 
 
 # Filter banks and windows keyed by the (frozen, hashable) MelSpec; built on first use.
-_BASIS_CACHE: dict[MelSpec, dict[tuple, Any]] = {}
+_BASIS_CACHE: dict[MelSpec, dict[tuple | str, Any]] = {}  # "numpy": the bank; (device, dtype): tensors
