@@ -147,7 +147,8 @@ def griffin_lim_block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: in
     r = n_fft // hop
     if n_fft % hop or r < 2 or 2 * pad != n_fft - hop or t * hop <= pad or chunk < r:
         return _griffin_lim_block_plain(mag, ph, spec, n_iter, momentum)
-    n_sig, c, m = t * hop, int(chunk), np.float32(momentum)
+    n_sig, m = t * hop, np.float32(momentum)
+    c = max(r, -(-t // max(1, round(t / chunk))))  # equal tiles of about `chunk` frames: no short last one
     env, win = window_envelope(spec, t), window(spec)
     buf = np.empty(n_sig + 2 * pad, np.float32)  # overlap-add of all frames = the istft, reflect-padded
     hops = buf.reshape(t + r - 1, hop)
