@@ -153,14 +153,14 @@ class RuntimeSampler:
         gh = np.empty((k, n, g3), np.float32)
         gi_all = np.empty((n, k * g3), np.float32)
         e = np.empty((n, c.cond_embed), np.float32)
-        gi, xb, zbuf = np.empty((n, g3), np.float32), np.empty((n, d), np.float32), np.empty((n, d), np.float32)
+        gi = np.empty((n, g3), np.float32)
+        xs = [(x, x[:, :d1], x[:, d1:]) for x in (np.empty((n, d), np.float32), np.empty((n, d), np.float32))]
         o = np.empty((n, 2 * d2), np.float32)
         rz, nn, o_shift, o_scale = gi[:, : 2 * hid], np.empty((n, hid), np.float32), o[:, :d2], o[:, d2:]
         r_gate, z_gate, gi_n = rz[:, :hid], rz[:, hid:], gi[:, 2 * hid :]
-        z_head, z_tail = zbuf[:, :d1], zbuf[:, d1:]
         plan = [(w_z, gi_all[:, i * g3 : (i + 1) * g3], gh[i, :, : 2 * hid], gh[i, :, 2 * hid :], self.h[i],
                  w_out, b_out, mix, bias) for i, (w_z, _, _, w_out, b_out, mix, bias) in enumerate(rt.steps)][::-1]
-        tiny = np.float32(1e-6)
+        tiny, half = np.float32(1e-6), np.float32(0.5)
         for b0 in range(0, t_all, BLOCK):
             b1 = min(b0 + BLOCK, t_all)
             emb, gi_static = self._static(windows[b0:b1], None if style is None else style[b0:b1])
@@ -176,15 +176,15 @@ class RuntimeSampler:
                 gi_all += gi_static[t]
                 np.matmul(self.hs, rt.w_hh, out=gh)  # the GRU's recurrent products, all steps at once
                 gh += rt.b_hh
-                x = z[:, b0 + t]
+                (x, z1, z2), nxt = xs
+                x[...] = z[:, b0 + t]
                 for w_z, gi_i, gh_rz, gh_n, h, w_out, b_out, mix, bias in plan:
-                    z1 = x[:, :d1]
                     np.matmul(z1, w_z, out=gi)
                     gi += gi_i
                     rz += gh_rz  # halved: rz is (r, z) * 2 - 1 after the tanh
                     np.tanh(rz, out=rz)
                     rz += 1
-                    rz *= np.float32(0.5)
+                    rz *= half
                     np.multiply(r_gate, gh_n, out=nn)
                     nn += gi_n
                     np.tanh(nn, out=nn)
@@ -195,13 +195,12 @@ class RuntimeSampler:
                     o += b_out
                     np.tanh(o_scale, out=o_scale)  # halved: the coupling's scale is sigmoid + 1e-6
                     o_scale += 1
-                    o_scale *= np.float32(0.5)
+                    o_scale *= half
                     o_scale += tiny
-                    z_head[...] = z1
-                    np.divide(x[:, d1:], o_scale, out=z_tail)
-                    z_tail -= o_shift
-                    x = xb
-                    np.matmul(zbuf, mix, out=x)
+                    np.divide(z2, o_scale, out=z2)  # x becomes the coupling's output (z1, (z2 / scale) - shift)
+                    z2 -= o_shift
+                    np.matmul(x, mix, out=nxt[0])
+                    (x, z1, z2), nxt = nxt, (x, z1, z2)
                     x -= bias
                 hist[:, pd + (b0 + t) * d : pd + (b0 + t + 1) * d] = x
         self.prev = hist[:, t_all * d :].copy()
