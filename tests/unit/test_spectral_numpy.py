@@ -85,7 +85,8 @@ def test_tiled_griffin_lim_block_is_bit_identical_to_the_whole_block_loop(spec, 
     rng = np.random.default_rng(t)
     f = spec.n_fft // 2 + 1
     mag = np.abs(rng.standard_normal((t, f))).astype(np.float32)
-    mag[:, :3] = 0  # bins that stay at zero
+    mag[:, :3] = 0  # bins that stay at zero, below and above the ones that do not
+    mag[:, -(f // 4) :] = 0
     ang = rng.uniform(0, 2 * np.pi, (t, f))
     c0 = np.ascontiguousarray(np.cos(ang) + 1j * np.sin(ang), dtype=np.complex64)
     want = N._griffin_lim_block_plain(mag, c0, spec, n_iter, momentum)
@@ -93,6 +94,13 @@ def test_tiled_griffin_lim_block_is_bit_identical_to_the_whole_block_loop(spec, 
     assert got.shape == want.shape == (t * spec.hop_length,) and got.dtype == np.float32
     assert np.array_equal(got, want)
     assert not np.array_equal(got, N._griffin_lim_block_plain(mag, c0, spec, n_iter + 1, momentum))
+
+
+def test_tiled_griffin_lim_block_of_a_silent_block_is_silent():
+    spec, t = MelSpec(), 40
+    c0 = np.ones((t, spec.n_fft // 2 + 1), np.complex64)
+    got = N.griffin_lim_block(np.zeros(c0.shape, np.float32), c0, spec, 3, 0.99)
+    assert got.shape == (t * spec.hop_length,) and not got.any()
 
 
 def test_zero_phase_start_agrees_to_the_rounding_its_undefined_phases_amplify():
