@@ -282,20 +282,12 @@ def _griffin_lim_block(mag: torch.Tensor, c: torch.Tensor, spec: MelSpec, n_iter
     # (B, T, F, 2): each magnitude twice, against the (re, im) pairs of the phases; a real
     # product on contiguous tensors gives mag * sgn(c)'s values (sgn's imaginary part is 0)
     mag2 = mag.transpose(1, 2)[..., None].expand(*mag.shape[:1], t, mag.shape[1], 2).contiguous()
-    r = n_fft // hop if n_fft % hop == 0 else 0
 
     def project(ph: torch.Tensor) -> torch.Tensor:
         """(B, T, F) unit phases -> (B, T * hop) waveform of magnitude mag (istft)."""
         x = torch.view_as_complex(torch.view_as_real(ph).mul_(mag2))
         frames = torch.fft.irfft(x, n=n_fft, dim=-1).mul_(win)  # (B, T, n_fft)
-        if r:
-            out = frames.new_zeros(frames.shape[0], t + r - 1, hop)
-            slabs = frames.view(frames.shape[0], t, r, hop)
-            for i in range(r):
-                out[:, i : i + t] += slabs[:, :, i]
-            y = out.view(frames.shape[0], -1)
-        else:
-            y = _overlap_add(frames.transpose(1, 2), hop)
+        y = _overlap_add(frames.transpose(1, 2), hop)  # its (T, hop) slabs are views of these frames
         return y[:, spec.pad : spec.pad + t * hop].div_(env)
 
     def analyse(y: torch.Tensor) -> torch.Tensor:
