@@ -125,7 +125,7 @@ def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_
     return s.astype(np.float32, copy=False)
 
 
-CHUNK = 128  # frames per tile of griffin_lim_block: a tile's spectra and frames stay in the core's L2 cache
+CHUNK = 192  # frames per tile of griffin_lim_block (interleaved A/B on 2 184 frames: 128-384 within 3 %, 192 best)
 
 
 def griffin_lim_block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int, momentum: float,
@@ -135,7 +135,7 @@ def griffin_lim_block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: in
     Each iteration: project onto the target magnitude (c * mag / |c|, torch.sgn's phase with 0
     where c is 0), istft, stft, momentum; the analysis FFT with norm="forward" (the spectrum /
     n_fft): numpy's pocketfft is several times slower on its unscaled path, and neither the phase
-    nor the linear momentum step depends on that scale. Every pass runs over tiles of `chunk`
+    nor the linear momentum step depends on that scale. Every pass runs over equal tiles of about `chunk`
     frames, so that a tile goes through all its steps while it is in cache (whole-block arrays of
     2 000 frames are 4-9 MB each, and one pass over each per step was memory-bound): the
     projection, irfft and window of a tile, then its overlap-add (each output hop summed in the
