@@ -13,7 +13,7 @@ What does not depend on the sampled poses is computed for a block of frames in o
 before the frame loop: the control and style part of the condition embedding and the style
 skip's share of every coupling's GRU input. Per frame, the eight GRUs' recurrent products are one
 stacked product (they depend on the previous frame's states only), and the loop runs on buffers
-allocated once per call, every step an in-place ufunc or matmul with out= (~23 numpy calls per
+allocated once per call, every step an in-place ufunc or matmul with out= (~22 numpy calls per
 flow step); the r, z gates' and the coupling scales' weights are halved at load (exact in
 float32), so each sigmoid starts at its tanh. tests/unit/test_gesture_runtime.py holds it to
 MoGlow.step within float32 rounding (shipped and tiny random models).
