@@ -114,7 +114,7 @@ def _gl_steps(sn, mag, cur, spec, momentum: float, reps: int) -> str:
 def _gesture(reps: int, frames: int = 400) -> None:
     import numpy as np
 
-    from text2behaviour.core.artifacts import SHIPPED_MODELS
+    from text2behaviour.core.model_lookup import SHIPPED_MODELS
     from text2behaviour.gesture.inference import GestureModel, latents
 
     rt = GestureModel.from_artifact(SHIPPED_MODELS / "gesture-demo.safetensors").model

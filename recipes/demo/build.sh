@@ -97,10 +97,14 @@ stage_export() {
   $T2B export "$RUNS/gesture" -o "$MODELS/gesture-demo.safetensors"
 }
 # The style calibration map, fitted on training-side speech (never the held-out utterances the
-# evaluation uses) and written into the gesture artifact's metadata; its tensors stay unchanged.
+# evaluation uses), with a lower sampling temperature where the default one cannot realise a level
+# within 1.25x the neutral setting's hand jerk; written into the gesture artifact's metadata, its
+# tensors unchanged.
 stage_calibrate() {
   $PY recipes/demo/calibrate_style.py --model "$MODELS/gesture-demo.safetensors" --recordings "$DATA/speech/wavs" \
-    --exclude "$DATA/gesture-heldout.txt" --clips 4 --samples 2 --json docs/figures/style_calibration_demo.json
+    --exclude "$DATA/gesture-heldout.txt" --clips 4 --samples 2 \
+    --grid=-1,-0.75,-0.5,-0.25,0,0.25,0.5,0.75,1,1.25,1.5,1.75,2,2.25,2.5,2.75,3,3.25,3.5,3.75,4 \
+    --temperature-factors 1,0.833,0.667,0.5,0.4,0.33 --max-jerk-ratio 1.25 --json docs/figures/style_calibration_demo.json
 }
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
 

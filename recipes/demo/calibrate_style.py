@@ -104,7 +104,7 @@ def response(g: GestureModel, wavs, name: str, grid, samples: int, kw: dict, max
         r0, j0 = measure(0.5)
         limit = max_ratio * (j0 if ref_jerk is None else ref_jerk)
         done[0.5] = (r0, j0, j0 <= limit)
-        for step in (-1, 1):
+        for step in ((-1, 1) if j0 <= limit else ()):  # a neutral over the limit: nothing to keep
             k = c + step
             while 0 <= k < len(grid):
                 r, j = measure(grid[k])
@@ -146,6 +146,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="default: rewrite --model in place (atomically)")
     ap.add_argument("--recordings", type=Path, required=True, help="folder of training-side wavs (a motion corpus)")
     ap.add_argument("--exclude", type=Path, nargs="*", default=[], help="files of ids (one per line) never used")
+    ap.add_argument("--wav", type=Path, nargs="*", default=[],
+                    help="further fit recordings (e.g. real speech the evaluation does not use)")
     ap.add_argument("--clips", type=int, default=4)
     ap.add_argument("--samples", type=int, default=2)
     ap.add_argument("--grid", default=",".join(f"{u:g}" for u in GRID), help="conditioning quantiles to measure")
@@ -162,7 +164,7 @@ def main(argv=None) -> int:
     if 0.5 not in grid:
         raise SystemExit("--grid must contain 0.5 (the neutral input)")
     exclude = {x.strip() for f in a.exclude for x in f.read_text().splitlines() if x.strip()}
-    paths = pick_recordings(a.recordings, a.clips, exclude)
+    paths = pick_recordings(a.recordings, a.clips, exclude) + list(a.wav)
     wavs = [read_audio(p) for p in paths]
     g = GestureModel.from_artifact(a.model)
     kw = {"temperature": DEFAULT_TEMPERATURE, "smoothing": DEFAULT_SMOOTHING}

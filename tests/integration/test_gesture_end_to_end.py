@@ -86,6 +86,7 @@ def test_cli_prepare_train_inspect(prepared, tmp_path):
     d = json.loads(res.output)
     assert d["kind"] == "gesture" and d["fps"] == 20.0 and d["root"] == "hip_centric"
     assert d["style_calibration"] is None  # exported from training: no map until calibrate_style.py
+    assert d["style_temperature_factors"] is False
     res = r.invoke(app, ["inspect", str(prepared / "corpus" / "clip_00.bvh")])
     assert res.exit_code == 0 and "160 frames at 40 fps = 4.000 s" in res.output and "ZXY" in res.output
     res = r.invoke(app, ["inspect", str(prepared / "corpus" / "clip_00.bvh"), "--json"])

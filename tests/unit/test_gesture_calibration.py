@@ -40,7 +40,7 @@ def test_calibration_validation_and_roundtrip():
     with pytest.raises(ArtifactError, match="non-decreasing"):
         StyleCalibration(["height"], [0.0, 1.0], [[0.6, 0.4]])
     with pytest.raises(ArtifactError, match="within"):
-        StyleCalibration(["height"], [0.0, 1.0], [[0.0, 3.5]])
+        StyleCalibration(["height"], [0.0, 1.0], [[0.0, 4.5]])
     with pytest.raises(ArtifactError, match="from 0 to 1"):
         StyleCalibration(["height"], [0.1, 1.0], [[0.0, 1.0]])
     with pytest.raises(ConfigError, match="style calibration: missing field.*levels, inputs"):
@@ -123,6 +123,10 @@ def test_compose_map_lowers_the_temperature_only_where_the_default_cannot_reach(
     inputs, factor = compose_map(low, np.array([0.1, 0.3, 0.5]))
     assert factor.tolist() == [0.5, 1.0, 1.0] and np.allclose(inputs, [0.5, 0.0, 0.5])
     StyleCalibration(["speed"], [0.0, 0.5, 1.0], [inputs], temperature=[factor])  # valid with factors
+    # a level in a gap between two clean ranges takes the nearer one's end (0.28: factor 1's 0.3)
+    gap = [(1.0, np.array([0.0, 1.0]), np.array([0.3, 0.95])), (0.5, np.array([0.0, 1.0]), np.array([0.0, 0.2]))]
+    inputs, factor = compose_map(gap, np.array([0.22, 0.28]))
+    assert factor.tolist() == [0.5, 1.0] and np.allclose(inputs, [1.0, 0.0])
     with pytest.raises(ValueError, match="no measured points"):
         compose_map([(1.0, np.array([]), np.array([]))], levels)
 
@@ -131,7 +135,12 @@ def test_temperature_factors_validate_and_roundtrip():
     cal = StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.5]], temperature=[[1.0, 0.5]])
     back = StyleCalibration.from_dict(cal.to_dict())
     assert np.array_equal(back.temperature, cal.temperature)
-    assert cal.temperature_factor("speed", 0.5) == pytest.approx(0.75)
+    # at a level its factor, between levels the smaller neighbour's (never interpolated hotter)
+    assert cal.temperature_factor("speed", 0.0) == 1.0 and cal.temperature_factor("speed", 1.0) == 0.5
+    assert cal.temperature_factor("speed", 0.5) == 0.5
+    lv = np.linspace(0, 1, 21)  # 0.3 is not exactly lv[6] (0.30000000000000004): still "at the level"
+    fine = StyleCalibration(["speed"], lv, [np.linspace(0, 1, 21)], temperature=[np.where(lv < 0.29, 0.5, 1.0)])
+    assert fine.temperature_factor("speed", 0.3) == 1.0 and fine.temperature_factor("speed", 0.27) == 0.5
     assert cal.temperature_factor("height", 0.5) == 1.0  # not covered
     assert StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]]).temperature_factor("speed", 0.9) == 1.0
     old = {k: v for k, v in StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]]).to_dict().items()
@@ -141,6 +150,11 @@ def test_temperature_factors_validate_and_roundtrip():
         StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]], temperature=[[1.0, 0.0]])
     with pytest.raises(ArtifactError, match="non-decreasing"):  # without factors the map must not step back
         StyleCalibration(["speed"], [0.0, 0.5, 1.0], [[0.5, 0.0, 0.5]])
+    with pytest.raises(ArtifactError, match="non-decreasing"):  # nor where its factor stays the same
+        StyleCalibration(["speed"], [0.0, 1.0], [[1.0, 0.0]], temperature=[[0.5, 0.5]])
+    with pytest.raises(ArtifactError, match="temperature must be numbers"):
+        StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]], temperature=[["a", 1.0]])
+    assert "temperature" not in StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]]).to_dict()
     with pytest.raises(ArtifactError, match="temperature has shape"):
         StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]], temperature=[[1.0]])
 
@@ -172,7 +186,18 @@ def test_the_map_lowers_the_temperature_for_the_frames_that_ask_for_it(gm):
     offline = mapped.sample(wav, 16000, seed=3, temperature=1.0, style={"speed": 1.0}, smoothing=0)[0]
     assert np.abs(streamed - offline).max() < 1e-4
     ms2 = MotionStream(mapped, 16000, seed=3, temperature=1.0, style={"speed": 1.0})
+    ms2.add_audio(wav[:12800])
+    first = ms2.generate()
+    k = len(first)
     ms2.set_style({"speed": 0.5})
-    ms2.add_audio(wav)
-    assert np.abs(ms2.generate(final=True) - gm.sample(wav, 16000, seed=3, temperature=1.0, style={"speed": 0.5},
-                                                       smoothing=0)[0]).max() < 1e-4
+    ms2.add_audio(wav[12800:])
+    streamed = np.concatenate([first, ms2.generate(final=True)])
+    step = {"speed": np.r_[np.full(k, 1.0), np.full(n - k, 0.5)]}  # the same change as a style curve
+    want = mapped.sample(wav, 16000, seed=3, temperature=1.0, style_curve=step, smoothing=0)[0]
+    assert 0 < k < n and np.abs(streamed - want).max() < 1e-4
+    # the curve's samples: frames before the step at 0.6x the temperature, after it at 1x
+    plain = gm.sample(wav, 16000, seed=3, temperature=1.0, style_curve=step, smoothing=0)[0]
+    calm = gm.sample(wav, 16000, seed=3, temperature=0.6, style_curve=step, smoothing=0)[0]
+    assert np.abs(want[0] - calm[0]).max() < 1e-5 and np.abs(want[0] - plain[0]).max() > 1e-3
+    # a control given both as a style and in a curve: the curve's values decide the factor too
+    assert mapped._style_plan(n, {"speed": 1.0}, "quantile", {"speed": np.full(n, 0.5)})[1] is None

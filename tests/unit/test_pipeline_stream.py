@@ -68,7 +68,7 @@ def test_griffin_lim_blocks_with_exact_context_equal_the_whole_mel():
 def test_default_griffin_lim_streams_without_seams():
     v = GriffinLimVocoder()  # 32 iterations: 32 frames of context reach float noise (stream_context)
     assert v.stream_context == 32 and BlockVocoder(v).ctx == 32
-    assert GriffinLimVocoder(config=GriffinLimConfig(n_iter=64)).stream_context == 56
+    assert GriffinLimVocoder(config=GriffinLimConfig(n_iter=64)).stream_context == 72
     assert GriffinLimVocoder(config=GriffinLimConfig(n_iter=0)).stream_context == 8  # block_context's bound
     mel = _speech_mel()
     whole = v.generate_at_numpy(mel, 0)

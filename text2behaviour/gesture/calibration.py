@@ -33,7 +33,7 @@ from text2behaviour.core.errors import ArtifactError
 
 __all__ = ["StyleCalibration", "INPUT_RANGE", "isotonic", "invert_response", "compose_map"]
 
-INPUT_RANGE = (-1.0, 3.0)  # conditioning quantiles a map may use (model inputs -3 .. 5)
+INPUT_RANGE = (-1.0, 4.0)  # conditioning quantiles a map may use (model inputs -3 .. 7)
 
 
 @dataclass
@@ -50,8 +50,13 @@ class StyleCalibration(DictMixin):
     temperature: np.ndarray | None = None  # (S, L) factors in (0, 1]; None: 1 everywhere
 
     def __post_init__(self) -> None:
-        self.levels = np.asarray(self.levels, dtype=np.float64)
-        self.inputs = np.asarray(self.inputs, dtype=np.float64)
+        for name in ("levels", "inputs", "temperature"):
+            v = getattr(self, name)
+            if v is not None:
+                try:
+                    setattr(self, name, np.asarray(v, dtype=np.float64))
+                except (TypeError, ValueError):
+                    raise ArtifactError(f"style calibration: {name} must be numbers") from None
         lv, x = self.levels, self.inputs
         if lv.ndim != 1 or lv.size < 2 or not np.all(np.isfinite(lv)) or lv[0] != 0.0 or lv[-1] != 1.0 \
                 or np.any(np.diff(lv) <= 0):
@@ -62,16 +67,24 @@ class StyleCalibration(DictMixin):
         if not np.all(np.isfinite(x)) or x.min(initial=0) < INPUT_RANGE[0] or x.max(initial=0) > INPUT_RANGE[1]:
             raise ArtifactError(f"style calibration: inputs must be finite and within "
                                 f"{INPUT_RANGE[0]:g}..{INPUT_RANGE[1]:g}")
-        if self.temperature is None and np.any(np.diff(x, axis=1) < 0):
-            # with temperature factors the inputs may step back where the factor changes (a calmer
-            # sample realises less of a style, so needs more input); the realised response is monotone
-            raise ArtifactError("style calibration: each control's map must be non-decreasing")
-        if self.temperature is not None:
-            t = self.temperature = np.asarray(self.temperature, dtype=np.float64)
+        t = self.temperature
+        if t is not None:
             if t.shape != x.shape:
                 raise ArtifactError(f"style calibration: temperature has shape {t.shape}, expected {x.shape}")
             if not np.all(np.isfinite(t)) or t.min(initial=1) <= 0 or t.max(initial=1) > 1:
                 raise ArtifactError("style calibration: temperature factors must lie in (0, 1]")
+        # non-decreasing where the temperature factor stays the same; where it changes the inputs may
+        # step back (a calmer sample realises less of a style, so needs more input)
+        same = np.ones(x[:, 1:].shape, bool) if t is None else np.diff(t, axis=1) == 0
+        if np.any((np.diff(x, axis=1) < 0) & same):
+            raise ArtifactError("style calibration: each control's map must be non-decreasing "
+                                "(where its temperature factor is constant)")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = super().to_dict()
+        if self.temperature is None:  # maps without factors keep the layout older releases read
+            d.pop("temperature", None)
+        return d
 
     @classmethod
     def identity(cls, names: list[str]) -> StyleCalibration:
@@ -88,11 +101,16 @@ class StyleCalibration(DictMixin):
 
     def temperature_factor(self, name: str, q: np.ndarray | float) -> np.ndarray:
         """Requested quantile(s) of control `name` -> factor(s) on the sampling temperature (1
-        without a temperature row or for a name the map does not cover)."""
+        without a temperature row or for a name the map does not cover). At a level its factor;
+        between two levels the smaller of theirs (never hotter than a measured neighbour)."""
         q = np.asarray(q, dtype=np.float64)
         if self.temperature is None or name not in self.names:
             return np.ones_like(q)
-        return np.interp(q, self.levels, self.temperature[self.names.index(name)])
+        lv, t = self.levels, self.temperature[self.names.index(name)]
+        k = np.clip(np.searchsorted(lv, q, side="right") - 1, 0, lv.size - 2)  # lv[k] <= q < lv[k + 1]
+        out = np.minimum(t[k], t[k + 1])
+        at_lo, at_hi = np.isclose(q, lv[k], rtol=0, atol=1e-9), np.isclose(q, lv[k + 1], rtol=0, atol=1e-9)
+        return np.where(at_lo, t[k], np.where(at_hi, t[k + 1], out))
 
 
 def isotonic(y: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
@@ -139,8 +157,8 @@ def compose_map(curves: list[tuple[float, np.ndarray, np.ndarray]],
     """One control's (inputs, temperature factors) at `levels` from responses measured at several
     temperatures: `curves` holds (factor, inputs, realised) per temperature factor, each the points
     kept by the quality limit. A level takes the highest factor whose (monotone) response covers
-    it, inverted there (invert_response); a level no response covers takes the response reaching
-    furthest towards it, at its end. The inputs are non-decreasing within each factor's stretch
+    it, inverted there (invert_response); a level no response covers takes the response whose
+    range comes nearest to it, at that end. The inputs are non-decreasing within each factor's stretch
     but may step back where the factor changes."""
     fits = [(float(f), np.asarray(u, np.float64), isotonic(r)) for f, u, r in
             sorted(curves, key=lambda c: -c[0]) if len(u)]
@@ -148,13 +166,9 @@ def compose_map(curves: list[tuple[float, np.ndarray, np.ndarray]],
         raise ValueError("compose_map: no measured points")
     us, fs = [], []
     for q in np.asarray(levels, dtype=np.float64):
-        cover = [c for c in fits if c[2][0] <= q <= c[2][-1]]
-        if cover:
-            f, u, r = cover[0]
-        elif q > max(c[2][-1] for c in fits):
-            f, u, r = max(fits, key=lambda c: (c[2][-1], c[0]))
-        else:
-            f, u, r = min(fits, key=lambda c: (c[2][0], -c[0]))
+        # the highest factor covering q, else the response whose clean range comes nearest to q
+        # (ties: the higher factor; fits are in descending factor order and min keeps the first)
+        f, u, r = min(fits, key=lambda c: max(c[2][0] - q, q - c[2][-1], 0.0))
         us.append(invert_response(u, r, np.array([q]))[0])
         fs.append(f)
     return np.array(us), np.array(fs)

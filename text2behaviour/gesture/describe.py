@@ -50,7 +50,8 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
             d.update(fps=meta.get("fps"), style_names=_names(_field(meta, "style", "names")),
                      joints=_names(_field(meta, "representation", "joints")),
                      root=_field(meta, "representation", "root"), step=artifact_step(meta),
-                     style_calibration=_names(_field(meta, "style_calibration", "names")))
+                     style_calibration=_names(_field(meta, "style_calibration", "names")),
+                     style_temperature_factors=_field(meta, "style_calibration", "temperature") is not None)
         return d
     raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
 
@@ -80,6 +81,8 @@ def format_description(d: dict[str, Any]) -> str:
         if d["kind"] == "gesture":
             styles = ", ".join(d.get("style_names") or []) or "-"
             cal = ", ".join(d.get("style_calibration") or []) or "none (identity)"
+            if d.get("style_temperature_factors"):
+                cal += " (with temperature factors)"
             extra = [f"  fps {d.get('fps')}, styles {styles}, root {d.get('root')}",
                      f"  style calibration map: {cal}",
                      f"  joints: {', '.join(d.get('joints') or [])}"]

@@ -206,7 +206,7 @@ class GestureModel:
             raise InputError(f"style units must be 'quantile' or 'physical', got {units!r}")
         valid = ", ".join(self.style_names) or "(none)"
         q = np.full((n, len(self.style_names)), 0.5)
-        factor = None
+        requested: dict[str, np.ndarray] = {}  # a control in both style and curve: the curve's values
         for src, vals in (("style", style or {}), ("style curve", curve or {})):
             for name, v in vals.items():
                 if name not in self.style_names:
@@ -222,13 +222,15 @@ class GestureModel:
                 elif not np.isfinite(arr).all() or np.any((arr < 0) | (arr > 1)):
                     raise InputError(f"style {name!r}: quantiles must lie in 0..1, "
                                      f"got {arr.min():.3g}..{arr.max():.3g}")
-                # a given control goes through the artifact's calibration map; one not given stays at
-                # the neutral input (0.5 -> 0) and factor 1, so unstyled output does not depend on the map
-                cal = self.calibration
-                q[:, self.style_names.index(name)] = cal.apply(name, arr) if cal else arr
-                if cal is not None and cal.temperature is not None:
-                    f = np.broadcast_to(cal.temperature_factor(name, arr), (n,))
-                    factor = f if factor is None else np.minimum(factor, f)
+                requested[name] = arr
+        # a given control goes through the artifact's calibration map; one not given stays at the
+        # neutral input (0.5 -> 0) and factor 1, so unstyled output does not depend on the map
+        cal, factor = self.calibration, None
+        for name, arr in requested.items():
+            q[:, self.style_names.index(name)] = cal.apply(name, arr) if cal else arr
+            if cal is not None and cal.temperature is not None:
+                f = np.broadcast_to(cal.temperature_factor(name, arr), (n,))
+                factor = f if factor is None else np.minimum(factor, f)
         if factor is not None and np.all(factor == 1.0):
             factor = None
         return style_to_input(q), factor

@@ -83,9 +83,10 @@ class GriffinLimVocoder(Vocoder):
     def stream_context(self) -> int:
         """Frames of context each side that a generate_at_numpy block needs for its middle to
         equal the whole mel's: on a shipped-TTS mel the worst difference is 2e-5 of full scale
-        with 20 at 16 iterations, 1.9e-6 with 32 at 32, 1.0e-4 with 56 at 64 (72 would give
-        5.4e-6; benchmarks/stream_seams.py); never above the proven bound, block_context."""
-        return min(block_context(self.melspec, self.config.n_iter), 8 + 3 * self.config.n_iter // 4)
+        with 20 at 16 iterations, 1.9e-6 with 32 at 32, 5.4e-6 with 72 at 64 (56 gave 1.0e-4;
+        benchmarks/stream_seams.py); never above the proven bound, block_context."""
+        n = self.config.n_iter
+        return min(block_context(self.melspec, n), 8 + 3 * n // 4 + max(0, n - 32) // 2)
 
     def generate_at_numpy(self, mel: np.ndarray, start: int) -> np.ndarray:
         """(n_mels, T) log-mel of frames [start, start + T) of a longer mel -> (T * hop,) float32
