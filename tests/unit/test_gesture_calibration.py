@@ -201,3 +201,15 @@ def test_the_map_lowers_the_temperature_for_the_frames_that_ask_for_it(gm):
     assert np.abs(want[0] - calm[0]).max() < 1e-5 and np.abs(want[0] - plain[0]).max() > 1e-3
     # a control given both as a style and in a curve: the curve's values decide the factor too
     assert mapped._style_plan(n, {"speed": 1.0}, "quantile", {"speed": np.full(n, 0.5)})[1] is None
+
+
+def test_the_output_json_records_the_temperature_factor(gm):
+    from text2behaviour.pipeline.options import SynthesisOptions
+
+    cal = StyleCalibration(["speed"], [0.0, 0.5, 1.0], [[0.0, 0.5, 1.0]], temperature=[[1.0, 1.0, 0.6]])
+    mapped = _with_map(gm, cal)
+    assert mapped.temperature_factor({"speed": 1.0}) == pytest.approx(0.6)
+    assert SynthesisOptions(style={"speed": 1.0}).style_record(mapped)["temperature_factor"] == pytest.approx(0.6)
+    for o, g in ((SynthesisOptions(style={"speed": 0.5}), mapped), (SynthesisOptions(style={"speed": 1.0}), gm),
+                 (SynthesisOptions(), mapped), (SynthesisOptions(style={"speed": 1.0}), None)):
+        assert "temperature_factor" not in o.style_record(g)  # factor 1, no map, no style, no model

@@ -183,6 +183,12 @@ class GestureModel:
             out[name] = v
         return out, clamped
 
+    def temperature_factor(self, style: dict[str, float] | None, units: str = "quantile") -> float:
+        """The factor the calibration map puts on the sampling temperature for this (constant)
+        style: the smallest of the given controls' (1.0 without a map with factors)."""
+        factor = self._style_plan(1, style, units, None)[1]
+        return 1.0 if factor is None else float(factor[0])
+
     def check_style(self, style: dict | None, units: str = "quantile", curve: bool = False) -> None:
         """Raise InputError for unknown style names, bad units or values, before any synthesis."""
         if not style:

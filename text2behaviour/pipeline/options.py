@@ -113,11 +113,17 @@ class SynthesisOptions:
             msg = str(e)
             raise InputError(msg if msg.startswith(where) else f"{where}: {msg}") from None
 
-    def style_record(self) -> dict[str, Any]:
-        """The `style` entry of the output JSON."""
-        return {"values": dict(self.style), "units": self.style_units,
-                "curve": str(self.style_curve) if self.style_curve else None,
-                **({"clamped_from": dict(self.clamped_from)} if self.clamped_from else {})}
+    def style_record(self, gesture=None) -> dict[str, Any]:
+        """The `style` entry of the output JSON; with the GestureModel, also the temperature factor
+        its calibration map applied to a constant style (when it is not 1)."""
+        rec = {"values": dict(self.style), "units": self.style_units,
+               "curve": str(self.style_curve) if self.style_curve else None,
+               **({"clamped_from": dict(self.clamped_from)} if self.clamped_from else {})}
+        if gesture is not None and self.style and self.style_curve is None:
+            f = gesture.temperature_factor(self.style, self.style_units)
+            if f != 1.0:
+                rec["temperature_factor"] = f
+        return rec
 
     def to_record(self) -> dict[str, Any]:
         """All options as JSON-ready values (the `options` entry of the output JSON)."""

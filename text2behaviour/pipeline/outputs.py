@@ -170,7 +170,7 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
             render_bvh(bvhs[0], files.path(mp4), audio_path, title=name)
         record = {
             "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
-            "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(),
+            "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(g),
             "temperature": opts.temperature, "smoothing": opts.smoothing, "seeds": opts.seeds,
             "files": {"bvh": paths, "mp4": mp4}, "models": synth.describe(),
             "options": opts.to_record(),

@@ -42,7 +42,8 @@ class StreamResult(SynthesisResult):
 
     @property
     def style(self) -> dict[str, Any]:
-        return {**self.options.style_record(), "changes": list(getattr(self, "changes", []))}
+        g = self.synthesizer.gesture_model if self.synthesizer else None
+        return {**self.options.style_record(g), "changes": list(getattr(self, "changes", []))}
 
 
 class StreamCancelled(T2BError):

@@ -74,7 +74,7 @@ class SynthesisResult:
 
     @property
     def style(self) -> dict[str, Any]:
-        return self.options.style_record()
+        return self.options.style_record(self.synthesizer.gesture_model if self.synthesizer else None)
 
 
 class Synthesizer:
