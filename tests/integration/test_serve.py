@@ -242,3 +242,31 @@ def test_a_client_that_leaves_mid_stream_frees_its_worker(client):
     assert {d.name for d in srv.results.iterdir()} == before  # cancelled: it wrote no result
     r = client.post("/api/synthesize", json={"text": "Hi."})
     assert r.status_code == 200
+
+
+def test_a_stream_records_the_calibration_maps_temperature_factor(synth):
+    """A streamed result names the factor of its starting style, and each mid-stream change its own."""
+    import copy
+
+    from text2behaviour.gesture.calibration import StyleCalibration
+    from text2behaviour.gesture.inference import GestureModel
+    from text2behaviour.gesture.meta import GestureMeta
+    from text2behaviour.pipeline.options import SynthesisOptions
+    from text2behaviour.pipeline.stream import BehaviourStream
+
+    g = synth.gesture_model
+    cal = StyleCalibration(["height"], [0.0, 0.5, 1.0], [[0.0, 0.5, 1.0]], temperature=[[1.0, 1.0, 0.5]])
+    mapped = copy.copy(synth)
+    mapped.gesture_model = GestureModel(g.model, GestureMeta.from_dict({**g.meta, "style_calibration": cal.to_dict()})
+                                        .to_dict())
+    text = "Hello there. [breath] How are you, my friend? I am fine, thank you."
+    recs = []
+    for start, change in ((1.0, 0.5), (0.5, 1.0)):
+        st = BehaviourStream(mapped, text, SynthesisOptions(seed=1, style={"height": start}))
+        for ev in st:
+            if ev["type"] == "motion" and not st.changes:
+                st.set_style({"height": change})
+        assert st.result.synthesizer is mapped and st.result.style["changes"][0]["values"] == {"height": change}
+        recs.append(st.result.style)
+    assert recs[0]["temperature_factor"] == 0.5 and "temperature_factor" not in recs[0]["changes"][0]
+    assert "temperature_factor" not in recs[1] and recs[1]["changes"][0]["temperature_factor"] == 0.5

@@ -92,9 +92,8 @@ def test_shipped_speech_is_intelligible():
 
 
 def test_shipped_gesture_model_carries_a_fitted_style_calibration():
-    """The shipped map (recipes/demo/calibrate_style.py) covers every control, stays monotone (or
-    has temperature factors that leave the median request alone), and leaves the neutral input
-    to unstyled output."""
+    """The shipped map (recipes/demo/calibrate_style.py) covers every control, has temperature
+    factors that leave the median request alone, and leaves the neutral input to unstyled output."""
     from pathlib import Path
 
     from text2behaviour.gesture.inference import GestureModel
@@ -106,17 +105,15 @@ def test_shipped_gesture_model_carries_a_fitted_style_calibration():
     cal = g.calibration
     assert cal is not None and cal.names == g.style_names
     assert cal.levels[0] == 0 and cal.levels[-1] == 1
-    if cal.temperature is None:
-        assert np.all(np.diff(cal.inputs, axis=1) >= 0)
-    else:  # lower temperatures only towards the ends, never at the median request
-        assert np.all((cal.temperature > 0) & (cal.temperature <= 1))
-        assert [float(cal.temperature_factor(n, 0.5)) for n in cal.names] == [1.0] * len(cal.names)
-        assert g.temperature_factor({"speed": 0.5}) == 1.0 and g.temperature_factor({"speed": 0.9}) < 1.0
+    assert cal.temperature is not None  # the session-7 map (docs/MODEL_CARD.md) has temperature factors
+    # lower temperatures only towards the ends, never at the median request
+    assert np.all((cal.temperature > 0) & (cal.temperature <= 1))
+    assert [float(cal.temperature_factor(n, 0.5)) for n in cal.names] == [1.0] * len(cal.names)
+    assert g.temperature_factor({"speed": 0.5}) == 1.0 and g.temperature_factor({"speed": 0.9}) < 1.0
     assert cal.info["command"].startswith("recipes/demo/calibrate_style.py")
     assert "gesture-heldout.txt" in cal.info["command"]  # fitted away from the evaluation's utterances
     assert g._style_inputs(1, None, "quantile", None).tolist() == [[0.0] * len(g.style_names)]
     from text2behaviour.gesture.describe import describe_file, format_description
 
     d = describe_file(path)
-    assert d["style_temperature_factors"] is (cal.temperature is not None)
-    assert ("with temperature factors" in format_description(d)) is (cal.temperature is not None)
+    assert d["style_temperature_factors"] is True and "with temperature factors" in format_description(d)

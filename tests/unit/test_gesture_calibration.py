@@ -141,6 +141,11 @@ def test_temperature_factors_validate_and_roundtrip():
     lv = np.linspace(0, 1, 21)  # 0.3 is not exactly lv[6] (0.30000000000000004): still "at the level"
     fine = StyleCalibration(["speed"], lv, [np.linspace(0, 1, 21)], temperature=[np.where(lv < 0.29, 0.5, 1.0)])
     assert fine.temperature_factor("speed", 0.3) == 1.0 and fine.temperature_factor("speed", 0.27) == 0.5
+    # the input in a gap between two factors is the cooler level's, so (input, factor) was measured
+    gap = StyleCalibration(["speed"], [0.0, 0.5, 1.0], [[0.0, 0.5, 2.0]], temperature=[[1.0, 1.0, 0.5]])
+    assert gap.apply("speed", 0.75) == 2.0 and gap.temperature_factor("speed", 0.75) == 0.5
+    assert gap.apply("speed", 0.25) == pytest.approx(0.25) and gap.temperature_factor("speed", 0.25) == 1.0
+    assert gap.apply("speed", 0.5) == 0.5 and gap.apply("speed", 1.0) == 2.0
     assert cal.temperature_factor("height", 0.5) == 1.0  # not covered
     assert StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]]).temperature_factor("speed", 0.9) == 1.0
     old = {k: v for k, v in StyleCalibration(["speed"], [0.0, 1.0], [[0.0, 1.0]]).to_dict().items()

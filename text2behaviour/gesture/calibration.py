@@ -93,11 +93,19 @@ class StyleCalibration(DictMixin):
 
     def apply(self, name: str, q: np.ndarray | float) -> np.ndarray:
         """Requested quantile(s) of control `name` -> conditioning quantile(s); a name the map
-        does not cover passes unchanged."""
+        does not cover passes unchanged. Between two levels the input is interpolated, except
+        where their temperature factors differ: there the level whose (smaller) factor is used
+        gives its input too, so every request runs at a measured (input, factor) pair."""
         q = np.asarray(q, dtype=np.float64)
         if name not in self.names:
             return q
-        return np.interp(q, self.levels, self.inputs[self.names.index(name)])
+        x = self.inputs[self.names.index(name)]
+        u = np.interp(q, self.levels, x)
+        if self.temperature is None:
+            return u
+        k, inside, cooler = self._segment(name, q)
+        gap = inside & (self.temperature[self.names.index(name)][k] != self.temperature[self.names.index(name)][k + 1])
+        return np.where(gap, x[np.where(cooler, k, k + 1)], u)
 
     def temperature_factor(self, name: str, q: np.ndarray | float) -> np.ndarray:
         """Requested quantile(s) of control `name` -> factor(s) on the sampling temperature (1
@@ -106,11 +114,20 @@ class StyleCalibration(DictMixin):
         q = np.asarray(q, dtype=np.float64)
         if self.temperature is None or name not in self.names:
             return np.ones_like(q)
+        t = self.temperature[self.names.index(name)]
+        k, inside, cooler = self._segment(name, q)
+        return np.where(inside, np.minimum(t[k], t[k + 1]), np.where(cooler, t[k], t[k + 1]))
+
+    def _segment(self, name: str, q: np.ndarray):
+        """(k, inside, use_k) per request: levels[k] <= q <= levels[k + 1]; inside: strictly
+        between them (a request within 1e-9 of a level is at it); use_k: the side to take (at a
+        level: that level; inside: the one with the smaller factor, the lower on a tie)."""
         lv, t = self.levels, self.temperature[self.names.index(name)]
-        k = np.clip(np.searchsorted(lv, q, side="right") - 1, 0, lv.size - 2)  # lv[k] <= q < lv[k + 1]
-        out = np.minimum(t[k], t[k + 1])
-        at_lo, at_hi = np.isclose(q, lv[k], rtol=0, atol=1e-9), np.isclose(q, lv[k + 1], rtol=0, atol=1e-9)
-        return np.where(at_lo, t[k], np.where(at_hi, t[k + 1], out))
+        k = np.clip(np.searchsorted(lv, q, side="right") - 1, 0, lv.size - 2)
+        at_lo = np.isclose(q, lv[k], rtol=0, atol=1e-9)
+        at_hi = np.isclose(q, lv[k + 1], rtol=0, atol=1e-9) & ~at_lo
+        inside = ~(at_lo | at_hi)
+        return k, inside, np.where(inside, t[k] <= t[k + 1], at_lo)
 
 
 def isotonic(y: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:

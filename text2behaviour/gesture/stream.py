@@ -58,6 +58,11 @@ class MotionStream:
         st, factor = self.g._style_plan(1, style, units, None)
         return st[0], 1.0 if factor is None else float(factor[0])
 
+    @property
+    def temperature_factor(self) -> float:
+        """The calibration map's factor on the temperature for the current style (1: none)."""
+        return self._factor
+
     def set_style(self, style: dict[str, float] | None, style_units: str = "quantile") -> None:
         """New style values (unnamed controls return to 0.5) from the next generated frame on."""
         self._style, self._factor = self._style_row(style, style_units)

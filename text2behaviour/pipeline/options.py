@@ -115,11 +115,11 @@ class SynthesisOptions:
 
     def style_record(self, gesture=None) -> dict[str, Any]:
         """The `style` entry of the output JSON; with the GestureModel, also the temperature factor
-        its calibration map applied to a constant style (when it is not 1)."""
+        its calibration map applied to a constant style (when it is not 1 and anything is sampled)."""
         rec = {"values": dict(self.style), "units": self.style_units,
                "curve": str(self.style_curve) if self.style_curve else None,
                **({"clamped_from": dict(self.clamped_from)} if self.clamped_from else {})}
-        if gesture is not None and self.style and self.style_curve is None:
+        if gesture is not None and self.style and self.style_curve is None and self.temperature > 0:
             f = gesture.temperature_factor(self.style, self.style_units)
             if f != 1.0:
                 rec["temperature_factor"] = f

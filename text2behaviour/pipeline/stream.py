@@ -146,8 +146,8 @@ class BehaviourStream:
         from text2behaviour.gesture.smoothing import StreamSmoother
         from text2behaviour.gesture.stream import MotionStream
 
-        o = options or SynthesisOptions()
         synth._need("tts", "vocoder", "gesture")
+        o = synth.resolve(options)  # physical values clamped, as synthesize does (the JSON says so)
         if not text or not text.strip():
             raise InputError("text is empty")
         if o.samples != 1 or o.style_curve is not None:
@@ -237,7 +237,7 @@ class BehaviourStream:
                               words=words, finished=bool(state["finished"]), normalized=state["normalized"])
         motions = np.concatenate(feats)[None]
         self.result = StreamResult(text=self.text, speech=speech, motions=motions, fps=self.g.fps,
-                                   options=self.options, info=self.synth.describe())
+                                   options=self.options, info=self.synth.describe(), synthesizer=self.synth)
         self.result.changes = self.changes
         yield {"type": "done", "duration_s": speech.duration_s, "frames": int(motions.shape[1]),
                "tokens": tokens, "words": words, "result": self.result}
@@ -266,7 +266,9 @@ class BehaviourStream:
                 pending, self._pending = self._pending, None
             if pending is not None:
                 self.motion.set_style(*pending)
-                self.changes.append({"frame": self.motion.frame, "values": pending[0], "units": pending[1]})
+                f = self.motion.temperature_factor
+                self.changes.append({"frame": self.motion.frame, "values": pending[0], "units": pending[1],
+                                     **({"temperature_factor": f} if f != 1.0 and self.options.temperature else {})})
             if self.lead_s is not None and self._clock is not None:
                 ahead = self.motion.frame / self.g.fps - (time.monotonic() - self._clock)
                 if ahead > self.lead_s:
