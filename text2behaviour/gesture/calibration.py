@@ -99,13 +99,14 @@ class StyleCalibration(DictMixin):
         q = np.asarray(q, dtype=np.float64)
         if name not in self.names:
             return q
-        x = self.inputs[self.names.index(name)]
+        i = self.names.index(name)
+        x = self.inputs[i]
         u = np.interp(q, self.levels, x)
         if self.temperature is None:
             return u
-        k, inside, cooler = self._segment(name, q)
-        gap = inside & (self.temperature[self.names.index(name)][k] != self.temperature[self.names.index(name)][k + 1])
-        return np.where(gap, x[np.where(cooler, k, k + 1)], u)
+        t = self.temperature[i]
+        k, inside, cooler = self._segment(t, q)
+        return np.where(inside & (t[k] != t[k + 1]), x[np.where(cooler, k, k + 1)], u)
 
     def temperature_factor(self, name: str, q: np.ndarray | float) -> np.ndarray:
         """Requested quantile(s) of control `name` -> factor(s) on the sampling temperature (1
@@ -115,14 +116,14 @@ class StyleCalibration(DictMixin):
         if self.temperature is None or name not in self.names:
             return np.ones_like(q)
         t = self.temperature[self.names.index(name)]
-        k, inside, cooler = self._segment(name, q)
+        k, inside, cooler = self._segment(t, q)
         return np.where(inside, np.minimum(t[k], t[k + 1]), np.where(cooler, t[k], t[k + 1]))
 
-    def _segment(self, name: str, q: np.ndarray):
-        """(k, inside, use_k) per request: levels[k] <= q <= levels[k + 1]; inside: strictly
-        between them (a request within 1e-9 of a level is at it); use_k: the side to take (at a
-        level: that level; inside: the one with the smaller factor, the lower on a tie)."""
-        lv, t = self.levels, self.temperature[self.names.index(name)]
+    def _segment(self, t: np.ndarray, q: np.ndarray):
+        """(k, inside, use_k) per request, for one control's factors t: levels[k] <= q <= levels[k + 1];
+        inside: strictly between them (a request within 1e-9 of a level is at it); use_k: the side
+        to take (at a level: that level; inside: the one with the smaller factor, the lower on a tie)."""
+        lv = self.levels
         k = np.clip(np.searchsorted(lv, q, side="right") - 1, 0, lv.size - 2)
         at_lo = np.isclose(q, lv[k], rtol=0, atol=1e-9)
         at_hi = np.isclose(q, lv[k + 1], rtol=0, atol=1e-9) & ~at_lo

@@ -42,8 +42,7 @@ class StreamResult(SynthesisResult):
 
     @property
     def style(self) -> dict[str, Any]:
-        g = self.synthesizer.gesture_model if self.synthesizer else None
-        return {**self.options.style_record(g), "changes": list(getattr(self, "changes", []))}
+        return {**super().style, "changes": list(getattr(self, "changes", []))}
 
 
 class StreamCancelled(T2BError):
