@@ -96,6 +96,70 @@ def test_tiled_griffin_lim_block_is_bit_identical_to_the_whole_block_loop(spec, 
     assert not np.array_equal(got, N._griffin_lim_block_plain(mag, c0, spec, n_iter + 1, momentum))
 
 
+@pytest.mark.parametrize("zero_runs, spans", [
+    ([(0, 40)], [(37, 300)]), ([(0, 2)], [(0, 300)]), ([(297, 300)], [(0, 300)]),
+    ([(120, 136)], [(0, 123), (133, 300)]),
+    ([(120, 137), (140, 160)], [(0, 123), (134, 143), (157, 300)]), ([(100, 115)], [(0, 300)]),
+    ([(0, 30), (60, 76), (270, 300)], [(27, 63), (73, 273)]), ([(1, 299)], [(0, 4), (296, 300)])])
+def test_griffin_lim_block_skips_silent_frames_bit_identically(zero_runs, spans):
+    """Split at runs of SILENT_RUN (16) or more zero frames and trimmed at the ends, keeping 3
+    zero frames either side (runs shorter than 16 inside, one frame left between two runs, two
+    zero frames at an end): the same signal, to the bit, as computing every frame."""
+    spec, t = MelSpec(), 300
+    rng = np.random.default_rng(len(zero_runs))
+    mag = np.abs(rng.standard_normal((t, spec.n_fft // 2 + 1))).astype(np.float32)
+    for a, b in zero_runs:
+        mag[a:b] = 0
+    ang = rng.uniform(0, 2 * np.pi, mag.shape)
+    c0 = np.ascontiguousarray(np.cos(ang) + 1j * np.sin(ang), dtype=np.complex64)
+    assert N.active_spans(mag, 3) == spans
+    want = N._griffin_lim_block_plain(mag, c0, spec, 4, 0.99)
+    assert np.array_equal(N.griffin_lim_block(mag, c0, spec, 4, 0.99, chunk=64), want)
+
+
+def test_silent_frame_spans_need_their_reach_of_zero_frames():
+    """With one zero frame too few either side (reach 2 for n_fft / hop = 4), the parts' signal
+    is not the block's: the reach the split keeps is what makes it exact."""
+    spec, t = MelSpec(), 120
+    rng = np.random.default_rng(3)
+    mag = np.abs(rng.standard_normal((t, spec.n_fft // 2 + 1))).astype(np.float32)
+    mag[40:80] = 0
+    c0 = np.exp(1j * rng.uniform(0, 2 * np.pi, mag.shape)).astype(np.complex64)
+    want = N._griffin_lim_block_plain(mag, c0, spec, 4, 0.99)
+    out = np.zeros(t * spec.hop_length, np.float32)
+    for a, b in N.active_spans(mag, 2):
+        out[a * 256 : b * 256] = N._griffin_lim_tiled(mag[a:b], c0[a:b], spec, 4, 0.99)
+    assert N.active_spans(mag, 3) == [(0, 43), (77, 120)]
+    assert not np.array_equal(out, want) and np.abs(out - want).max() > 1e-4 * np.abs(want).max()
+
+
+@pytest.mark.parametrize("floor_db", [-90.0, -40.0])
+def test_mel_inversion_floor_zeroes_the_frames_below_it_in_both_engines(floor_db):
+    spec = MelSpec()
+    mel = _mel(spec, 30)
+    mel[:, 10:14] = np.log(spec.log_floor)  # digital silence
+    mel[:, 20:22] -= 6.0  # quieter, not silent
+    want = S.mel_to_linear(torch.from_numpy(mel)[None], spec, "nnls", 8, floor_db)[0].numpy().T
+    got = N.mel_to_linear(mel, spec, "nnls", 8, floor_db)
+    plain = N.mel_to_linear(mel, spec, "nnls", 8)
+    below = plain.max(axis=1) < S.silence_threshold(spec, floor_db)
+    assert below[10:14].all() and not below[:10].any()
+    assert not got[below].any() and not want[below].any()
+    assert np.array_equal(got[~below], plain[~below])
+    assert np.abs(got - want).max() <= 2e-5 * np.abs(want).max()
+
+
+def test_silence_threshold_is_a_sines_peak_magnitude():
+    spec = MelSpec()
+    n = 40 * spec.hop_length
+    k = 64  # a bin centre
+    x = (10 ** (-20 / 20) * np.sin(2 * np.pi * k * np.arange(n) / spec.n_fft)).astype(np.float32)
+    peak = np.abs(N.stft(x, spec))[5:-5, k].max()
+    assert abs(peak / S.silence_threshold(spec, -20.0) - 1) < 1e-3
+    with pytest.raises(InputError, match="floor_db"):
+        GriffinLimConfig(floor_db=3.0)
+
+
 def test_tiled_griffin_lim_block_of_a_silent_block_is_silent():
     spec, t = MelSpec(), 40
     c0 = np.ones((t, spec.n_fft // 2 + 1), np.complex64)

@@ -40,6 +40,7 @@ __all__ = [
     "stft",
     "istft",
     "mel_to_linear",
+    "silence_threshold",
     "griffin_lim",
     "block_context",
     "window_envelope",
@@ -69,6 +70,8 @@ class GriffinLimConfig:
     seed: int = 0
     block: int = 2048  # frames per Griffin-Lim block (plus context); the result does not depend on it (2048: about
     # 14 % less CPU than 1024 on a 3217-frame mel, measured interleaved: fewer context frames recomputed)
+    floor_db: float | None = -90.0  # frames whose every bin is below a sine of this level (dBFS) are silence
+    # (magnitude 0), which the numpy engine skips (docs/vocoder.md); None keeps every frame
 
     def __post_init__(self) -> None:
         if isinstance(self.n_iter, bool) or not isinstance(self.n_iter, int) or not 0 <= self.n_iter <= MAX_ITERS:
@@ -86,6 +89,8 @@ class GriffinLimConfig:
             raise InputError(f"griffinlim: block must be >= 1, got {self.block}")
         if self.nnls_iters < 0:
             raise InputError(f"griffinlim: nnls_iters must be >= 0, got {self.nnls_iters}")
+        if self.floor_db is not None and not (isinstance(self.floor_db, (int, float)) and -300 <= self.floor_db <= 0):
+            raise InputError(f"griffinlim: floor_db must be a level in -300..0 dBFS or None, got {self.floor_db!r}")
 
 
 # ---------------------------------------------------------------------------- STFT pair
@@ -181,13 +186,22 @@ def istft(z: torch.Tensor, spec: MelSpec, envelope: torch.Tensor | None = None) 
 # ---------------------------------------------------------------------------- mel inversion
 
 
+def silence_threshold(spec: MelSpec, db: float) -> float:
+    """The STFT magnitude at which a sine of `db` dBFS peaks: its amplitude times a quarter of
+    the window's length (a periodic Hann window sums to half its length, and a real sine
+    puts half of that in its bin)."""
+    return 10.0 ** (db / 20.0) * spec.win_length / 4
+
+
 def mel_to_linear(
     mel: torch.Tensor,
     spec: MelSpec,
     inversion: str = "nnls",
     nnls_iters: int = 8,
+    floor_db: float | None = None,
 ) -> torch.Tensor:
-    """(B, n_mels, T) natural-log mel -> (B, n_fft//2+1, T) non-negative STFT magnitude."""
+    """(B, n_mels, T) natural-log mel -> (B, n_fft//2+1, T) non-negative STFT magnitude.
+    floor_db: frames whose every bin is below silence_threshold(spec, floor_db) become 0."""
     import torch
 
     basis = spec._basis_tensor(mel.device, mel.dtype)  # (n_mels, F)
@@ -209,6 +223,8 @@ def mel_to_linear(
         raise InputError(f"griffinlim: inversion must be 'nnls' or 'pinv', got {inversion!r}")
     if spec.power != 1.0:
         s = s.clamp_min(0.0).pow(1.0 / spec.power)
+    if floor_db is not None:
+        s = s.masked_fill(s.amax(dim=1, keepdim=True) < silence_threshold(spec, floor_db), 0.0)
     return s
 
 
@@ -322,7 +338,7 @@ def mel_to_wav(mel, spec: MelSpec, config: GriffinLimConfig | None = None):
             x = torch.from_numpy(np.ascontiguousarray(mel, dtype=np.float32))[None]
             return mel_to_wav(x, spec, cfg)[0].numpy().astype(np.float32)
     gen = torch.Generator().manual_seed(cfg.seed)
-    mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters)
+    mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters, cfg.floor_db)
     return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, gen, cfg.block)
 
 

@@ -17,10 +17,10 @@ import numpy as np
 
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import MelSpec
-from text2behaviour.core.spectral import GriffinLimConfig, block_context
+from text2behaviour.core.spectral import GriffinLimConfig, block_context, silence_threshold
 
 __all__ = ["torch_uniform", "window", "window_envelope", "stft", "istft", "log_mel", "mel_to_linear", "griffin_lim",
-           "griffin_lim_block", "mel_to_wav", "CHUNK"]
+           "griffin_lim_block", "active_spans", "mel_to_wav", "CHUNK", "SILENT_RUN"]
 
 _TINY = np.float32(np.finfo(np.float32).tiny)
 
@@ -97,8 +97,9 @@ def log_mel(y: np.ndarray, spec: MelSpec) -> np.ndarray:
 
 
 def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_iters: int = 8,
-                  dtype=np.float32) -> np.ndarray:
-    """(n_mels, T) natural-log mel -> (T, F) float32 non-negative magnitude (core.spectral.mel_to_linear).
+                  floor_db: float | None = None, dtype=np.float32) -> np.ndarray:
+    """(n_mels, T) natural-log mel -> (T, F) float32 non-negative magnitude (core.spectral.mel_to_linear;
+    floor_db: frames whose every bin is below silence_threshold(spec, floor_db) become 0).
 
     dtype float64 computes the products in double precision: BLAS rounds a frame's float32
     result differently depending on how many frames the product holds, which Griffin-Lim's
@@ -122,15 +123,55 @@ def mel_to_linear(mel: np.ndarray, spec: MelSpec, inversion: str = "nnls", nnls_
         raise InputError(f"griffinlim: inversion must be 'nnls' or 'pinv', got {inversion!r}")
     if spec.power != 1.0:
         s = np.maximum(s, 0) ** dtype(1.0 / spec.power)
+    if floor_db is not None:
+        s[s.max(axis=1) < silence_threshold(spec, floor_db)] = 0
     return s.astype(np.float32, copy=False)
 
 
 CHUNK = 192  # frames per tile of griffin_lim_block (interleaved A/B on 2 184 frames: 128-384 within 3 %, 192 best)
+SILENT_RUN = 16  # zero-magnitude frames in a row at which griffin_lim_block splits its work
+
+
+def active_spans(mag: np.ndarray, reach: int, run: int = SILENT_RUN) -> list[tuple[int, int]]:
+    """Frame ranges [a, b) of a (T, F) magnitude that hold all its nonzero frames, split at runs
+    of at least `run` zero frames (none at the ends), each widened by up to `reach` zero frames
+    on both sides; [] when every frame is zero."""
+    idx = np.flatnonzero(mag.any(axis=1))
+    if idx.size == 0:
+        return []
+    cut = np.flatnonzero(np.diff(idx) > run) + 1
+    starts, ends = idx[np.r_[0, cut]], idx[np.r_[cut - 1, idx.size - 1]] + 1
+    t = mag.shape[0]
+    return [(max(0, int(a) - reach), min(t, int(b) + reach)) for a, b in zip(starts, ends, strict=True)]
 
 
 def griffin_lim_block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int, momentum: float,
                       chunk: int = CHUNK) -> np.ndarray:
     """Fast Griffin-Lim on one block: (T, F) magnitude and initial phases -> (T * hop,).
+
+    Frames of zero magnitude (silence: mel_to_linear's floor_db) project to zero in every
+    iteration, so they add nothing to the signal; a frame's samples meet only the frames up to
+    r - 1 = n_fft / hop - 1 away, so across r - 1 zero frames nothing passes from one side to
+    the other. The work is therefore split at runs of SILENT_RUN or more zero frames and
+    trimmed at the block's ends, each part computed with r - 1 zero frames either side (which
+    hold its frames' tails and keep its reflect padding and window envelope as in the whole
+    block), and the zero frames between the parts are not computed: bit-identical to computing
+    the whole block (tests/unit/test_spectral_numpy.py)."""
+    t, hop, n_fft = mag.shape[0], spec.hop_length, spec.n_fft
+    if n_fft % hop or 2 * spec.pad != n_fft - hop:  # the tiled loop's framing, which the argument assumes
+        return _griffin_lim_tiled(mag, ph, spec, n_iter, momentum, chunk)
+    spans = active_spans(mag, n_fft // hop - 1)
+    if spans == [(0, t)]:
+        return _griffin_lim_tiled(mag, ph, spec, n_iter, momentum, chunk)
+    out = np.zeros(t * hop, np.float32)
+    for a, b in spans:  # disjoint: at least SILENT_RUN - 2 (r - 1) frames apart
+        out[a * hop : b * hop] = _griffin_lim_tiled(mag[a:b], ph[a:b], spec, n_iter, momentum, chunk)
+    return out
+
+
+def _griffin_lim_tiled(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: int, momentum: float,
+                       chunk: int = CHUNK) -> np.ndarray:
+    """Fast Griffin-Lim on one block, every frame computed: (T, F) magnitude and initial phases -> (T * hop,).
 
     Each iteration: project onto the target magnitude (c * mag / |c|, torch.sgn's phase with 0
     where c is 0), istft, stft, momentum; the analysis FFT with norm="forward" (the spectrum /
@@ -274,5 +315,5 @@ def griffin_lim(mag: np.ndarray, spec: MelSpec, n_iter: int = 32, momentum: floa
 def mel_to_wav(mel: np.ndarray, spec: MelSpec, config: GriffinLimConfig | None = None) -> np.ndarray:
     """(n_mels, T) log-mel -> (T * hop,) float32 waveform: core.spectral.mel_to_wav in numpy."""
     cfg = config or GriffinLimConfig()
-    mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters)
+    mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters, cfg.floor_db)
     return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, cfg.seed, cfg.block).astype(np.float32)

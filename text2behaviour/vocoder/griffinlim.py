@@ -62,7 +62,7 @@ class GriffinLimVocoder(Vocoder):
 
     def magnitude(self, mel: torch.Tensor) -> torch.Tensor:
         """(B, n_mels, T) log-mel -> (B, F, T) estimated linear magnitude."""
-        return mel_to_linear(mel, self.melspec, self.config.inversion, self.config.nnls_iters)
+        return mel_to_linear(mel, self.melspec, self.config.inversion, self.config.nnls_iters, self.config.floor_db)
 
     def _generate(self, mel: torch.Tensor) -> torch.Tensor:
         return mel_to_wav(mel, self.melspec, self.config)
@@ -96,8 +96,9 @@ class GriffinLimVocoder(Vocoder):
         float noise, away from its ends: what the streaming BlockVocoder calls
         (pipeline/stream.py; tests/unit/test_pipeline_stream.py)."""
         m = self.check_mel_numpy(mel)
+        # float64: blocks of any extent agree frame for frame
         mag = spectral_numpy.mel_to_linear(m, self.melspec, self.config.inversion, self.config.nnls_iters,
-                                           dtype=np.float64)  # blocks of any extent agree frame for frame
+                                           self.config.floor_db, dtype=np.float64)
         t = mag.shape[0]
         if self.config.init == "zeros":
             c0 = np.ones(mag.shape, np.complex64)

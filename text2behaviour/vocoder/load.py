@@ -113,7 +113,8 @@ def load_vocoder(spec: str = "griffinlim", device: str = "cpu", **opts: Any) -> 
     existed); "vocos" the installed one of architecture vocos (default_vocos_path).
 
     Griffin-Lim options: melspec (MelSpec, default MelSpec()), n_iter, momentum, inversion,
-    nnls_iters, init, seed. HiFi-GAN takes no options (its MelSpec comes from the artifact).
+    nnls_iters, init, seed, block, floor_db (core.spectral.GriffinLimConfig). HiFi-GAN takes
+    no options (its MelSpec comes from the artifact).
     """
     key = str(spec)
     if is_griffin_lim(key):
