@@ -129,6 +129,7 @@ def breakdown(raw: Path, audio: Path, fps: float, n: int, tmp: Path, reps: int) 
     video = ["-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", "480x480", "-r", f"{fps}", "-i", f"file:{raw}"]
     out = ["-f", "mp4", f"file:{tmp / 'b.mp4'}"]
     x264 = ["-c:v", "libx264", "-preset", "ultrafast"]
+    white = ["-f", "lavfi", "-i", f"color=white:s=480x480:r={fps}", "-frames:v", str(n)]
     start = _ffmpeg_cpu(["-version"], reps)
     read = _ffmpeg_cpu([*video, "-f", "null", "-"], reps)
     decode = _ffmpeg_cpu(["-i", f"file:{audio}", "-f", "null", "-"], reps)
@@ -136,6 +137,8 @@ def breakdown(raw: Path, audio: Path, fps: float, n: int, tmp: Path, reps: int) 
         "ffmpeg start-up": start,
         "reading raw frames": read - start,
         "x264 ultrafast, 1 thread": _ffmpeg_cpu([*video, *x264, "-threads", "1", *out], reps) - read,
+        "x264 ultrafast, 1 thread, white frames": _ffmpeg_cpu([*white, *x264, "-threads", "1", *out], reps)
+        - _ffmpeg_cpu([*white, "-f", "null", "-"], reps),  # the encoder's floor: every macroblock skipped
         "x264 ultrafast, default threads": _ffmpeg_cpu([*video, *x264, *out], reps) - read,
         "AAC 64k, two-loop coder (previous)": _ffmpeg_cpu(["-i", f"file:{audio}", "-c:a", "aac", "-b:a", "64k",
                                                            *out], reps) - decode,
@@ -179,6 +182,7 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--models", default=None)
     ap.add_argument("--no-matplotlib", action="store_true", help="skip the former matplotlib renderer")
+    ap.add_argument("--sizes", default="", help="also time today's renderer at these square sizes, e.g. 400,360")
     a = ap.parse_args()
     import torch
 
@@ -193,6 +197,8 @@ def main() -> None:
     renderers = {"now": render_stick_figure, "previous": previous_render}
     if not a.no_matplotlib:
         renderers["matplotlib"] = matplotlib_render
+    for side in (int(x) for x in a.sizes.split(",") if x.strip()):
+        renderers[f"now {side}"] = lambda *args, side=side, **kw: render_stick_figure(*args, size=(side, side), **kw)
     res = {k: [] for k in renderers}
     ffmpeg_cpu = {k: [] for k in renderers}
     tmp = Path(tempfile.mkdtemp())

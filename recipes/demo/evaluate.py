@@ -204,23 +204,29 @@ def main() -> None:
         with open(a.out, encoding="utf-8") as f:
             figures = json.load(f)
     figures["models"] = s.describe()
-    t0 = time.perf_counter()
     texts = prompts(a.prompts)
+    seconds = figures.setdefault("section_seconds", {})  # kept for the sections --skip leaves alone
+
+    def timed(name: str, fn):
+        t0 = time.perf_counter()
+        out = fn()
+        seconds[name] = round(time.perf_counter() - t0, 1)
+        print(name, out, flush=True)
+        return out
+
     if "stop" not in a.skip:
-        figures["stop"] = stop_test(s, texts)
-        print("stop", figures["stop"], flush=True)
+        figures["stop"] = timed("stop", lambda: stop_test(s, texts))
     if "wer" not in a.skip:
-        figures["intelligibility"] = wer_test(s, split_sentences(0)[1][: a.wer], corpus_teacher(a.data))
-        print("wer", figures["intelligibility"], flush=True)
+        figures["intelligibility"] = timed(
+            "wer", lambda: wer_test(s, split_sentences(0)[1][: a.wer], corpus_teacher(a.data)))
     if "breath" not in a.skip:
-        figures["breath_filler"] = breath_filler_test(s, [t for t in texts if "[breath]" in t][:30])
-        print("breath/filler", figures["breath_filler"], flush=True)
+        figures["breath_filler"] = timed(
+            "breath", lambda: breath_filler_test(s, [t for t in texts if "[breath]" in t][:30]))
     if "style" not in a.skip:
         ids = sorted(os.listdir(os.path.join(a.data, "speech", "wavs")))[-a.style_clips:]
         wavs = [sf.read(os.path.join(a.data, "speech", "wavs", i), dtype="float32") for i in ids]
-        figures["style"] = style_test(s, wavs)
-        print("style", figures["style"], flush=True)
-    figures["eval_seconds"] = time.perf_counter() - t0
+        figures["style"] = timed("style", lambda: style_test(s, wavs))
+    figures["eval_seconds"] = round(sum(seconds.values()), 1)  # of the sections measured, this run or before
     write_json_atomic(a.out, figures)
     print(f"wrote {a.out}")
 
