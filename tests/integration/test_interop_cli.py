@@ -59,15 +59,18 @@ def test_synth_fps_gives_the_exact_frame_count(models, tmp_path):
     assert rec["options"]["fps"] == 30
 
 
-def test_render_fps(models, speech, tmp_path):
-    r = _run("render", speech / "p08.bvh", "--fps", "10", "-o", tmp_path / "r.mp4")
+def test_render_fps_and_size(models, speech, tmp_path):
+    r = _run("render", speech / "p08.bvh", "--fps", "10", "--video-size", "320", "-o", tmp_path / "r.mp4")
     assert r.exit_code == 0, r.output
     probe = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "v", "-count_frames", "-show_entries",
-                            "stream=nb_read_frames,r_frame_rate", "-of", "json", str(tmp_path / "r.mp4")],
+                            "stream=nb_read_frames,r_frame_rate,width,height", "-of", "json", str(tmp_path / "r.mp4")],
                            capture_output=True, text=True, check=True)
     st = json.loads(probe.stdout)["streams"][0]
     b = read_bvh(speech / "p08.bvh")
     assert st["r_frame_rate"] == "10/1" and int(st["nb_read_frames"]) == round(b.duration * 10)
+    assert (st["width"], st["height"]) == (320, 320)
+    r = _run("render", speech / "p08.bvh", "--video-size", "333", "-o", tmp_path / "odd.mp4")
+    assert r.exit_code != 0 and "--video-size must be even" in r.output and not (tmp_path / "odd.mp4").exists()
 
 
 def test_gesture_over_a_folder_and_a_glob_is_resumable(models, speech, tmp_path):

@@ -22,6 +22,9 @@ from text2behaviour.pipeline.options import SynthesisOptions, item_options
     ({"seed": 2**32 - 1, "samples": 2}, "--seed must be a whole number in 0..4294967294"),
     ({"pace": float("nan")}, "--pace must be a number in 0.25..4, got nan"),
     ({"style": "height=high"}, "not a number"),
+    ({"video_size": 481}, "--video-size must be even"),
+    ({"video_size": 32}, "--video-size must be a whole number in 64..2160, got 32"),
+    ({"video_size": 480.0}, "--video-size must be a whole number"),
 ])
 def test_bad_values_name_the_flag(kw, message):
     with pytest.raises(InputError, match=message.replace("(", r"\(")):

@@ -37,6 +37,8 @@ Models = Annotated[Optional[Path], typer.Option(
     "--models", help="Folder with tts/vocoder/gesture artifacts.")]
 Pace = Annotated[float, typer.Option("--pace", help="Speaking-rate factor (>1 faster).")]
 NoVideo = Annotated[bool, typer.Option("--no-video", help="Skip the mp4 preview.")]
+VideoSize = Annotated[int, typer.Option(
+    "--video-size", help="Side of the square mp4 preview in pixels, even, 64..2160 (smaller renders faster).")]
 Fps = Annotated[Optional[float], typer.Option(
     "--fps", help="Frame rate of the written motion, any rate (default: the model's, 20).")]
 Voice = Annotated[str, typer.Option("--voice", help="espeak-ng voice.")]

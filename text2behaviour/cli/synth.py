@@ -55,6 +55,7 @@ def synth(
     models: params.Models = None,
     pace: params.Pace = 1.0,
     no_video: params.NoVideo = False,
+    video_size: params.VideoSize = 480,
     fps: params.Fps = None,
     quiet: params.Quiet = False,
     threads: params.Threads = None,
@@ -69,8 +70,8 @@ def synth(
     text = read_text(params.stdin_text(text), text_file)
     opts = params.synthesis_options(
         style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, smoothing=smoothing,
-        seed=seed,
-        samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video, fps=fps)
+        seed=seed, samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video,
+        video_size=video_size, fps=fps)
     run_synth(text, output, name, opts, models, quiet)
 
 
@@ -137,6 +138,7 @@ def gesture_cmd(
     samples: params.Samples = 1,
     models: params.Models = None,
     no_video: params.NoVideo = False,
+    video_size: params.VideoSize = 480,
     fps: params.Fps = None,
     threads: params.Threads = None,
 ) -> None:
@@ -151,7 +153,7 @@ def gesture_cmd(
 
     opts = params.synthesis_options(style=style, style_units=style_units, style_curve=style_curve,
                                     temperature=temperature, smoothing=smoothing, seed=seed, samples=samples,
-                                    no_video=no_video, fps=fps)
+                                    no_video=no_video, video_size=video_size, fps=fps)
     many = is_many(speech)
     if many and name is not None:
         raise InputError("--name is for one recording; a folder or glob names each output after its recording")
@@ -203,6 +205,7 @@ def batch(
     models: params.Models = None,
     pace: params.Pace = 1.0,
     no_video: params.NoVideo = False,
+    video_size: params.VideoSize = 480,
     fps: params.Fps = None,
     threads: params.Threads = None,
     jobs: params.Jobs = 1,
@@ -217,8 +220,8 @@ def batch(
     items = parse_prompts(sys.stdin.read(), ".jsonl", "<stdin>") if str(prompts) == "-" else read_prompts(prompts)
     opts = params.synthesis_options(
         style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, smoothing=smoothing,
-        seed=seed,
-        samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video, fps=fps)
+        seed=seed, samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video,
+        video_size=video_size, fps=fps)
     if jobs > 1:  # the workers load the models; this process only hands out items
         worker = BatchWorker(str(models) if models else None, opts, threads)
         _report(run_batch(items, output, jobs=jobs, worker=worker), output)

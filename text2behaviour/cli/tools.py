@@ -92,6 +92,7 @@ def render(
     output: Path = typer.Option(..., "-o", "--output", help="Output .mp4."),
     audio: Optional[Path] = typer.Option(None, "--audio", help="Audio to mux in."),
     fps: params.Fps = None,
+    video_size: params.VideoSize = 480,
 ) -> None:
     """Stick-figure mp4 of a BVH (with audio if given), at the BVH's frame rate or --fps."""
     from text2behaviour.core.audio import audio_info
@@ -102,12 +103,15 @@ def render(
 
     if output.suffix.lower() != ".mp4":
         raise InputError(f"{output}: output must end in .mp4")
+    from text2behaviour.pipeline.options import SynthesisOptions
+
+    SynthesisOptions(video_size=video_size)  # the one check of the value
     if audio is not None:
         audio_info(audio)  # one-line error for a missing or non-audio file
     bvh = read_bvh(motion)
     if fps is not None:
         bvh = retime(bvh, fps)
-    render_bvh(bvh, output, audio, title=motion.stem)
+    render_bvh(bvh, output, audio, motion.stem, video_size)
     typer.echo(f"wrote {output}")
 
 

@@ -22,7 +22,8 @@ from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATURE
 
 __all__ = ["MODES", "STYLE_UNITS", "ITEM_OPTIONS", "DEFAULT_TEMPERATURE", "SynthesisOptions", "item_options",
-           "read_text", "MAX_SEED", "MAX_SAMPLES", "MAX_TEMPERATURE", "MAX_SMOOTHING", "PACE_RANGE"]
+           "read_text", "MAX_SEED", "MAX_SAMPLES", "MAX_TEMPERATURE", "MAX_SMOOTHING", "PACE_RANGE",
+           "VIDEO_SIZE_RANGE"]
 
 MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
@@ -32,6 +33,7 @@ MAX_SAMPLES = 64
 MAX_TEMPERATURE = 5.0  # beyond about 2 the motion is noise; far beyond, garbage
 MAX_SMOOTHING = 20.0  # frames (1 s at 20 fps): far beyond any useful output smoothing
 PACE_RANGE = (0.25, 4.0)
+VIDEO_SIZE_RANGE = (64, 2160)  # pixels, the side of the square mp4 preview
 
 # options a batch prompt item may set (the other fields come from the command line)
 ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "style_curve", "temperature", "smoothing",
@@ -56,6 +58,7 @@ class SynthesisOptions:
     samples: int = 1  # gesture samples for the one speech
     vocoder: str = "griffinlim"  # griffinlim | hifigan | vocos | PATH
     video: bool = True  # write the mp4 preview
+    video_size: int = 480  # its square frame's side in pixels (even: yuv420p)
     fps: float | None = None  # frame rate of the written motion (None: the gesture model's)
     # physical style values beyond the model's training range -> the requests (the style holds
     # the clamped values; set by Synthesizer.resolve)
@@ -78,6 +81,9 @@ class SynthesisOptions:
         _real("--temperature", self.temperature, 0.0, MAX_TEMPERATURE)
         _real("--smoothing", self.smoothing, 0.0, MAX_SMOOTHING)
         _real("--pace", self.pace, *PACE_RANGE)
+        _whole("--video-size", self.video_size, *VIDEO_SIZE_RANGE)
+        if self.video_size % 2:
+            raise InputError(f"--video-size must be even (yuv420p video), got {self.video_size}")
         if self.fps is not None and not (isinstance(self.fps, (int, float)) and math.isfinite(self.fps)
                                          and 0 < self.fps <= 1000):
             raise InputError(f"--fps must be a frame rate between 0 and 1000, got {self.fps!r}")

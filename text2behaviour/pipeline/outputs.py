@@ -83,11 +83,12 @@ def write_motion(bvhs: list, files: OutputSet, name: str) -> list[str]:
     return names
 
 
-def render_bvh(bvh, out_path: Path, audio_path: Path | None, title: str = "") -> Path:
-    """Stick-figure mp4 of a BVH at its own frame rate, with audio."""
+def render_bvh(bvh, out_path: Path, audio_path: Path | None, title: str = "", size: int = 480) -> Path:
+    """Stick-figure mp4 of a BVH at its own frame rate, with audio, `size` pixels square."""
     from text2behaviour.pipeline.render import render_stick_figure
 
-    return render_stick_figure(bvh.positions(), bvh.skeleton.parents, bvh.fps, out_path, audio_path, title=title)
+    return render_stick_figure(bvh.positions(), bvh.skeleton.parents, bvh.fps, out_path, audio_path, (size, size),
+                               title)
 
 
 def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[str, Any]:
@@ -103,7 +104,7 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[
         paths = write_motion(bvhs, files, name)
         mp4 = f"{name}.mp4" if opts.video else None
         if mp4:
-            render_bvh(bvhs[0], files.path(mp4), wav, title=name)
+            render_bvh(bvhs[0], files.path(mp4), wav, name, opts.video_size)
         record = _record(result, sp, opts, bvhs, name, paths, mp4)
         write_json_atomic(files.path(f"{name}.json"), record)
         files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))
@@ -167,7 +168,7 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
         paths = write_motion(bvhs, files, name)
         mp4 = f"{name}.mp4" if opts.video else None
         if mp4:
-            render_bvh(bvhs[0], files.path(mp4), audio_path, title=name)
+            render_bvh(bvhs[0], files.path(mp4), audio_path, name, opts.video_size)
         record = {
             "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
             "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(g),
