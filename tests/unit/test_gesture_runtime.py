@@ -55,8 +55,7 @@ def test_the_tolerance_catches_a_wrong_scale_bias():
     z, ctrl, style = _inputs(c, 1, 12)
     want = _reference(m, z, ctrl, style)
     rt = MoGlowRuntime.from_state_dict(m.state_dict(), c)
-    w_z, w_hh, b_hh, w_out, b_out, mix, bias = rt.steps[1]
-    rt.steps[1] = (w_z, w_hh, b_hh, w_out, b_out + np.float32(1e-3), mix, bias)
+    rt.w_out[1, c.hidden, c.pose_dim - rt.d1 :] += np.float32(1e-3)  # step 1's scale bias (the 1's row)
     assert np.abs(rt.sampler(1).run(z, ctrl, style) - want).max() > 2e-5 * np.abs(want).max()
 
 

@@ -47,38 +47,46 @@ class MoGlowRuntime:
             raise ValueError("the numpy gesture engine runs single-layer GRU couplings only")
         c = self.cfg = cfg
         d, hid, k = c.pose_dim, c.hidden, c.n_steps
-        self.d1 = d // 2
+        d1 = self.d1 = d // 2
+        d2 = d - d1
         pd, wc, s = c.prev_poses * d, c.control_window * c.control_dim, c.style_dim
         self.pd = pd
         raw = pd + wc + s
         self.embed = c.cond_embed > 0
         skip = bool(c.style_skip and s and self.embed)
         cond_dim = (c.cond_embed + (s if skip else 0)) if self.embed else raw
-        steps, w_cond = [], []
+        # sigmoid(a) = (1 + tanh(a / 2)) / 2: the r, z gates' pre-activations are halved (exact in float32)
+        half = np.r_[np.full(2 * hid, 0.5), np.ones(hid)].astype(np.float32)
+        f32 = np.float32
+        # x in the frame loop is (z2, z1, 1) (`perm`, then a constant 1): [z1, 1] is the GRU's input
+        # from the pose and every product's last row, multiplied by the 1, is its bias
+        self.perm = np.r_[d1:d, 0:d1]
+        self.w_z = np.zeros((k, d1 + 1, 3 * hid), np.float32)  # last row: the GRU input's other terms (per frame)
+        self.w_hh = np.empty((k, hid + 1, 3 * hid), np.float32)  # W_hh^T / 2, then b_hh / 2
+        self.w_out = np.empty((k, hid + 1, 2 * d2), np.float32)  # shifts / 2, then (scale pre-activation + 2) / 2
+        self.mix = np.empty((k, d + 1, d), np.float32)  # inverse 1x1 x exp(-logs), z2's rows doubled, then -bias
+        w_cond = []
         for i in range(k):
             p = f"steps.{i}"
             logs = w(f"{p}.actnorm.logs", d).astype(np.float64)
             bias = w(f"{p}.actnorm.bias", d)
             w(f"{p}.actnorm.initialised")
             inv_t = np.linalg.inv(self._invconv_weight(w, f"{p}.invconv", d)).T
-            mix = (inv_t * np.exp(-logs)[None, :]).astype(np.float32)
+            mix = (inv_t * np.exp(-logs)[None, :]).astype(np.float32)  # ActNorm.reverse(x @ inv_t) = x @ mix - bias
+            cols = np.arange(d) if i == 0 else self.perm  # step 0 runs last: its output is the pose
+            self.mix[i, :d] = mix[self.perm][:, cols] * np.r_[np.full(d2, 2), np.ones(d1)].astype(f32)[:, None]
+            self.mix[i, d] = -bias[cols]
             q = f"{p}.coupling.rnn"
-            w_ih = w(f"{q}.weight_ih_l0", 3 * hid, self.d1 + cond_dim)
-            w_out, b_out = linear(w, f"{p}.coupling.out", hid, 2 * (d - self.d1))
-            order = np.r_[0 : 2 * (d - self.d1) : 2, 1 : 2 * (d - self.d1) : 2]  # shifts, then scales
-            b_out = b_out[order] + np.r_[np.zeros(d - self.d1), np.full(d - self.d1, 2.0)].astype(np.float32)
-            steps.append((np.ascontiguousarray(w_ih[:, : self.d1].T), np.ascontiguousarray(w(f"{q}.weight_hh_l0",
-                          3 * hid, hid).T), w(f"{q}.bias_hh_l0", 3 * hid), np.ascontiguousarray(w_out[:, order]),
-                          b_out, mix, bias))
-            w_cond.append((w_ih[:, self.d1 :], w(f"{q}.bias_ih_l0", 3 * hid)))
-        # sigmoid(x) = (1 + tanh(x / 2)) / 2: every term of the r, z gates' and the scales' pre-activations
-        # is halved here, which is exact in float32 (a power of two), so the frame loop starts at the tanh
-        half = np.r_[np.full(2 * hid, 0.5), np.ones(hid)].astype(np.float32)
-        half_out = np.r_[np.ones(d - self.d1), np.full(d - self.d1, 0.5)].astype(np.float32)
-        self.w_hh = np.stack([s[1] * half for s in steps])  # (K, H, 3H): one product for all steps' h
-        self.b_hh = np.stack([s[2] * half for s in steps])[:, None]  # (K, 1, 3H)
-        self.steps = [(w_z * half, self.w_hh[i], self.b_hh[i, 0], w_out * half_out, b_out * half_out, mix, bias)
-                      for i, (w_z, _, _, w_out, b_out, mix, bias) in enumerate(steps)]
+            w_ih = w(f"{q}.weight_ih_l0", 3 * hid, d1 + cond_dim)
+            self.w_z[i, :d1] = w_ih[:, :d1].T * half
+            # r * gh_n = gh_n / 2 + tanh_r * gh_n / 2: all of W_hh's and b_hh's columns are halved
+            self.w_hh[i, :hid] = w(f"{q}.weight_hh_l0", 3 * hid, hid).T * f32(0.5)
+            self.w_hh[i, hid] = w(f"{q}.bias_hh_l0", 3 * hid) * f32(0.5)
+            w_out, b_out = linear(w, f"{p}.coupling.out", hid, 2 * d2)
+            order = np.r_[0 : 2 * d2 : 2, 1 : 2 * d2 : 2]  # shifts, then scales
+            self.w_out[i, :hid] = w_out[:, order] * f32(0.5)
+            self.w_out[i, hid] = (b_out[order] + np.r_[np.zeros(d2), np.full(d2, 2.0)].astype(f32)) * f32(0.5)
+            w_cond.append((w_ih[:, d1:], w(f"{q}.bias_ih_l0", 3 * hid)))
         gi_w = np.concatenate([a for a, _ in w_cond], axis=0).T * np.tile(half, k)  # (cond_dim, K * 3H)
         self.gi_b = np.concatenate([b for _, b in w_cond]) * np.tile(half, k)
         if self.embed:
@@ -120,22 +128,25 @@ class RuntimeSampler:
         c = rt.cfg
         self.rt, self.n = rt, int(n)
         self.prev = np.zeros((self.n, rt.pd), np.float32)  # oldest pose first
-        self.hs = np.zeros((c.n_steps, self.n, c.hidden), np.float32)  # every step's GRU state
-        self.h = list(self.hs)  # views, updated in place
+        self.hs = np.zeros((c.n_steps, self.n, c.hidden + 1), np.float32)  # every step's GRU state, then a 1
+        self.hs[:, :, c.hidden] = 1
+        # per sample: the last row of w_z is the sample's GRU input from the condition and the state
+        self.w_z = np.repeat(rt.w_z[:, None], self.n, axis=1)  # (K, n, d1 + 1, 3H)
 
     def _static(self, windows: np.ndarray, style: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray]:
         """Per frame of a block: the embedding's control + style pre-activation (T, E) (None
-        without an embedding) and every coupling's pose-independent GRU input (T, K * 3H)."""
+        without an embedding) and every coupling's pose-independent GRU input (T, K, 1, 3H)."""
         rt, t = self.rt, windows.shape[0]
+        shape = (t, rt.cfg.n_steps, 1, 3 * rt.cfg.hidden)
         flat = windows.reshape(t, -1).astype(np.float32, copy=False)
         if style is not None:
             flat = np.concatenate([flat, style.reshape(t, -1).astype(np.float32, copy=False)], axis=1)
         gi = np.broadcast_to(rt.gi_b, (t, rt.gi_b.size))
         if not rt.embed:
-            return None, gi + flat @ rt.gi_static
+            return None, (gi + flat @ rt.gi_static).reshape(shape)
         if rt.gi_static is not None:
             gi = gi + style.reshape(t, -1).astype(np.float32) @ rt.gi_static
-        return flat @ rt.emb_static + rt.emb_b, gi
+        return flat @ rt.emb_static + rt.emb_b, gi.reshape(shape)
 
     def run(self, z: np.ndarray, windows: np.ndarray, style: np.ndarray | None = None) -> np.ndarray:
         """z (n, T, D) latents, windows (T, W, C) control windows, style (T, S) (when the model
@@ -146,62 +157,65 @@ class RuntimeSampler:
         t_all, n, k, hid = windows.shape[0], self.n, c.n_steps, c.hidden
         g3, d1, d, pd = 3 * hid, rt.d1, c.pose_dim, rt.pd
         d2 = d - d1
-        z = np.asarray(z, np.float32)
         # every buffer of the frame loop allocated once, with the views each step uses
         hist = np.empty((n, pd + t_all * d), np.float32)  # previous poses, then every frame's pose
         hist[:, :pd] = self.prev
+        poses = hist[:, pd:].reshape(n, t_all, d)
+        za = np.ones((n, t_all, d + 1), np.float32)  # the latents as x: (z2, z1, 1)
+        za[..., :d] = np.asarray(z, np.float32)[..., rt.perm]
         gh = np.empty((k, n, g3), np.float32)
         gi_all = np.empty((n, k * g3), np.float32)
+        rows = self.w_z[:, :, d1]  # (K, n, 3H): w_z's last rows
+        gi_all_k = gi_all.reshape(n, k, g3).transpose(1, 0, 2)
         e = np.empty((n, c.cond_embed), np.float32)
-        gi = np.empty((n, g3), np.float32)
-        xs = [(x, x[:, :d1], x[:, d1:]) for x in (np.empty((n, d), np.float32), np.empty((n, d), np.float32))]
+        gi = np.empty((n, 1, g3), np.float32)
+        rz, r_gate, z_gate, gi_n = gi[:, 0, : 2 * hid], gi[:, 0, :hid], gi[:, 0, hid : 2 * hid], gi[:, 0, 2 * hid :]
+        nn = np.empty((n, hid), np.float32)
         o = np.empty((n, 2 * d2), np.float32)
-        rz, nn, o_shift, o_scale = gi[:, : 2 * hid], np.empty((n, hid), np.float32), o[:, :d2], o[:, d2:]
-        r_gate, z_gate, gi_n = rz[:, :hid], rz[:, hid:], gi[:, 2 * hid :]
-        plan = [(w_z, gi_all[:, i * g3 : (i + 1) * g3], gh[i, :, : 2 * hid], gh[i, :, 2 * hid :], self.h[i],
-                 w_out, b_out, mix, bias) for i, (w_z, _, _, w_out, b_out, mix, bias) in enumerate(rt.steps)][::-1]
-        tiny, half = np.float32(1e-6), np.float32(0.5)
+        o_shift, o_scale = o[:, :d2], o[:, d2:]
+        bufs = [np.ones((n, d + 1), np.float32) for _ in range(2)]  # x between steps, its last column 1
+        views = [(x, x[:, :d2], x[:, None, d2:]) for x in bufs]  # x, z2, [z1, 1]
+        ins = [None] + [views[j % 2] for j in range(k - 1)]  # step j's input; the first's is z's frame
+        outs = [bufs[j % 2][:, :d] for j in range(k - 1)] + [None]  # where its mix writes; the last's: the pose
+        plan = [(self.w_z[i], gh[i, :, 2 * hid :], self.hs[i, :, :hid], self.hs[i], rt.w_out[i], rt.mix[i])
+                for i in range(k - 1, -1, -1)]
+        za_x, za_z2, za_z1 = za, za[..., :d2], za[:, :, None, d2:]
+        mm, tanh, mul, div = np.matmul, np.tanh, np.multiply, np.divide
+        one, half = np.float32(1 + 2e-6), np.float32(0.5)
         for b0 in range(0, t_all, BLOCK):
             b1 = min(b0 + BLOCK, t_all)
             emb, gi_static = self._static(windows[b0:b1], None if style is None else style[b0:b1])
             for t in range(b1 - b0):
-                prev = hist[:, (b0 + t) * d : (b0 + t) * d + pd]
+                tt = b0 + t
+                prev = hist[:, tt * d : tt * d + pd]
                 if rt.embed:
-                    np.matmul(prev, rt.emb_prev, out=e)
+                    mm(prev, rt.emb_prev, e)
                     e += emb[t]
-                    np.tanh(e, out=e)
-                    np.matmul(e, rt.gi_dyn, out=gi_all)
+                    tanh(e, e)
+                    mm(e, rt.gi_dyn, gi_all)
                 else:
-                    np.matmul(prev, rt.gi_dyn, out=gi_all)
-                gi_all += gi_static[t]
-                np.matmul(self.hs, rt.w_hh, out=gh)  # the GRU's recurrent products, all steps at once
-                gh += rt.b_hh
-                (x, z1, z2), nxt = xs
-                x[...] = z[:, b0 + t]
-                for w_z, gi_i, gh_rz, gh_n, h, w_out, b_out, mix, bias in plan:
-                    np.matmul(z1, w_z, out=gi)
-                    gi += gi_i
-                    rz += gh_rz  # halved: rz is (r, z) * 2 - 1 after the tanh
-                    np.tanh(rz, out=rz)
-                    rz += 1
-                    rz *= half
-                    np.multiply(r_gate, gh_n, out=nn)
+                    mm(prev, rt.gi_dyn, gi_all)
+                mm(self.hs, rt.w_hh, gh)  # the GRUs' recurrent products (halved), all steps at once
+                # every step's GRU input from the condition, its bias and recurrent product, into w_z's last row
+                np.add(gi_all_k, gi_static[t], rows)
+                rows += gh
+                ins[0], outs[-1] = (za_x[:, tt], za_z2[:, tt], za_z1[:, tt]), poses[:, tt]
+                for (w_z, gh_n, h, h1, w_out, mix), (x, z2, z1), out in zip(plan, ins, outs, strict=True):
+                    mm(z1, w_z, gi)  # [z1, 1] @ w_z: the gates' pre-activations, r and z halved
+                    tanh(rz, rz)  # r = (1 + tanh_r) / 2, z likewise
+                    mul(r_gate, gh_n, nn)  # r * gh_n = gh_n / 2 + tanh_r * gh_n / 2, gh_n / 2 being in gi_n
                     nn += gi_n
-                    np.tanh(nn, out=nn)
+                    tanh(nn, nn)
+                    z_gate += 1
+                    z_gate *= half
                     h -= nn  # h' = n + z (h - n), in the state's buffer
                     h *= z_gate
                     h += nn
-                    np.matmul(h, w_out, out=o)
-                    o += b_out
-                    np.tanh(o_scale, out=o_scale)  # halved: the coupling's scale is sigmoid + 1e-6
-                    o_scale += 1
-                    o_scale *= half
-                    o_scale += tiny
-                    np.divide(z2, o_scale, out=z2)  # x becomes the coupling's output (z1, (z2 / scale) - shift)
+                    mm(h1, w_out, o)  # [h', 1] @ w_out: shift / 2, (scale pre-activation + 2) / 2
+                    tanh(o_scale, o_scale)  # 2 scale = 2 (sigmoid + 1e-6) = tanh + 1 + 2e-6
+                    o_scale += one
+                    div(z2, o_scale, z2)  # z2 / (2 scale) - shift / 2: the coupling's output (z2 / scale - shift) / 2
                     z2 -= o_shift
-                    np.matmul(x, mix, out=nxt[0])
-                    (x, z1, z2), nxt = nxt, (x, z1, z2)
-                    x -= bias
-                hist[:, pd + (b0 + t) * d : pd + (b0 + t + 1) * d] = x
+                    mm(x, mix, out)  # [x, 1] @ mix, z2's rows doubled: the inverse 1x1 and ActNorm
         self.prev = hist[:, t_all * d :].copy()
-        return np.ascontiguousarray(hist[:, pd:].reshape(n, t_all, d))
+        return np.ascontiguousarray(poses)
