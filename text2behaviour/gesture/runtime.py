@@ -161,8 +161,12 @@ class RuntimeSampler:
         hist = np.empty((n, pd + t_all * d), np.float32)  # previous poses, then every frame's pose
         hist[:, :pd] = self.prev
         poses = hist[:, pd:].reshape(n, t_all, d)
-        za = np.ones((n, t_all, d + 1), np.float32)  # the latents as x: (z2, z1, 1)
-        za[..., :d] = np.asarray(z, np.float32)[..., rt.perm]
+        za = np.ones((t_all, n, d + 1), np.float32)  # the latents as x: (z2, z1, 1)
+        za[..., :d] = np.asarray(z, np.float32).transpose(1, 0, 2)[..., rt.perm]
+        # one sample: its products are 2-D and by np.dot (less dispatch than matmul; it needs contiguous
+        # outputs); several: [z1, 1] @ w_z is a batch over the samples, each with its own last row
+        dot = np.dot if n == 1 else np.matmul
+        batch = (lambda a: a[0]) if n == 1 else (lambda a: a)  # noqa: E731
         gh = np.empty((k, n, g3), np.float32)
         gi_all = np.empty((n, k * g3), np.float32)
         rows = self.w_z[:, :, d1]  # (K, n, 3H): w_z's last rows
@@ -174,14 +178,14 @@ class RuntimeSampler:
         o = np.empty((n, 2 * d2), np.float32)
         o_shift, o_scale = o[:, :d2], o[:, d2:]
         bufs = [np.ones((n, d + 1), np.float32) for _ in range(2)]  # x between steps, its last column 1
-        views = [(x, x[:, :d2], x[:, None, d2:]) for x in bufs]  # x, z2, [z1, 1]
+        views = [(x, x[:, :d2], batch(x[:, None, d2:])) for x in bufs]  # x, z2, [z1, 1]
         ins = [None] + [views[j % 2] for j in range(k - 1)]  # step j's input; the first's is z's frame
         outs = [bufs[j % 2][:, :d] for j in range(k - 1)] + [None]  # where its mix writes; the last's: the pose
-        plan = [(self.w_z[i], gh[i, :, 2 * hid :], self.hs[i, :, :hid], self.hs[i], rt.w_out[i], rt.mix[i])
+        plan = [(batch(self.w_z[i]), gh[i, :, 2 * hid :], self.hs[i, :, :hid], self.hs[i], rt.w_out[i], rt.mix[i])
                 for i in range(k - 1, -1, -1)]
-        za_x, za_z2, za_z1 = za, za[..., :d2], za[:, :, None, d2:]
-        mm, tanh, mul, div = np.matmul, np.tanh, np.multiply, np.divide
-        one, half = np.float32(1 + 2e-6), np.float32(0.5)
+        za_z2, za_z1, gi_b = za[..., :d2], za[:, :, None, d2:][:, 0] if n == 1 else za[:, :, None, d2:], batch(gi)
+        mm, tanh, mul, div, add, sub = np.matmul, np.tanh, np.multiply, np.divide, np.add, np.subtract
+        one, half, one_tiny = (np.array(v, np.float32) for v in (1, 0.5, 1 + 2e-6))  # 0-d: numpy's fast path
         for b0 in range(0, t_all, BLOCK):
             b1 = min(b0 + BLOCK, t_all)
             emb, gi_static = self._static(windows[b0:b1], None if style is None else style[b0:b1])
@@ -189,33 +193,33 @@ class RuntimeSampler:
                 tt = b0 + t
                 prev = hist[:, tt * d : tt * d + pd]
                 if rt.embed:
-                    mm(prev, rt.emb_prev, e)
-                    e += emb[t]
+                    dot(prev, rt.emb_prev, e)
+                    add(e, emb[t], e)
                     tanh(e, e)
-                    mm(e, rt.gi_dyn, gi_all)
+                    dot(e, rt.gi_dyn, gi_all)
                 else:
-                    mm(prev, rt.gi_dyn, gi_all)
+                    dot(prev, rt.gi_dyn, gi_all)
                 mm(self.hs, rt.w_hh, gh)  # the GRUs' recurrent products (halved), all steps at once
                 # every step's GRU input from the condition, its bias and recurrent product, into w_z's last row
-                np.add(gi_all_k, gi_static[t], rows)
-                rows += gh
-                ins[0], outs[-1] = (za_x[:, tt], za_z2[:, tt], za_z1[:, tt]), poses[:, tt]
+                add(gi_all_k, gi_static[t], rows)
+                add(rows, gh, rows)
+                ins[0], outs[-1] = (za[tt], za_z2[tt], za_z1[tt]), poses[:, tt]
                 for (w_z, gh_n, h, h1, w_out, mix), (x, z2, z1), out in zip(plan, ins, outs, strict=True):
-                    mm(z1, w_z, gi)  # [z1, 1] @ w_z: the gates' pre-activations, r and z halved
+                    dot(z1, w_z, gi_b)  # [z1, 1] @ w_z: the gates' pre-activations, r and z halved
                     tanh(rz, rz)  # r = (1 + tanh_r) / 2, z likewise
                     mul(r_gate, gh_n, nn)  # r * gh_n = gh_n / 2 + tanh_r * gh_n / 2, gh_n / 2 being in gi_n
-                    nn += gi_n
+                    add(nn, gi_n, nn)
                     tanh(nn, nn)
-                    z_gate += 1
-                    z_gate *= half
-                    h -= nn  # h' = n + z (h - n), in the state's buffer
-                    h *= z_gate
-                    h += nn
-                    mm(h1, w_out, o)  # [h', 1] @ w_out: shift / 2, (scale pre-activation + 2) / 2
+                    add(z_gate, one, z_gate)
+                    mul(z_gate, half, z_gate)
+                    sub(h, nn, h)  # h' = n + z (h - n), in the state's buffer
+                    mul(h, z_gate, h)
+                    add(h, nn, h)
+                    dot(h1, w_out, o)  # [h', 1] @ w_out: shift / 2, (scale pre-activation + 2) / 2
                     tanh(o_scale, o_scale)  # 2 scale = 2 (sigmoid + 1e-6) = tanh + 1 + 2e-6
-                    o_scale += one
+                    add(o_scale, one_tiny, o_scale)
                     div(z2, o_scale, z2)  # z2 / (2 scale) - shift / 2: the coupling's output (z2 / scale - shift) / 2
-                    z2 -= o_shift
-                    mm(x, mix, out)  # [x, 1] @ mix, z2's rows doubled: the inverse 1x1 and ActNorm
+                    sub(z2, o_shift, z2)
+                    dot(x, mix, out)  # [x, 1] @ mix, z2's rows doubled: the inverse 1x1 and ActNorm
         self.prev = hist[:, t_all * d :].copy()
         return np.ascontiguousarray(poses)
