@@ -134,7 +134,7 @@ class RuntimeSampler:
         self.w_z = np.repeat(rt.w_z[:, None], self.n, axis=1)  # (K, n, d1 + 1, 3H)
 
     def _static(self, windows: np.ndarray, style: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray]:
-        """Per frame of a block: the embedding's control + style pre-activation (T, E) (None
+        """Per frame of a block: the embedding's control + style pre-activation (T, 1, E) (None
         without an embedding) and every coupling's pose-independent GRU input (T, K, 1, 3H)."""
         rt, t = self.rt, windows.shape[0]
         shape = (t, rt.cfg.n_steps, 1, 3 * rt.cfg.hidden)
@@ -146,7 +146,7 @@ class RuntimeSampler:
             return None, (gi + flat @ rt.gi_static).reshape(shape)
         if rt.gi_static is not None:
             gi = gi + style.reshape(t, -1).astype(np.float32) @ rt.gi_static
-        return flat @ rt.emb_static + rt.emb_b, gi.reshape(shape)
+        return (flat @ rt.emb_static + rt.emb_b)[:, None], gi.reshape(shape)
 
     def run(self, z: np.ndarray, windows: np.ndarray, style: np.ndarray | None = None) -> np.ndarray:
         """z (n, T, D) latents, windows (T, W, C) control windows, style (T, S) (when the model
@@ -157,33 +157,36 @@ class RuntimeSampler:
         t_all, n, k, hid = windows.shape[0], self.n, c.n_steps, c.hidden
         g3, d1, d, pd = 3 * hid, rt.d1, c.pose_dim, rt.pd
         d2 = d - d1
-        # every buffer of the frame loop allocated once, with the views each step uses
-        hist = np.empty((n, pd + t_all * d), np.float32)  # previous poses, then every frame's pose
-        hist[:, :pd] = self.prev
-        poses = hist[:, pd:].reshape(n, t_all, d)
-        za = np.ones((t_all, n, d + 1), np.float32)  # the latents as x: (z2, z1, 1)
-        za[..., :d] = np.asarray(z, np.float32).transpose(1, 0, 2)[..., rt.perm]
-        # one sample: its products are 2-D and by np.dot (less dispatch than matmul; it needs contiguous
-        # outputs); several: [z1, 1] @ w_z is a batch over the samples, each with its own last row
+        # every buffer of the frame loop allocated once, with the views each step uses. A sample's rows
+        # are (1, width) matrices: its products are vector-matrix (BLAS gemv; a few rows' gemm is slower),
+        # batched over the samples by matmul, or for one sample 2-D by np.dot (less dispatch than matmul)
         dot = np.dot if n == 1 else np.matmul
-        batch = (lambda a: a[0]) if n == 1 else (lambda a: a)  # noqa: E731
-        gh = np.empty((k, n, g3), np.float32)
-        gi_all = np.empty((n, k * g3), np.float32)
-        rows = self.w_z[:, :, d1]  # (K, n, 3H): w_z's last rows
+        batch = (lambda a: a[0]) if n == 1 else (lambda a: a)  # noqa: E731  (n, 1, m), for one sample (1, m)
+        hist = np.empty((n, 1, pd + t_all * d), np.float32)  # previous poses, then every frame's pose
+        hist[:, 0, :pd] = self.prev
+        poses, hist_b = hist[:, :, pd:].reshape(n, 1, t_all, d), batch(hist)
+        poses_b = batch(poses)  # frame t's pose: poses_b[..., t, :]
+        za = np.ones((t_all, n, 1, d + 1), np.float32)  # the latents as x: (z2, z1, 1)
+        za[:, :, 0, :d] = np.asarray(z, np.float32).transpose(1, 0, 2)[..., rt.perm]
+        za_b = za[:, 0] if n == 1 else za  # frame t's x: za_b[t]
+        za_z2 = za_b[..., :d2]
+        gh = np.empty((k, n, 1, g3), np.float32)
+        hs, w_hh = self.hs[:, :, None], rt.w_hh[:, None]  # every step's [h, 1], W_hh: (K, n, 1, H + 1), (K, 1, ...)
+        gi_all = np.empty((n, 1, k * g3), np.float32)
         gi_all_k = gi_all.reshape(n, k, g3).transpose(1, 0, 2)
-        e = np.empty((n, c.cond_embed), np.float32)
-        gi = np.empty((n, 1, g3), np.float32)
+        rows = self.w_z[:, :, d1]  # (K, n, 3H): w_z's last rows
+        e, gi = np.empty((n, 1, c.cond_embed), np.float32), np.empty((n, 1, g3), np.float32)
+        e_b, gi_b = batch(e), batch(gi)
         rz, r_gate, z_gate, gi_n = gi[:, 0, : 2 * hid], gi[:, 0, :hid], gi[:, 0, hid : 2 * hid], gi[:, 0, 2 * hid :]
         nn = np.empty((n, hid), np.float32)
-        o = np.empty((n, 2 * d2), np.float32)
-        o_shift, o_scale = o[:, :d2], o[:, d2:]
-        bufs = [np.ones((n, d + 1), np.float32) for _ in range(2)]  # x between steps, its last column 1
-        views = [(x, x[:, :d2], batch(x[:, None, d2:])) for x in bufs]  # x, z2, [z1, 1]
-        ins = [None] + [views[j % 2] for j in range(k - 1)]  # step j's input; the first's is z's frame
-        outs = [bufs[j % 2][:, :d] for j in range(k - 1)] + [None]  # where its mix writes; the last's: the pose
-        plan = [(batch(self.w_z[i]), gh[i, :, 2 * hid :], self.hs[i, :, :hid], self.hs[i], rt.w_out[i], rt.mix[i])
-                for i in range(k - 1, -1, -1)]
-        za_z2, za_z1, gi_b = za[..., :d2], za[:, :, None, d2:][:, 0] if n == 1 else za[:, :, None, d2:], batch(gi)
+        o = np.empty((n, 1, 2 * d2), np.float32)
+        o_b = batch(o)
+        o_shift, o_scale = o_b[..., :d2], o_b[..., d2:]
+        bufs = [batch(np.ones((n, 1, d + 1), np.float32)) for _ in range(2)]  # x between steps, its last column 1
+        ins = [None] + [(bufs[j % 2], bufs[j % 2][..., :d2]) for j in range(k - 1)]  # step j's x, z2; the first's: z
+        outs = [bufs[j % 2][..., :d] for j in range(k - 1)] + [None]  # where its mix writes; the last's: the pose
+        plan = [(batch(self.w_z[i]), gh[i, :, 0, 2 * hid :], self.hs[i, :, :hid], batch(self.hs[i, :, None]),
+                 rt.w_out[i], rt.mix[i]) for i in range(k - 1, -1, -1)]
         mm, tanh, mul, div, add, sub = np.matmul, np.tanh, np.multiply, np.divide, np.add, np.subtract
         one, half, one_tiny = (np.array(v, np.float32) for v in (1, 0.5, 1 + 2e-6))  # 0-d: numpy's fast path
         for b0 in range(0, t_all, BLOCK):
@@ -191,21 +194,21 @@ class RuntimeSampler:
             emb, gi_static = self._static(windows[b0:b1], None if style is None else style[b0:b1])
             for t in range(b1 - b0):
                 tt = b0 + t
-                prev = hist[:, tt * d : tt * d + pd]
+                prev = hist_b[..., tt * d : tt * d + pd]
                 if rt.embed:
-                    dot(prev, rt.emb_prev, e)
+                    dot(prev, rt.emb_prev, e_b)
                     add(e, emb[t], e)
                     tanh(e, e)
-                    dot(e, rt.gi_dyn, gi_all)
+                    dot(e_b, rt.gi_dyn, batch(gi_all))
                 else:
-                    dot(prev, rt.gi_dyn, gi_all)
-                mm(self.hs, rt.w_hh, gh)  # the GRUs' recurrent products (halved), all steps at once
+                    dot(prev, rt.gi_dyn, batch(gi_all))
+                mm(hs, w_hh, gh)  # the GRUs' recurrent products (halved), all steps at once
                 # every step's GRU input from the condition, its bias and recurrent product, into w_z's last row
                 add(gi_all_k, gi_static[t], rows)
-                add(rows, gh, rows)
-                ins[0], outs[-1] = (za[tt], za_z2[tt], za_z1[tt]), poses[:, tt]
-                for (w_z, gh_n, h, h1, w_out, mix), (x, z2, z1), out in zip(plan, ins, outs, strict=True):
-                    dot(z1, w_z, gi_b)  # [z1, 1] @ w_z: the gates' pre-activations, r and z halved
+                add(rows, gh[:, :, 0], rows)
+                ins[0], outs[-1] = (za_b[tt], za_z2[tt]), poses_b[..., tt, :]
+                for (w_z, gh_n, h, h1, w_out, mix), (x, z2), out in zip(plan, ins, outs, strict=True):
+                    dot(x[..., d2:], w_z, gi_b)  # [z1, 1] @ w_z: the gates' pre-activations, r and z halved
                     tanh(rz, rz)  # r = (1 + tanh_r) / 2, z likewise
                     mul(r_gate, gh_n, nn)  # r * gh_n = gh_n / 2 + tanh_r * gh_n / 2, gh_n / 2 being in gi_n
                     add(nn, gi_n, nn)
@@ -215,11 +218,11 @@ class RuntimeSampler:
                     sub(h, nn, h)  # h' = n + z (h - n), in the state's buffer
                     mul(h, z_gate, h)
                     add(h, nn, h)
-                    dot(h1, w_out, o)  # [h', 1] @ w_out: shift / 2, (scale pre-activation + 2) / 2
+                    dot(h1, w_out, o_b)  # [h', 1] @ w_out: shift / 2, (scale pre-activation + 2) / 2
                     tanh(o_scale, o_scale)  # 2 scale = 2 (sigmoid + 1e-6) = tanh + 1 + 2e-6
                     add(o_scale, one_tiny, o_scale)
                     div(z2, o_scale, z2)  # z2 / (2 scale) - shift / 2: the coupling's output (z2 / scale - shift) / 2
                     sub(z2, o_shift, z2)
                     dot(x, mix, out)  # [x, 1] @ mix, z2's rows doubled: the inverse 1x1 and ActNorm
-        self.prev = hist[:, t_all * d :].copy()
-        return np.ascontiguousarray(poses)
+        self.prev = hist[:, 0, t_all * d :].copy()
+        return np.ascontiguousarray(poses[:, 0])
