@@ -1,6 +1,7 @@
 """Where the numpy engines' time goes, per operation, on the shipped models (docs/performance.md).
 
-    .venv/bin/python benchmarks/numpy_engines.py [--reps 9] [--frames 264,2184]
+    .venv/bin/python benchmarks/numpy_engines.py [--reps 9] [--frames 264,2184] [--moglow-only]
+        [--moglow-against /path/to/other/text2behaviour/gesture/runtime.py]
 
 Griffin-Lim (core/spectral_numpy.py) on the shipped TTS's mel of the 576-character paragraph,
 cut to each --frames length (264: the test sentence's block; 2184: a 2048-frame block with its
@@ -9,7 +10,8 @@ context): the tiled loop (griffin_lim_block, a few tile sizes) against the whole
 min and median CPU time; then the tiled loop's steps timed one by one (ns per frame and
 iteration). MoGlow sampling (gesture/runtime.py) on the shipped gesture model: CPU us per
 frame of RuntimeSampler.run, and the same frame's matrix products alone (the weights it
-reads), both in one process. One thread; CPU seconds of this process (time.process_time).
+reads), both in one process; --moglow-against PATH runs another gesture/runtime.py (e.g. main's)
+interleaved with it. One thread; CPU seconds of this process (time.process_time).
 """
 
 from __future__ import annotations
@@ -111,57 +113,78 @@ def _gl_steps(sn, mag, cur, spec, momentum: float, reps: int) -> str:
     return ", ".join(f"{k} {v:.0f}" for k, v in per.items()) + f"; total {sum(per.values()):.0f}"
 
 
-def _gesture(reps: int, frames: int = 400) -> None:
+def _gesture(reps: int, against: str | None, frames: int = 400) -> None:
+    import importlib.util
+
     import numpy as np
 
+    from text2behaviour.core.artifacts import load_artifact
     from text2behaviour.core.model_lookup import SHIPPED_MODELS
     from text2behaviour.gesture.inference import GestureModel, latents
 
-    rt = GestureModel.from_artifact(SHIPPED_MODELS / "gesture-demo.safetensors").model
+    path = SHIPPED_MODELS / "gesture-demo.safetensors"
+    rt = GestureModel.from_artifact(path).model
     c = rt.cfg
     rng = np.random.default_rng(1)
     z = latents(c, frames, 1, 1.0, 3)
     ctrl = rng.standard_normal((frames, c.control_window, c.control_dim)).astype(np.float32)
     style = rng.random((frames, c.style_dim)).astype(np.float32) if c.style_dim else None
     row = lambda n: rng.standard_normal((1, n)).astype(np.float32)  # noqa: E731
-    e, prev, h, z1, zb = row(c.cond_embed), row(rt.pd), row(c.hidden), row(rt.d1), row(c.pose_dim)
-    hs = rng.standard_normal((c.n_steps, 1, c.hidden)).astype(np.float32)
+    e, prev, h1, z1, x1 = row(c.cond_embed), row(rt.pd), row(c.hidden + 1), row(rt.d1 + 1), row(c.pose_dim + 1)
+    hs = rng.standard_normal((c.n_steps, 1, 1, c.hidden + 1)).astype(np.float32)
+    w_z = rt.sampler(1).w_z[:, 0]
 
-    def products():
-        prev @ rt.emb_prev
-        e @ rt.gi_dyn
-        np.matmul(hs, rt.w_hh)
-        for w_z, _, _, w_out, _, mix, _ in rt.steps:
-            z1 @ w_z
-            h @ w_out
-            zb @ mix
+    def products():  # one frame's, as RuntimeSampler.run makes them for one sample
+        np.dot(prev, rt.emb_prev)
+        np.dot(e, rt.gi_dyn)
+        np.matmul(hs, rt.w_hh[:, None])
+        for i in range(c.n_steps):
+            np.dot(z1, w_z[i])
+            np.dot(h1, rt.w_out[i])
+            np.dot(x1, rt.mix[i])
 
+    engines = {"this": rt}
+    if against:  # another gesture/runtime.py (e.g. main's), interleaved with this one in the same process
+        spec = importlib.util.spec_from_file_location("other_runtime", against)
+        other = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(other)
+        engines["other"] = other.MoGlowRuntime.from_artifact(load_artifact(path, "gesture", numpy=True), c)
     n_prod = 50
-    run, prod = [], []
-    for _ in range(reps):
-        t0 = time.process_time()
-        rt.sampler(1).run(z, ctrl, style)
-        run.append((time.process_time() - t0) / frames)
+    run, prod = {k: [] for k in engines}, []
+    for r in range(reps):
+        for k, eng in (engines.items() if r % 2 else list(engines.items())[::-1]):
+            t0 = time.process_time()
+            eng.sampler(1).run(z, ctrl, style)
+            run[k].append((time.process_time() - t0) / frames)
         t0 = time.process_time()
         for _ in range(n_prod):
             products()
         prod.append((time.process_time() - t0) / n_prod)
-    mb = (rt.emb_prev.nbytes + rt.gi_dyn.nbytes + rt.w_hh.nbytes
-          + sum(s[0].nbytes + s[3].nbytes + s[5].nbytes for s in rt.steps)) / 1e6
+    mb = (rt.emb_prev.nbytes + rt.gi_dyn.nbytes + rt.w_hh.nbytes + w_z.nbytes + rt.w_out.nbytes + rt.mix.nbytes) / 1e6
+    mine = run["this"]
     print(f"MoGlow numpy sampling, {frames} frames, 1 sample: CPU us per frame min / median "
-          f"{min(run) * 1e6:.0f} / {np.median(run) * 1e6:.0f}; its matrix products alone ({mb:.1f} MB of weights) "
+          f"{min(mine) * 1e6:.0f} / {np.median(mine) * 1e6:.0f}; its matrix products alone ({mb:.1f} MB of weights) "
           f"{min(prod) * 1e6:.0f} / {np.median(prod) * 1e6:.0f}")
+    if against:
+        theirs = run["other"]
+        rounds = np.median([a / b for a, b in zip(mine, theirs, strict=True)])
+        print(f"  {against} interleaved: {min(theirs) * 1e6:.0f} / {np.median(theirs) * 1e6:.0f}; this / that: "
+              f"min {min(mine) / min(theirs):.3f}, median {np.median(mine) / np.median(theirs):.3f}, "
+              f"median of the {reps} rounds' ratios {rounds:.3f}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--reps", type=int, default=9)
     ap.add_argument("--frames", default="264,2184", help="Griffin-Lim block lengths (mel frames)")
+    ap.add_argument("--moglow-against", metavar="RUNTIME_PY", help="another gesture/runtime.py to interleave with")
+    ap.add_argument("--moglow-only", action="store_true", help="skip Griffin-Lim")
     a = ap.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     print(machine())
-    _griffin_lim([int(x) for x in a.frames.split(",")], a.reps)
-    _gesture(a.reps)
+    if not a.moglow_only:
+        _griffin_lim([int(x) for x in a.frames.split(",")], a.reps)
+    _gesture(a.reps, a.moglow_against)
 
 
 if __name__ == "__main__":

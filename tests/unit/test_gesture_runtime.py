@@ -14,8 +14,9 @@ from .test_gesture_sampler import _model
 from .test_gesture_stream import _speechlike, _stream
 
 SHIPPED = SHIPPED_MODELS / "gesture-demo.safetensors"
+TOL = 2e-6  # of the largest value, tiny models (the shipped one, 15 frames: 2e-5; measured 4.5e-6 to 7.1e-6)
 CASES = [dict(), dict(style_skip=True), dict(cond_embed=0), dict(prev_poses=0), dict(style_dim=0),
-         dict(pose_dim=8, style_skip=True, n_steps=4)]
+         dict(pose_dim=8, style_skip=True, n_steps=4), dict(style_dim=4, style_skip=True), dict(n_steps=1)]
 
 
 def _inputs(c, n, t, seed=5):
@@ -33,10 +34,11 @@ def _reference(m, z, ctrl, style):
 
 
 @pytest.mark.parametrize("kw", CASES, ids=lambda kw: ",".join(f"{k}={v}" for k, v in kw.items()) or "default")
-@pytest.mark.parametrize("n", [1, 2])
+@pytest.mark.parametrize("n", [1, 2, 3])
 def test_runtime_matches_moglow_generate(kw, n):
     """Random weights away from the identity start (output layers, ActNorm); the state carried
-    across two run calls; 12 frames, where float32 rounding has not yet been amplified."""
+    across two run calls; 12 frames, where float32 rounding has not yet been amplified (measured:
+    at most 4.1e-7 of the largest value, here and on main's former loop)."""
     m = _model(torch.float32, **kw)
     c = m.cfg
     z, ctrl, style = _inputs(c, n, 12)
@@ -45,7 +47,7 @@ def test_runtime_matches_moglow_generate(kw, n):
     got = np.concatenate([s.run(z[:, :5], ctrl[:5], None if style is None else style[:5]),
                           s.run(z[:, 5:], ctrl[5:], None if style is None else style[5:])], axis=1)
     assert got.shape == want.shape
-    assert np.abs(got - want).max() <= 2e-5 * np.abs(want).max(), np.abs(got - want).max(axis=(0, 2))
+    assert np.abs(got - want).max() <= TOL * np.abs(want).max(), np.abs(got - want).max(axis=(0, 2))
     assert np.abs(want[:, -1] - want[:, 0]).max() > 1e-2  # frames differ: a wrong carry would show
 
 
@@ -56,7 +58,7 @@ def test_the_tolerance_catches_a_wrong_scale_bias():
     want = _reference(m, z, ctrl, style)
     rt = MoGlowRuntime.from_state_dict(m.state_dict(), c)
     rt.w_out[1, c.hidden, c.pose_dim - rt.d1 :] += np.float32(1e-3)  # step 1's scale bias (the 1's row)
-    assert np.abs(rt.sampler(1).run(z, ctrl, style) - want).max() > 2e-5 * np.abs(want).max()
+    assert np.abs(rt.sampler(1).run(z, ctrl, style) - want).max() > TOL * np.abs(want).max()
 
 
 def test_unsupported_couplings_stay_on_torch():

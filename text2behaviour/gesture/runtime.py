@@ -6,17 +6,26 @@
 
 The computation of `MoGlow.step` frame by frame (gesture/model.py, gesture/flows.py: condition,
 then for each flow step in reverse the GRU coupling, the inverse 1x1 and ActNorm), for
-single-layer GRU couplings (the shipped configuration; others run on torch). Prepared at load:
-the inverse 1x1 times exp(-logs) as one matrix, the coupling's output rows ordered shifts then
-scales with the +2 in the bias, every step's GRU input weights for the condition side by side.
-What does not depend on the sampled poses is computed for a block of frames in one product
-before the frame loop: the control and style part of the condition embedding and the style
-skip's share of every coupling's GRU input. Per frame, the eight GRUs' recurrent products are one
-stacked product (they depend on the previous frame's states only), and the loop runs on buffers
-allocated once per call, every step an in-place ufunc or matmul with out= (~22 numpy calls per
-flow step); the r, z gates' and the coupling scales' weights are halved at load (exact in
-float32), so each sigmoid starts at its tanh. tests/unit/test_gesture_runtime.py holds it to
-MoGlow.step within float32 rounding (shipped and tiny random models).
+single-layer GRU couplings (the shipped configuration; others run on torch). What does not
+depend on the sampled poses is computed for a block of frames in one product before the frame
+loop: the control and style part of the condition embedding and the style skip's share of every
+coupling's GRU input. Besides its products (9 MB of weights a frame, memory-bound) the frame
+loop's time is numpy's dispatch (~0.5 us a ufunc, ~1 us a small product), so the maths is
+arranged for few calls (16 per flow step, 7 per frame), on buffers and views made once per `run`:
+- x and h are followed by a constant 1, so every product's last row is its bias (b_hh in W_hh,
+  the coupling's output bias in its weights, ActNorm's -bias in the inverse 1x1 times exp(-logs)).
+- Per frame, every step's GRU input from the condition, b_ih and its recurrent product (one
+  stacked product: they depend on the previous frame's states only) is summed once, for all
+  steps, into the last row of that step's [z1, 1] weights, so a step's gates are one product.
+- sigmoid(a) = (1 + tanh(a / 2)) / 2, with the halving in the weights (exact in float32): r's
+  as r gh_n = gh_n / 2 + tanh_r gh_n / 2 (all of W_hh halved; gh_n / 2 is in the summed row), the
+  coupling's as z2 / scale = 2 z2 / (tanh + 1 + 2e-6) with the factor 2 in the next inverse 1x1's
+  rows (and the shift halved to match).
+- x is laid out (z2, z1, 1) so that [z1, 1] is one view.
+Several samples run as a batch of vector-matrix products (BLAS gemv: OpenBLAS's gemm for 2 rows
+of the 4.7 MB condition product takes 2.4x one row's gemv), one sample as 2-D np.dot.
+tests/unit/test_gesture_runtime.py holds it to MoGlow.step within float32 rounding (shipped and
+tiny random models).
 """
 
 from __future__ import annotations
@@ -55,9 +64,9 @@ class MoGlowRuntime:
         self.embed = c.cond_embed > 0
         skip = bool(c.style_skip and s and self.embed)
         cond_dim = (c.cond_embed + (s if skip else 0)) if self.embed else raw
-        # sigmoid(a) = (1 + tanh(a / 2)) / 2: the r, z gates' pre-activations are halved (exact in float32)
-        half = np.r_[np.full(2 * hid, 0.5), np.ones(hid)].astype(np.float32)
         f32 = np.float32
+        # sigmoid(a) = (1 + tanh(a / 2)) / 2: the r, z gates' pre-activations are halved (exact in float32)
+        half = np.r_[np.full(2 * hid, 0.5), np.ones(hid)].astype(f32)
         # x in the frame loop is (z2, z1, 1) (`perm`, then a constant 1): [z1, 1] is the GRU's input
         # from the pose and every product's last row, multiplied by the 1, is its bias
         self.perm = np.r_[d1:d, 0:d1]
@@ -164,26 +173,27 @@ class RuntimeSampler:
         batch = (lambda a: a[0]) if n == 1 else (lambda a: a)  # noqa: E731  (n, 1, m), for one sample (1, m)
         hist = np.empty((n, 1, pd + t_all * d), np.float32)  # previous poses, then every frame's pose
         hist[:, 0, :pd] = self.prev
-        poses, hist_b = hist[:, :, pd:].reshape(n, 1, t_all, d), batch(hist)
-        poses_b = batch(poses)  # frame t's pose: poses_b[..., t, :]
+        poses, hist_m = hist[:, :, pd:].reshape(n, 1, t_all, d), batch(hist)
+        poses_m = batch(poses)  # frame t's pose: poses_m[..., t, :]
         za = np.ones((t_all, n, 1, d + 1), np.float32)  # the latents as x: (z2, z1, 1)
         za[:, :, 0, :d] = np.asarray(z, np.float32).transpose(1, 0, 2)[..., rt.perm]
-        za_b = za[:, 0] if n == 1 else za  # frame t's x: za_b[t]
-        za_z2 = za_b[..., :d2]
+        za_m = za[:, 0] if n == 1 else za  # frame t's x: za_m[t]
+        za_z2, za_z1 = za_m[..., :d2], za_m[..., d2:]
         gh = np.empty((k, n, 1, g3), np.float32)
         hs, w_hh = self.hs[:, :, None], rt.w_hh[:, None]  # every step's [h, 1], W_hh: (K, n, 1, H + 1), (K, 1, ...)
         gi_all = np.empty((n, 1, k * g3), np.float32)
-        gi_all_k = gi_all.reshape(n, k, g3).transpose(1, 0, 2)
+        gi_all_m, gi_all_k = batch(gi_all), gi_all.reshape(n, k, g3).transpose(1, 0, 2)
         rows = self.w_z[:, :, d1]  # (K, n, 3H): w_z's last rows
         e, gi = np.empty((n, 1, c.cond_embed), np.float32), np.empty((n, 1, g3), np.float32)
-        e_b, gi_b = batch(e), batch(gi)
+        e_m, gi_m = batch(e), batch(gi)
         rz, r_gate, z_gate, gi_n = gi[:, 0, : 2 * hid], gi[:, 0, :hid], gi[:, 0, hid : 2 * hid], gi[:, 0, 2 * hid :]
         nn = np.empty((n, hid), np.float32)
         o = np.empty((n, 1, 2 * d2), np.float32)
-        o_b = batch(o)
-        o_shift, o_scale = o_b[..., :d2], o_b[..., d2:]
+        o_m = batch(o)
+        o_shift, o_scale = o_m[..., :d2], o_m[..., d2:]
         bufs = [batch(np.ones((n, 1, d + 1), np.float32)) for _ in range(2)]  # x between steps, its last column 1
-        ins = [None] + [(bufs[j % 2], bufs[j % 2][..., :d2]) for j in range(k - 1)]  # step j's x, z2; the first's: z
+        views = [(x, x[..., :d2], x[..., d2:]) for x in bufs]  # x, z2, [z1, 1]
+        ins = [None] + [views[j % 2] for j in range(k - 1)]  # step j's input; the first's: frame t of za
         outs = [bufs[j % 2][..., :d] for j in range(k - 1)] + [None]  # where its mix writes; the last's: the pose
         plan = [(batch(self.w_z[i]), gh[i, :, 0, 2 * hid :], self.hs[i, :, :hid], batch(self.hs[i, :, None]),
                  rt.w_out[i], rt.mix[i]) for i in range(k - 1, -1, -1)]
@@ -194,21 +204,21 @@ class RuntimeSampler:
             emb, gi_static = self._static(windows[b0:b1], None if style is None else style[b0:b1])
             for t in range(b1 - b0):
                 tt = b0 + t
-                prev = hist_b[..., tt * d : tt * d + pd]
+                prev = hist_m[..., tt * d : tt * d + pd]
                 if rt.embed:
-                    dot(prev, rt.emb_prev, e_b)
+                    dot(prev, rt.emb_prev, e_m)
                     add(e, emb[t], e)
                     tanh(e, e)
-                    dot(e_b, rt.gi_dyn, batch(gi_all))
+                    dot(e_m, rt.gi_dyn, gi_all_m)
                 else:
-                    dot(prev, rt.gi_dyn, batch(gi_all))
+                    dot(prev, rt.gi_dyn, gi_all_m)
                 mm(hs, w_hh, gh)  # the GRUs' recurrent products (halved), all steps at once
                 # every step's GRU input from the condition, its bias and recurrent product, into w_z's last row
                 add(gi_all_k, gi_static[t], rows)
                 add(rows, gh[:, :, 0], rows)
-                ins[0], outs[-1] = (za_b[tt], za_z2[tt]), poses_b[..., tt, :]
-                for (w_z, gh_n, h, h1, w_out, mix), (x, z2), out in zip(plan, ins, outs, strict=True):
-                    dot(x[..., d2:], w_z, gi_b)  # [z1, 1] @ w_z: the gates' pre-activations, r and z halved
+                ins[0], outs[-1] = (za_m[tt], za_z2[tt], za_z1[tt]), poses_m[..., tt, :]
+                for (w_z, gh_n, h, h1, w_out, mix), (x, z2, z1), out in zip(plan, ins, outs, strict=True):
+                    dot(z1, w_z, gi_m)  # [z1, 1] @ w_z: the gates' pre-activations, r and z halved
                     tanh(rz, rz)  # r = (1 + tanh_r) / 2, z likewise
                     mul(r_gate, gh_n, nn)  # r * gh_n = gh_n / 2 + tanh_r * gh_n / 2, gh_n / 2 being in gi_n
                     add(nn, gi_n, nn)
@@ -218,7 +228,7 @@ class RuntimeSampler:
                     sub(h, nn, h)  # h' = n + z (h - n), in the state's buffer
                     mul(h, z_gate, h)
                     add(h, nn, h)
-                    dot(h1, w_out, o_b)  # [h', 1] @ w_out: shift / 2, (scale pre-activation + 2) / 2
+                    dot(h1, w_out, o_m)  # [h', 1] @ w_out: shift / 2, (scale pre-activation + 2) / 2
                     tanh(o_scale, o_scale)  # 2 scale = 2 (sigmoid + 1e-6) = tanh + 1 + 2e-6
                     add(o_scale, one_tiny, o_scale)
                     div(z2, o_scale, z2)  # z2 / (2 scale) - shift / 2: the coupling's output (z2 / scale - shift) / 2
