@@ -113,7 +113,7 @@ def _gl_steps(sn, mag, cur, spec, momentum: float, reps: int) -> str:
     return ", ".join(f"{k} {v:.0f}" for k, v in per.items()) + f"; total {sum(per.values()):.0f}"
 
 
-def _gesture(reps: int, against: str | None, frames: int = 400) -> None:
+def _gesture(reps: int, against: str | None, samples: int = 1, frames: int = 400) -> None:
     import importlib.util
 
     import numpy as np
@@ -126,7 +126,7 @@ def _gesture(reps: int, against: str | None, frames: int = 400) -> None:
     rt = GestureModel.from_artifact(path).model
     c = rt.cfg
     rng = np.random.default_rng(1)
-    z = latents(c, frames, 1, 1.0, 3)
+    z = latents(c, frames, samples, 1.0, 3)
     ctrl = rng.standard_normal((frames, c.control_window, c.control_dim)).astype(np.float32)
     style = rng.random((frames, c.style_dim)).astype(np.float32) if c.style_dim else None
     row = lambda n: rng.standard_normal((1, n)).astype(np.float32)  # noqa: E731
@@ -154,7 +154,7 @@ def _gesture(reps: int, against: str | None, frames: int = 400) -> None:
     for r in range(reps):
         for k, eng in (engines.items() if r % 2 else list(engines.items())[::-1]):
             t0 = time.process_time()
-            eng.sampler(1).run(z, ctrl, style)
+            eng.sampler(samples).run(z, ctrl, style)
             run[k].append((time.process_time() - t0) / frames)
         t0 = time.process_time()
         for _ in range(n_prod):
@@ -162,9 +162,9 @@ def _gesture(reps: int, against: str | None, frames: int = 400) -> None:
         prod.append((time.process_time() - t0) / n_prod)
     mb = (rt.emb_prev.nbytes + rt.gi_dyn.nbytes + rt.w_hh.nbytes + w_z.nbytes + rt.w_out.nbytes + rt.mix.nbytes) / 1e6
     mine = run["this"]
-    print(f"MoGlow numpy sampling, {frames} frames, 1 sample: CPU us per frame min / median "
+    print(f"MoGlow numpy sampling, {frames} frames, {samples} sample(s): CPU us per frame min / median "
           f"{min(mine) * 1e6:.0f} / {np.median(mine) * 1e6:.0f}; its matrix products alone ({mb:.1f} MB of weights) "
-          f"{min(prod) * 1e6:.0f} / {np.median(prod) * 1e6:.0f}")
+          f"{min(prod) * 1e6:.0f} / {np.median(prod) * 1e6:.0f} (one sample's)")
     if against:
         theirs = run["other"]
         rounds = np.median([a / b for a, b in zip(mine, theirs, strict=True)])
@@ -179,12 +179,13 @@ def main() -> None:
     ap.add_argument("--frames", default="264,2184", help="Griffin-Lim block lengths (mel frames)")
     ap.add_argument("--moglow-against", metavar="RUNTIME_PY", help="another gesture/runtime.py to interleave with")
     ap.add_argument("--moglow-only", action="store_true", help="skip Griffin-Lim")
+    ap.add_argument("--moglow-samples", type=int, default=1, help="samples drawn together")
     a = ap.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     print(machine())
     if not a.moglow_only:
         _griffin_lim([int(x) for x in a.frames.split(",")], a.reps)
-    _gesture(a.reps, a.moglow_against)
+    _gesture(a.reps, a.moglow_against, a.moglow_samples)
 
 
 if __name__ == "__main__":
