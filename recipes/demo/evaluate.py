@@ -205,6 +205,8 @@ def main() -> None:
             figures = json.load(f)
     figures["models"] = s.describe()
     texts = prompts(a.prompts)
+    if "eval_seconds" in figures and "section_seconds" not in figures:  # written before sections were timed
+        figures["section_seconds"] = {"unsplit (earlier run)": figures["eval_seconds"]}
     seconds = figures.setdefault("section_seconds", {})  # kept for the sections --skip leaves alone
 
     def timed(name: str, fn):
@@ -223,9 +225,11 @@ def main() -> None:
         figures["breath_filler"] = timed(
             "breath", lambda: breath_filler_test(s, [t for t in texts if "[breath]" in t][:30]))
     if "style" not in a.skip:
-        ids = sorted(os.listdir(os.path.join(a.data, "speech", "wavs")))[-a.style_clips:]
-        wavs = [sf.read(os.path.join(a.data, "speech", "wavs", i), dtype="float32") for i in ids]
-        figures["style"] = timed("style", lambda: style_test(s, wavs))
+        def style():
+            ids = sorted(os.listdir(os.path.join(a.data, "speech", "wavs")))[-a.style_clips:]
+            return style_test(s, [sf.read(os.path.join(a.data, "speech", "wavs", i), dtype="float32") for i in ids])
+
+        figures["style"] = timed("style", style)
     figures["eval_seconds"] = round(sum(seconds.values()), 1)  # of the sections measured, this run or before
     write_json_atomic(a.out, figures)
     print(f"wrote {a.out}")

@@ -34,7 +34,7 @@ def _reference(m, z, ctrl, style):
 
 
 @pytest.mark.parametrize("kw", CASES, ids=lambda kw: ",".join(f"{k}={v}" for k, v in kw.items()) or "default")
-@pytest.mark.parametrize("n", [1, 2, 3])
+@pytest.mark.parametrize("n", [1, 2, 3, 5])  # 5: the shared weights' products as one gemm (runtime.WIDE)
 def test_runtime_matches_moglow_generate(kw, n):
     """Random weights away from the identity start (output layers, ActNorm); the state carried
     across two run calls; 12 frames, where float32 rounding has not yet been amplified (measured:
@@ -49,6 +49,21 @@ def test_runtime_matches_moglow_generate(kw, n):
     assert got.shape == want.shape
     assert np.abs(got - want).max() <= TOL * np.abs(want).max(), np.abs(got - want).max(axis=(0, 2))
     assert np.abs(want[:, -1] - want[:, 0]).max() > 1e-2  # frames differ: a wrong carry would show
+
+
+@pytest.mark.parametrize("n", [1, 5])
+def test_runtime_matches_moglow_where_the_coupling_scales_saturate(n):
+    """Scale pre-activations near -40 (sigmoid ~ 4e-18): the scale is its 1e-6 floor, which the
+    runtime must add exactly (float32(1 + 2e-6) - 1 would be 1.3 % off)."""
+    m = _model(torch.float32)
+    with torch.no_grad():
+        for step in m.steps:
+            step.coupling.out.bias[1::2] = -40.0
+    c = m.cfg
+    z, ctrl, style = _inputs(c, n, 6)
+    want = _reference(m, z, ctrl, style)
+    got = MoGlowRuntime.from_state_dict(m.state_dict(), c).sampler(n).run(z, ctrl, style)
+    assert np.abs(got - want).max() <= TOL * np.abs(want).max()
 
 
 def test_the_tolerance_catches_a_wrong_scale_bias():

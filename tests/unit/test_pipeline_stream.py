@@ -53,7 +53,8 @@ def test_griffin_lim_blocks_with_exact_context_equal_the_whole_mel():
     pieces, out = _stream(bv, mel, [50, 83, 90, 200])
     whole = v.generate_at_numpy(mel, 0)  # the block vocoder's engine (numpy)
     # the torch reference: Griffin-Lim on the whole mel from the same per-frame phase
-    mag = S.mel_to_linear(torch.from_numpy(mel)[None], v.melspec, v.config.inversion, v.config.nnls_iters)
+    mag = S.mel_to_linear(torch.from_numpy(mel)[None], v.melspec, v.config.inversion, v.config.nnls_iters,
+                          v.config.floor_db)
     phase = torch.from_numpy(frame_phase(v.config.seed, 0, mel.shape[1], mag.shape[1]))[None]
     torch_whole = S._griffin_lim_block(mag, torch.polar(torch.ones_like(mag), phase), v.melspec, 4,
                                        v.config.momentum)[0].numpy()
@@ -63,6 +64,24 @@ def test_griffin_lim_blocks_with_exact_context_equal_the_whole_mel():
     # before its cut (the crossfade), the first piece as soon as frame 60 + ctx had arrived
     assert len(pieces[0]) == (60 - BlockVocoder.FADE) * HOP
     assert np.abs(out - whole).max() < 1e-5
+
+
+def test_griffin_lim_blocks_over_silence_equal_the_whole_mel():
+    """Digital silence inside and at the ends of the mel (below the floor: magnitude 0, so the
+    numpy engine splits its work there) with blocks cut before, inside and after it: the
+    streamed signal is the whole mel's, and silent where the mel is."""
+    v = GriffinLimVocoder(config=GriffinLimConfig(n_iter=4))
+    mel = _speech_mel()
+    quiet = np.float32(np.log(v.melspec.log_floor))
+    mel[:, :20] = quiet
+    mel[:, 130:170] = quiet
+    mel[:, -18:] = quiet
+    bv = BlockVocoder(v, first_frames=60, block_frames=100, ctx=block_context(v.melspec, 4))
+    _, out = _stream(bv, mel, [50, 140, 165, 260])
+    whole = v.generate_at_numpy(mel, 0)
+    assert np.abs(out - whole).max() < 1e-5
+    assert not whole[: 17 * HOP].any() and not whole[133 * HOP : 167 * HOP].any()
+    assert np.abs(whole[60 * HOP : 120 * HOP]).max() > 0.05
 
 
 def test_default_griffin_lim_streams_without_seams():

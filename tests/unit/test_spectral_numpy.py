@@ -117,6 +117,20 @@ def test_griffin_lim_block_skips_silent_frames_bit_identically(zero_runs, spans)
     assert np.array_equal(N.griffin_lim_block(mag, c0, spec, 4, 0.99, chunk=64), want)
 
 
+def test_griffin_lim_block_skips_silent_frames_bit_identically_at_high_overlap():
+    """n_fft / hop = 16: a part keeps 15 zero frames either side, so a run of 17 zero frames
+    (over SILENT_RUN, under twice the reach) must not split the block."""
+    spec, t = MelSpec(n_fft=1024, hop_length=64, n_mels=40), 120
+    rng = np.random.default_rng(5)
+    mag = np.abs(rng.standard_normal((t, spec.n_fft // 2 + 1))).astype(np.float32)
+    mag[40:57] = 0
+    mag[80:112] = 0
+    c0 = np.exp(1j * rng.uniform(0, 2 * np.pi, mag.shape)).astype(np.complex64)
+    want = N._griffin_lim_block_plain(mag, c0, spec, 3, 0.99)
+    assert np.array_equal(N.griffin_lim_block(mag, c0, spec, 3, 0.99), want)
+    assert N.active_spans(mag, 15, 30) == [(0, 95), (97, 120)]
+
+
 def test_silent_frame_spans_need_their_reach_of_zero_frames():
     """With one zero frame too few either side (reach 2 for n_fft / hop = 4), the parts' signal
     is not the block's: the reach the split keeps is what makes it exact."""
@@ -156,8 +170,9 @@ def test_silence_threshold_is_a_sines_peak_magnitude():
     x = (10 ** (-20 / 20) * np.sin(2 * np.pi * k * np.arange(n) / spec.n_fft)).astype(np.float32)
     peak = np.abs(N.stft(x, spec))[5:-5, k].max()
     assert abs(peak / S.silence_threshold(spec, -20.0) - 1) < 1e-3
-    with pytest.raises(InputError, match="floor_db"):
-        GriffinLimConfig(floor_db=3.0)
+    for bad in (3.0, False, "-90"):
+        with pytest.raises(InputError, match="floor_db"):
+            GriffinLimConfig(floor_db=bad)
 
 
 def test_tiled_griffin_lim_block_of_a_silent_block_is_silent():

@@ -103,9 +103,9 @@ def render(
 
     if output.suffix.lower() != ".mp4":
         raise InputError(f"{output}: output must end in .mp4")
-    from text2behaviour.pipeline.options import SynthesisOptions
+    from text2behaviour.pipeline.options import check_video_size
 
-    SynthesisOptions(video_size=video_size)  # the one check of the value
+    check_video_size(video_size)
     if audio is not None:
         audio_info(audio)  # one-line error for a missing or non-audio file
     bvh = read_bvh(motion)

@@ -89,7 +89,8 @@ class GriffinLimConfig:
             raise InputError(f"griffinlim: block must be >= 1, got {self.block}")
         if self.nnls_iters < 0:
             raise InputError(f"griffinlim: nnls_iters must be >= 0, got {self.nnls_iters}")
-        if self.floor_db is not None and not (isinstance(self.floor_db, (int, float)) and -300 <= self.floor_db <= 0):
+        if self.floor_db is not None and (isinstance(self.floor_db, bool) or not isinstance(self.floor_db, (int, float))
+                                          or not -300 <= self.floor_db <= 0):
             raise InputError(f"griffinlim: floor_db must be a level in -300..0 dBFS or None, got {self.floor_db!r}")
 
 

@@ -152,19 +152,21 @@ def griffin_lim_block(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_iter: in
     Frames of zero magnitude (silence: mel_to_linear's floor_db) project to zero in every
     iteration, so they add nothing to the signal; a frame's samples meet only the frames up to
     r - 1 = n_fft / hop - 1 away, so across r - 1 zero frames nothing passes from one side to
-    the other. The work is therefore split at runs of SILENT_RUN or more zero frames and
-    trimmed at the block's ends, each part computed with r - 1 zero frames either side (which
-    hold its frames' tails and keep its reflect padding and window envelope as in the whole
-    block), and the zero frames between the parts are not computed: bit-identical to computing
-    the whole block (tests/unit/test_spectral_numpy.py)."""
+    the other. The work is therefore split at runs of max(SILENT_RUN, 2 (r - 1)) or more zero
+    frames and trimmed at the block's ends, each part computed with r - 1 zero frames either
+    side, which hold its frames' tails; the zero frames between the parts are not computed.
+    Where a part's window envelope or reflect padding differs from the whole block's (its first
+    and last r - 1 frames' reach), its signal is 0 in both, and no nonzero frame reads it, so the
+    result is bit-identical to computing the whole block (tests/unit/test_spectral_numpy.py)."""
     t, hop, n_fft = mag.shape[0], spec.hop_length, spec.n_fft
     if n_fft % hop or 2 * spec.pad != n_fft - hop:  # the tiled loop's framing, which the argument assumes
         return _griffin_lim_tiled(mag, ph, spec, n_iter, momentum, chunk)
-    spans = active_spans(mag, n_fft // hop - 1)
+    reach = n_fft // hop - 1
+    spans = active_spans(mag, reach, max(SILENT_RUN, 2 * reach))
     if spans == [(0, t)]:
         return _griffin_lim_tiled(mag, ph, spec, n_iter, momentum, chunk)
     out = np.zeros(t * hop, np.float32)
-    for a, b in spans:  # disjoint: at least SILENT_RUN - 2 (r - 1) frames apart
+    for a, b in spans:  # disjoint: the runs between them are at least 2 reach long
         out[a * hop : b * hop] = _griffin_lim_tiled(mag[a:b], ph[a:b], spec, n_iter, momentum, chunk)
     return out
 

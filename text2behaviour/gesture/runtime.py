@@ -22,8 +22,10 @@ arranged for few calls (16 per flow step, 7 per frame), on buffers and views mad
   coupling's as z2 / scale = 2 z2 / (tanh + 1 + 2e-6) with the factor 2 in the next inverse 1x1's
   rows (and the shift halved to match).
 - x is laid out (z2, z1, 1) so that [z1, 1] is one view.
-Several samples run as a batch of vector-matrix products (BLAS gemv: OpenBLAS's gemm for 2 rows
-of the 4.7 MB condition product takes 2.4x one row's gemv), one sample as 2-D np.dot.
+Two or three samples run as a batch of vector-matrix products (BLAS gemv: OpenBLAS's gemm for 2
+rows of the 4.7 MB condition product takes 2.4x one row's gemv), one sample as 2-D np.dot, and
+from WIDE samples on the products with shared weights are one gemm over the samples' rows (a
+gemv per sample would read them again each time).
 tests/unit/test_gesture_runtime.py holds it to MoGlow.step within float32 rounding (shipped and
 tiny random models).
 """
@@ -38,6 +40,7 @@ from text2behaviour.gesture.configs import MoGlowConfig
 
 __all__ = ["MoGlowRuntime", "RuntimeSampler", "supported"]
 
+WIDE = 4  # samples from which the shared weights' products are one gemm (see RuntimeSampler.run)
 BLOCK = 256  # frames whose pose-independent products are computed together (bounded memory)
 
 
@@ -171,54 +174,73 @@ class RuntimeSampler:
         # batched over the samples by matmul, or for one sample 2-D by np.dot (less dispatch than matmul)
         dot = np.dot if n == 1 else np.matmul
         batch = (lambda a: a[0]) if n == 1 else (lambda a: a)  # noqa: E731  (n, 1, m), for one sample (1, m)
+        # from WIDE samples on, a product with weights every sample shares is one gemm over the samples'
+        # rows instead (each gemv would read the weights again: 2.1x the former loop's CPU at 32 samples)
+        wide = n >= WIDE
+        flat = (lambda a: a[:, 0]) if wide else (lambda a: a)  # noqa: E731  (n, 1, m) -> (n, m)
+        pdot = np.matmul if wide else dot
         hist = np.empty((n, 1, pd + t_all * d), np.float32)  # previous poses, then every frame's pose
         hist[:, 0, :pd] = self.prev
         poses, hist_m = hist[:, :, pd:].reshape(n, 1, t_all, d), batch(hist)
-        poses_m = batch(poses)  # frame t's pose: poses_m[..., t, :]
+        poses_m = poses[:, 0] if wide else batch(poses)  # frame t's pose: poses_m[..., t, :]
+        hist_f = flat(hist_m)
         za = np.ones((t_all, n, 1, d + 1), np.float32)  # the latents as x: (z2, z1, 1)
         za[:, :, 0, :d] = np.asarray(z, np.float32).transpose(1, 0, 2)[..., rt.perm]
         za_m = za[:, 0] if n == 1 else za  # frame t's x: za_m[t]
-        za_z2, za_z1 = za_m[..., :d2], za_m[..., d2:]
+        za_z2, za_z1, za_f = za_m[..., :d2], za_m[..., d2:], (za[:, :, 0] if wide else za_m)
         gh = np.empty((k, n, 1, g3), np.float32)
         hs, w_hh = self.hs[:, :, None], rt.w_hh[:, None]  # every step's [h, 1], W_hh: (K, n, 1, H + 1), (K, 1, ...)
+        if wide:  # K gemms of n rows
+            hs, w_hh, gh_out = self.hs, rt.w_hh, gh[:, :, 0]
+        else:
+            gh_out = gh
         gi_all = np.empty((n, 1, k * g3), np.float32)
         gi_all_m, gi_all_k = batch(gi_all), gi_all.reshape(n, k, g3).transpose(1, 0, 2)
         rows = self.w_z[:, :, d1]  # (K, n, 3H): w_z's last rows
         e, gi = np.empty((n, 1, c.cond_embed), np.float32), np.empty((n, 1, g3), np.float32)
         e_m, gi_m = batch(e), batch(gi)
+        e_f, gi_all_f = flat(e_m), flat(gi_all_m)
         rz, r_gate, z_gate, gi_n = gi[:, 0, : 2 * hid], gi[:, 0, :hid], gi[:, 0, hid : 2 * hid], gi[:, 0, 2 * hid :]
         nn = np.empty((n, hid), np.float32)
         o = np.empty((n, 1, 2 * d2), np.float32)
         o_m = batch(o)
         o_shift, o_scale = o_m[..., :d2], o_m[..., d2:]
         bufs = [batch(np.ones((n, 1, d + 1), np.float32)) for _ in range(2)]  # x between steps, its last column 1
-        views = [(x, x[..., :d2], x[..., d2:]) for x in bufs]  # x, z2, [z1, 1]
+        o_f = flat(o_m)
+        views = [(flat(x), x[..., :d2], x[..., d2:]) for x in bufs]  # x (for the mix product), z2, [z1, 1]
         ins = [None] + [views[j % 2] for j in range(k - 1)]  # step j's input; the first's: frame t of za
-        outs = [bufs[j % 2][..., :d] for j in range(k - 1)] + [None]  # where its mix writes; the last's: the pose
-        plan = [(batch(self.w_z[i]), gh[i, :, 0, 2 * hid :], self.hs[i, :, :hid], batch(self.hs[i, :, None]),
-                 rt.w_out[i], rt.mix[i]) for i in range(k - 1, -1, -1)]
+        outs = [flat(bufs[j % 2])[..., :d] for j in range(k - 1)] + [None]  # where its mix writes; the last's: the pose
+        # wide: [z1] @ the shared w_z, plus the sample's last row (rows[i]) apart; else [z1, 1] @ the sample's w_z
+        plan = [((rt.w_z[i, :d1], rows[i]) if wide else batch(self.w_z[i]), gh[i, :, 0, 2 * hid :],
+                 self.hs[i, :, :hid], flat(batch(self.hs[i, :, None])), rt.w_out[i], rt.mix[i])
+                for i in range(k - 1, -1, -1)]
+        gi_f = flat(gi_m)
         mm, tanh, mul, div, add, sub = np.matmul, np.tanh, np.multiply, np.divide, np.add, np.subtract
-        one, half, one_tiny = (np.array(v, np.float32) for v in (1, 0.5, 1 + 2e-6))  # 0-d: numpy's fast path
+        one, half, tiny = (np.array(v, np.float32) for v in (1, 0.5, 2e-6))  # 0-d: numpy's fast path
         for b0 in range(0, t_all, BLOCK):
             b1 = min(b0 + BLOCK, t_all)
             emb, gi_static = self._static(windows[b0:b1], None if style is None else style[b0:b1])
             for t in range(b1 - b0):
                 tt = b0 + t
-                prev = hist_m[..., tt * d : tt * d + pd]
+                prev = hist_f[..., tt * d : tt * d + pd]
                 if rt.embed:
-                    dot(prev, rt.emb_prev, e_m)
+                    pdot(prev, rt.emb_prev, e_f)
                     add(e, emb[t], e)
                     tanh(e, e)
-                    dot(e_m, rt.gi_dyn, gi_all_m)
+                    pdot(e_f, rt.gi_dyn, gi_all_f)
                 else:
-                    dot(prev, rt.gi_dyn, gi_all_m)
-                mm(hs, w_hh, gh)  # the GRUs' recurrent products (halved), all steps at once
+                    pdot(prev, rt.gi_dyn, gi_all_f)
+                mm(hs, w_hh, gh_out)  # the GRUs' recurrent products (halved), all steps at once
                 # every step's GRU input from the condition, its bias and recurrent product, into w_z's last row
                 add(gi_all_k, gi_static[t], rows)
                 add(rows, gh[:, :, 0], rows)
-                ins[0], outs[-1] = (za_m[tt], za_z2[tt], za_z1[tt]), poses_m[..., tt, :]
+                ins[0], outs[-1] = (za_f[tt], za_z2[tt], za_z1[tt]), poses_m[..., tt, :]
                 for (w_z, gh_n, h, h1, w_out, mix), (x, z2, z1), out in zip(plan, ins, outs, strict=True):
-                    dot(z1, w_z, gi_m)  # [z1, 1] @ w_z: the gates' pre-activations, r and z halved
+                    if wide:
+                        pdot(x[:, d2:d], w_z[0], gi_f)
+                        add(gi_f, w_z[1], gi_f)
+                    else:
+                        dot(z1, w_z, gi_m)  # [z1, 1] @ w_z: the gates' pre-activations, r and z halved
                     tanh(rz, rz)  # r = (1 + tanh_r) / 2, z likewise
                     mul(r_gate, gh_n, nn)  # r * gh_n = gh_n / 2 + tanh_r * gh_n / 2, gh_n / 2 being in gi_n
                     add(nn, gi_n, nn)
@@ -228,11 +250,12 @@ class RuntimeSampler:
                     sub(h, nn, h)  # h' = n + z (h - n), in the state's buffer
                     mul(h, z_gate, h)
                     add(h, nn, h)
-                    dot(h1, w_out, o_m)  # [h', 1] @ w_out: shift / 2, (scale pre-activation + 2) / 2
+                    pdot(h1, w_out, o_f)  # [h', 1] @ w_out: shift / 2, (scale pre-activation + 2) / 2
                     tanh(o_scale, o_scale)  # 2 scale = 2 (sigmoid + 1e-6) = tanh + 1 + 2e-6
-                    add(o_scale, one_tiny, o_scale)
+                    add(o_scale, one, o_scale)
+                    add(o_scale, tiny, o_scale)  # apart: float32(1 + 2e-6) - 1 is 2.03e-6
                     div(z2, o_scale, z2)  # z2 / (2 scale) - shift / 2: the coupling's output (z2 / scale - shift) / 2
                     sub(z2, o_shift, z2)
-                    dot(x, mix, out)  # [x, 1] @ mix, z2's rows doubled: the inverse 1x1 and ActNorm
+                    pdot(x, mix, out)  # [x, 1] @ mix, z2's rows doubled: the inverse 1x1 and ActNorm
         self.prev = hist[:, 0, t_all * d :].copy()
         return np.ascontiguousarray(poses[:, 0])

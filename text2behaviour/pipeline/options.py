@@ -23,7 +23,7 @@ from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATU
 
 __all__ = ["MODES", "STYLE_UNITS", "ITEM_OPTIONS", "DEFAULT_TEMPERATURE", "SynthesisOptions", "item_options",
            "read_text", "MAX_SEED", "MAX_SAMPLES", "MAX_TEMPERATURE", "MAX_SMOOTHING", "PACE_RANGE",
-           "VIDEO_SIZE_RANGE"]
+           "VIDEO_SIZE_RANGE", "check_video_size"]
 
 MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
@@ -81,9 +81,7 @@ class SynthesisOptions:
         _real("--temperature", self.temperature, 0.0, MAX_TEMPERATURE)
         _real("--smoothing", self.smoothing, 0.0, MAX_SMOOTHING)
         _real("--pace", self.pace, *PACE_RANGE)
-        _whole("--video-size", self.video_size, *VIDEO_SIZE_RANGE)
-        if self.video_size % 2:
-            raise InputError(f"--video-size must be even (yuv420p video), got {self.video_size}")
+        check_video_size(self.video_size)
         if self.fps is not None and not (isinstance(self.fps, (int, float)) and math.isfinite(self.fps)
                                          and 0 < self.fps <= 1000):
             raise InputError(f"--fps must be a frame rate between 0 and 1000, got {self.fps!r}")
@@ -136,6 +134,14 @@ class SynthesisOptions:
         d = dataclasses.asdict(self)
         d["style_curve"] = str(self.style_curve) if self.style_curve else None
         return d
+
+
+def check_video_size(side: Any) -> int:
+    """The mp4 preview's side (--video-size): a whole, even number of pixels in VIDEO_SIZE_RANGE."""
+    _whole("--video-size", side, *VIDEO_SIZE_RANGE)
+    if side % 2:
+        raise InputError(f"--video-size must be even (yuv420p video), got {side}")
+    return side
 
 
 def _whole(flag: str, v: Any, lo: int, hi: int) -> None:

@@ -59,16 +59,17 @@ class SynthesisResult:
         return self.options.seeds
 
     def save(self, folder: str | os.PathLike, name: str = "utt", video: bool | None = None,
-             fps: float | None = None) -> dict[str, Any]:
+             fps: float | None = None, video_size: int | None = None) -> dict[str, Any]:
         """Write NAME.wav, NAME.bvh (NAME_2.bvh ... for more samples), NAME.mp4 and NAME.json
-        into `folder`, as `t2b synth` does. `video` and `fps` (retime the motion to any frame
-        rate) default to this result's options. Returns the JSON record (file names under "files")."""
+        into `folder`, as `t2b synth` does. `video`, `fps` (retime the motion to any frame rate)
+        and `video_size` default to this result's options. Returns the JSON record (file names
+        under "files")."""
         from text2behaviour.pipeline.outputs import write_outputs
 
         if self.synthesizer is None:
             raise InputError("this result has no Synthesizer to write its motion with; "
                              "use pipeline.outputs.write_outputs(result, synthesizer, folder, name)")
-        changes = {k: v for k, v in (("video", video), ("fps", fps)) if v is not None}
+        changes = {k: v for k, v in (("video", video), ("fps", fps), ("video_size", video_size)) if v is not None}
         res = dataclasses.replace(self, options=self.options.replace(**changes)) if changes else self
         return write_outputs(res, self.synthesizer, folder, name)
 

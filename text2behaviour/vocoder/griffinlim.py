@@ -57,6 +57,7 @@ class GriffinLimVocoder(Vocoder):
             n_iter=self.config.n_iter,
             momentum=self.config.momentum,
             inversion=self.config.inversion,
+            floor_db=self.config.floor_db,
         )
         return d
 
