@@ -148,6 +148,18 @@ def breakdown(raw: Path, audio: Path, fps: float, n: int, tmp: Path, reps: int) 
     return {k: v / n * 1e3 for k, v in parts.items()}
 
 
+def _with_x264_threads(n: int, fn, *args, **kw):
+    """fn(*args, **kw) with the renderer's x264 thread choice fixed at n."""
+    from text2behaviour.pipeline import render
+
+    chosen = render.x264_threads
+    render.x264_threads = lambda: n
+    try:
+        return fn(*args, **kw)
+    finally:
+        render.x264_threads = chosen
+
+
 def _decoded(path: Path) -> np.ndarray:
     """All frames of an mp4 as raw yuv420p bytes (what a player decodes, before colour conversion)."""
     raw = subprocess.run(["ffmpeg", "-v", "error", "-i", f"file:{path}", "-f", "rawvideo", "-pix_fmt", "yuv420p",
@@ -183,6 +195,8 @@ def main() -> None:
     ap.add_argument("--models", default=None)
     ap.add_argument("--no-matplotlib", action="store_true", help="skip the former matplotlib renderer")
     ap.add_argument("--sizes", default="", help="also time today's renderer at these square sizes, e.g. 400,360")
+    ap.add_argument("--x264-threads", default="", help="also time today's renderer with x264 on these thread counts "
+                                                       "(0: frame threads on every core), e.g. 0,1")
     a = ap.parse_args()
     import torch
 
@@ -199,6 +213,9 @@ def main() -> None:
         renderers["matplotlib"] = matplotlib_render
     for side in (int(x) for x in a.sizes.split(",") if x.strip()):
         renderers[f"now {side}"] = lambda *args, side=side, **kw: render_stick_figure(*args, size=(side, side), **kw)
+    for threads in (int(x) for x in a.x264_threads.split(",") if x.strip()):
+        renderers[f"now t{threads}"] = lambda *args, k=threads, **kw: _with_x264_threads(k, render_stick_figure, *args,
+                                                                                        **kw)
     res = {k: [] for k in renderers}
     ffmpeg_cpu = {k: [] for k in renderers}
     tmp = Path(tempfile.mkdtemp())

@@ -237,8 +237,8 @@ def test_picture_does_not_depend_on_the_encoder_threads(tmp_path, monkeypatch):
     assert got[0].shape[0] == 12 and np.array_equal(got[0], got[1])
 
 
-@pytest.mark.parametrize("cores, others, threads", [(2, 0, 0), (2, 1, 1), (2, 3, 1), (1, 0, 1), (16, 4, 0),
-                                                    (16, 15, 1)])
+@pytest.mark.parametrize("cores, others, threads", [(2, 0, 1), (2, 1, 1), (2, 3, 1), (1, 0, 1), (3, 0, 0), (4, 1.5, 1),
+                                                    (16, 4, 0), (16, 15, 1)])
 def test_encoder_threads_follow_the_spare_cores(monkeypatch, cores, others, threads):
     monkeypatch.setattr(ffmpeg_video.os, "sched_getaffinity", lambda _pid: set(range(cores)), raising=False)
     monkeypatch.setattr(ffmpeg_video, "others_running", lambda: float(others))

@@ -35,18 +35,19 @@ def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, 
 
 
 def x264_threads() -> int:
-    """0 (x264's frame threads on every core) when a core is to spare for them, else 1.
+    """0 (x264's frame threads on every core) when three cores are free for this render, else 1.
 
-    The encoder runs beside the drawing. On an idle 2-core machine its frame threads take the
-    other core and shorten the clip's wall time; when the cores are already taken by other
-    work (other renders included) they only add hand-offs, and one thread costs less CPU and
-    less wall time (benchmarks/render_speed.py, interleaved). Busy = the processes running
-    besides this one (`others_running`) fill all cores but this one's."""
+    The encoder runs beside the drawing, and ffmpeg's main thread (reading the frames, the AAC
+    encoder, muxing) beside both. Frame threads pay off only with a core to spare beyond those
+    two: on this project's 2-core machine, idle, one x264 thread took 0.92-0.94x the wall time
+    of frame threads and less CPU (benchmarks/render_speed.py-style interleaved A/Bs, 10 and 12
+    rounds, docs/performance.md), and with the cores taken by other work frame threads only add
+    hand-offs. Free = the cores less the processes running besides this one (`others_running`)."""
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         cores = os.cpu_count() or 1
-    return 0 if cores >= 2 and others_running() <= cores - 1.5 else 1
+    return 0 if cores - others_running() >= 3 else 1
 
 
 def others_running(looks: int = 3, gap_s: float = 0.002) -> float:
