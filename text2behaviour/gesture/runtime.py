@@ -143,7 +143,9 @@ class RuntimeSampler:
         self.hs = np.zeros((c.n_steps, self.n, c.hidden + 1), np.float32)  # every step's GRU state, then a 1
         self.hs[:, :, c.hidden] = 1
         # per sample: the last row of w_z is the sample's GRU input from the condition and the state
-        self.w_z = np.repeat(rt.w_z[:, None], self.n, axis=1)  # (K, n, d1 + 1, 3H)
+        # (from WIDE samples on only that row is kept: the pose's product uses the shared rows)
+        self.w_z = (np.repeat(rt.w_z[:, None], self.n, axis=1) if self.n < WIDE  # (K, n, d1 + 1, 3H)
+                    else np.zeros((c.n_steps, self.n, 1, 3 * c.hidden), np.float32))
 
     def _static(self, windows: np.ndarray, style: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray]:
         """Per frame of a block: the embedding's control + style pre-activation (T, 1, E) (None
@@ -196,7 +198,7 @@ class RuntimeSampler:
             gh_out = gh
         gi_all = np.empty((n, 1, k * g3), np.float32)
         gi_all_m, gi_all_k = batch(gi_all), gi_all.reshape(n, k, g3).transpose(1, 0, 2)
-        rows = self.w_z[:, :, d1]  # (K, n, 3H): w_z's last rows
+        rows = self.w_z[:, :, -1]  # (K, n, 3H): w_z's last rows
         e, gi = np.empty((n, 1, c.cond_embed), np.float32), np.empty((n, 1, g3), np.float32)
         e_m, gi_m = batch(e), batch(gi)
         e_f, gi_all_f = flat(e_m), flat(gi_all_m)
