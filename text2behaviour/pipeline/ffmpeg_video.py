@@ -38,11 +38,11 @@ def x264_threads() -> int:
     """0 (x264's frame threads on every core) when three cores are free for this render, else 1.
 
     The encoder runs beside the drawing, and ffmpeg's main thread (reading the frames, the AAC
-    encoder, muxing) beside both. Frame threads pay off only with a core to spare beyond those
-    two: on this project's 2-core machine, idle, one x264 thread took 0.92-0.94x the wall time
-    of frame threads and less CPU (benchmarks/render_speed.py-style interleaved A/Bs, 10 and 12
-    rounds, docs/performance.md), and with the cores taken by other work frame threads only add
-    hand-offs. Free = the cores less the processes running besides this one (`others_running`)."""
+    encoder, muxing) beside both. Frame threads can pay off only with a core to spare beyond
+    those two: on this project's 2-core machine, idle, one x264 thread took 0.92-1.02x the wall
+    time of frame threads and 0.90-0.96x the CPU in five interleaved A/Bs (docs/performance.md,
+    session 8), and with the cores taken by other work frame threads only add hand-offs.
+    Free = the cores less the processes running besides this one (`others_running`)."""
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
