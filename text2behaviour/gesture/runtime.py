@@ -191,11 +191,10 @@ class RuntimeSampler:
         za_m = za[:, 0] if n == 1 else za  # frame t's x: za_m[t]
         za_z2, za_z1, za_f = za_m[..., :d2], za_m[..., d2:], (za[:, :, 0] if wide else za_m)
         gh = np.empty((k, n, 1, g3), np.float32)
-        hs, w_hh = self.hs[:, :, None], rt.w_hh[:, None]  # every step's [h, 1], W_hh: (K, n, 1, H + 1), (K, 1, ...)
         if wide:  # K gemms of n rows
             hs, w_hh, gh_out = self.hs, rt.w_hh, gh[:, :, 0]
-        else:
-            gh_out = gh
+        else:  # every step's [h, 1] and W_hh: (K, n, 1, H + 1) and (K, 1, H + 1, 3H)
+            hs, w_hh, gh_out = self.hs[:, :, None], rt.w_hh[:, None], gh
         gi_all = np.empty((n, 1, k * g3), np.float32)
         gi_all_m, gi_all_k = batch(gi_all), gi_all.reshape(n, k, g3).transpose(1, 0, 2)
         rows = self.w_z[:, :, -1]  # (K, n, 3H): w_z's last rows
