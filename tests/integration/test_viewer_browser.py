@@ -107,3 +107,35 @@ def test_viewer_synthesises_plays_in_sync_and_moves(server, tmp_path):
         assert abs(st["audioDuration"] - frames / st["fps"]) <= 1 / st["fps"] + 1e-6, st
         browser.close()
     assert not errors, errors
+
+
+def test_the_mp4_preview_plays_with_its_sound_in_chromium(tmp_path):
+    """The preview's H.264 + MP3 mp4 in a <video>: Chromium decodes both streams, and drops
+    LAME's delay at the start (the edit list's start), so the sound is in sync. It does not cut
+    the last MP3 frame (576 samples) at the edit's end: the duration may read up to one such
+    frame longer than the motion (13.6 ms here; ffprobe reads 2.000000)."""
+    pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e '.[dev]')")
+    import numpy as np
+    import soundfile as sf
+    from playwright.sync_api import sync_playwright
+
+    from text2behaviour.pipeline.render import render_stick_figure
+
+    frames, fps, sr = 40, 20.0, 22050
+    pos = np.zeros((frames, 2, 3))
+    pos[:, 1] = np.stack([np.sin(np.arange(frames) / 5), 1 + np.cos(np.arange(frames) / 5), np.zeros(frames)], -1)
+    sf.write(tmp_path / "a.wav", 0.2 * np.sin(2 * np.pi * 220 * np.arange(3 * sr) / sr), sr)
+    render_stick_figure(pos, [-1, 0], fps, tmp_path / "v.mp4", tmp_path / "a.wav")
+    (tmp_path / "v.html").write_text('<video id="v" src="v.mp4" muted></video>')
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+        page = browser.new_page()
+        page.goto((tmp_path / "v.html").as_uri())
+        page.evaluate("document.getElementById('v').play()")
+        page.wait_for_function("document.getElementById('v').currentTime > 0.5", timeout=20_000)
+        st = page.evaluate("(() => { const v = document.getElementById('v'); return {error: v.error && v.error.code, "
+                           "duration: v.duration, audio: v.webkitAudioDecodedByteCount, "
+                           "video: v.webkitVideoDecodedByteCount}; })()")
+        browser.close()
+    assert st["error"] is None and st["audio"] > 0 and st["video"] > 0, st
+    assert 0 <= st["duration"] - frames / fps < 576 / sr, st  # 1105 delay samples not dropped: 50 ms longer

@@ -185,10 +185,24 @@ def _top_level_boxes(path):
     return boxes
 
 
+def _audio_check(out: Path, tone: np.ndarray, sr: int, seconds: float, frame: int) -> float:
+    """The decoded audio against the tone it encodes: whole codec frames of `frame` samples at
+    most beyond the motion's end (the edit list cuts the rest); returns (gain, SNR in dB) over
+    the motion, the SNR of the decoded audio against the tone at that best-fitting gain."""
+    pcm = subprocess.run(["ffmpeg", "-v", "error", "-i", f"file:{out}", "-map", "0:a", "-f", "f32le", "pipe:1"],
+                         check=True, capture_output=True).stdout
+    dec = np.frombuffer(pcm, np.float32)
+    n = int(seconds * sr)
+    assert 0 <= len(dec) - n < 2 * frame, len(dec)
+    dec, ref = dec[:n], tone[:n]
+    gain = float(np.dot(dec, ref) / np.dot(ref, ref))
+    return gain, float(10 * np.log10(np.sum((gain * ref) ** 2) / np.sum((dec - gain * ref) ** 2)))
+
+
 def test_mp4_layout_frame_count_durations_and_picture(tmp_path):
     """What every player needs: one H.264 constrained-baseline yuv420p stream with every frame,
-    one AAC-LC stream as long as the video, the index (moov) before the media, and frames that
-    decode to the drawn ones."""
+    one MP3 stream as long as the video and aligned with it, the index (moov) before the media,
+    and frames that decode to the drawn ones."""
     frames, sr = 30, 16000
     pos = _motion(frames)
     tone = 0.2 * np.sin(2 * np.pi * 330 * np.arange(int(3.5 * sr)) / sr)  # longer than the motion: cut
@@ -202,21 +216,15 @@ def test_mp4_layout_frame_count_durations_and_picture(tmp_path):
     v, a = streams
     assert (v["codec_name"], v["profile"], v["pix_fmt"]) == ("h264", "Constrained Baseline", "yuv420p")
     assert int(v["nb_read_frames"]) == frames and v["r_frame_rate"] == "10/1"
-    assert (a["codec_name"], a["profile"], int(a["sample_rate"]), a["channels"]) == ("aac", "LC", sr, 1)
+    assert (a["codec_name"], int(a["sample_rate"]), a["channels"]) == ("mp3", sr, 1)
     assert float(v["duration"]) == pytest.approx(frames / FPS, abs=1e-6)
     assert float(a["duration"]) == pytest.approx(frames / FPS, abs=1e-6)  # the audio, cut to the motion
     assert "mp4" in probe["format"]["format_name"].split(",")
     boxes = _top_level_boxes(out)
     assert boxes[0] == "ftyp" and boxes.index("moov") < boxes.index("mdat"), boxes  # faststart
-    # the audio decodes to the tone, aligned (AAC at 64 kb/s on a pure tone)
-    pcm = subprocess.run(["ffmpeg", "-v", "error", "-i", f"file:{out}", "-map", "0:a", "-f", "f32le", "pipe:1"],
-                         check=True, capture_output=True).stdout
-    dec = np.frombuffer(pcm, np.float32)
-    n = int(frames / FPS * sr)
-    assert 0 <= len(dec) - n < 1024, len(dec)  # whole AAC frames of 1024 samples (the edit list cuts the rest)
-    dec, ref = dec[:n], tone[:n]
-    snr = 10 * np.log10(np.sum(ref**2) / np.sum((dec - ref) ** 2))
-    assert snr > 40, snr  # 67 dB measured; one sample of misalignment gives 18 dB
+    # the audio decodes to the tone, aligned: LAME's delay is in the edit list (576-sample frames at 16 kHz)
+    gain, snr = _audio_check(out, tone, sr, frames / FPS, 576)
+    assert 0.94 < gain < 1.01 and snr > 40, (gain, snr)  # LAME scales by 0.95; 75 dB measured, 18 one sample off
     # the picture: each decoded frame against the frame the canvas drew (Y, Cb and Cr bytes)
     c = StickFigureCanvas(project(pos), PARENTS, (480, 480), title="t")
     drawn = np.stack([np.frombuffer(bytes(c.frame(project(pos)[f], f / FPS)), np.uint8) for f in range(frames)])
@@ -224,6 +232,32 @@ def test_mp4_layout_frame_count_durations_and_picture(tmp_path):
     assert got.shape == drawn.shape
     mse = np.mean((got.astype(float) - drawn) ** 2, axis=1)
     assert (10 * np.log10(255**2 / np.maximum(mse, 1e-12)) > 50).all(), mse  # 61 dB measured
+
+
+def test_an_ffmpeg_without_lame_gets_aac_audio(tmp_path, monkeypatch):
+    """Where ffmpeg lacks the MP3 encoder (here: its name replaced by one no ffmpeg has), the
+    render runs again with AAC, aligned and cut to the motion as well."""
+    monkeypatch.setitem(ffmpeg_video.AUDIO_CODECS, "mp3", ["-c:a", "libnosuchmp3", "-b:a", "96k"])
+    frames, sr = 20, 16000
+    tone = 0.2 * np.sin(2 * np.pi * 330 * np.arange(3 * sr) / sr)
+    sf.write(tmp_path / "a.wav", tone, sr)
+    out = render_stick_figure(_motion(frames), PARENTS, FPS, tmp_path / "v.mp4", tmp_path / "a.wav")
+    a = _probe(out)["audio"]
+    assert (a["codec_name"], a["profile"]) == ("aac", "LC")
+    assert float(a["duration"]) == pytest.approx(frames / FPS, abs=1e-6)
+    gain, snr = _audio_check(out, tone, sr, frames / FPS, 1024)
+    assert 0.99 < gain < 1.01 and snr > 40, (gain, snr)  # 67 dB measured
+    assert [p.name for p in tmp_path.iterdir()] == ["a.wav", "v.mp4"]  # no file left by the first try
+
+
+def test_an_unknown_encoder_error_names_the_file(tmp_path, monkeypatch):
+    """Without any of the audio encoders, one line naming the output and ffmpeg's reason."""
+    for codec in ffmpeg_video.AUDIO_CODECS:
+        monkeypatch.setitem(ffmpeg_video.AUDIO_CODECS, codec, ["-c:a", f"libnosuch{codec}"])
+    sf.write(tmp_path / "a.wav", np.zeros(16000), 16000)
+    with pytest.raises(render_module.DependencyError, match=r"v\.mp4.*libnosuchaac"):
+        render_stick_figure(_motion(10), PARENTS, FPS, tmp_path / "v.mp4", tmp_path / "a.wav")
+    assert [p.name for p in tmp_path.iterdir()] == ["a.wav"]
 
 
 def test_picture_does_not_depend_on_the_encoder_threads(tmp_path, monkeypatch):

@@ -1,6 +1,6 @@
 """The ffmpeg side of the mp4 preview (pipeline/render.py draws the frames): the command that
-encodes piped yuv420p frames and an audio file to H.264 + AAC in mp4, how many threads x264
-gets, and the pipe's size."""
+encodes piped yuv420p frames and an audio file to H.264 + MP3 (AAC where ffmpeg lacks LAME) in
+mp4, how many threads x264 gets, and the pipe's size."""
 
 from __future__ import annotations
 
@@ -8,19 +8,31 @@ import os
 import time
 from pathlib import Path
 
-__all__ = ["ffmpeg_command", "grow_pipe", "x264_threads", "others_running"]
+__all__ = ["AUDIO_CODECS", "ffmpeg_command", "grow_pipe", "missing_encoder", "x264_threads", "others_running"]
+
+# The preview's audio encoders, the default first (docs/DECISIONS.md, "The mp4 preview's audio is
+# MP3"). MP3 by LAME at its quality 7, 96 kb/s: under half the CPU of ffmpeg's own AAC encoder
+# with its `fast` coder at 64 kb/s, and a spectrum closer to the wav's (log-spectral distance
+# 2.85 against 4.0 dB on the TTS's speech). AAC is kept for an ffmpeg built without LAME.
+AUDIO_CODECS = {
+    "mp3": ["-c:a", "libmp3lame", "-compression_level", "7", "-b:a", "96k"],
+    "aac": ["-c:a", "aac", "-aac_coder", "fast", "-b:a", "64k"],
+}
 
 
 def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, out: Path,
-                   audio: Path | None, threads: int = 0) -> list[str]:
+                   audio: Path | None, threads: int = 0, audio_codec: str = "mp3") -> list[str]:
     """The ffmpeg command that encodes raw yuv420p frames from stdin (and the audio file) to mp4.
 
     Set for a preview (benchmarks/render_speed.py measures each part): x264 `ultrafast`
-    (constrained baseline, what every player decodes) on `threads` threads (0: x264's choice,
-    frame threads over every core), AAC-LC at 64 kb/s with the encoder's `fast` coder (a third
-    to a half of the CPU of its default two-loop search on speech, at the same bitrate),
-    `faststart` (the index first, for browsers). The decoded picture does not depend on the thread count. file:
-    URLs so that a path with a colon is never read as a protocol or option."""
+    (constrained baseline, what every player decodes) at a constant quantiser of 16 on
+    `threads` threads (0: x264's choice, frame threads over every core), the audio as
+    AUDIO_CODECS[audio_codec], `faststart` (the index first, for browsers). The constant
+    quantiser spares x264 the frame-cost lookahead of its default CRF 23 (a half-size copy of
+    every frame, about a sixth of its instructions) at the same picture quality and size on the
+    stick figure (PSNR 59.6 against 58.9 dB, 821 against 810 KB for 20 s). The decoded picture
+    does not depend on the thread count. file: URLs so that a path with a colon is never read
+    as a protocol or option."""
     w, h = size
     # With two inputs ffmpeg reads each in its own thread, through a queue of frames: a long one
     # (about 32 MiB) lets the drawing run ahead instead of waking ffmpeg for every frame.
@@ -28,16 +40,22 @@ def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, 
     cmd = [ffmpeg, "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
            "-s", f"{w}x{h}", "-r", f"{fps}", "-thread_queue_size", str(queue), "-i", "pipe:0"]
     if audio is not None:
-        cmd += ["-i", _file_url(audio), "-c:a", "aac", "-aac_coder", "fast", "-b:a", "64k",
-                "-map", "0:v", "-map", "1:a"]
-    return cmd + ["-c:v", "libx264", "-preset", "ultrafast", "-threads", str(int(threads)), "-movflags", "+faststart",
-                  "-t", f"{frames / fps:.4f}", "-f", "mp4", _file_url(out)]
+        cmd += ["-i", _file_url(audio), *AUDIO_CODECS[audio_codec], "-map", "0:v", "-map", "1:a"]
+    return cmd + ["-c:v", "libx264", "-preset", "ultrafast", "-qp", "16", "-threads", str(int(threads)),
+                  "-movflags", "+faststart", "-t", f"{frames / fps:.4f}", "-f", "mp4", _file_url(out)]
+
+
+def missing_encoder(stderr: str, codec: str) -> bool:
+    """Whether ffmpeg refused to run because it lacks `codec`'s audio encoder (its message, in
+    ffmpeg 5 to 8: "Unknown encoder 'libmp3lame'")."""
+    encoder = AUDIO_CODECS[codec][1]
+    return f"Unknown encoder '{encoder}'" in stderr
 
 
 def x264_threads() -> int:
     """0 (x264's frame threads on every core) when three cores are free for this render, else 1.
 
-    The encoder runs beside the drawing, and ffmpeg's main thread (reading the frames, the AAC
+    The encoder runs beside the drawing, and ffmpeg's main thread (reading the frames, the audio
     encoder, muxing) beside both. Frame threads can pay off only with a core to spare beyond
     those two: on this project's 2-core machine, idle, one x264 thread took 0.92-1.02x the wall
     time of frame threads and 0.90-0.96x the CPU in five interleaved A/Bs (docs/performance.md,

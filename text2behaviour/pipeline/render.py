@@ -20,7 +20,7 @@ import numpy as np
 
 from text2behaviour.core.errors import DependencyError, InputError, OutputError
 from text2behaviour.core.io import atomic_path
-from text2behaviour.pipeline.ffmpeg_video import ffmpeg_command, grow_pipe, x264_threads
+from text2behaviour.pipeline.ffmpeg_video import AUDIO_CODECS, ffmpeg_command, grow_pipe, missing_encoder, x264_threads
 
 __all__ = ["render_stick_figure", "project", "StickFigureCanvas"]
 
@@ -240,7 +240,8 @@ def render_stick_figure(
     size: tuple[int, int] = (480, 480),
     title: str | None = None,
 ) -> Path:
-    """Write an H.264 mp4 of the skeleton, `fps` frames per second, audio (if any) as AAC.
+    """Write an H.264 mp4 of the skeleton, `fps` frames per second, audio (if any) as MP3
+    (AAC where ffmpeg has no LAME encoder).
 
     positions: (frames, J, 3) joint positions in any unit, Y up. parents[j] = -1 for the root.
     The video lasts frames / fps seconds, exactly the motion's duration.
@@ -261,25 +262,29 @@ def render_stick_figure(
     xy = project(pos)
 
     with atomic_path(out_path, suffix=".mp4") as tmp:
-        cmd = ffmpeg_command(ffmpeg, (w, h), fps, pos.shape[0], Path(tmp).resolve(),
-                             None if audio_path is None else Path(audio_path).resolve(), x264_threads())
-        # ffmpeg starts first: its start-up (loading its libraries, ~0.1 s of CPU) runs on the
-        # other core while the canvas is built; a 1 MiB pipe lets drawing run frames ahead.
-        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
-        try:
-            grow_pipe(proc.stdin)
-            canvas = StickFigureCanvas(xy, parents, size, title)
-            for f in range(pos.shape[0]):
-                proc.stdin.write(canvas.frame(xy[f], f / fps))
-            proc.stdin.close()
-        except BrokenPipeError:
-            pass
-        except BaseException:
-            proc.kill()
-            proc.wait()
-            raise
-        err = proc.stderr.read().decode(errors="replace")
-        rc = proc.wait()
+        canvas = None
+        for codec in AUDIO_CODECS:  # MP3, then AAC where this ffmpeg has no LAME (it stops at start-up)
+            cmd = ffmpeg_command(ffmpeg, (w, h), fps, pos.shape[0], Path(tmp).resolve(),
+                                 None if audio_path is None else Path(audio_path).resolve(), x264_threads(), codec)
+            # ffmpeg starts first: its start-up (loading its libraries, ~0.1 s of CPU) runs on the
+            # other core while the canvas is built; a 1 MiB pipe lets drawing run frames ahead.
+            proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+            try:
+                grow_pipe(proc.stdin)
+                canvas = canvas or StickFigureCanvas(xy, parents, size, title)
+                for f in range(pos.shape[0]):
+                    proc.stdin.write(canvas.frame(xy[f], f / fps))
+                proc.stdin.close()
+            except BrokenPipeError:
+                pass
+            except BaseException:
+                proc.kill()
+                proc.wait()
+                raise
+            err = proc.stderr.read().decode(errors="replace")
+            rc = proc.wait()
+            if rc == 0 or audio_path is None or not missing_encoder(err, codec):
+                break
         if rc != 0:
             if "No space left on device" in err:
                 raise OutputError(f"no space left on device writing {out_path}")
