@@ -1,18 +1,19 @@
-"""MP4 preview cost per frame: this renderer vs the previous one (session 5) and the former
-matplotlib one, runs interleaved in one process so all see the same machine load (the ratios are
+"""MP4 preview cost per frame: this renderer vs itself with session 8's encoding, the previous
+one (session 5) and the former matplotlib one, runs interleaved in one process so all see the same machine load (the ratios are
 the figures to trust on a shared machine), then where the time goes and whether the picture is
 the same.
 
     nice -n 10 .venv/bin/python benchmarks/render_speed.py [--seconds 20] [--reps 3] [--no-matplotlib]
 
-All write an H.264 mp4 with AAC audio through ffmpeg. "previous" is pipeline/render.py as of
-session 5 (ffmpeg started after the canvas is built, a 64 KiB pipe, AAC's default two-loop
+All write an H.264 mp4 with audio through ffmpeg: today's renderer x264 at qp 16 and MP3 (LAME);
+"session 8" the same drawing with x264's default CRF 23 and AAC (`fast` coder, 64 kb/s);
+"previous" is pipeline/render.py as of session 5 (ffmpeg started after the canvas is built, a 64 KiB pipe, AAC's default two-loop
 coder), drawing with the same canvas; "matplotlib" draws each frame with matplotlib's Agg canvas
 as the project did before (bones 3 pt, dots 3 pt, ground line, title and clock). Wall = elapsed
 ms per frame; CPU = our process + ffmpeg. Target (issue 16): <= 1 ms per frame, same picture.
 The breakdown times ffmpeg alone on the same frames read from a file (CPU of the ffmpeg process,
-best of --reps), and the drawing alone; the picture check decodes both mp4s and gives the PSNR of
-their luma against the drawn frames.
+best of --reps), and the drawing alone; the picture check decodes the mp4s and gives the PSNR of
+their planes against the drawn frames.
 """
 
 from __future__ import annotations
@@ -126,9 +127,11 @@ def _ffmpeg_cpu(args: list[str], reps: int) -> float:
 
 def breakdown(raw: Path, audio: Path, fps: float, n: int, tmp: Path, reps: int) -> dict[str, float]:
     """ms of CPU per video frame spent by each part of ffmpeg's work (best of `reps`)."""
+    from text2behaviour.pipeline.ffmpeg_video import AUDIO_CODECS
+
     video = ["-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", "480x480", "-r", f"{fps}", "-i", f"file:{raw}"]
     out = ["-f", "mp4", f"file:{tmp / 'b.mp4'}"]
-    x264 = ["-c:v", "libx264", "-preset", "ultrafast"]
+    x264 = ["-c:v", "libx264", "-preset", "ultrafast", "-qp", "16"]
     white = ["-f", "lavfi", "-i", f"color=white:s=480x480:r={fps}", "-frames:v", str(n)]
     start = _ffmpeg_cpu(["-version"], reps)
     read = _ffmpeg_cpu([*video, "-f", "null", "-"], reps)
@@ -136,16 +139,38 @@ def breakdown(raw: Path, audio: Path, fps: float, n: int, tmp: Path, reps: int) 
     parts = {
         "ffmpeg start-up": start,
         "reading raw frames": read - start,
-        "x264 ultrafast, 1 thread": _ffmpeg_cpu([*video, *x264, "-threads", "1", *out], reps) - read,
-        "x264 ultrafast, 1 thread, white frames": _ffmpeg_cpu([*white, *x264, "-threads", "1", *out], reps)
+        "x264 ultrafast qp 16, 1 thread (now)": _ffmpeg_cpu([*video, *x264, "-threads", "1", *out], reps) - read,
+        "x264 ultrafast CRF 23, 1 thread (session 8)": _ffmpeg_cpu([*video, *x264[:-2], "-threads", "1", *out], reps)
+        - read,
+        "x264 ultrafast qp 16, 1 thread, white frames": _ffmpeg_cpu([*white, *x264, "-threads", "1", *out], reps)
         - _ffmpeg_cpu([*white, "-f", "null", "-"], reps),  # the encoder's floor: every macroblock skipped
-        "x264 ultrafast, default threads": _ffmpeg_cpu([*video, *x264, *out], reps) - read,
-        "AAC 64k, two-loop coder (previous)": _ffmpeg_cpu(["-i", f"file:{audio}", "-c:a", "aac", "-b:a", "64k",
-                                                           *out], reps) - decode,
-        "AAC 64k, fast coder (now)": _ffmpeg_cpu(["-i", f"file:{audio}", "-c:a", "aac", "-aac_coder", "fast",
-                                                  "-b:a", "64k", *out], reps) - decode,
+        "x264 ultrafast qp 16, default threads": _ffmpeg_cpu([*video, *x264, *out], reps) - read,
+        "AAC 64k, two-loop coder (session 5)": _ffmpeg_cpu(["-i", f"file:{audio}", "-c:a", "aac", "-b:a", "64k",
+                                                            *out], reps) - decode,
+        "AAC 64k, fast coder (session 8)": _ffmpeg_cpu(["-i", f"file:{audio}", *AUDIO_CODECS["aac"], *out], reps)
+        - decode,
+        "MP3 96k, LAME q7 (now)": _ffmpeg_cpu(["-i", f"file:{audio}", *AUDIO_CODECS["mp3"], *out], reps) - decode,
     }
     return {k: v / n * 1e3 for k, v in parts.items()}
+
+
+def session8_render(pos, parents, fps, out, audio, size=(480, 480), title=""):
+    """Today's renderer with session 8's encoding: x264 at its default CRF 23 (no -qp) and the
+    audio by ffmpeg's AAC encoder (`fast` coder, 64 kb/s)."""
+    from text2behaviour.pipeline import render
+
+    command, codecs = render.ffmpeg_command, render.AUDIO_CODECS
+
+    def crf(*args, **kw):
+        cmd = command(*args, **kw)
+        i = cmd.index("-qp")
+        return cmd[:i] + cmd[i + 2 :]
+
+    render.ffmpeg_command, render.AUDIO_CODECS = crf, {"aac": codecs["aac"]}  # the render tries AAC only
+    try:
+        return render.render_stick_figure(pos, parents, fps, out, audio, size, title)
+    finally:
+        render.ffmpeg_command, render.AUDIO_CODECS = command, codecs
 
 
 def _with_x264_threads(n: int, fn, *args, **kw):
@@ -208,7 +233,7 @@ def main() -> None:
     bvh = g.to_bvh(g.sample(wav, sr, seed=0)[0])
     pos, parents, fps = bvh.positions(), bvh.skeleton.parents, bvh.fps
     n = len(pos)
-    renderers = {"now": render_stick_figure, "previous": previous_render}
+    renderers = {"now": render_stick_figure, "session 8": session8_render, "previous": previous_render}
     if not a.no_matplotlib:
         renderers["matplotlib"] = matplotlib_render
     for side in (int(x) for x in a.sizes.split(",") if x.strip()):
@@ -245,9 +270,7 @@ def main() -> None:
                 fh.write(canvas.frame(xy[f], f / fps))
         parts = breakdown(tmp / "frames.yuv", audio, fps, n, tmp, a.reps)
         drawn = np.fromfile(tmp / "frames.yuv", np.uint8)
-        dec = {k: _decoded(tmp / f"{k}.mp4") for k in ("now", "previous")}
-        psnr = {k: _psnr(v, drawn) for k, v in dec.items()}
-        same_video = bool(np.array_equal(dec["now"], dec["previous"]))
+        psnr = {k: _psnr(_decoded(tmp / f"{k}.mp4"), drawn) for k in ("now", "session 8", "previous")}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load = os.getloadavg()
@@ -260,6 +283,8 @@ def main() -> None:
         print(f"  {k:10s} wall {wall:6.2f} ms/frame  CPU {cpu:6.2f} ms/frame (ffmpeg {ff:.2f}, ours {cpu - ff:.2f})  "
               f"mp4 {sizes[k]} KB  (wall runs {runs})")
     ratio_w, ratio_c = med["now"][0] / med["previous"][0], med["now"][1] / med["previous"][1]
+    ratio8_w, ratio8_c = med["now"][0] / med["session 8"][0], med["now"][1] / med["session 8"][1]
+    print(f"  ratio now/session 8: wall {ratio8_w:.3f}, CPU {ratio8_c:.3f}")
     print(f"  ratio now/previous: wall {ratio_w:.3f}, CPU {ratio_c:.3f}")
     if "matplotlib" in med:
         print(f"  ratio now/matplotlib: wall {med['now'][0] / med['matplotlib'][0]:.3f}, "
@@ -268,17 +293,20 @@ def main() -> None:
           f"(previous) {old_draw_ms:.2f}")
     print("  ffmpeg alone on the same frames from a file, CPU ms/frame (best of reps):")
     for k, v in parts.items():
-        print(f"    {k:36s} {v:6.3f}")
-    print(f"  picture: PSNR (Y, Cb, Cr) of the decoded mp4 against the drawn frames: now {psnr['now']:.2f} dB, "
-          f"previous {psnr['previous']:.2f} dB; decoded video identical to previous: {same_video}")
+        print(f"    {k:44s} {v:6.3f}")
+    print("  picture: PSNR (Y, Cb, Cr) of the decoded mp4 against the drawn frames: "
+          + ", ".join(f"{k} {v:.2f} dB" for k, v in psnr.items()))
     print(f"  target <= 1 ms/frame wall: {'met' if med['now'][0] <= 1.0 else 'not met'} (wall {med['now'][0]:.2f} ms)")
     rows = [
         {"name": "mp4 preview, wall per frame", "value": round(med["now"][0], 2), "unit": "ms", "target": "<= 1",
          "met": med["now"][0] <= 1.0, "note": f"CPU {med['now'][1]:.2f} ms incl. ffmpeg"},
         {"name": "mp4 preview, drawing CPU per frame (our process)", "value": round(draw_ms, 2), "unit": "ms",
          "target": "<= 1", "met": draw_ms <= 1.0, "note": "ffmpeg encodes in its own process"},
+        {"name": "mp4 preview / session 8's encoding (CRF 23, AAC)", "value": round(ratio8_w, 3), "unit": "x",
+         "target": "", "met": None, "note": f"CPU ratio {ratio8_c:.3f}; PSNR {psnr['now']:.2f} vs "
+         f"{psnr['session 8']:.2f} dB"},
         {"name": "mp4 preview / previous (session 5) render", "value": round(ratio_w, 3), "unit": "x",
-         "target": "", "met": None, "note": f"CPU ratio {ratio_c:.3f}; same video: {same_video}"},
+         "target": "", "met": None, "note": f"CPU ratio {ratio_c:.3f}"},
     ]
     if "matplotlib" in med:
         rows.append({"name": "mp4 preview / former matplotlib render",
