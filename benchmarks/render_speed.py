@@ -1,19 +1,20 @@
 """MP4 preview cost per frame: this renderer vs itself with session 8's encoding, the previous
-one (session 5) and the former matplotlib one, runs interleaved in one process so all see the same machine load (the ratios are
-the figures to trust on a shared machine), then where the time goes and whether the picture is
-the same.
+one (session 5) and the former matplotlib one, runs interleaved in one process so all see the
+same machine load (the ratios are the figures to trust on a shared machine), then where the
+time goes and whether the picture is the same.
 
     nice -n 10 .venv/bin/python benchmarks/render_speed.py [--seconds 20] [--reps 3] [--no-matplotlib]
 
-All write an H.264 mp4 with audio through ffmpeg: today's renderer x264 at qp 16 and MP3 (LAME);
-"session 8" the same drawing with x264's default CRF 23 and AAC (`fast` coder, 64 kb/s);
-"previous" is pipeline/render.py as of session 5 (ffmpeg started after the canvas is built, a 64 KiB pipe, AAC's default two-loop
-coder), drawing with the same canvas; "matplotlib" draws each frame with matplotlib's Agg canvas
-as the project did before (bones 3 pt, dots 3 pt, ground line, title and clock). Wall = elapsed
-ms per frame; CPU = our process + ffmpeg. Target (issue 16): <= 1 ms per frame, same picture.
-The breakdown times ffmpeg alone on the same frames read from a file (CPU of the ffmpeg process,
-best of --reps), and the drawing alone; the picture check decodes the mp4s and gives the PSNR of
-their planes against the drawn frames.
+All write an H.264 mp4 with audio through ffmpeg: today's renderer x264 at qp 16 and MP3
+(LAME); "session 8" the same drawing with x264's default CRF 23 and AAC (`fast` coder, 64
+kb/s); "previous" is pipeline/render.py as of session 5 (ffmpeg started after the canvas is
+built, a 64 KiB pipe, AAC's default two-loop coder), drawing with the same canvas;
+"matplotlib" draws each frame with matplotlib's Agg canvas as the project did before (bones 3
+pt, dots 3 pt, ground line, title and clock). Wall = elapsed ms per frame; CPU = our process +
+ffmpeg. Target (issue 16): <= 1 ms per frame, same picture. The breakdown times ffmpeg alone on
+the same frames read from a file (CPU of the ffmpeg process, best of --reps), and the drawing
+alone; the picture check decodes the mp4s and gives the PSNR of their planes against the drawn
+frames.
 """
 
 from __future__ import annotations
@@ -159,18 +160,18 @@ def session8_render(pos, parents, fps, out, audio, size=(480, 480), title=""):
     audio by ffmpeg's AAC encoder (`fast` coder, 64 kb/s)."""
     from text2behaviour.pipeline import render
 
-    command, codecs = render.ffmpeg_command, render.AUDIO_CODECS
+    command, codecs = render.ffmpeg_command, render.audio_codecs
 
     def crf(*args, **kw):
         cmd = command(*args, **kw)
         i = cmd.index("-qp")
         return cmd[:i] + cmd[i + 2 :]
 
-    render.ffmpeg_command, render.AUDIO_CODECS = crf, {"aac": codecs["aac"]}  # the render tries AAC only
+    render.ffmpeg_command, render.audio_codecs = crf, lambda audio: ["aac"]
     try:
         return render.render_stick_figure(pos, parents, fps, out, audio, size, title)
     finally:
-        render.ffmpeg_command, render.AUDIO_CODECS = command, codecs
+        render.ffmpeg_command, render.audio_codecs = command, codecs
 
 
 def _with_x264_threads(n: int, fn, *args, **kw):

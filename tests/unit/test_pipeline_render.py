@@ -331,3 +331,20 @@ def test_core_drawing_calls_are_used_only_when_they_draw_what_imagedraw_draws(mo
 
     monkeypatch.setattr(ImageDraw.ImageDraw, "line", thicker)
     assert render_module._core_shapes(c._draw, c._bone_w, c._dot_r) is None
+
+
+@pytest.mark.parametrize("sr, channels, codec, rate_out, channels_out", [
+    (8000, 1, "aac", 8000, 1),  # MP4 carries no MP3 below 16 kHz
+    (12000, 1, "aac", 12000, 1),
+    (16000, 1, "mp3", 16000, 1),
+    (44100, 2, "mp3", 44100, 2),
+    (96000, 1, "mp3", 48000, 1),  # ffmpeg resamples to MP3's highest rate
+])
+def test_audio_of_any_rate_is_muxed_and_cut_to_the_motion(tmp_path, sr, channels, codec, rate_out, channels_out):
+    tone = 0.2 * np.sin(2 * np.pi * 330 * np.arange(3 * sr) / sr)
+    sf.write(tmp_path / "a.wav", np.stack([tone] * channels, -1) if channels > 1 else tone, sr)
+    out = render_stick_figure(_motion(20), PARENTS, FPS, tmp_path / "v.mp4", tmp_path / "a.wav")
+    a = _probe(out)["audio"]
+    assert (a["codec_name"], int(a["sample_rate"]), a["channels"]) == (codec, rate_out, channels_out)
+    assert float(a["duration"]) == pytest.approx(20 / FPS, abs=1e-6)
+    assert ffmpeg_video.audio_codecs(tmp_path / "a.wav") == (["aac"] if codec == "aac" else ["mp3", "aac"])

@@ -8,7 +8,8 @@ import os
 import time
 from pathlib import Path
 
-__all__ = ["AUDIO_CODECS", "ffmpeg_command", "grow_pipe", "missing_encoder", "x264_threads", "others_running"]
+__all__ = ["AUDIO_CODECS", "audio_codecs", "ffmpeg_command", "grow_pipe", "missing_encoder", "x264_threads",
+           "others_running"]
 
 # The preview's audio encoders, the default first (docs/DECISIONS.md, "The mp4 preview's audio is
 # MP3"). MP3 by LAME at its quality 7, 96 kb/s: under half the CPU of ffmpeg's own AAC encoder
@@ -43,6 +44,21 @@ def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, 
         cmd += ["-i", _file_url(audio), *AUDIO_CODECS[audio_codec], "-map", "0:v", "-map", "1:a"]
     return cmd + ["-c:v", "libx264", "-preset", "ultrafast", "-qp", "16", "-threads", str(int(threads)),
                   "-movflags", "+faststart", "-t", f"{frames / fps:.4f}", "-f", "mp4", _file_url(out)]
+
+
+def audio_codecs(audio: Path | None) -> list[str]:
+    """The AUDIO_CODECS to try in turn for this audio file: MP3, then AAC (for an ffmpeg without
+    LAME). AAC alone below 16 kHz: MP4 carries no MP3 at 8-12 kHz (MPEG-2.5). Above 48 kHz
+    ffmpeg resamples to 48 kHz for MP3. A file soundfile cannot read is left to ffmpeg."""
+    if audio is None:
+        return ["mp3"]
+    try:
+        import soundfile as sf
+
+        rate = sf.info(str(audio)).samplerate
+    except Exception:  # soundfile raises LibsndfileError / RuntimeError; ffmpeg may still read it
+        return list(AUDIO_CODECS)
+    return list(AUDIO_CODECS) if rate >= 16000 else ["aac"]
 
 
 def missing_encoder(stderr: str, codec: str) -> bool:

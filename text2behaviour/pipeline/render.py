@@ -20,7 +20,7 @@ import numpy as np
 
 from text2behaviour.core.errors import DependencyError, InputError, OutputError
 from text2behaviour.core.io import atomic_path
-from text2behaviour.pipeline.ffmpeg_video import AUDIO_CODECS, ffmpeg_command, grow_pipe, missing_encoder, x264_threads
+from text2behaviour.pipeline.ffmpeg_video import audio_codecs, ffmpeg_command, grow_pipe, missing_encoder, x264_threads
 
 __all__ = ["render_stick_figure", "project", "StickFigureCanvas"]
 
@@ -263,9 +263,9 @@ def render_stick_figure(
 
     with atomic_path(out_path, suffix=".mp4") as tmp:
         canvas = None
-        for codec in AUDIO_CODECS:  # MP3, then AAC where this ffmpeg has no LAME (it stops at start-up)
-            cmd = ffmpeg_command(ffmpeg, (w, h), fps, pos.shape[0], Path(tmp).resolve(),
-                                 None if audio_path is None else Path(audio_path).resolve(), x264_threads(), codec)
+        audio = None if audio_path is None else Path(audio_path).resolve()
+        for codec in audio_codecs(audio):  # MP3, then AAC where this ffmpeg has no LAME (it stops at start-up)
+            cmd = ffmpeg_command(ffmpeg, (w, h), fps, pos.shape[0], Path(tmp).resolve(), audio, x264_threads(), codec)
             # ffmpeg starts first: its start-up (loading its libraries, ~0.1 s of CPU) runs on the
             # other core while the canvas is built; a 1 MiB pipe lets drawing run frames ahead.
             proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -283,7 +283,7 @@ def render_stick_figure(
                 raise
             err = proc.stderr.read().decode(errors="replace")
             rc = proc.wait()
-            if rc == 0 or audio_path is None or not missing_encoder(err, codec):
+            if rc == 0 or audio is None or not missing_encoder(err, codec):
                 break
         if rc != 0:
             if "No space left on device" in err:
