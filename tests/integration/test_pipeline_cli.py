@@ -304,3 +304,31 @@ def test_synth_and_tts_with_the_defaults_never_import_torch(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "TORCH False" in r.stdout, r.stdout
     assert (tmp_path / "s" / "utt.bvh").exists() and (tmp_path / "t.wav.copy.wav").exists()
+
+
+def test_synth_and_batch_encode_through_an_ffmpeg_started_beside_the_synthesis(models, tmp_path, monkeypatch):
+    """The mp4 comes from the ffmpeg started before the synthesis (pipeline/preview.py): the usual
+    render is never called; a batch item that fails leaves no ffmpeg and no file behind."""
+    from text2behaviour.pipeline import outputs
+
+    def usual(*a, **k):
+        raise AssertionError("the usual render ran")
+
+    monkeypatch.setattr(outputs, "render_bvh", usual)
+    r = _run("synth", "Hello there, friend.", "-o", tmp_path / "s", "--models", models, "--name", "hi")
+    assert r.exit_code == 0, r.output
+    probe = subprocess.run(["ffprobe", "-v", "error", "-show_entries", "stream=codec_name,duration", "-of", "json",
+                            str(tmp_path / "s" / "hi.mp4")], capture_output=True, text=True, check=True)
+    streams = json.loads(probe.stdout)["streams"]
+    d = json.loads((tmp_path / "s" / "hi.json").read_text())["durations"]
+    assert [s["codec_name"] for s in streams] == ["h264", "mp3"]
+    assert float(streams[0]["duration"]) == pytest.approx(d["motion_s"], abs=1e-6)  # every frame
+    # the speech: ffmpeg 5.1 records a few samples less where audio ends before the cut (AAC too)
+    assert float(streams[1]["duration"]) == pytest.approx(min(d["audio_s"], d["motion_s"]), abs=1e-3)
+    prompts = tmp_path / "p.jsonl"
+    prompts.write_text(json.dumps({"id": "a", "text": "First, uh, prompt."}) + "\n"
+                       + json.dumps({"id": "bad", "text": "x", "style": "nope=1"}) + "\n")
+    r = _run("batch", prompts, "-o", tmp_path / "b", "--models", models)
+    assert r.exit_code == 1, r.output
+    assert (tmp_path / "b" / "a.mp4").stat().st_size > 0 and not (tmp_path / "b" / "bad.json").exists()
+    assert not list((tmp_path / "b").glob(".*")) and not list((tmp_path / "s").glob(".*"))

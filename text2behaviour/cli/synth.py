@@ -19,16 +19,18 @@ def run_synth(text: str, output: Path, name: str, opts, models: Optional[Path] =
     (and progress on a terminal unless `quiet`)."""
     from text2behaviour.core.io import ensure_dir
     from text2behaviour.pipeline.outputs import safe_name, write_outputs
+    from text2behaviour.pipeline.preview import start_preview
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     safe_name(name)
     ensure_dir(output)
     s = Synthesizer.load(models, vocoder=opts.vocoder)
     shown = params.progress(quiet)
-    res = s.synthesize(text, opts, progress=shown)
-    if shown is not None and opts.video:
-        shown("rendering the mp4 preview")
-    rec = write_outputs(res, s, output, name)
+    with start_preview(s, opts, output) as preview:  # ffmpeg's start-up beside the synthesis
+        res = s.synthesize(text, opts, progress=shown)
+        if shown is not None and opts.video:
+            shown("rendering the mp4 preview")
+        rec = write_outputs(res, s, output, name, preview)
     params.done(shown)
     f = rec["files"]
     files = [f["wav"], *f["bvh"], f"{name}.json"] + ([f["mp4"]] if f["mp4"] else [])

@@ -11,7 +11,7 @@ import numpy as np
 from text2behaviour.core.errors import AudioError
 from text2behaviour.core.io import atomic_path, write_bytes_atomic
 
-__all__ = ["read_audio", "resample", "write_wav", "wav_bytes", "audio_info"]
+__all__ = ["read_audio", "resample", "write_wav", "wav_bytes", "pcm16_bytes", "audio_info"]
 
 
 def audio_info(path: str | os.PathLike) -> dict:
@@ -80,6 +80,12 @@ def _pcm16(x: np.ndarray) -> bytes:
     (clip to [-1, 1], round x * 2^31 to a 32-bit integer, keep its top 16 bits)."""
     y = np.rint(np.clip(x, -1.0, 1.0).astype(np.float64) * 2147483648.0)
     return (np.clip(y, -2147483648.0, 2147483647.0).astype(np.int64) >> 16).astype("<i2").tobytes()
+
+
+def pcm16_bytes(wav: np.ndarray) -> bytes:
+    """A float waveform as the 16-bit PCM bytes write_wav writes (converted block by block)."""
+    x = np.asarray(wav, dtype=np.float32).reshape(-1)
+    return b"".join(_pcm16(x[s : s + _BLOCK]) for s in range(0, len(x), _BLOCK))
 
 
 def _checked(wav: np.ndarray, sample_rate: int, where: str) -> np.ndarray:

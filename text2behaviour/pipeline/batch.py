@@ -261,6 +261,7 @@ def synth_item(synth, options: SynthesisOptions | None = None) -> Callable[[dict
     defaults) overridden by the item's own, its seed from item_seed unless it sets one, and
     write its outputs."""
     from text2behaviour.pipeline.outputs import write_outputs
+    from text2behaviour.pipeline.preview import start_preview
 
     base = options or SynthesisOptions()
 
@@ -268,6 +269,7 @@ def synth_item(synth, options: SynthesisOptions | None = None) -> Callable[[dict
         own = dict(item["options"])
         own.setdefault("seed", item_seed(item["id"], base.seed))
         opts = base.with_item(own, f"{item.get('where', 'item')}: item {item['id']}")
-        write_outputs(synth.synthesize(item["text"], opts), synth, out, item["id"])
+        with start_preview(synth, opts, out) as preview:  # ffmpeg's start-up beside the synthesis
+            write_outputs(synth.synthesize(item["text"], opts), synth, out, item["id"], preview)
 
     return run

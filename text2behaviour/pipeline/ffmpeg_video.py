@@ -1,15 +1,18 @@
 """The ffmpeg side of the mp4 preview (pipeline/render.py draws the frames): the command that
-encodes piped yuv420p frames and an audio file to H.264 + MP3 (AAC where ffmpeg lacks LAME) in
-mp4, how many threads x264 gets, and the pipe's size."""
+encodes piped yuv420p frames and the audio to H.264 + MP3 (AAC where ffmpeg lacks LAME) in mp4,
+feeding a running ffmpeg and reading its exit, how many threads x264 gets, and the pipe's size."""
 
 from __future__ import annotations
 
 import os
+import threading
 import time
 from pathlib import Path
 
-__all__ = ["AUDIO_CODECS", "audio_codecs", "ffmpeg_command", "grow_pipe", "missing_encoder", "x264_threads",
-           "others_running"]
+from text2behaviour.core.errors import DependencyError, OutputError
+
+__all__ = ["AUDIO_CODECS", "audio_codecs", "codecs_at", "check_ffmpeg", "encode_frames", "ffmpeg_command", "grow_pipe",
+           "missing_encoder", "x264_threads", "others_running"]
 
 # The preview's audio encoders, the default first (docs/DECISIONS.md, "The mp4 preview's audio is
 # MP3"). MP3 by LAME at its quality 7, 96 kb/s: under half the CPU of ffmpeg's own AAC encoder
@@ -21,9 +24,13 @@ AUDIO_CODECS = {
 }
 
 
-def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, out: Path,
-                   audio: Path | None, threads: int = 0, audio_codec: str = "mp3") -> list[str]:
-    """The ffmpeg command that encodes raw yuv420p frames from stdin (and the audio file) to mp4.
+def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int | None, out: Path,
+                   audio: Path | tuple[int, int] | None, threads: int = 0, audio_codec: str = "mp3") -> list[str]:
+    """The ffmpeg command that encodes raw yuv420p frames from stdin (and the audio) to mp4.
+
+    audio: a file, or (fd, sample rate) for raw 16-bit mono PCM on that inherited pipe.
+    frames: the clip's frame count, which cuts the video and the audio to frames / fps seconds;
+    None where the inputs end with the clip (the caller sends exactly the clip).
 
     Set for a preview (benchmarks/render_speed.py measures each part): x264 `ultrafast`
     (constrained baseline, what every player decodes) at a constant quantiser of 16 on
@@ -40,10 +47,15 @@ def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int, 
     queue = min(128, max(8, (32 << 20) // (w * h * 3 // 2)))
     cmd = [ffmpeg, "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
            "-s", f"{w}x{h}", "-r", f"{fps}", "-thread_queue_size", str(queue), "-i", "pipe:0"]
+    if isinstance(audio, tuple):
+        cmd += ["-f", "s16le", "-ar", str(int(audio[1])), "-ac", "1", "-i", f"pipe:{int(audio[0])}"]
+    elif audio is not None:
+        cmd += ["-i", _file_url(audio)]
     if audio is not None:
-        cmd += ["-i", _file_url(audio), *AUDIO_CODECS[audio_codec], "-map", "0:v", "-map", "1:a"]
-    return cmd + ["-c:v", "libx264", "-preset", "ultrafast", "-qp", "16", "-threads", str(int(threads)),
-                  "-movflags", "+faststart", "-t", f"{frames / fps:.4f}", "-f", "mp4", _file_url(out)]
+        cmd += [*AUDIO_CODECS[audio_codec], "-map", "0:v", "-map", "1:a"]
+    cmd += ["-c:v", "libx264", "-preset", "ultrafast", "-qp", "16", "-threads", str(int(threads)),
+            "-movflags", "+faststart"]
+    return cmd + (["-t", f"{frames / fps:.4f}"] if frames is not None else []) + ["-f", "mp4", _file_url(out)]
 
 
 def audio_codecs(audio: Path | None) -> list[str]:
@@ -58,7 +70,12 @@ def audio_codecs(audio: Path | None) -> list[str]:
         rate = sf.info(str(audio)).samplerate
     except Exception:  # soundfile raises LibsndfileError / RuntimeError; ffmpeg may still read it
         return list(AUDIO_CODECS)
-    return list(AUDIO_CODECS) if rate >= 16000 else ["aac"]
+    return codecs_at(rate)
+
+
+def codecs_at(sample_rate: int) -> list[str]:
+    """audio_codecs for audio at this sample rate."""
+    return list(AUDIO_CODECS) if sample_rate >= 16000 else ["aac"]
 
 
 def missing_encoder(stderr: str, codec: str) -> bool:
@@ -66,6 +83,55 @@ def missing_encoder(stderr: str, codec: str) -> bool:
     ffmpeg 5 to 8: "Unknown encoder 'libmp3lame'")."""
     encoder = AUDIO_CODECS[codec][1]
     return f"Unknown encoder '{encoder}'" in stderr
+
+
+def encode_frames(proc, canvas, xy, fps: float, audio: tuple[int, bytes] | None = None) -> tuple[int, str]:
+    """Draw every frame of xy ((frames, J, 2) projected positions) with `canvas` (a
+    render.StickFigureCanvas) into the running ffmpeg `proc` (its stdin), and where `audio`
+    is (fd, bytes) write the bytes to that pipe from a second thread (ffmpeg reads its two
+    inputs side by side, so neither write may wait for the other); returns (exit code,
+    stderr). Any error while drawing stops ffmpeg and is raised."""
+    writer = None
+    if audio is not None:
+        writer = threading.Thread(target=_write_pipe, args=audio, daemon=True)
+        writer.start()
+    try:
+        grow_pipe(proc.stdin)
+        for f in range(xy.shape[0]):
+            proc.stdin.write(canvas.frame(xy[f], f / fps))
+        proc.stdin.close()
+    except BrokenPipeError:
+        pass
+    except BaseException:
+        proc.kill()
+        proc.wait()
+        if writer is not None:
+            writer.join()  # the pipe's reader is gone: the write ends
+        raise
+    err = proc.stderr.read().decode(errors="replace")
+    rc = proc.wait()
+    if writer is not None:
+        writer.join()
+    return rc, err
+
+
+def _write_pipe(fd: int, data: bytes) -> None:
+    """All of `data` to the pipe `fd`, then close it (ffmpeg's end of input); a closed reader ends it."""
+    try:
+        with open(fd, "wb", closefd=True) as f:
+            f.write(data)
+    except (BrokenPipeError, OSError):
+        pass
+
+
+def check_ffmpeg(rc: int, err: str, out_path) -> None:
+    """ffmpeg's exit as the one-line error a user gets: OutputError for a full disk,
+    DependencyError naming the file and ffmpeg's last line otherwise."""
+    if rc != 0:
+        if "No space left on device" in err:
+            raise OutputError(f"no space left on device writing {out_path}")
+        msg = err.strip().splitlines()[-1] if err.strip() else f"exit code {rc}"
+        raise DependencyError(f"ffmpeg failed writing {out_path}: {msg}")
 
 
 def x264_threads() -> int:

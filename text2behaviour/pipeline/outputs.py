@@ -91,9 +91,10 @@ def render_bvh(bvh, out_path: Path, audio_path: Path | None, title: str = "", si
                                title)
 
 
-def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[str, Any]:
+def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, preview=None) -> dict[str, Any]:
     """Write all outputs of a SynthesisResult (the mp4 if result.options.video, the motion
-    retimed to result.options.fps when set), as one set; return the JSON record (also NAME.json)."""
+    retimed to result.options.fps when set), as one set; return the JSON record (also NAME.json).
+    preview: a pipeline.preview.PreviewEncoder started for this result in out_dir, or None."""
     name = safe_name(name)
     sp = result.speech
     opts = result.options
@@ -103,7 +104,9 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str) -> dict[
         bvhs = motion_bvhs(synth.gesture_model, result.motions, opts.fps, sp.duration_s)
         paths = write_motion(bvhs, files, name)
         mp4 = f"{name}.mp4" if opts.video else None
-        if mp4:
+        if mp4 and not (preview is not None and preview.fits(bvhs[0].fps, opts.video_size, sp.sample_rate)
+                        and preview.finish(bvhs[0].positions(), bvhs[0].skeleton.parents, bvhs[0].fps, sp.wav,
+                                           files.path(mp4), name)):
             render_bvh(bvhs[0], files.path(mp4), wav, name, opts.video_size)
         record = _record(result, sp, opts, bvhs, name, paths, mp4)
         write_json_atomic(files.path(f"{name}.json"), record)

@@ -18,9 +18,16 @@ from pathlib import Path
 
 import numpy as np
 
-from text2behaviour.core.errors import DependencyError, InputError, OutputError
+from text2behaviour.core.errors import DependencyError, InputError
 from text2behaviour.core.io import atomic_path
-from text2behaviour.pipeline.ffmpeg_video import audio_codecs, ffmpeg_command, grow_pipe, missing_encoder, x264_threads
+from text2behaviour.pipeline.ffmpeg_video import (
+    audio_codecs,
+    check_ffmpeg,
+    encode_frames,
+    ffmpeg_command,
+    missing_encoder,
+    x264_threads,
+)
 
 __all__ = ["render_stick_figure", "project", "StickFigureCanvas"]
 
@@ -210,6 +217,16 @@ class StickFigureCanvas:
         return np.rint(rgb).clip(0, 255).astype(np.uint8)
 
 
+def _built(proc, make):
+    """make(), stopping the ffmpeg `proc` if that fails."""
+    try:
+        return make()
+    except BaseException:
+        proc.kill()
+        proc.wait()
+        raise
+
+
 def _core_shapes(draw, width: int, r: float):
     """(draw_lines, draw_ellipse) of Pillow's drawing core, the calls ImageDraw.line and
     ImageDraw.ellipse make, when they draw exactly what those do (checked here on a scratch
@@ -269,25 +286,9 @@ def render_stick_figure(
             # ffmpeg starts first: its start-up (loading its libraries, ~0.1 s of CPU) runs on the
             # other core while the canvas is built; a 1 MiB pipe lets drawing run frames ahead.
             proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
-            try:
-                grow_pipe(proc.stdin)
-                canvas = canvas or StickFigureCanvas(xy, parents, size, title)
-                for f in range(pos.shape[0]):
-                    proc.stdin.write(canvas.frame(xy[f], f / fps))
-                proc.stdin.close()
-            except BrokenPipeError:
-                pass
-            except BaseException:
-                proc.kill()
-                proc.wait()
-                raise
-            err = proc.stderr.read().decode(errors="replace")
-            rc = proc.wait()
+            canvas = canvas or _built(proc, lambda: StickFigureCanvas(xy, parents, size, title))
+            rc, err = encode_frames(proc, canvas, xy, fps)
             if rc == 0 or audio is None or not missing_encoder(err, codec):
                 break
-        if rc != 0:
-            if "No space left on device" in err:
-                raise OutputError(f"no space left on device writing {out_path}")
-            msg = err.strip().splitlines()[-1] if err.strip() else f"exit code {rc}"
-            raise DependencyError(f"ffmpeg failed writing {out_path}: {msg}")
+        check_ffmpeg(rc, err, out_path)
     return Path(out_path)

@@ -1,0 +1,121 @@
+"""The mp4 preview's ffmpeg, started before the motion exists.
+
+ffmpeg spends about 0.1 s loading its libraries and opening its inputs before it encodes a
+frame: as long as encoding a 4 s clip. Started when the synthesis starts (`start_preview`),
+that start-up runs on the other core while the speech and the motion are made; ffmpeg then
+waits on its pipes, idle, until `PreviewEncoder.finish` draws the frames into it and sends the
+speech as raw 16-bit PCM (the samples of NAME.wav, cut to the motion). The mp4 is the same as
+render.render_stick_figure writes from the files (tested). Where the clip does not fit what
+ffmpeg was started with, or ffmpeg lacks the audio encoder, `finish` returns False and the
+caller renders the usual way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from text2behaviour.core.audio import pcm16_bytes
+from text2behaviour.core.io import TMP_PREFIX
+from text2behaviour.pipeline.ffmpeg_video import (
+    check_ffmpeg,
+    codecs_at,
+    encode_frames,
+    ffmpeg_command,
+    missing_encoder,
+    x264_threads,
+)
+
+__all__ = ["PreviewEncoder", "start_preview"]
+
+
+class PreviewEncoder:
+    """One mp4's ffmpeg, started for frames of size x size at `fps` and mono audio at
+    `sample_rate`, writing a temporary file in `folder` (named as core.io's temporary files, so a
+    killed run's is removed by the next). A context manager: leaving it unfinished (an error in
+    the synthesis) stops ffmpeg and removes its file."""
+
+    def __init__(self, ffmpeg: str, folder: str | os.PathLike, size: int, fps: float, sample_rate: int) -> None:
+        self.size, self.fps, self.sample_rate = int(size), float(fps), int(sample_rate)
+        self.codec = codecs_at(self.sample_rate)[0]
+        self.path = Path(folder).resolve() / f"{TMP_PREFIX}{os.getpid()}.{secrets.token_hex(4)}.preview.mp4"
+        read, self._audio = os.pipe()
+        try:
+            cmd = ffmpeg_command(ffmpeg, (self.size, self.size), self.fps, None, self.path,
+                                 (read, self.sample_rate), x264_threads(), self.codec)
+            self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE, pass_fds=(read,))
+        except BaseException:
+            os.close(self._audio)
+            raise
+        finally:
+            os.close(read)
+
+    def fits(self, fps: float, size: int, sample_rate: int) -> bool:
+        """Whether a clip at fps / size / sample_rate is what this ffmpeg was started for."""
+        return (self.proc.poll() is None and self._audio is not None and abs(fps - self.fps) < 1e-9
+                and int(size) == self.size and int(sample_rate) == self.sample_rate)
+
+    def finish(self, positions: np.ndarray, parents: list[int], fps: float, wav: np.ndarray,
+               out_path: str | os.PathLike, title: str = "") -> bool:
+        """render_stick_figure's mp4 of (frames, J, 3) `positions` at `fps`, with `wav` (float
+        mono at sample_rate, cut to frames / fps) as its sound, moved to `out_path` (in the same
+        folder); True when done, False (nothing written) when this ffmpeg cannot make it (the
+        clip does not fit, or it lacks the audio encoder): the caller renders the usual way,
+        which also gives the errors for bad positions."""
+        from text2behaviour.pipeline.render import StickFigureCanvas, project
+
+        pos = np.asarray(positions, dtype=np.float64)
+        if (not self.fits(fps, self.size, self.sample_rate) or pos.ndim != 3 or pos.shape[0] == 0
+                or pos.shape[-1] != 3 or len(parents) != pos.shape[1] or not np.isfinite(pos).all()):
+            return False
+        xy = project(pos)
+        n = int(round(pos.shape[0] / self.fps * self.sample_rate))  # what -t keeps of a file
+        audio, self._audio = (self._audio, pcm16_bytes(np.asarray(wav, dtype=np.float32)[:n])), None
+        try:
+            canvas = StickFigureCanvas(xy, parents, (self.size, self.size), title)
+        except BaseException:
+            os.close(audio[0])
+            raise
+        rc, err = encode_frames(self.proc, canvas, xy, self.fps, audio)
+        if rc != 0 and missing_encoder(err, self.codec):
+            return False
+        check_ffmpeg(rc, err, out_path)
+        os.replace(self.path, out_path)
+        return True
+
+    def close(self) -> None:
+        """Stop ffmpeg if it still runs and remove its file (nothing once finished)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait()
+        for stream in (self.proc.stdin, self.proc.stderr):
+            with contextlib.suppress(OSError):
+                stream.close()
+        if self._audio is not None:
+            os.close(self._audio)
+            self._audio = None
+        with contextlib.suppress(FileNotFoundError):
+            self.path.unlink()
+
+    def __enter__(self) -> PreviewEncoder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def start_preview(synth, options, folder: str | os.PathLike):
+    """A PreviewEncoder for the mp4 of a synthesis with these options into `folder` (which
+    exists), as a context manager; one yielding None where there is no video to make, no
+    ffmpeg, or no way to hand ffmpeg a second pipe (not POSIX)."""
+    ffmpeg = shutil.which("ffmpeg")
+    if not options.video or ffmpeg is None or os.name != "posix":
+        return contextlib.nullcontext(None)
+    fps = options.fps or synth.gesture_model.fps
+    return PreviewEncoder(ffmpeg, folder, options.video_size, fps, synth.vocoder.sample_rate)
