@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -332,3 +333,10 @@ def test_synth_and_batch_encode_through_an_ffmpeg_started_beside_the_synthesis(m
     assert r.exit_code == 1, r.output
     assert (tmp_path / "b" / "a.mp4").stat().st_size > 0 and not (tmp_path / "b" / "bad.json").exists()
     assert not list((tmp_path / "b").glob(".*")) and not list((tmp_path / "s").glob(".*"))
+    children = [Path(f"/proc/{pid}/comm") for t in Path("/proc/self/task").iterdir()
+                for pid in (t / "children").read_text().split()]
+    assert not [c for c in children if c.exists() and c.read_text().strip() == "ffmpeg"]
+    # two spawned workers, each starting its items' ffmpeg beside their synthesis
+    r = _run("batch", prompts, "-o", tmp_path / "j", "--models", models, "--jobs", "2")
+    assert r.exit_code == 1, r.output
+    assert (tmp_path / "j" / "a.mp4").stat().st_size > 0 and not list((tmp_path / "j").glob(".*"))

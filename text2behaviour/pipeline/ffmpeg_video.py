@@ -11,8 +11,8 @@ from pathlib import Path
 
 from text2behaviour.core.errors import DependencyError, OutputError
 
-__all__ = ["AUDIO_CODECS", "audio_codecs", "codecs_at", "check_ffmpeg", "encode_frames", "ffmpeg_command", "grow_pipe",
-           "missing_encoder", "x264_threads", "others_running"]
+__all__ = ["AUDIO_CODECS", "audio_codecs", "codecs_at", "check_ffmpeg", "cut_samples", "encode_frames",
+           "ffmpeg_command", "grow_pipe", "missing_encoder", "x264_threads", "others_running"]
 
 # The preview's audio encoders, the default first (docs/DECISIONS.md, "The mp4 preview's audio is
 # MP3"). MP3 by LAME at its quality 7, 96 kb/s: under half the CPU of ffmpeg's own AAC encoder
@@ -55,7 +55,8 @@ def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int |
         cmd += [*AUDIO_CODECS[audio_codec], "-map", "0:v", "-map", "1:a"]
     cmd += ["-c:v", "libx264", "-preset", "ultrafast", "-qp", "16", "-threads", str(int(threads)),
             "-movflags", "+faststart"]
-    return cmd + (["-t", f"{frames / fps:.4f}"] if frames is not None else []) + ["-f", "mp4", _file_url(out)]
+    cut = ["-t", f"{frames / fps:.4f}"] if frames is not None else []  # what it keeps: cut_samples
+    return cmd + cut + ["-f", "mp4", _file_url(out)]
 
 
 def audio_codecs(audio: Path | None) -> list[str]:
@@ -78,6 +79,13 @@ def codecs_at(sample_rate: int) -> list[str]:
     return list(AUDIO_CODECS) if sample_rate >= 16000 else ["aac"]
 
 
+def cut_samples(frames: int, fps: float, sample_rate: int) -> int:
+    """How many audio samples ffmpeg keeps of a longer input under ffmpeg_command's
+    `-t frames / fps` (printed to 4 decimals, then rounded to samples half away from zero)."""
+    us = int(round(float(f"{frames / fps:.4f}") * 1_000_000))
+    return (2 * us * int(sample_rate) + 1_000_000) // 2_000_000
+
+
 def missing_encoder(stderr: str, codec: str) -> bool:
     """Whether ffmpeg refused to run because it lacks `codec`'s audio encoder (its message, in
     ffmpeg 5 to 8: "Unknown encoder 'libmp3lame'")."""
@@ -90,28 +98,28 @@ def encode_frames(proc, canvas, xy, fps: float, audio: tuple[int, bytes] | None 
     render.StickFigureCanvas) into the running ffmpeg `proc` (its stdin), and where `audio`
     is (fd, bytes) write the bytes to that pipe from a second thread (ffmpeg reads its two
     inputs side by side, so neither write may wait for the other); returns (exit code,
-    stderr). Any error while drawing stops ffmpeg and is raised."""
+    stderr). Any error while drawing or waiting stops ffmpeg and is raised."""
     writer = None
     if audio is not None:
         writer = threading.Thread(target=_write_pipe, args=audio, daemon=True)
         writer.start()
     try:
-        grow_pipe(proc.stdin)
-        for f in range(xy.shape[0]):
-            proc.stdin.write(canvas.frame(xy[f], f / fps))
-        proc.stdin.close()
-    except BrokenPipeError:
-        pass
-    except BaseException:
+        try:
+            grow_pipe(proc.stdin)
+            for f in range(xy.shape[0]):
+                proc.stdin.write(canvas.frame(xy[f], f / fps))
+            proc.stdin.close()
+        except BrokenPipeError:
+            pass
+        err = proc.stderr.read().decode(errors="replace")
+        rc = proc.wait()
+    except BaseException:  # drawing failed, or an interrupt while ffmpeg finishes
         proc.kill()
         proc.wait()
-        if writer is not None:
-            writer.join()  # the pipe's reader is gone: the write ends
         raise
-    err = proc.stderr.read().decode(errors="replace")
-    rc = proc.wait()
-    if writer is not None:
-        writer.join()
+    finally:
+        if writer is not None:
+            writer.join()  # done, or its reader is gone: the write ends
     return rc, err
 
 

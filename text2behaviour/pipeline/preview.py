@@ -1,13 +1,18 @@
 """The mp4 preview's ffmpeg, started before the motion exists.
 
-ffmpeg spends about 0.1 s loading its libraries and opening its inputs before it encodes a
-frame: as long as encoding a 4 s clip. Started when the synthesis starts (`start_preview`),
-that start-up runs on the other core while the speech and the motion are made; ffmpeg then
-waits on its pipes, idle, until `PreviewEncoder.finish` draws the frames into it and sends the
-speech as raw 16-bit PCM (the samples of NAME.wav, cut to the motion). The mp4 is the same as
-render.render_stick_figure writes from the files (tested). Where the clip does not fit what
-ffmpeg was started with, or ffmpeg lacks the audio encoder, `finish` returns False and the
-caller renders the usual way.
+ffmpeg spends about 0.1 s loading its libraries before it reads a frame: as long as encoding
+a 4 s clip. Started when the synthesis starts (`start_preview`), that start-up runs on the
+other core while the speech and the motion are made; ffmpeg then waits, idle, for the first
+frame on its stdin (opening the audio pipe, the encoders and the output only once frames
+come), until `PreviewEncoder.finish` draws the frames into it and sends the speech as raw
+16-bit PCM: the samples of NAME.wav, cut where the usual render's `-t` cuts them. The mp4 is
+the one render.render_stick_figure writes from the files (tested). Where the clip does not
+fit what ffmpeg was started with, or ffmpeg lacks the audio encoder, `finish` returns False
+and the caller renders the usual way.
+
+A process that forks without exec while a PreviewEncoder is open (fork-context
+multiprocessing) keeps a copy of the audio pipe's write end, so ffmpeg would wait for more
+audio: finish or close it first. The CLI's batch workers are spawned, not forked.
 """
 
 from __future__ import annotations
@@ -22,10 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from text2behaviour.core.audio import pcm16_bytes
+from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import TMP_PREFIX
 from text2behaviour.pipeline.ffmpeg_video import (
     check_ffmpeg,
     codecs_at,
+    cut_samples,
     encode_frames,
     ffmpeg_command,
     missing_encoder,
@@ -46,6 +53,11 @@ class PreviewEncoder:
         self.codec = codecs_at(self.sample_rate)[0]
         self.path = Path(folder).resolve() / f"{TMP_PREFIX}{os.getpid()}.{secrets.token_hex(4)}.preview.mp4"
         read, self._audio = os.pipe()
+        if read < 3:  # this process runs with stdin or stderr closed: keep off the numbers Popen hands out
+            import fcntl  # POSIX, as start_preview ensures
+
+            low, read = read, fcntl.fcntl(read, fcntl.F_DUPFD_CLOEXEC, 3)
+            os.close(low)
         try:
             cmd = ffmpeg_command(ffmpeg, (self.size, self.size), self.fps, None, self.path,
                                  (read, self.sample_rate), x264_threads(), self.codec)
@@ -68,14 +80,16 @@ class PreviewEncoder:
         folder); True when done, False (nothing written) when this ffmpeg cannot make it (the
         clip does not fit, or it lacks the audio encoder): the caller renders the usual way,
         which also gives the errors for bad positions."""
-        from text2behaviour.pipeline.render import StickFigureCanvas, project
+        from text2behaviour.pipeline.render import StickFigureCanvas, checked_positions, project
 
-        pos = np.asarray(positions, dtype=np.float64)
-        if (not self.fits(fps, self.size, self.sample_rate) or pos.ndim != 3 or pos.shape[0] == 0
-                or pos.shape[-1] != 3 or len(parents) != pos.shape[1] or not np.isfinite(pos).all()):
+        try:
+            pos = checked_positions(positions, parents)
+        except InputError:
+            return False
+        if not self.fits(fps, self.size, self.sample_rate):
             return False
         xy = project(pos)
-        n = int(round(pos.shape[0] / self.fps * self.sample_rate))  # what -t keeps of a file
+        n = cut_samples(pos.shape[0], self.fps, self.sample_rate)
         audio, self._audio = (self._audio, pcm16_bytes(np.asarray(wav, dtype=np.float32)[:n])), None
         try:
             canvas = StickFigureCanvas(xy, parents, (self.size, self.size), title)
@@ -113,9 +127,13 @@ class PreviewEncoder:
 def start_preview(synth, options, folder: str | os.PathLike):
     """A PreviewEncoder for the mp4 of a synthesis with these options into `folder` (which
     exists), as a context manager; one yielding None where there is no video to make, no
-    ffmpeg, or no way to hand ffmpeg a second pipe (not POSIX)."""
+    ffmpeg, no gesture model or vocoder, no way to hand ffmpeg a second pipe (not POSIX), or
+    no pipe or process to spare."""
     ffmpeg = shutil.which("ffmpeg")
-    if not options.video or ffmpeg is None or os.name != "posix":
+    gesture, vocoder = getattr(synth, "gesture_model", None), getattr(synth, "vocoder", None)
+    if not options.video or ffmpeg is None or os.name != "posix" or gesture is None or vocoder is None:
+        return contextlib.nullcontext(None)  # the synthesis or the usual render gives any error
+    try:
+        return PreviewEncoder(ffmpeg, folder, options.video_size, options.fps or gesture.fps, vocoder.sample_rate)
+    except OSError:  # no pipe or process to spare: the usual render, later
         return contextlib.nullcontext(None)
-    fps = options.fps or synth.gesture_model.fps
-    return PreviewEncoder(ffmpeg, folder, options.video_size, fps, synth.vocoder.sample_rate)

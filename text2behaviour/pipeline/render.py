@@ -29,7 +29,7 @@ from text2behaviour.pipeline.ffmpeg_video import (
     x264_threads,
 )
 
-__all__ = ["render_stick_figure", "project", "StickFigureCanvas"]
+__all__ = ["render_stick_figure", "checked_positions", "project", "StickFigureCanvas"]
 
 BONE_RGB = (0x1F, 0x4E, 0x79)
 JOINT_RGB = (0xC0, 0x39, 0x2B)
@@ -248,6 +248,18 @@ def _core_shapes(draw, width: int, r: float):
     return None
 
 
+def checked_positions(positions: np.ndarray, parents: list[int]) -> np.ndarray:
+    """(frames, J, 3) finite positions as float64, one parent per joint; InputError otherwise."""
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[-1] != 3 or pos.shape[0] == 0:
+        raise InputError(f"render: expected (frames, joints, 3) positions, got shape {pos.shape}")
+    if len(parents) != pos.shape[1]:
+        raise InputError(f"render: {len(parents)} parents for {pos.shape[1]} joints")
+    if not np.isfinite(pos).all():
+        raise InputError("render: joint positions contain NaN or infinite values")
+    return pos
+
+
 def render_stick_figure(
     positions: np.ndarray,
     parents: list[int],
@@ -266,13 +278,7 @@ def render_stick_figure(
     ffmpeg = shutil.which("ffmpeg")
     if ffmpeg is None:
         raise DependencyError("ffmpeg not found; install it with: apt-get install -y ffmpeg")
-    pos = np.asarray(positions, dtype=np.float64)
-    if pos.ndim != 3 or pos.shape[-1] != 3 or pos.shape[0] == 0:
-        raise InputError(f"render: expected (frames, joints, 3) positions, got shape {pos.shape}")
-    if len(parents) != pos.shape[1]:
-        raise InputError(f"render: {len(parents)} parents for {pos.shape[1]} joints")
-    if not np.isfinite(pos).all():
-        raise InputError("render: joint positions contain NaN or infinite values")
+    pos = checked_positions(positions, parents)
     w, h = size
     if w % 2 or h % 2 or w <= 0 or h <= 0:
         raise InputError(f"render: size must be positive and even (yuv420p), got {w}x{h}")
