@@ -6,7 +6,9 @@ time goes and whether the picture is the same.
     nice -n 10 .venv/bin/python benchmarks/render_speed.py [--seconds 20] [--reps 3] [--no-matplotlib]
 
 All write an H.264 mp4 with audio through ffmpeg: today's renderer x264 at qp 16 and MP3
-(LAME); "session 8" the same drawing with x264's default CRF 23 and AAC (`fast` coder, 64
+(LAME); "now, beside" the same through pipeline/preview.py's PreviewEncoder started 0.5 s
+before the clock, as t2b synth and batch start it before the synthesis (its CPU is counted,
+its start-up's wall time is not); "session 8" the same drawing with x264's default CRF 23 and AAC (`fast` coder, 64
 kb/s); "previous" is pipeline/render.py as of session 5 (ffmpeg started after the canvas is
 built, a 64 KiB pipe, AAC's default two-loop coder), drawing with the same canvas;
 "matplotlib" draws each frame with matplotlib's Agg canvas as the project did before (bones 3
@@ -227,6 +229,7 @@ def main() -> None:
     import torch
 
     from text2behaviour.core.audio import write_wav
+    from text2behaviour.pipeline.preview import PreviewEncoder
     from text2behaviour.pipeline.render import StickFigureCanvas, project, render_stick_figure
 
     torch.set_num_threads(1)
@@ -234,7 +237,8 @@ def main() -> None:
     bvh = g.to_bvh(g.sample(wav, sr, seed=0)[0])
     pos, parents, fps = bvh.positions(), bvh.skeleton.parents, bvh.fps
     n = len(pos)
-    renderers = {"now": render_stick_figure, "session 8": session8_render, "previous": previous_render}
+    renderers = {"now": render_stick_figure, "now, beside": None, "session 8": session8_render,
+                 "previous": previous_render}
     if not a.no_matplotlib:
         renderers["matplotlib"] = matplotlib_render
     for side in (int(x) for x in a.sizes.split(",") if x.strip()):
@@ -249,8 +253,16 @@ def main() -> None:
         audio = write_wav(tmp / "a.wav", wav, sr)
         for _ in range(a.reps):
             for name, fn in renderers.items():
+                enc = None
+                if name == "now, beside":  # ffmpeg started 0.5 s before, as t2b synth starts it before the synthesis
+                    enc = PreviewEncoder(shutil.which("ffmpeg"), tmp, 480, fps, sr)
+                    time.sleep(0.5)
                 c0, k0, t0 = _cpu(), _child_cpu(), time.perf_counter()
-                fn(pos, parents, fps, tmp / f"{name}.mp4", audio, title="utt")
+                if enc is not None:
+                    with enc:
+                        assert enc.finish(pos, parents, fps, wav, tmp / f"{name}.mp4", "utt")
+                else:
+                    fn(pos, parents, fps, tmp / f"{name}.mp4", audio, title="utt")
                 res[name].append(((time.perf_counter() - t0) / n * 1e3, (_cpu() - c0) / n * 1e3))
                 ffmpeg_cpu[name].append((_child_cpu() - k0) / n * 1e3)
         sizes = {k: os.path.getsize(tmp / f"{k}.mp4") // 1024 for k in res}
@@ -281,7 +293,7 @@ def main() -> None:
     for k, (wall, cpu) in med.items():
         runs = ", ".join(f"{x:.2f}" for x, _ in res[k])
         ff = statistics.median(ffmpeg_cpu[k])
-        print(f"  {k:10s} wall {wall:6.2f} ms/frame  CPU {cpu:6.2f} ms/frame (ffmpeg {ff:.2f}, ours {cpu - ff:.2f})  "
+        print(f"  {k:11s} wall {wall:6.2f} ms/frame  CPU {cpu:6.2f} ms/frame (ffmpeg {ff:.2f}, ours {cpu - ff:.2f})  "
               f"mp4 {sizes[k]} KB  (wall runs {runs})")
     ratio_w, ratio_c = med["now"][0] / med["previous"][0], med["now"][1] / med["previous"][1]
     ratio8_w, ratio8_c = med["now"][0] / med["session 8"][0], med["now"][1] / med["session 8"][1]
@@ -301,6 +313,9 @@ def main() -> None:
     rows = [
         {"name": "mp4 preview, wall per frame", "value": round(med["now"][0], 2), "unit": "ms", "target": "<= 1",
          "met": med["now"][0] <= 1.0, "note": f"CPU {med['now'][1]:.2f} ms incl. ffmpeg"},
+        {"name": "mp4 preview, wall per frame, ffmpeg started beside the synthesis (t2b synth, batch)",
+         "value": round(med["now, beside"][0], 2), "unit": "ms", "target": "<= 1", "met": med["now, beside"][0] <= 1.0,
+         "note": "its start-up before the clock"},
         {"name": "mp4 preview, drawing CPU per frame (our process)", "value": round(draw_ms, 2), "unit": "ms",
          "target": "<= 1", "met": draw_ms <= 1.0, "note": "ffmpeg encodes in its own process"},
         {"name": "mp4 preview / session 8's encoding (CRF 23, AAC)", "value": round(ratio8_w, 3), "unit": "x",
