@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).parent
-BENCHMARKS = ["render_speed", "cold_start", "rtf_flops", "tts_vs_piper", "long_text", "batch_jobs"]
+BENCHMARKS = ["render_speed", "preview_prestart", "cold_start", "rtf_flops", "tts_vs_piper", "long_text", "batch_jobs"]
 
 
 def main() -> None:
