@@ -170,3 +170,30 @@ def test_a_really_full_disk_is_one_line_and_leaves_nothing(models, tiny_disk):
     assert r.exit_code == 6, r.output
     assert r.stderr.startswith("error: no space left on device writing ") and len(r.stderr.splitlines()) == 1
     assert [p.name for p in tiny_disk.iterdir()] == ["filler.bin"]  # no partial file, no temporary
+
+
+def test_a_disk_that_fills_while_the_mp4_is_encoded_is_one_line_and_leaves_nothing(models, tmp_path):
+    """The wav and BVH fit, the mp4 (encoded by the ffmpeg started beside the synthesis) does
+    not: one line naming the mp4, no partial or temporary file (a real 4 MiB tmpfs)."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    text = "Hello there, this is a sentence that fills the disk."
+    try:
+        assert _synth(models, mnt, text).exit_code == 0  # the same item with room: its files' sizes
+        sizes = {p.suffix: p.stat().st_size for p in mnt.iterdir()}
+        for p in mnt.iterdir():
+            p.unlink()
+        free = os.statvfs(mnt).f_bavail * os.statvfs(mnt).f_frsize
+        pages = sum(-(-sizes[e] // 4096) * 4096 for e in (".wav", ".bvh", ".json"))  # tmpfs keeps whole pages
+        room = pages + 8192 + sizes[".mp4"] // 2
+        assert sizes[".mp4"] > 32 * 1024 and free > room, (sizes, free)
+        with open(mnt / "filler.bin", "wb") as f:  # room for the wav, BVH and JSON, half the mp4
+            f.write(b"\0" * (free - room))
+        r = _synth(models, mnt, text)
+        assert r.exit_code == 6, r.output
+        assert r.stderr.startswith("error: no space left on device writing ") and r.stderr.strip().endswith(".mp4")
+        assert len(r.stderr.splitlines()) == 1 and [p.name for p in mnt.iterdir()] == ["filler.bin"]
+    finally:
+        subprocess.run(["umount", str(mnt)], check=True)

@@ -45,7 +45,9 @@ def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int |
     # With two inputs ffmpeg reads each in its own thread, through a queue of frames: a long one
     # (about 32 MiB) lets the drawing run ahead instead of waking ffmpeg for every frame.
     queue = min(128, max(8, (32 << 20) // (w * h * 3 // 2)))
-    cmd = [ffmpeg, "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
+    # -xerror: ffmpeg 5.1 otherwise exits 0 when it cannot write the mp4's index (a full disk
+    # while writing the trailer), leaving a file no player opens
+    cmd = [ffmpeg, "-y", "-nostdin", "-xerror", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
            "-s", f"{w}x{h}", "-r", f"{fps}", "-thread_queue_size", str(queue), "-i", "pipe:0"]
     if isinstance(audio, tuple):
         cmd += ["-f", "s16le", "-ar", str(int(audio[1])), "-ac", "1", "-i", f"pipe:{int(audio[0])}"]
