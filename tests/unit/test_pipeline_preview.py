@@ -22,6 +22,12 @@ FFMPEG = shutil.which("ffmpeg")
 SR = 16000
 
 
+@pytest.fixture(autouse=True)
+def _no_encoder_known_missing(monkeypatch):
+    """Each test starts with no encoder remembered as missing (ffmpeg_video._MISSING)."""
+    monkeypatch.setattr(ffmpeg_video, "_MISSING", set())
+
+
 def _tone(seconds: float = 3.5) -> np.ndarray:
     return (0.2 * np.sin(2 * np.pi * 330 * np.arange(int(seconds * SR)) / SR)).astype(np.float32)
 

@@ -23,6 +23,12 @@ PARENTS = [-1, 0, 1, 1]  # root, neck, head, hand (the hand swings about the nec
 FPS = 10.0
 
 
+@pytest.fixture(autouse=True)
+def _no_encoder_known_missing(monkeypatch):
+    """Each test starts with no encoder remembered as missing (ffmpeg_video._MISSING)."""
+    monkeypatch.setattr(ffmpeg_video, "_MISSING", set())
+
+
 def _motion(frames: int = 20) -> np.ndarray:
     t = np.arange(frames) / FPS
     pos = np.zeros((frames, 4, 3))
@@ -248,6 +254,11 @@ def test_an_ffmpeg_without_lame_gets_aac_audio(tmp_path, monkeypatch):
     gain, snr = _audio_check(out, tone, sr, frames / FPS, 1024)
     assert 0.99 < gain < 1.01 and snr > 40, (gain, snr)  # 67 dB measured
     assert [p.name for p in tmp_path.iterdir()] == ["a.wav", "v.mp4"]  # no file left by the first try
+    starts = []
+    real = render_module.subprocess.Popen
+    monkeypatch.setattr(render_module.subprocess, "Popen", lambda cmd, **kw: starts.append(cmd) or real(cmd, **kw))
+    render_stick_figure(_motion(frames), PARENTS, FPS, tmp_path / "w.mp4", tmp_path / "a.wav")
+    assert len(starts) == 1 and "aac" in starts[0]  # the missing encoder is not tried again
 
 
 def test_an_unknown_encoder_error_names_the_file(tmp_path, monkeypatch):

@@ -72,13 +72,22 @@ def audio_codecs(audio: Path | None) -> list[str]:
 
         rate = sf.info(str(audio)).samplerate
     except Exception:  # soundfile raises LibsndfileError / RuntimeError; ffmpeg may still read it
-        return list(AUDIO_CODECS)
+        return _known(list(AUDIO_CODECS))
     return codecs_at(rate)
 
 
 def codecs_at(sample_rate: int) -> list[str]:
     """audio_codecs for audio at this sample rate."""
-    return list(AUDIO_CODECS) if sample_rate >= 16000 else ["aac"]
+    return _known(list(AUDIO_CODECS) if sample_rate >= 16000 else ["aac"])
+
+
+# Encoders this process's ffmpeg was found to lack (missing_encoder): not tried again, so a
+# batch on an ffmpeg without LAME starts one ffmpeg per item, not two.
+_MISSING: set[str] = set()
+
+
+def _known(codecs: list[str]) -> list[str]:
+    return [c for c in codecs if AUDIO_CODECS[c][1] not in _MISSING] or codecs[-1:]
 
 
 def cut_samples(frames: int, fps: float, sample_rate: int) -> int:
@@ -90,9 +99,12 @@ def cut_samples(frames: int, fps: float, sample_rate: int) -> int:
 
 def missing_encoder(stderr: str, codec: str) -> bool:
     """Whether ffmpeg refused to run because it lacks `codec`'s audio encoder (its message, in
-    ffmpeg 5 to 8: "Unknown encoder 'libmp3lame'")."""
+    ffmpeg 5 to 8: "Unknown encoder 'libmp3lame'"); remembered for the process's later clips."""
     encoder = AUDIO_CODECS[codec][1]
-    return f"Unknown encoder '{encoder}'" in stderr
+    if f"Unknown encoder '{encoder}'" not in stderr:
+        return False
+    _MISSING.add(encoder)
+    return True
 
 
 def encode_frames(proc, canvas, xy, fps: float, audio: tuple[int, bytes] | None = None) -> tuple[int, str]:
