@@ -32,7 +32,9 @@ def main() -> None:
     from text2behaviour.pipeline.outputs import write_outputs
     from text2behaviour.pipeline.preview import start_preview
     from text2behaviour.pipeline.synthesizer import Synthesizer
+    from text2behaviour.pipeline.threads import use_threads
 
+    use_threads(1)
     s = Synthesizer.load(a.models)
     res: dict[tuple[str, str], list[float]] = {}
     frames = {}
@@ -44,6 +46,7 @@ def main() -> None:
                     t0 = time.perf_counter()
                     with start_preview(s, o, tmp) if mode == "ffmpeg beside" else contextlib.nullcontext() as p:
                         rec = write_outputs(s.synthesize(text, o), s, tmp, "utt", p)
+                        assert (p is not None) == (mode == "ffmpeg beside") and (p is None or p._audio is None)
                     res.setdefault((text_name, mode), []).append(time.perf_counter() - t0)
                     frames[text_name] = rec["durations"]["motion_frames"]
     med = {k: statistics.median(v[1:]) * 1e3 for k, v in res.items()}

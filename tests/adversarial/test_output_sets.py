@@ -172,9 +172,11 @@ def test_a_really_full_disk_is_one_line_and_leaves_nothing(models, tiny_disk):
     assert [p.name for p in tiny_disk.iterdir()] == ["filler.bin"]  # no partial file, no temporary
 
 
-def test_a_disk_that_fills_while_the_mp4_is_encoded_is_one_line_and_leaves_nothing(models, tmp_path):
+@pytest.mark.parametrize("short", [0.5, 8192])  # half the mp4's room, or all but 8 KiB (its index at the end)
+def test_a_disk_that_fills_while_the_mp4_is_encoded_is_one_line_and_leaves_nothing(models, tmp_path, short):
     """The wav and BVH fit, the mp4 (encoded by the ffmpeg started beside the synthesis) does
-    not: one line naming the mp4, no partial or temporary file (a real 4 MiB tmpfs)."""
+    not: one line naming the mp4, no partial or temporary file (a real 4 MiB tmpfs). Where only
+    the index at the end does not fit, ffmpeg 5.1 exits 0: its message is what tells."""
     mnt = tmp_path / "disk"
     mnt.mkdir()
     if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)], capture_output=True).returncode:
@@ -186,10 +188,10 @@ def test_a_disk_that_fills_while_the_mp4_is_encoded_is_one_line_and_leaves_nothi
         for p in mnt.iterdir():
             p.unlink()
         free = os.statvfs(mnt).f_bavail * os.statvfs(mnt).f_frsize
-        pages = sum(-(-sizes[e] // 4096) * 4096 for e in (".wav", ".bvh", ".json"))  # tmpfs keeps whole pages
-        room = pages + 8192 + sizes[".mp4"] // 2
+        pages = sum(-(-sizes[e] // 4096) * 4096 for e in (".wav", ".bvh"))  # tmpfs keeps whole pages
+        room = pages + (int(sizes[".mp4"] * short) if short < 1 else sizes[".mp4"] - short)
         assert sizes[".mp4"] > 32 * 1024 and free > room, (sizes, free)
-        with open(mnt / "filler.bin", "wb") as f:  # room for the wav, BVH and JSON, half the mp4
+        with open(mnt / "filler.bin", "wb") as f:  # room for the wav and BVH (written first), not the whole mp4
             f.write(b"\0" * (free - room))
         r = _synth(models, mnt, text)
         assert r.exit_code == 6, r.output

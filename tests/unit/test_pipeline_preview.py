@@ -74,17 +74,22 @@ def test_the_cut_is_what_ffmpeg_keeps_under_t(tmp_path, frames, fps, sr):
     assert ffmpeg_video.cut_samples(frames, fps, sr) == kept
 
 
-def test_a_process_without_stdin_still_sends_the_audio_on_its_own_pipe(tmp_path):
-    """With fd 0 closed, os.pipe() hands out 0: kept off the numbers Popen gives ffmpeg's stdin."""
-    code = ("import shutil\n"
+def test_a_process_without_stdin_and_stdout_still_sends_the_audio_on_its_own_pipe(tmp_path):
+    """With fds 0 and 1 closed os.pipe() hands out exactly those: both ends are moved above 2, so
+    ffmpeg's stdin is the frames and nothing printed reaches the audio."""
+    code = ("import os, shutil\n"
             "from tests.unit.test_pipeline_preview import FPS, PARENTS, SR, PreviewEncoder, _motion, _tone\n"
+            "assert os.pipe() == (0, 1)\nos.close(0); os.close(1)\n"
             f"t = _tone(2.0); p = PreviewEncoder(shutil.which('ffmpeg'), {str(tmp_path)!r}, 480, FPS, SR)\n"
+            "try:\n    os.write(1, bytes(4000))  # something printed during the synthesis\n"
+            "except OSError:\n    pass\n"
             f"assert p.finish(_motion(20), PARENTS, FPS, t, {str(tmp_path / 'v.mp4')!r}); p.close()\n")
-    subprocess.run([sys.executable, "-c", code], check=True, preexec_fn=lambda: os.close(0),
-                   cwd=Path(__file__).parents[2])
-    v, a = _probe(tmp_path / "v.mp4")["video"], _probe(tmp_path / "v.mp4")["audio"]
-    assert int(v["nb_read_frames"]) == 20 and float(a["duration"]) == pytest.approx(2.0, abs=1e-6)
-    assert _pcm(tmp_path / "v.mp4")[: SR // 2].std() > 0.1  # the tone (0.141), not video bytes
+    subprocess.run([sys.executable, "-c", code], check=True, preexec_fn=lambda: (os.close(0), os.close(1)),
+                   cwd=Path(__file__).parents[2], stderr=subprocess.PIPE)
+    write_wav(tmp_path / "a.wav", _tone(2.0), SR)
+    ref = render_stick_figure(_motion(20), PARENTS, FPS, tmp_path / "ref.mp4", tmp_path / "a.wav")
+    assert int(_probe(tmp_path / "v.mp4")["video"]["nb_read_frames"]) == 20
+    assert np.array_equal(_pcm(tmp_path / "v.mp4"), _pcm(ref))
 
 
 def test_an_unfinished_preview_stops_ffmpeg_and_leaves_no_file(tmp_path):
@@ -99,7 +104,8 @@ def test_a_failure_while_drawing_stops_ffmpeg_and_removes_what_it_wrote(tmp_path
 
     def frame(self, xy, seconds):
         seen.append(seconds)
-        if len(seen) > 150:  # ffmpeg has its output open by now
+        if len(seen) > 150:
+            assert enc.path.exists()  # ffmpeg has its output open: close() must remove it
             raise InputError("render: broken frame")
         return real(self, xy, seconds)
 

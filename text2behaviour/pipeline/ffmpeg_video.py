@@ -45,9 +45,7 @@ def ffmpeg_command(ffmpeg: str, size: tuple[int, int], fps: float, frames: int |
     # With two inputs ffmpeg reads each in its own thread, through a queue of frames: a long one
     # (about 32 MiB) lets the drawing run ahead instead of waking ffmpeg for every frame.
     queue = min(128, max(8, (32 << 20) // (w * h * 3 // 2)))
-    # -xerror: ffmpeg 5.1 otherwise exits 0 when it cannot write the mp4's index (a full disk
-    # while writing the trailer), leaving a file no player opens
-    cmd = [ffmpeg, "-y", "-nostdin", "-xerror", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
+    cmd = [ffmpeg, "-y", "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p",
            "-s", f"{w}x{h}", "-r", f"{fps}", "-thread_queue_size", str(queue), "-i", "pipe:0"]
     if isinstance(audio, tuple):
         cmd += ["-f", "s16le", "-ar", str(int(audio[1])), "-ac", "1", "-i", f"pipe:{int(audio[0])}"]
@@ -82,7 +80,8 @@ def codecs_at(sample_rate: int) -> list[str]:
 
 
 # Encoders this process's ffmpeg was found to lack (missing_encoder): not tried again, so a
-# batch on an ffmpeg without LAME starts one ffmpeg per item, not two.
+# batch on an ffmpeg without LAME starts one ffmpeg per item, not two. (Per process, not per
+# ffmpeg binary: a process whose PATH gains another ffmpeg keeps AAC.)
 _MISSING: set[str] = set()
 
 
@@ -92,7 +91,8 @@ def _known(codecs: list[str]) -> list[str]:
 
 def cut_samples(frames: int, fps: float, sample_rate: int) -> int:
     """How many audio samples ffmpeg keeps of a longer input under ffmpeg_command's
-    `-t frames / fps` (printed to 4 decimals, then rounded to samples half away from zero)."""
+    `-t frames / fps` (printed to 4 decimals, then rounded to samples half away from zero), at a
+    rate the encoder takes as it is (ffmpeg cuts after resampling; the voices are 16-48 kHz)."""
     us = int(round(float(f"{frames / fps:.4f}") * 1_000_000))
     return (2 * us * int(sample_rate) + 1_000_000) // 2_000_000
 
@@ -148,7 +148,12 @@ def _write_pipe(fd: int, data: bytes) -> None:
 
 def check_ffmpeg(rc: int, err: str, out_path) -> None:
     """ffmpeg's exit as the one-line error a user gets: OutputError for a full disk,
-    DependencyError naming the file and ffmpeg's last line otherwise."""
+    DependencyError naming the file and ffmpeg's last line otherwise. ffmpeg 5.1 exits 0 when it
+    cannot write the mp4's index at the end (a full disk), leaving a file no player opens: its
+    "Error writing trailer" / "Error closing file" lines count as a failure too. (Not -xerror,
+    which would also stop at a damaged frame of a user's audio file that ffmpeg skips.)"""
+    if rc == 0 and ("Error writing trailer" in err or "Error closing file" in err):
+        rc = 1
     if rc != 0:
         if "No space left on device" in err:
             raise OutputError(f"no space left on device writing {out_path}")

@@ -52,21 +52,19 @@ class PreviewEncoder:
         self.size, self.fps, self.sample_rate = int(size), float(fps), int(sample_rate)
         self.codec = codecs_at(self.sample_rate)[0]
         self.path = Path(folder).resolve() / f"{TMP_PREFIX}{os.getpid()}.{secrets.token_hex(4)}.preview.mp4"
-        read, self._audio = os.pipe()
-        if read < 3:  # this process runs with stdin or stderr closed: keep off the numbers Popen hands out
-            import fcntl  # POSIX, as start_preview ensures
-
-            low, read = read, fcntl.fcntl(read, fcntl.F_DUPFD_CLOEXEC, 3)
-            os.close(low)
+        read, write = os.pipe()
         try:
+            read = _above_stdio(read)
+            write = _above_stdio(write)
             cmd = ffmpeg_command(ffmpeg, (self.size, self.size), self.fps, None, self.path,
                                  (read, self.sample_rate), x264_threads(), self.codec)
             self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE, pass_fds=(read,))
         except BaseException:
-            os.close(self._audio)
+            os.close(write)
             raise
         finally:
             os.close(read)
+        self._audio: int | None = write
 
     def fits(self, fps: float, size: int, sample_rate: int) -> bool:
         """Whether a clip at fps / size / sample_rate is what this ffmpeg was started for."""
@@ -122,6 +120,20 @@ class PreviewEncoder:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _above_stdio(fd: int) -> int:
+    """fd itself, or (in a process run with stdin, stdout or stderr closed, where os.pipe hands
+    out 0-2) a close-on-exec copy at 3 or above, the original then closed (left open if the copy
+    fails): Popen gives ffmpeg its stdin and stderr on 0 and 2, and anything printed to 1 or 2
+    must not reach the audio."""
+    if fd >= 3:
+        return fd
+    import fcntl  # POSIX, as start_preview ensures
+
+    high = fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 3)
+    os.close(fd)
+    return high
 
 
 def start_preview(synth, options, folder: str | os.PathLike):
