@@ -168,7 +168,7 @@ def test_a_really_full_disk_is_one_line_and_leaves_nothing(models, tiny_disk):
         f.write(b"\0" * (248 * 1024))
     r = _synth(models, tiny_disk, "Hello there, this is a sentence that fills the disk.", "--no-video")
     assert r.exit_code == 6, r.output
-    assert r.stderr.startswith("error: no space left on device writing ") and len(r.stderr.splitlines()) == 1
+    assert r.stderr.strip() == f"error: no space left on device writing {tiny_disk / 'utt.wav'}"  # its own name
     assert [p.name for p in tiny_disk.iterdir()] == ["filler.bin"]  # no partial file, no temporary
 
 
@@ -195,7 +195,7 @@ def test_a_disk_that_fills_while_the_mp4_is_encoded_is_one_line_and_leaves_nothi
             f.write(b"\0" * (free - room))
         r = _synth(models, mnt, text)
         assert r.exit_code == 6, r.output
-        assert r.stderr.startswith("error: no space left on device writing ") and r.stderr.strip().endswith(".mp4")
+        assert r.stderr.strip() == f"error: no space left on device writing {mnt / 'utt.mp4'}"  # its own name
         assert len(r.stderr.splitlines()) == 1 and [p.name for p in mnt.iterdir()] == ["filler.bin"]
     finally:
         subprocess.run(["umount", str(mnt)], check=True)

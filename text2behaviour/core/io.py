@@ -250,5 +250,14 @@ class OutputSet:
     def __enter__(self) -> OutputSet:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
+        """Discard an unfinished set; an OutputError that names one of its temporary files is
+        raised again naming the file the user asked for (a full disk: "... writing out/utt.mp4")."""
+        names = {str(p): str(self.folder / n) for n, p in self.files.items()}
         self.discard()
+        if isinstance(exc, OutputError):
+            msg = str(exc)
+            for tmp, final in names.items():
+                msg = msg.replace(tmp, final)
+            if msg != str(exc):
+                raise OutputError(msg) from exc
