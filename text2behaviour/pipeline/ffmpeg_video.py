@@ -14,10 +14,11 @@ from text2behaviour.core.errors import DependencyError, OutputError
 __all__ = ["AUDIO_CODECS", "audio_codecs", "codecs_at", "check_ffmpeg", "cut_samples", "encode_frames",
            "ffmpeg_command", "grow_pipe", "missing_encoder", "x264_threads", "others_running"]
 
-# The preview's audio encoders, the default first (docs/DECISIONS.md, "The mp4 preview's audio is
-# MP3"). MP3 by LAME at its quality 7, 96 kb/s: under half the CPU of ffmpeg's own AAC encoder
-# with its `fast` coder at 64 kb/s, and a spectrum closer to the wav's (log-spectral distance
-# 2.85 against 4.0 dB on the TTS's speech). AAC is kept for an ffmpeg built without LAME.
+# The preview's audio encoders, the default first (docs/DECISIONS.md, "The mp4 preview is
+# 480x480 H.264 + MP3"). MP3 by LAME at its quality 7, 96 kb/s: under half the CPU of ffmpeg's
+# own AAC encoder with its `fast` coder at 64 kb/s, and a spectrum closer to the wav's
+# (log-spectral distance 2.85 against 4.0 dB on the TTS's speech). AAC is kept for audio below
+# 16 kHz and for an ffmpeg built without LAME.
 AUDIO_CODECS = {
     "mp3": ["-c:a", "libmp3lame", "-compression_level", "7", "-b:a", "96k"],
     "aac": ["-c:a", "aac", "-aac_coder", "fast", "-b:a", "64k"],
