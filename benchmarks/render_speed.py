@@ -3,7 +3,7 @@ one (session 5) and the former matplotlib one, runs interleaved in one process s
 same machine load (the ratios are the figures to trust on a shared machine), then where the
 time goes and whether the picture is the same.
 
-    nice -n 10 .venv/bin/python benchmarks/render_speed.py [--seconds 20] [--reps 3] [--no-matplotlib]
+    nice -n 10 .venv/bin/python benchmarks/render_speed.py [--seconds 20] [--reps 5] [--no-matplotlib]
 
 All write an H.264 mp4 with audio through ffmpeg: today's renderer x264 at qp 16 and MP3
 (LAME); "now, beside" the same through pipeline/preview.py's PreviewEncoder started 0.5 s
@@ -219,7 +219,7 @@ def _speech(seconds: float, models):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=20.0, help="length of the clip (the TTS voice)")
-    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--reps", type=int, default=5)  # single runs of a shared VM scatter by 1.3-1.5x
     ap.add_argument("--models", default=None)
     ap.add_argument("--no-matplotlib", action="store_true", help="skip the former matplotlib renderer")
     ap.add_argument("--sizes", default="", help="also time today's renderer at these square sizes, e.g. 400,360")
