@@ -340,3 +340,31 @@ def test_synth_and_batch_encode_through_an_ffmpeg_started_beside_the_synthesis(m
     r = _run("batch", prompts, "-o", tmp_path / "j", "--models", models, "--jobs", "2")
     assert r.exit_code == 1, r.output
     assert (tmp_path / "j" / "a.mp4").stat().st_size > 0 and not list((tmp_path / "j").glob(".*"))
+
+
+def test_gesture_for_recordings_encodes_through_an_ffmpeg_started_beside_the_sampling(models, tmp_path, monkeypatch):
+    """t2b gesture, for one recording and for a folder: the mp4 comes from the ffmpeg started with
+    the recording before the sampling (the usual render is never called), cut to the motion."""
+    from text2behaviour.pipeline import outputs
+
+    def usual(*a, **k):
+        raise AssertionError("the usual render ran")
+
+    monkeypatch.setattr(outputs, "render_bvh", usual)
+    sr = 44100
+    t = np.arange(int(1.37 * sr)) / sr
+    (tmp_path / "in").mkdir()
+    for name in ("a", "b"):
+        sf.write(tmp_path / "in" / f"{name}.flac", (0.2 * np.sin(2 * np.pi * 180 * t)).astype(np.float32), sr)
+    r = _run("gesture", tmp_path / "in" / "a.flac", "-o", tmp_path / "one", "--models", models)
+    assert r.exit_code == 0, r.output
+    r = _run("gesture", tmp_path / "in", "-o", tmp_path / "many", "--models", models, "--fps", "30")
+    assert r.exit_code == 0, r.output
+    for mp4 in (tmp_path / "one" / "a.mp4", tmp_path / "many" / "a.mp4", tmp_path / "many" / "b.mp4"):
+        b = read_bvh(mp4.with_suffix(".bvh"))
+        probe = subprocess.run(["ffprobe", "-v", "error", "-show_entries", "stream=codec_name,duration", "-of", "json",
+                                str(mp4)], capture_output=True, text=True, check=True)
+        streams = json.loads(probe.stdout)["streams"]
+        assert [s["codec_name"] for s in streams] == ["h264", "mp3"]
+        assert all(float(s["duration"]) == pytest.approx(b.n_frames / b.fps, abs=1e-3) for s in streams), streams
+    assert not list((tmp_path / "one").glob(".*")) and not list((tmp_path / "many").glob(".*"))

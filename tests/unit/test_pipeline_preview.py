@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import soundfile as sf
 
 from text2behaviour.core.audio import write_wav
 from text2behaviour.core.errors import InputError
@@ -131,3 +132,24 @@ def test_an_ffmpeg_without_the_encoder_is_left_to_the_usual_render(tmp_path, mon
     with PreviewEncoder(FFMPEG, tmp_path, 480, FPS, SR) as enc:
         assert not enc.finish(_motion(10), PARENTS, FPS, _tone(1.0), tmp_path / "x.mp4")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("sr, channels", [(44100, 2), (16000, 1)])
+def test_a_preview_for_a_recording_reads_and_cuts_the_file_as_the_usual_render(tmp_path, sr, channels):
+    """Gesture for a recording: ffmpeg started with the recording itself and the frame count its
+    length fixes; the mp4 is the usual render's, and a clip of another length is left to it."""
+    pos, frames = _motion(27), 27
+    t = (0.2 * np.sin(2 * np.pi * 330 * np.arange(int(3.1 * sr)) / sr)).astype(np.float32)
+    sf.write(tmp_path / "rec.wav", np.stack([t] * channels, -1) if channels > 1 else t, sr)
+    ref = render_stick_figure(pos, PARENTS, FPS, tmp_path / "ref.mp4", tmp_path / "rec.wav")
+    with PreviewEncoder(FFMPEG, tmp_path, 480, FPS, audio_file=tmp_path / "rec.wav", frames=frames) as enc:
+        assert not enc.fits(FPS, 480, frames=frames + 1)
+        assert not enc.finish(pos[:-1], PARENTS, FPS, None, tmp_path / "x.mp4")  # one frame short
+        assert not enc.finish(pos, PARENTS, FPS, t, tmp_path / "x.mp4")  # a wav to send: not this kind
+        assert enc.finish(pos, PARENTS, FPS, None, tmp_path / "pre.mp4")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pre.mp4", "rec.wav", "ref.mp4"]
+    a, b = _probe(ref), _probe(tmp_path / "pre.mp4")
+    for k in ("codec_name", "sample_rate", "channels", "duration"):
+        assert a["audio"].get(k) == b["audio"].get(k), k
+    assert np.array_equal(_yuv_frames(ref, 480, 480), _yuv_frames(tmp_path / "pre.mp4", 480, 480))
+    assert np.array_equal(_pcm(ref), _pcm(tmp_path / "pre.mp4"))

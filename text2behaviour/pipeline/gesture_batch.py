@@ -64,11 +64,16 @@ def gesture_item(synth, options=None):
     """The per-recording job of a folder run (for run_batch): gesture for one recording with
     `options` (a SynthesisOptions), written as NAME.bvh (+ NAME_2.bvh ...), NAME.mp4, NAME.json."""
     from text2behaviour.core.audio import read_audio
+    from text2behaviour.pipeline.options import SynthesisOptions
     from text2behaviour.pipeline.outputs import write_gesture
+    from text2behaviour.pipeline.preview import start_gesture_preview
 
     def run(item: dict[str, Any], out: Path) -> dict[str, Any]:
         wav, sr = read_audio(item["audio"])
-        motions = synth.gesture(wav, sr, options)
-        return write_gesture(synth, motions, Path(item["audio"]), len(wav) / sr, out, item["id"], options)
+        audio_s = len(wav) / sr
+        # ffmpeg's start-up beside the sampling
+        with start_gesture_preview(synth, options or SynthesisOptions(), out, item["audio"], audio_s) as preview:
+            motions = synth.gesture(wav, sr, options)
+            return write_gesture(synth, motions, Path(item["audio"]), audio_s, out, item["id"], options, preview)
 
     return run

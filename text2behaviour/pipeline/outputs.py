@@ -161,8 +161,9 @@ def write_speech(synth, speech, text: str, wav_path: str | os.PathLike,
 
 
 def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str | os.PathLike, name: str,
-                  options: SynthesisOptions | None = None) -> dict[str, Any]:
-    """Gesture for a recording: NAME.bvh (+ NAME_2.bvh ...), NAME.mp4 with the audio, NAME.json last."""
+                  options: SynthesisOptions | None = None, preview=None) -> dict[str, Any]:
+    """Gesture for a recording: NAME.bvh (+ NAME_2.bvh ...), NAME.mp4 with the audio, NAME.json last.
+    preview: a pipeline.preview.PreviewEncoder started for this recording in out_dir, or None."""
     name = safe_name(name)
     opts = synth.resolve(options)
     g = synth.gesture_model
@@ -170,8 +171,10 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
         bvhs = motion_bvhs(g, motions, opts.fps, audio_s)
         paths = write_motion(bvhs, files, name)
         mp4 = f"{name}.mp4" if opts.video else None
-        if mp4:
-            render_bvh(bvhs[0], files.path(mp4), audio_path, name, opts.video_size)
+        b = bvhs[0]
+        if mp4 and not (preview is not None and preview.fits(b.fps, opts.video_size, frames=b.n_frames)
+                        and preview.finish(b.positions(), b.skeleton.parents, b.fps, None, files.path(mp4), name)):
+            render_bvh(b, files.path(mp4), audio_path, name, opts.video_size)
         record = {
             "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
             "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(g),
