@@ -153,3 +153,13 @@ def test_a_preview_for_a_recording_reads_and_cuts_the_file_as_the_usual_render(t
         assert a["audio"].get(k) == b["audio"].get(k), k
     assert np.array_equal(_yuv_frames(ref, 480, 480), _yuv_frames(tmp_path / "pre.mp4", 480, 480))
     assert np.array_equal(_pcm(ref), _pcm(tmp_path / "pre.mp4"))
+
+
+def test_a_preview_needs_one_kind_of_sound(tmp_path):
+    with pytest.raises(ValueError, match="sample_rate, or audio_file and frames"):
+        PreviewEncoder(FFMPEG, tmp_path, 480, FPS)
+    with pytest.raises(ValueError, match="sample_rate, or audio_file and frames"):
+        PreviewEncoder(FFMPEG, tmp_path, 480, FPS, SR, audio_file=tmp_path / "a.wav", frames=3)
+    with pytest.raises(ValueError, match="sample_rate, or audio_file and frames"):
+        PreviewEncoder(FFMPEG, tmp_path, 480, FPS, audio_file=tmp_path / "a.wav")
+    assert list(tmp_path.iterdir()) == []

@@ -162,10 +162,12 @@ def gesture_cmd(
     items = gesture_inputs(speech)
     if not many:
         from text2behaviour.core.audio import audio_info
+        from text2behaviour.core.io import ensure_dir
         from text2behaviour.pipeline.outputs import default_name, safe_name
 
         audio_info(items[0]["audio"])  # one-line error for a non-audio file before the model loads
         items[0]["id"] = safe_name(name or default_name(Path(speech).stem))
+        ensure_dir(output)  # before the sampling (and the preview's ffmpeg, started beside it)
     s = Synthesizer.load(models, need=("gesture",))
     job = gesture_item(s, opts)
     if not many:

@@ -56,8 +56,11 @@ class PreviewEncoder:
 
     def __init__(self, ffmpeg: str, folder: str | os.PathLike, size: int, fps: float, sample_rate: int | None = None,
                  audio_file: str | os.PathLike | None = None, frames: int | None = None) -> None:
+        if (sample_rate is None) == (audio_file is None) or (audio_file is not None and frames is None):
+            raise ValueError("PreviewEncoder: give sample_rate, or audio_file and frames")
         self.size, self.fps = int(size), float(fps)
-        self.sample_rate, self.frames = sample_rate, frames
+        self.sample_rate = None if sample_rate is None else int(sample_rate)
+        self.frames = frames
         self.path = Path(folder).resolve() / f"{TMP_PREFIX}{os.getpid()}.{secrets.token_hex(4)}.preview.mp4"
         self._audio: int | None = None
         self._waiting = True  # not finished yet
@@ -68,13 +71,13 @@ class PreviewEncoder:
                                  self.codec)
             self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
             return
-        self.codec = codecs_at(int(sample_rate))[0]
+        self.codec = codecs_at(self.sample_rate)[0]
         read, write = os.pipe()
         try:
             read = _above_stdio(read)
             write = _above_stdio(write)
             cmd = ffmpeg_command(ffmpeg, (self.size, self.size), self.fps, None, self.path,
-                                 (read, int(sample_rate)), x264_threads(), self.codec)
+                                 (read, self.sample_rate), x264_threads(), self.codec)
             self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE, pass_fds=(read,))
         except BaseException:
             os.close(write)
