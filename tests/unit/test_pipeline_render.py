@@ -359,3 +359,24 @@ def test_audio_of_any_rate_is_muxed_and_cut_to_the_motion(tmp_path, sr, channels
     assert (a["codec_name"], int(a["sample_rate"]), a["channels"]) == (codec, rate_out, channels_out)
     assert float(a["duration"]) == pytest.approx(20 / FPS, abs=1e-6)
     assert ffmpeg_video.audio_codecs(tmp_path / "a.wav") == (["aac"] if codec == "aac" else ["mp3", "aac"])
+
+
+def test_an_ffmpeg_that_writes_much_to_stderr_before_reading_does_not_hang(tmp_path):
+    """ffmpeg's stderr is read while the frames are written: a process that writes 1 MB of
+    errors (a damaged recording's) before it reads its stdin neither blocks nor is blocked."""
+    import sys
+    import threading
+
+    code = "import sys; sys.stderr.write('decode error\\\\n' * 80000); sys.stderr.flush(); sys.stdin.buffer.read()"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+    xy = project(_motion(40))
+    canvas = StickFigureCanvas(xy, PARENTS, (480, 480))
+    got = []
+    t = threading.Thread(target=lambda: got.append(ffmpeg_video.encode_frames(proc, canvas, xy, FPS)), daemon=True)
+    t.start()
+    t.join(60)
+    if t.is_alive():
+        proc.kill()
+        pytest.fail("encode_frames hung")
+    rc, err = got[0]
+    assert rc == 0 and err.count("decode error") == 80000

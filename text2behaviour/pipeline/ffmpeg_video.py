@@ -112,12 +112,16 @@ def encode_frames(proc, canvas, xy, fps: float, audio: tuple[int, bytes] | None 
     """Draw every frame of xy ((frames, J, 2) projected positions) with `canvas` (a
     render.StickFigureCanvas) into the running ffmpeg `proc` (its stdin), and where `audio`
     is (fd, bytes) write the bytes to that pipe from a second thread (ffmpeg reads its two
-    inputs side by side, so neither write may wait for the other); returns (exit code,
-    stderr). Any error while drawing or waiting stops ffmpeg and is raised."""
-    writer = None
+    inputs side by side, so neither write may wait for the other); ffmpeg's stderr is read by a
+    third as it comes (a damaged recording's decode errors could fill the pipe and stop ffmpeg).
+    Returns (exit code, stderr). Any error while drawing or waiting stops ffmpeg and is raised."""
+    threads = []
     if audio is not None:
-        writer = threading.Thread(target=_write_pipe, args=audio, daemon=True)
-        writer.start()
+        threads.append(threading.Thread(target=_write_pipe, args=audio, daemon=True))
+    err: list[bytes] = []
+    threads.append(threading.Thread(target=lambda: err.append(proc.stderr.read()), daemon=True))
+    for t in threads:
+        t.start()
     try:
         try:
             grow_pipe(proc.stdin)
@@ -126,16 +130,15 @@ def encode_frames(proc, canvas, xy, fps: float, audio: tuple[int, bytes] | None 
             proc.stdin.close()
         except BrokenPipeError:
             pass
-        err = proc.stderr.read().decode(errors="replace")
         rc = proc.wait()
     except BaseException:  # drawing failed, or an interrupt while ffmpeg finishes
         proc.kill()
         proc.wait()
         raise
     finally:
-        if writer is not None:
-            writer.join()  # done, or its reader is gone: the write ends
-    return rc, err
+        for t in threads:
+            t.join()  # done, or their ffmpeg is gone: the pipes end
+    return rc, b"".join(err).decode(errors="replace")
 
 
 def _write_pipe(fd: int, data: bytes) -> None:
