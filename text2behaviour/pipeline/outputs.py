@@ -91,6 +91,16 @@ def render_bvh(bvh, out_path: Path, audio_path: Path | None, title: str = "", si
                                title)
 
 
+def _write_mp4(bvh, out_path: Path, audio_path: Path, title: str, size: int, preview=None, wav=None,
+              sample_rate: int | None = None) -> None:
+    """The item's mp4: through `preview` (a pipeline.preview.PreviewEncoder started beside the
+    synthesis; the speech `wav` at sample_rate for one started without a recording) when it fits
+    this clip, else render_bvh with audio_path."""
+    if not (preview is not None and preview.fits(bvh.fps, size, sample_rate, bvh.n_frames)
+            and preview.finish(bvh.positions(), bvh.skeleton.parents, bvh.fps, wav, out_path, title)):
+        render_bvh(bvh, out_path, audio_path, title, size)
+
+
 def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, preview=None) -> dict[str, Any]:
     """Write all outputs of a SynthesisResult (the mp4 if result.options.video, the motion
     retimed to result.options.fps when set), as one set; return the JSON record (also NAME.json).
@@ -104,10 +114,8 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, preview=
         bvhs = motion_bvhs(synth.gesture_model, result.motions, opts.fps, sp.duration_s)
         paths = write_motion(bvhs, files, name)
         mp4 = f"{name}.mp4" if opts.video else None
-        if mp4 and not (preview is not None and preview.fits(bvhs[0].fps, opts.video_size, sp.sample_rate)
-                        and preview.finish(bvhs[0].positions(), bvhs[0].skeleton.parents, bvhs[0].fps, sp.wav,
-                                           files.path(mp4), name)):
-            render_bvh(bvhs[0], files.path(mp4), wav, name, opts.video_size)
+        if mp4:
+            _write_mp4(bvhs[0], files.path(mp4), wav, name, opts.video_size, preview, sp.wav, sp.sample_rate)
         record = _record(result, sp, opts, bvhs, name, paths, mp4)
         write_json_atomic(files.path(f"{name}.json"), record)
         files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))
@@ -171,10 +179,8 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
         bvhs = motion_bvhs(g, motions, opts.fps, audio_s)
         paths = write_motion(bvhs, files, name)
         mp4 = f"{name}.mp4" if opts.video else None
-        b = bvhs[0]
-        if mp4 and not (preview is not None and preview.fits(b.fps, opts.video_size, frames=b.n_frames)
-                        and preview.finish(b.positions(), b.skeleton.parents, b.fps, None, files.path(mp4), name)):
-            render_bvh(b, files.path(mp4), audio_path, name, opts.video_size)
+        if mp4:
+            _write_mp4(bvhs[0], files.path(mp4), audio_path, name, opts.video_size, preview)
         record = {
             "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
             "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(g),
