@@ -4,9 +4,10 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.installed
+LOCK := requirements.lock
 PYTHON ?= python3
 
-.PHONY: demo test setup sysdeps rhvoice lint bench bench-all clean
+.PHONY: demo test fresh-clone setup lock sysdeps rhvoice lint bench bench-all clean
 
 demo: setup
 	$(VENV)/bin/t2b demo -o demo_out
@@ -15,6 +16,10 @@ test: setup
 	$(PY) -m pytest tests
 
 setup: sysdeps $(STAMP)
+
+# The README's two commands in a new clone of HEAD with its own venv and an empty pip cache.
+fresh-clone:
+	tests/fresh_clone.sh
 
 # espeak-ng (phonemizer backend) and ffmpeg (video muxing) come from apt; so do flite (the
 # forced-alignment tests' voice) and wordnet-base (the demo recipe's text source),
@@ -57,17 +62,33 @@ rhvoice:
 	(cd $$d && apt-get $$o download -qq rhvoice rhvoice-english librhvoice-core7 librhvoice5 librhvoice-audio2 2>/dev/null); \
 	DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$d/*.deb >/dev/null; rm -rf $$d
 
+# Every pip install is constrained by $(LOCK): the exact versions of the last green CI, so a fresh
+# clone gets what CI tested (`make lock` refreshes it on purpose; README.md).
 # torch first, pinned to the CPU build on disk, so pip never resolves a CUDA build.
 # Distill-MOS (the naturalness measure of the eval tools) without its declared dependencies:
 # they would pull a torchaudio built for another torch, and the predictor needs none of them
 # (text2behaviour/evaluation/mos.py).
-$(STAMP): pyproject.toml
+define install
+	$(1)/bin/pip install -q $(2) --upgrade pip
+	$(1)/bin/pip install -q $(2) torch==2.13.0
+	$(1)/bin/pip install -q $(2) -e '.[dev]'
+	$(1)/bin/pip install -q $(2) --no-deps distillmos==0.9.1 xls-r-sqa==0.1.0
+endef
+
+$(STAMP): pyproject.toml $(LOCK)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PIP) install -q --upgrade pip
-	$(PIP) install -q torch==2.13.0
-	$(PIP) install -q -e '.[dev]'
-	$(PIP) install -q --no-deps distillmos==0.9.1 xls-r-sqa==0.1.0
+	$(call install,$(VENV),-c $(LOCK))
 	@touch $(STAMP)
+
+# Re-resolve every dependency in a throw-away venv (newest versions pyproject allows, torch 2.13.0)
+# and write them to $(LOCK); then run `make test` and commit the lock with the result.
+lock:
+	rm -rf .venv-lock && $(PYTHON) -m venv .venv-lock
+	$(call install,.venv-lock,)
+	@{ echo "# Exact versions installed by make setup (pip constraints). Refresh: make lock; then make test."; \
+	  .venv-lock/bin/pip freeze --all --exclude-editable | sed 's/+cpu$$//'; } > $(LOCK).tmp
+	mv $(LOCK).tmp $(LOCK) && rm -rf .venv-lock
+	@echo "wrote $(LOCK): $$(grep -c '==' $(LOCK)) pinned packages"
 
 lint: setup
 	$(VENV)/bin/ruff check text2behaviour tests benchmarks recipes
@@ -80,4 +101,4 @@ bench-all: setup
 	for f in benchmarks/[a-z]*.py; do [ "$$f" = benchmarks/summary.py ] || $(PY) $$f || exit 1; done
 
 clean:
-	rm -rf $(VENV) demo_out .pytest_cache
+	rm -rf $(VENV) .venv-lock demo_out .pytest_cache
