@@ -82,7 +82,7 @@ def test_evaluate_tts_reports_mos_for_system_and_references(tmp_path):
     assert r.exit_code == 0, r.output
     rep = json.loads((out / "report.json").read_text())
     items = rep["models"]["tts-demo"]["items"]
-    assert all(1.0 <= it["mos"] <= 5.0 for it in items)
+    assert all(1.0 <= it["mos"] <= 5.0 and 1.0 <= it["mos_raw"] <= 5.0 for it in items)
     assert rep["models"]["tts-demo"]["summary"]["mos_mean"] == pytest.approx(np.mean([it["mos"] for it in items]))
     ref = {it["file"]: it for it in rep["references"]["items"]}
     assert ref["clean.wav"]["mos"] > ref["noisy.wav"]["mos"] + 1.0
@@ -94,3 +94,30 @@ def test_evaluate_tts_reports_mos_for_system_and_references(tmp_path):
         assert s["wer_files"] == 1 and s["wer"] == wer([CLIPS[1][1]], [ref["clean.wav"]["hyp"]]) < 0.5
     md = (out / "report.md").read_text()
     assert "## Reference recordings" in md and "| clean.wav |" in md and "Distill-MOS per prompt" in md
+    assert "MOS raw" in md and "-85 dBFS dither" in md
+
+
+def test_dither_is_fixed_and_at_minus_85_dbfs():
+    x = np.zeros(48000, np.float32)
+    a, b = mos.dither(x), mos.dither(x)
+    assert np.array_equal(a, b) and not np.array_equal(a, mos.dither(x, seed=1))
+    rms_db = 20 * np.log10(np.sqrt(np.mean(a.astype(np.float64) ** 2)))
+    assert abs(rms_db - mos.DITHER_DBFS) < 0.2
+    y = np.linspace(-0.5, 0.5, 1000, dtype=np.float32)
+    assert np.abs(mos.dither(y) - y).max() < 1e-3  # inaudible beside speech
+
+
+@pytest.mark.skipif(not mos.available() or not CLIPS, reason="needs distillmos and pocketsphinx-testdata")
+def test_dither_lifts_digital_silence_not_speech():
+    """Speech with exact-zero pauses scores lower raw than dithered; a clip with its own noise
+    floor barely moves (the dither is 60 dB under its speech)."""
+    wav, sr = read_audio(CLIPS[0][0])
+    gated = wav.copy()
+    frame = sr // 50
+    for i in range(0, len(gated) - frame, frame):  # a crude gate: quiet 20 ms frames become zeros
+        if np.sqrt(np.mean(gated[i:i + frame] ** 2)) < 0.02 * np.abs(wav).max():
+            gated[i:i + frame] = 0.0
+    dithered, raw = mos.score_with_raw(gated, sr)
+    assert dithered > raw + 0.3  # measured: 3.54 against 2.85
+    d, r = mos.score_with_raw(wav, sr)
+    assert abs(d - r) < 0.1

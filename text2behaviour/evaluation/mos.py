@@ -7,6 +7,13 @@ transformers only xls-r-sqa's other models), and pip would pull a torchaudio bui
 another torch. So they are installed without dependencies (INSTALL; `make setup` does it)
 and the torchaudio import is satisfied by an empty stand-in while the module loads.
 A measuring tool only; nothing of it is shipped.
+
+Scores are of the waveform with a fixed-seed white dither at DITHER_DBFS (-85 dBFS RMS) added
+at 16 kHz: Distill-MOS marks exact digital silence down (the shipped TTS's Griffin-Lim output,
+whose pauses are zeros, scored 2.10 raw and 2.45 dithered, a difference no listener hears), so
+a system that writes true zeros would lose to one that writes noise for nothing. `dither=False`
+gives the raw figure, which reports show beside it (docs/evaluation.md). The product's output is
+never dithered; only what the metric sees.
 """
 
 from __future__ import annotations
@@ -19,11 +26,12 @@ import numpy as np
 
 from text2behaviour.core.errors import DependencyError
 
-__all__ = ["INSTALL", "RATE", "LIBRIVOX_DIR", "available", "require", "score", "score_many",
-           "librivox_clips"]
+__all__ = ["INSTALL", "RATE", "LIBRIVOX_DIR", "DITHER_DBFS", "available", "require", "dither", "score",
+           "score_with_raw", "score_many", "librivox_clips"]
 
 INSTALL = "pip install --no-deps distillmos==0.9.1 xls-r-sqa==0.1.0"
 RATE = 16000
+DITHER_DBFS, DITHER_SEED = -85.0, 0
 _MODEL = None
 # Five LibriVox clips (16 kHz, public domain) with transcripts, from Debian's
 # pocketsphinx-testdata: real read speech as a yardstick for tests and benchmarks.
@@ -62,14 +70,28 @@ def _model():
     return _MODEL
 
 
-def score(wav: np.ndarray, sample_rate: int) -> float:
-    """Float mono waveform (any rate) -> Distill-MOS (about 1 = bad .. 5 = excellent).
-    Silence or an empty waveform scores 1.0 (the model's floor) without running it."""
-    return score_many([(wav, sample_rate)])[0]
+def dither(x: np.ndarray, seed: int = DITHER_SEED) -> np.ndarray:
+    """x plus white noise of RMS DITHER_DBFS relative to full scale (1.0), the same noise for a
+    given length and seed, so every system meets the same dither."""
+    rng = np.random.default_rng(seed)
+    noise = rng.standard_normal(x.size).astype(np.float32) * np.float32(10.0 ** (DITHER_DBFS / 20.0))
+    return (np.asarray(x, np.float32) + noise).astype(np.float32)
 
 
-def score_many(items: list[tuple[np.ndarray, int]]) -> list[float]:
-    """[(waveform, sample rate)] -> one score each (the model loads once)."""
+def score(wav: np.ndarray, sample_rate: int, dither: bool = True) -> float:
+    """Float mono waveform (any rate) -> Distill-MOS (about 1 = bad .. 5 = excellent), of the
+    dithered waveform unless dither=False (module docstring). Silence or an empty waveform
+    scores 1.0 (the model's floor) without running it."""
+    return score_many([(wav, sample_rate)], dither=dither)[0]
+
+
+def score_with_raw(wav: np.ndarray, sample_rate: int) -> tuple[float, float]:
+    """(dithered, raw) Distill-MOS of one waveform: what reports show side by side."""
+    return score(wav, sample_rate), score(wav, sample_rate, dither=False)
+
+
+def score_many(items: list[tuple[np.ndarray, int]], dither: bool = True) -> list[float]:
+    """[(waveform, sample rate)] -> one score each (the model loads once); dither as in score."""
     import torch
 
     from text2behaviour.core.audio import resample
@@ -81,9 +103,14 @@ def score_many(items: list[tuple[np.ndarray, int]]) -> list[float]:
             out.append(1.0)
             continue
         x = resample(x, sr, RATE) if sr != RATE else x
+        if dither:
+            x = _dither(x)
         with torch.inference_mode():
             out.append(float(_model()(torch.from_numpy(np.ascontiguousarray(x))[None]).item()))
     return out
+
+
+_dither = dither  # score()'s flag shadows the function's name
 
 
 def librivox_clips(folder: str = LIBRIVOX_DIR) -> list[tuple[str, str]]:

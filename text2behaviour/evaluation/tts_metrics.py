@@ -82,11 +82,12 @@ def realisation(wav: np.ndarray, sample_rate: int, tokens: list[dict]) -> dict[s
     return out
 
 
-def mos_mean(items: list[dict[str, Any]]) -> float | None:
-    """Mean of the items' Distill-MOS ("mos"), None when any item lacks one."""
-    if not items or not all("mos" in it for it in items):
+def mos_mean(items: list[dict[str, Any]], key: str = "mos") -> float | None:
+    """Mean of the items' Distill-MOS ("mos": dithered; "mos_raw": undithered, evaluation/mos.py),
+    None when any item lacks one."""
+    if not items or not all(key in it for it in items):
         return None
-    return float(np.mean([it["mos"] for it in items]))
+    return float(np.mean([it[key] for it in items]))
 
 
 def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
@@ -112,8 +113,9 @@ def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
         "breaths": bn, "breath_rate": b / bn if bn else None,
         "fillers": fn, "filler_rate": f / fn if fn else None,
     }
-    if all("mos" in it for it in items):
-        out["mos_mean"] = mos_mean(items)
+    for key in ("mos", "mos_raw"):
+        if all(key in it for it in items):
+            out[f"{key}_mean"] = mos_mean(items, key)
     if all("hyp" in it for it in items):
         from text2behaviour.evaluation.asr import wer
 

@@ -108,8 +108,8 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
             if wer:  # scored against the text as read (normalised: "$5" -> "five dollars"), and as written
                 it["ref"], it["ref_raw"] = o.normalized or text, text
                 it["hyp"] = asr.transcribe(wav, voc.sample_rate) if wav.size else ""
-            if mos:
-                it["mos"] = mos_.score(wav, voc.sample_rate)
+            if mos:  # dithered (what is compared) and raw (evaluation/mos.py says why)
+                it["mos"], it["mos_raw"] = mos_.score_with_raw(wav, voc.sample_rate)
             items.append(it)
             if i == 0 and plots_on:
                 png = plots.alignment_plot(o.alignment, out / f"alignment_{tp.stem}.png", f"{tp.stem}: {text[:50]}")
@@ -149,12 +149,13 @@ def _measure_references(wavs: list[Path], wer: bool, mos: bool) -> dict[str, Any
         wav, sr = read_audio(p)
         it: dict[str, Any] = {"file": p.name, "duration_s": len(wav) / sr}
         if mos:
-            it["mos"] = mos_.score(wav, sr)
+            it["mos"], it["mos_raw"] = mos_.score_with_raw(wav, sr)
         txt = p.with_suffix(".txt")
         if wer and txt.is_file():
             it["ref"], it["hyp"] = txt.read_text(encoding="utf-8").strip(), asr.transcribe(wav, sr)
         items.append(it)
-    summary: dict[str, Any] = {"files": len(items), "mos_mean": tm.mos_mean(items)}
+    summary: dict[str, Any] = {"files": len(items), "mos_mean": tm.mos_mean(items),
+                               "mos_raw_mean": tm.mos_mean(items, "mos_raw")}
     scored = [it for it in items if "hyp" in it]
     if scored:
         summary["wer"] = asr.wer([it["ref"] for it in scored], [it["hyp"] for it in scored])
@@ -169,14 +170,15 @@ def _f(v, nd: int = 3) -> str:
 def format_tts_report(r: dict[str, Any]) -> str:
     lines = ["# TTS evaluation", "", f"{r['prompts']} prompts from `{r['prompts_file']}`.", "",
              "| model | vocoder | stop success | monotonicity | coverage | mean dur (s) | phones/s "
-             "| breaths realised | fillers realised | WER | WER raw | Distill-MOS |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| breaths realised | fillers realised | WER | WER raw | Distill-MOS | MOS raw |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for n, m in r["models"].items():
         s = m["summary"]
         lines.append(f"| {n} | {m['vocoder']} | {_f(s['stop_success_rate'])} | {_f(s['monotonicity_mean'])} | "
                      f"{_f(s['coverage_mean'])} | {_f(s['duration_s_mean'], 2)} | {_f(s['phones_per_s_mean'], 1)} | "
                      f"{_f(s['breath_rate'])} ({s['breaths']}) | {_f(s['filler_rate'])} ({s['fillers']}) | "
-                     f"{_f(s.get('wer'))} | {_f(s.get('wer_raw'))} | {_f(s.get('mos_mean'), 2)} |")
+                     f"{_f(s.get('wer'))} | {_f(s.get('wer_raw'))} | {_f(s.get('mos_mean'), 2)} | "
+                     f"{_f(s.get('mos_raw_mean'), 2)} |")
     if r["wer_measured"]:
         lines += ["", "WER: pocketsphinx against the normalised text (what the model was asked to say: "
                   "\"$5\" -> \"five dollars\"); WER raw: against the prompt as written."]
@@ -186,15 +188,18 @@ def format_tts_report(r: dict[str, Any]) -> str:
         from text2behaviour.evaluation.mos import INSTALL
 
         lines += ["", f"Distill-MOS not measured (distillmos not installed: {INSTALL})."]
+    else:
+        lines += ["", "Distill-MOS: of the waveform with a fixed-seed -85 dBFS dither (the metric marks exact "
+                  "digital silence down; docs/evaluation.md); MOS raw: without it."]
     if r.get("models") and r.get("mos_measured"):
-        lines += ["", "## Distill-MOS per prompt", "", "| model | prompt | Distill-MOS |", "|---|---|---|"]
-        lines += [f"| {n} | {it['text'][:60]} | {it['mos']:.2f} |"
+        lines += ["", "## Distill-MOS per prompt", "", "| model | prompt | Distill-MOS | raw |", "|---|---|---|---|"]
+        lines += [f"| {n} | {it['text'][:60]} | {it['mos']:.2f} | {_f(it.get('mos_raw'), 2)} |"
                   for n, m in r["models"].items() for it in m["items"]]
     if r.get("references"):
         ref = r["references"]
         s = ref["summary"]
         lines += ["", f"## Reference recordings (`{ref['folder']}`)", "",
-                  f"{s['files']} files, mean Distill-MOS {_f(s['mos_mean'], 2)}, "
+                  f"{s['files']} files, mean Distill-MOS {_f(s['mos_mean'], 2)} (raw {_f(s.get('mos_raw_mean'), 2)}), "
                   f"WER {_f(s.get('wer'))} ({s.get('wer_files', 0)} with transcripts).", "",
                   "| file | duration (s) | Distill-MOS | ASR |", "|---|---|---|---|"]
         lines += [f"| {it['file']} | {it['duration_s']:.2f} | {_f(it.get('mos'), 2)} | {it.get('hyp', '-')} |"
