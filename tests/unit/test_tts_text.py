@@ -113,6 +113,20 @@ def test_emoji_dropped_with_warning():
     assert utt.words == ["hello", "world"]
 
 
+def test_unknown_bracket_markup_is_read_as_text_with_one_warning():
+    with pytest.warns(UserWarning, match=r"unknown markup \[laugh\] \[ Cough \] read as text; known: \[breath\]"):
+        utt = analyze("Well [laugh] that was [ Cough ] fun [laugh] [breath] [pause=0.2] um.")
+    assert [w for w in utt.warnings if "unknown markup" in w] == [
+        "unknown markup [laugh] [ Cough ] read as text; known: [breath] [uh] [um] [er] [erm] [uhm] [pause] "
+        "[pause=SECONDS]"]
+    assert utt.words.count("laugh") == 2 and "Cough" in utt.words  # read aloud, as the warning says
+    assert [k for _, k in _specials(utt)] == ["breath", "pause", "filler"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # our markup, prose in brackets and citations warn about nothing
+        for text in ("Hello [breath] [uh] (um) <pause> [pause=0.5] there.", "See [the note] above.", "As [1] says."):
+            assert analyze(text).warnings == []
+
+
 @pytest.mark.parametrize(
     "raw, expected",
     [

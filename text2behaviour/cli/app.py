@@ -2,10 +2,14 @@
 
 Library errors (core.errors.T2BError) become one line on stderr and a non-zero exit code;
 `t2b --debug ...` shows the traceback as well (same exit code). Warnings are one line each.
+stdout is the console script's `_Stdout`: a write that fails is an output error ("no space left
+on device writing -", exit 6), and a reader that went away (`t2b models --json | head -c1`) ends
+the command quietly with exit 141, as SIGPIPE would.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 import traceback
@@ -15,7 +19,7 @@ import typer
 from typer.core import TyperGroup
 
 from text2behaviour import __version__
-from text2behaviour.core.errors import T2BError
+from text2behaviour.core.errors import OutputError, T2BError
 
 # typer < 0.20 raises click's exceptions; newer releases vendor click as typer._click, and a
 # separate click may still be installed (uvicorn needs it): catch whichever classes exist.
@@ -30,6 +34,69 @@ for _mod in ("typer._click.exceptions", "click.exceptions"):
 _CLICK_ERRORS, _USAGE_ERRORS = tuple(_CLICK), tuple(_USAGE)
 
 _STATE = {"debug": False}
+SIGPIPE_EXIT = 141  # what a shell reports for a process ended by SIGPIPE (128 + 13)
+
+
+class StdoutClosed(Exception):
+    """The reader of stdout went away (`t2b ... | head -c1`): the command ends quietly."""
+
+
+class StdoutError(OutputError):
+    """stdout cannot be written (a full disk: `t2b ... > /dev/full`): exit 6, one line."""
+
+
+class _Stdout:
+    """sys.stdout (and its .buffer) of the console script: a write or flush that fails raises a
+    typed error instead of an OSError that reads as a bug. EPIPE (the reader closed the pipe) is
+    StdoutClosed, anything else (a full disk: `> /dev/full`) StdoutError naming "-". Who handles
+    one calls _null_stdout(), so that the data still buffered cannot fail again when the
+    interpreter flushes stdout at exit (the recipe of the Python docs on SIGPIPE). Not done here:
+    click probes the stream with empty writes and ignores what they raise."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+    @property
+    def buffer(self):
+        return _Stdout(self._stream.buffer)
+
+    def write(self, data):
+        return self._call(self._stream.write, data)
+
+    def writelines(self, lines):
+        return self._call(self._stream.writelines, lines)
+
+    def flush(self) -> None:
+        return self._call(self._stream.flush)
+
+    def _call(self, fn, *args):
+        try:
+            return fn(*args)
+        except OSError as e:
+            if e.errno == errno.EPIPE:
+                raise StdoutClosed() from e
+            from text2behaviour.core.io import output_error
+
+            raise StdoutError(str(output_error(e, "-"))) from e
+
+
+def _null_stdout() -> None:
+    """Point stdout's file descriptor at /dev/null: nothing more can reach the reader, and the
+    interpreter's last flush of what is still buffered then succeeds."""
+    try:
+        fd = sys.stdout.fileno()
+        null = os.open(os.devnull, os.O_WRONLY)
+    except (OSError, ValueError, AttributeError):
+        return
+    try:
+        os.dup2(null, fd)
+    except OSError:
+        pass
+    finally:
+        os.close(null)
 
 
 class _Group(TyperGroup):
@@ -42,8 +109,15 @@ class _Group(TyperGroup):
 
     def _invoke(self, ctx):
         try:
-            return super().invoke(ctx)
+            rv = super().invoke(ctx)
+            sys.stdout.flush()  # what is still buffered fails here, as one line, not at interpreter exit
+            return rv
+        except StdoutClosed:  # `t2b ... | head -c1`: no message, like any Unix tool
+            _null_stdout()
+            ctx.exit(SIGPIPE_EXIT)
         except T2BError as e:
+            if isinstance(e, StdoutError):
+                _null_stdout()
             if _STATE["debug"]:
                 traceback.print_exc()  # --debug shows the traceback and keeps the exit code
             typer.echo(f"error: {e}", err=True)
@@ -132,4 +206,23 @@ def main() -> None:
     """Console-script entry point."""
     if "--debug" in sys.argv[1:2]:
         _STATE["debug"] = True
-    app()  # errors, --debug included, end in _Group.invoke with their exit code
+    if sys.stdout is not None and not isinstance(sys.stdout, _Stdout):
+        sys.stdout = _Stdout(sys.stdout)
+    try:
+        app()  # errors, --debug included, end in _Group.invoke with their exit code
+    except SystemExit as e:
+        code = e.code
+    else:  # pragma: no cover - click's standalone mode always exits
+        code = 0
+    try:  # the last flush here, not in the interpreter's shutdown (which would print a traceback)
+        if sys.stdout is not None:
+            sys.stdout.flush()
+    except StdoutClosed:
+        _null_stdout()
+        code = code or SIGPIPE_EXIT
+    except StdoutError as e:
+        _null_stdout()
+        if not code:  # an error already reported is not reported again
+            typer.echo(f"error: {e}", err=True)
+            code = e.exit_code
+    sys.exit(code)

@@ -34,7 +34,7 @@ def run_synth(text: str, output: Path, name: str, opts, models: Optional[Path] =
     params.done(shown)
     f = rec["files"]
     files = [f["wav"], *f["bvh"], f"{name}.json"] + ([f["mp4"]] if f["mp4"] else [])
-    typer.echo(f"wrote {', '.join(str(output / p) for p in files)} ({rec['durations']['audio_s']:.2f} s)")
+    typer.echo(f"wrote {', '.join(str(output / p) for p in files)} ({rec['duration_s']:.2f} s)")
 
 
 @app.command()
@@ -144,8 +144,9 @@ def gesture_cmd(
     fps: params.Fps = None,
     threads: params.Threads = None,
 ) -> None:
-    """Gesture for natural speech: NAME.bvh (+ NAME_2.bvh ..., NAME.mp4 with the audio, NAME.json)
-    per recording; a folder or glob runs like `t2b batch` (resumable, summary.json)."""
+    """Gesture for natural speech: NAME.bvh (+ NAME_2.bvh ...), NAME.mp4 with the audio and NAME.json
+    (style, seeds, frame counts, models, options; written last) per recording; a folder or glob runs like
+    `t2b batch` (resumable: a recording whose NAME.json exists is skipped; summary.json)."""
     from text2behaviour.pipeline.threads import use_threads
 
     use_threads(threads)
@@ -172,8 +173,9 @@ def gesture_cmd(
     job = gesture_item(s, opts)
     if not many:
         rec = job(items[0], Path(output))
-        typer.echo(f"wrote {', '.join(str(output / p) for p in rec['files']['bvh'])}"
-                   + (f", {output / rec['files']['mp4']}" if rec["files"]["mp4"] else ""))
+        files = [*rec["files"]["bvh"], *([rec["files"]["mp4"]] if rec["files"]["mp4"] else []),
+                 f"{items[0]['id']}.json"]
+        typer.echo(f"wrote {', '.join(str(output / p) for p in files)}")
         return
     from text2behaviour.pipeline.batch import run_batch
 

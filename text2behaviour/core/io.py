@@ -30,16 +30,18 @@ _FULL = (errno.ENOSPC, errno.EDQUOT)
 
 
 def ensure_dir(path: str | os.PathLike) -> Path:
-    """Create `path` (and parents); raise InputError with the path if it cannot be written."""
+    """Create `path` (and parents); raise OutputError (exit 6) naming the folder if it cannot be
+    created or written: an output problem whatever the cause (a full disk, a file in the way, a
+    read-only or virtual file system such as /proc)."""
     p = Path(path)
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         if e.errno in _FULL:
             raise output_error(e, p) from e
-        raise InputError(f"{p}: cannot create output folder ({e.strerror or e})") from e
+        raise OutputError(f"{p}: cannot create output folder ({e.strerror or e})") from e
     if not os.access(p, os.W_OK):
-        raise InputError(f"{p}: output folder is not writable")
+        raise OutputError(f"{p}: output folder is not writable")
     return p
 
 

@@ -51,9 +51,66 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
                      joints=_names(_field(meta, "representation", "joints")),
                      root=_field(meta, "representation", "root"), step=artifact_step(meta),
                      style_calibration=_names(_field(meta, "style_calibration", "names")),
-                     style_temperature_factors=_field(meta, "style_calibration", "temperature") is not None)
+                     style_temperature_factors=_field(meta, "style_calibration", "temperature") is not None,
+                     style_controls=_style_controls(meta))
         return d
     raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
+
+
+_SHOWN_Q = (0.1, 0.5, 0.9)
+
+
+def _style_controls(meta: dict) -> list[dict[str, Any]] | None:
+    """Per style control: its physical units and training range (what `--style-units physical`
+    accepts; values beyond are clamped), the physical values at quantiles 0.1 / 0.5 / 0.9, and
+    the calibration map (requested quantile -> conditioning quantile u, temperature factor),
+    whole and at those quantiles. None when the artifact's style tables cannot be read."""
+    from text2behaviour.core.errors import T2BError
+    from text2behaviour.gesture.calibration import StyleCalibration
+    from text2behaviour.gesture.style import UNITS, StyleQuantiles
+
+    try:
+        quantiles = StyleQuantiles.from_dict(_field(meta, "style", "quantiles"))
+        cal = meta.get("style_calibration")
+        cal = StyleCalibration.from_dict(cal) if cal is not None else None
+        out = []
+        for i, name in enumerate(quantiles.names):
+            row = quantiles.values[i]
+            c: dict[str, Any] = {
+                "name": name, "units": UNITS.get(name, "the training data's units"),
+                "physical_range": [round(float(row.min()), 4), round(float(row.max()), 4)],
+                "physical_at": {f"{q:g}": round(float(quantiles.to_physical(name, q)), 4) for q in _SHOWN_Q},
+                "calibration": None}
+            if cal is not None and name in cal.names:
+                j = cal.names.index(name)
+                c["calibration"] = {
+                    "levels": [round(float(x), 4) for x in cal.levels],
+                    "inputs": [round(float(x), 4) for x in cal.inputs[j]],
+                    "temperature": None if cal.temperature is None
+                    else [round(float(x), 4) for x in cal.temperature[j]],
+                    "input_at": {f"{q:g}": round(float(cal.apply(name, q)), 4) for q in _SHOWN_Q},
+                    "temperature_at": {f"{q:g}": round(float(cal.temperature_factor(name, q)), 4) for q in _SHOWN_Q}}
+            out.append(c)
+        return out
+    except (T2BError, TypeError, ValueError, KeyError, AttributeError, IndexError):
+        return None  # a damaged or hostile table: inspect still describes the rest
+
+
+def _format_controls(controls: list[dict[str, Any]]) -> list[str]:
+    lines = ["  style controls: the training range (what --style-units physical takes; clamped beyond it), then at",
+             "  quantiles 0.1/0.5/0.9 the physical value, the calibration map's conditioning u and temperature factor:"]
+    for c in controls:
+        lo, hi = c["physical_range"]
+        at = "/".join(f"{v:.3g}" for v in c["physical_at"].values())
+        cal = c.get("calibration")
+        if cal is None:
+            shown = "no map (u = q)"
+        else:
+            shown = "u " + "/".join(f"{v:.2f}" for v in cal["input_at"].values())
+            if cal["temperature"] is not None:
+                shown += ", temperature x" + "/".join(f"{v:.2g}" for v in cal["temperature_at"].values())
+        lines.append(f"    {c['name']:<9} {lo:.3g} .. {hi:.3g} {c['units']}; {at}; {shown}")
+    return lines
 
 
 def _field(meta: dict, table: str, key: str) -> Any:
@@ -85,6 +142,7 @@ def format_description(d: dict[str, Any]) -> str:
                 cal += " (with temperature factors)"
             extra = [f"  fps {d.get('fps')}, styles {styles}, root {d.get('root')}",
                      f"  style calibration map: {cal}",
+                     *_format_controls(d.get("style_controls") or []),
                      f"  joints: {', '.join(d.get('joints') or [])}"]
         return "\n".join([head, *extra])
     skip = {"type", "path"}

@@ -22,7 +22,7 @@ import warnings
 from dataclasses import dataclass, field
 
 from text2behaviour.core.errors import InputError, TextError
-from text2behaviour.tts.text.markup import DEFAULT_PAUSE_S, FILLER_WORDS, Event, parse_markup
+from text2behaviour.tts.text.markup import DEFAULT_PAUSE_S, FILLER_WORDS, Event, parse_markup, unknown_markup
 from text2behaviour.tts.text.normalize import TextWarning, normalize
 from text2behaviour.tts.text.phonemize import phonemize_words
 from text2behaviour.tts.text.ssml import from_ssml, is_ssml
@@ -88,7 +88,11 @@ def _check_mode(name: str, value: str) -> None:
 def _units(text: str, fillers: str, warn: list[str]) -> list:
     """Markup + normalisation -> units: ('w', word) | ('p', punct) | Event."""
     units: list = []
-    for item in parse_markup(text):
+    items = parse_markup(text)
+    unknown = unknown_markup(" ".join(x for x in items if isinstance(x, str)))
+    if unknown:
+        warn.append(unknown)
+    for item in items:
         if isinstance(item, Event):
             if item.kind == "filler" and fillers == "none":
                 units.append(("w", "uh" if item.symbol == FILLERS["uh"] else "um"))

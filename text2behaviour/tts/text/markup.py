@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from text2behaviour.core.errors import TextError
 from text2behaviour.tts.text.symbols import BREATH, FILLERS, PAUSE
 
-__all__ = ["Event", "parse_markup", "FILLER_WORDS", "DEFAULT_PAUSE_S", "MAX_PAUSE_S"]
+__all__ = ["Event", "parse_markup", "unknown_markup", "FILLER_WORDS", "DEFAULT_PAUSE_S", "MAX_PAUSE_S"]
 
 DEFAULT_PAUSE_S = 0.3
 MAX_PAUSE_S = 10.0
@@ -26,6 +26,9 @@ _TAG = re.compile(
     r"[\[(<]\s*(breath|uh|um|er|erm|uhm|pause)\s*(?:=\s*([^\]\)>\s]*)\s*)?[\])>]",
     re.IGNORECASE,
 )
+# what looks like markup but is none of ours: one word in square brackets, maybe with a value
+_LOOKS_LIKE_TAG = re.compile(r"\[\s*[A-Za-z][A-Za-z_-]*\s*(?:=\s*[^\]\s]*\s*)?\]")
+KNOWN_MARKUP = "[breath] [uh] [um] [er] [erm] [uhm] [pause] [pause=SECONDS]"
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,15 @@ def _event(name: str, value: str | None, written: str) -> Event:
         return Event("pause", PAUSE, d, written)
     filler = FILLER_WORDS[name]
     return Event("filler", FILLERS[filler], written=written)
+
+
+def unknown_markup(text: str) -> str | None:
+    """The warning for bracketed words in plain `text` (what parse_markup left) that look like
+    markup but are not ours, such as [laugh]: they are read aloud as words. None if there are none."""
+    found = list(dict.fromkeys(m.group(0) for m in _LOOKS_LIKE_TAG.finditer(text)))
+    if not found:
+        return None
+    return f"unknown markup {' '.join(found)} read as text; known: {KNOWN_MARKUP}"
 
 
 def parse_markup(text: str) -> list[str | Event]:
