@@ -57,7 +57,7 @@ def main() -> None:
                         rec = write_outputs(s.synthesize(text, o), s, tmp, "utt", p)
                         assert (p is not None) == (mode == "ffmpeg beside") and (p is None or p._audio is None)
                     res.setdefault((text_name, mode), []).append(time.perf_counter() - t0)
-                    frames[text_name] = rec["durations"]["motion_frames"]
+                    frames[text_name] = rec["n_frames"]
             for mode in MODES:  # gesture on a recording, through t2b gesture's job
                 o = SynthesisOptions(seed=1, video=mode != "no video")
                 with mock.patch.object(preview, "start_gesture_preview", _no_preview) if mode == "render after" \
@@ -66,7 +66,7 @@ def main() -> None:
                 t0 = time.perf_counter()
                 rec = job({"id": "rec", "audio": str(rec_wav)}, Path(tmp))
                 res.setdefault(("recording", mode), []).append(time.perf_counter() - t0)
-                frames["recording"] = rec["motion_frames"]
+                frames["recording"] = rec["n_frames"]
     med = {k: statistics.median(v[1:]) * 1e3 for k, v in res.items()}
     print(machine())
     rows = []

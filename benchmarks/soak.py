@@ -38,13 +38,14 @@ def check(out: Path, name: str) -> None:
     import soundfile as sf
 
     from text2behaviour.gesture.bvh import read_bvh
+    from text2behaviour.pipeline.schema import read_record
 
-    rec = json.loads((out / f"{name}.json").read_text())
+    rec = read_record(out / f"{name}.json")  # any schema version
     info = sf.info(str(out / rec["files"]["wav"]))
     dur = info.frames / info.samplerate
-    assert abs(dur - rec["durations"]["audio_s"]) < 1e-6, name
+    assert abs(dur - rec["duration_s"]) < 1e-6, name
     b = read_bvh(out / rec["files"]["bvh"][0])
-    assert b.n_frames == round(dur * b.fps) == rec["durations"]["motion_frames"], name
+    assert b.n_frames == round(dur * b.fps) == rec["n_frames"], name
 
 
 def worker(calls: int, out: Path, tag: str, models: str | None) -> dict:

@@ -54,8 +54,7 @@ def test_synth_fps_gives_the_exact_frame_count(models, tmp_path):
     audio_s = audio_info(tmp_path / "utt.wav")["duration_s"]
     for f in ("utt.bvh", "utt_2.bvh"):
         _frames_match(tmp_path / f, audio_s, 30)
-    d = rec["durations"]
-    assert d["fps"] == 30 and d["model_fps"] == 20 and d["motion_frames"] == round(audio_s * 30)
+    assert rec["fps"] == 30 and rec["model_fps"] == 20 and rec["n_frames"] == round(audio_s * 30)
     assert rec["options"]["fps"] == 30
 
 
@@ -109,7 +108,7 @@ def test_batch_wide_options_item_overrides_and_derived_seeds(models, tmp_path):
     for i in "ab":  # batch-wide defaults; seed derived from the id (documented formula)
         assert rec[i]["temperature"] == 0.6 and rec[i]["style"]["values"] == {"height": 0.2}
         assert rec[i]["seeds"] == [(5 + zlib.crc32(i.encode())) % 2**31]
-        assert rec[i]["durations"]["fps"] == 24
+        assert rec[i]["fps"] == 24
     assert rec["c"]["temperature"] == 0.3 and rec["c"]["style"]["values"] == {"radius": 0.9}
     assert rec["c"]["seeds"] == [7]
     a, b = (read_bvh(tmp_path / "o" / f"{i}.bvh").motion for i in "ab")

@@ -54,7 +54,7 @@ def test_synth_writes_four_synchronous_files(models, tmp_path):
     kinds = [t["kind"] for t in rec["tokens"]]
     assert "breath" in kinds and kinds.count("filler") == 2
     assert all(t["start"] <= t["end"] for t in rec["tokens"])
-    assert rec["durations"]["motion_frames"] == b.n_frames
+    assert rec["n_frames"] == b.n_frames
     assert rec["models"]["tts"]["name"] and rec["models"]["gesture"]["name"]
     assert all(rec["models"][k]["path"].endswith(".safetensors") for k in ("tts", "gesture"))
     assert rec["models"]["tts"]["arch"] == "attention"  # the tiny test model; the shipped one is "durations"
@@ -62,7 +62,7 @@ def test_synth_writes_four_synchronous_files(models, tmp_path):
                             str(tmp_path / "hi.mp4")], capture_output=True, text=True, check=True)
     streams = {s["codec_type"]: float(s["duration"]) for s in json.loads(probe.stdout)["streams"]}
     assert set(streams) == {"video", "audio"}
-    assert abs(streams["video"] - rec["durations"]["audio_s"]) <= 1.0 / b.fps + 1e-3
+    assert abs(streams["video"] - rec["duration_s"]) <= 1.0 / b.fps + 1e-3
     assert not list(tmp_path.glob(".*"))  # no temporary files left
 
 
@@ -144,7 +144,7 @@ def test_models_command_lists_artifacts(models):
         (["synth", "   "], 2, "text is empty"),
         (["synth", "--text-file", "{tmp}/missing.txt"], 2, "missing.txt: text file not found"),
         (["tts", "hello", "-o", "{tmp}/x.mp3"], 2, "x.mp3: output must end in .wav"),
-        (["synth", "hello", "-o", "{tmp}/afile/sub"], 2, "cannot create output folder"),
+        (["synth", "hello", "-o", "{tmp}/afile/sub"], 6, "cannot create output folder"),  # an output error
         (["synth", "hello", "--style", "wiggle=0.5"], 2, "wiggle"),
         (["synth", "hello", "--style", "height=high"], 2, "not a number"),
         (["gesture", "{tmp}/afile"], 2, "not a readable audio file"),
@@ -321,11 +321,11 @@ def test_synth_and_batch_encode_through_an_ffmpeg_started_beside_the_synthesis(m
     probe = subprocess.run(["ffprobe", "-v", "error", "-show_entries", "stream=codec_name,duration", "-of", "json",
                             str(tmp_path / "s" / "hi.mp4")], capture_output=True, text=True, check=True)
     streams = json.loads(probe.stdout)["streams"]
-    d = json.loads((tmp_path / "s" / "hi.json").read_text())["durations"]
+    d = json.loads((tmp_path / "s" / "hi.json").read_text())
     assert [s["codec_name"] for s in streams] == ["h264", "mp3"]
     assert float(streams[0]["duration"]) == pytest.approx(d["motion_s"], abs=1e-6)  # every frame
     # the speech: ffmpeg 5.1 records a few samples less where audio ends before the cut (AAC too)
-    assert float(streams[1]["duration"]) == pytest.approx(min(d["audio_s"], d["motion_s"]), abs=1e-3)
+    assert float(streams[1]["duration"]) == pytest.approx(min(d["duration_s"], d["motion_s"]), abs=1e-3)
     prompts = tmp_path / "p.jsonl"
     prompts.write_text(json.dumps({"id": "a", "text": "First, uh, prompt."}) + "\n"
                        + json.dumps({"id": "bad", "text": "x", "style": "nope=1"}) + "\n")

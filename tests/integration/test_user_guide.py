@@ -23,9 +23,13 @@ def test_guide_python_block_runs(i, tmp_path, monkeypatch, capsys):
     exec(compile(BLOCKS[i], f"{GUIDE.name} python block {i + 1}", "exec"), ns)
     if "record" in ns:  # the API example: what res.save() wrote is real and retimed to 30 fps
         rec = ns["record"]
-        assert rec["files"]["bvh"] == ["hello.bvh", "hello_2.bvh"] and rec["durations"]["fps"] == 30
+        assert rec["files"]["bvh"] == ["hello.bvh", "hello_2.bvh"] and rec["fps"] == 30
         b = read_bvh(tmp_path / "out" / "hello.bvh")
-        assert b.fps == pytest.approx(30) and b.n_frames == round(rec["durations"]["audio_s"] * 30)
+        assert b.fps == pytest.approx(30) and b.n_frames == round(rec["duration_s"] * 30)
         assert (tmp_path / "out" / "hello.json").is_file() and (tmp_path / "out" / "hello.mp4").is_file()
         assert rec["temperature"] == DEFAULT_TEMPERATURE and rec["seeds"] == [1, 2]
+    if "st" in ns:  # the stream example: st.result is the class the guide names
+        from text2behaviour.pipeline.stream import StreamResult
+
+        assert type(ns["st"].result) is StreamResult and "StreamResult" in BLOCKS[i]
     assert capsys.readouterr().out.strip()

@@ -24,6 +24,7 @@ from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
 from text2behaviour.pipeline.options import SynthesisOptions
 from text2behaviour.pipeline.outputs import safe_name
+from text2behaviour.pipeline.schema import SCHEMA_VERSION
 
 __all__ = ["read_prompts", "parse_prompts", "run_batch", "synth_item", "item_seed", "BatchWorker"]
 
@@ -82,6 +83,20 @@ def read_prompts(path: str | os.PathLike) -> list[dict[str, Any]]:
     return parse_prompts(content, suffix, str(p))
 
 
+_EXPECTED = {".txt": "one prompt per line", ".csv": "a header row with a 'text' column, then one row per prompt",
+             ".jsonl": "JSONL: one JSON object per line, with a \"text\" field"}
+
+
+def _is_json_array(content: str) -> bool:
+    """The whole of `content` is one JSON array (a .json file where JSONL was expected)."""
+    if not content.lstrip().startswith("["):
+        return False
+    try:
+        return isinstance(json.loads(content), list)
+    except (ValueError, RecursionError):  # JSONL whose first line is an array: failed items, line by line
+        return False
+
+
 def parse_prompts(content: str, suffix: str, where: str = "<stdin>") -> list[dict[str, Any]]:
     """Prompt text in the format of `suffix` (.txt, .jsonl, .csv) -> items, as read_prompts;
     `where` names the source in errors (`t2b batch -` reads JSONL from stdin). Malformed
@@ -93,6 +108,9 @@ def parse_prompts(content: str, suffix: str, where: str = "<stdin>") -> list[dic
             if line.strip() and not line.lstrip().startswith("#"):
                 items.append(_item({"text": line}, f"{p}:{n}", len(items) + 1))
     elif suffix == ".jsonl":
+        if _is_json_array(content):
+            raise InputError(f"{p}: a JSON array is not JSONL: give one JSON object per line, e.g. "
+                             f"{{\"id\": \"a\", \"text\": \"Hello.\"}} (jq -c '.[]' FILE.json writes an array so)")
         for n, line in enumerate(content.splitlines(), start=1):
             if not line.strip():
                 continue
@@ -125,7 +143,7 @@ def parse_prompts(content: str, suffix: str, where: str = "<stdin>") -> list[dic
                 continue
             items.append(_item(dict(row), where, len(items) + 1))
     if not items:
-        raise InputError(f"{p}: no prompts in file")
+        raise InputError(f"{p}: no prompts in file (expected {_EXPECTED.get(suffix, _EXPECTED['.jsonl'])})")
     first: dict[str, str] = {}
     for it in items:
         if it["id"] in first:
@@ -220,6 +238,7 @@ def run_batch(
         raise InputError(f"--jobs must be at least 1, got {jobs}")
     out = ensure_dir(out_dir)
     stream = stream or sys.stderr
+    tty, line = progress and getattr(stream, "isatty", lambda: False)(), ""
     # by position: a duplicate id is a failed item of its own, beside the first use that runs
     bad = {i: it["error"] for i, it in enumerate(items) if "error" in it}
     fine = [it for i, it in enumerate(items) if i not in bad]
@@ -227,19 +246,22 @@ def run_batch(
     todo = [it for it in fine if it["id"] not in set(skipped)]
     errors: dict[str, str | None] = {}
     t0 = time.monotonic()
-    summary: dict[str, Any] = {"total": len(items), "done": [], "skipped": skipped, "failed": []}
+    summary: dict[str, Any] = {"schema_version": SCHEMA_VERSION, "kind": "batch_summary", "total": len(items),
+                               "done": [], "skipped": skipped, "failed": []}
     try:
         for n, (item, err) in enumerate(_outcomes(todo, out, synth_item, jobs, worker), start=1):
             errors[item["id"]] = err
             if progress:
                 el = time.monotonic() - t0
                 failed = sum(e is not None for e in errors.values()) + len(bad)
-                stream.write(f"\r[{n + len(skipped) + len(bad)}/{len(items)}] done {n - failed + len(bad)} "
-                             f"skipped {len(skipped)} failed {failed} | {el:.0f}s")
-                stream.flush()
+                line = (f"[{n + len(skipped) + len(bad)}/{len(items)}] done {n - failed + len(bad)} "
+                        f"skipped {len(skipped)} failed {failed} | {el:.0f}s")
+                if tty:  # one rewritten line on a terminal; a file or a pipe gets the last line only
+                    stream.write("\r" + line)
+                    stream.flush()
     finally:
-        if progress:
-            stream.write("\n")
+        if progress and (tty or line):
+            stream.write("\n" if tty else line + "\n")
         summary["done"] = [it["id"] for it in todo if errors.get(it["id"], "") is None]
         summary["failed"] = [{"id": it["id"], "where": it.get("where"),
                               "error": bad[i] if i in bad else errors[it["id"]]}

@@ -20,6 +20,7 @@ from text2behaviour.core.audio import write_wav
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import OutputSet, write_json_atomic
 from text2behaviour.pipeline.options import SynthesisOptions
+from text2behaviour.pipeline.schema import SCHEMA_VERSION, upgrade_record
 
 __all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "default_name", "bvh_paths",
            "motion_bvhs", "previous_files"]
@@ -45,9 +46,10 @@ def bvh_paths(out_dir: Path, name: str, n: int) -> list[Path]:
 
 
 def previous_files(out_dir: Path, marker: str) -> list[str]:
-    """File names the item's existing JSON lists (its previous set); [] when none or unreadable."""
+    """File names the item's existing JSON lists (its previous set); [] when none or unreadable.
+    Any schema version (pipeline.schema.upgrade_record)."""
     try:
-        files = json.loads((Path(out_dir) / marker).read_text(encoding="utf-8")).get("files", {})
+        files = upgrade_record(json.loads((Path(out_dir) / marker).read_text(encoding="utf-8"))).get("files", {})
     except (OSError, ValueError, AttributeError):
         return []
     names: list[str] = []
@@ -123,28 +125,30 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, preview=
 
 
 def _record(result, sp, opts, bvhs, name: str, paths: list[str], mp4: str | None) -> dict[str, Any]:
+    """The synth record (schema_version 2, `synth_record` in assets/schema/outputs.schema.json)."""
     return {
+        "schema_version": SCHEMA_VERSION,
+        "kind": "synth",
         "text2behaviour": __version__,
         "name": name,
         "text": result.text,
         "normalized": sp.normalized,
         "tokens": sp.tokens,
         "words": sp.words,
+        "duration_s": sp.duration_s,
+        "sample_rate": sp.sample_rate,
+        "finished": sp.finished,
+        "effective_pace": sp.pace,
+        "motion_s": bvhs[0].n_frames / bvhs[0].fps,
+        "n_frames": bvhs[0].n_frames,
+        "fps": bvhs[0].fps,
+        "model_fps": result.fps,
         "style": result.style,
         "temperature": opts.temperature,
         "smoothing": opts.smoothing,
         "seeds": result.seeds,
-        "models": result.info,
-        "durations": {
-            "audio_s": sp.duration_s,
-            "motion_s": bvhs[0].n_frames / bvhs[0].fps,
-            "motion_frames": bvhs[0].n_frames,
-            "fps": bvhs[0].fps,
-            "model_fps": result.fps,
-            "sample_rate": sp.sample_rate,
-        },
-        "tts_finished": sp.finished,
         "files": {"wav": f"{name}.wav", "bvh": paths, "mp4": mp4},
+        "models": result.info,
         "options": opts.to_record(),
     }
 
@@ -159,9 +163,10 @@ def write_speech(synth, speech, text: str, wav_path: str | os.PathLike,
     with OutputSet(wav_path.parent if str(wav_path.parent) else ".") as files:
         write_wav(files.path(wav_path.name), speech.wav, speech.sample_rate)
         write_json_atomic(files.path(marker), {
-            "text2behaviour": __version__, "text": text, "normalized": speech.normalized, "tokens": speech.tokens,
-            "words": speech.words, "duration_s": speech.duration_s, "sample_rate": speech.sample_rate,
-            "finished": speech.finished, "models": synth.describe(),
+            "schema_version": SCHEMA_VERSION, "kind": "tts", "text2behaviour": __version__, "name": wav_path.stem,
+            "text": text, "normalized": speech.normalized, "tokens": speech.tokens, "words": speech.words,
+            "duration_s": speech.duration_s, "sample_rate": speech.sample_rate, "finished": speech.finished,
+            "effective_pace": speech.pace, "files": {"wav": wav_path.name}, "models": synth.describe(),
             "options": (options or SynthesisOptions()).to_record(),
         })
         files.commit(marker)
@@ -182,8 +187,9 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
         if mp4:
             _write_mp4(bvhs[0], files.path(mp4), audio_path, name, opts.video_size, preview)
         record = {
-            "text2behaviour": __version__, "audio": str(audio_path), "audio_s": audio_s,
-            "motion_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(g),
+            "schema_version": SCHEMA_VERSION, "kind": "gesture", "text2behaviour": __version__, "name": name,
+            "audio": str(audio_path), "duration_s": audio_s, "motion_s": bvhs[0].n_frames / bvhs[0].fps,
+            "n_frames": bvhs[0].n_frames, "fps": bvhs[0].fps, "model_fps": g.fps, "style": opts.style_record(g),
             "temperature": opts.temperature, "smoothing": opts.smoothing, "seeds": opts.seeds,
             "files": {"bvh": paths, "mp4": mp4}, "models": synth.describe(),
             "options": opts.to_record(),

@@ -22,6 +22,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -30,19 +31,22 @@ from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.features import num_frames
 from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING
 from text2behaviour.pipeline.options import SynthesisOptions
+from text2behaviour.pipeline.schema import SCHEMA_VERSION
 from text2behaviour.pipeline.synthesizer import SpeechResult, SynthesisResult
 
 __all__ = ["BlockVocoder", "BehaviourStream", "StreamCancelled", "StreamResult"]
 
 
+@dataclass
 class StreamResult(SynthesisResult):
-    """A streamed SynthesisResult: its JSON `style` also lists the changes made mid-stream."""
+    """A streamed SynthesisResult: its JSON `style` also lists the changes made mid-stream (a
+    field, so that dataclasses.replace, as in save(video=False), keeps them)."""
 
-    changes: list[dict[str, Any]]
+    changes: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def style(self) -> dict[str, Any]:
-        return {**super().style, "changes": list(getattr(self, "changes", []))}
+        return {**super().style, "changes": list(self.changes)}
 
 
 class StreamCancelled(T2BError):
@@ -197,7 +201,7 @@ class BehaviourStream:
         from text2behaviour.gesture.bvh import format_bvh
 
         empty = self.g.to_bvh(np.zeros((0, self.g.representation.dim), np.float32))
-        return {"type": "start", "sample_rate": self.sr, "fps": self.g.fps,
+        return {"type": "start", "schema_version": SCHEMA_VERSION, "sample_rate": self.sr, "fps": self.g.fps,
                 "bvh_header": format_bvh(empty), "channels": empty.skeleton.n_channels,
                 "style_names": list(self.g.style_names)}
 
@@ -206,7 +210,7 @@ class BehaviourStream:
         yield self.header()
         tts = self.synth.tts
         wavs, feats, mels, tokens, words = [], [], [], [], []
-        state = {"samples": 0, "frames": 0, "mel": 0, "finished": True, "normalized": ""}
+        state = {"samples": 0, "frames": 0, "mel": 0, "finished": True, "normalized": "", "pace": self.options.pace}
         # the mel the first audio block needs, decoded alone when that is quicker (a duration TTS)
         head = tts.first_frames(self.text, self.vocoder.first + self.vocoder.ctx, **self.opts)
         if head is not None:
@@ -221,6 +225,7 @@ class BehaviourStream:
             words += [{**w, "start": w["start"] + t0, "end": w["end"] + t0} for w in out.words]
             state["finished"] &= out.finished
             state["normalized"] = out.normalized
+            state["pace"] = float(getattr(out, "pace", state["pace"]))
             mel = out.mel
             if skip:  # the first frames as vocoded (the same decode, alone: equal to float rounding)
                 mel = np.concatenate([head, mel[:, skip:]], axis=1)
@@ -233,13 +238,16 @@ class BehaviourStream:
         yield from self._audio(self.vocoder.pop(final=True), wavs, feats, state, final=True)
         wav = np.concatenate(wavs) if wavs else np.zeros(0, np.float32)
         speech = SpeechResult(wav=wav, sample_rate=self.sr, mel=np.concatenate(mels, axis=1), tokens=tokens,
-                              words=words, finished=bool(state["finished"]), normalized=state["normalized"])
+                              words=words, finished=bool(state["finished"]), normalized=state["normalized"],
+                              pace=state["pace"])
         motions = np.concatenate(feats)[None]
         self.result = StreamResult(text=self.text, speech=speech, motions=motions, fps=self.g.fps,
                                    options=self.options, info=self.synth.describe(), synthesizer=self.synth)
         self.result.changes = self.changes
-        yield {"type": "done", "duration_s": speech.duration_s, "frames": int(motions.shape[1]),
-               "tokens": tokens, "words": words, "result": self.result}
+        yield {"type": "done", "schema_version": SCHEMA_VERSION, "duration_s": speech.duration_s,
+               "n_frames": int(motions.shape[1]), "fps": self.g.fps, "sample_rate": self.sr,
+               "finished": speech.finished, "effective_pace": speech.pace, "tokens": tokens, "words": words,
+               "result": self.result}
 
     def _audio(self, pieces, wavs, feats, state, final: bool):
         for p in pieces:  # each piece goes out (and drives the motion) before the next is vocoded
@@ -247,7 +255,8 @@ class BehaviourStream:
             if self._clock is None:
                 self._clock = time.monotonic()
             self._mark("vocoder")
-            yield {"type": "audio", "start_sample": state["samples"], "samples": p}
+            yield {"type": "audio", "schema_version": SCHEMA_VERSION, "start_sample": state["samples"],
+                   "n_samples": len(p), "samples": p}
             state["samples"] += len(p)
             wavs.append(p)
             self.motion.add_audio(p)
@@ -283,7 +292,8 @@ class BehaviourStream:
             feats.append(block)
             rows = self._rows(feats, len(block))
             self._mark("first_motion")
-            yield {"type": "motion", "start_frame": state["frames"], "frames": rows}
+            yield {"type": "motion", "schema_version": SCHEMA_VERSION, "start_frame": state["frames"],
+                   "n_frames": len(rows), "frames": rows}
             state["frames"] += len(block)
 
     def _mark(self, stage: str) -> None:

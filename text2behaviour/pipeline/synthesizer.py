@@ -34,6 +34,7 @@ class SpeechResult:
     words: list[dict]  # {"text", "start", "end"} seconds
     finished: bool  # every chunk stopped with all tokens attended
     normalized: str = ""
+    pace: float = 1.0  # the pace it was spoken at: options.pace x the text's SSML <prosody rate>
 
     @property
     def duration_s(self) -> float:
@@ -174,6 +175,7 @@ class Synthesizer:
             words=list(out.words),
             finished=bool(out.finished),
             normalized=getattr(out, "normalized", ""),
+            pace=float(getattr(out, "pace", o.pace)),
         )
 
     def gesture(self, wav: np.ndarray, sample_rate: int, options: SynthesisOptions | None = None) -> np.ndarray:

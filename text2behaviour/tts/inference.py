@@ -192,7 +192,9 @@ class TTS:
         seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
         with self._seeded(seed):  # prenet dropout is on at inference: make it reproducible
             decoded = drain(self.decode(seqs, pace, progress))
-        return join_chunks(self, utt, chunks, decoded, 1.0 if self.arch.paces_itself else pace)
+        out = join_chunks(self, utt, chunks, decoded, 1.0 if self.arch.paces_itself else pace)
+        out.pace = pace  # with the SSML rate (plan_chunks): what the output JSON records
+        return out
 
     def stream(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0,
                seed: int = 0) -> Iterator[TTSOutput]:
@@ -206,6 +208,7 @@ class TTS:
                 with self._seeded(seed + i):
                     decoded = self.decode([self.symbols.encode([utt.tokens[j].symbol for j in c.tokens])], pace)
             out = join_chunks(self, utt, [c], iter(decoded), 1.0 if self.arch.paces_itself else pace)
+            out.pace = pace
             keep = set(c.tokens) | ({c.pause_token} if c.pause_token is not None else set())
             out.tokens = [t for j, t in enumerate(out.tokens) if j in keep]
             ids = sorted({t["word"] for t in out.tokens if t.get("word") is not None and t["word"] >= 0})

@@ -44,6 +44,7 @@ class TTSOutput:
     chunks: list[dict] = field(default_factory=list)
     attention: list[ChunkAttention] = field(default_factory=list, repr=False)
     frame_source: np.ndarray | None = field(default=None, repr=False)  # output frame -> unscaled frame (pace)
+    pace: float = 1.0  # the pace it was spoken at: the asked pace x the text's SSML <prosody rate>
 
     @property
     def alignment(self) -> np.ndarray:
