@@ -25,7 +25,8 @@ def synth(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def client(synth, tmp_path_factory):
-    cfg = ServeConfig(max_chars=200, max_body_bytes=2000, warmup=False, stream_lead_s=None, keep_results=3)
+    cfg = ServeConfig(max_chars=200, max_body_bytes=2000, warmup=False, stream_lead_s=None, keep_results=3,
+                      allow_hosts=("testserver",))  # the TestClient's Host
     with TestClient(create_app(synth, cfg, tmp_path_factory.mktemp("results"))) as c:
         yield c
 
@@ -75,6 +76,19 @@ def test_bad_requests_get_json_errors(client, body, status, field):
     r = client.post("/api/synthesize", json=body)
     assert r.status_code == status and r.json()["status"] == status and r.json().get("field") == field, r.text
     assert r.json()["error"]
+
+
+def test_temperature_limit_and_default_are_the_clis(client):
+    from text2behaviour.pipeline.options import DEFAULT_TEMPERATURE, MAX_TEMPERATURE
+
+    limits = client.get("/api/models").json()["limits"]
+    assert limits["max_temperature"] == MAX_TEMPERATURE and limits["default_temperature"] == DEFAULT_TEMPERATURE
+    r = client.post("/api/synthesize", json={"text": "Hi.", "temperature": MAX_TEMPERATURE, "seed": 1})
+    assert r.status_code == 200, r.text
+    r = client.post("/api/synthesize", json={"text": "Hi.", "temperature": MAX_TEMPERATURE + 0.01})
+    assert r.status_code == 422 and r.json()["field"] == "temperature"
+    page = client.get("/").text  # the slider before /api/models answers
+    assert f'max="{MAX_TEMPERATURE:g}"' in page and f'value="{DEFAULT_TEMPERATURE:g}"' in page
 
 
 def test_body_limits_and_content_type(client):
@@ -153,7 +167,7 @@ def test_stream_is_in_order_gap_free_and_matches_its_files(client):
     sr, fps = head["sample_rate"], head["fps"]
     assert events.index("audio") < events.index("motion")
     assert motion.shape == (round(len(audio) / sr * fps), head["channels"])
-    assert done["frames"] == len(motion) and abs(done["duration_s"] - len(audio) / sr) < 1e-9
+    assert done["n_frames"] == len(motion) and abs(done["duration_s"] - len(audio) / sr) < 1e-9
     assert 0 < done["timings"]["tts"] <= done["timings"]["vocoder"] <= done["timings"]["first_motion"]
     import io
 

@@ -12,6 +12,7 @@ import threading
 import time
 import urllib.request
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import pytest
 
@@ -21,6 +22,7 @@ from text2behaviour.serve.limits import ServeConfig
 
 from .pipeline_models import build_models
 
+TOKEN = "viewer-test-token-0123456789"  # the page is opened as /?token=TOKEN and passes it on
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run",
@@ -39,7 +41,7 @@ def server(tmp_path_factory):
 
     shot = os.environ.get("T2B_SCREENSHOT")
     synth = Synthesizer.load() if shot else Synthesizer.load(build_models(tmp_path_factory.mktemp("viewer")))
-    app = create_app(synth, ServeConfig(warmup=False), tmp_path_factory.mktemp("results"))
+    app = create_app(synth, ServeConfig(warmup=False, token=TOKEN), tmp_path_factory.mktemp("results"))
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
@@ -66,9 +68,13 @@ def test_viewer_synthesises_plays_in_sync_and_moves(server, tmp_path):
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
         page.on("response", lambda r: errors.append(f"{r.status} {r.url}") if r.status >= 400 else None)
-        page.goto(server)
+        page.goto(f"{server}/?token={TOKEN}")
         page.wait_for_function("document.getElementById('status').textContent === 'ready'", timeout=20_000)
         assert page.locator("#styles input[type=range]").count() == 4
+        from text2behaviour.pipeline.options import DEFAULT_TEMPERATURE, MAX_TEMPERATURE
+
+        slider = page.evaluate("['value', 'max'].map((k) => document.getElementById('temperature')[k])")
+        assert [float(v) for v in slider] == [DEFAULT_TEMPERATURE, MAX_TEMPERATURE]  # the CLI's default and limit
         page.fill("#text", "Hello there, um, friend.")
         page.click("#synth")
         page.wait_for_function("window.t2b.state().ready && "
@@ -82,7 +88,7 @@ def test_viewer_synthesises_plays_in_sync_and_moves(server, tmp_path):
         page.wait_for_function("window.t2b.state().frame >= 5 && window.t2b.state().moved > 0", timeout=20_000)
         for name in ("wav", "bvh", "json"):
             href = page.get_attribute(f"#dl-{name}", "href")
-            assert href and href.endswith(f"utt.{name}")
+            assert href and urlsplit(href).path.endswith(f"utt.{name}") and TOKEN in href
         page.evaluate("document.getElementById('audio').pause()")
         shot = os.environ.get("T2B_SCREENSHOT")
         page.screenshot(path=shot or str(tmp_path / "viewer.png"))
@@ -94,7 +100,7 @@ def test_viewer_synthesises_plays_in_sync_and_moves(server, tmp_path):
         text = page.text_content("#status")
         frames = int(text.split(",")[1].split()[0])
         assert st["mode"] == "stream" and st["nFrames"] == frames > 5 and not st["error"], (st, text)
-        assert page.get_attribute("#dl-bvh", "href").endswith("utt.bvh")
+        assert urlsplit(page.get_attribute("#dl-bvh", "href")).path.endswith("utt.bvh")
         # local files: the streamed result's wav + bvh, opened from disk
         for name in ("wav", "bvh"):
             url = server + page.get_attribute(f"#dl-{name}", "href")

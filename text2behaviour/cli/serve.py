@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
@@ -13,7 +13,8 @@ from text2behaviour.cli.app import app, log
 
 @app.command("serve")
 def serve_cmd(
-    host: str = typer.Option("127.0.0.1", "--host", help="Address to bind (0.0.0.0: every interface)."),
+    host: str = typer.Option(
+        "127.0.0.1", "--host", help="Address to bind (0.0.0.0: every interface; any but loopback needs --token)."),
     port: int = typer.Option(8000, "--port"),
     models: params.Models = None,
     vocoder: params.Vocoder = "griffinlim",
@@ -25,6 +26,13 @@ def serve_cmd(
     lead: float = typer.Option(
         2.0, "--lead", help="Streamed motion runs at most this many seconds ahead of playback (0: no limit)."),
     results: Optional[Path] = typer.Option(None, "--results", help="Folder for results (default: a temporary one)."),
+    allow_host: Optional[List[str]] = typer.Option(
+        None, "--allow-host", help="Host name the server answers for, besides localhost and the bound address "
+                                   "(repeatable; other Host headers get 421)."),
+    token: Optional[str] = typer.Option(
+        None, "--token", envvar="T2B_TOKEN", show_envvar=True, show_default=False,
+        help="Access token every /api request must bring (Authorization: Bearer TOKEN or ?token=); "
+             "required off loopback."),
 ) -> None:
     """HTTP + WebSocket API and the browser viewer at http://HOST:PORT/ (docs/USER_GUIDE.md)."""
     from text2behaviour.serve.limits import ServeConfig
@@ -32,5 +40,6 @@ def serve_cmd(
 
     opts = params.synthesis_options(vocoder=vocoder)  # checks --vocoder
     cfg = ServeConfig(max_chars=max_chars, workers=workers, max_queue=queue, job_timeout_s=timeout,
-                      stream_lead_s=lead if lead > 0 else None)
+                      stream_lead_s=lead if lead > 0 else None, allow_hosts=tuple(allow_host or ()),
+                      token=token or None)  # T2B_TOKEN="" is no token
     serve(models, opts.vocoder, host, port, cfg, results, threads, log=log)

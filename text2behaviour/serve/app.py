@@ -10,13 +10,16 @@
     WS   /api/stream              streaming synthesis (protocol: docs/USER_GUIDE.md)
 
 Models are loaded once (the Synthesizer passed in). Jobs (synthesis and streams) share a queue
-of `workers` slots; errors are JSON `{"error", "status"[, "field"]}` (serve/limits.py).
+of `workers` slots; errors are JSON `{"error", "status"[, "field"]}` (serve/limits.py). Every
+request passes the Host, Origin and token checks of serve/access.py first. No answer names an
+absolute path: models by file name, library errors with their paths cut to the last part.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import json
 import re
 import shutil
@@ -28,6 +31,7 @@ from typing import Any
 import numpy as np
 from starlette.applications import Starlette
 from starlette.exceptions import HTTPException
+from starlette.middleware import Middleware
 from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse
 from starlette.routing import Mount, Route, WebSocketRoute
@@ -38,7 +42,9 @@ from text2behaviour import __version__
 from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.pipeline.options import SynthesisOptions
 from text2behaviour.pipeline.outputs import write_outputs
+from text2behaviour.pipeline.schema import SCHEMA_VERSION
 from text2behaviour.pipeline.stream import BehaviourStream, StreamCancelled
+from text2behaviour.serve.access import AccessGuard
 from text2behaviour.serve.limits import HTTPError, JobQueue, ServeConfig, parse_request, parse_style
 
 __all__ = ["create_app", "STATIC"]
@@ -46,6 +52,23 @@ __all__ = ["create_app", "STATIC"]
 STATIC = Path(__file__).resolve().parent / "static"
 RESULT_FILES = ("utt.wav", "utt.bvh", "utt.json")
 _ID = re.compile(r"^[0-9a-f]{32}$")
+_ABS_PATH = re.compile(r"(?<![\w.:/])/(?:[^/\s'\"]+/)+(?=[^/\s'\"]+)")
+
+
+def scrub_paths(message: str) -> str:
+    """A message for a client: absolute paths cut to their last part ("/srv/models/a.st" -> "a.st")."""
+    return _ABS_PATH.sub("", message)
+
+
+def public_models(info: dict[str, Any]) -> dict[str, Any]:
+    """Synthesizer.describe() with each model's path reduced to its file name."""
+    out = {}
+    for key, m in info.items():
+        m = dict(m)
+        if m.get("path"):
+            m["path"] = Path(m["path"]).name
+        out[key] = m
+    return out
 
 
 class Server:
@@ -56,7 +79,11 @@ class Server:
         self.queue = JobQueue(cfg.workers, cfg.max_queue)
         self.own_results = results is None
         self.results = Path(tempfile.mkdtemp(prefix="t2b-serve-")) if results is None else Path(results)
-        self.results.mkdir(parents=True, exist_ok=True)
+        try:
+            self.results.mkdir(parents=True, exist_ok=True)
+        except OSError as e:  # a file of that name, or no permission
+            raise InputError(f"--results {self.results}: cannot use it as the results folder "
+                             f"({e.strerror or type(e).__name__})") from None
         self.style_names = list(synth.gesture_model.style_names)
 
     # ------------------------------------------------------------------ jobs (worker threads)
@@ -70,13 +97,15 @@ class Server:
     def store(self, res) -> dict[str, Any]:
         """Write utt.wav/.bvh/.json of a result under a new id; the reply record."""
         rid = uuid.uuid4().hex
+        res = dataclasses.replace(res, info=public_models(res.info))  # utt.json names no server path
         rec = write_outputs(res, self.synth, self.results / rid, "utt")
         self.prune()
         base = f"/api/results/{rid}"
-        return {"id": rid, "duration_s": rec["durations"]["audio_s"], "frames": rec["durations"]["motion_frames"],
-                "fps": rec["durations"]["fps"], "sample_rate": rec["durations"]["sample_rate"],
+        return {"schema_version": rec["schema_version"], "id": rid, "duration_s": rec["duration_s"],
+                "n_frames": rec["n_frames"], "fps": rec["fps"], "sample_rate": rec["sample_rate"],
+                "finished": rec["finished"], "effective_pace": rec["effective_pace"],
                 "wav_url": f"{base}/utt.wav", "bvh_url": f"{base}/utt.bvh", "json_url": f"{base}/utt.json",
-                "tokens": rec["tokens"], "words": rec["words"], "tts_finished": rec["tts_finished"]}
+                "tokens": rec["tokens"], "words": rec["words"]}
 
     def prune(self) -> None:
         dirs = sorted((d for d in self.results.iterdir() if d.is_dir()), key=lambda d: d.stat().st_mtime)
@@ -88,7 +117,7 @@ class Server:
         for m in d.values():
             card = Path(m["path"]).parent / "MODEL_CARD.md" if m.get("path") else None
             m["card"] = card.read_text(encoding="utf-8") if card is not None and card.is_file() else None
-        return {"text2behaviour": __version__, "models": d, "style_names": self.style_names,
+        return {"text2behaviour": __version__, "models": public_models(d), "style_names": self.style_names,
                 "fps": self.synth.gesture_model.fps, "sample_rate": self.synth.vocoder.sample_rate,
                 "limits": self.cfg.public()}
 
@@ -97,7 +126,8 @@ class Server:
 
 
 async def read_json(request: Request, limit: int) -> Any:
-    if "application/json" not in request.headers.get("content-type", ""):
+    media_type = request.headers.get("content-type", "").split(";", 1)[0].strip().lower()
+    if media_type != "application/json":  # exactly: a form or text/plain (a cross-site simple POST) never passes
         raise HTTPError(415, "send the request as JSON (Content-Type: application/json)")
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > limit:
@@ -151,10 +181,11 @@ def _error_handlers() -> dict:
 
     async def library_error(request, e: T2BError):
         status = 422 if isinstance(e, InputError) else 500
-        return JSONResponse({"error": str(e), "status": status}, status_code=status)
+        return JSONResponse({"error": scrub_paths(str(e)), "status": status}, status_code=status)
 
     async def internal(request, e: Exception):
-        return JSONResponse({"error": f"internal error: {type(e).__name__}: {e}", "status": 500}, status_code=500)
+        return JSONResponse({"error": scrub_paths(f"internal error: {type(e).__name__}: {e}"), "status": 500},
+                            status_code=500)
 
     return {HTTPError: http_error, HTTPException: starlette_error, T2BError: library_error, Exception: internal}
 
@@ -190,7 +221,7 @@ async def _receive(ws: WebSocket, limit: int) -> Any:
 
 async def _send_error(ws: WebSocket, body: dict) -> None:
     with contextlib.suppress(Exception):
-        await ws.send_json({"type": "error", **body})
+        await ws.send_json({"type": "error", "schema_version": SCHEMA_VERSION, **body})
 
 
 async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> None:
@@ -210,9 +241,9 @@ async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> N
         except StreamCancelled as e:
             put({"type": "error", "status": 504 if "time" in str(e) else 499, "error": str(e)})
         except T2BError as e:
-            put({"type": "error", "status": 422 if isinstance(e, InputError) else 500, "error": str(e)})
+            put({"type": "error", "status": 422 if isinstance(e, InputError) else 500, "error": scrub_paths(str(e))})
         except Exception as e:  # a bug: still one line for the client
-            put({"type": "error", "status": 500, "error": f"internal error: {type(e).__name__}: {e}"})
+            put({"type": "error", "status": 500, "error": scrub_paths(f"internal error: {type(e).__name__}: {e}")})
         finally:
             put(None)
 
@@ -252,15 +283,18 @@ async def _listen(srv: Server, ws: WebSocket, st: BehaviourStream, put) -> None:
 
 
 async def _send_event(ws: WebSocket, ev: dict[str, Any]) -> None:
+    """One event as JSON (an audio event's samples follow as a binary float32 message), each
+    with the schema_version of assets/schema/outputs.schema.json."""
+    v = {"schema_version": SCHEMA_VERSION}
     if ev["type"] == "audio":
         pcm = np.ascontiguousarray(ev["samples"], dtype="<f4")
-        await ws.send_json({"type": "audio", "start_sample": ev["start_sample"], "n_samples": len(pcm)})
+        await ws.send_json({"type": "audio", **v, "start_sample": ev["start_sample"], "n_samples": len(pcm)})
         await ws.send_bytes(pcm.tobytes())
     elif ev["type"] == "motion":
-        await ws.send_json({"type": "motion", "start_frame": ev["start_frame"],
+        await ws.send_json({"type": "motion", **v, "start_frame": ev["start_frame"], "n_frames": len(ev["frames"]),
                             "frames": np.round(ev["frames"], 4).tolist()})
     else:
-        await ws.send_json(ev)
+        await ws.send_json({**v, **ev})
 
 
 # ---------------------------------------------------------------------------- app
@@ -269,7 +303,8 @@ async def _send_event(ws: WebSocket, ev: dict[str, Any]) -> None:
 def create_app(synth, config: ServeConfig | None = None, results_dir: str | Path | None = None,
                vocoder: str = "griffinlim") -> Starlette:
     """The ASGI app over a loaded Synthesizer (tts + vocoder + gesture); `vocoder` is the spec it
-    was loaded with (recorded in every result's JSON)."""
+    was loaded with (recorded in every result's JSON). It answers only for localhost names and
+    `config.allow_hosts` (a server bound elsewhere adds its address: serve/run.py)."""
     synth._need("tts", "vocoder", "gesture")
     cfg = config or ServeConfig()
     srv = Server(synth, cfg, Path(results_dir) if results_dir is not None else None, vocoder)
@@ -282,6 +317,7 @@ def create_app(synth, config: ServeConfig | None = None, results_dir: str | Path
         if srv.own_results:
             shutil.rmtree(srv.results, ignore_errors=True)
 
-    app = Starlette(routes=_routes(srv), exception_handlers=_error_handlers(), lifespan=lifespan)
+    guard = Middleware(AccessGuard, hosts=cfg.allow_hosts, token=cfg.token)
+    app = Starlette(routes=_routes(srv), exception_handlers=_error_handlers(), lifespan=lifespan, middleware=[guard])
     app.state.server = srv
     return app

@@ -9,13 +9,15 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from text2behaviour.core.errors import InputError
-from text2behaviour.pipeline.options import MODES, STYLE_UNITS, SynthesisOptions
+from text2behaviour.pipeline.options import MAX_TEMPERATURE, MODES, STYLE_UNITS, SynthesisOptions
 
-__all__ = ["ServeConfig", "HTTPError", "JobQueue", "Slot", "parse_request", "parse_style"]
+__all__ = ["MIN_TOKEN_CHARS", "ServeConfig", "HTTPError", "JobQueue", "Slot", "parse_request", "parse_style"]
+
+MIN_TOKEN_CHARS = 16
 
 
 @dataclass
@@ -27,8 +29,10 @@ class ServeConfig:
     job_timeout_s: float = 120.0  # a synthesis or stream taking longer is refused with 504
     stream_lead_s: float | None = 2.0  # streamed motion runs at most this far ahead of playback
     keep_results: int = 50  # finished results kept for download (oldest removed first)
-    max_temperature: float = 2.0
+    max_temperature: float = MAX_TEMPERATURE  # the CLI's limit: one set of limits
     warmup: bool = True  # one short synthesis at start-up, so the first request is not slow
+    allow_hosts: tuple[str, ...] = ()  # Host names served besides localhost, 127.0.0.1, [::1] (serve/access.py)
+    token: str | None = field(default=None, repr=False)  # access token /api and the WebSocket need (401)
 
     def __post_init__(self) -> None:
         for flag, v, lo in (("--max-chars", self.max_chars, 1), ("max_body_bytes", self.max_body_bytes, 100),
@@ -38,11 +42,21 @@ class ServeConfig:
                 raise InputError(f"{flag} must be >= {lo:g}, got {v!r}")
         if self.stream_lead_s is not None and not self.stream_lead_s > 0:
             raise InputError(f"--lead must be > 0 (or None), got {self.stream_lead_s!r}")
+        self.allow_hosts = tuple(self.allow_hosts)
+        for h in self.allow_hosts:
+            if not isinstance(h, str) or not h.strip() or any(c.isspace() or c in "/@?#" for c in h.strip()):
+                raise InputError(f"--allow-host must be a host name or address, got {h!r}")
+        if self.token is not None:  # never echoed: the message names the rule, not the value
+            if not isinstance(self.token, str) or len(self.token) < MIN_TOKEN_CHARS or not all(
+                    "!" <= c <= "~" for c in self.token):
+                raise InputError(f"--token (T2B_TOKEN) must be at least {MIN_TOKEN_CHARS} printable ASCII characters "
+                                 "without spaces, e.g. python -c 'import secrets; print(secrets.token_urlsafe())'")
 
     def public(self) -> dict[str, Any]:
         return {"max_chars": self.max_chars, "max_body_bytes": self.max_body_bytes, "workers": self.workers,
                 "max_queue": self.max_queue, "job_timeout_s": self.job_timeout_s,
-                "stream_lead_s": self.stream_lead_s}
+                "stream_lead_s": self.stream_lead_s, "max_temperature": self.max_temperature,
+                "default_temperature": SynthesisOptions.temperature}
 
 
 class HTTPError(Exception):

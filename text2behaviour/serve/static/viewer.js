@@ -5,6 +5,9 @@ import * as THREE from './vendor/three.bundle.min.js';
 import { parseBVH, positions } from './bvh.js';
 
 const $ = (id) => document.getElementById(id);
+// A server started with --token: open the viewer as /?token=TOKEN; every /api URL carries it on.
+const TOKEN = new URLSearchParams(location.search).get('token');
+const withToken = (url) => (TOKEN && url ? `${url}${url.includes('?') ? '&' : '?'}token=${encodeURIComponent(TOKEN)}` : url);
 const audio = $('audio');
 const S = { bvh: null, fps: 20, mode: 'none', frame: -1, drawn: null, moved: 0, styleNames: [], ws: null,
   ctx: null, t0: 0, sr: 22050, pendingAudio: null, words: [], lastError: '' };
@@ -134,7 +137,7 @@ function options() {
 function setDownloads(d) {
   for (const [k, url] of [['wav', d.wav_url], ['bvh', d.bvh_url], ['json', d.json_url]]) {
     const a = $(`dl-${k}`);
-    a.href = url;
+    a.href = withToken(url);
     a.classList.toggle('disabled', !url);
   }
 }
@@ -146,7 +149,7 @@ function useMotion(bvh, mode) {
 }
 
 async function api(path, init) {
-  const r = await fetch(path, init);
+  const r = await fetch(withToken(path), init);
   const isJson = (r.headers.get('content-type') || '').includes('json');
   const body = isJson ? await r.json() : await r.text();
   if (!r.ok) throw new Error(isJson ? body.error : `${r.status} ${body}`);
@@ -160,10 +163,10 @@ async function synthesize() {
   try {
     const d = await api('/api/synthesize', { method: 'POST', headers: { 'content-type': 'application/json' },
       body: JSON.stringify(options()) });
-    const bvh = parseBVH(await (await fetch(d.bvh_url)).text());
+    const bvh = parseBVH(await (await fetch(withToken(d.bvh_url))).text());
     useMotion(bvh, 'file');
     S.words = d.words || [];
-    audio.src = d.wav_url;
+    audio.src = withToken(d.wav_url);
     setDownloads(d);
     status(`${d.duration_s.toFixed(2)} s, ${bvh.rows.length} frames`);
     audio.play().catch(() => status('press play to start'));
@@ -187,7 +190,7 @@ function stopStream() {
 function stream() {
   stopStream();
   audio.pause();
-  const ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api/stream`);
+  const ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}${withToken('/api/stream')}`);
   ws.binaryType = 'arraybuffer';
   S.ws = ws;
   $('stop').disabled = false;
@@ -223,7 +226,8 @@ function stream() {
     } else if (m.type === 'done') {
       S.words = m.words || [];
       setDownloads(m);
-      status(`streamed ${m.duration_s.toFixed(2)} s, ${m.frames} frames`);
+      // n_frames since schema_version 2; older servers sent the count as `frames`
+      status(`streamed ${m.duration_s.toFixed(2)} s, ${m.n_frames ?? m.frames} frames`);
       $('stop').disabled = true;
     } else if (m.type === 'error') {
       status(`error: ${m.error}`, true);
@@ -266,6 +270,10 @@ async function init() {
   try {
     const info = await api('/api/models');
     S.styleNames = info.style_names;
+    const t = $('temperature');  // the server's limits and default, which are the CLI's
+    t.max = info.limits.max_temperature;
+    t.value = info.limits.default_temperature;
+    $('temperature-out').textContent = t.value;
     const box = $('styles');
     for (const n of info.style_names) {
       const l = document.createElement('label');
