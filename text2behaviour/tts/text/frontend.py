@@ -6,11 +6,13 @@
 
 Breath, filler and pause tokens are split out before espeak sees the text and are never
 dropped. Modes:
-  breaths: marked (only [breath] markup) | auto (markup + planned breaths at breath-group
-           boundaries) | none (marked breaths become silent pauses; none are added)
+  breaths: marked (only [breath] markup) | auto (markup + planned breaths at phrase boundaries
+           only, `_plan_breaths`) | none (marked breaths become silent pauses; none are added)
   fillers: marked ([uh]/[um] markup and the words uh, um, er, erm, uhm) | auto (marked +
-           random fillers at `filler_rate`, seeded) | none (no word detection: uh/um are read as
-           ordinary words, and [uh]/[um] markup as the words uh/um)
+           seeded fillers at the corpus recipe's sites, `_plan_fillers`) | none (no word
+           detection: uh/um are read as ordinary words, and [uh]/[um] markup as the words uh/um)
+A planned breath or filler never goes beside an event the user wrote or another planned one
+(`_free`), and the user's markup is kept as written.
 """
 
 from __future__ import annotations
@@ -34,6 +36,21 @@ MODES = ("marked", "auto", "none")
 _SENTENCE_END = {".", "!", "?", "…"}
 _CLAUSE = {",", ";", ":", "—"}
 _WORD_RE = re.compile(r"[A-Za-z]+(?:'[A-Za-z]+)*'?|[,.!?;:—…]")
+# auto breaths: a clause opened by a conjunction without punctuation ("... and then I ...")
+_COORDINATORS = {"and", "but", "or", "so"}
+_SUBJECTS = {"i", "you", "he", "she", "we", "they", "it", "there", "then"}
+_SUBORDINATORS = {"because", "although", "unless", "whereas"}
+_MIN_SPLIT_WORDS = 3  # a long group is split only where both parts have this many words
+# auto fillers: the sites of recipes/demo/spontaneous.py (the corpus the TTS learnt fillers from)
+_FUNCTION_WORDS = set(
+    "a an the and but or so because if when while that which who this these those his her "
+    "their its my our your to of in on at for with from by about into as than then there "
+    "is was are were be been has had have will would can could should i you he she we they it "
+    "not very some any no all".split()
+)
+_CLAUSE_STARTERS = set("and but so because if when while then well i he she we they you it there".split())
+_MAX_FILLERS_PER_SENTENCE = 2
+_MIN_FILLER_GAP = 2  # words from one automatic filler to the next
 
 
 @dataclass
@@ -75,9 +92,9 @@ class FrontendConfig:
     breaths: str = "marked"
     fillers: str = "marked"
     voice: str = "en-us"
-    max_group_words: int = 12  # auto breaths: split breath groups longer than this
+    max_group_words: int = 12  # auto breaths: split longer breath groups, at phrase boundaries only
     clause_min_words: int = 5  # auto breaths: breathe at , ; : — once a group has this many words
-    filler_rate: float = 0.05  # auto fillers: expected fillers per word
+    filler_rate: float = 0.05  # auto fillers: expected fillers per word (before the spacing limits)
 
 
 def _check_mode(name: str, value: str) -> None:
@@ -118,65 +135,145 @@ def _is_spoken(u) -> bool:
     return (isinstance(u, tuple) and u[0] == "w") or (isinstance(u, Event) and u.kind == "filler")
 
 
+def _is_word(u) -> bool:
+    return isinstance(u, tuple) and u[0] == "w"
+
+
+def _is_punct(u) -> bool:
+    return isinstance(u, tuple) and u[0] == "p"
+
+
+def _left(units: list, j: int) -> int:
+    """Index of the nearest unit before position j that is not punctuation (-1: none)."""
+    k = j - 1
+    while k >= 0 and _is_punct(units[k]):
+        k -= 1
+    return k
+
+
+def _free(units: list, j: int) -> bool:
+    """Whether an automatic event may go before units[j]: the nearest non-punctuation units on
+    both sides are words, so it is never beside a breath, filler or pause (written or planned),
+    nor at the start or end of the text."""
+    k = _left(units, j)
+    return k >= 0 and _is_word(units[k]) and j < len(units) and _is_word(units[j])
+
+
+def _boundaries(units: list) -> dict[int, str]:
+    """Phrase boundaries where a breath may go, {position: "sentence" | "clause" | "conjunction"}:
+    after sentence or clause punctuation, or (for long groups only) before a conjunction that opens
+    a clause ("... the market and then I ...", "... because it ...")."""
+    out: dict[int, str] = {}
+    for j in range(1, len(units)):
+        if not _free(units, j):
+            continue
+        marks = {units[i][1] for i in range(_left(units, j) + 1, j)}
+        if marks & _SENTENCE_END:
+            out[j] = "sentence"
+        elif marks & _CLAUSE:
+            out[j] = "clause"
+        elif not marks:
+            w = units[j][1].lower()
+            nxt = units[j + 1][1].lower() if j + 1 < len(units) and _is_word(units[j + 1]) else ""
+            if w in _SUBORDINATORS or (w in _COORDINATORS and nxt in _SUBJECTS):
+                out[j] = "conjunction"
+    return out
+
+
 def _plan_breaths(units: list, cfg: FrontendConfig) -> list:
-    """Insert breath Events at sentence/clause boundaries and inside long groups."""
+    """Insert breath Events at phrase boundaries only (`_boundaries`), never inside a clause nor
+    beside another event: at every sentence end, at clause punctuation once the breath group has
+    `clause_min_words` words, and, in a group still longer than `max_group_words`, at its most
+    central remaining boundary (punctuation first, then a clause-opening conjunction), again in
+    each half while it is too long. A clause with no such boundary is not split."""
+    bounds = _boundaries(units)
+    spoken = [0]  # spoken[j]: spoken units before position j
+    for u in units:
+        spoken.append(spoken[-1] + _is_spoken(u))
+    chosen: set[int] = set()
+    start = 0  # spoken count at the last breath or pause
+    for j, u in enumerate(units):
+        if isinstance(u, Event) and u.kind in ("breath", "pause"):
+            start = spoken[j]
+        kind = bounds.get(j)
+        if kind == "sentence" or (kind == "clause" and spoken[j] - start >= cfg.clause_min_words):
+            chosen.add(j)
+            start = spoken[j]
+
+    def split(lo: int, hi: int) -> None:  # one breath group: positions lo..hi, no breath inside
+        if cfg.max_group_words <= 0 or spoken[hi] - spoken[lo] <= cfg.max_group_words:
+            return
+        for tier in (("clause",), ("conjunction",)):
+            cands = [j for j in range(lo + 1, hi) if bounds.get(j) in tier
+                     and min(spoken[j] - spoken[lo], spoken[hi] - spoken[j]) >= _MIN_SPLIT_WORDS]
+            if cands:
+                j = min(cands, key=lambda j: (max(spoken[j] - spoken[lo], spoken[hi] - spoken[j]), j))
+                chosen.add(j)
+                split(lo, j)
+                split(j, hi)
+                return
+
+    cuts = sorted(chosen | {j for j, u in enumerate(units) if isinstance(u, Event) and u.kind in ("breath", "pause")})
+    for lo, hi in zip([0, *cuts], [*cuts, len(units)], strict=True):
+        split(lo, hi)
     out: list = []
-    count = 0
-    last_spoken = max((i for i, u in enumerate(units) if _is_spoken(u)), default=-1)
-    for i, u in enumerate(units):
+    for j, u in enumerate(units):
+        if j in chosen:
+            out.append(Event("breath", BREATH, written="auto"))
         out.append(u)
-        if isinstance(u, Event) and u.kind in ("breath", "pause"):
-            count = 0
-            continue
-        if _is_spoken(u):
-            count += 1
-        more_words = i < last_spoken  # linear time: no scan of the rest per unit
-        nxt = units[i + 1] if i + 1 < len(units) else None
-        if not more_words or (isinstance(nxt, Event) and nxt.kind in ("breath", "pause")):
-            continue
-        if isinstance(u, tuple) and u[0] == "p" and (nxt is None or not (isinstance(nxt, tuple) and nxt[0] == "p")):
-            if u[1] in _SENTENCE_END or (u[1] in _CLAUSE and count >= cfg.clause_min_words):
-                out.append(Event("breath", BREATH, written="auto"))
-                count = 0
-    # split groups still longer than max_group_words into equal parts at word boundaries
-    final: list = []
-    group: list = []
+    return out
 
-    def flush() -> None:
-        words = [j for j, x in enumerate(group) if _is_spoken(x)]
-        n = len(words)
-        if n > cfg.max_group_words > 0:
-            parts = -(-n // cfg.max_group_words)
-            cuts = {words[round(k * n / parts)] for k in range(1, parts)}
-            for j, x in enumerate(group):
-                if j in cuts:
-                    final.append(Event("breath", BREATH, written="auto"))
-                final.append(x)
-        else:
-            final.extend(group)
-        group.clear()
 
-    for u in out:
-        if isinstance(u, Event) and u.kind in ("breath", "pause"):
-            flush()
-            final.append(u)
-        else:
-            group.append(u)
-    flush()
-    return final
+def _filler_sites(units: list) -> list[tuple[int, float]]:
+    """Where the corpus recipe (recipes/demo/spontaneous.py) puts fillers, as (position, weight):
+    after a comma/clause mark (1.0), after a clause-initial word such as "and", "so", "I" (1.0),
+    between a function word and a content word of more than three letters (0.8), at the start of
+    a sentence after the first (0.5). Only positions `_free` allows: never the text's start."""
+    sites: list[tuple[int, float]] = []
+    for j in range(1, len(units)):
+        if not _free(units, j):
+            continue
+        k = _left(units, j)
+        marks = {units[i][1] for i in range(k + 1, j)}
+        prev, cur = units[k][1].lower(), units[j][1].lower()
+        opens = k == 0 or not _is_word(units[k - 1])  # units[k] begins a sentence, clause or group
+        if marks & _SENTENCE_END:
+            sites.append((j, 0.5))
+        elif marks & _CLAUSE or (not marks and opens and prev in _CLAUSE_STARTERS):
+            sites.append((j, 1.0))
+        elif not marks and prev in _FUNCTION_WORDS and cur not in _FUNCTION_WORDS and len(cur) > 3:
+            sites.append((j, 0.8))
+    return sites
 
 
 def _plan_fillers(units: list, cfg: FrontendConfig, rng: random.Random) -> list:
-    """Insert filler Events before words: more often at group starts than mid-clause."""
-    out: list = []
-    at_start = True
+    """Insert filler Events at `_filler_sites`, seeded: each site with probability proportional to
+    its weight, scaled so that the expected count is `filler_rate` per word (at most 0.5 a site),
+    at most two a sentence and at least two words apart, never beside another event."""
+    sites = _filler_sites(units)
+    n_words = sum(_is_word(u) for u in units)
+    total = sum(w for _, w in sites)
+    scale = cfg.filler_rate * n_words / total if total else 0.0
+    ordinal = [0]  # ordinal[j]: words before position j
+    sentence = [0]  # sentence[j]: sentence ends before position j
     for u in units:
-        if isinstance(u, tuple) and u[0] == "w":
-            p = min(1.0, 3 * cfg.filler_rate) if at_start else cfg.filler_rate / 2
-            if rng.random() < p:
-                out.append(Event("filler", FILLERS[rng.choice(("uh", "um"))], written="auto"))
+        ordinal.append(ordinal[-1] + _is_word(u))
+        sentence.append(sentence[-1] + (_is_punct(u) and u[1] in _SENTENCE_END))
+    chosen: dict[int, str] = {}
+    last = -_MIN_FILLER_GAP
+    per_sentence: dict[int, int] = {}
+    for j, w in sites:
+        if ordinal[j] - last < _MIN_FILLER_GAP or per_sentence.get(sentence[j], 0) >= _MAX_FILLERS_PER_SENTENCE:
+            continue
+        if rng.random() < min(0.5, w * scale):
+            chosen[j] = FILLERS[rng.choice(("uh", "um"))]
+            last = ordinal[j]
+            per_sentence[sentence[j]] = per_sentence.get(sentence[j], 0) + 1
+    out: list = []
+    for j, u in enumerate(units):
+        if j in chosen:
+            out.append(Event("filler", chosen[j], written="auto"))
         out.append(u)
-        at_start = isinstance(u, Event) or (isinstance(u, tuple) and u[0] == "p")
     return out
 
 
