@@ -219,3 +219,86 @@ def test_initial_weights_come_from_the_config_seed(tmp_path):
                   "train.ckpt_every=1", "train.seed=7"], progress=False)
     w = load_checkpoint(other.checkpoint)["modules"]["tacotron"]
     assert not torch.equal(w["encoder.embed.weight"], states[0]["encoder.embed.weight"])
+
+
+def test_mel_patch_discriminator_trains_beside_the_durations_model_and_is_not_exported(tmp_path):
+    """loss.adv_weight > 0: from adv_start the discriminator takes its own optimiser step each
+    step and the TTS gets the adversarial and feature-matching terms; the checkpoint holds the
+    discriminator (resume), the exported artifact only the TTS."""
+    write_synthetic(tmp_path / "data", MANY)
+    args = ["arch='durations'", "preset='tiny'", "train.batch_size=4", "train.log_every=1", "data.eval_items=1",
+            "data.griffin_lim_iters=0", "loss.adv_weight=0.5", "loss.adv_start=3", "loss.adv_frames=16",
+            "train.eval_every=100", "train.ckpt_every=4"]
+    res = train(None, tmp_path / "data", tmp_path / "run", args + ["train.max_steps=8"], progress=False)
+    assert res.status == "finished" and res.step == 8
+    lines = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    lines = [x for x in lines if "mel_post" in x]
+    assert [("disc" in x) for x in lines] == [False] * 3 + [True] * 5
+    assert all(np.isfinite([x["disc"], x["adv"], x["fm"]]).all() and x["disc"] > 0 for x in lines[3:])
+    # the logged loss includes the terms: it exceeds the regression losses' sum by at least the adversarial one
+    x = lines[-1]
+    assert x["loss"] >= x["mel_pre"] + x["mel_post"] + 0.5 * x["adv"] - 1e-4
+    state = load_checkpoint(res.checkpoint)
+    assert set(state["modules"]) == {"tacotron", "mel_disc"}
+    d0 = {k: v.clone() for k, v in state["modules"]["mel_disc"].items()}
+    res = train(None, tmp_path / "data", tmp_path / "run", args + ["train.max_steps=10"], progress=False)
+    assert res.step == 10
+    d1 = load_checkpoint(res.checkpoint)["modules"]["mel_disc"]
+    assert any(not torch.equal(d0[k], d1[k]) for k in d0)  # resumed and trained on
+    art = export_checkpoint(load_checkpoint(res.checkpoint), tmp_path / "tts.safetensors")
+    from safetensors import safe_open
+
+    with safe_open(str(art), "np") as f:
+        assert not any("disc" in k for k in f.keys())
+    assert TTS.from_artifact(art).synthesize(TEXTS[1]).mel.shape[0] == TTS.from_artifact(art).config.n_mels
+    with pytest.raises(ConfigError, match="adv_weight needs arch 'durations'"):
+        train(None, tmp_path / "data", tmp_path / "run-att", TINY + ["loss.adv_weight=0.1", "train.max_steps=1"],
+              progress=False)
+
+
+def test_mel_windows_pick_the_same_span_of_real_and_generated_within_each_length():
+    from text2behaviour.tts.adversarial import mel_windows
+
+    torch.manual_seed(0)
+    real = torch.arange(2 * 3 * 40, dtype=torch.float32).view(2, 3, 40) + 1
+    fake = -real
+    lens = torch.tensor([40, 10])
+    for _ in range(20):
+        r, f = mel_windows(real, fake, lens, 16)
+        assert r.shape == f.shape == (2, 3, 16) and torch.equal(r, -f)
+        assert (r[1, :, 10:] == 0).all() and (r[1, :, :10] != 0).all()  # the short item: its 10 frames, then zeros
+        start = int(r[0, 0, 0] - 1)
+        assert 0 <= start <= 24 and torch.equal(r[0], real[0, :, start:start + 16])
+
+
+def test_prepare_with_more_mel_bands_trains_a_model_that_speaks_them(tmp_path):
+    """`t2b prepare tts --n-mels 256`: the mels, the statistics, the durations model (with a
+    narrower aligner query, model.align_channels) and its artifact all have 256 bands, and the
+    Griffin-Lim vocoder the Synthesizer pairs with it follows its MelSpec."""
+    from typer.testing import CliRunner
+
+    from text2behaviour.cli import app
+
+    runner = CliRunner()
+    corpus = _corpus(tmp_path / "corpus")
+    r = runner.invoke(app, ["prepare", "tts", str(corpus), "-o", str(tmp_path / "prep"), "--n-mels", "256"])
+    assert r.exit_code == 0, r.output
+    mel = np.load(next((tmp_path / "prep" / "mels").glob("*.npy")))
+    stats = json.loads((tmp_path / "prep" / "stats.json").read_text())
+    assert mel.shape[0] == 256 and len(stats["mel_mean"]) == 256 and stats["melspec"]["n_mels"] == 256
+    res = train(None, tmp_path / "prep", tmp_path / "run",
+                ["arch='durations'", "preset='tiny'", "model.align_channels=24", "train.batch_size=2",
+                 "train.max_steps=2", "train.eval_every=100", "train.ckpt_every=2", "data.griffin_lim_iters=0"],
+                progress=False)
+    state = load_checkpoint(res.checkpoint)
+    assert state["modules"]["tacotron"]["aligner.query.0.weight"].shape == (48, 256, 3)
+    art = export_checkpoint(state, tmp_path / "m.safetensors")
+    from text2behaviour.vocoder.load import load_vocoder
+
+    tts = TTS.from_artifact(art)
+    out = tts.synthesize("Hi there.")
+    assert out.mel.shape[0] == 256 and tts.melspec.n_mels == 256
+    wav = load_vocoder("griffinlim", melspec=tts.melspec).vocode_numpy(out.mel)
+    assert np.isfinite(wav).all() and len(wav) == out.mel.shape[1] * tts.melspec.hop_length
+    r = runner.invoke(app, ["prepare", "tts", str(corpus), "-o", str(tmp_path / "p2"), "--n-mels", "0"])
+    assert r.exit_code == 2 and "n_mels" in r.output and "Traceback" not in r.output

@@ -99,4 +99,9 @@ def test_shipped_tts_metadata_reads_and_writes_back_unchanged():
     art = load_artifact(MODELS / "tts-demo.safetensors", kind="tts")
     assert MelSpec.from_dict(art.meta["melspec"]).to_dict() == art.meta["melspec"]
     assert to_dict(from_dict(FrontendConfig, art.meta["frontend"])) == art.meta["frontend"]
-    assert to_dict(from_dict(arch_of(art.config).config_cls, art.config)) == art.config
+    back = to_dict(from_dict(arch_of(art.config).config_cls, art.config))
+    # fields added after the artifact was written come back at their defaults, nothing else changes
+    newer = {"align_channels": 0}
+    assert {k: v for k, v in back.items() if k not in art.config} == {k: v for k, v in newer.items()
+                                                                     if k not in art.config}
+    assert {k: back[k] for k in art.config} == art.config

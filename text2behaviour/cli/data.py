@@ -29,12 +29,15 @@ def prepare_tts_cmd(
     voice: params.Voice = "en-us",
     limit: Optional[int] = typer.Option(None, help="Only the first N utterances."),
     jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Processes computing mels in parallel."),
+    n_mels: int = typer.Option(80, "--n-mels", help="Mel bands of the log-mels (the MelSpec the TTS will "
+                                                  "predict and Griffin-Lim invert; 256: docs/DECISIONS.md)."),
 ) -> None:
     """Preprocess a TTS corpus once: tokens, cached log-mels and statistics (resumable)."""
+    from text2behaviour.core.features import MelSpec
     from text2behaviour.tts.data import prepare
 
     summary = prepare(corpus, out, text_column=text_column, breaths=breaths, fillers=fillers, voice=voice,
-                      limit=limit, jobs=jobs, log=log)
+                      limit=limit, jobs=jobs, log=log, melspec=MelSpec(n_mels=n_mels))
     typer.echo(
         f"wrote {summary['utterances']} utterances ({summary['hours']:.2f} h, {summary['skipped']} skipped) to {out}"
     )

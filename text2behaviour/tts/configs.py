@@ -90,6 +90,7 @@ class DurationTacotronConfig:
     dec_dilations: list[int] = field(default_factory=lambda: [1, 2, 4, 1, 2, 4])
     align_dim: int = 80
     align_temperature: float = 0.01  # RAD-TTS uses 0.0005 on raw log-mels; ours are normalised to unit variance
+    align_channels: int = 0  # width of the aligner's query network; 0 = n_mels (training only: not used to speak)
     postnet_layers: int = 3
     postnet_channels: int = 128
     postnet_kernel: int = 5

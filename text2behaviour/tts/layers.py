@@ -169,12 +169,15 @@ class AlignmentLearner(nn.Module):
     forward-sum (CTC) loss; monotonic_alignment turns it into hard durations.
     """
 
-    def __init__(self, n_mels: int, text_dim: int, dim: int = 80, temperature: float = 0.0005) -> None:
+    def __init__(self, n_mels: int, text_dim: int, dim: int = 80, temperature: float = 0.0005,
+                 channels: int | None = None) -> None:
+        """channels: width of the query network (default n_mels; a fine mel needs no wider one)."""
         super().__init__()
+        c = channels or n_mels
         self.key = nn.Sequential(nn.Conv1d(text_dim, 2 * text_dim, 3, padding=1), nn.ReLU(),
                                  nn.Conv1d(2 * text_dim, dim, 1))
-        self.query = nn.Sequential(nn.Conv1d(n_mels, 2 * n_mels, 3, padding=1), nn.ReLU(),
-                                   nn.Conv1d(2 * n_mels, n_mels, 1), nn.ReLU(), nn.Conv1d(n_mels, dim, 1))
+        self.query = nn.Sequential(nn.Conv1d(n_mels, 2 * c, 3, padding=1), nn.ReLU(),
+                                   nn.Conv1d(2 * c, c, 1), nn.ReLU(), nn.Conv1d(c, dim, 1))
         self.temperature = temperature
 
     def forward(self, mels: torch.Tensor, text: torch.Tensor, mask: torch.Tensor,

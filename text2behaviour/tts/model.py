@@ -202,7 +202,8 @@ class DurationTacotron(_MelModel):
         self.duration = nn.Sequential(*[ConvBlock(a, b, cfg.dur_kernel, "relu", cfg.dur_dropout)
                                         for a, b in zip(chans[:-1], chans[1:], strict=False)])
         self.duration_out = nn.Linear(chans[-1], 1)
-        self.aligner = AlignmentLearner(cfg.n_mels, cfg.embed_dim, cfg.align_dim, cfg.align_temperature)
+        self.aligner = AlignmentLearner(cfg.n_mels, cfg.embed_dim, cfg.align_dim, cfg.align_temperature,
+                                        cfg.align_channels or None)
         self.dec_in = nn.Linear(dm + 2, cfg.dec_channels)
         self.dec_blocks = nn.ModuleList(ConvBlock(cfg.dec_channels, cfg.dec_channels, cfg.dec_kernel, "relu",
                                                   cfg.dec_dropout, dilation=d) for d in cfg.dec_dilations)
