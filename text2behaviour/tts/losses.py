@@ -32,10 +32,17 @@ class LossConfig:
     align_bin_start: int = 1000
     align_prior_sigma: float = 0.1  # Gaussian prior around the expected token positions; 0 = none
     align_lr_scale: float = 3.0  # aligner lr / train.lr (demo corpus: forward-sum 2.2 at step 600, vs 4.8 at 1x)
+    # mel patch discriminator (tts/adversarial.py), arch "durations": 0 = none
+    adv_weight: float = 0.0
+    adv_start: int = 1000  # steps of the regression losses alone before it joins
+    adv_fm_weight: float = 1.0  # feature matching, relative to the regression losses
+    adv_frames: int = 128  # the window of each utterance it judges
 
     def __post_init__(self) -> None:
         if self.guided_prior not in ("diagonal", "durations"):
             raise ValueError(f"loss.guided_prior must be 'diagonal' or 'durations', got {self.guided_prior!r}")
+        if self.adv_weight < 0 or self.adv_fm_weight < 0 or self.adv_start < 0 or self.adv_frames < 8:
+            raise ValueError("loss.adv_weight, adv_fm_weight and adv_start must be >= 0, adv_frames >= 8")
 
 
 def tacotron_loss(out: dict, batch: dict, cfg: LossConfig, r: int, step: int) -> dict[str, torch.Tensor]:

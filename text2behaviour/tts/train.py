@@ -101,17 +101,57 @@ class TTSTask(TrainTask):
         self.model_cfg = cfg.model_config(len(data.symbols), data.melspec.n_mels)
         self.arch.check_data(data)
         self.modules["tacotron"] = self.arch.model_cls(self.model_cfg)  # key kept for checkpoint compatibility
+        self._outputs: dict | None = None
+        if cfg.loss.adv_weight > 0:  # a mel patch discriminator beside it (tts/adversarial.py)
+            from text2behaviour.tts.adversarial import MelPatchDiscriminator
+
+            if cfg.arch != "durations":
+                raise ConfigError(f"loss.adv_weight needs arch 'durations', not {cfg.arch!r}")
+            self.modules["mel_disc"] = MelPatchDiscriminator()
+            self.manual_optimization = True
+            # the model's outputs of each training step, for the adversarial losses
+            self.modules["tacotron"].register_forward_hook(lambda m, args, out: setattr(self, "_outputs", out))
 
     def batch(self, step: int, generator) -> dict:
         idx = self.data.sample(generator, self.cfg.train.batch_size)  # the global batch
         return self.data.collate(self.trainer.shard(idx) if self.trainer else idx, self.model_cfg.r)
 
     def param_groups(self) -> dict[str, list]:
-        return self.arch.param_groups(self) or super().param_groups()
+        groups = self.arch.param_groups(self) or {"main": list(self.modules["tacotron"].parameters())}
+        if "mel_disc" in self.modules:
+            groups["disc"] = list(self.modules["mel_disc"].parameters())
+        return groups
 
     def training_step(self, batch: dict, step: int) -> dict:
         dev = self.trainer.device if self.trainer else "cpu"
-        return self.arch.training_step(self, _to(batch, dev), step)
+        batch = _to(batch, dev)
+        losses = self.arch.training_step(self, batch, step)
+        if "mel_disc" not in self.modules:
+            return losses
+        return self._adversarial(batch, losses, step)
+
+    def _adversarial(self, batch: dict, losses: dict, step: int) -> dict:
+        """Manual optimisation: the discriminator's step, then the TTS's on its losses plus the
+        adversarial and feature-matching terms (from loss.adv_start on; the discriminator's learning-rate
+        schedule, warm-up included, starts there)."""
+        import torch
+
+        from text2behaviour.tts.adversarial import discriminator_loss, generator_loss, mel_windows
+
+        lc, loss = self.cfg.loss, losses["loss"]
+        if not torch.isfinite(loss):
+            raise ArtifactError(f"loss became {float(loss)} at step {step}; lower train.lr")
+        if step > lc.adv_start:
+            disc = self.modules["mel_disc"]
+            real, fake = mel_windows(batch["mels"], self._outputs["mel_post"], batch["mel_lens"], lc.adv_frames)
+            d = discriminator_loss(disc, real, fake)
+            self.trainer.optimize("disc", d)
+            adv, fm = generator_loss(disc, real, fake)
+            loss = loss + lc.adv_weight * adv + lc.adv_fm_weight * fm
+            losses = {**losses, "disc": d.detach(), "adv": adv.detach(), "fm": fm.detach()}
+        gn = self.trainer.optimize("main", loss)
+        self._outputs = None
+        return {**losses, "loss": loss.detach(), **({"grad_norm": gn} if gn is not None else {})}
 
     def checkpoint_meta(self) -> dict[str, Any]:
         return {
