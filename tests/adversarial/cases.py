@@ -706,3 +706,6 @@ add(
     (0,),
     check=lambda t: (t / "out" / "digits.bvh").is_file(),
 )
+
+# issue 33 classes, one module each
+from . import cases_batch, cases_outputs  # noqa: E402,F401
