@@ -199,3 +199,55 @@ def test_a_disk_that_fills_while_the_mp4_is_encoded_is_one_line_and_leaves_nothi
         assert len(r.stderr.splitlines()) == 1 and [p.name for p in mnt.iterdir()] == ["filler.bin"]
     finally:
         subprocess.run(["umount", str(mnt)], check=True)
+
+
+def test_stale_cleanup_removes_only_this_items_own_outputs_whatever_its_record_lists(models, tmp_path):
+    """issue 33: `synth -o o --name a` over an a.json listing a user's files deleted them. Only
+    names of a's own pattern (a.wav, a.bvh, a_k.bvh, a.mp4) that the record lists may go."""
+    out = tmp_path / "o"
+    (out / "sub").mkdir(parents=True)
+    user = ["precious.txt", "b.wav", "b_2.bvh", "a.txt", "a_2.wav", "a_02.bvh", "a_1.bvh", "a_65.bvh", "summary.json",
+            "sub/inside.txt"]
+    for n in user:
+        (out / n).write_text("mine")
+    (tmp_path / "outside.txt").write_text("mine")
+    (out / "a_3.bvh").mkdir()  # a folder named like an output
+    (out / "a_4.bvh").symlink_to("precious.txt")  # a link named like an output
+    ours = ["a_2.bvh", "a_64.bvh", "a.mp4"]  # the previous set's extras: these go
+    for n in ours:
+        (out / n).write_text("old output")
+    listed = user + ours + ["a_3.bvh", "a_4.bvh", "sub", "..", "../outside.txt", str(tmp_path / "outside.txt"),
+                            "precious.txt\x00", "a.json"]
+    (out / "a.json").write_text(json.dumps({"schema_version": 2, "kind": "synth",
+                                            "files": {"wav": "a.wav", "bvh": listed, "mp4": "a.mp4"}}))
+    r = runner.invoke(app, ["synth", "Hello.", "-o", str(out), "--models", str(models), "--name", "a", "--no-video"])
+    assert r.exit_code == 0, r.output
+    for n in user:
+        assert (out / n).read_text() == "mine", n
+    assert (tmp_path / "outside.txt").read_text() == "mine"
+    assert (out / "a_3.bvh").is_dir() and (out / "a_4.bvh").is_symlink()
+    assert not any((out / n).exists() for n in ours)
+    assert json.loads((out / "a.json").read_text())["files"]["bvh"] == ["a.bvh"]
+
+
+def test_owned_names_are_the_items_own_pattern():
+    from text2behaviour.pipeline.outputs import owned_name
+
+    assert all(owned_name("a", n) for n in ["a.wav", "a.bvh", "a.mp4", "a_2.bvh", "a_64.bvh"])
+    assert not any(owned_name("a", n) for n in ["a.json", "a_1.bvh", "a_02.bvh", "a_65.bvh", "a_2.wav", "a_2.mp4",
+                                                "b.wav", "a.txt", "../a.wav", "sub/a.wav", "a_\u0662.bvh", "a_.bvh"])
+    assert not owned_name("a", "a.wav", ("bvh", "mp4"))  # gesture sets have no wav: the recording stays
+    assert owned_name("x.y_2", "x.y_2_3.bvh") and not owned_name("x", "x.y.bvh")
+
+
+def test_commit_removes_only_plain_names_of_regular_files(tmp_path):
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "f").write_text("mine")
+    (tmp_path / "target").write_text("mine")
+    (tmp_path / "link").symlink_to("target")
+    (tmp_path / "gone").write_text("old output")
+    with OutputSet(tmp_path) as s:
+        s.path("a.json").write_text("new")
+        s.commit("a.json", stale=["..", ".", "", "d", "d/f", "link", "target\x00", "/etc/passwd", "gone"])
+    assert (tmp_path / "d" / "f").read_text() == "mine" and (tmp_path / "link").is_symlink()
+    assert (tmp_path / "target").read_text() == "mine" and not (tmp_path / "gone").exists()

@@ -14,6 +14,7 @@ import json
 import os
 import re
 import secrets
+import stat
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -184,6 +185,27 @@ def _folder_lock(folder: Path) -> Iterator[None]:
         os.close(fd)  # releases the lock
 
 
+def _plain_name(name: object) -> bool:
+    """A file name of its own in a folder: no separator, not '.'/'..', no NUL, no temporary name."""
+    return (isinstance(name, str) and name not in ("", ".", "..") and "/" not in name and "\\" not in name
+            and os.sep not in name and "\0" not in name and not name.startswith(TMP_PREFIX))
+
+
+def _remove_stale(folder: Path, name: str) -> None:
+    """Remove folder/name if it is a plain name of a regular file (what a set's rename leaves);
+    a folder, a symbolic link, a device or a missing file is left alone."""
+    if not _plain_name(name):
+        return
+    p = folder / name
+    try:
+        st = os.lstat(p)
+    except OSError:
+        return
+    if stat.S_ISREG(st.st_mode):
+        with contextlib.suppress(FileNotFoundError):
+            p.unlink()
+
+
 class OutputSet:
     """The files of one output item, written under temporary names owned by this run and
     renamed together by `commit`.
@@ -195,10 +217,11 @@ class OutputSet:
 
     commit fsyncs every file, removes the old marker first (the item reads as unfinished until
     the new marker is in place), renames the others, removes `stale` files of the previous set
-    that the new one lacks, then renames the marker. Concurrent commits into one folder are
-    serialised. Leaving the block without commit (an error) removes the temporary files and
-    leaves the previous set as it was. Leftovers of killed runs are removed when a later run
-    first writes into the folder.
+    that the new one lacks (only plain names of regular files in the folder: never a path, a
+    folder or a link; the caller decides which names are its own), then renames the marker.
+    Concurrent commits into one folder are serialised. Leaving the block without commit (an
+    error) removes the temporary files and leaves the previous set as it was. Leftovers of
+    killed runs are removed when a later run first writes into the folder.
     """
 
     _cleaned: set[str] = set()
@@ -234,8 +257,8 @@ class OutputSet:
                     if n != marker:
                         os.replace(p, final[n])
                 for n in stale:
-                    if n not in self.files and Path(n).name == n:
-                        (self.folder / n).unlink(missing_ok=True)
+                    if n not in self.files and n != marker:
+                        _remove_stale(self.folder, n)
                 os.replace(self.files[marker], final[marker])
                 _fsync(self.folder, directory=True)
         except OSError as e:

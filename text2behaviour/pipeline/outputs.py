@@ -19,11 +19,11 @@ from text2behaviour import __version__
 from text2behaviour.core.audio import write_wav
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import OutputSet, write_json_atomic
-from text2behaviour.pipeline.options import SynthesisOptions
+from text2behaviour.pipeline.options import MAX_SAMPLES, SynthesisOptions
 from text2behaviour.pipeline.schema import SCHEMA_VERSION, upgrade_record
 
 __all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "default_name", "bvh_paths",
-           "motion_bvhs", "previous_files"]
+           "motion_bvhs", "previous_files", "owned_name"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,119}$")
 
@@ -45,9 +45,23 @@ def bvh_paths(out_dir: Path, name: str, n: int) -> list[Path]:
     return [out_dir / (f"{name}.bvh" if i == 0 else f"{name}_{i + 1}.bvh") for i in range(n)]
 
 
-def previous_files(out_dir: Path, marker: str) -> list[str]:
-    """File names the item's existing JSON lists (its previous set); [] when none or unreadable.
-    Any schema version (pipeline.schema.upgrade_record)."""
+def owned_name(name: str, candidate: str, exts: tuple[str, ...] = ("wav", "bvh", "mp4")) -> bool:
+    """Whether `candidate` is a file name an output set called `name` writes: NAME.EXT for one of
+    `exts`, or NAME_k.bvh (k = 2..MAX_SAMPLES, as bvh_paths spells it) for the extra samples.
+    Stale-output cleanup removes nothing else, whatever a record on disk says."""
+    if candidate in (f"{name}.{e}" for e in exts):
+        return True
+    if "bvh" not in exts or not (candidate.startswith(f"{name}_") and candidate.endswith(".bvh")):
+        return False
+    k = candidate[len(name) + 1:-len(".bvh")]
+    return k.isascii() and k.isdigit() and not k.startswith("0") and 2 <= int(k) <= MAX_SAMPLES
+
+
+def previous_files(out_dir: Path, marker: str, exts: tuple[str, ...] = ("wav", "bvh", "mp4")) -> list[str]:
+    """File names of the item's previous set that its existing JSON lists; [] when none or
+    unreadable. Any schema version (pipeline.schema.upgrade_record). The record is not trusted:
+    only names this item's own pattern allows (owned_name of the marker's stem and `exts`) are
+    returned, never a path, another item's name or the marker."""
     try:
         files = upgrade_record(json.loads((Path(out_dir) / marker).read_text(encoding="utf-8"))).get("files", {})
     except (OSError, ValueError, AttributeError):
@@ -56,7 +70,8 @@ def previous_files(out_dir: Path, marker: str) -> list[str]:
     if isinstance(files, dict):
         for v in files.values():
             names.extend(v if isinstance(v, list) else [v])
-    return [n for n in names if isinstance(n, str) and n and Path(n).name == n and n != marker]
+    stem = marker[:-len(".json")] if marker.endswith(".json") else marker
+    return [n for n in names if isinstance(n, str) and n != marker and owned_name(stem, n, exts)]
 
 
 def motion_bvhs(gesture_model, motions, fps: float | None = None, audio_s: float | None = None) -> list:
@@ -195,5 +210,5 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
             "options": opts.to_record(),
         }
         write_json_atomic(files.path(f"{name}.json"), record)
-        files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))
+        files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json", ("bvh", "mp4")))
     return record
