@@ -163,3 +163,133 @@ add("stale-gesture-beside", GESTURE_STALE, (0,),
     setup=_with_wav(_plant(_record({"bvh": ["a.bvh", "precious.txt"], "mp4": "b.mp4"}, "gesture"),
                            ["o/precious.txt", "o/b.mp4"])),
     check=_recording_kept("o/precious.txt", "o/b.mp4"))
+
+
+# ---------------------------------------------------------------- reading and writing the same file
+_SNAP: dict[str, dict[str, bytes]] = {}
+
+
+def _inputs(*steps):
+    """Setup from steps: ("wav", path), ("text", path, content), ("bvh", path), ("curve", path),
+    ("link", name, target), ("hard", name, existing), ("dir", path). Paths relative to the case
+    folder; the bytes of every file written are kept for _untouched."""
+
+    def setup(tmp: Path, models: Path) -> None:
+        snap = _SNAP.setdefault(str(tmp), {})
+        for kind, path, *rest in steps:
+            p = tmp / path
+            p.parent.mkdir(parents=True, exist_ok=True)
+            if kind == "wav":  # a wav whatever the suffix (soundfile picks the format from it)
+                os.replace(H.wav(p.parent / "_tmp.wav"), p)
+            elif kind == "text":
+                p.write_text(rest[0] if rest else "Hello there.\n")
+            elif kind == "bvh":
+                p.write_text(H.bvh_text(frames=20))
+            elif kind == "curve":
+                p.write_text("time,height\n0,0.2\n5,0.8\n")
+            elif kind == "link":
+                os.symlink(rest[0], p)
+                continue
+            elif kind == "hard":
+                os.link(tmp / rest[0], p)
+                continue
+            elif kind == "dir":
+                p.mkdir(exist_ok=True)
+                continue
+            snap[path] = p.read_bytes()
+
+    return setup
+
+
+def _untouched(*also: str):
+    """Every input file the setup wrote has its bytes; `also` paths exist."""
+
+    def check(tmp: Path) -> None:
+        for path, b in _SNAP.pop(str(tmp)).items():
+            assert (tmp / path).read_bytes() == b, f"{path} was overwritten"
+        for p in also:
+            assert (tmp / p).exists(), p
+
+    return check
+
+
+OVERWRITE = "overwrite the input"
+SAME = [
+    # vocode: the issue's case (a folder that does not exist yet, then '..'), links, odd spellings
+    ("vocode-missing-dir-dots", ["vocode", "{tmp}/a.wav", "-o", "{tmp}/nosuchdir/../a.wav"], [("wav", "a.wav")]),
+    ("vocode-missing-dirs-dots", ["vocode", "{tmp}/a.wav", "-o", "{tmp}/x/y/../../a.wav"], [("wav", "a.wav")]),
+    ("vocode-double-slash", ["vocode", "{tmp}/a.wav", "-o", "{tmp}//a.wav"], [("wav", "a.wav")]),
+    ("vocode-symlink-out", ["vocode", "{tmp}/a.wav", "-o", "{tmp}/b.wav"],
+     [("wav", "a.wav"), ("link", "b.wav", "a.wav")]),
+    ("vocode-symlink-in", ["vocode", "{tmp}/b.wav", "-o", "{tmp}/a.wav"],
+     [("wav", "a.wav"), ("link", "b.wav", "a.wav")]),
+    ("vocode-hardlink", ["vocode", "{tmp}/a.wav", "-o", "{tmp}/b.wav"],
+     [("wav", "a.wav"), ("hard", "b.wav", "a.wav")]),
+    ("vocode-symlinked-dir", ["vocode", "{tmp}/a.wav", "-o", "{tmp}/d/a.wav"], [("wav", "a.wav"), ("link", "d", ".")]),
+    ("vocode-dir-link-dots", ["vocode", "{tmp}/s/a.wav", "-o", "{tmp}/d/../s/a.wav"],
+     [("wav", "s/a.wav"), ("dir", "t"), ("link", "d", "t")]),
+    # tts: the text file is the wav, or the timings JSON beside it
+    ("tts-text-is-wav", ["tts", "--text-file", "{tmp}/t.wav", "-o", "{tmp}/t.wav"], [("text", "t.wav")]),
+    ("tts-text-is-json", ["tts", "--text-file", "{tmp}/t.json", "-o", "{tmp}/t.wav"], [("text", "t.json")]),
+    ("tts-text-dots", ["tts", "--text-file", "{tmp}/t.wav", "-o", "{tmp}/new/../t.wav"], [("text", "t.wav")]),
+    ("tts-text-upper-suffix", ["tts", "--text-file", "{tmp}/t.WAV", "-o", "{tmp}/./t.WAV"], [("text", "t.WAV")]),
+    ("tts-out-symlink", ["tts", "--text-file", "{tmp}/t.txt", "-o", "{tmp}/l.wav"],
+     [("text", "t.txt"), ("link", "l.wav", "t.txt")]),
+    ("tts-json-hardlink", ["tts", "--text-file", "{tmp}/t.txt", "-o", "{tmp}/a.wav"],
+     [("text", "t.txt"), ("hard", "a.json", "t.txt")]),
+    # synth: the text file or the style curve is one of the set's files
+    ("synth-text-is-json", [*SYNTH, "--text-file", "{tmp}/out/utt.json"], [("text", "out/utt.json")]),
+    ("synth-text-is-wav", [*SYNTH, "--text-file", "{tmp}/out/utt.wav"], [("text", "out/utt.wav")]),
+    ("synth-text-is-bvh", [*SYNTH, "--text-file", "{tmp}/out/utt.bvh"], [("text", "out/utt.bvh")]),
+    ("synth-text-is-sample", [*SYNTH, "--text-file", "{tmp}/out/utt_3.bvh", "--samples", "3"],
+     [("text", "out/utt_3.bvh")]),
+    ("synth-text-is-mp4", ["synth", "--text-file", "{tmp}/out/utt.mp4", "-o", "{tmp}/out", "--models", "{models}"],
+     [("text", "out/utt.mp4")]),
+    ("synth-text-name-dots", [*SYNTH, "--text-file", "{tmp}/out/a.json", "-o", "{tmp}/x/../out", "--name", "a"],
+     [("text", "out/a.json")]),
+    ("synth-out-link-to-text", [*SYNTH, "--text-file", "{tmp}/t.txt"], [("text", "t.txt"), ("dir", "out"),
+                                                                        ("link", "out/utt.wav", "../t.txt")]),
+    ("synth-text-hardlink", [*SYNTH, "--text-file", "{tmp}/t.txt", "--name", "h"],
+     [("text", "t.txt"), ("dir", "out"), ("hard", "out/h.json", "t.txt")]),
+    ("synth-curve-is-json", [*SYNTH, "hi", "--style-curve", "{tmp}/out/utt.json"], [("curve", "out/utt.json")]),
+    ("synth-curve-is-bvh", [*SYNTH, "hi", "--style-curve", "{tmp}/out/./utt.bvh"], [("curve", "out/utt.bvh")]),
+    # gesture: the recording (any suffix, its content decides) or the style curve is an output
+    ("gesture-recording-is-bvh", ["gesture", "{tmp}/o/a.bvh", "-o", "{tmp}/o", "--models", "{models}", "--no-video"],
+     [("wav", "o/a.bvh")]),
+    ("gesture-recording-is-json", ["gesture", "{tmp}/o/a.json", "-o", "{tmp}/o", "--models", "{models}",
+                                   "--no-video"], [("wav", "o/a.json")]),
+    ("gesture-recording-is-mp4", ["gesture", "{tmp}/o/a.mp4", "-o", "{tmp}/o", "--models", "{models}"],
+     [("wav", "o/a.mp4")]),
+    ("gesture-recording-named", ["gesture", "{tmp}/r.wav", "-o", "{tmp}/o/..", "--models", "{models}", "--name",
+                                 "r", "--samples", "2", "--no-video"],
+     [("wav", "r.wav"), ("link", "r_2.bvh", "r.wav")]),
+    ("gesture-curve-is-json", ["gesture", "{tmp}/a.wav", "-o", "{tmp}/o", "--models", "{models}", "--no-video",
+                               "--style-curve", "{tmp}/o/a.json"], [("wav", "a.wav"), ("curve", "o/a.json")]),
+    # render, convert, export
+    ("render-bvh-is-out", ["render", "{tmp}/m.mp4", "-o", "{tmp}/m.mp4"], [("bvh", "m.mp4")]),
+    ("render-audio-is-out", ["render", "{tmp}/m.bvh", "--audio", "{tmp}/r.mp4", "-o", "{tmp}/r.mp4"],
+     [("bvh", "m.bvh"), ("wav", "r.mp4")]),
+    ("render-out-link", ["render", "{tmp}/m.bvh", "-o", "{tmp}/v.mp4"], [("bvh", "m.bvh"), ("link", "v.mp4", "m.bvh")]),
+    ("render-audio-dots", ["render", "{tmp}/m.bvh", "--audio", "{tmp}/a.mp4", "-o", "{tmp}/no/../a.mp4"],
+     [("bvh", "m.bvh"), ("wav", "a.mp4")]),
+    ("convert-hardlink", ["convert", "{tmp}/m.bvh", "-o", "{tmp}/m.glb"],
+     [("bvh", "m.bvh"), ("hard", "m.glb", "m.bvh")]),
+    ("convert-symlink", ["convert", "{tmp}/m.bvh", "-o", "{tmp}/m.fbx"],
+     [("bvh", "m.bvh"), ("link", "m.fbx", "m.bvh")]),
+    ("export-symlink", ["export", "{tmp}/c.pt", "-o", "{tmp}/m.safetensors"],
+     [("text", "c.pt", "checkpoint"), ("link", "m.safetensors", "c.pt")]),
+]
+for cid, argv, steps in SAME:
+    argv = [*argv, "--models", "{models}"] if argv[0] == "tts" else argv
+    add(f"same-{cid}", argv, (2,), OVERWRITE, setup=_inputs(*steps), check=_untouched())
+# what is not the same file still works, and a rerun never removes what it read
+add("same-synth-sample-beyond", [*SYNTH, "--text-file", "{tmp}/out/utt_3.bvh", "--samples", "2"], (0,),
+    setup=_inputs(("text", "out/utt_3.bvh")), check=_untouched("out/utt_2.bvh"))
+add("same-synth-mp4-no-video", [*SYNTH, "--text-file", "{tmp}/out/utt.mp4"], (0,),
+    setup=_inputs(("text", "out/utt.mp4")), check=_untouched("out/utt.json"))
+add("same-synth-stale-spares-curve", [*SYNTH, "hi", "--style-curve", "{tmp}/out/utt_2.bvh"], (0,),
+    setup=lambda t, m: (_inputs(("curve", "out/utt_2.bvh"))(t, m), (t / "out" / "utt.json").write_text(
+        _record({"wav": "utt.wav", "bvh": ["utt.bvh", "utt_2.bvh"], "mp4": None}))),
+    check=_untouched("out/utt.json"))
+add("same-gesture-folder-in-place", ["gesture", "{tmp}/o", "-o", "{tmp}/o", "--models", "{models}", "--no-video"],
+    (0,), setup=_inputs(("wav", "o/a.wav"), ("wav", "o/b.flac")), check=_untouched("o/a.bvh", "o/b.bvh"))

@@ -189,3 +189,27 @@ def test_find_model_takes_the_last_name_in_the_first_folder_that_has_one(tmp_pat
     assert model_lookup.find_model("tts", extra) == shipped / "tts-c.safetensors"
     with pytest.raises(ArtifactError, match="no gesture model installed"):
         model_lookup.find_model("gesture", extra)
+
+
+def test_refuse_overwrite_sees_one_file_however_spelled(tmp_path):
+    import os
+
+    from text2behaviour.core.errors import InputError
+    from text2behaviour.core.io import refuse_overwrite, same_file
+
+    a = tmp_path / "a.wav"
+    a.write_text("x")
+    os.symlink("a.wav", tmp_path / "sym.wav")
+    os.link(a, tmp_path / "hard.wav")
+    os.symlink(".", tmp_path / "here")
+    import re
+
+    for spelling in ["nosuchdir/../a.wav", "x/y/../../a.wav", "./a.wav", "sym.wav", "hard.wav", "here/a.wav"]:
+        out = f"{tmp_path}/{spelling}"
+        assert same_file(out, a), spelling
+        with pytest.raises(InputError, match="^" + re.escape(f"{out}: refusing to overwrite the input recording "
+                                                             f"{a} (the same file)")):
+            refuse_overwrite([tmp_path / "b.wav", out], {"text": None, "recording": a})
+    assert not same_file(tmp_path / "b.wav", a) and not same_file(tmp_path / "a\0.wav", a)
+    refuse_overwrite([tmp_path / "b.wav"], {"recording": a, "stdin": "-", "none": None})
+    assert not (tmp_path / "nosuchdir").exists()

@@ -14,16 +14,19 @@ DEMO_TEXT = ("So, uh, I was thinking about this the other day. [breath] And, um,
              "you know.")
 
 
-def run_synth(text: str, output: Path, name: str, opts, models: Optional[Path] = None, quiet: bool = True) -> None:
+def run_synth(text: str, output: Path, name: str, opts, models: Optional[Path] = None, quiet: bool = True,
+              text_file: Optional[Path] = None) -> None:
     """Text -> NAME.wav/.bvh/.json/.mp4 in `output` with SynthesisOptions `opts`; one summary line
-    (and progress on a terminal unless `quiet`)."""
+    (and progress on a terminal unless `quiet`). An output that is `text_file` or the style
+    curve is refused before anything is synthesised."""
     from text2behaviour.core.io import ensure_dir
-    from text2behaviour.pipeline.outputs import safe_name, write_outputs
+    from text2behaviour.pipeline.outputs import refuse_overwriting_inputs, safe_name, write_outputs
     from text2behaviour.pipeline.preview import start_preview
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     safe_name(name)
     ensure_dir(output)
+    refuse_overwriting_inputs(output, name, opts, text_file=text_file)
     s = Synthesizer.load(models, vocoder=opts.vocoder)
     shown = params.progress(quiet)
     with start_preview(s, opts, output) as preview:  # ffmpeg's start-up beside the synthesis
@@ -74,7 +77,7 @@ def synth(
         style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, smoothing=smoothing,
         seed=seed, samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video,
         video_size=video_size, fps=fps)
-    run_synth(text, output, name, opts, models, quiet)
+    run_synth(text, output, name, opts, models, quiet, text_file)
 
 
 @app.command()
@@ -112,6 +115,10 @@ def tts(
         raise InputError("-o -: refusing to write a wav to the terminal; redirect stdout to a file or a pipe")
     if not to_stdout and output.suffix.lower() != ".wav":
         raise InputError(f"{output}: output must end in .wav")
+    if not to_stdout:
+        from text2behaviour.core.io import refuse_overwrite
+
+        refuse_overwrite([output, output.with_suffix(".json")], {"text file": text_file})
     s = Synthesizer.load(models, vocoder=opts.vocoder, need=("tts", "vocoder"))
     shown = params.progress(quiet)
     sp = s.speak(text, opts, progress=shown)
@@ -164,11 +171,12 @@ def gesture_cmd(
     if not many:
         from text2behaviour.core.audio import audio_info
         from text2behaviour.core.io import ensure_dir
-        from text2behaviour.pipeline.outputs import default_name, safe_name
+        from text2behaviour.pipeline.outputs import default_name, refuse_overwriting_inputs, safe_name
 
         audio_info(items[0]["audio"])  # one-line error for a non-audio file before the model loads
         items[0]["id"] = safe_name(name or default_name(Path(speech).stem))
         ensure_dir(output)  # before the sampling (and the preview's ffmpeg, started beside it)
+        refuse_overwriting_inputs(output, items[0]["id"], opts, wav=False, recording=items[0]["audio"])
     s = Synthesizer.load(models, need=("gesture",))
     job = gesture_item(s, opts)
     if not many:

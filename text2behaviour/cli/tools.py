@@ -103,7 +103,10 @@ def render(
 
     if output.suffix.lower() != ".mp4":
         raise InputError(f"{output}: output must end in .mp4")
+    from text2behaviour.core.io import refuse_overwrite
     from text2behaviour.pipeline.options import check_video_size
+
+    refuse_overwrite([output], {"BVH": motion, "audio": audio})
 
     check_video_size(video_size)
     if audio is not None:

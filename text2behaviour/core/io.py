@@ -16,14 +16,15 @@ import re
 import secrets
 import stat
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 from text2behaviour.core.errors import InputError, OutputError
 
 __all__ = ["atomic_path", "write_text_atomic", "write_json_atomic", "write_bytes_atomic", "write_npy_atomic",
-           "ensure_dir", "OutputSet", "clean_stale_temps", "output_error", "TMP_PREFIX"]
+           "ensure_dir", "OutputSet", "clean_stale_temps", "output_error", "TMP_PREFIX", "same_file",
+           "refuse_overwrite"]
 
 TMP_PREFIX = ".t2b-tmp."
 _TMP_RE = re.compile(r"^\.t2b-tmp\.(\d+)\.")
@@ -44,6 +45,32 @@ def ensure_dir(path: str | os.PathLike) -> Path:
     if not os.access(p, os.W_OK):
         raise OutputError(f"{p}: output folder is not writable")
     return p
+
+
+def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """Whether two spellings name one file: the same real path (symbolic links and '..' resolved,
+    through folders that do not exist yet as mkdir -p would make them) or, both existing, the
+    same inode (hard links, case-insensitive file systems)."""
+    try:
+        if os.path.realpath(a) == os.path.realpath(b):
+            return True
+        return os.path.samefile(a, b)
+    except (OSError, ValueError):
+        return False
+
+
+def refuse_overwrite(outputs: Iterable[str | os.PathLike],
+                     inputs: Mapping[str, str | os.PathLike | None]) -> None:
+    """InputError (one line naming both spellings) when an output file is one of the inputs
+    (what -> path; None and '-', stdin, are skipped), however either is spelled."""
+    outputs = list(outputs)
+    for what, src in inputs.items():
+        if src is None or str(src) == "-":
+            continue
+        for out in outputs:
+            if same_file(out, src):
+                raise InputError(f"{out}: refusing to overwrite the input {what} {src} (the same file); "
+                                 "choose another output")
 
 
 def output_error(e: OSError, path: str | os.PathLike) -> OutputError:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from text2behaviour.core.errors import DependencyError, InputError
+from text2behaviour.core.io import refuse_overwrite
 
 __all__ = ["FORMATS", "find_blender", "convert_motion", "blender_probe"]
 
@@ -83,6 +84,7 @@ def convert_motion(src: str | os.PathLike, dst: str | os.PathLike, blender: str 
         raise InputError(f"{dst}: output must end in {', '.join(FORMATS)}")
     if src.suffix.lower() != ".bvh":
         raise InputError(f"{src}: input must be a .bvh file")
+    refuse_overwrite([dst], {"BVH": src})  # a link of one to the other
     read_bvh(src)  # our one-line error for a missing or malformed BVH, before Blender starts
     exe = find_blender(blender)
     parent = dst.parent if str(dst.parent) else Path(".")

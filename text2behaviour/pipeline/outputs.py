@@ -18,12 +18,13 @@ from typing import Any
 from text2behaviour import __version__
 from text2behaviour.core.audio import write_wav
 from text2behaviour.core.errors import InputError
-from text2behaviour.core.io import OutputSet, write_json_atomic
+from text2behaviour.core.io import OutputSet, refuse_overwrite, same_file, write_json_atomic
 from text2behaviour.pipeline.options import MAX_SAMPLES, SynthesisOptions
 from text2behaviour.pipeline.schema import SCHEMA_VERSION, upgrade_record
 
 __all__ = ["write_outputs", "write_speech", "write_gesture", "safe_name", "default_name", "bvh_paths",
-           "motion_bvhs", "previous_files", "owned_name"]
+           "motion_bvhs", "previous_files", "owned_name", "set_names",
+           "refuse_overwriting_inputs"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,119}$")
 
@@ -43,6 +44,27 @@ def default_name(stem: str) -> str:
 
 def bvh_paths(out_dir: Path, name: str, n: int) -> list[Path]:
     return [out_dir / (f"{name}.bvh" if i == 0 else f"{name}_{i + 1}.bvh") for i in range(n)]
+
+
+def set_names(name: str, options: SynthesisOptions, wav: bool = True) -> list[str]:
+    """The file names of the set `name` with these options writes (synth: wav=True; gesture: False)."""
+    return ([f"{name}.wav"] if wav else []) + [p.name for p in bvh_paths(Path("."), name, options.samples)] + \
+        [f"{name}.json"] + ([f"{name}.mp4"] if options.video else [])
+
+
+def refuse_overwriting_inputs(out_dir: str | os.PathLike, name: str, options: SynthesisOptions, wav: bool = True,
+                              **inputs: str | os.PathLike | None) -> None:
+    """InputError (exit 2) when a file of the set (set_names) is one of the inputs, its
+    --style-curve or what `inputs` names (text_file=..., recording=...: the words of the
+    message), however spelled: '..', symbolic or hard links (core.io.refuse_overwrite)."""
+    named = {k.replace("_", " "): v for k, v in inputs.items()}
+    named["style curve"] = options.style_curve
+    refuse_overwrite([Path(out_dir) / n for n in set_names(name, options, wav)], named)
+
+
+def _spared(out_dir: Path, stale: list[str], *inputs: str | os.PathLike | None) -> list[str]:
+    """The stale names that are none of the inputs (a rerun never removes what it read)."""
+    return [n for n in stale if not any(i is not None and same_file(out_dir / n, i) for i in inputs)]
 
 
 def owned_name(name: str, candidate: str, exts: tuple[str, ...] = ("wav", "bvh", "mp4")) -> bool:
@@ -125,6 +147,7 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, preview=
     name = safe_name(name)
     sp = result.speech
     opts = result.options
+    refuse_overwriting_inputs(out_dir, name, opts)
     with OutputSet(out_dir) as files:
         wav = files.path(f"{name}.wav")
         write_wav(wav, sp.wav, sp.sample_rate)
@@ -135,7 +158,8 @@ def write_outputs(result, synth, out_dir: str | os.PathLike, name: str, preview=
             _write_mp4(bvhs[0], files.path(mp4), wav, name, opts.video_size, preview, sp.wav, sp.sample_rate)
         record = _record(result, sp, opts, bvhs, name, paths, mp4)
         write_json_atomic(files.path(f"{name}.json"), record)
-        files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json"))
+        stale = _spared(files.folder, previous_files(files.folder, f"{name}.json"), opts.style_curve)
+        files.commit(f"{name}.json", stale=stale)
     return record
 
 
@@ -195,6 +219,7 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
     name = safe_name(name)
     opts = synth.resolve(options)
     g = synth.gesture_model
+    refuse_overwriting_inputs(out_dir, name, opts, wav=False, recording=audio_path)
     with OutputSet(out_dir) as files:
         bvhs = motion_bvhs(g, motions, opts.fps, audio_s)
         paths = write_motion(bvhs, files, name)
@@ -210,5 +235,7 @@ def write_gesture(synth, motions, audio_path: Path, audio_s: float, out_dir: str
             "options": opts.to_record(),
         }
         write_json_atomic(files.path(f"{name}.json"), record)
-        files.commit(f"{name}.json", stale=previous_files(files.folder, f"{name}.json", ("bvh", "mp4")))
+        stale = _spared(files.folder, previous_files(files.folder, f"{name}.json", ("bvh", "mp4")), audio_path,
+                        opts.style_curve)
+        files.commit(f"{name}.json", stale=stale)
     return record

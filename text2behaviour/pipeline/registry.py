@@ -10,6 +10,7 @@ from pathlib import Path
 from text2behaviour.core.artifacts import artifact_step, read_artifact_metadata
 from text2behaviour.core.checkpoints import latest_checkpoint, load_checkpoint
 from text2behaviour.core.errors import ArtifactError, InputError
+from text2behaviour.core.io import refuse_overwrite
 from text2behaviour.core.model_lookup import check_models_dir, find_model, model_dirs
 
 __all__ = ["EXPORTERS", "model_dirs", "find_model", "installed_models", "export_checkpoint"]
@@ -79,6 +80,7 @@ def export_checkpoint(checkpoint: str | os.PathLike, output: str | os.PathLike) 
     out = Path(output)
     if out.suffix != ".safetensors":
         raise InputError(f"{out}: release artifacts must end in .safetensors")
+    refuse_overwrite([out], {"checkpoint": ck})
     state = load_checkpoint(ck)
     kind = state.get("kind")
     if kind not in EXPORTERS:

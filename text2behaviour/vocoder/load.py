@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 from text2behaviour.core.artifacts import build_model, load_artifact, read_artifact_metadata
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import MelSpec
+from text2behaviour.core.io import refuse_overwrite
 from text2behaviour.core.model_lookup import find_model, model_dirs
 from text2behaviour.core.spectral import is_griffin_lim
 from text2behaviour.vocoder.base import Vocoder
@@ -158,8 +159,7 @@ def vocode_file(
     src, dst = Path(wav_in), Path(wav_out)
     if dst.suffix.lower() != ".wav":
         raise InputError(f"{dst}: output must end in .wav")
-    if dst.exists() and src.exists() and os.path.samefile(src, dst):
-        raise InputError(f"{dst}: refusing to overwrite the input recording; choose another output file")
+    refuse_overwrite([dst], {"recording": src})  # however spelled: nosuchdir/../in.wav, links
     voc = load_vocoder(vocoder, device=device, **opts)
     info = audio_info(src)
     if info["duration_s"] > MAX_VOCODE_S:
