@@ -25,7 +25,16 @@ def serve_cmd(
     timeout: float = typer.Option(120.0, "--timeout", help="Seconds a job may take; then 504."),
     lead: float = typer.Option(
         2.0, "--lead", help="Streamed motion runs at most this many seconds ahead of playback (0: no limit)."),
-    results: Optional[Path] = typer.Option(None, "--results", help="Folder for results (default: a temporary one)."),
+    results: Optional[Path] = typer.Option(
+        None, "--results", help="Folder for results (default: a temporary one); the server removes only the "
+                                "result folders it wrote there."),
+    results_mb: float = typer.Option(500.0, "--results-mb", help="Megabytes the kept results may take (oldest "
+                                                                  "removed first; a larger result gets 413)."),
+    read_timeout: float = typer.Option(
+        10.0, "--read-timeout", help="Seconds a request's head, its body or a stream's start message may take."),
+    client_jobs: Optional[int] = typer.Option(
+        None, "--client-jobs", show_default=False,
+        help="Jobs one client address may have running or waiting (default: half of --workers + --queue)."),
     allow_host: Optional[List[str]] = typer.Option(
         None, "--allow-host", help="Host name the server answers for, besides localhost and the bound address "
                                    "(repeatable; other Host headers get 421)."),
@@ -41,5 +50,6 @@ def serve_cmd(
     opts = params.synthesis_options(vocoder=vocoder)  # checks --vocoder
     cfg = ServeConfig(max_chars=max_chars, workers=workers, max_queue=queue, job_timeout_s=timeout,
                       stream_lead_s=lead if lead > 0 else None, allow_hosts=tuple(allow_host or ()),
+                      results_mb=results_mb, read_timeout_s=read_timeout, max_client_jobs=client_jobs,
                       token=token or None)  # T2B_TOKEN="" is no token
     serve(models, opts.vocoder, host, port, cfg, results, threads, log=log)

@@ -10,9 +10,16 @@
     WS   /api/stream              streaming synthesis (protocol: docs/USER_GUIDE.md)
 
 Models are loaded once (the Synthesizer passed in). Jobs (synthesis and streams) share a queue
-of `workers` slots; errors are JSON `{"error", "status"[, "field"]}` (serve/limits.py). Every
-request passes the Host, Origin and token checks of serve/access.py first. No answer names an
-absolute path: models by file name, library errors with their paths cut to the last part.
+of `workers` slots, with a share per client address; errors are JSON `{"error", "status"[,
+"field"]}` (serve/limits.py). Every request passes the Host, Origin and token checks of
+serve/access.py first. No answer names an absolute path: models by file name, library errors
+with their paths cut to the last part.
+
+Results: each in its own folder RESULTS/ID (ID: 32 hex digits) with a marker file,
+`.t2b-serve-result`, holding its id. The server lists, serves and removes only such folders, and
+in them only the files it writes: anything else in the results folder (a user's folders, files,
+folders named like ids) is never touched. The newest `keep_results` are kept within
+`results_mb`; a result larger than that budget is removed at once and refused (413).
 """
 
 from __future__ import annotations
@@ -21,10 +28,13 @@ import asyncio
 import contextlib
 import dataclasses
 import json
+import os
 import re
 import shutil
 import tempfile
+import threading
 import uuid
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
@@ -40,17 +50,19 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from text2behaviour import __version__
 from text2behaviour.core.errors import InputError, T2BError
+from text2behaviour.core.io import TMP_PREFIX
 from text2behaviour.pipeline.options import SynthesisOptions
 from text2behaviour.pipeline.outputs import write_outputs
 from text2behaviour.pipeline.schema import SCHEMA_VERSION
 from text2behaviour.pipeline.stream import BehaviourStream, StreamCancelled
 from text2behaviour.serve.access import AccessGuard
-from text2behaviour.serve.limits import HTTPError, JobQueue, ServeConfig, parse_request, parse_style
+from text2behaviour.serve.limits import HTTPError, JobQueue, ServeConfig, parse_json, parse_request, parse_style
 
 __all__ = ["create_app", "STATIC"]
 
 STATIC = Path(__file__).resolve().parent / "static"
 RESULT_FILES = ("utt.wav", "utt.bvh", "utt.json")
+MARKER = ".t2b-serve-result"  # in every result folder the server writes; holds the result's id
 _ID = re.compile(r"^[0-9a-f]{32}$")
 _ABS_PATH = re.compile(r"(?<![\w.:/])/(?:[^/\s'\"]+/)+(?=[^/\s'\"]+)")
 
@@ -76,7 +88,7 @@ class Server:
 
     def __init__(self, synth, cfg: ServeConfig, results: Path | None, vocoder: str) -> None:
         self.synth, self.cfg, self.vocoder = synth, cfg, vocoder
-        self.queue = JobQueue(cfg.workers, cfg.max_queue)
+        self.queue = JobQueue(cfg.workers, cfg.max_queue, cfg.client_jobs)
         self.own_results = results is None
         self.results = Path(tempfile.mkdtemp(prefix="t2b-serve-")) if results is None else Path(results)
         try:
@@ -85,6 +97,81 @@ class Server:
             raise InputError(f"--results {self.results}: cannot use it as the results folder "
                              f"({e.strerror or type(e).__name__})") from None
         self.style_names = list(synth.gesture_model.style_names)
+        self._lock = threading.Lock()  # jobs store results from worker threads
+        self.owned: OrderedDict[str, int] = OrderedDict()  # own result id -> bytes, oldest first
+        self._adopt()
+
+    # ------------------------------------------------------------------ results (own folders only)
+    def is_own(self, rid: str) -> bool:
+        """Whether RESULTS/rid is a result folder this server (or an earlier run of it) wrote."""
+        if not _ID.match(rid):
+            return False
+        try:
+            return (self.results / rid / MARKER).read_text(encoding="ascii").strip() == rid
+        except (OSError, ValueError):
+            return False
+
+    def _adopt(self) -> None:
+        """Results left by an earlier run in this folder (marked ones only), oldest first."""
+        found = []
+        for d in self.results.iterdir():
+            if not d.is_symlink() and d.is_dir() and self.is_own(d.name):
+                with contextlib.suppress(OSError):
+                    found.append(((d / MARKER).stat().st_mtime, d.name, self._size(d.name)))
+        for _, rid, size in sorted(found):
+            self.owned[rid] = size
+        with self._lock:
+            self._prune(keep=None)
+
+    def _size(self, rid: str) -> int:
+        total = 0
+        for name in (*RESULT_FILES, MARKER):
+            with contextlib.suppress(OSError):
+                total += os.lstat(self.results / rid / name).st_size
+        return total
+
+    def _new_folder(self) -> str:
+        """A fresh result folder with its marker (never a folder that exists: a user's)."""
+        for _ in range(100):
+            rid = uuid.uuid4().hex
+            try:
+                (self.results / rid).mkdir()
+            except FileExistsError:
+                continue
+            except OSError as e:
+                raise InputError(f"cannot create a result folder in --results "
+                                 f"{self.results.name} ({e.strerror or type(e).__name__})") from None
+            (self.results / rid / MARKER).write_text(rid + "\n", encoding="ascii")
+            return rid
+        raise InputError("cannot find a free result id")  # pragma: no cover
+
+    def remove(self, rid: str) -> None:
+        """Remove an own result: the files the server writes in it, then the folder if that left it
+        empty. Nothing else, whatever else is in it."""
+        self.owned.pop(rid, None)
+        d = self.results / rid
+        if d.is_symlink() or not d.is_dir():
+            return
+        names = [*RESULT_FILES, MARKER]
+        with contextlib.suppress(OSError):
+            names += [n for n in os.listdir(d) if n.startswith(TMP_PREFIX)]  # a killed run's temporary files
+        for name in names:
+            p = d / name
+            with contextlib.suppress(OSError):
+                if p.is_symlink() or p.is_file():  # a link itself, never what it points to
+                    p.unlink()
+        with contextlib.suppress(OSError):
+            d.rmdir()  # fails when something not ours is in it: then it stays
+
+    def _prune(self, keep: str | None) -> None:
+        """Oldest own results out until at most keep_results remain within results_mb (`keep`,
+        the newest, stays)."""
+        budget = self.cfg.results_bytes
+        while self.owned and (len(self.owned) > self.cfg.keep_results or sum(self.owned.values()) > budget):
+            oldest = next(iter(self.owned))
+            if oldest == keep:
+                break
+            self.remove(oldest)
 
     # ------------------------------------------------------------------ jobs (worker threads)
     def options(self, kw: dict[str, Any]) -> SynthesisOptions:
@@ -95,22 +182,30 @@ class Server:
         return self.store(self.synth.synthesize(kw["text"], self.options(kw)))
 
     def store(self, res) -> dict[str, Any]:
-        """Write utt.wav/.bvh/.json of a result under a new id; the reply record."""
-        rid = uuid.uuid4().hex
+        """Write utt.wav/.bvh/.json of a result under a new id; the reply record. A result over
+        the byte budget is removed again and refused (413)."""
         res = dataclasses.replace(res, info=public_models(res.info))  # utt.json names no server path
-        rec = write_outputs(res, self.synth, self.results / rid, "utt")
-        self.prune()
+        with self._lock:
+            rid = self._new_folder()
+        try:
+            rec = write_outputs(res, self.synth, self.results / rid, "utt")
+        except BaseException:
+            with self._lock:
+                self.remove(rid)
+            raise
+        with self._lock:
+            size = self.owned[rid] = self._size(rid)
+            if size > self.cfg.results_bytes:
+                self.remove(rid)
+                raise HTTPError(413, f"the result takes {size / 1e6:.1f} MB, over this server's budget for "
+                                     f"results ({self.cfg.results_mb:g} MB, --results-mb); send a shorter text")
+            self._prune(keep=rid)
         base = f"/api/results/{rid}"
         return {"schema_version": rec["schema_version"], "id": rid, "duration_s": rec["duration_s"],
                 "n_frames": rec["n_frames"], "fps": rec["fps"], "sample_rate": rec["sample_rate"],
                 "finished": rec["finished"], "effective_pace": rec["effective_pace"],
                 "wav_url": f"{base}/utt.wav", "bvh_url": f"{base}/utt.bvh", "json_url": f"{base}/utt.json",
                 "tokens": rec["tokens"], "words": rec["words"]}
-
-    def prune(self) -> None:
-        dirs = sorted((d for d in self.results.iterdir() if d.is_dir()), key=lambda d: d.stat().st_mtime)
-        for d in dirs[: max(0, len(dirs) - self.cfg.keep_results)]:
-            shutil.rmtree(d, ignore_errors=True)
 
     def models_info(self) -> dict[str, Any]:
         d = self.synth.describe()
@@ -125,22 +220,31 @@ class Server:
 # ---------------------------------------------------------------------------- HTTP
 
 
-async def read_json(request: Request, limit: int) -> Any:
+async def read_json(request: Request, limit: int, timeout_s: float) -> Any:
+    """The request's JSON body: 415 unless its media type is exactly JSON, 413 over `limit` bytes,
+    408 when it has not all arrived `timeout_s` after the request's head; then limits.parse_json."""
     media_type = request.headers.get("content-type", "").split(";", 1)[0].strip().lower()
     if media_type != "application/json":  # exactly: a form or text/plain (a cross-site simple POST) never passes
         raise HTTPError(415, "send the request as JSON (Content-Type: application/json)")
     declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > limit:
+    if declared is not None and declared.isdigit() and (len(declared) > 18 or int(declared) > limit):
         raise HTTPError(413, f"request body of {declared} bytes is over this server's {limit}")
     body = bytearray()
-    async for part in request.stream():
-        body += part
-        if len(body) > limit:
-            raise HTTPError(413, f"request body is over this server's {limit} bytes")
     try:
-        return json.loads(body)
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise HTTPError(400, f"request body is not valid JSON ({e})") from None
+        async with asyncio.timeout(timeout_s):
+            async for part in request.stream():
+                body += part
+                if len(body) > limit:
+                    raise HTTPError(413, f"request body is over this server's {limit} bytes")
+    except TimeoutError:
+        raise HTTPError(408, f"the request body did not arrive within {timeout_s:g} s "
+                             f"({len(body)} bytes came)") from None
+    return parse_json(bytes(body))
+
+
+def client_of(conn) -> str | None:
+    """The client's address (its port aside): what the per-client share of the queue counts."""
+    return conn.client.host if conn.client is not None else None
 
 
 def _routes(srv: Server) -> list:
@@ -151,17 +255,19 @@ def _routes(srv: Server) -> list:
         return JSONResponse(srv.models_info())
 
     async def synthesize(request: Request):
-        kw = parse_request(await read_json(request, srv.cfg.max_body_bytes), srv.cfg, srv.style_names)
-        async with srv.queue.slot() as slot:
+        body = await read_json(request, srv.cfg.max_body_bytes, srv.cfg.read_timeout_s)
+        kw = parse_request(body, srv.cfg, srv.style_names)
+        async with srv.queue.slot(client_of(request)) as slot:
             return JSONResponse(await slot.run(lambda: srv.synthesize(kw), srv.cfg.job_timeout_s))
 
     async def result_file(request: Request):
         rid, name = request.path_params["rid"], request.path_params["name"]
         if not _ID.match(rid) or name not in RESULT_FILES:
-            raise HTTPError(404, f"no result file {rid}/{name}")
+            raise HTTPError(404, f"no result file {rid[:40]}/{name[:40]}")
         path = srv.results / rid / name
-        if not path.is_file():
-            raise HTTPError(404, f"result {rid} is not here (finished results are kept: {srv.cfg.keep_results})")
+        if rid not in srv.owned or path.is_symlink() or not path.is_file():  # only what the server wrote
+            raise HTTPError(404, f"result {rid} is not here (the newest {srv.cfg.keep_results} results within "
+                                 f"{srv.cfg.results_mb:g} MB are kept)")
         return FileResponse(path, filename=name)
 
     async def stream(ws: WebSocket):
@@ -172,20 +278,30 @@ def _routes(srv: Server) -> list:
             Mount("/static", StaticFiles(directory=STATIC), name="static")]
 
 
+class ErrorResponse(JSONResponse):
+    """A JSON error: ASCII-escaped, so any character (a lone surrogate) in a message still encodes;
+    a 408 closes the connection (the rest of the body may still be on its way)."""
+
+    def __init__(self, body: dict, status: int) -> None:
+        super().__init__(body, status_code=status, headers={"connection": "close"} if status == 408 else None)
+
+    def render(self, content: Any) -> bytes:
+        return json.dumps(content, ensure_ascii=True, separators=(",", ":")).encode("ascii")
+
+
 def _error_handlers() -> dict:
     async def http_error(request, e: HTTPError):
-        return JSONResponse(e.body(), status_code=e.status)
+        return ErrorResponse(e.body(), e.status)
 
     async def starlette_error(request, e: HTTPException):
-        return JSONResponse({"error": str(e.detail), "status": e.status_code}, status_code=e.status_code)
+        return ErrorResponse({"error": str(e.detail), "status": e.status_code}, e.status_code)
 
     async def library_error(request, e: T2BError):
         status = 422 if isinstance(e, InputError) else 500
-        return JSONResponse({"error": scrub_paths(str(e)), "status": status}, status_code=status)
+        return ErrorResponse({"error": scrub_paths(str(e)), "status": status}, status)
 
     async def internal(request, e: Exception):
-        return JSONResponse({"error": scrub_paths(f"internal error: {type(e).__name__}: {e}"), "status": 500},
-                            status_code=500)
+        return ErrorResponse({"error": scrub_paths(f"internal error: {type(e).__name__}: {e}"), "status": 500}, 500)
 
     return {HTTPError: http_error, HTTPException: starlette_error, T2BError: library_error, Exception: internal}
 
@@ -193,38 +309,60 @@ def _error_handlers() -> dict:
 # ---------------------------------------------------------------------------- WebSocket
 
 
+def close_code(status: int) -> int:
+    """The WebSocket close code for a refused message: 1009 too big, 1003 binary, 1011 our fault,
+    else 1008."""
+    return {413: 1009, 415: 1003}.get(status, 1011 if status >= 500 else 1008)
+
+
 async def stream_session(srv: Server, ws: WebSocket) -> None:
     """One streamed synthesis: a "start" message in; "start", "audio" (+ a binary float32 frame),
-    "motion", "done" or "error" messages out; "style" and "cancel" messages accepted meanwhile."""
+    "motion", "done" or "error" messages out; "style" and "cancel" messages accepted meanwhile.
+    An error ends in an "error" message and a close frame whose code fits it (close_code); no
+    start message within read_timeout_s is an error (408)."""
     await ws.accept()
+    code = 1000
     try:
-        kw = parse_request(await _receive(ws, srv.cfg.max_body_bytes), srv.cfg, srv.style_names)
-        async with srv.queue.slot() as slot:
-            await _run_stream(srv, ws, slot, kw)
+        try:
+            first = await asyncio.wait_for(_receive(ws, srv.cfg.max_body_bytes), srv.cfg.read_timeout_s)
+        except TimeoutError:
+            raise HTTPError(408, f"no start message within {srv.cfg.read_timeout_s:g} s") from None
+        if isinstance(first, dict) and first.get("type", "start") != "start":
+            raise HTTPError(422, f"the first message must be {{\"type\": \"start\", \"text\": ...}}, "
+                                 f"got type {str(first['type'])[:40]!r}", "type")
+        kw = parse_request(first, srv.cfg, srv.style_names)
+        async with srv.queue.slot(client_of(ws)) as slot:
+            code = await _run_stream(srv, ws, slot, kw)
     except HTTPError as e:
         await _send_error(ws, e.body())
+        code = close_code(e.status)
     except WebSocketDisconnect:
         return
     with contextlib.suppress(Exception):
-        await ws.close()
+        await ws.close(code)
 
 
 async def _receive(ws: WebSocket, limit: int) -> Any:
-    msg = await ws.receive_text()
-    if len(msg) > limit:
-        raise HTTPError(413, f"message of {len(msg)} characters is over this server's {limit}")
-    try:
-        return json.loads(msg)
-    except json.JSONDecodeError as e:
-        raise HTTPError(400, f"message is not valid JSON ({e})") from None
+    """The next message as JSON; a binary message (415), one over `limit` characters (413) or
+    malformed JSON (limits.parse_json) is an HTTPError, a disconnect WebSocketDisconnect."""
+    msg = await ws.receive()
+    if msg["type"] == "websocket.disconnect":
+        raise WebSocketDisconnect(msg.get("code", 1000))
+    text = msg.get("text")
+    if text is None:
+        raise HTTPError(415, f"send JSON text messages, not binary ones ({len(msg.get('bytes') or b'')} bytes came)")
+    if len(text) > limit:
+        raise HTTPError(413, f"message of {len(text)} characters is over this server's {limit}")
+    return parse_json(text, "message")
 
 
 async def _send_error(ws: WebSocket, body: dict) -> None:
-    with contextlib.suppress(Exception):
-        await ws.send_json({"type": "error", "schema_version": SCHEMA_VERSION, **body})
+    with contextlib.suppress(Exception):  # ASCII-escaped: any character in a message still encodes
+        await ws.send_text(json.dumps({"type": "error", "schema_version": SCHEMA_VERSION, **body},
+                                      separators=(",", ":"), ensure_ascii=True))
 
 
-async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> None:
+async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> int:
     try:
         st = BehaviourStream(srv.synth, kw["text"], srv.options(kw), lead_s=srv.cfg.stream_lead_s,
                              deadline_s=srv.cfg.job_timeout_s)
@@ -238,6 +376,8 @@ async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> N
         try:
             for ev in st:
                 put(srv.store(st.result) | {"type": "done", "timings": st.timings} if ev["type"] == "done" else ev)
+        except HTTPError as e:  # the result over the byte budget
+            put({"type": "error", **e.body()})
         except StreamCancelled as e:
             put({"type": "error", "status": 504 if "time" in str(e) else 499, "error": str(e)})
         except T2BError as e:
@@ -251,14 +391,18 @@ async def _run_stream(srv: Server, ws: WebSocket, slot, kw: dict[str, Any]) -> N
     slot.deferred = True  # the slot is free when the thread ends, not before
     fut.add_done_callback(lambda _f: loop.call_soon_threadsafe(slot.release))
     listener = asyncio.create_task(_listen(srv, ws, st, put))
+    code = 1000
     try:
         while (ev := await q.get()) is not None:
+            if ev["type"] == "error" and ev.get("fatal", True):  # the stream ends with it
+                code = 1011 if ev["status"] >= 500 else 1008
             await _send_event(ws, ev)
     except Exception:  # the client went away (the exception's type depends on the ASGI server)
         st.cancel()
         raise WebSocketDisconnect() from None
     finally:
         listener.cancel()
+    return code
 
 
 async def _listen(srv: Server, ws: WebSocket, st: BehaviourStream, put) -> None:
@@ -276,7 +420,7 @@ async def _listen(srv: Server, ws: WebSocket, st: BehaviourStream, put) -> None:
         except HTTPError as e:
             put({"type": "error", "fatal": False, **e.body()})
         except InputError as e:
-            put({"type": "error", "fatal": False, "status": 422, "error": str(e)})
+            put({"type": "error", "fatal": False, "status": 422, "error": scrub_paths(str(e))})
         except Exception:  # disconnected
             st.cancel()
             return
@@ -293,8 +437,8 @@ async def _send_event(ws: WebSocket, ev: dict[str, Any]) -> None:
     elif ev["type"] == "motion":
         await ws.send_json({"type": "motion", **v, "start_frame": ev["start_frame"], "n_frames": len(ev["frames"]),
                             "frames": np.round(ev["frames"], 4).tolist()})
-    else:
-        await ws.send_json({**v, **ev})
+    else:  # ASCII-escaped: an error message may carry any character
+        await ws.send_text(json.dumps({**v, **ev}, separators=(",", ":"), ensure_ascii=ev["type"] == "error"))
 
 
 # ---------------------------------------------------------------------------- app

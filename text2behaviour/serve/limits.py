@@ -1,13 +1,16 @@
-"""Server limits: request validation, body size, the job queue, JSON errors.
+"""Server limits: request validation, body size, JSON parsing, the job queue, JSON errors.
 
 Every refusal is an HTTPError whose response is `{"error": "...", "status": N}` (and `"field"`
-when one request field is at fault), so a client can show it as one line.
+when one request field is at fault), so a client can show it as one line. Bad input is never an
+internal error (500): JSON nested deeper than MAX_DEPTH, integers of more than MAX_INT_DIGITS
+digits, lone surrogates in the text and binary WebSocket messages are refused up front.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,9 +18,12 @@ from typing import Any
 from text2behaviour.core.errors import InputError
 from text2behaviour.pipeline.options import MAX_TEMPERATURE, MODES, STYLE_UNITS, SynthesisOptions
 
-__all__ = ["MIN_TOKEN_CHARS", "ServeConfig", "HTTPError", "JobQueue", "Slot", "parse_request", "parse_style"]
+__all__ = ["MIN_TOKEN_CHARS", "MAX_DEPTH", "MAX_INT_DIGITS", "ServeConfig", "HTTPError", "JobQueue", "Slot",
+           "parse_json", "parse_request", "parse_style"]
 
 MIN_TOKEN_CHARS = 16
+MAX_DEPTH = 16  # JSON nesting a request may use (a request needs 2: the object and its style)
+MAX_INT_DIGITS = 20  # longer integer literals are no number any field takes (Python refuses 4300+)
 
 
 @dataclass
@@ -29,6 +35,10 @@ class ServeConfig:
     job_timeout_s: float = 120.0  # a synthesis or stream taking longer is refused with 504
     stream_lead_s: float | None = 2.0  # streamed motion runs at most this far ahead of playback
     keep_results: int = 50  # finished results kept for download (oldest removed first)
+    results_mb: float = 500.0  # and the bytes they may take (--results-mb); a larger result is refused (413)
+    read_timeout_s: float = 10.0  # a request's head, its body, a WebSocket's start message (--read-timeout)
+    keep_alive_s: float = 5.0  # an idle HTTP connection between requests is closed after this
+    max_client_jobs: int | None = None  # jobs (running or waiting) per client address; None: half the capacity
     max_temperature: float = MAX_TEMPERATURE  # the CLI's limit: one set of limits
     warmup: bool = True  # one short synthesis at start-up, so the first request is not slow
     allow_hosts: tuple[str, ...] = ()  # Host names served besides localhost, 127.0.0.1, [::1] (serve/access.py)
@@ -37,8 +47,11 @@ class ServeConfig:
     def __post_init__(self) -> None:
         for flag, v, lo in (("--max-chars", self.max_chars, 1), ("max_body_bytes", self.max_body_bytes, 100),
                             ("--workers", self.workers, 1), ("--queue", self.max_queue, 0),
-                            ("--timeout", self.job_timeout_s, 1e-3), ("keep_results", self.keep_results, 1)):
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not v >= lo:
+                            ("--timeout", self.job_timeout_s, 1e-3), ("keep_results", self.keep_results, 1),
+                            ("--results-mb", self.results_mb, 1e-3), ("--read-timeout", self.read_timeout_s, 1e-3),
+                            ("keep_alive_s", self.keep_alive_s, 1e-3),
+                            ("--client-jobs", 1 if self.max_client_jobs is None else self.max_client_jobs, 1)):
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not lo <= v < math.inf:
                 raise InputError(f"{flag} must be >= {lo:g}, got {v!r}")
         if self.stream_lead_s is not None and not self.stream_lead_s > 0:
             raise InputError(f"--lead must be > 0 (or None), got {self.stream_lead_s!r}")
@@ -52,11 +65,24 @@ class ServeConfig:
                 raise InputError(f"--token (T2B_TOKEN) must be at least {MIN_TOKEN_CHARS} printable ASCII characters "
                                  "without spaces, e.g. python -c 'import secrets; print(secrets.token_urlsafe())'")
 
+    @property
+    def client_jobs(self) -> int:
+        """Jobs one client address may have running or waiting: half the server's capacity
+        (workers + queue), at least 1, unless max_client_jobs says otherwise."""
+        if self.max_client_jobs is not None:
+            return int(self.max_client_jobs)
+        return max(1, (self.workers + self.max_queue) // 2)
+
+    @property
+    def results_bytes(self) -> int:
+        return int(self.results_mb * 1e6)
+
     def public(self) -> dict[str, Any]:
         return {"max_chars": self.max_chars, "max_body_bytes": self.max_body_bytes, "workers": self.workers,
-                "max_queue": self.max_queue, "job_timeout_s": self.job_timeout_s,
-                "stream_lead_s": self.stream_lead_s, "max_temperature": self.max_temperature,
-                "default_temperature": SynthesisOptions.temperature}
+                "max_queue": self.max_queue, "client_jobs": self.client_jobs, "job_timeout_s": self.job_timeout_s,
+                "read_timeout_s": self.read_timeout_s, "keep_results": self.keep_results,
+                "results_mb": self.results_mb, "stream_lead_s": self.stream_lead_s,
+                "max_temperature": self.max_temperature, "default_temperature": SynthesisOptions.temperature}
 
 
 class HTTPError(Exception):
@@ -74,10 +100,77 @@ class HTTPError(Exception):
 _FIELDS = {"text", "style", "style_units", "temperature", "seed", "pace", "breaths", "fillers"}
 
 
+class BigInt:
+    """An integer literal of more than MAX_INT_DIGITS digits, kept as its length only: no field
+    takes one, and converting it would be slow or fail (Python's 4300-digit limit)."""
+
+    def __init__(self, literal: str) -> None:
+        self.digits = len(literal.lstrip("-"))
+
+    def __repr__(self) -> str:
+        return f"an integer of {self.digits} digits"
+
+
+def _int(literal: str) -> int | BigInt:
+    return int(literal) if len(literal) <= MAX_INT_DIGITS else BigInt(literal)
+
+
+def _depth(v: Any) -> int:
+    """How deeply lists and objects nest in v (a scalar: 0), without recursion."""
+    deepest, todo = 0, [(v, 1)]
+    while todo:
+        x, d = todo.pop()
+        if isinstance(x, (list, dict)):
+            deepest = max(deepest, d)
+            todo.extend((y, d + 1) for y in (x.values() if isinstance(x, dict) else x))
+    return deepest
+
+
+def parse_json(data: bytes | str, what: str = "request body") -> Any:
+    """A request body or WebSocket message as JSON: 400 when it is not JSON, 422 when it nests
+    deeper than MAX_DEPTH (naming the top-level field when it is one). Long integers parse as
+    BigInt, which every field refuses with 422."""
+    try:
+        d = json.loads(data, parse_int=_int)
+    except RecursionError:
+        raise HTTPError(422, f"{what} nests too deeply (JSON of at most {MAX_DEPTH} levels)") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise HTTPError(400, f"{what} is not valid JSON ({_one_line(str(e))})") from None
+    except ValueError as e:  # a number literal Python will not convert
+        raise HTTPError(400, f"{what} is not valid JSON ({_one_line(str(e))})") from None
+    if isinstance(d, dict):
+        for k, v in d.items():
+            if _depth(v) + 1 > MAX_DEPTH:
+                name = _shown(k, 40, quote=False)
+                raise HTTPError(422, f"{name} nests more than {MAX_DEPTH} levels deep", name)
+    elif _depth(d) > MAX_DEPTH:
+        raise HTTPError(422, f"{what} nests more than {MAX_DEPTH} levels deep")
+    return d
+
+
+def _one_line(s: str, limit: int = 200) -> str:
+    s = " ".join(s.split())
+    return s if len(s) <= limit else s[: limit - 3] + "..."
+
+
+def _shown(v: Any, limit: int = 60, quote: bool = True) -> str:
+    """A value for an error message: its repr (escapes, so one line and valid Unicode), cut to `limit`."""
+    r = repr(v) if quote or not isinstance(v, str) else repr(v)[1:-1]
+    return r if len(r) <= limit else r[: limit - 3] + "..."
+
+
+def _bad_text(text: str) -> str | None:
+    """Why a text cannot be synthesised and written (a lone surrogate cannot be UTF-8), or None."""
+    for i, c in enumerate(text):
+        if "\ud800" <= c <= "\udfff":
+            return f"text has a lone surrogate (U+{ord(c):04X}) at character {i}; send valid Unicode text"
+    return None
+
+
 def _number(d: dict, name: str, default: float, lo: float, hi: float) -> float:
     v = d.get(name, default)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-        raise HTTPError(422, f"{name} must be a number from {lo:g} to {hi:g}, got {v!r}", name)
+        raise HTTPError(422, f"{name} must be a number from {lo:g} to {hi:g}, got {_shown(v)}", name)
     return float(v)
 
 
@@ -88,22 +181,27 @@ def parse_request(d: Any, cfg: ServeConfig, style_names: list[str]) -> dict[str,
         raise HTTPError(422, "the request must be a JSON object")
     unknown = sorted(set(d) - _FIELDS - {"type"})
     if unknown:
-        raise HTTPError(422, f"unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_FIELDS))}", unknown[0])
+        raise HTTPError(422, f"unknown field {_shown(unknown[0], 40)}; allowed: {', '.join(sorted(_FIELDS))}",
+                        _shown(unknown[0], 40, quote=False))
+    if d.get("type", "start") != "start":
+        raise HTTPError(422, f"a synthesis request has type 'start' (or none), got {_shown(d['type'])}", "type")
     text = d.get("text")
     if not isinstance(text, str) or not text.strip():
         raise HTTPError(422, "text must be a non-empty string", "text")
     if len(text) > cfg.max_chars:
         raise HTTPError(413, f"text has {len(text)} characters; this server takes at most {cfg.max_chars}", "text")
+    if (why := _bad_text(text)) is not None:
+        raise HTTPError(422, why, "text")
     seed = d.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
-        raise HTTPError(422, f"seed must be an integer from 0 to 2^31 - 1, got {seed!r}", "seed")
+        raise HTTPError(422, f"seed must be an integer from 0 to 2^31 - 1, got {_shown(seed)}", "seed")
     out = {"text": text, "seed": seed, "style": parse_style(d.get("style"), style_names),
            "temperature": _number(d, "temperature", SynthesisOptions.temperature, 0.0, cfg.max_temperature),
            "pace": _number(d, "pace", 1.0, 0.25, 4.0)}
     for name, ok in (("breaths", MODES), ("fillers", MODES), ("style_units", STYLE_UNITS)):
         v = d.get(name, ok[0])
         if v not in ok:
-            raise HTTPError(422, f"{name} must be one of {', '.join(ok)}, got {v!r}", name)
+            raise HTTPError(422, f"{name} must be one of {', '.join(ok)}, got {_shown(v)}", name)
         out[name] = v
     return out
 
@@ -116,9 +214,10 @@ def parse_style(style: Any, names: list[str]) -> dict[str, float]:
     out = {}
     for k, v in style.items():
         if k not in names:
-            raise HTTPError(422, f"unknown style {k!r}; this model knows: {', '.join(names) or '(none)'}", "style")
+            raise HTTPError(422, f"unknown style {_shown(k, 40)}; this model knows: {', '.join(names) or '(none)'}",
+                            "style")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise HTTPError(422, f"style {k!r} must be a number, got {v!r}", "style")
+            raise HTTPError(422, f"style {k!r} must be a number, got {_shown(v)}", "style")
         out[k] = float(v)
     return out
 
@@ -127,13 +226,14 @@ class Slot:
     """A worker slot; released once, at the end of the `async with` or, when deferred, when the
     job's thread ends."""
 
-    def __init__(self, queue: JobQueue) -> None:
-        self.queue, self.released, self.deferred = queue, False, False
+    def __init__(self, queue: JobQueue, client: str | None = None) -> None:
+        self.queue, self.client, self.released, self.deferred = queue, client, False, False
 
     def release(self) -> None:
         if not self.released:
             self.released = True
             self.queue.running -= 1
+            self.queue._drop(self.client)
             self.queue._sem.release()
 
     async def run(self, fn, timeout: float | None):
@@ -151,29 +251,51 @@ class Slot:
 
 
 class JobQueue:
-    """At most `workers` jobs at once and `max_queue` waiting (more: 429). A slot is held until
-    its thread ends, even after a 504 answer: a thread cannot be stopped."""
+    """At most `workers` jobs at once and `max_queue` waiting (more: 429), and at most
+    `per_client` of them (running or waiting) for one client address (more: 429), so one client
+    cannot hold the worker and every place in the queue. A slot is held until its thread ends,
+    even after a 504 answer: a thread cannot be stopped."""
 
-    def __init__(self, workers: int, max_queue: int) -> None:
+    def __init__(self, workers: int, max_queue: int, per_client: int | None = None) -> None:
         self.workers, self.max_queue = max(1, workers), max(0, max_queue)
+        self.per_client = max(1, per_client if per_client is not None else (self.workers + self.max_queue) // 2)
         self.running = 0
         self.waiting = 0
+        self.clients: dict[str, int] = {}  # jobs running or waiting per client address
         self._sem: asyncio.Semaphore | None = None
 
+    def _drop(self, client: str | None) -> None:
+        if client is not None:
+            n = self.clients.get(client, 0) - 1
+            if n > 0:
+                self.clients[client] = n
+            else:
+                self.clients.pop(client, None)
+
     @contextlib.asynccontextmanager
-    async def slot(self):
+    async def slot(self, client: str | None = None):
+        """A worker slot for one job of `client` (its address; None: not counted per client)."""
         if self._sem is None:
             self._sem = asyncio.Semaphore(self.workers)
         if self.running >= self.workers and self.waiting >= self.max_queue:
             raise HTTPError(429, f"server busy: {self.running} job(s) running and {self.waiting} waiting; "
                                  "try again later")
+        if client is not None and self.clients.get(client, 0) >= self.per_client:
+            raise HTTPError(429, f"this client already has {self.clients[client]} job(s) running or waiting, "
+                                 f"the most one client may have on this server ({self.per_client}); "
+                                 "wait for one to finish")
+        if client is not None:
+            self.clients[client] = self.clients.get(client, 0) + 1
         self.waiting += 1
         try:
             await self._sem.acquire()
+        except BaseException:
+            self._drop(client)
+            raise
         finally:
             self.waiting -= 1
         self.running += 1
-        slot = Slot(self)
+        slot = Slot(self, client)
         try:
             yield slot
         finally:

@@ -1,9 +1,18 @@
-"""Run the server with uvicorn: models loaded once, then serve until interrupted."""
+"""Run the server with uvicorn: models loaded once, then serve until interrupted.
+
+Connections are bounded in time: a request's head must arrive within `read_timeout_s` of the
+connection's opening (or of its next request's first byte), its body within as long again
+(the app answers 408; a body nobody reads is cut off), an idle connection between requests is
+closed after `keep_alive_s`, and WebSockets are pinged (a dead peer is dropped) and carry at most
+a few times `max_body_bytes` per message. serve/app.py bounds the wait for a stream's start message.
+"""
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import errno
+import json
 import os
 import socket
 from pathlib import Path
@@ -11,7 +20,9 @@ from pathlib import Path
 from text2behaviour.core.errors import DependencyError, InputError, OutputError
 from text2behaviour.serve.limits import ServeConfig
 
-__all__ = ["serve", "bind"]
+__all__ = ["serve", "bind", "timed_h11", "uvicorn_config"]
+
+MAX_HEAD_BYTES = 16 * 1024  # a request's line and headers (h11's own limit, said here)
 
 
 def bind(host: str, port: int) -> socket.socket:
@@ -34,6 +45,107 @@ def bind(host: str, port: int) -> socket.socket:
         sock.close()
         raise InputError(f"--port must be 1-65535, got {port}") from None
     return sock
+
+
+def _raw_json(status: int, reason: str, message: str, extra: str = "") -> bytes:
+    """A whole HTTP/1.1 JSON error response that closes the connection (`extra`: header lines)."""
+    body = json.dumps({"error": message, "status": status}).encode()
+    return (f"HTTP/1.1 {status} {reason}\r\ncontent-type: application/json\r\ncontent-length: {len(body)}\r\n"
+            f"connection: close\r\n{extra}\r\n").encode() + body
+
+
+def timed_h11(head_s: float, body_s: float):
+    """uvicorn's h11 protocol with deadlines: a request's head within head_s of the connection's
+    opening or of the first byte of its next request (408, then closed), its body within body_s
+    more (closed; the app, reading it, answers 408 just before). uvicorn itself times out only the
+    idle time between requests. Its other refusals are JSON too: a malformed request (or a head over
+    MAX_HEAD_BYTES) gets 400, a WebSocket upgrade without a valid key or version 13 gets 400/426."""
+    import base64
+    import binascii
+
+    import h11
+    from uvicorn.protocols.http.h11_impl import H11Protocol
+
+    timeout = _raw_json(408, "Request Timeout", f"the request's head did not arrive within {head_s:g} s")
+
+    class TimedH11Protocol(H11Protocol):
+        _timer: asyncio.TimerHandle | None = None
+        _phase: str | None = None  # "head" or "body": what the timer waits for
+
+        def connection_made(self, transport) -> None:
+            super().connection_made(transport)
+            self._set("head")
+
+        def data_received(self, data: bytes) -> None:
+            if self.conn.their_state is h11.IDLE and self._phase is None:
+                self._set("head")  # the next request on a kept-alive connection: from its first byte
+            super().data_received(data)
+            if self.transport.get_protocol() is not self:  # upgraded to a WebSocket
+                self._set(None)
+            elif self.conn.their_state is h11.SEND_BODY:
+                if self._phase != "body":
+                    self._set("body")
+            elif self.conn.their_state is not h11.IDLE:
+                self._set(None)
+
+        def connection_lost(self, exc) -> None:
+            self._set(None)
+            super().connection_lost(exc)
+
+        def _set(self, phase: str | None) -> None:
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
+            self._phase = phase
+            if phase is not None:
+                self._timer = self.loop.call_later(head_s if phase == "head" else body_s, self._expired)
+
+        def _expired(self) -> None:
+            phase, self._timer, self._phase = self._phase, None, None
+            if self.transport.is_closing():
+                return
+            if phase == "head" and self.conn.their_state is h11.IDLE and self.conn.our_state is h11.IDLE \
+                    and self.conn.trailing_data[0]:  # part of a head came: say why it is closed
+                self.transport.write(timeout)
+            self.transport.close()
+
+        def send_400_response(self, msg: str) -> None:
+            self._set(None)
+            self.transport.write(_raw_json(400, "Bad Request", "invalid HTTP request (malformed, or its head is "
+                                                               f"over {MAX_HEAD_BYTES} bytes)"))
+            self.transport.close()
+
+        def handle_websocket_upgrade(self, event) -> None:
+            headers = {k: v for k, v in self.headers}
+            try:
+                key_ok = len(base64.b64decode(headers.get(b"sec-websocket-key", b""), validate=True)) == 16
+            except (binascii.Error, ValueError):
+                key_ok = False
+            self._set(None)
+            if headers.get(b"sec-websocket-version", b"").strip() != b"13":
+                self.transport.write(_raw_json(426, "Upgrade Required", "this server speaks WebSocket version 13",
+                                               "sec-websocket-version: 13\r\n"))
+                self.transport.close()
+            elif not key_ok or event.method != b"GET":
+                self.transport.write(_raw_json(400, "Bad Request", "invalid WebSocket handshake (a GET with a "
+                                                                   "Sec-WebSocket-Key of 16 bytes in base64)"))
+                self.transport.close()
+            else:
+                super().handle_websocket_upgrade(event)
+
+    return TimedH11Protocol
+
+
+def uvicorn_config(app, config: ServeConfig):
+    """The uvicorn.Config t2b serve runs `app` with: no access log (query strings carry the
+    token), the timed h11 protocol, WebSocket pings and a message size bound."""
+    import uvicorn
+
+    return uvicorn.Config(app, log_level="warning", access_log=False, ws="auto",
+                          http=timed_h11(config.read_timeout_s, config.read_timeout_s + 1.0),
+                          timeout_keep_alive=config.keep_alive_s, h11_max_incomplete_event_size=MAX_HEAD_BYTES,
+                          ws_max_size=max(1 << 20, 4 * config.max_body_bytes), ws_ping_interval=20.0,
+                          ws_ping_timeout=20.0)
 
 
 def serve(models: str | os.PathLike | None = None, vocoder: str = "griffinlim", host: str = "127.0.0.1",
@@ -80,8 +192,7 @@ def serve(models: str | os.PathLike | None = None, vocoder: str = "griffinlim", 
             shown = f"[{host}]" if ":" in host and not host.startswith("[") else host
             log(f"t2b serve: http://{shown}:{port}/ (API under /api{'; token required' if config.token else ''}; "
                 "Ctrl-C stops)")
-        # no access log: it would print query strings, and the viewer's carry ?token=
-        server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False, ws="auto"))
+        server = uvicorn.Server(uvicorn_config(app, config))
         server.run(sockets=[sock])
     finally:
         sock.close()
