@@ -293,3 +293,76 @@ add("same-synth-stale-spares-curve", [*SYNTH, "hi", "--style-curve", "{tmp}/out/
     check=_untouched("out/utt.json"))
 add("same-gesture-folder-in-place", ["gesture", "{tmp}/o", "-o", "{tmp}/o", "--models", "{models}", "--no-video"],
     (0,), setup=_inputs(("wav", "o/a.wav"), ("wav", "o/b.flac")), check=_untouched("o/a.bvh", "o/b.bvh"))
+
+
+# ---------------------------------------------------------------- output duration: pauses, pace, samples, fps
+LIMIT = "T2B_MAX_OUTPUT_S"
+PAUSES = "Hi. " + "[pause=10] " * 1200  # the issue's 13 kB: 12 000 s of silence
+TTS = ["tts", "-o", "{tmp}/a.wav", "--models", "{models}"]
+GESTURE = ["gesture", "{tmp}/long.wav", "-o", "{tmp}/g", "--models", "{models}", "--no-video"]
+
+
+def _nothing_written(folder: str):
+    def check(tmp: Path) -> None:
+        assert not (tmp / folder).exists() or not any((tmp / folder).iterdir()), list((tmp / folder).iterdir())
+
+    return check
+
+
+for cid, argv, env, msg in [
+    ("pauses-synth", [*SYNTH, PAUSES], {}, "more than the limit of 7200 s"),
+    ("pauses-tts", [*TTS, PAUSES], {}, "12000 s of it pauses"),
+    ("pauses-text-file", [*SYNTH, "--text-file", "{tmp}/p.txt"], {}, LIMIT),
+    ("pauses-bare", [*SYNTH, "[pause=10] " * 800], {}, LIMIT),
+    ("pauses-ssml-breaks", [*SYNTH, "<speak>Hi." + '<break time="10s"/>' * 800 + "</speak>"], {}, LIMIT),
+    ("pauses-ssml-strength", [*SYNTH, "<speak>Hi." + '<break strength="x-strong"/> a' * 1000 + "</speak>"],
+     {"T2B_MAX_OUTPUT_S": "300"}, "limit of 300 s"),
+    ("pauses-fps-1000", [*SYNTH, "Hi. " + "[pause=10] " * 300, "--fps", "1000"], {}, "at 1000 fps"),
+    ("pauses-samples-64", [*SYNTH, "Hi. " + "[pause=10] " * 40, "--samples", "64"], {}, "64 sample(s)"),
+    ("pauses-samples-fps", [*SYNTH, "Hi. " + "[pause=5] " * 20, "--samples", "16", "--fps", "500"], {},
+     "motion frames"),
+    ("pace-slow", [*SYNTH, "Hello there, how are you today, my good friend?", "--pace", "0.25"],
+     {"T2B_MAX_OUTPUT_S": "10"}, "limit of 10 s"),
+    ("ssml-slow-rate", [*SYNTH, '<speak><prosody rate="x-slow">Hello there, how are you today, my good friend?'
+                                "</prosody></speak>"], {"T2B_MAX_OUTPUT_S": "5"}, LIMIT),
+    ("env-small", [*SYNTH, "Hello there, how are you today?"], {"T2B_MAX_OUTPUT_S": "1"}, "limit of 1 s"),
+    ("env-small-tts", [*TTS, "Hello there, how are you today?"], {"T2B_MAX_OUTPUT_S": "0.5"}, "limit of 0.5 s"),
+    ("breaths-and-fillers", [*SYNTH, "[breath] um uh " * 40], {"T2B_MAX_OUTPUT_S": "60"}, LIMIT),
+]:
+    add(f"duration-{cid}", argv, (2,), msg, env=env, check=_nothing_written("out"),
+        setup=write("p.txt", PAUSES) if "text-file" in cid else None)
+for i, v in enumerate(["abc", "-1", "0", "nan", "inf", "1e400", "", "1e8", "5 s"]):
+    if v:
+        add(f"duration-env-bad-{i}", [*SYNTH, "hi"], (2,), LIMIT, env={"T2B_MAX_OUTPUT_S": v})
+add("duration-env-raised", [*SYNTH, "Hi. [pause=8] there.", "--name", "p"], (0,), env={"T2B_MAX_OUTPUT_S": "12"},
+    check=lambda t: json.loads((t / "out" / "p.json").read_text())["duration_s"] > 8)
+add("duration-under-limit-works", [*SYNTH, "Hi. " + "[pause=10] " * 3, "--fps", "1000", "--name", "p"], (0,),
+    check=lambda t: json.loads((t / "out" / "p.json").read_text())["n_frames"] > 30000)
+add("duration-batch-item", ["batch", "{tmp}/p.jsonl", "-o", "{tmp}/b", "--models", "{models}", "--no-video"], (1,),
+    "failed", setup=write("p.jsonl", "\n".join(json.dumps(x) for x in [
+        {"id": "long", "text": PAUSES}, {"id": "fast", "text": "Hi. [pause=10]", "fps": 1000, "samples": 64},
+        {"id": "ok", "text": "Hello there."}]) + "\n"),
+    check=lambda t: (sorted(f["id"] for f in json.loads((t / "b" / "summary.json").read_text())["failed"])
+                     == ["fast", "long"]) and (t / "b" / "ok.json").is_file())
+# gesture on a recording: its length, times the samples and the frame rate
+add("duration-gesture-3h", GESTURE, (2,), "long.wav: the recording lasts 10800 s",
+    setup=lambda t, m: H.long_wav_header(t / "long.wav", 3 * 3600), check=_nothing_written("g"))
+add("duration-gesture-fps-1000", [*GESTURE, "--fps", "1000"], (2,), "at 1000 fps",
+    setup=lambda t, m: H.long_wav_header(t / "long.wav", 600), check=_nothing_written("g"))
+add("duration-gesture-samples-64", [*GESTURE, "--samples", "64"], (2,), "64 sample(s)",
+    setup=lambda t, m: H.long_wav_header(t / "long.wav", 600), check=_nothing_written("g"))
+add("duration-gesture-env", GESTURE, (2,), "limit of 30 s", env={"T2B_MAX_OUTPUT_S": "30"},
+    setup=lambda t, m: H.long_wav_header(t / "long.wav", 60))
+# render --fps of a long BVH
+add("duration-render-fps", ["render", "{tmp}/m.bvh", "--fps", "1000", "-o", "{tmp}/r.mp4"], (2,), "frames",
+    setup=write("m.bvh", H.bvh_text("60", frames=10_000)))
+# --fps extremes, refused up front naming the flag (a frame time the BVH reader takes back: 1/60..1000 fps)
+for i, v in enumerate(["0.001", "1e-300", "0.0166", "1000.5", "1e308", "-5", "nan", "inf", "0"]):
+    add(f"duration-fps-{i}", [*SYNTH, "hi", "--fps", v], (2,), "--fps", check=_nothing_written("out"))
+for i, v in enumerate(["0.001", "1e-300", "nan", "1e9"]):
+    add(f"duration-render-fps-{i}", ["render", "{tmp}/m.bvh", "--fps", v, "-o", "{tmp}/r.mp4"], (2,), "--fps",
+        setup=write("m.bvh", H.bvh_text(frames=20)))
+add("duration-gesture-fps-tiny", ["gesture", "{tmp}/a.wav", "-o", "{tmp}/g", "--models", "{models}", "--fps",
+                                  "1e-9"], (2,), "--fps", setup=lambda t, m: H.wav(t / "a.wav"))
+add("duration-fps-slowest-works", [*SYNTH, "hi", "--fps", "0.0167", "--name", "s"], (0,),
+    check=lambda t: json.loads((t / "out" / "s.json").read_text())["n_frames"] == 1)

@@ -95,3 +95,70 @@ def test_synth_options_fail_before_the_tts(models, tmp_path, no_tts, argv, flag)
     base = ["synth", "hello", "-o", str(tmp_path / "o"), "--no-video"]
     r = runner.invoke(app, base + (argv if "--models" in argv else ["--models", str(models), *argv]))
     assert r.exit_code == 2 and r.stderr.startswith("error: ") and flag in r.stderr, r.output
+
+
+PAUSES = "Hi. " + "[pause=10] " * 1200  # issue 33: 13 kB of text, 12 000 s of silence
+
+
+@pytest.fixture
+def no_decoding(monkeypatch):
+    def ran(*a, **k):
+        raise AssertionError("the TTS decoded before the output limits were checked")
+
+    monkeypatch.setattr(TTS, "decode", ran)
+
+
+@pytest.mark.parametrize("text, argv, env, message", [
+    (PAUSES, [], {}, r"about 12001 s of audio \(12000 s of it pauses\), more than the limit of 7200 s .*"
+                     r"T2B_MAX_OUTPUT_S\)$"),
+    ("Hi. " + "[pause=10] " * 300, ["--fps", "1000"], {}, r"limit of 432 s for one synthesis with 1 sample\(s\) "
+                                                           r"at 1000 fps \(at most 432000 motion frames"),
+    ("Hi. " + "[pause=10] " * 40, ["--samples", "64"], {}, "64 sample"),
+    ("Hello there, how are you?", ["--pace", "0.25"], {"T2B_MAX_OUTPUT_S": "5"}, "limit of 5 s"),
+])
+def test_output_duration_fails_before_any_decoding(models, tmp_path, monkeypatch, no_decoding, text, argv, env,
+                                                    message):
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    r = runner.invoke(app, ["synth", text, "-o", str(tmp_path / "o"), "--models", str(models), "--no-video", *argv])
+    assert r.exit_code == 2, r.output
+    assert r.stderr.startswith("error: ") and len(r.stderr.splitlines()) == 1, r.stderr
+    assert re.search(message, r.stderr.strip()), r.stderr
+
+
+def test_the_library_and_tts_alone_check_the_output_duration(models, no_decoding):
+    s = Synthesizer.load(models)
+    with pytest.raises(InputError, match="more than the limit of 7200 s"):
+        s.synthesize(PAUSES, SynthesisOptions(video=False))
+    with pytest.raises(InputError, match="more than the limit of 7200 s"):
+        s.speak(PAUSES)
+    with pytest.raises(InputError, match="more than the limit of 7200 s"):
+        list(s.tts.stream(PAUSES))  # what the server's stream plans
+    with pytest.raises(InputError, match="at 1000 fps"):
+        s.synthesize("Hi. " + "[pause=10] " * 300, SynthesisOptions(video=False, fps=1000))
+
+
+def test_a_recording_over_the_limit_fails_before_it_is_read(models, tmp_path, monkeypatch):
+    import text2behaviour.core.audio as audio
+
+    def read(*a, **k):
+        raise AssertionError("the recording was read before the output limits were checked")
+
+    monkeypatch.setattr(audio, "read_audio", read)
+    (tmp_path / "in").mkdir()
+    hostile.long_wav_header(tmp_path / "in" / "long.wav", 3 * 3600)
+    r = runner.invoke(app, ["gesture", str(tmp_path / "in" / "long.wav"), "-o", str(tmp_path / "g"), "--models",
+                            str(models), "--no-video"])
+    assert r.exit_code == 2 and "long.wav: the recording lasts 10800 s of audio, more than the limit of 7200 s" in \
+        r.stderr, r.output
+    r = runner.invoke(app, ["gesture", str(tmp_path / "in"), "-o", str(tmp_path / "g"), "--models", str(models),
+                            "--no-video"])  # a folder run: that item fails, with the same line
+    assert r.exit_code == 1 and "failed long: " in r.stderr and "10800 s" in r.stderr, r.output
+    assert not list((tmp_path / "g").glob("long.*"))
+
+
+@pytest.mark.parametrize("v", ["0.001", "1e-300", "1000.5", "nan"])
+def test_fps_extremes_fail_before_the_tts(models, tmp_path, no_tts, v):
+    r = runner.invoke(app, ["synth", "hi", "-o", str(tmp_path / "o"), "--models", str(models), "--no-video",
+                            "--fps", v])
+    assert r.exit_code == 2 and r.stderr.startswith("error: --fps must be a frame rate between 1/60"), r.output

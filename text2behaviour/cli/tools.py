@@ -104,15 +104,23 @@ def render(
     if output.suffix.lower() != ".mp4":
         raise InputError(f"{output}: output must end in .mp4")
     from text2behaviour.core.io import refuse_overwrite
-    from text2behaviour.pipeline.options import check_video_size
+    from text2behaviour.pipeline.options import check_fps, check_video_size
 
     refuse_overwrite([output], {"BVH": motion, "audio": audio})
 
     check_video_size(video_size)
     if audio is not None:
         audio_info(audio)  # one-line error for a missing or non-audio file
+    if fps is not None:
+        check_fps(fps)
     bvh = read_bvh(motion)
     if fps is not None:
+        from text2behaviour.core.limits import ENV_OUTPUT_S, max_motion_frames
+
+        n, most = round(bvh.duration * fps), max_motion_frames()
+        if n > most:
+            raise InputError(f"{motion}: {bvh.duration:.0f} s at --fps {fps:g} is {n} frames, more than the limit "
+                             f"of {most} frames ({ENV_OUTPUT_S} x 60)")
         bvh = retime(bvh, fps)
     render_bvh(bvh, output, audio, motion.stem, video_size)
     typer.echo(f"wrote {output}")

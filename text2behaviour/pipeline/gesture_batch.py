@@ -63,12 +63,14 @@ def gesture_inputs(spec: str | os.PathLike) -> list[dict[str, Any]]:
 def gesture_item(synth, options=None):
     """The per-recording job of a folder run (for run_batch): gesture for one recording with
     `options` (a SynthesisOptions), written as NAME.bvh (+ NAME_2.bvh ...), NAME.mp4, NAME.json."""
-    from text2behaviour.core.audio import read_audio
+    from text2behaviour.core.audio import audio_info, read_audio
     from text2behaviour.pipeline.options import SynthesisOptions
     from text2behaviour.pipeline.outputs import write_gesture
     from text2behaviour.pipeline.preview import start_gesture_preview
 
     def run(item: dict[str, Any], out: Path) -> dict[str, Any]:
+        # the output limits before the recording is read (a 3-hour file, --fps 1000 --samples 64)
+        synth.check_recording(audio_info(item["audio"])["duration_s"], options, str(item["audio"]))
         wav, sr = read_audio(item["audio"])
         audio_s = len(wav) / sr
         # ffmpeg's start-up beside the sampling

@@ -23,7 +23,7 @@ from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATU
 
 __all__ = ["MODES", "STYLE_UNITS", "ITEM_OPTIONS", "DEFAULT_TEMPERATURE", "SynthesisOptions", "item_options",
            "read_text", "MAX_SEED", "MAX_SAMPLES", "MAX_TEMPERATURE", "MAX_SMOOTHING", "PACE_RANGE",
-           "VIDEO_SIZE_RANGE", "check_video_size"]
+           "VIDEO_SIZE_RANGE", "check_video_size", "FPS_RANGE", "check_fps", "output_limit"]
 
 MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
@@ -34,6 +34,8 @@ MAX_TEMPERATURE = 5.0  # beyond about 2 the motion is noise; far beyond, garbage
 MAX_SMOOTHING = 20.0  # frames (1 s at 20 fps): far beyond any useful output smoothing
 PACE_RANGE = (0.25, 4.0)
 VIDEO_SIZE_RANGE = (64, 2160)  # pixels, the side of the square mp4 preview
+# written motion frame rate: a frame time of at most 60 s (what gesture.bvh reads back) .. 1000 fps
+FPS_RANGE = (1 / 60, 1000.0)
 
 # options a batch prompt item may set (the other fields come from the command line)
 ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "style_curve", "temperature", "smoothing",
@@ -82,9 +84,8 @@ class SynthesisOptions:
         _real("--smoothing", self.smoothing, 0.0, MAX_SMOOTHING)
         _real("--pace", self.pace, *PACE_RANGE)
         check_video_size(self.video_size)
-        if self.fps is not None and not (isinstance(self.fps, (int, float)) and math.isfinite(self.fps)
-                                         and 0 < self.fps <= 1000):
-            raise InputError(f"--fps must be a frame rate between 0 and 1000, got {self.fps!r}")
+        if self.fps is not None:
+            check_fps(self.fps)
         style = self.style
         if style is None or isinstance(style, str):
             style = parse_style(style)
@@ -134,6 +135,30 @@ class SynthesisOptions:
         d = dataclasses.asdict(self)
         d["style_curve"] = str(self.style_curve) if self.style_curve else None
         return d
+
+
+def check_fps(fps: Any) -> float:
+    """A written motion frame rate (--fps) in FPS_RANGE: 1/60 (a frame a minute) .. 1000."""
+    lo, hi = FPS_RANGE
+    if isinstance(fps, bool) or not (isinstance(fps, (int, float)) and math.isfinite(fps) and lo <= fps <= hi):
+        raise InputError(f"--fps must be a frame rate between 1/60 ({lo:.4g}) and {hi:g}, got {fps!r}")
+    return float(fps)
+
+
+def output_limit(options: SynthesisOptions, model_fps: float) -> tuple[float, str]:
+    """(seconds of audio one synthesis with these options may make, and why when the motion
+    is what limits it): core.limits.max_output_s(), or less where options.samples motions at
+    the written rate (options.fps, else model_fps) would pass core.limits.max_motion_frames()."""
+    from text2behaviour.core.limits import ENV_OUTPUT_S, MOTION_FPS_BUDGET, max_motion_frames, max_output_s
+
+    audio = max_output_s()
+    fps = max(float(options.fps or model_fps), float(model_fps))
+    frames = max_motion_frames()
+    motion = frames / (options.samples * fps)
+    if motion >= audio:
+        return audio, ""
+    return motion, (f" with {options.samples} sample(s) at {fps:g} fps (at most {frames} motion frames: "
+                    f"{ENV_OUTPUT_S} x {MOTION_FPS_BUDGET})")
 
 
 def check_video_size(side: Any) -> int:

@@ -152,17 +152,23 @@ class Synthesizer:
             raise ArtifactError(f"this Synthesizer was loaded without a {' or '.join(missing)} model")
 
     # ------------------------------------------------------------------ stages
-    def speak(self, text: str, options: SynthesisOptions | None = None, progress=None) -> SpeechResult:
+    def speak(self, text: str, options: SynthesisOptions | None = None, progress=None,
+              limit_s: float | None = None, why: str = "") -> SpeechResult:
         """Text -> waveform at the TTS sample rate, plus token and word timings
         (uses options.breaths, fillers, pace, seed). progress(message), when given, hears how
-        far the work is (for a terminal)."""
+        far the work is (for a terminal). Speech over `limit_s` seconds (default: the output
+        limit, core.limits; `why` says where a smaller one comes from) is refused: before
+        decoding as planned, and before vocoding as decoded."""
+        from text2behaviour.core.limits import check_duration
+
         o = options or SynthesisOptions()
         self._need("tts", "vocoder")
         if not isinstance(text, str) or not text.strip():
             raise InputError("text is empty")
         tell = progress or (lambda _m: None)
         out = self.tts.synthesize(text, breaths=o.breaths, fillers=o.fillers, pace=o.pace, seed=o.seed,
-                                  progress=lambda d, n: tell(f"speech: {d}/{n} chunks"))
+                                  progress=lambda d, n: tell(f"speech: {d}/{n} chunks"), limit_s=limit_s, why=why)
+        check_duration(out.duration_s, limit_s=limit_s, why=why, what="the speech lasts")
         tell(f"vocoding {out.duration_s:.1f} s of speech ({self.vocoder.name})")
         release_memory()  # the TTS's freed buffers, before the vocoder's (core/memory.py)
         wav = np.asarray(self.vocoder.vocode_numpy(out.mel), dtype=np.float32)  # Griffin-Lim: numpy, no torch
@@ -184,6 +190,7 @@ class Synthesizer:
         o = options or SynthesisOptions()
         self._need("gesture")
         g = self.gesture_model
+        self.check_recording(len(wav) / sample_rate, o)
         expected = num_frames(len(wav) / sample_rate, g.fps)
         curve = None
         if o.style_curve is not None:
@@ -197,6 +204,17 @@ class Synthesizer:
         if motions.shape[1] != expected:  # the contract every output relies on
             raise IncompatibleError(f"gesture model returned {motions.shape[1]} frames, expected {expected}")
         return motions
+
+    def check_recording(self, duration_s: float, options: SynthesisOptions | None = None, where: str = "") -> None:
+        """InputError naming the limit when gesture for `duration_s` seconds of audio with these
+        options (samples, fps) would pass the output limits (pipeline.options.output_limit)."""
+        from text2behaviour.core.limits import check_duration
+        from text2behaviour.pipeline.options import output_limit
+
+        self._need("gesture")
+        limit, why = output_limit(options or SynthesisOptions(), self.gesture_model.fps)
+        check_duration(duration_s, limit_s=limit, why=why, what=f"{where}: the recording lasts" if where else
+                       "the recording lasts")
 
     def resolve(self, options: SynthesisOptions | None = None) -> SynthesisOptions:
         """The options as the gesture model uses them: physical style values clamped to its
@@ -220,7 +238,9 @@ class Synthesizer:
             from text2behaviour.pipeline.style import style_curve_points
 
             self.gesture_model.check_style(style_curve_points(o.style_curve)[1], o.style_units, curve=True)
-        speech = self.speak(text, o, progress)
+        from text2behaviour.pipeline.options import output_limit
+
+        speech = self.speak(text, o, progress, *output_limit(o, self.gesture_model.fps))
         fps = self.gesture_model.fps
         if num_frames(speech.duration_s, fps) < 1:  # a few ms of speech: pad to one motion frame, never an empty BVH
             short = int(np.ceil(speech.sample_rate / fps)) - len(speech.wav)

@@ -3,7 +3,9 @@
 Long text is split into sentences and breath groups (and, when still too long, at clause
 punctuation or word boundaries); TTS.decode decodes the chunks in length-sorted batches and
 tts/join.py joins them with silences: [pause=S] markup gives S seconds, sentence ends
-`sentence_pause_s`. One synthesis takes at most `max_text_chars()` characters.
+`sentence_pause_s`. One synthesis takes at most `max_text_chars()` characters and makes at most
+`core.limits.max_output_s()` seconds of audio, judged before any decoding by
+`estimate_duration_s` (the planned silences exactly, plus a generous bound per token).
 """
 
 from __future__ import annotations
@@ -12,12 +14,19 @@ import os
 from dataclasses import dataclass
 
 from text2behaviour.core.errors import InputError
+from text2behaviour.core.limits import check_duration
 from text2behaviour.tts.configs import InferenceConfig
 from text2behaviour.tts.text.frontend import FrontendConfig, Token, Utterance, analyze
 
-__all__ = ["Chunk", "split_chunks", "plan_chunks", "MAX_TEXT_CHARS", "max_text_chars"]
+__all__ = ["Chunk", "split_chunks", "plan_chunks", "MAX_TEXT_CHARS", "max_text_chars", "estimate_duration_s",
+           "TOKEN_S", "EVENT_TOKEN_S"]
 
 MAX_TEXT_CHARS = 50_000  # default limit on the text of one synthesis (env T2B_MAX_TEXT_CHARS)
+# Upper bounds of a token's speech at pace 1, for the output-duration check before decoding.
+# The shipped model's 2 000-character prose: 0.067 s a token on average (phones 0.060,
+# 99th percentile 0.14 s), breaths 0.59 s; the attention decoder's cap is 25 frames (0.29 s).
+TOKEN_S = 0.12  # phones, spaces, punctuation
+EVENT_TOKEN_S = 1.0  # breaths and fillers
 
 _SENTENCE = {".", "!", "?", "…"}
 _CLAUSE = {",", ";", ":", "—"}
@@ -95,6 +104,14 @@ def _split_long(c: Chunk, tokens: list[Token], limit: int) -> list[Chunk]:
 
 
 
+def estimate_duration_s(tokens: list[Token], chunks: list[Chunk], pace: float) -> tuple[float, float]:
+    """(estimated seconds of audio, of which planned silence) of a plan: the pauses and
+    sentence-end silences as planned, every token at its bound (TOKEN_S, EVENT_TOKEN_S) / pace."""
+    silence = sum(c.pause_after_s for c in chunks)
+    speech = sum(EVENT_TOKEN_S if tokens[i].kind in ("breath", "filler") else TOKEN_S for c in chunks for i in c.tokens)
+    return silence + speech / pace, silence
+
+
 def max_text_chars() -> int:
     """The text-length limit of one synthesis: $T2B_MAX_TEXT_CHARS, else MAX_TEXT_CHARS."""
     raw = os.environ.get("T2B_MAX_TEXT_CHARS", "").strip()
@@ -110,9 +127,11 @@ def max_text_chars() -> int:
 
 
 def plan_chunks(text: str, frontend: FrontendConfig, cfg: InferenceConfig, breaths: str, fillers: str,
-                pace: float, seed: int) -> tuple[Utterance, list[Chunk], float]:
+                pace: float, seed: int, limit_s: float | None = None,
+                why: str = "") -> tuple[Utterance, list[Chunk], float]:
     """Check pace and the text length, analyse the text and split it: (utterance, chunks, pace
-    with an SSML <prosody rate> applied)."""
+    with an SSML <prosody rate> applied). The plan's estimated duration must stay within
+    `limit_s` (default: core.limits.max_output_s(); `why` says where a smaller one comes from)."""
     if not (isinstance(pace, (int, float)) and 0.25 <= pace <= 4.0):
         raise InputError(f"pace must be between 0.25 and 4, got {pace!r}")
     limit = max_text_chars()
@@ -124,4 +143,6 @@ def plan_chunks(text: str, frontend: FrontendConfig, cfg: InferenceConfig, breat
         pace = pace * utt.rate
         if not 0.25 <= pace <= 4.0:
             raise InputError(f"pace {pace / utt.rate:g} x SSML rate {utt.rate:g} must stay between 0.25 and 4")
-    return utt, split_chunks(utt.tokens, cfg), pace
+    chunks = split_chunks(utt.tokens, cfg)
+    check_duration(*estimate_duration_s(utt.tokens, chunks, pace), limit_s=limit_s, why=why)
+    return utt, chunks, pace

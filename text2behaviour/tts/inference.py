@@ -184,10 +184,13 @@ class TTS:
 
     # ------------------------------------------------------------------ synthesis
     def synthesize(self, text: str, breaths: str = "marked", fillers: str = "marked", pace: float = 1.0,
-                   seed: int = 0, progress=None) -> TTSOutput:
+                   seed: int = 0, progress=None, limit_s: float | None = None, why: str = "") -> TTSOutput:
         """Text -> TTSOutput. pace > 1 speaks faster (a duration model scales its durations by
-        1 / pace; the attention model time-scales its mel). progress(done, total) per batch of chunks."""
-        utt, chunks, pace = plan_chunks(text, self.frontend, self.inference, breaths, fillers, pace, seed)
+        1 / pace; the attention model time-scales its mel). progress(done, total) per batch of chunks.
+        A text whose planned audio would pass `limit_s` seconds (default: the output limit,
+        core.limits) is refused before decoding (tts.chunks.plan_chunks)."""
+        utt, chunks, pace = plan_chunks(text, self.frontend, self.inference, breaths, fillers, pace, seed,
+                                        limit_s, why)
         speech = [c for c in chunks if c.tokens]
         seqs = [self.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in speech]
         with self._seeded(seed):  # prenet dropout is on at inference: make it reproducible
