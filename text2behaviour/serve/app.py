@@ -42,7 +42,7 @@ import numpy as np
 from starlette.applications import Starlette
 from starlette.exceptions import HTTPException
 from starlette.middleware import Middleware
-from starlette.requests import Request
+from starlette.requests import ClientDisconnect, Request
 from starlette.responses import FileResponse, JSONResponse
 from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
@@ -56,7 +56,15 @@ from text2behaviour.pipeline.outputs import write_outputs
 from text2behaviour.pipeline.schema import SCHEMA_VERSION
 from text2behaviour.pipeline.stream import BehaviourStream, StreamCancelled
 from text2behaviour.serve.access import AccessGuard
-from text2behaviour.serve.limits import HTTPError, JobQueue, ServeConfig, parse_json, parse_request, parse_style
+from text2behaviour.serve.limits import (
+    MAX_HEAD_BYTES,
+    HTTPError,
+    JobQueue,
+    ServeConfig,
+    parse_json,
+    parse_request,
+    parse_style,
+)
 
 __all__ = ["create_app", "STATIC"]
 
@@ -239,6 +247,8 @@ async def read_json(request: Request, limit: int, timeout_s: float) -> Any:
     except TimeoutError:
         raise HTTPError(408, f"the request body did not arrive within {timeout_s:g} s "
                              f"({len(body)} bytes came)") from None
+    except ClientDisconnect:  # closed mid-body (or the protocol refused the rest): nobody to answer
+        raise HTTPError(400, "the connection closed before the request body came") from None
     return parse_json(bytes(body))
 
 
@@ -280,10 +290,10 @@ def _routes(srv: Server) -> list:
 
 class ErrorResponse(JSONResponse):
     """A JSON error: ASCII-escaped, so any character (a lone surrogate) in a message still encodes;
-    a 408 closes the connection (the rest of the body may still be on its way)."""
+    a 408 or 431 closes the connection (the rest of the request may still be on its way)."""
 
     def __init__(self, body: dict, status: int) -> None:
-        super().__init__(body, status_code=status, headers={"connection": "close"} if status == 408 else None)
+        super().__init__(body, status_code=status, headers={"connection": "close"} if status in (408, 431) else None)
 
     def render(self, content: Any) -> bytes:
         return json.dumps(content, ensure_ascii=True, separators=(",", ":")).encode("ascii")
@@ -444,6 +454,25 @@ async def _send_event(ws: WebSocket, ev: dict[str, Any]) -> None:
 # ---------------------------------------------------------------------------- app
 
 
+class HeadLimit:
+    """ASGI middleware: a request (or WebSocket handshake) whose headers take more than
+    MAX_HEAD_BYTES gets 431, whatever the protocol let through in one read."""
+
+    def __init__(self, app, limit: int = MAX_HEAD_BYTES) -> None:
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] in ("http", "websocket"):
+            size = sum(len(k) + len(v) + 4 for k, v in scope["headers"])
+            if size > self.limit:
+                if scope["type"] == "websocket" and "websocket.http.response" not in scope.get("extensions", {}):
+                    await send({"type": "websocket.close", "code": 1009})
+                    return
+                body = {"error": f"request headers of {size} bytes are over this server's {self.limit}", "status": 431}
+                return await ErrorResponse(body, 431)(scope, receive, send)
+        return await self.app(scope, receive, send)
+
+
 def create_app(synth, config: ServeConfig | None = None, results_dir: str | Path | None = None,
                vocoder: str = "griffinlim") -> Starlette:
     """The ASGI app over a loaded Synthesizer (tts + vocoder + gesture); `vocoder` is the spec it
@@ -462,6 +491,7 @@ def create_app(synth, config: ServeConfig | None = None, results_dir: str | Path
             shutil.rmtree(srv.results, ignore_errors=True)
 
     guard = Middleware(AccessGuard, hosts=cfg.allow_hosts, token=cfg.token)
-    app = Starlette(routes=_routes(srv), exception_handlers=_error_handlers(), lifespan=lifespan, middleware=[guard])
+    app = Starlette(routes=_routes(srv), exception_handlers=_error_handlers(), lifespan=lifespan,
+                    middleware=[Middleware(HeadLimit), guard])
     app.state.server = srv
     return app

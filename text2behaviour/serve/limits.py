@@ -18,12 +18,13 @@ from typing import Any
 from text2behaviour.core.errors import InputError
 from text2behaviour.pipeline.options import MAX_TEMPERATURE, MODES, STYLE_UNITS, SynthesisOptions
 
-__all__ = ["MIN_TOKEN_CHARS", "MAX_DEPTH", "MAX_INT_DIGITS", "ServeConfig", "HTTPError", "JobQueue", "Slot",
-           "parse_json", "parse_request", "parse_style"]
+__all__ = ["MIN_TOKEN_CHARS", "MAX_DEPTH", "MAX_HEAD_BYTES", "MAX_INT_DIGITS", "ServeConfig", "HTTPError",
+           "JobQueue", "Slot", "parse_json", "parse_request", "parse_style"]
 
 MIN_TOKEN_CHARS = 16
 MAX_DEPTH = 16  # JSON nesting a request may use (a request needs 2: the object and its style)
 MAX_INT_DIGITS = 20  # longer integer literals are no number any field takes (Python refuses 4300+)
+MAX_HEAD_BYTES = 16 * 1024  # a request's line and headers (431 beyond; h11's own limit for a head in pieces)
 
 
 @dataclass

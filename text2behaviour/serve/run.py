@@ -18,11 +18,10 @@ import socket
 from pathlib import Path
 
 from text2behaviour.core.errors import DependencyError, InputError, OutputError
-from text2behaviour.serve.limits import ServeConfig
+from text2behaviour.serve.limits import MAX_HEAD_BYTES, ServeConfig
 
 __all__ = ["serve", "bind", "timed_h11", "uvicorn_config"]
 
-MAX_HEAD_BYTES = 16 * 1024  # a request's line and headers (h11's own limit, said here)
 
 
 def bind(host: str, port: int) -> socket.socket:
