@@ -21,15 +21,19 @@ def free_port() -> int:
 
 class ServeProcess:
     """`python -m text2behaviour.cli serve --models MODELS --port PORT *args`, ready when `GET /`
-    answers. token: given as T2B_TOKEN (then every /api request here brings it unless told)."""
+    answers. token: given as T2B_TOKEN (then every /api request here brings it unless told);
+    env: more environment variables."""
 
-    def __init__(self, models: Path, root: Path, *args: str, token: str | None = None, results: Path | None = None):
+    def __init__(self, models: Path, root: Path, *args: str, token: str | None = None, results: Path | None = None,
+                 env: dict[str, str] | None = None):
         self.port, self.root, self.token = free_port(), Path(root), token
+        extra_env = env or {}
         self.results = results
         self.out, self.err = open(self.root / "stdout", "wb"), open(self.root / "stderr", "wb")
         env = {k: v for k, v in os.environ.items() if k != "T2B_TOKEN"} | {"OMP_NUM_THREADS": "1"}
         if token is not None:
             env["T2B_TOKEN"] = token
+        env |= extra_env
         argv = [sys.executable, "-m", "text2behaviour.cli", "serve", "--models", str(models), "--port", str(self.port),
                 *(["--results", str(results)] if results is not None else []), *args]
         self.proc = subprocess.Popen(argv, env=env, stdout=self.out, stderr=self.err)

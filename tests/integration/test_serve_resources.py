@@ -140,6 +140,29 @@ def test_kept_results_stay_within_the_byte_budget_and_only_own_files_go(models, 
     _intact(planted)
 
 
+def test_the_output_duration_limit_is_a_one_line_422_before_any_work(models, tmp_path):
+    """The pipeline's output limit (T2B_MAX_OUTPUT_S, core/limits.py) over the API: refused before
+    synthesis with one line naming it, over POST and over the WebSocket (an error and a close
+    frame); no result folder is left."""
+    results = tmp_path / "results"
+    srv = ServeProcess(models, tmp_path, results=results, env={"T2B_MAX_OUTPUT_S": "5"})
+    try:
+        pauses = "Hi. " + "[pause=10] " * 150  # 1.5 kB of text, 25 minutes of audio
+        t = time.monotonic()
+        err = _error(*srv.post({"text": pauses}), 422)
+        assert "T2B_MAX_OUTPUT_S" in err["error"] and "5 s" in err["error"] and time.monotonic() - t < 10, err
+        with srv.ws() as ws:
+            got, close = session(ws, [{"type": "start", "text": pauses}], timeout=30)
+        events = [m for m in got if isinstance(m, dict)]
+        assert events[-1]["type"] == "error" and events[-1]["status"] == 422, events[-1:]
+        assert "T2B_MAX_OUTPUT_S" in events[-1]["error"] and "\n" not in events[-1]["error"]
+        assert close is not None and close.code == 1008
+        assert not list(results.iterdir())
+        assert srv.post({"text": SHORT})[0] == 200  # under the limit
+    finally:
+        srv.stop()
+
+
 @pytest.fixture(scope="module")
 def timed(models, tmp_path_factory):
     srv = ServeProcess(models, tmp_path_factory.mktemp("timed"), "--read-timeout", "2")
