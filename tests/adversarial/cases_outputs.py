@@ -366,3 +366,86 @@ add("duration-gesture-fps-tiny", ["gesture", "{tmp}/a.wav", "-o", "{tmp}/g", "--
                                   "1e-9"], (2,), "--fps", setup=lambda t, m: H.wav(t / "a.wav"))
 add("duration-fps-slowest-works", [*SYNTH, "hi", "--fps", "0.0167", "--name", "s"], (0,),
     check=lambda t: json.loads((t / "out" / "s.json").read_text())["n_frames"] == 1)
+
+
+# ---------------------------------------------------------------- surrogates and invalid UTF-8
+# A command-line argument with invalid UTF-8 reaches Python as U+DC80..U+DCFF (byte 0xE9 -> U+DCE9);
+# JSON's "\ud800" is a lone surrogate. Text with either is refused up front naming the position;
+# paths with undecodable bytes work (the JSON records them as \u escapes).
+for cid, argv, msg in [
+    ("argv-byte", [*SYNTH, "caf\udce9 there"], "not valid UTF-8: byte 0xE9 at character 4"),
+    ("argv-bytes-late", [*SYNTH, "Hello there, this is fine until \udcff\udcfe"], "byte 0xFF at character 33"),
+    ("lone-high-surrogate", [*SYNTH, "hi \ud800 there"], "lone surrogate U+D800 at character 4"),
+    ("lone-low-surrogate", [*SYNTH, "\udfff hi"], "U+DFFF at character 1"),
+    ("split-pair", [*SYNTH, "smile \ud83d\ude00 now"], "U+D83D at character 7"),
+    ("tts", ["tts", "caf\udce9", "-o", "{tmp}/a.wav", "--models", "{models}"], "byte 0xE9 at character 4"),
+    ("text-cmd", ["text", "caf\udce9 there", "--json"], "byte 0xE9 at character 4"),
+    ("ssml", [*SYNTH, "<speak>caf\udce9 <break time='1s'/></speak>"], "at character 11"),
+    ("markup", [*SYNTH, "[pause=0.5] \ud800"], "U+D800"),
+    ("text-file-cesu", [*SYNTH, "--text-file", "{tmp}/t.txt"], "not UTF-8"),
+    ("text-file-latin1", [*SYNTH, "--text-file", "{tmp}/t.txt"], "not UTF-8"),
+]:
+    add(f"utf8-{cid}", argv, (2,), msg, check=_nothing_written("out"),
+        setup=write("t.txt", b"hi \xed\xa0\x80 there" if "cesu" in cid else b"caf\xe9 there") if "file" in cid
+        else None)
+add("utf8-batch-jsonl", ["batch", "{tmp}/p.jsonl", "-o", "{tmp}/b", "--models", "{models}", "--no-video"], (1,),
+    "failed", setup=write("p.jsonl", '{"id": "bad", "text": "hi \\ud800 there"}\n{"id": "ok", "text": "Hello."}\n'),
+    check=lambda t: (json.loads((t / "b" / "summary.json").read_text())["failed"][0]["error"]
+                     == "text has a lone surrogate U+D800 at character 4 (not a Unicode character)")
+    and not (t / "b" / "bad.wav").exists() and (t / "b" / "ok.json").is_file())
+
+
+def _wav(name: str):
+    """A wav at a name soundfile cannot write itself (undecodable bytes)."""
+
+    def setup(tmp: Path, models: Path) -> None:
+        os.replace(H.wav(tmp / "_plain.wav"), tmp / name)
+
+    return setup
+
+
+def _json_reads(path: str, key: str, want: str):
+    def check(tmp: Path) -> None:
+        rec = json.loads((tmp / path).read_bytes().decode("utf-8"))  # valid UTF-8 JSON
+        node = rec
+        for k in key.split("."):
+            node = node[k]
+        assert want in node, (node, want)
+
+    return check
+
+
+def _copy_models(dst: str):
+    def setup(tmp: Path, models: Path) -> None:
+        (tmp / dst).mkdir()
+        for f in models.iterdir():
+            (tmp / dst / f.name).write_bytes(f.read_bytes())
+
+    return setup
+
+
+add("utf8-path-style-curve", [*SYNTH, "hi", "--style-curve", "{tmp}/c\udce9.csv"], (0,),
+    setup=write("c\udce9.csv", "time,height\n0,0.2\n1,0.8\n"), check=_json_reads("out/utt.json", "style.curve",
+                                                                                 "c\udce9.csv"))
+add("utf8-path-text-file", [*SYNTH, "--text-file", "{tmp}/t\udce9.txt"], (0,), setup=write("t\udce9.txt", "Hello."),
+    check=_json_reads("out/utt.json", "text", "Hello."))
+add("utf8-path-out-folder", ["synth", "hi", "-o", "{tmp}/o\udce9", "--models", "{models}", "--no-video"], (0,),
+    check=_json_reads("o\udce9/utt.json", "files.wav", "utt.wav"))
+add("utf8-path-models", ["synth", "hi", "-o", "{tmp}/out", "--models", "{tmp}/m\udce9", "--no-video"], (0,),
+    setup=_copy_models("m\udce9"), check=_json_reads("out/utt.json", "models.tts.path", "m\udce9"))
+add("utf8-path-tts-out", ["tts", "hi", "-o", "{tmp}/\udce9.wav", "--models", "{models}"], (0,),
+    check=_json_reads("\udce9.json", "files.wav", "\udce9.wav"))
+add("utf8-path-gesture", ["gesture", "{tmp}/caf\udce9.wav", "-o", "{tmp}/g", "--models", "{models}"], (0,),
+    setup=_wav("caf\udce9.wav"), check=_json_reads("g/caf_.json", "audio", "caf\udce9.wav"))
+add("utf8-path-gesture-name", ["gesture", "{tmp}/a.wav", "-o", "{tmp}/g", "--models", "{models}", "--name",
+                               "caf\udce9"], (2,), "output name", setup=lambda t, m: H.wav(t / "a.wav"))
+add("utf8-path-vocode", ["vocode", "{tmp}/a\udce9.wav", "-o", "{tmp}/b\udce9.wav"], (0,),
+    setup=_wav("a\udce9.wav"), check=lambda t: (t / "b\udce9.wav").stat().st_size > 1000)
+add("utf8-path-render-audio", ["render", "{tmp}/m\udce9.bvh", "--audio", "{tmp}/a\udce9.wav", "-o",
+                               "{tmp}/r\udce9.mp4"], (0,),
+    setup=lambda t, m: (write("m\udce9.bvh", H.bvh_text(frames=20))(t, m), _wav("a\udce9.wav")(t, m)),
+    check=lambda t: (t / "r\udce9.mp4").stat().st_size > 1000)
+add("utf8-path-inspect", ["inspect", "{tmp}/a\udce9.wav", "--json"], (0,), "a\\udce9.wav",
+    setup=_wav("a\udce9.wav"))
+add("utf8-path-inspect-text", ["inspect", "{tmp}/a\udce9.wav"], (0,), "duration", setup=_wav("a\udce9.wav"))
+add("utf8-style-name", [*SYNTH, "hi", "--style", "h\udce9ight=0.5"], (2,), "unknown style")

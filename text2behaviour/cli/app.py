@@ -99,10 +99,21 @@ def _null_stdout() -> None:
         os.close(null)
 
 
+def _undecodable_as_bytes(stream) -> None:
+    """Let stdout write what Python carries a path's undecodable bytes as (U+DC80..U+DCFF) as
+    those bytes, as ls prints such a name: 'wrote caf\\xe9.wav' instead of a UnicodeEncodeError
+    after the work is done. (stderr already escapes them: backslashreplace.)"""
+    try:
+        stream.reconfigure(errors="surrogateescape")
+    except (AttributeError, ValueError, OSError):  # not a text stream of ours (a test's, a closed one)
+        pass
+
+
 class _Group(TyperGroup):
     """Top-level group: turns errors into one-line messages and exit codes."""
 
     def invoke(self, ctx):
+        _undecodable_as_bytes(sys.stdout)
         with warnings.catch_warnings():  # warnings (e.g. unsupported SSML) as one line each
             warnings.showwarning = _one_line_warning
             return self._invoke(ctx)

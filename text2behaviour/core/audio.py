@@ -21,7 +21,7 @@ def audio_info(path: str | os.PathLike) -> dict:
     p = Path(path)
     _check_file(p)
     try:
-        info = sf.info(str(p))
+        info = sf.info(os.fsencode(p))  # bytes: a name with undecodable bytes opens too
     except Exception as e:  # soundfile raises LibsndfileError / RuntimeError
         raise AudioError(f"{p}: not a readable audio file ({_short(e)})") from e
     return {
@@ -45,7 +45,7 @@ def read_audio(path: str | os.PathLike, sample_rate: int | None = None) -> tuple
     p = Path(path)
     _check_file(p)
     try:
-        data, sr = sf.read(str(p), dtype="float32", always_2d=True)
+        data, sr = sf.read(os.fsencode(p), dtype="float32", always_2d=True)
     except Exception as e:
         raise AudioError(f"{p}: not a readable audio file ({_short(e)})") from e
     if data.shape[0] == 0:
@@ -149,5 +149,7 @@ def _check_file(p: Path) -> None:
 
 
 def _short(e: Exception) -> str:
+    if isinstance(getattr(e, "error_string", None), str):  # libsndfile's own words, without the (bytes) name
+        return e.error_string.strip() or type(e).__name__
     msg = str(e).strip().splitlines()
     return msg[-1] if msg else type(e).__name__

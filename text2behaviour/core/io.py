@@ -20,11 +20,11 @@ from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from text2behaviour.core.errors import InputError, OutputError
+from text2behaviour.core.errors import InputError, OutputError, TextError
 
 __all__ = ["atomic_path", "write_text_atomic", "write_json_atomic", "write_bytes_atomic", "write_npy_atomic",
            "ensure_dir", "OutputSet", "clean_stale_temps", "output_error", "TMP_PREFIX", "same_file",
-           "refuse_overwrite"]
+           "refuse_overwrite", "check_text"]
 
 TMP_PREFIX = ".t2b-tmp."
 _TMP_RE = re.compile(r"^\.t2b-tmp\.(\d+)\.")
@@ -45,6 +45,35 @@ def ensure_dir(path: str | os.PathLike) -> Path:
     if not os.access(p, os.W_OK):
         raise OutputError(f"{p}: output folder is not writable")
     return p
+
+
+def check_text(text: str, what: str = "text") -> str:
+    """`text` if every character can be written as UTF-8; else TextError (exit 2) naming the first
+    bad one by its 1-based position: an undecodable byte of a command-line argument or stdin
+    (Python carries byte 0xE9 of invalid UTF-8 as U+DCE9) or a lone surrogate (a JSON "\\ud800").
+    The one check of the CLI (pipeline.options.read_text), the text front end and the server,
+    so such text fails before any synthesis instead of in the JSON written after it."""
+    try:
+        text.encode("utf-8")
+        return text
+    except UnicodeEncodeError as e:
+        pos = e.start + 1
+    c = ord(text[pos - 1])
+    if 0xDC80 <= c <= 0xDCFF:
+        raise TextError(f"{what} is not valid UTF-8: byte 0x{c - 0xDC00:02X} at character {pos} "
+                        "(save or pass it as UTF-8)")
+    raise TextError(f"{what} has a lone surrogate U+{c:04X} at character {pos} (not a Unicode character)")
+
+
+def _json_text(obj: Any, indent: int | None) -> str:
+    """JSON text of obj that always encodes as UTF-8: characters that cannot (a path's
+    undecodable byte, U+DCE9) are written as their \\u escape, which JSON readers take back."""
+    text = json.dumps(obj, indent=indent, ensure_ascii=False)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        text = json.dumps(obj, indent=indent, ensure_ascii=True)
+    return text
 
 
 def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
@@ -148,7 +177,7 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int | None = 2) -> Path:
-    return write_text_atomic(path, json.dumps(obj, indent=indent, ensure_ascii=False) + "\n")
+    return write_text_atomic(path, _json_text(obj, indent) + "\n")
 
 
 def write_npy_atomic(path: str | os.PathLike, arr: Any) -> Path:

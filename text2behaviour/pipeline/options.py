@@ -23,7 +23,8 @@ from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING, DEFAULT_TEMPERATU
 
 __all__ = ["MODES", "STYLE_UNITS", "ITEM_OPTIONS", "DEFAULT_TEMPERATURE", "SynthesisOptions", "item_options",
            "read_text", "MAX_SEED", "MAX_SAMPLES", "MAX_TEMPERATURE", "MAX_SMOOTHING", "PACE_RANGE",
-           "VIDEO_SIZE_RANGE", "check_video_size", "FPS_RANGE", "check_fps", "output_limit"]
+           "VIDEO_SIZE_RANGE", "check_video_size", "FPS_RANGE", "check_fps", "output_limit",
+           "check_text"]
 
 MODES = ("marked", "auto", "none")
 STYLE_UNITS = ("quantile", "physical")
@@ -231,5 +232,15 @@ def read_text(text: str | None, text_file: Path | None) -> str:
             raise InputError(f"{text_file}: not UTF-8 text") from None
     if text is None or not text.strip():
         raise InputError("text is empty: give TEXT or --text-file")
-    return text
+    return check_text(text)
+
+
+def check_text(text: str, what: str = "text") -> str:
+    """`text` when it can be written as UTF-8, else one TextError naming the first bad
+    character's position (core.io.check_text: an undecodable byte of an argument or stdin, a
+    lone surrogate from JSON); the text front end checks the same, so the CLI, batch items and
+    the server all fail before synthesis."""
+    from text2behaviour.core.io import check_text as check
+
+    return check(text, what)
 

@@ -24,6 +24,7 @@ import warnings
 from dataclasses import dataclass, field
 
 from text2behaviour.core.errors import InputError, TextError
+from text2behaviour.core.io import check_text
 from text2behaviour.tts.text.markup import DEFAULT_PAUSE_S, FILLER_WORDS, Event, parse_markup, unknown_markup
 from text2behaviour.tts.text.normalize import TextWarning, normalize
 from text2behaviour.tts.text.phonemize import phonemize_words
@@ -302,6 +303,7 @@ def analyze(
     """
     if not isinstance(text, str):
         raise InputError(f"text must be a string, got {type(text).__name__}")
+    check_text(text)  # an undecodable byte or a lone surrogate: one line naming its position, before any work
     _check_mode("breaths", breaths)
     _check_mode("fillers", fillers)
     cfg = config or FrontendConfig()
