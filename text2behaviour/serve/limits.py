@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from text2behaviour.core.errors import InputError
+from text2behaviour.core.io import check_text
 from text2behaviour.pipeline.options import MAX_TEMPERATURE, MODES, STYLE_UNITS, SynthesisOptions
 
 __all__ = ["MIN_TOKEN_CHARS", "MAX_DEPTH", "MAX_HEAD_BYTES", "MAX_INT_DIGITS", "ServeConfig", "HTTPError",
@@ -160,12 +161,19 @@ def _shown(v: Any, limit: int = 60, quote: bool = True) -> str:
     return r if len(r) <= limit else r[: limit - 3] + "..."
 
 
-def _bad_text(text: str) -> str | None:
-    """Why a text cannot be synthesised and written (a lone surrogate cannot be UTF-8), or None."""
-    for i, c in enumerate(text):
-        if "\ud800" <= c <= "\udfff":
-            return f"text has a lone surrogate (U+{ord(c):04X}) at character {i}; send valid Unicode text"
-    return None
+def _check_text(text: str) -> None:
+    """422 naming the text's first lone surrogate (a JSON "\\ud800": no UTF-8 can carry it), decided by
+    core.io.check_text, the CLI's and the front end's own check. Over JSON every such character
+    came as an escape, so the message names it as one (check_text names U+DC80..U+DCFF as the
+    bytes of invalid UTF-8 they are on a command line)."""
+    try:
+        check_text(text)
+    except InputError as e:
+        bad = next(((i, c) for i, c in enumerate(text, 1) if "\ud800" <= c <= "\udfff"), None)
+        if bad is None:  # pragma: no cover - check_text refuses nothing else
+            raise HTTPError(422, _one_line(str(e)), "text") from None
+        raise HTTPError(422, f"text has a lone surrogate U+{ord(bad[1]):04X} at character {bad[0]} (not a "
+                             "Unicode character; send valid Unicode text)", "text") from None
 
 
 def _number(d: dict, name: str, default: float, lo: float, hi: float) -> float:
@@ -191,8 +199,7 @@ def parse_request(d: Any, cfg: ServeConfig, style_names: list[str]) -> dict[str,
         raise HTTPError(422, "text must be a non-empty string", "text")
     if len(text) > cfg.max_chars:
         raise HTTPError(413, f"text has {len(text)} characters; this server takes at most {cfg.max_chars}", "text")
-    if (why := _bad_text(text)) is not None:
-        raise HTTPError(422, why, "text")
+    _check_text(text)
     seed = d.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
         raise HTTPError(422, f"seed must be an integer from 0 to 2^31 - 1, got {_shown(seed)}", "seed")
