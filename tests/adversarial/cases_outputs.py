@@ -449,3 +449,123 @@ add("utf8-path-inspect", ["inspect", "{tmp}/a\udce9.wav", "--json"], (0,), "a\\u
     setup=_wav("a\udce9.wav"))
 add("utf8-path-inspect-text", ["inspect", "{tmp}/a\udce9.wav"], (0,), "duration", setup=_wav("a\udce9.wav"))
 add("utf8-style-name", [*SYNTH, "hi", "--style", "h\udce9ight=0.5"], (2,), "unknown style")
+
+
+# ---------------------------------------------------------------- overflowing and degenerate input files
+def _bvh(row: str | None = None, frames: int = 20, offset: str | None = None, bom: bool = False) -> bytes:
+    t = H.bvh_text(frames=frames)
+    if row is not None:
+        t = t.replace("0 95 0 0 0 0 0 0 0", row)
+    if offset is not None:
+        t = t.replace("OFFSET 0 10 0", offset, 1)
+    return (b"\xef\xbb\xbf" if bom else b"") + t.encode()
+
+
+RENDER = ["render", "{tmp}/m.bvh", "-o", "{tmp}/r.mp4"]
+for cid, content, msg in [
+    ("position-1e308", _bvh("1e308 95 0 0 0 0 0 0 0"), "m.bvh:19: value 1e308 is out of range (-1e7..1e7)"),
+    ("every-channel", _bvh(" ".join(["1.7e308"] * 9)), "out of range"),
+    ("negative", _bvh("-1e308 95 0 0 0 0 0 0 0"), "out of range"),
+    ("rotation", _bvh("0 95 0 1e308 1e308 1e308 0 0 0"), "out of range"),
+    ("offset", _bvh(offset="OFFSET 0 1.7e308 0"), "m.bvh:8: offset 1.7e308 is out of range"),
+    ("end-site-offset", _bvh().replace(b"\t\t\tOFFSET 0 10 0", b"\t\t\tOFFSET 1e300 0 0"), "offset 1e300"),
+    ("just-over", _bvh("10000001 95 0 0 0 0 0 0 0"), "out of range"),
+    ("late-frame", _bvh().rstrip(b"\n").rsplit(b"\n", 1)[0] + b"\n0 95 0 0 0 0 0 0 1e200\n", "m.bvh:38:"),
+]:
+    add(f"overflow-render-{cid}", RENDER, (2,), msg, setup=write("m.bvh", content),
+        check=lambda t: not (t / "r.mp4").exists())
+    add(f"overflow-inspect-{cid}", ["inspect", "{tmp}/m.bvh"], (2,), "out of range", setup=write("m.bvh", content))
+add("overflow-render-fps", [*RENDER, "--fps", "30"], (2,), "out of range",
+    setup=write("m.bvh", _bvh("1e308 95 0 0 0 0 0 0 0")))
+add("overflow-convert", ["convert", "{tmp}/m.bvh", "-o", "{tmp}/m.glb"], (2,), "out of range",
+    setup=write("m.bvh", _bvh("1e308 95 0 0 0 0 0 0 0")))
+add("overflow-render-just-under-works", RENDER, (0,), setup=write("m.bvh", _bvh("9999999 95 0 0 0 0 0 0 0")),
+    check=lambda t: (t / "r.mp4").stat().st_size > 1000)
+add("degenerate-bvh-bom-inspect", ["inspect", "{tmp}/m.bvh", "--json"], (0,), '"frames": 20',
+    setup=write("m.bvh", _bvh(bom=True)))
+add("degenerate-bvh-bom-render", RENDER, (0,), setup=write("m.bvh", _bvh(bom=True)),
+    check=lambda t: (t / "r.mp4").stat().st_size > 1000)
+add("degenerate-bvh-bom-twice", ["inspect", "{tmp}/m.bvh"], (2,), "HIERARCHY",
+    setup=write("m.bvh", b"\xef\xbb\xbf" + _bvh(bom=True)))
+add("degenerate-bvh-zero-frames", RENDER, (2,), "m.bvh: the BVH has no frames", setup=write("m.bvh", _bvh(frames=0)))
+add("degenerate-bvh-zero-frames-fps", [*RENDER, "--fps", "30"], (2,), "no frames",
+    setup=write("m.bvh", _bvh(frames=0)))
+add("degenerate-bvh-zero-frames-convert", ["convert", "{tmp}/m.bvh", "-o", "{tmp}/m.glb"], (2,), "no frames",
+    setup=write("m.bvh", _bvh(frames=0)))
+add("degenerate-bvh-one-frame-works", RENDER, (0,), setup=write("m.bvh", _bvh(frames=1)))
+
+
+# audio: huge float samples, one sample, cut-short files
+def _float_wav(value: float, seconds: float = 1.0):
+    return lambda t, m: H.wav(t / "a.wav", seconds=seconds, value=value, subtype="FLOAT")
+
+
+def _cut_wav(n_bytes: int | None = None, fraction: float | None = None):
+    def setup(tmp: Path, models: Path) -> None:
+        full = H.wav(tmp / "full.wav", seconds=3.0, sr=22050).read_bytes()  # 132 344 bytes
+        (tmp / "a.wav").write_bytes(full[: n_bytes if n_bytes is not None else int(len(full) * fraction)])
+        (tmp / "full.wav").unlink()
+
+    return setup
+
+
+GESTURE_A = ["gesture", "{tmp}/a.wav", "-o", "{tmp}/g", "--models", "{models}", "--no-video"]
+for cid, argv, setup, codes, msg in [
+    ("gesture-1e30", GESTURE_A, _float_wav(1e30), (2,), "a.wav: samples reach 1e+30, beyond the +-1000"),
+    ("gesture-minus-3e38", GESTURE_A, _float_wav(-3e38), (2,), "samples reach 3e+38"),
+    ("gesture-1001", GESTURE_A, _float_wav(1001.0), (2,), "samples reach"),
+    ("vocode-1e30", ["vocode", "{tmp}/a.wav", "-o", "{tmp}/b.wav"], _float_wav(1e30), (2,), "samples reach"),
+    ("gesture-999-works", GESTURE_A, _float_wav(999.0), (0,), None),
+    ("gesture-loud-2-works", GESTURE_A, _float_wav(2.0), (0,), None),
+]:
+    add(f"overflow-{cid}", argv, codes, msg, setup=setup,
+        check=(lambda t: not (t / "g").exists() or not any((t / "g").iterdir())) if codes == (2,) else None)
+for cid, setup, codes, msg in [
+    ("one-sample", lambda t, m: H.wav(t / "a.wav", seconds=1 / 16000), (2,),
+     "a.wav: 6.25e-05 s of audio is too short for gesture; at least 0.025 s (one motion frame at 20 fps)"),
+    ("cut-1000-bytes", _cut_wav(1000), (2,), "0.0217 s of audio is too short for gesture"),
+    ("cut-to-header", _cut_wav(46), (2,), "a.wav"),
+    ("just-under-a-frame", lambda t, m: H.wav(t / "a.wav", seconds=0.024), (2,), "too short"),
+    ("just-one-frame-works", lambda t, m: H.wav(t / "a.wav", seconds=0.026), (0,), None),
+    ("cut-half-warns", _cut_wav(fraction=0.5), (0,), "warning: "),
+]:
+    add(f"degenerate-gesture-{cid}", GESTURE_A, codes, msg, setup=setup)
+add("degenerate-gesture-cut-half-says-so", GESTURE_A, (0,), "its header says 3.00 s of audio, the file holds 1.50 s",
+    setup=_cut_wav(fraction=0.5), check=lambda t: (t / "g" / "a.bvh").is_file())
+add("degenerate-vocode-cut-warns", ["vocode", "{tmp}/a.wav", "-o", "{tmp}/b.wav"], (0,), "truncated wav",
+    setup=_cut_wav(fraction=0.5))
+add("degenerate-gesture-one-sample-many", ["gesture", "{tmp}/a.wav", "-o", "{tmp}/g", "--models", "{models}",
+                                           "--samples", "3", "--fps", "1000"], (2,), "too short",
+    setup=lambda t, m: H.wav(t / "a.wav", seconds=1 / 16000))
+
+# style curves: times and values near 1e308, and a curve pointed at a file that is not one
+CURVE = [*SYNTH, "hi", "--style-curve", "{tmp}/c.csv"]
+for cid, content, msg in [
+    ("time-1e308", "time,height\n0,0.2\n1e308,0.8\n", "c.csv:3: column 'time' is out of range (-1e6..1e6 s)"),
+    ("time-minus-1e308", "time,height\n-1e308,0.2\n1,0.8\n", "c.csv:2: column 'time' is out of range"),
+    ("time-both", "time,height\n-1e308,0.2\n1e308,0.8\n", "c.csv:2:"),
+    ("time-just-over", "time,height\n0,0.2\n1000001,0.8\n", "out of range"),
+    ("value-1e308", "time,height\n0,1e308\n1,-1e308\n", "c.csv:2: column 'height' is out of range (-1e6..1e6)"),
+    ("first-line-not-echoed", "root:x:0:0:root:/root:/bin/bash\ndaemon:x:1:1::/:/sbin/nologin\n",
+     "c.csv: style curve needs a 'time' column (seconds) named in its first line"),
+    ("cell-not-echoed", "time,height\n0,hunter2\n", "c.csv:2: column 'height' is not a number"),
+    ("binary", b"\x00\xff\xfe\x01time", "not a readable CSV file (not UTF-8 text)"),
+]:
+    add(f"overflow-curve-{cid}", CURVE, (2,), msg, setup=write("c.csv", content), check=_nothing_written("out"))
+add("overflow-curve-physical-1e308", [*CURVE, "--style-units", "physical"], (2,), "out of range",
+    setup=write("c.csv", "time,height\n0,1e308\n1,0\n"))
+add("overflow-curve-huge-file", CURVE, (2,), "more than the 16 MB",
+    setup=lambda t, m: open(t / "c.csv", "wb").truncate(20 * 2**20))
+add("overflow-curve-gesture", ["gesture", "{tmp}/a.wav", "-o", "{tmp}/g", "--models", "{models}", "--no-video",
+                               "--style-curve", "{tmp}/c.csv"], (2,), "out of range",
+    setup=lambda t, m: (H.wav(t / "a.wav"), write("c.csv", "time,height\n0,0.2\n1e308,0.8\n")(t, m)))
+add("overflow-curve-batch-item-not-echoed",
+    ["batch", "{tmp}/p.jsonl", "-o", "{tmp}/b", "--models", "{models}", "--no-video"], (1,), "failed",
+    setup=lambda t, m: (write("secret.txt", "root:x:0:0:root:/root:/bin/bash\nbin:x:2:2::/:\n")(t, m),
+                        write("p.jsonl", json.dumps({"id": "a", "text": "hi", "style_curve": str(t / "secret.txt")})
+                              + "\n")(t, m)),
+    check=lambda t: "root:x" not in (t / "b" / "summary.json").read_text()
+    and "none named 'time'" in (t / "b" / "summary.json").read_text())
+add("overflow-curve-times-1e6-works", [*SYNTH, "hi", "--style-curve", "{tmp}/c.csv", "--name", "c"], (0,),
+    setup=write("c.csv", "time,height\n-1e6,0.2\n1e6,0.8\n"),
+    check=lambda t: json.loads((t / "out" / "c.json").read_text())["style"]["curve"].endswith("c.csv"))

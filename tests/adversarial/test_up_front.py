@@ -67,7 +67,7 @@ def test_the_curve_file_is_checked_when_the_options_are_made(tmp_path):
     with pytest.raises(InputError, match="style curve file not found"):
         SynthesisOptions(style_curve=tmp_path / "none.csv")
     (tmp_path / "c.csv").write_text("time,height\n0,1\n1,x\n")
-    with pytest.raises(InputError, match=r"c.csv:3: column 'height' is not a number: 'x'"):
+    with pytest.raises(InputError, match=r"c.csv:3: column 'height' is not a number$"):
         SynthesisOptions(style_curve=tmp_path / "c.csv")
     with pytest.raises(InputError, match="item 4: .*c.csv:3"):
         SynthesisOptions().with_item({"style_curve": str(tmp_path / "c.csv")}, "item 4")
@@ -162,3 +162,21 @@ def test_fps_extremes_fail_before_the_tts(models, tmp_path, no_tts, v):
     r = runner.invoke(app, ["synth", "hi", "-o", str(tmp_path / "o"), "--models", str(models), "--no-video",
                             "--fps", v])
     assert r.exit_code == 2 and r.stderr.startswith("error: --fps must be a frame rate between 1/60"), r.output
+
+
+@pytest.mark.parametrize("content", [
+    "root:x:0:0:root:/root:/bin/bash\ndaemon:x:1:1:SECRET:/usr/sbin\n",
+    "SECRET,token\n1,2\n",
+    "time,height\n0,SECRET\n",
+    "time,height\n0,0.5\nSECRET,0.6\n",
+    "time\nSECRET\n",
+    "\x00\x01SECRET\x02",
+])
+def test_style_curve_errors_name_the_file_and_the_problem_never_its_text(models, tmp_path, no_tts, content):
+    """issue 33: --style-curve /etc/passwd printed its first line. The messages name the file, row and
+    the columns of a file that has a 'time' column (a curve), never a cell or another file's line."""
+    (tmp_path / "c.csv").write_text(content)
+    r = runner.invoke(app, ["synth", "hi", "-o", str(tmp_path / "o"), "--models", str(models), "--no-video",
+                            "--style-curve", str(tmp_path / "c.csv")])
+    assert r.exit_code == 2 and r.stderr.startswith(f"error: {tmp_path / 'c.csv'}"), r.output
+    assert "SECRET" not in r.stderr and "root:x" not in r.stderr, r.stderr

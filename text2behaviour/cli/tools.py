@@ -114,6 +114,8 @@ def render(
     if fps is not None:
         check_fps(fps)
     bvh = read_bvh(motion)
+    if bvh.n_frames == 0:
+        raise InputError(f"{motion}: the BVH has no frames (Frames: 0); nothing to render")
     if fps is not None:
         from text2behaviour.core.limits import ENV_OUTPUT_S, max_motion_frames
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import io
 import os
+import struct
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +13,11 @@ import numpy as np
 from text2behaviour.core.errors import AudioError
 from text2behaviour.core.io import atomic_path, write_bytes_atomic
 
-__all__ = ["read_audio", "resample", "write_wav", "wav_bytes", "pcm16_bytes", "audio_info"]
+__all__ = ["read_audio", "resample", "write_wav", "wav_bytes", "pcm16_bytes", "audio_info", "MAX_SAMPLE"]
+
+# Largest sample magnitude read (full scale is 1): a float file beyond it is not audio, and its
+# squares overflow float32 in every feature computed from it
+MAX_SAMPLE = 1000.0
 
 
 def audio_info(path: str | os.PathLike) -> dict:
@@ -53,10 +59,39 @@ def read_audio(path: str | os.PathLike, sample_rate: int | None = None) -> tuple
     wav = data.mean(axis=1).astype(np.float32)
     if not np.all(np.isfinite(wav)):
         raise AudioError(f"{p}: audio contains NaN or infinite samples")
+    peak = float(np.max(np.abs(wav)))
+    if peak > MAX_SAMPLE:
+        raise AudioError(f"{p}: samples reach {peak:.3g}, beyond the +-{MAX_SAMPLE:g} a float file may hold "
+                         "(full scale is 1)")
+    _warn_if_truncated(p, len(data), int(sr))
     if sample_rate is not None and sample_rate != sr:
         wav = resample(wav, sr, sample_rate)
         sr = sample_rate
     return wav, int(sr)
+
+
+def _warn_if_truncated(p: Path, frames: int, sr: int) -> None:
+    """A warning naming the file when a RIFF/WAVE's data chunk says more audio than the file
+    holds (a copy cut short: libsndfile reads what is there without a word)."""
+    try:
+        with open(os.fsencode(p), "rb") as f:
+            head = f.read(65536)
+            size = os.fstat(f.fileno()).st_size
+    except OSError:
+        return
+    if len(head) < 12 or head[:4] != b"RIFF" or head[8:12] != b"WAVE":
+        return
+    pos, block = 12, None
+    while pos + 8 <= len(head):
+        cid, n = head[pos:pos + 4], struct.unpack("<I", head[pos + 4:pos + 8])[0]
+        if cid == b"fmt " and pos + 22 <= len(head):
+            block = struct.unpack("<H", head[pos + 20:pos + 22])[0]
+        if cid == b"data":
+            if block and n not in (0, 0xFFFFFFFF) and n > size - (pos + 8) + block:  # 0 / ~0: a streamed wav
+                warnings.warn(f"{p}: truncated wav: its header says {n // block / sr:.2f} s of audio, the file "
+                              f"holds {frames / sr:.2f} s", stacklevel=3)
+            return
+        pos += 8 + n + (n & 1)
 
 
 def resample(wav: np.ndarray, sr_in: int, sr_out: int) -> np.ndarray:

@@ -28,10 +28,14 @@ from text2behaviour.core.io import atomic_path
 from text2behaviour.gesture.rotations import check_order, convert_euler, euler_to_matrix
 from text2behaviour.gesture.skeleton import Skeleton, canonical_channel, forward_kinematics
 
-__all__ = ["BVH", "read_bvh", "write_bvh", "parse_bvh", "format_bvh", "MIN_FRAME_TIME", "MAX_FRAME_TIME"]
+__all__ = ["BVH", "read_bvh", "write_bvh", "parse_bvh", "format_bvh", "MIN_FRAME_TIME", "MAX_FRAME_TIME",
+           "MAX_VALUE"]
 
 MIN_FRAME_TIME = 1e-4  # 10 000 fps: beyond that a frame time is a corrupt file, not motion capture
 MAX_FRAME_TIME = 60.0
+# largest offset or channel value read (cm: 100 km; degrees: 27 000 turns): beyond it a file is
+# corrupt, and forward kinematics of values near 1e308 overflows to inf and NaN
+MAX_VALUE = 1e7
 
 
 @dataclass
@@ -149,19 +153,25 @@ class _Tokens:
         raise self.err("unexpected end of file in HIERARCHY")
 
 
-def _float(tok: str, t: _Tokens, what: str) -> float:
+def _E(v: float) -> str:
+    return f"{v:.0e}".replace("e+0", "e").replace("e+", "e")  # 1e7
+
+
+def _float(tok: str, t: _Tokens, what: str, limit: float | None = None) -> float:
     try:
         v = float(tok)
     except ValueError:
         raise t.err(f"non-numeric {what} {tok!r}") from None
     if not math.isfinite(v):
         raise t.err(f"non-finite {what} {tok!r}")
+    if limit is not None and abs(v) > limit:
+        raise t.err(f"{what} {tok} is out of range (-{_E(limit)}..{_E(limit)})")
     return v
 
 
 def parse_bvh(text: str, where: str = "<string>") -> BVH:
     """Parse BVH text. `where` names the source in error messages."""
-    lines = text.splitlines()
+    lines = text.removeprefix("\ufeff").splitlines()  # a UTF-8 byte-order mark is no part of the file
     t = _Tokens(lines, where)
     toks = t.next_line_tokens()
     if toks[0].upper() != "HIERARCHY":
@@ -224,7 +234,7 @@ def parse_bvh(text: str, where: str = "<string>") -> BVH:
                 raise t.err("OFFSET outside a joint")
             if len(toks) != 4:
                 raise t.err(f"OFFSET needs 3 numbers, got {len(toks) - 1}")
-            offsets[stack[-1]] = [_float(x, t, "offset") for x in toks[1:]]
+            offsets[stack[-1]] = [_float(x, t, "offset", MAX_VALUE) for x in toks[1:]]
         elif kw == "CHANNELS":
             if not stack or end_site[stack[-1]]:
                 raise t.err("CHANNELS outside a joint")
@@ -284,7 +294,7 @@ def _parse_motion(t: _Tokens, skel: Skeleton) -> BVH:
     if len(rows) == n_frames:
         try:  # fast path: one conversion for the whole block
             flat = np.array(" ".join(s for _, s in rows).split(), dtype=np.float64)
-            if flat.size == n_frames * nc and np.isfinite(flat).all():
+            if flat.size == n_frames * nc and np.isfinite(flat).all() and not (np.abs(flat) > MAX_VALUE).any():
                 data = flat.reshape(n_frames, nc)
         except ValueError:
             pass
@@ -300,6 +310,8 @@ def _parse_motion(t: _Tokens, skel: Skeleton) -> BVH:
                     raise t.err(f"non-numeric value {x!r}", k) from None
                 if not math.isfinite(v):
                     raise t.err(f"non-finite value {x!r}", k)
+                if abs(v) > MAX_VALUE:
+                    raise t.err(f"value {x} is out of range (-{_E(MAX_VALUE)}..{_E(MAX_VALUE)})", k)
         if len(rows) < n_frames:
             raise t.err(f"truncated MOTION: header says {n_frames} frames, file has {len(rows)}", len(t.lines))
         raise t.err(f"MOTION has {len(rows)} frame lines, header says {n_frames}", rows[n_frames][0])

@@ -85,7 +85,8 @@ def convert_motion(src: str | os.PathLike, dst: str | os.PathLike, blender: str 
     if src.suffix.lower() != ".bvh":
         raise InputError(f"{src}: input must be a .bvh file")
     refuse_overwrite([dst], {"BVH": src})  # a link of one to the other
-    read_bvh(src)  # our one-line error for a missing or malformed BVH, before Blender starts
+    if read_bvh(src).n_frames == 0:  # our one-line error for a missing or malformed BVH, before Blender starts
+        raise InputError(f"{src}: the BVH has no frames (Frames: 0); nothing to convert")
     exe = find_blender(blender)
     parent = dst.parent if str(dst.parent) else Path(".")
     if not parent.is_dir():

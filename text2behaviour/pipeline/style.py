@@ -37,24 +37,44 @@ def parse_style(spec: str | None) -> dict[str, float]:
     return out
 
 
+MAX_CURVE_BYTES = 16 * 2**20  # a style curve is a small CSV; beyond this it is some other file
+MAX_CURVE_TIME = 1e6  # seconds (11 days): later times never meet a motion frame
+MAX_CURVE_VALUE = 1e6  # beyond any quantile or physical style value; keeps the interpolation finite
+
+
 def style_curve_points(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """CSV with a `time` column (seconds) and one column per style control -> (times, {name:
-    values}) as written. InputError naming the file (and row) for a missing or unreadable file,
-    no `time` or control column, a non-number or non-finite cell, times that do not increase.
-    Needs no model: SynthesisOptions checks the file with it before anything loads."""
+    values}) as written. InputError naming the file (and row) for a missing, oversized or
+    unreadable file, no `time` or control column, a non-number, non-finite or out-of-range cell
+    (times within +-MAX_CURVE_TIME s, values within +-MAX_CURVE_VALUE), times that do not
+    increase. The messages name the file, row and column, never the file's text (a curve path
+    pointed at another file must not print it). Needs no model: SynthesisOptions checks the
+    file with it before anything loads."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: style curve file not found")
     try:
+        size = p.stat().st_size
+    except OSError as e:
+        raise InputError(f"{p}: cannot read the style curve ({e.strerror or e})") from None
+    if size > MAX_CURVE_BYTES:
+        raise InputError(f"{p}: style curve file is {size / 2**20:.0f} MB, more than the "
+                         f"{MAX_CURVE_BYTES // 2**20} MB a CSV of times and values needs")
+    try:
         with open(p, newline="", encoding="utf-8-sig") as f:
             rows = list(csv.DictReader(f))
-    except (UnicodeDecodeError, csv.Error) as e:
-        raise InputError(f"{p}: not a readable CSV file ({e})") from e
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: not a readable CSV file (not UTF-8 text)") from None
+    except csv.Error as e:
+        raise InputError(f"{p}: not a readable CSV file ({e})") from None
+    except OSError as e:
+        raise InputError(f"{p}: cannot read the style curve ({e.strerror or e})") from None
     if not rows or rows[0] is None:
         raise InputError(f"{p}: style curve has no rows")
     cols = [c.strip() for c in rows[0].keys() if c is not None]
     if "time" not in cols:
-        raise InputError(f"{p}: style curve needs a 'time' column (seconds); has {', '.join(cols)}")
+        raise InputError(f"{p}: style curve needs a 'time' column (seconds) named in its first line, "
+                         f"as in 'time,height'; that line has {len(cols)} column(s), none named 'time'")
     names = [c for c in cols if c != "time"]
     if not names:
         raise InputError(f"{p}: style curve has no control columns besides 'time'")
@@ -66,9 +86,14 @@ def style_curve_points(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, n
             try:
                 v = float(raw)
             except ValueError:
-                raise InputError(f"{p}:{i}: column '{c}' is not a number: {raw!r}") from None
+                raise InputError(f"{p}:{i}: column '{c}' is not a number") from None
             if not np.isfinite(v):
-                raise InputError(f"{p}:{i}: column '{c}' must be finite, got {raw!r}")
+                raise InputError(f"{p}:{i}: column '{c}' must be finite")
+            most = MAX_CURVE_TIME if c == "time" else MAX_CURVE_VALUE
+            if abs(v) > most:
+                unit = " s" if c == "time" else ""
+                raise InputError(f"{p}:{i}: column '{c}' is out of range (-{most:.0e}..{most:.0e}{unit})"
+                                 .replace("e+0", "e"))
             data[c].append(v)
     t = np.asarray(data["time"])
     if np.any(np.diff(t) <= 0):

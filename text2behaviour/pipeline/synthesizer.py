@@ -207,12 +207,17 @@ class Synthesizer:
 
     def check_recording(self, duration_s: float, options: SynthesisOptions | None = None, where: str = "") -> None:
         """InputError naming the limit when gesture for `duration_s` seconds of audio with these
-        options (samples, fps) would pass the output limits (pipeline.options.output_limit)."""
+        options (samples, fps) would pass the output limits (pipeline.options.output_limit), or
+        when it is shorter than one motion frame (a 1-sample or cut-short file)."""
         from text2behaviour.core.limits import check_duration
         from text2behaviour.pipeline.options import output_limit
 
         self._need("gesture")
-        limit, why = output_limit(options or SynthesisOptions(), self.gesture_model.fps)
+        fps = self.gesture_model.fps
+        if num_frames(duration_s, fps) < 1:  # not one motion frame: an empty BVH is no answer
+            raise InputError(f"{where or 'the recording'}: {duration_s:.3g} s of audio is too short for gesture; "
+                             f"at least {0.5 / fps:.3g} s (one motion frame at {fps:g} fps)")
+        limit, why = output_limit(options or SynthesisOptions(), fps)
         check_duration(duration_s, limit_s=limit, why=why, what=f"{where}: the recording lasts" if where else
                        "the recording lasts")
 
