@@ -9,6 +9,7 @@ the command quietly with exit 141, as SIGPIPE would.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import sys
@@ -133,9 +134,11 @@ class _Group(TyperGroup):
                 traceback.print_exc()  # --debug shows the traceback and keeps the exit code
             typer.echo(f"error: {e}", err=True)
             ctx.exit(e.exit_code)
-        except KeyboardInterrupt:
-            typer.echo("interrupted", err=True)
-            ctx.exit(130)
+        except KeyboardInterrupt as e:  # Ctrl-C; batch runs also raise it for SIGTERM and SIGHUP (signum)
+            signum = getattr(e, "signum", 2)
+            with contextlib.suppress(OSError):  # SIGHUP: the terminal may be gone
+                typer.echo("interrupted" if signum == 2 else f"stopped by {e}", err=True)
+            ctx.exit(128 + signum)
         except _USAGE_ERRORS as e:  # a malformed option or argument: one line, like every other error
             sub = ctx.invoked_subcommand
             hint = f"(see t2b {sub} --help)" if sub else "(see t2b --help)"

@@ -204,17 +204,11 @@ def _outcomes(todo, out: Path, synth_item, jobs: int, worker: BatchWorker | None
         for item in todo:
             yield item, _attempt(synth_item, item, out)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
     if worker is None:
         raise InputError("run_batch: jobs > 1 needs a BatchWorker")
-    # spawn: a fresh interpreter per worker (no forked OpenMP pools, no copied parent state).
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(worker,)) as ex:
-        futures = {ex.submit(_run_in_worker, item, str(out)): item for item in todo}
-        for f in as_completed(futures):
-            yield futures[f], f.result()
+    from text2behaviour.pipeline.batch_pool import run_in_workers
+
+    yield from run_in_workers(todo, out, jobs, worker)
 
 
 def run_batch(
@@ -231,8 +225,11 @@ def run_batch(
     jobs > 1 runs the items in that many worker processes, each loading its own models from
     `worker` (synth_item is then unused); the summary lists items in input order either way.
     Item errors never stop the run: typed errors are recorded with their message, anything else
-    as an internal error with its type. summary.json is written even when the run is interrupted.
-    Leftover temporary files of killed runs are removed by the output writer (core.io.OutputSet).
+    as an internal error with its type. summary.json is written even when the run is interrupted
+    (KeyboardInterrupt, or SIGTERM and SIGHUP, which raise batch_pool.Stopped while it runs; the
+    worker processes are killed at once): "done" then also lists the items whose NAME.json is on
+    disk though their worker had not reported yet. Leftover temporary files of killed runs are
+    removed by the output writer (core.io.OutputSet).
     """
     if jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
@@ -248,20 +245,32 @@ def run_batch(
     t0 = time.monotonic()
     summary: dict[str, Any] = {"schema_version": SCHEMA_VERSION, "kind": "batch_summary", "total": len(items),
                                "done": [], "skipped": skipped, "failed": []}
+    from text2behaviour.pipeline.batch_pool import stop_signals
+
+    outcomes = _outcomes(todo, out, synth_item, jobs, worker)
     try:
-        for n, (item, err) in enumerate(_outcomes(todo, out, synth_item, jobs, worker), start=1):
-            errors[item["id"]] = err
-            if progress:
-                el = time.monotonic() - t0
-                failed = sum(e is not None for e in errors.values()) + len(bad)
-                line = (f"[{n + len(skipped) + len(bad)}/{len(items)}] done {n - failed + len(bad)} "
-                        f"skipped {len(skipped)} failed {failed} | {el:.0f}s")
-                if tty:  # one rewritten line on a terminal; a file or a pipe gets the last line only
-                    stream.write("\r" + line)
-                    stream.flush()
+        with stop_signals():
+            for n, (item, err) in enumerate(outcomes, start=1):
+                errors[item["id"]] = err
+                if progress:
+                    el = time.monotonic() - t0
+                    failed = sum(e is not None for e in errors.values()) + len(bad)
+                    line = (f"[{n + len(skipped) + len(bad)}/{len(items)}] done {n - failed + len(bad)} "
+                            f"skipped {len(skipped)} failed {failed} | {el:.0f}s")
+                    if tty:  # one rewritten line on a terminal; a file or a pipe gets the last line only
+                        stream.write("\r" + line)
+                        stream.flush()
     finally:
+        outcomes.close()  # an interrupted run: its workers are killed here, before the summary
         if progress and (tty or line):
-            stream.write("\n" if tty else line + "\n")
+            try:
+                stream.write("\n" if tty else line + "\n")
+            except (OSError, ValueError):  # a terminal gone with SIGHUP: the summary still gets written
+                pass
+        # what is on disk: a worker may have written an item whose outcome never came back
+        for it in todo:
+            if it["id"] not in errors and (out / f"{it['id']}.json").is_file():
+                errors[it["id"]] = None
         summary["done"] = [it["id"] for it in todo if errors.get(it["id"], "") is None]
         summary["failed"] = [{"id": it["id"], "where": it.get("where"),
                               "error": bad[i] if i in bad else errors[it["id"]]}
