@@ -22,7 +22,14 @@ from typing import Any
 
 from text2behaviour.core.errors import InputError, T2BError
 from text2behaviour.core.io import ensure_dir, write_json_atomic
-from text2behaviour.pipeline.options import SynthesisOptions
+from text2behaviour.pipeline.options import (
+    MAX_SAMPLES,
+    MAX_SEED,
+    MAX_SMOOTHING,
+    MAX_TEMPERATURE,
+    PACE_RANGE,
+    SynthesisOptions,
+)
 from text2behaviour.pipeline.outputs import safe_name
 from text2behaviour.pipeline.schema import SCHEMA_VERSION
 
@@ -32,21 +39,84 @@ __all__ = ["read_prompts", "parse_prompts", "run_batch", "synth_item", "item_see
 _SUFFIXES = (".txt", ".jsonl", ".csv")
 
 
+class _LongNumber:
+    """A JSON integer of more than MAX_DIGITS digits, kept unconverted (int() of 4300 digits or
+    more raises ValueError): every field that meets one is an error naming that field."""
+
+    def __init__(self, digits: str) -> None:
+        self.digits = len(digits.lstrip("-"))
+
+    def __repr__(self) -> str:
+        return f"a {self.digits}-digit number"
+
+
+MAX_DIGITS = 120  # the longest whole number a prompt item's field is read as (an id is at most 120 characters)
+
+
+def _json_int(s: str) -> int | _LongNumber:
+    return int(s) if len(s) <= MAX_DIGITS else _LongNumber(s)
+
+
+# numbers a prompt item may set, and what each must be (the ranges SynthesisOptions checks)
+_NUMBERS = {"seed": f"a whole number in 0..{MAX_SEED}", "samples": f"a whole number in 1..{MAX_SAMPLES}",
+            "pace": f"a number in {PACE_RANGE[0]:g}..{PACE_RANGE[1]:g}",
+            "temperature": f"a number in 0..{MAX_TEMPERATURE:g}", "smoothing": f"a number in 0..{MAX_SMOOTHING:g}",
+            "fps": "a frame rate (frames per second, at most 1000)"}
+
+
+def _shown(v: Any) -> str:
+    """A value for an error line: short values as they are, long ones cut, with their length."""
+    if isinstance(v, _LongNumber):
+        return repr(v)
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10**20:
+        return f"a {len(str(abs(v)))}-digit number"
+    r = repr(v)
+    return r if len(r) <= 40 else f"{r[:24]}... ({len(v) if isinstance(v, (str, list, dict)) else len(r)} long)"
+
+
+def _check_numbers(given: dict[str, Any], label: str) -> None:
+    """Numbers too long to be any option's value: an error naming the option and its range
+    (the value itself shown cut), before SynthesisOptions would echo all of it."""
+    for k, v in given.items():
+        if k not in _NUMBERS:
+            continue
+        long = (isinstance(v, _LongNumber) or (isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10**20)
+                or (isinstance(v, str) and len(v.strip()) > 40))
+        if long:
+            raise InputError(f"{label}: option '{k}' must be {_NUMBERS[k]}, got {_shown(v)}")
+
+
+def _item_id(raw: dict[str, Any], where: str, index: int) -> str:
+    """An item's output name: its "id" (a string, or a whole number written as one), else its number."""
+    v = raw.get("id")
+    if v is None or v == "":
+        return f"{index:04d}"
+    if isinstance(v, bool) or not isinstance(v, (str, int)):
+        kind = {bool: "true/false", float: "a fractional number", list: "a list", dict: "an object"}.get(
+            type(v), "a number" if isinstance(v, _LongNumber) else type(v).__name__)
+        raise InputError(f"{where}: item {index}: 'id' must be a string or a whole number, not {kind} "
+                         f"({_shown(v) if not isinstance(v, bool) else json.dumps(v)})")
+    return safe_name(str(v))
+
+
 def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
-    """One prompt -> {"id", "text", "options", "where"}, or the same with "error" (a failed item)."""
-    item_id = raw.get("id")
-    item_id = f"{index:04d}" if item_id in (None, "") else str(item_id) if isinstance(item_id, (str, int)) else None
-    out: dict[str, Any] = {"id": item_id if item_id is not None else f"{index:04d}", "where": where, "options": {}}
+    """One prompt -> {"id", "text", "options", "where"}, or the same with "error" (a failed item;
+    "named": False when its id could not be read, so the number it is listed under names no one)."""
+    out: dict[str, Any] = {"id": f"{index:04d}", "where": where, "options": {}}
     try:
-        if item_id is None:
-            raise InputError(f"{where}: item {index}: 'id' must be a name")
-        safe_name(item_id)
+        try:
+            item_id = _item_id(raw, where, index)
+        except InputError:
+            out["named"] = False
+            raise
+        out["id"] = item_id
         text = raw.get("text")
         if not isinstance(text, str) or not text.strip():
             raise InputError(f"{where}: item {item_id} has no 'text'")
         out["text"] = text.strip()
         given = {k: v for k, v in raw.items() if k not in ("id", "text") and v not in (None, "")}
         label = f"{where}: item {item_id}"
+        _check_numbers(given, label)
         # names, types and ranges checked now against the defaults (the run checks them again
         # against the command line's options), so a bad item fails alone, with its line
         SynthesisOptions().with_item(given, label)
@@ -57,7 +127,8 @@ def _item(raw: dict[str, Any], where: str, index: int) -> dict[str, Any]:
 
 
 def _failed(where: str, index: int, error: str) -> dict[str, Any]:
-    return {"id": f"{index:04d}", "where": where, "options": {}, "error": error}
+    """A line that is no item at all: listed under its number, which names no one."""
+    return {"id": f"{index:04d}", "where": where, "options": {}, "error": error, "named": False}
 
 
 def read_prompts(path: str | os.PathLike) -> list[dict[str, Any]]:
@@ -116,7 +187,7 @@ def parse_prompts(content: str, suffix: str, where: str = "<stdin>") -> list[dic
                 continue
             where = f"{p}:{n}"
             try:
-                raw = json.loads(line)
+                raw = json.loads(line, parse_int=_json_int)
             except json.JSONDecodeError as e:
                 items.append(_failed(where, len(items) + 1, f"{where}: not valid JSON ({e.msg})"))
                 continue
@@ -146,6 +217,8 @@ def parse_prompts(content: str, suffix: str, where: str = "<stdin>") -> list[dic
         raise InputError(f"{p}: no prompts in file (expected {_EXPECTED.get(suffix, _EXPECTED['.jsonl'])})")
     first: dict[str, str] = {}
     for it in items:
+        if it.get("named") is False:  # listed under its number only: no output name of its own
+            continue
         if it["id"] in first:
             it["error"] = f"{it['where']}: duplicate item id {it['id']!r} (first at {first[it['id']]})"
         else:
