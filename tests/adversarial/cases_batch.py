@@ -128,3 +128,75 @@ add("batch-long-number-in-text", _batch(), (1,), "has no 'text'",
 add("batch-long-number-in-style", _batch(), (1,), "option 'style'",
     setup=write("p.jsonl", _jsonl('{"id": "a", "text": "Hi.", "style": {"height": %s}}' % BIG)),
     check=expect(failed=["a"], lines=[1]))
+
+# ---------------------------------------------------------------- CSV: one row per line, no silent merging
+def _own_texts(ids):
+    """Each done row spoke its own cell ("Two." for b), nothing merged from another row."""
+
+    def check(tmp: Path) -> None:
+        for x in ids:
+            t = _text_of(tmp, x)
+            assert "," not in t and "\n" not in t and len(t) < 20, (x, t)
+
+    return check
+
+
+for i, (content, bad, done, says) in enumerate([
+    ('id,text\na,"One.\nb,Two.\n', [2], ["b"], "quote"),  # an unclosed quote swallowed the next row
+    ('id,text\na,One.\nb,"Two.\n', [3], ["a"], "never closed"),  # ... at the end of the file
+    ('id,text\n"a,One.\nb,Two.\n', [2], ["b"], "quote"),  # ... in the id cell
+    ('id,text\na,"One.\nb,Two."\nc,Three.\n', [2], ["c"], "line break"),  # closed on the next line
+    ('id,text\na,"One.\nb,Two.\nc,"Three."\nd,Four.\n', [2], ["b", "c", "d"], "line 4"),
+    ('id,text\na,"Hello\nthere"\n', [2], [], "line break"),  # a quoted newline joined the words
+    ('id,text\r\na,"Hello\r\nthere"\r\nb,Fine.\r\n', [2], ["b"], "line break"),
+    ('id,text\na,"x\n\n\ny"\nb,Fine.\n', [2], ["b"], "3 line breaks"),
+    ('id,text\na,"One" extra\nb,Fine.\n', [2], ["b"], "closing quote"),
+    ('id,text,seed\na,Hi.,"3\nb,Fine.,4\n', [2], ["b"], "quote"),
+    ('id,text\na,"' + "x" * 140000 + '"\nb,Fine.\n', [2], ["b"], "longer than"),  # was a whole-file error
+    ('id,text\na,Hi.,\nb,Fine.\n', [2], ["b"], "3 cells for 2 columns"),
+]):
+    add(f"batch-csv-malformed-{i}", _batch("p.csv"), (1,), says, setup=write("p.csv", content),
+        check=_both(expect(done=done, lines=bad), _own_texts(done)))
+for i, (content, says) in enumerate([
+    ("id,text,text\na,One.,Two.\n", "column 'text' twice (columns 2 and 3)"),
+    ("id,text,id\na,One.,b\n", "column 'id' twice"),
+    ("id,text,seed,seed\na,One.,1,2\n", "column 'seed' twice"),
+    ('id,"text\na,Hi.\n', "header"),
+    ('id,"te\nxt"\na,Hi.\n', "header"),
+    ("id,words\na,Hi.\n", "'text' column"),
+    ("\n\n", "'text' column"),
+]):
+    add(f"batch-csv-file-error-{i}", _batch("p.csv"), (2,), says, setup=write("p.csv", content))
+for i, (content, done, text) in enumerate([
+    ('id,text\na,"Hi, there ""friend"""\n', ["a"], 'Hi, there "friend"'),
+    ('id,text\na,Say 5" now\n', ["a"], 'Say 5" now'),
+    ("id,text,,\na,Hi.,,\n", ["a"], "Hi."),  # a spreadsheet's empty trailing columns
+    ("id,text\n\n,,\na,Hi.\n", ["a"], "Hi."),  # blank lines and rows of empty cells are skipped
+    ("id,text\na,Hello\u2028there\n", ["a"], "Hello\u2028there"),  # U+2028 is no line break in CSV
+    ("id,text\r\na,Hi.\r\n", ["a"], "Hi."),
+]):
+    add(f"batch-csv-works-{i}", _batch("p.csv"), (0,), setup=write("p.csv", content),
+        check=(lambda d, x: lambda t: (summary(t)["done"] == d and _text_of(t, d[0]) == x) or False)(done, text))
+add("batch-csv-value-in-unnamed-column", _batch("p.csv"), (1,), "without a name",
+    setup=write("p.csv", "id,text,\na,Hi.,7\nb,Fine.,\n"), check=expect(done=["b"], failed=["0001"], lines=[2]))
+add("batch-csv-Text-column-is-an-option", _batch("p.csv"), (1,), "unknown option 'Text'",
+    setup=write("p.csv", "id,text,Text\na,Hi.,Two.\n"), check=expect(failed=["a"], lines=[2]))
+add("batch-csv-mixed-rows", _batch("p.csv"), (1,), "failed",
+    setup=write("p.csv", 'id,text,seed\na,One.,1\nb,"Two.,2\nc,Three.,3\nd,"Four\nfour",4\ne,Five.,5\n'),
+    check=expect(done=["a", "c", "e"], failed=["0002", "0004"], lines=[3, 5]))
+
+# ---------------------------------------------------------------- line separators and duplicate JSON keys
+add("batch-jsonl-u2028-in-a-string", _batch(), (0,),
+    setup=write("p.jsonl", '{"id": "a", "text": "Hello\u2028there."}\n'), check=expect(done=["a"]))
+add("batch-jsonl-form-feed-in-a-string", _batch(), (0,),
+    setup=write("p.jsonl", '{"id": "a", "text": "Hello\x0cthere."}\n'.replace("\x0c", "\\f")), check=expect(done=["a"]))
+add("batch-txt-u2028-is-one-prompt", _batch("p.txt"), (0,), setup=write("p.txt", "Hello\u2028there.\n"),
+    check=lambda t: (summary(t)["total"] == 1 and summary(t)["done"] == ["0001"]) or False)
+add("batch-txt-form-feed-is-one-prompt", _batch("p.txt"), (0,), setup=write("p.txt", "Hello\x0cthere.\nBye.\n"),
+    check=lambda t: (summary(t)["total"] == 2 and summary(t)["done"] == ["0001", "0002"]) or False)
+for i, key in enumerate(["text", "id", "seed", "samples"]):
+    again = '"b"' if key in ("text", "id") else 2
+    line = '{"id": "a", "text": "One.", "seed": 1, "samples": 1, "%s": %s}' % (key, again)
+    add(f"batch-jsonl-duplicate-key-{i}", _batch(), (1,), f"key '{key}' is given twice",
+        setup=write("p.jsonl", _jsonl(line, J({"id": "ok", "text": "Fine."}))),
+        check=expect(done=["ok"], failed=["0001"], lines=[1], no_files=["b.json"]))

@@ -10,12 +10,14 @@ before it starts.
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import os
+import re
 import sys
 import time
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,6 +57,19 @@ MAX_DIGITS = 120  # the longest whole number a prompt item's field is read as (a
 
 def _json_int(s: str) -> int | _LongNumber:
     return int(s) if len(s) <= MAX_DIGITS else _LongNumber(s)
+
+
+def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    seen: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in seen:
+            raise _DuplicateKey(k)
+        seen[k] = v
+    return seen
+
+
+class _DuplicateKey(ValueError):
+    pass
 
 
 # numbers a prompt item may set, and what each must be (the ranges SynthesisOptions checks)
@@ -168,26 +183,121 @@ def _is_json_array(content: str) -> bool:
         return False
 
 
+def _lines(content: str) -> list[str]:
+    """Lines as editors number them: split at \\n, \\r\\n and \\r only (str.splitlines also splits
+    at U+2028, form feeds and other separators, which a JSON string or a prompt may hold)."""
+    return re.split(r"\r\n|\r|\n", content)
+
+
+def _csv_problem(e: csv.Error) -> str:
+    msg = str(e)
+    if "unexpected end of data" in msg or "EOF" in msg:
+        return "a quote opened on this line is never closed"
+    if "expected after" in msg:
+        return "text after a closing quote (a quoted cell ends at its quote; write a quote inside one as \"\")"
+    if "NUL" in msg:
+        return "a NUL character"
+    if "field larger than field limit" in msg:
+        return f"a cell longer than {csv.field_size_limit()} characters"
+    return msg
+
+
+def _csv_records(content: str) -> Iterator[tuple[int, list[str] | None, str | None]]:
+    """(line, cells, None) per CSV row, or (line, None, problem) for a malformed one. A row is one
+    line: a quoted cell running over a line break (often an unclosed quote swallowing the rows
+    after it) is an error naming the lines it spans, and reading goes on after them; a row the
+    csv module cannot read at all is an error of its line, and reading goes on at the next."""
+    lines = [line + "\n" for line in _lines(content)]
+    if lines and lines[-1] == "\n":
+        lines.pop()
+    i = 0
+    while i < len(lines):
+        reader = csv.reader(itertools.islice(lines, i, None), strict=True)
+        try:
+            cells = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as e:
+            if reader.line_num > 1:  # an open quote ran on over line breaks before it went wrong
+                yield i + 1, None, (f"a quote opened on this line is not closed on it (read on to line "
+                                    f"{i + reader.line_num})")
+            else:
+                yield i + 1, None, _csv_problem(e)
+            i += 1
+            continue
+        used = reader.line_num
+        if used > 1:
+            yield i + 1, None, (f"a quoted cell runs over {used - 1} line break{'s' * (used > 2)} to line "
+                                f"{i + used} (an unclosed quote?): a CSV prompt is one row on one line")
+        else:
+            yield i + 1, cells, None
+        i += used
+
+
+def _csv_items(content: str, p: str) -> list[dict[str, Any]]:
+    records = _csv_records(content)
+    header = None
+    for n, cells, problem in records:
+        if problem:
+            raise InputError(f"{p}:{n}: the CSV header cannot be read: {problem}")
+        if cells and any(c.strip() for c in cells):
+            header = (n, cells)
+            break
+    if header is None or "text" not in header[1]:
+        raise InputError(f"{p}: CSV needs a 'text' column")
+    hn, names = header
+    first: dict[str, int] = {}
+    for col, name in enumerate(names, start=1):
+        if name in first and name.strip():
+            raise InputError(f"{p}:{hn}: the CSV header has column {name!r} twice (columns {first[name]} and {col})")
+        first.setdefault(name, col)
+    items: list[dict[str, Any]] = []
+    for n, cells, problem in records:
+        where = f"{p}:{n}"
+        if problem:
+            items.append(_failed(where, len(items) + 1, f"{where}: {problem}"))
+            continue
+        if not any(c.strip() for c in cells):  # a blank line or a row of empty cells
+            continue
+        if len(cells) > len(names):
+            items.append(_failed(where, len(items) + 1, f"{where}: {len(cells)} cells for {len(names)} columns"))
+            continue
+        unnamed = [col for col, (name, c) in enumerate(zip(names, cells, strict=False), start=1)
+                   if not name.strip() and c.strip()]
+        if unnamed:
+            items.append(_failed(where, len(items) + 1, f"{where}: a value in column {unnamed[0]}, which the "
+                                                         f"header leaves without a name"))
+            continue
+        row = {name: c for name, c in zip(names, cells, strict=False) if name.strip()}
+        items.append(_item(row, where, len(items) + 1))
+    return items
+
+
 def parse_prompts(content: str, suffix: str, where: str = "<stdin>") -> list[dict[str, Any]]:
     """Prompt text in the format of `suffix` (.txt, .jsonl, .csv) -> items, as read_prompts;
     `where` names the source in errors (`t2b batch -` reads JSONL from stdin). Malformed
-    lines or rows become failed items naming their line."""
+    lines or rows become failed items naming their line: invalid JSON, a key given twice, a
+    CSV row with an unclosed quote or a quoted line break. A CSV header that cannot be read, has
+    no 'text' column or a column twice is an error of the whole file."""
     p = where
     items: list[dict[str, Any]] = []
     if suffix == ".txt":
-        for n, line in enumerate(content.splitlines(), start=1):
+        for n, line in enumerate(_lines(content), start=1):
             if line.strip() and not line.lstrip().startswith("#"):
                 items.append(_item({"text": line}, f"{p}:{n}", len(items) + 1))
     elif suffix == ".jsonl":
         if _is_json_array(content):
             raise InputError(f"{p}: a JSON array is not JSONL: give one JSON object per line, e.g. "
                              f"{{\"id\": \"a\", \"text\": \"Hello.\"}} (jq -c '.[]' FILE.json writes an array so)")
-        for n, line in enumerate(content.splitlines(), start=1):
+        for n, line in enumerate(_lines(content), start=1):
             if not line.strip():
                 continue
             where = f"{p}:{n}"
             try:
-                raw = json.loads(line, parse_int=_json_int)
+                raw = json.loads(line, parse_int=_json_int, object_pairs_hook=_no_duplicate_keys)
+            except _DuplicateKey as e:
+                items.append(_failed(where, len(items) + 1, f"{where}: key {e.args[0]!r} is given twice"))
+                continue
             except json.JSONDecodeError as e:
                 items.append(_failed(where, len(items) + 1, f"{where}: not valid JSON ({e.msg})"))
                 continue
@@ -199,20 +309,7 @@ def parse_prompts(content: str, suffix: str, where: str = "<stdin>") -> list[dic
                 continue
             items.append(_item(raw, where, len(items) + 1))
     else:
-        try:
-            reader = csv.DictReader(content.splitlines())
-            rows = list(reader)
-        except csv.Error as e:
-            raise InputError(f"{p}: not a readable CSV file ({e})") from None
-        if reader.fieldnames is None or "text" not in reader.fieldnames:
-            raise InputError(f"{p}: CSV needs a 'text' column")
-        for n, row in enumerate(rows, start=2):
-            where = f"{p}:{n}"
-            if None in row:  # more cells than header columns
-                items.append(_failed(where, len(items) + 1, f"{where}: {len(row) - 1 + len(row[None])} cells for "
-                                                             f"{len(reader.fieldnames)} columns"))
-                continue
-            items.append(_item(dict(row), where, len(items) + 1))
+        items = _csv_items(content, p)
     if not items:
         raise InputError(f"{p}: no prompts in file (expected {_EXPECTED.get(suffix, _EXPECTED['.jsonl'])})")
     first: dict[str, str] = {}
