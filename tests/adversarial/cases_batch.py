@@ -9,6 +9,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from typer.testing import CliRunner
+
+from . import hostile as H
 from .cases import SYNTH, add, summary, write  # noqa: F401
 
 J = json.dumps
@@ -200,3 +203,119 @@ for i, key in enumerate(["text", "id", "seed", "samples"]):
     add(f"batch-jsonl-duplicate-key-{i}", _batch(), (1,), f"key '{key}' is given twice",
         setup=write("p.jsonl", _jsonl(line, J({"id": "ok", "text": "Fine."}))),
         check=expect(done=["ok"], failed=["0001"], lines=[1], no_files=["b.json"]))
+
+# ---------------------------------------------------------------- output names: NAME_k is sample k of NAME
+X2 = _jsonl(J({"id": "x", "text": "Hello there.", "samples": 2}), J({"id": "x_2", "text": "A longer, other sentence."}))
+
+
+def _x_owns_x2(tmp: Path) -> None:
+    rec = json.loads((tmp / "b" / "x.json").read_text())
+    assert rec["files"]["bvh"] == ["x.bvh", "x_2.bvh"] and _frames(tmp / "b" / "x_2.bvh") == rec["n_frames"], rec
+    assert not (tmp / "b" / "x_2.json").exists() and not (tmp / "b" / "x_2.wav").exists()
+
+
+add("batch-collide-sample-name", _batch(), (1,), "is the file name of sample 2 of item 'x'",
+    setup=write("p.jsonl", X2), check=_both(expect(done=["x"], failed=["x_2"], lines=[2], says="p.jsonl:1"),
+                                             _x_owns_x2))
+add("batch-collide-sample-name-reversed", _batch(), (1,), "of item 'x'",
+    setup=write("p.jsonl", _jsonl(*reversed(X2.splitlines()))),
+    check=_both(expect(done=["x"], failed=["x_2"], lines=[1]), _x_owns_x2))
+add("batch-collide-sample-name-csv", _batch("p.csv"), (1,), "of item 'x'",
+    setup=write("p.csv", "id,text,samples\nx,Hello there.,2\nx_2,Other.,\n"),
+    check=_both(expect(done=["x"], failed=["x_2"], lines=[3]), _x_owns_x2))
+add("batch-collide-two-samples", _batch(), (1,), "of item 'x'",
+    setup=write("p.jsonl", _jsonl(J({"id": "x", "text": "Hi.", "samples": 3}), J({"id": "x_2", "text": "B."}),
+                                  J({"id": "x_3", "text": "C."}))),
+    check=expect(done=["x"], failed=["x_2", "x_3"], lines=[2, 3]))
+add("batch-collide-batch-wide-samples", _batch("p.jsonl", "--samples", "2"), (1,), "sample 2 of item 'x'",
+    setup=write("p.jsonl", _jsonl(J({"id": "x", "text": "Hi."}), J({"id": "x_2", "text": "B."}))),
+    check=expect(done=["x"], failed=["x_2"]))
+for i, (lines, done) in enumerate([
+    ([J({"id": "x", "text": "Hi.", "samples": 2}), J({"id": "x_3", "text": "B."})], ["x", "x_3"]),  # no sample 3
+    ([J({"id": "x", "text": "Hi."}), J({"id": "x_2", "text": "B."})], ["x", "x_2"]),  # one sample: no x_2.bvh
+    ([J({"id": "x", "text": "Hi.", "samples": 2}), J({"id": "x_02", "text": "B."})], ["x", "x_02"]),  # not a sample
+    ([J({"id": "x", "text": "Hi.", "samples": 2}), J({"id": "x_65", "text": "B."})], ["x", "x_65"]),  # beyond 64
+    ([J({"id": "x", "text": "Hi.", "samples": 2}), J({"id": "y_2", "text": "B."})], ["x", "y_2"]),
+]):
+    add(f"batch-no-collision-{i}", _batch(), (0,),
+        setup=write("p.jsonl", _jsonl(*lines)), check=expect(done=done))
+add("batch-no-collision-own-samples-beat-the-default", _batch("p.jsonl", "--samples", "2"), (0,),
+    setup=write("p.jsonl", _jsonl(J({"id": "x", "text": "Hi.", "samples": 1}), J({"id": "x_2", "text": "B."}))),
+    check=expect(done=["x", "x_2"]))
+for i, (ident, fmt) in enumerate([("summary", "jsonl"), ("Summary", "jsonl"), ("SUMMARY", "jsonl"),
+                                  ("summary", "csv")]):
+    content = _jsonl(J({"id": ident, "text": "Hi."}), J({"id": "ok", "text": "Fine."})) if fmt == "jsonl" else \
+        f"id,text\n{ident},Hi.\nok,Fine.\n"
+    add(f"batch-reserved-id-{i}", _batch(f"p.{fmt}"), (1,), "is reserved", setup=write(f"p.{fmt}", content),
+        check=_both(expect(done=["ok"], failed=[ident], no_files=[f"{ident}.wav", f"{ident}.bvh"]),
+                    lambda t: summary(t)["kind"] == "batch_summary"))
+
+
+def _first_run(prompts: str, content: str, then: tuple[str, str], *extra: str):
+    """Setup: a first batch run of `content` into tmp/b, then the second run's prompt file `then`
+    (name, content); the BVH files the first run wrote are kept in tmp/before."""
+
+    def setup(tmp: Path, models: Path) -> None:
+        from text2behaviour.cli import app
+
+        write(prompts, content)(tmp, models)
+        r = CliRunner().invoke(app, ["batch", str(tmp / prompts), "-o", str(tmp / "b"), "--models", str(models),
+                                     "--no-video", *extra])
+        assert r.exit_code in (0, 1), r.output
+        (tmp / "before").mkdir()
+        for f in (tmp / "b").glob("*.bvh"):
+            (tmp / "before" / f.name).write_bytes(f.read_bytes())
+        write(*then)(tmp, models)
+
+    return setup
+
+
+def _kept(*names: str):
+    def check(tmp: Path) -> None:
+        for n in names:
+            assert (tmp / "b" / n).read_bytes() == (tmp / "before" / n).read_bytes(), n
+
+    return check
+
+
+add("batch-collide-with-a-set-on-disk", _batch(), (1,), "x.json lists x_2.bvh",
+    setup=_first_run("p0.jsonl", _jsonl(J({"id": "x", "text": "Hello there.", "samples": 2})),
+                     ("p.jsonl", _jsonl(J({"id": "x_2", "text": "Other."})))),
+    check=_both(expect(failed=["x_2"]), _x_owns_x2, _kept("x.bvh", "x_2.bvh")))
+add("batch-collide-samples-over-a-set-on-disk", _batch(), (1,), "belongs to the output set x_2",
+    setup=_first_run("p0.jsonl", _jsonl(J({"id": "x_2", "text": "Other."})),
+                     ("p.jsonl", _jsonl(J({"id": "x", "text": "Hello.", "samples": 2})))),
+    check=_both(expect(failed=["x"], no_files=["x.json", "x.wav"]), _kept("x_2.bvh")))
+add("batch-rerun-with-fewer-samples-deletes-nothing-of-another", _batch(), (1,), "x.json lists x_2.bvh",
+    setup=_first_run("p0.jsonl", X2, ("p.jsonl", _jsonl(J({"id": "x", "text": "Hello there.", "samples": 1}),
+                                                        J({"id": "x_2", "text": "A longer, other sentence."})))),
+    check=_both(expect(failed=["x_2"]), _x_owns_x2, _kept("x.bvh", "x_2.bvh"),
+                lambda t: summary(t)["skipped"] == ["x"]))
+add("batch-one-sample-on-disk-leaves-the-name-free", _batch(), (0,),
+    setup=_first_run("p0.jsonl", _jsonl(J({"id": "x", "text": "Hello."})),
+                     ("p.jsonl", _jsonl(J({"id": "x_2", "text": "Other."})))),
+    check=_both(expect(done=["x_2"]), _kept("x.bvh")))
+add("batch-reserved-id-not-skipped-by-an-old-summary", _batch(), (1,), "is reserved",
+    setup=_first_run("p0.jsonl", _jsonl(J({"id": "a", "text": "Hi."})),
+                     ("p.jsonl", _jsonl(J({"id": "summary", "text": "Hi."})))),
+    check=lambda t: (summary(t)["skipped"] == [] and list(_failed(t)) == ["summary"]) or False)
+
+
+def _recordings(*names: str):
+    def setup(tmp: Path, models: Path) -> None:
+        (tmp / "rec").mkdir()
+        for n in names:
+            H.wav(tmp / "rec" / n, seconds=0.6)
+
+    return setup
+
+
+GESTURE = ["gesture", "{tmp}/rec", "-o", "{tmp}/b", "--models", "{models}", "--no-video"]
+add("batch-gesture-folder-sample-collision", [*GESTURE, "--samples", "2"], (1,), "x.wav",
+    setup=_recordings("x.wav", "x_2.wav"),
+    check=_both(expect(done=["x"], failed=["x_2"], says="sample 2 of item 'x'"),
+                lambda t: json.loads((t / "b" / "x.json").read_text())["files"]["bvh"] == ["x.bvh", "x_2.bvh"]))
+add("batch-gesture-folder-one-sample-no-collision", GESTURE, (0,), setup=_recordings("x.wav", "x_2.wav"),
+    check=expect(done=["x", "x_2"]))
+add("batch-gesture-folder-reserved-name", GESTURE, (1,), "is reserved", setup=_recordings("summary.wav", "a.wav"),
+    check=expect(done=["a"], failed=["summary"], says="summary.wav"))

@@ -60,7 +60,9 @@ def test_case(case, tmp_path, models, monkeypatch):
         assert "Traceback" not in out, out
     assert r.exit_code in case.codes, out
     lines = [x for x in r.stderr.splitlines() if x.strip() and not x.startswith("warning: ")]
-    if r.exit_code not in (0,) and argv[0] != "batch":
+    # a run over many items (batch, gesture over a folder) reports failed items on lines of their own, exit 1
+    many = argv[0] == "batch" or (argv[0] == "gesture" and r.exit_code == 1)
+    if r.exit_code not in (0,) and not many:
         errors = [x for x in lines if x.startswith("error: ")]
         assert len(errors) == 1 and (lines[-1] == errors[0]), r.stderr
         if "--debug" not in argv:

@@ -187,7 +187,7 @@ def gesture_cmd(
         return
     from text2behaviour.pipeline.batch import run_batch
 
-    _report(run_batch(items, output, job), output)
+    _report(run_batch(items, output, job, samples=opts.samples), output)
 
 
 def _report(summary, output: Path) -> None:
@@ -244,7 +244,7 @@ def batch(
 
     use_threads(threads)
     s = Synthesizer.load(models, vocoder=opts.vocoder)
-    _report(run_batch(items, output, synth_item(s, opts)), output)
+    _report(run_batch(items, output, synth_item(s, opts), samples=opts.samples), output)
 
 
 @app.command()

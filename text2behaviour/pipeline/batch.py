@@ -31,11 +31,13 @@ from text2behaviour.pipeline.options import (
     MAX_TEMPERATURE,
     PACE_RANGE,
     SynthesisOptions,
+    item_options,
 )
 from text2behaviour.pipeline.outputs import safe_name
 from text2behaviour.pipeline.schema import SCHEMA_VERSION
 
-__all__ = ["read_prompts", "parse_prompts", "run_batch", "synth_item", "item_seed", "BatchWorker"]
+__all__ = ["read_prompts", "parse_prompts", "run_batch", "synth_item", "item_seed", "BatchWorker", "name_clashes",
+           "RESERVED_IDS"]
 
 
 _SUFFIXES = (".txt", ".jsonl", ".csv")
@@ -381,6 +383,75 @@ def _outcomes(todo, out: Path, synth_item, jobs: int, worker: BatchWorker | None
     yield from run_in_workers(todo, out, jobs, worker)
 
 
+RESERVED_IDS = ("summary",)  # summary.json is the run's own record (compared ignoring case)
+
+
+def _samples_of(item: dict[str, Any], default: int) -> int:
+    v = item.get("options", {}).get("samples")
+    if v is None:
+        return default
+    try:
+        return int(item_options({"samples": v})["samples"])
+    except (InputError, TypeError, ValueError):
+        return default
+
+
+def _sample_name(name: str) -> tuple[str, int] | None:
+    """(BASE, k) when `name` is BASE_k, the name of sample k (2..MAX_SAMPLES) of a set BASE."""
+    m = re.fullmatch(r"(.+)_([1-9][0-9]{0,2})", name)
+    return (m[1], int(m[2])) if m and 2 <= int(m[2]) <= MAX_SAMPLES else None
+
+
+def name_clashes(items: list[dict[str, Any]], out: Path, samples: int = 1) -> dict[int, str]:
+    """Errors, by position, of the items whose output names would collide: an id reserved for
+    the run's own files (summary -> summary.json), or NAME_k where the set NAME (an item of
+    this run with k samples or more, or a record NAME.json in `out` listing NAME_k.bvh) writes
+    its sample k as NAME_k.bvh, or NAME with samples >= k while a set NAME_k is in `out`. Of two
+    items of one run it is NAME_k that is refused; of an item and a set on disk, the item. An item
+    already done (its NAME.json exists) writes nothing and refuses nobody but reserved ids.
+    `samples` is the run's default; an item's own "samples" overrides it."""
+    from text2behaviour.pipeline.outputs import previous_files
+
+    ok = {it["id"]: i for i, it in enumerate(items) if "error" not in it}
+
+    def label(it: dict[str, Any]) -> str:
+        return str(it.get("where") or it.get("audio") or it["id"])
+
+    def done(name: str) -> bool:
+        return (out / f"{name}.json").is_file()
+
+    errors: dict[int, str] = {}
+    for i, it in enumerate(items):
+        if "error" in it:
+            continue
+        name = it["id"]
+        if name.casefold() in RESERVED_IDS:
+            errors[i] = (f"{label(it)}: item id {name!r} is reserved: the run writes its summary to "
+                         f"{name.casefold()}.json in the output folder; rename the item")
+            continue
+        if done(name):
+            continue
+        sample = _sample_name(name)
+        if sample:
+            base, k = sample
+            if done(base):
+                if f"{name}.bvh" in previous_files(out, f"{base}.json"):
+                    errors[i] = (f"{label(it)}: item id {name!r} is the file name of sample {k} of the output "
+                                 f"set {base!r} in {out} ({base}.json lists {name}.bvh); rename the item")
+            elif base in ok and _samples_of(items[ok[base]], samples) >= k:
+                errors[i] = (f"{label(it)}: item id {name!r} is the file name of sample {k} of item {base!r} "
+                             f"({name}.bvh; {base!r} at {label(items[ok[base]])}); rename one of them")
+            if i in errors:
+                continue
+        for k in range(2, _samples_of(it, samples) + 1):
+            if done(f"{name}_{k}"):
+                errors[i] = (f"{label(it)}: item {name!r} would write its sample {k} as {name}_{k}.bvh, which "
+                             f"belongs to the output set {name}_{k} in {out} ({name}_{k}.json); rename the item "
+                             f"or ask for fewer samples")
+                break
+    return errors
+
+
 def run_batch(
     items: list[dict[str, Any]],
     out_dir: str | os.PathLike,
@@ -389,11 +460,14 @@ def run_batch(
     stream=None,
     jobs: int = 1,
     worker: BatchWorker | None = None,
+    samples: int | None = None,
 ) -> dict[str, Any]:
     """Run `synth_item(item, out_dir)` for every item not yet done; write summary.json.
 
     jobs > 1 runs the items in that many worker processes, each loading its own models from
     `worker` (synth_item is then unused); the summary lists items in input order either way.
+    Items whose output names would collide (name_clashes; `samples`: the run's default number of
+    samples, else worker.options.samples or 1) fail without running.
     Item errors never stop the run: typed errors are recorded with their message, anything else
     as an internal error with its type. summary.json is written even when the run is interrupted
     (KeyboardInterrupt, or SIGTERM and SIGHUP, which raise batch_pool.Stopped while it runs; the
@@ -406,8 +480,11 @@ def run_batch(
     out = ensure_dir(out_dir)
     stream = stream or sys.stderr
     tty, line = progress and getattr(stream, "isatty", lambda: False)(), ""
-    # by position: a duplicate id is a failed item of its own, beside the first use that runs
-    bad = {i: it["error"] for i, it in enumerate(items) if "error" in it}
+    # by position: a duplicate id is a failed item of its own, beside the first use that runs;
+    # so is an id whose files would be another item's or set's (name_clashes)
+    if samples is None:
+        samples = worker.options.samples if worker is not None else 1
+    bad = {i: it["error"] for i, it in enumerate(items) if "error" in it} | name_clashes(items, out, samples)
     fine = [it for i, it in enumerate(items) if i not in bad]
     skipped = [it["id"] for it in fine if (out / f"{it['id']}.json").exists()]
     todo = [it for it in fine if it["id"] not in set(skipped)]
