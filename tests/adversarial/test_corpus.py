@@ -22,7 +22,7 @@ def models(tmp_path_factory):
 
 
 def test_corpus_is_large_and_covers_every_class():
-    assert len(CASES) >= 200
+    assert len(CASES) >= 500  # issue 33: >= 500 with the server's (tests/adversarial/test_server_cases.py) besides
     prefixes = {c.id.split("-")[0].split("--")[0] for c in CASES}
     assert {
         "synth",
@@ -41,6 +41,13 @@ def test_corpus_is_large_and_covers_every_class():
         "models",
         "evaluate",
         "works",
+        # issue 33's classes
+        "duration",
+        "same",
+        "overflow",
+        "stale",
+        "utf8",
+        "degenerate",
     } <= prefixes
 
 
