@@ -118,7 +118,8 @@ def server(models, tmp_path_factory):
 
 
 @pytest.mark.parametrize("host", ["evil.example", "evil.example:{port}", "127.0.0.1.evil.example:{port}",
-                                  "localhost.evil.example", "[::2]:{port}", ""])
+                                  "localhost.evil.example", "[::2]:{port}", "", "127.0.0.1:{port}@evil.example",
+                                  "localhost@evil.example:{port}", "127.0.0.1:{port}/x"])
 def test_a_foreign_host_gets_421_over_http_and_websocket(server, host):
     host = host.format(port=server.port)
     status, headers, body = server.request("GET", "/api/models", headers={"Host": host})

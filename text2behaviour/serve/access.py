@@ -28,10 +28,17 @@ __all__ = ["LOCAL_HOSTS", "AccessGuard", "host_name", "host_forms", "is_loopback
 LOCAL_HOSTS = ("localhost", "127.0.0.1", "[::1]", "::1")
 
 
+_HOST_CHARS = frozenset("abcdefghijklmnopqrstuvwxyz0123456789.-:[]_")
+
+
 def host_name(host: str) -> str:
     """A Host header (or a URL's netloc) without its port, lower case: "[::1]:8000" -> "[::1]",
-    "Example.org.:80" -> "example.org"; a bare IPv6 address is kept whole."""
+    "Example.org.:80" -> "example.org"; a bare IPv6 address is kept whole. A header with any
+    other character ("127.0.0.1:80@evil.example", user info, a path) gives "", which no
+    allow-list holds."""
     h = host.strip().lower()
+    if not set(h) <= _HOST_CHARS:
+        return ""
     if h.startswith("["):
         end = h.find("]")
         return h[: end + 1] if end > 0 else h
