@@ -5,7 +5,7 @@
 #
 #   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-gesture export calibrate
 #                                               evaluate
-#                                               (and train-tts-attention: the previous default TTS, for comparison;
+#                                               (and train-tts-80, train-tts-attention: earlier default TTSs, for comparison;
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours;
 #                                               tts-mels + finetune-vocoder: fine-tune it on the TTS's own mels)
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
@@ -18,7 +18,12 @@ DATA=${DATA:-data/demo}
 RUNS=${RUNS:-runs/demo}
 MODELS=text2behaviour/assets/models
 HOURS=${HOURS:-2}
-TTS_STEPS=${TTS_STEPS:-7000}  # the shipped model's step
+TTS_CONFIG=${TTS_CONFIG:-recipes/demo/tts_fine.toml}
+N_MELS=${N_MELS:-256}  # the mel bands the TTS predicts (docs/DECISIONS.md)
+TTS_PREP=${TTS_PREP:-$DATA/tts-prep-$N_MELS}
+TTS_RUN=${TTS_RUN:-$RUNS/tts-fine}
+TTS_STEPS=${TTS_STEPS:-5000}  # the shipped model's step
+ADV_WEIGHT=${ADV_WEIGHT:-0}  # the mel patch discriminator's weight (0: none)
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
 ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
 GESTURE_STEPS=${GESTURE_STEPS:-10000}  # the shipped gesture model's step (about 90 min on one thread)
@@ -41,12 +46,19 @@ stage_motion()  { $PY recipes/demo/make_motion.py --speech "$DATA/speech" --out 
   --holdout "$GESTURE_HOLDOUT"; }
 stage_prepare() {
   [ -f "$DATA/tts-prep/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$DATA/tts-prep"
+  [ -f "$TTS_PREP/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$TTS_PREP" --n-mels "$N_MELS"
   [ -f "$DATA/gesture-prep/manifest.jsonl" ] || $T2B prepare gesture "$DATA/gesture" -o "$DATA/gesture-prep"
 }
-# The shipped TTS: the non-attentive model (tts_durations.toml), one phase.
+# The shipped TTS: the non-attentive model on the 256-band mel (tts_fine.toml, docs/DECISIONS.md),
+# with the mel patch discriminator at ADV_WEIGHT (0: the regression losses alone), one phase.
 stage_train_tts() {
+  OMP_NUM_THREADS=$THREADS $T2B train tts --config "$TTS_CONFIG" --data "$TTS_PREP" --run "$TTS_RUN" \
+    --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS" --set loss.adv_weight="$ADV_WEIGHT"
+}
+# The previous shipped TTS (80 bands, tts_durations.toml), for comparison.
+stage_train_tts_80() {
   OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_durations.toml --data "$DATA/tts-prep" \
-    --run "$RUNS/tts-durations" --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS"
+    --run "$RUNS/tts-durations" --set train.max_steps=7000 --set train.num_threads="$THREADS"
 }
 # The previous default, an attention Tacotron (tts.toml), for comparison: two phases, tts.toml as
 # written up to ATT_PHASE1_STEPS (alignment under a diagonal guide; scheduled sampling to 0.5 from
@@ -77,7 +89,7 @@ stage_train_vocoder() {
 # NAME.npy (its predicted mel) beside NAME.wav: the pairs layout finetune-vocoder trains on.
 stage_tts_mels() {
   stage_prepare
-  $T2B prepare vocoder-pairs "$DATA/tts-prep" --corpus "$DATA/speech" --model "$TTS_MODEL" -o "$DATA/vocoder-pairs"
+  $T2B prepare vocoder-pairs "$TTS_PREP" --corpus "$DATA/speech" --model "$TTS_MODEL" -o "$DATA/vocoder-pairs"
 }
 # Fine-tunes the trained vocoder (VOCODER_RUN's latest checkpoint, exported once so that a resumed
 # run starts from the same weights) to map the TTS's mels to the real audio.
@@ -93,7 +105,7 @@ stage_finetune_vocoder() {
 stage_export_vocoder() { mkdir -p "$MODELS"; $T2B export "$VOCODER_RUN" -o "$MODELS/vocoder-demo.safetensors"; }
 stage_export() {
   mkdir -p "$MODELS"
-  $T2B export "$RUNS/tts-durations" -o "$MODELS/tts-demo.safetensors"
+  $T2B export "$TTS_RUN" -o "$MODELS/tts-demo.safetensors"
   $T2B export "$RUNS/gesture" -o "$MODELS/gesture-demo.safetensors"
 }
 # The style calibration map, fitted on training-side speech (never the held-out utterances the
