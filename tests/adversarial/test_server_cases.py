@@ -117,10 +117,10 @@ add("json-utf8-bom", body=b"\xef\xbb\xbf" + body())  # RFC 8259: a reader may ig
 add("json-utf16", body='{"text": "Hi there."}'.encode("utf-16"))  # RFC 8259 readers may detect it
 
 # ---------------------------------------------------------------- integers and numbers of any size
-for i, s in enumerate(["1" + "0" * 5000, "1" + "0" * 30, "-1", str(2**31), "1e3", "1.5", "-" + "9" * 4400]):
+for i, s in enumerate(["1" + "0" * 5000, "1" + "0" * 30, "-1", str(2**32), "1e3", "1.5", "-" + "9" * 4400]):
     add(f"int-seed-{i}", want=(422,), field="seed", body=b'{"text": "hi", "seed": ' + s.encode() + b"}",
         contains="seed must be an integer from 0")
-add("int-seed-max", body=body(seed=2**31 - 1))
+add("int-seed-max", body=body(seed=2**32 - 1))  # the CLI's MAX_SEED
 for i, s in enumerate(["1" + "0" * 5000, "1e999", "NaN", "-Infinity", "1" + "0" * 400]):
     add(f"int-temperature-{i}", want=(422,), field="temperature",
         body=b'{"text": "hi", "temperature": ' + s.encode() + b"}")

@@ -10,7 +10,6 @@ before it starts.
 from __future__ import annotations
 
 import csv
-import itertools
 import json
 import os
 import re
@@ -214,7 +213,7 @@ def _csv_records(content: str) -> Iterator[tuple[int, list[str] | None, str | No
         lines.pop()
     i = 0
     while i < len(lines):
-        reader = csv.reader(itertools.islice(lines, i, None), strict=True)
+        reader = csv.reader((lines[k] for k in range(i, len(lines))), strict=True)  # from line i, not skipping to it
         try:
             cells = next(reader)
         except StopIteration:

@@ -17,7 +17,7 @@ from typing import Any
 
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.io import check_text
-from text2behaviour.pipeline.options import MAX_TEMPERATURE, MODES, STYLE_UNITS, SynthesisOptions
+from text2behaviour.pipeline.options import MAX_SEED, MAX_TEMPERATURE, MODES, PACE_RANGE, STYLE_UNITS, SynthesisOptions
 
 __all__ = ["MIN_TOKEN_CHARS", "MAX_DEPTH", "MAX_HEAD_BYTES", "MAX_INT_DIGITS", "ServeConfig", "HTTPError",
            "JobQueue", "Slot", "parse_json", "parse_request", "parse_style"]
@@ -201,11 +201,11 @@ def parse_request(d: Any, cfg: ServeConfig, style_names: list[str]) -> dict[str,
         raise HTTPError(413, f"text has {len(text)} characters; this server takes at most {cfg.max_chars}", "text")
     _check_text(text)
     seed = d.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
-        raise HTTPError(422, f"seed must be an integer from 0 to 2^31 - 1, got {_shown(seed)}", "seed")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:  # the CLI's range
+        raise HTTPError(422, f"seed must be an integer from 0 to {MAX_SEED}, got {_shown(seed)}", "seed")
     out = {"text": text, "seed": seed, "style": parse_style(d.get("style"), style_names),
            "temperature": _number(d, "temperature", SynthesisOptions.temperature, 0.0, cfg.max_temperature),
-           "pace": _number(d, "pace", 1.0, 0.25, 4.0)}
+           "pace": _number(d, "pace", 1.0, *PACE_RANGE)}
     for name, ok in (("breaths", MODES), ("fillers", MODES), ("style_units", STYLE_UNITS)):
         v = d.get(name, ok[0])
         if v not in ok:

@@ -145,9 +145,15 @@ class TTSTask(TrainTask):
             disc = self.modules["mel_disc"]
             real, fake = mel_windows(batch["mels"], self._outputs["mel_post"], batch["mel_lens"], lc.adv_frames)
             d = discriminator_loss(disc, real, fake)
+            if not torch.isfinite(d):
+                raise ArtifactError(f"discriminator loss became {float(d)} at step {step}; "
+                                    "lower loss.adv_weight or train.lr")
             self.trainer.optimize("disc", d)
             adv, fm = generator_loss(disc, real, fake)
             loss = loss + lc.adv_weight * adv + lc.adv_fm_weight * fm
+            if not torch.isfinite(loss):
+                raise ArtifactError(f"loss became {float(loss)} at step {step} with the adversarial terms; "
+                                    "lower loss.adv_weight")
             losses = {**losses, "disc": d.detach(), "adv": adv.detach(), "fm": fm.detach()}
         gn = self.trainer.optimize("main", loss)
         self._outputs = None

@@ -156,8 +156,10 @@ def _free(units: list, j: int) -> bool:
     """Whether an automatic event may go before units[j]: the nearest non-punctuation units on
     both sides are words, so it is never beside a breath, filler or pause (written or planned),
     nor at the start or end of the text."""
+    if j >= len(units) or not _is_word(units[j]):  # first: a run of punctuation is not walked per unit
+        return False
     k = _left(units, j)
-    return k >= 0 and _is_word(units[k]) and j < len(units) and _is_word(units[j])
+    return k >= 0 and _is_word(units[k])
 
 
 def _boundaries(units: list) -> dict[int, str]:
