@@ -63,8 +63,16 @@ def _records(out: Path) -> set[str]:
     return {p.stem for p in out.glob("*.json") if not p.name.startswith(".")} - {"summary"}
 
 
+def _default_signals() -> None:
+    """In the child before exec: SIGINT and SIGHUP at their defaults, as in a terminal. A test run
+    started in the background (`make test &`, nohup) has them ignored, the child would inherit
+    that, and t2b rightly keeps a signal ignored that it was started with."""
+    for sig in (signal.SIGINT, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def _start(argv, out: Path, **kw) -> subprocess.Popen:
-    kw = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, **kw}
+    kw = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "preexec_fn": _default_signals, **kw}
     return subprocess.Popen([T2B, *argv], env=ENV, text=True, **kw)
 
 
