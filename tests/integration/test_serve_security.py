@@ -3,7 +3,6 @@ WebSocket Origin check, exact JSON media types, the access token (never logged n
 no absolute paths in answers, and the start-up refusals (one line, exit code)."""
 
 import base64
-import http.client
 import json
 import os
 import socket
@@ -14,16 +13,11 @@ import time
 import pytest
 
 from .pipeline_models import build_models
+from .serve_process import ServeProcess, free_port
 
 TOKEN = "t0ken-for-the-security-tests-9f8e7d"
 EXTRA_HOST = "viewer.example"  # given with --allow-host
 SEEN: list[bytes] = []  # every answer (status line, headers, body): the token must be in none
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _cli(*args, env=None, timeout=90):
@@ -37,45 +31,21 @@ def models(tmp_path_factory):
     return build_models(tmp_path_factory.mktemp("security"))
 
 
-class Server:
+class Server(ServeProcess):
+    """t2b serve with the token, --allow-host EXTRA_HOST and a results folder; every answer is
+    recorded in SEEN, and handshake() sends a raw WebSocket upgrade request."""
+
     def __init__(self, models, root):
-        self.port, self.root = _free_port(), root
-        self.results = root / "results"
-        self.out, self.err = open(root / "stdout", "wb"), open(root / "stderr", "wb")
-        env = {**os.environ, "T2B_TOKEN": TOKEN, "OMP_NUM_THREADS": "1"}
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "text2behaviour.cli", "serve", "--models", str(models), "--port", str(self.port),
-             "--allow-host", EXTRA_HOST, "--results", str(self.results)], env=env, stdout=self.out, stderr=self.err)
-        for _ in range(600):
-            if self.proc.poll() is not None:
-                raise AssertionError(f"t2b serve ended with {self.proc.returncode}: {self.logs()}")
-            try:
-                if self.request("GET", "/")[0] == 200:
-                    return
-            except OSError:
-                pass
-            time.sleep(0.2)
-        raise AssertionError("t2b serve did not answer in 120 s")
+        super().__init__(models, root, "--allow-host", EXTRA_HOST, token=TOKEN, results=root / "results")
 
-    def host(self) -> str:
-        return f"127.0.0.1:{self.port}"
-
-    def request(self, method, path, headers=None, body=None, auth=True):
-        """(status, headers, body) of one request; Host 127.0.0.1:PORT and the token unless told."""
-        h = {"Host": self.host(), **({"Authorization": f"Bearer {TOKEN}"} if auth else {}), **(headers or {})}
-        c = http.client.HTTPConnection("127.0.0.1", self.port, timeout=60)
-        try:
-            c.request(method, path, body=body, headers=h)
-            r = c.getresponse()
-            data = r.read()
-        finally:
-            c.close()
-        SEEN.append(f"{r.status} {r.reason} {r.getheaders()}".encode() + data)
-        return r.status, dict(r.getheaders()), data
+    def request(self, *args, **kw):
+        status, headers, data = super().request(*args, **kw)
+        SEEN.append(f"{status} {headers}".encode() + data)
+        return status, headers, data
 
     def handshake(self, path="/api/stream", host=None, origin=None, auth=True) -> tuple[int, bytes]:
         """A raw WebSocket upgrade request: (status, the answer's head and any body read)."""
-        lines = [f"GET {path} HTTP/1.1", f"Host: {host or self.host()}", "Upgrade: websocket", "Connection: Upgrade",
+        lines = [f"GET {path} HTTP/1.1", f"Host: {host or self.host}", "Upgrade: websocket", "Connection: Upgrade",
                  f"Sec-WebSocket-Key: {base64.b64encode(os.urandom(16)).decode()}", "Sec-WebSocket-Version: 13"]
         lines += [f"Origin: {origin}"] * (origin is not None) + [f"Authorization: Bearer {TOKEN}"] * auth
         with socket.create_connection(("127.0.0.1", self.port), timeout=30) as s:
@@ -95,19 +65,6 @@ class Server:
                     pass
         SEEN.append(data)
         return int(data.split(b" ", 2)[1]), data
-
-    def logs(self) -> str:
-        return (self.root / "stdout").read_text(errors="replace") + (self.root / "stderr").read_text(errors="replace")
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
-        self.out.close(), self.err.close()
 
 
 @pytest.fixture(scope="module")
@@ -243,7 +200,7 @@ def _one_line_error(r, code):
 
 def test_a_non_loopback_bind_without_a_token_refuses_to_start(models):
     t = time.monotonic()
-    r = _cli("--host", "0.0.0.0", "--port", str(_free_port()), "--models", str(models))
+    r = _cli("--host", "0.0.0.0", "--port", str(free_port()), "--models", str(models))
     line = _one_line_error(r, 2)
     assert "--token" in line and "T2B_TOKEN" in line and "t2b serve: http" not in r.stderr + r.stdout
     assert time.monotonic() - t < 60
@@ -260,6 +217,6 @@ def test_start_up_errors_are_one_line_with_their_exit_code(models, tmp_path):
     line = _one_line_error(_cli("--host", "no such host!", "--models", str(models)), 2)
     assert "--host" in line
     (tmp_path / "file").write_text("x")
-    line = _one_line_error(_cli("--results", str(tmp_path / "file"), "--port", str(_free_port()),
+    line = _one_line_error(_cli("--results", str(tmp_path / "file"), "--port", str(free_port()),
                                 "--models", str(models)), 2)
     assert "--results" in line
