@@ -25,30 +25,12 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "recipes", "demo"))
 
+from compare_teachers import unseen_speech  # noqa: E402  (recipes/demo)
+
 from text2behaviour.core import spectral_numpy  # noqa: E402
-from text2behaviour.core.audio import read_audio, resample  # noqa: E402
 from text2behaviour.core.features import MelSpec  # noqa: E402
 from text2behaviour.core.spectral import GriffinLimConfig  # noqa: E402
 from text2behaviour.evaluation import asr, mos  # noqa: E402
-
-
-def sets(teachers: list[str], rate: int) -> dict[str, list[tuple[np.ndarray, str]]]:
-    """name -> [(waveform at `rate`, transcript)]."""
-    from compare_teachers import read_sentences
-    from teachers import Teacher, missing
-
-    out = {}
-    sents = read_sentences(os.path.join(ROOT, "recipes", "demo", "everyday.txt"))
-    for t in teachers:
-        why = missing(t)
-        if why:
-            print(f"skipped {t}: {why}", flush=True)
-            continue
-        out[t] = [(resample(w, sr, rate), s) for (w, sr), s in zip(Teacher(t).synth(sents), sents, strict=True)]
-    clips = mos.librivox_clips()
-    if clips:
-        out["LibriVox"] = [(read_audio(p, rate)[0], s) for p, s in clips]
-    return out
 
 
 def measure(items: list[tuple[np.ndarray, str]], sr: int, wer_on: bool) -> dict[str, float]:
@@ -89,7 +71,7 @@ def main() -> None:
     mos.require("representation.py")
     wer_on = not args.no_wer and asr.available()
     base = MelSpec()
-    data = sets([t for t in args.teachers.split(",") if t], base.sample_rate)
+    data = unseen_speech([t for t in args.teachers.split(",") if t], base.sample_rate)
     print(", ".join(f"{k}: {len(v)} clips {sum(len(w) for w, _ in v) / base.sample_rate:.0f} s"
                     for k, v in data.items()), flush=True)
     rows = []

@@ -31,29 +31,18 @@ import torch
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "recipes", "demo"))
 
-from text2behaviour.core.audio import read_audio, resample  # noqa: E402
+from text2behaviour.core.audio import read_audio  # noqa: E402
 from text2behaviour.core.features import MelSpec  # noqa: E402
 from text2behaviour.evaluation import mos  # noqa: E402
 from text2behaviour.vocoder import load_vocoder  # noqa: E402
 
 
 def sets(teachers: list[str], spec: MelSpec) -> dict[str, list[np.ndarray]]:
-    """name -> waveforms at the MelSpec rate."""
-    from compare_teachers import read_sentences
-    from teachers import Teacher, missing
+    """name -> waveforms at the MelSpec rate (compare_teachers.unseen_speech, without transcripts)."""
+    from compare_teachers import unseen_speech
 
-    out = {}
-    sents = read_sentences(os.path.join(ROOT, "recipes", "demo", "everyday.txt"))
-    for t in teachers:
-        why = missing(t)
-        if why:
-            print(f"skipped {t}: {why}", flush=True)
-            continue
-        out[f"teacher {t}"] = [resample(w, sr, spec.sample_rate) for w, sr in Teacher(t).synth(sents)]
-    clips = mos.librivox_clips()
-    if clips:
-        out["real (LibriVox)"] = [read_audio(p, spec.sample_rate)[0] for p, _ in clips]
-    return out
+    return {("real (LibriVox)" if name == "LibriVox" else f"teacher {name}"): [w for w, _ in items]
+            for name, items in unseen_speech(teachers, spec.sample_rate).items()}
 
 
 def run(voc, wavs: list[np.ndarray], repeats: int) -> tuple[list[np.ndarray], float]:

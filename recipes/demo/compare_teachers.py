@@ -40,6 +40,26 @@ def read_sentences(path: str) -> list[str]:
         return [ln.strip() for ln in f if ln.strip() and not ln.startswith("#")]
 
 
+def unseen_speech(teachers: list[str], rate: int) -> dict[str, list[tuple[np.ndarray, str]]]:
+    """Speech no model was trained on, name -> [(waveform at `rate`, transcript)]: each installed
+    teacher speaking everyday.txt (one skipped with its reason printed when missing), and the
+    LibriVox clips as "LibriVox" when installed."""
+    from text2behaviour.core.audio import resample
+
+    out = {}
+    sents = read_sentences(os.path.join(HERE, "everyday.txt"))
+    for t in teachers:
+        why = missing(t)
+        if why:
+            print(f"skipped {t}: {why}", flush=True)
+            continue
+        out[t] = [(resample(w, sr, rate), s) for (w, sr), s in zip(Teacher(t).synth(sents), sents, strict=True)]
+    clips = mos.librivox_clips()
+    if clips:
+        out["LibriVox"] = [(read_audio(p, rate)[0], s) for p, s in clips]
+    return out
+
+
 def check_unseen(sents: list[str]) -> int:
     """How many of the sentences are WordNet examples (the demo corpus text); -1 if unknown."""
     import re
