@@ -23,7 +23,9 @@ TTS_CONFIG=${TTS_CONFIG:-recipes/demo/tts_fine.toml}
 N_MELS=${N_MELS:-256}  # the mel bands the TTS predicts (docs/DECISIONS.md)
 TTS_PREP=${TTS_PREP:-$DATA/tts-prep-$N_MELS}
 TTS_RUN=${TTS_RUN:-$RUNS/tts-fine}
-TTS_STEPS=${TTS_STEPS:-5000}  # the shipped model's step
+TTS_STEPS=${TTS_STEPS:-5000}  # train-tts's last step (the pitch model starts from it)
+PITCH_RUN=${PITCH_RUN:-$RUNS/tts-pitch}
+PITCH_STEPS=${PITCH_STEPS:-2500}  # train-tts-pitch: steps after the warm start
 ADV_WEIGHT=${ADV_WEIGHT:-0}  # the mel patch discriminator's weight (0: none)
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
 ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
@@ -49,7 +51,7 @@ stage_motion()  { $PY recipes/demo/make_motion.py --speech "$DATA/speech" --out 
   --holdout "$GESTURE_HOLDOUT"; }
 stage_prepare() {
   [ -f "$DATA/tts-prep/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$DATA/tts-prep"
-  [ -f "$TTS_PREP/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$TTS_PREP" --n-mels "$N_MELS"
+  $T2B prepare tts "$DATA/speech" -o "$TTS_PREP" --n-mels "$N_MELS"  # resumable: adds what is missing (pitch/)
   [ -f "$DATA/gesture-prep/manifest.jsonl" ] || $T2B prepare gesture "$DATA/gesture" -o "$DATA/gesture-prep" \
     --config recipes/demo/gesture_data.toml
 }
@@ -59,6 +61,12 @@ stage_train_tts() {
   OMP_NUM_THREADS=$THREADS $T2B train tts --config "$TTS_CONFIG" --data "$TTS_PREP" --run "$TTS_RUN" \
     --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS" --set loss.adv_weight="$ADV_WEIGHT" \
     --set voice="'bdl'"
+}
+# The explicit F0 path (tts_pitch.toml): train-tts's model warm-started with a per-token pitch predictor
+stage_train_tts_pitch() {
+  OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$TTS_PREP" --run "$PITCH_RUN" \
+    --set train.max_steps="$PITCH_STEPS" --set train.num_threads="$THREADS" --set voice="'bdl'" \
+    --set init_from="'$TTS_RUN/$(printf 'ckpt-%08d.pt' "$TTS_STEPS")'"
 }
 # The second voice (issue 29): RHVoice slt's corpus (breaths, fillers and pauses as bdl's), the
 # same TTS recipe, its own artifact tts-demo-slt.safetensors (one model per voice: docs/DECISIONS.md).

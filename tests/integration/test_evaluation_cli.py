@@ -105,9 +105,9 @@ def test_evaluate_gesture_reports_timing_against_the_recordings(tmp_path):
     """With recordings (beside the reference BVHs, in --audio for the system's), the report gains
     the timing and lower-body tables and timing.png; a motion that follows its speech scores a
     higher r at lag 0 and speech/pause ratio than one moving at random times."""
+    from tests.unit.test_evaluation_timing import SR, _moving, _speech
     from text2behaviour.core.audio import write_wav
     from text2behaviour.gesture.synthetic import humanoid_skeleton
-    from tests.unit.test_evaluation_timing import SR, _moving, _speech
 
     sk = humanoid_skeleton()
     ref, sys_, audio = tmp_path / "ref", tmp_path / "sys", tmp_path / "audio"

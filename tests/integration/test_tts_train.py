@@ -93,6 +93,13 @@ def test_prepare_writes_manifest_mels_stats(tmp_path):
     mel = np.load(tmp_path / "prep" / first["mel"])
     assert mel.shape == (80, first["frames"]) and mel.dtype == np.float32
     assert len(stats["mel_mean"]) == 80 and all(s > 0 for s in stats["mel_std"])
+    # each mel frame's F0 (the tones are 200, 250 and 350 Hz), NaN where unvoiced
+    for m, hz in zip(man, (200, 250, 350), strict=True):
+        lf0 = np.load(tmp_path / "prep" / m["pitch"])
+        assert lf0.shape == (m["frames"],) and np.isfinite(lf0).mean() > 0.8
+        assert abs(np.exp(np.nanmedian(lf0)) / hz - 1) < 0.02
+    assert np.log(200) < stats["pitch"]["log_f0_mean"] < np.log(350) and stats["pitch"]["log_f0_std"] > 0.05
+    assert "pitch" not in prepare(corpus, tmp_path / "nopitch", pitch=False)
     assert json.loads((tmp_path / "prep" / "symbols.json").read_text())[0] == "_"
     with pytest.raises(InputError, match="metadata.csv"):
         prepare(tmp_path / "nothing", tmp_path / "p2")

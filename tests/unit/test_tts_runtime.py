@@ -17,7 +17,8 @@ from text2behaviour.tts.text.symbols import default_symbols
 SHIPPED = SHIPPED_MODELS / "tts-demo.safetensors"
 TINY = [dict(DURATION_PRESETS["tiny"]),
         dict(DURATION_PRESETS["tiny"], enc_conv_layers=2, enc_kernel=3, dur_layers=2, dec_kernel=3,
-             dec_dilations=[1, 3, 2], postnet_layers=3, postnet_kernel=3)]
+             dec_dilations=[1, 3, 2], postnet_layers=3, postnet_kernel=3),
+        dict(DURATION_PRESETS["tiny"], pitch=True, pitch_kernel=3)]  # the explicit F0 path
 
 
 def _random_model(cfg: DurationTacotronConfig, seed: int) -> DurationTacotron:

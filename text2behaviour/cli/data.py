@@ -31,13 +31,15 @@ def prepare_tts_cmd(
     jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Processes computing mels in parallel."),
     n_mels: int = typer.Option(80, "--n-mels", help="Mel bands of the log-mels (the MelSpec the TTS will "
                                                   "predict and Griffin-Lim invert; 256: docs/DECISIONS.md)."),
+    pitch: bool = typer.Option(True, "--pitch/--no-pitch", help="Also each mel frame's F0 (pitch/), for a TTS "
+                                                                "with the explicit pitch path (model.pitch)."),
 ) -> None:
-    """Preprocess a TTS corpus once: tokens, cached log-mels and statistics (resumable)."""
+    """Preprocess a TTS corpus once: tokens, cached log-mels, pitch and statistics (resumable)."""
     from text2behaviour.core.features import MelSpec
     from text2behaviour.tts.data import prepare
 
     summary = prepare(corpus, out, text_column=text_column, breaths=breaths, fillers=fillers, voice=voice,
-                      limit=limit, jobs=jobs, log=log, melspec=MelSpec(n_mels=n_mels))
+                      limit=limit, jobs=jobs, log=log, melspec=MelSpec(n_mels=n_mels), pitch=pitch)
     typer.echo(
         f"wrote {summary['utterances']} utterances ({summary['hours']:.2f} h, {summary['skipped']} skipped) to {out}"
     )

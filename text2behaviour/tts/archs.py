@@ -83,7 +83,8 @@ def _durations_forward(task, model, b: dict) -> dict:
     sigma = task.cfg.loss.align_prior_sigma
     prior = (alignment_log_prior(b["token_pos"], b["mel_lens"], b["mels"].shape[2], sigma)
              if sigma > 0 else None)
-    return model(b["ids"], b["token_lens"], b["mels"], b["mel_lens"], log_prior=prior)
+    return model(b["ids"], b["token_lens"], b["mels"], b["mel_lens"], log_prior=prior, pitch=b.get("pitch"),
+                 voiced=b.get("voiced"))
 
 
 def _durations_step(task, b: dict, step: int) -> dict:

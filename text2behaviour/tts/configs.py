@@ -97,6 +97,10 @@ class DurationTacotronConfig:
     dropout: float = 0.2  # encoder/postnet convs
     dec_dropout: float = 0.0  # measured: decoder dropout masks cost a third of a CPU training step
     dur_dropout: float = 0.1
+    # the explicit F0 path (FastPitch-style): a per-token pitch predictor beside the duration
+    # predictor, its value embedded into the decoder's input (tts/pitch.py; docs/tts.md)
+    pitch: bool = False
+    pitch_kernel: int = 3  # width of the pitch embedding's convolution over tokens
 
     def __post_init__(self) -> None:
         if self.arch != "durations":

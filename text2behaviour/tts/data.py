@@ -4,7 +4,8 @@
 wavs/<id>.wav), runs the front end once and writes:
   out/manifest.jsonl   one line per utterance: id, text, normalized, tokens (symbols), mel, frames
   out/mels/<id>.npy    (n_mels, T) float32 natural-log mel (core MelSpec)
-  out/stats.json       per-band mel mean/std, counts, hours, MelSpec, front-end settings
+  out/pitch/<id>.npy   (T,) float32 log F0 per mel frame, NaN unvoiced (tts/pitch.py; unless pitch=False)
+  out/stats.json       per-band mel mean/std, voiced log-F0 mean/std, counts, hours, MelSpec, front end
   out/symbols.json     the symbol table (list)
 """
 
@@ -63,14 +64,21 @@ class _Writer:
         self.total = np.zeros(melspec.n_mels)
         self.sq = np.zeros(melspec.n_mels)
         self.frames = 0
+        self.pitch = np.zeros(3)  # voiced frames, sum and sum of squares of their log F0
+        self.pitched = 0  # utterances with a pitch file
         self.lines: list[str] = []
 
-    def add(self, it: dict, frames: int, band_sum: np.ndarray, band_sq: np.ndarray) -> None:
+    def add(self, it: dict, frames: int, band_sum: np.ndarray, band_sq: np.ndarray,
+            pitch: np.ndarray | None = None) -> None:
         self.total += band_sum
         self.sq += band_sq
         self.frames += frames
         rec = {"id": it["id"], "text": it["text"], "normalized": it.get("normalized", it["text"]),
                "tokens": list(it["tokens"]), "mel": f"mels/{it['id']}.npy", "frames": int(frames)}
+        if pitch is not None:
+            self.pitch += pitch
+            self.pitched += 1
+            rec["pitch"] = f"pitch/{it['id']}.npy"
         self.lines.append(json.dumps(rec, ensure_ascii=False))
 
     def finish(self, frontend: FrontendConfig, symbols: SymbolTable, skipped: list[str]) -> dict:
@@ -83,6 +91,11 @@ class _Writer:
             "mel_mean": mean.round(6).tolist(), "mel_std": std.round(6).tolist(), "melspec": self.melspec.to_dict(),
             "frontend": to_dict(frontend), "skipped": len(skipped), "skipped_examples": skipped[:20],
         }
+        n, total, sq = self.pitch
+        if self.pitched == len(self.lines) and n > 1:  # every utterance has its pitch
+            mu = total / n
+            stats["pitch"] = {"voiced_frames": int(n), "log_f0_mean": round(float(mu), 6),
+                              "log_f0_std": round(float(np.sqrt(max(sq / n - mu**2, 1e-8))), 6)}
         write_text_atomic(self.out / "manifest.jsonl", "".join(x + "\n" for x in self.lines))
         write_json_atomic(self.out / "symbols.json", symbols.to_list())
         write_json_atomic(self.out / "stats.json", stats)
@@ -93,24 +106,40 @@ def _band_stats(mel: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
     return mel.shape[1], mel.sum(axis=1, dtype=np.float64), np.square(mel, dtype=np.float64).sum(axis=1)
 
 
+def _pitch_stats(lf0: np.ndarray) -> np.ndarray:
+    v = lf0[np.isfinite(lf0)].astype(np.float64)
+    return np.array([len(v), v.sum(), np.square(v).sum()])
+
+
 def write_prepared(out: str | os.PathLike, items: Iterable[dict], melspec: MelSpec, frontend: FrontendConfig,
                    symbols: SymbolTable | None = None, skipped: list[str] | None = None) -> dict:
-    """Write manifest/mels/stats/symbols for items {id, text, normalized, tokens, mel: ndarray} (any iterable)."""
+    """Write manifest/mels/stats/symbols for items {id, text, normalized, tokens, mel: ndarray
+    [, pitch: (T,) log F0 ndarray, NaN unvoiced]} (any iterable)."""
     symbols = symbols or default_symbols()
     w = _Writer(Path(out), melspec)
     for it in items:
         mel = np.asarray(it["mel"], dtype=np.float32)
         symbols.encode(it["tokens"])  # fail early on an unknown symbol
         write_npy_atomic(w.out / "mels" / f"{it['id']}.npy", mel)
-        w.add(it, *_band_stats(mel))
+        p = None
+        if it.get("pitch") is not None:
+            lf0 = np.asarray(it["pitch"], dtype=np.float32)
+            if lf0.shape != (mel.shape[1],):
+                raise InputError(f"{it['id']}: pitch has shape {lf0.shape}, the mel {mel.shape[1]} frames")
+            write_npy_atomic(ensure_dir(w.out / "pitch") / f"{it['id']}.npy", lf0)
+            p = _pitch_stats(lf0)
+        w.add(it, *_band_stats(mel), p)
     return w.finish(frontend, symbols, skipped or [])
 
 
-def _mel_job(job: tuple[str, str, dict]) -> tuple[int, np.ndarray, np.ndarray] | str:
-    """(wav path, mel path, MelSpec dict) -> band statistics of the mel it wrote, or an error."""
+def _mel_job(job: tuple[str, str, str | None, dict, bool]) -> tuple | str:
+    """(wav path, mel path, pitch path or None, MelSpec dict, whether the mel is to be made) ->
+    (frames, band sum, band sum of squares, pitch statistics or None) of what it wrote or
+    reused, or an error."""
     from text2behaviour.core.audio import read_audio
+    from text2behaviour.tts.pitch import frame_log_f0
 
-    wav, dest, spec = job
+    wav, dest, pitch_dest, spec, make_mel = job
     melspec = MelSpec.from_dict(spec)
     try:
         audio, _ = read_audio(wav, sample_rate=melspec.sample_rate)
@@ -118,9 +147,18 @@ def _mel_job(job: tuple[str, str, dict]) -> tuple[int, np.ndarray, np.ndarray] |
         return str(e)
     if len(audio) < melspec.n_fft:
         return "audio too short"
-    mel = melspec.mel_numpy(audio)
-    write_npy_atomic(Path(dest), mel)
-    return _band_stats(mel)
+    if make_mel:
+        mel = melspec.mel_numpy(audio)
+        write_npy_atomic(Path(dest), mel)
+        stats = _band_stats(mel)
+    else:
+        stats = _cached_mel(Path(dest), melspec.n_mels)
+    if pitch_dest is None:
+        return (*stats, None)
+    lf0 = frame_log_f0(audio, melspec)[: stats[0]]
+    lf0 = np.pad(lf0, (0, stats[0] - len(lf0)), constant_values=np.nan)
+    write_npy_atomic(Path(pitch_dest), lf0)
+    return (*stats, _pitch_stats(lf0))
 
 
 def _cached_mel(path: Path, n_mels: int) -> tuple[int, np.ndarray, np.ndarray] | None:
@@ -133,15 +171,25 @@ def _cached_mel(path: Path, n_mels: int) -> tuple[int, np.ndarray, np.ndarray] |
     return _band_stats(np.asarray(mel, dtype=np.float32))
 
 
+def _cached_pitch(path: Path, frames: int) -> np.ndarray | None:
+    try:
+        lf0 = np.load(path)
+    except (OSError, ValueError):
+        return None
+    return _pitch_stats(lf0) if lf0.shape == (frames,) else None
+
+
 def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int = 1, breaths: str = "marked",
             fillers: str = "marked", voice: str = "en-us", limit: int | None = None,
-            melspec: MelSpec | None = None, jobs: int = 1, log: Callable[[str], None] | None = None) -> dict[str, Any]:
+            melspec: MelSpec | None = None, jobs: int = 1, log: Callable[[str], None] | None = None,
+            pitch: bool = True) -> dict[str, Any]:
     """LJSpeech-style corpus -> prepared folder. Returns the statistics (with 'skipped').
 
-    Streams: mels go to disk as they are made (memory holds one utterance per worker plus the
-    manifest text). Resumable: mels already written with the same MelSpec (recorded in
-    out/mels/melspec.json) are reused. `jobs` processes compute mels in parallel; `log(msg)`
-    reports progress.
+    Streams: mels (and, with `pitch`, each mel frame's log F0) go to disk as they are made
+    (memory holds one utterance per worker plus the manifest text). Resumable: mels already
+    written with the same MelSpec (recorded in out/mels/melspec.json) are reused, and so are
+    pitch files of their length. `jobs` processes compute them in parallel; `log(msg)` reports
+    progress.
     """
     corpus = Path(corpus)
     melspec = melspec or MelSpec()
@@ -149,6 +197,8 @@ def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int 
     rows = read_metadata(corpus / "metadata.csv", text_column)[: limit or None]
     symbols = default_symbols()
     w = _Writer(Path(out), melspec)
+    if pitch:
+        ensure_dir(w.out / "pitch")
     spec = melspec.to_dict()
     stamp = w.out / "mels" / "melspec.json"
     reuse = stamp.is_file() and json.loads(stamp.read_text(encoding="utf-8")) == spec
@@ -172,11 +222,17 @@ def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int 
             continue
         it = {"id": uid, "text": text, "normalized": utt.normalized, "tokens": utt.symbols}
         dest = w.out / "mels" / f"{uid}.npy"
+        pdest = w.out / "pitch" / f"{uid}.npy" if pitch else None
         cached = _cached_mel(dest, melspec.n_mels) if reuse else None
-        entries.append((it, cached, None if cached else (str(wav), str(dest), spec)))
+        if cached is not None:
+            p = _cached_pitch(pdest, cached[0]) if pdest else None
+            if pdest is None or p is not None:
+                entries.append((it, (*cached, p), None))
+                continue
+        entries.append((it, None, (str(wav), str(dest), str(pdest) if pdest else None, spec, cached is None)))
     jobs_todo = [j for _, _, j in entries if j]
     if log and len(jobs_todo) < len(entries):
-        log(f"resuming: {len(entries) - len(jobs_todo)} of {len(entries)} mels already written")
+        log(f"resuming: {len(entries) - len(jobs_todo)} of {len(entries)} utterances already written")
     results = _map(_mel_job, jobs_todo, jobs)
     done = 0
     for it, cached, job in entries:
@@ -188,7 +244,7 @@ def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int 
         if job is not None:
             done += 1
             if log and (done % 200 == 0 or done == len(jobs_todo)):
-                log(f"[{done}/{len(jobs_todo)}] mels")
+                log(f"[{done}/{len(jobs_todo)}] {'mels and pitch' if pitch else 'mels'}")
     return w.finish(fe, symbols, skipped)
 
 
@@ -253,6 +309,9 @@ class TTSDataset:
         self.std = np.asarray(self.stats["mel_std"], dtype=np.float32)[:, None]
         self.durations = expected_durations([it["tokens"] for it in self.items], [it["frames"] for it in self.items])
         self.positions = [self._positions(it["tokens"]) for it in self.items]  # once, not per batch
+        ps = self.stats.get("pitch")
+        self.has_pitch = ps is not None and all("pitch" in it for it in self.items)
+        self.pitch_stats = (float(ps["log_f0_mean"]), float(ps["log_f0_std"])) if self.has_pitch else None
 
     def __len__(self) -> int:
         return len(self.items)
@@ -261,6 +320,13 @@ class TTSDataset:
         """(n_mels, T) normalised mel of item i."""
         m = np.load(self.root / self.items[i]["mel"], mmap_mode="r")
         return (np.asarray(m, dtype=np.float32) - self.mean) / self.std
+
+    def pitch(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """(T,) normalised log F0 of item i (0 where unvoiced) and its (T,) voiced 0/1 mask."""
+        lf0 = np.load(self.root / self.items[i]["pitch"])
+        voiced = np.isfinite(lf0)
+        mu, sd = self.pitch_stats
+        return np.where(voiced, (lf0 - mu) / sd, 0.0).astype(np.float32), voiced.astype(np.float32)
 
     def sample(self, generator, batch_size: int) -> list[int]:
         """Indices of a length-bucketed batch: consecutive items in frame order from a random start."""
@@ -280,7 +346,8 @@ class TTSDataset:
         return ((c - d / 2) / c[-1]).astype(np.float32)
 
     def collate(self, idx: list[int], r: int) -> dict:
-        """ids (B, N), token_lens (B,), mels (B, n_mels, T) (T multiple of r), mel_lens (B,), gate (B, T/r)."""
+        """ids (B, N), token_lens (B,), mels (B, n_mels, T) (T multiple of r), mel_lens (B,), gate (B, T/r);
+        with pitch files, pitch and voiced (B, T) (`pitch`)."""
         import torch
 
         mels = [self.mel(i) for i in idx]
@@ -298,6 +365,12 @@ class TTSDataset:
             pos[k, : len(x)] = torch.from_numpy(self.positions[idx[k]])
             out_mel[k, :, : m.shape[1]] = torch.from_numpy(m)
             gate[k, (m.shape[1] - 1) // r :] = 1.0  # the step holding the last frame, and after
-        return {"ids": out_ids, "token_lens": torch.tensor([len(x) for x in ids]), "mels": out_mel,
-                "mel_lens": torch.tensor([m.shape[1] for m in mels]), "gate": gate, "token_pos": pos,
-                "idx": list(idx)}
+        out = {"ids": out_ids, "token_lens": torch.tensor([len(x) for x in ids]), "mels": out_mel,
+               "mel_lens": torch.tensor([m.shape[1] for m in mels]), "gate": gate, "token_pos": pos,
+               "idx": list(idx)}
+        if self.has_pitch:
+            out["pitch"], out["voiced"] = torch.zeros(len(idx), t), torch.zeros(len(idx), t)
+            for k, i in enumerate(idx):
+                p, v = self.pitch(i)
+                out["pitch"][k, : len(p)], out["voiced"][k, : len(v)] = torch.from_numpy(p), torch.from_numpy(v)
+        return out

@@ -14,7 +14,7 @@ from torch import nn
 from torch.nn import functional as F
 
 __all__ = ["ConvBlock", "Prenet", "LocationSensitiveAttention", "DynamicConvAttention", "beta_binomial",
-           "AlignmentLearner", "monotonic_alignment", "expand_by_durations", "sequence_mask"]
+           "AlignmentLearner", "monotonic_alignment", "expand_by_durations", "sequence_mask", "token_pitch"]
 
 _NEG = -1e4  # large negative for masked energies (finite: keeps softmax gradients clean)
 
@@ -239,3 +239,12 @@ def expand_by_durations(memory: torch.Tensor, durations: torch.Tensor, t_max: in
     prog = (frames - start + 0.5) / dur.clamp_min(1.0)
     pos = torch.stack([prog, torch.log1p(dur)], -1) * valid.unsqueeze(-1)
     return out, pos, valid
+
+
+def token_pitch(frame_pitch: torch.Tensor, voiced: torch.Tensor, alignment: torch.Tensor) -> torch.Tensor:
+    """Mean normalised pitch of each token over its voiced frames, 0 where it has none.
+
+    frame_pitch (B, T) normalised log F0 (any value where unvoiced), voiced (B, T) 0/1,
+    alignment (B, T, N) hard 0/1 -> (B, N)."""
+    w = alignment * voiced.unsqueeze(-1)
+    return (w * frame_pitch.unsqueeze(-1)).sum(1) / w.sum(1).clamp_min(1.0)

@@ -27,6 +27,7 @@ class LossConfig:
     guided_prior: Literal["diagonal", "durations"] = "diagonal"  # durations: TTSDataset.positions
     # durations model (arch = "durations")
     duration_weight: float = 1.0  # MSE of log(1 + frames) per token
+    pitch_weight: float = 0.1  # MSE of each token's normalised log F0 (model.pitch; FastPitch's weight)
     align_weight: float = 1.0  # forward-sum (CTC) loss of the alignment learner
     align_bin_weight: float = 1.0  # hard-vs-soft alignment agreement, from align_bin_start
     align_bin_start: int = 1000
@@ -85,7 +86,8 @@ def alignment_log_prior(token_pos: torch.Tensor, mel_lens: torch.Tensor, t_max: 
 
 
 def duration_model_loss(out: dict, batch: dict, cfg: LossConfig, step: int) -> dict[str, torch.Tensor]:
-    """DurationTacotron: masked mel loss before/after the postnet, log-duration MSE, the
+    """DurationTacotron: masked mel loss before/after the postnet, log-duration MSE (and, with
+    the pitch path, per-token pitch MSE), the
     aligner's forward-sum loss (CTC over the soft alignment with a blank) and, from
     `align_bin_start`, the binarisation loss pulling the soft alignment onto the hard one."""
     mel_pre, mel_post = _masked_mel_losses(out, batch, cfg)
@@ -104,8 +106,13 @@ def duration_model_loss(out: dict, batch: dict, cfg: LossConfig, step: int) -> d
     binl = -(hard * logp.clamp_min(-1e3)).sum() / hard.sum()
     bw = cfg.align_bin_weight if step >= cfg.align_bin_start else 0.0
     loss = mel_pre + mel_post + cfg.duration_weight * dur + cfg.align_weight * ctc + bw * binl
+    extra = {}
+    if "pitch_pred" in out:  # the explicit F0 path: MSE of each token's normalised log F0
+        pitch = (((out["pitch_pred"] - out["pitch_target"]) ** 2) * tmask).sum() / tmask.sum()
+        loss = loss + cfg.pitch_weight * pitch
+        extra["pitch"] = pitch.detach()
     return {"loss": loss, "mel_pre": mel_pre.detach(), "mel_post": mel_post.detach(), "duration": dur.detach(),
-            "align": ctc.detach(), "align_bin": binl.detach()}
+            "align": ctc.detach(), "align_bin": binl.detach(), **extra}
 
 
 def alignment_metrics(a: np.ndarray, n_tokens: int, n_steps: int | None = None) -> dict[str, float]:

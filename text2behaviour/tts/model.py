@@ -30,6 +30,7 @@ from text2behaviour.tts.layers import (
     init_weights,
     monotonic_alignment,
     sequence_mask,
+    token_pitch,
 )
 
 __all__ = ["TacotronConfig", "Tacotron", "DecoderState", "PRESETS", "DurationTacotronConfig", "DurationTacotron",
@@ -204,6 +205,13 @@ class DurationTacotron(_MelModel):
         self.duration_out = nn.Linear(chans[-1], 1)
         self.aligner = AlignmentLearner(cfg.n_mels, cfg.embed_dim, cfg.align_dim, cfg.align_temperature,
                                         cfg.align_channels or None)
+        if cfg.pitch:
+            self.pitch = nn.Sequential(*[ConvBlock(a, b, cfg.dur_kernel, "relu", cfg.dur_dropout)
+                                         for a, b in zip(chans[:-1], chans[1:], strict=False)])
+            self.pitch_out = nn.Linear(chans[-1], 1)
+            self.pitch_embed = nn.Conv1d(1, dm, cfg.pitch_kernel, padding=cfg.pitch_kernel // 2)
+            nn.init.zeros_(self.pitch_embed.weight)  # starts as the model without it (a warm start keeps its output)
+            nn.init.zeros_(self.pitch_embed.bias)
         self.dec_in = nn.Linear(dm + 2, cfg.dec_channels)
         self.dec_blocks = nn.ModuleList(ConvBlock(cfg.dec_channels, cfg.dec_channels, cfg.dec_kernel, "relu",
                                                   cfg.dec_dropout, dilation=d) for d in cfg.dec_dilations)
@@ -222,6 +230,19 @@ class DurationTacotron(_MelModel):
             x = blk(x) * m
         return self.duration_out(x.transpose(1, 2)).squeeze(-1)
 
+    def predict_pitch(self, memory: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """(B, N, Dm) memory, (B, N) bool mask -> (B, N) predicted normalised log F0 per token."""
+        m = mask.unsqueeze(1).float()
+        x = memory.transpose(1, 2)
+        for blk in self.pitch:
+            x = blk(x) * m
+        return self.pitch_out(x.transpose(1, 2)).squeeze(-1) * mask
+
+    def add_pitch(self, memory: torch.Tensor, pitch: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """memory (B, N, Dm) + the embedding of each token's pitch (B, N) (padding zeroed)."""
+        e = self.pitch_embed((pitch * mask).unsqueeze(1)).transpose(1, 2)
+        return memory + e * mask.unsqueeze(-1)
+
     def decode(self, memory: torch.Tensor, durations: torch.Tensor, t_max: int | None = None
                ) -> tuple[torch.Tensor, torch.Tensor]:
         """memory (B, N, Dm), durations (B, N) frames -> mel before the postnet (B, n_mels, T) and
@@ -235,22 +256,34 @@ class DurationTacotron(_MelModel):
         return self.dec_out(x.transpose(1, 2)).transpose(1, 2) * m, m
 
     def forward(self, tokens: torch.Tensor, token_lens: torch.Tensor, mels: torch.Tensor, mel_lens: torch.Tensor,
-                log_prior: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                log_prior: torch.Tensor | None = None, pitch: torch.Tensor | None = None,
+                voiced: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Training pass with durations from the aligner's monotonic alignment search.
 
         tokens (B, N), token_lens (B,), mels (B, n_mels, T), mel_lens (B,) (each >= its token
         count), log_prior (B, T, N) optional alignment prior. Returns mel / mel_post
         (B, n_mels, T), log_dur (B, N) predicted, durations (B, N) from the alignment,
-        align_logp (B, T, N) soft log alignment, alignment (B, T, N) hard.
+        align_logp (B, T, N) soft log alignment, alignment (B, T, N) hard. With `cfg.pitch`,
+        pitch / voiced (B, T) are each frame's normalised log F0 and voicing (TTSDataset.collate):
+        the decoder is given each token's mean over the alignment (teacher forcing), returned as
+        pitch_target beside the predictor's pitch_pred (B, N).
         """
         memory = self.encode(tokens, token_lens)
         mask = sequence_mask(token_lens, tokens.shape[1])
         logp = self.aligner(mels, self.encoder.embed(tokens), mask, log_prior)
         hard = monotonic_alignment(logp, mel_lens, token_lens)
         durations = hard.sum(1)
+        log_dur = self.log_durations(memory, mask)
+        extra = {}
+        if self.cfg.pitch:
+            if pitch is None or voiced is None:
+                raise ValueError("model.pitch needs the frames' pitch: prepare the data with `t2b prepare tts --pitch`")
+            target = token_pitch(pitch, voiced, hard) * mask
+            extra = {"pitch_pred": self.predict_pitch(memory, mask), "pitch_target": target}
+            memory = self.add_pitch(memory, target, mask)
         mel, m = self.decode(memory, durations, mels.shape[2])
-        return {"mel": mel, "mel_post": self.postnet_residual(mel, m), "log_dur": self.log_durations(memory, mask),
-                "durations": durations, "align_logp": logp, "alignment": hard}
+        return {"mel": mel, "mel_post": self.postnet_residual(mel, m), "log_dur": log_dur,
+                "durations": durations, "align_logp": logp, "alignment": hard, **extra}
 
     @torch.no_grad()
     def infer(self, tokens: torch.Tensor, token_lens: torch.Tensor, pace: float = 1.0,
@@ -262,6 +295,8 @@ class DurationTacotron(_MelModel):
         mask = sequence_mask(token_lens, tokens.shape[1])
         d = torch.expm1(self.log_durations(memory, mask)).clamp_min(1.0)
         d = torch.round(d / pace).clamp_min(1.0) * mask
+        if self.cfg.pitch:
+            memory = self.add_pitch(memory, self.predict_pitch(memory, mask), mask)
         mel = self.postnet_residual(*self.decode(memory, d, t_max))
         return {"mel_post": mel, "durations": d, "mel_lens": d.sum(1).long()}
 

@@ -4,7 +4,8 @@
     mel, durations = rt.infer(ids, pace=1.0)           # (n_mels, T) model-space mel, (N,) frames
 
 The same computation as `DurationTacotron.infer` (tts/model.py) for one id sequence: encoder
-(embedding, conv blocks, bidirectional LSTM, its gates reordered at load), duration predictor, length regulation, the
+(embedding, conv blocks, bidirectional LSTM, its gates reordered at load), duration predictor, the pitch
+path when the model has one, length regulation, the
 residual dilated conv decoder and the postnet. BatchNorm is folded into each conv at load and
 the aligner (training only) is not loaded. One sequence at a time: the torch model masks a
 padded batch so that each item decodes as it would alone, which is what this computes, with
@@ -47,6 +48,11 @@ class DurationRuntime:
         self.dur = [Conv1d.block(w, f"duration.{i}", a, b, c.dur_kernel)
                     for i, (a, b) in enumerate(zip(chans[:-1], chans[1:], strict=True))]
         self.dur_out = linear(w, "duration_out", chans[-1], 1)
+        if c.pitch:
+            self.pitch = [Conv1d.block(w, f"pitch.{i}", a, b, c.dur_kernel)
+                          for i, (a, b) in enumerate(zip(chans[:-1], chans[1:], strict=True))]
+            self.pitch_out = linear(w, "pitch_out", chans[-1], 1)
+            self.pitch_embed = Conv1d(w("pitch_embed.weight", dm, 1, c.pitch_kernel), w("pitch_embed.bias", dm))
         self.dec_in = linear(w, "dec_in", dm + 2, c.dec_channels)
         self.dec = [Conv1d.block(w, f"dec_blocks.{i}", c.dec_channels, c.dec_channels, c.dec_kernel, d)
                     for i, d in enumerate(c.dec_dilations)]
@@ -89,6 +95,17 @@ class DurationRuntime:
         d = np.maximum(np.expm1(log_d), np.float32(1.0))
         return np.maximum(np.round(d / np.float32(pace)), np.float32(1.0)).astype(np.int64)
 
+    def with_pitch(self, memory: np.ndarray) -> np.ndarray:
+        """(N, Dm) memory -> memory + the embedding of each token's predicted pitch (the pitch path;
+        unchanged without one)."""
+        if not self.cfg.pitch:
+            return memory
+        x = memory
+        for conv in self.pitch:
+            x = np.maximum(conv(x), 0)
+        p = x @ self.pitch_out[0] + self.pitch_out[1]  # (N, 1)
+        return memory + self.pitch_embed(p)
+
     def decode(self, memory: np.ndarray, d: np.ndarray, t_max: int | None = None) -> np.ndarray:
         """memory (N, Dm), durations (N,) -> (n_mels, T) model-space mel after the postnet; T is
         t_max when given (frames past the utterance's end are zero before the postnet's residual,
@@ -119,4 +136,4 @@ class DurationRuntime:
         t_max) and the (N,) int64 durations."""
         memory = self.encode(ids)
         d = self.durations(memory, pace)
-        return self.decode(memory, d, t_max), d
+        return self.decode(self.with_pitch(memory), d, t_max), d

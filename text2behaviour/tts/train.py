@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from text2behaviour.core.config import from_dict, load_config, to_dict
-from text2behaviour.core.errors import ArtifactError, ConfigError
+from text2behaviour.core.errors import ArtifactError, ConfigError, InputError
 from text2behaviour.core.io import write_npy_atomic
 from text2behaviour.core.plots import alignment_plot
 from text2behaviour.core.spectral import GriffinLimConfig, mel_to_wav
@@ -64,6 +64,9 @@ class TTSTrainConfig:
     name: str = "tts"
     # the voice's name in `--voice NAME` (t2b models lists it); empty: the artifact's name
     voice: str = ""
+    # a TTS checkpoint (.pt) whose weights a fresh run starts from (a resumed run ignores it);
+    # modules the checkpoint lacks (e.g. the pitch path added to a trained model) start as built
+    init_from: str = ""
     arch: str = "attention"
     preset: str = "small"
     model: dict[str, Any] = field(default_factory=dict)
@@ -103,6 +106,11 @@ class TTSTask(TrainTask):
         self.model_cfg = cfg.model_config(len(data.symbols), data.melspec.n_mels)
         self.arch.check_data(data)
         self.modules["tacotron"] = self.arch.model_cls(self.model_cfg)  # key kept for checkpoint compatibility
+        if getattr(self.model_cfg, "pitch", False) and not data.has_pitch:
+            raise InputError(f"{data.root}: model.pitch needs each utterance's pitch (pitch/ and stats.json "
+                             "'pitch'); rerun `t2b prepare tts` on the corpus (it adds them, reusing the mels)")
+        if cfg.init_from:
+            _load_init(self.modules["tacotron"], cfg.init_from)
         self._outputs: dict | None = None
         if cfg.loss.adv_weight > 0:  # a mel patch discriminator beside it (tts/adversarial.py)
             from text2behaviour.tts.adversarial import MelPatchDiscriminator
@@ -224,6 +232,24 @@ def load_train_config(config: TTSTrainConfig | str | os.PathLike | None = None,
                       overrides: list[str] | None = None) -> TTSTrainConfig:
     """Defaults < TOML/JSON file (or a TTSTrainConfig as it is) < `--set` overrides."""
     return load_config(TTSTrainConfig, config, overrides)
+
+
+def _load_init(model, path: str) -> None:
+    """Weights of a TTS checkpoint into `model`; only modules the checkpoint lacks stay as built."""
+    from text2behaviour.core.checkpoints import load_checkpoint
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"init_from: {p} not found")
+    state = load_checkpoint(p)
+    if state.get("kind") != "tts" or "tacotron" not in state.get("modules", {}):
+        raise ConfigError(f"init_from: {p} is not a TTS training checkpoint (kind {state.get('kind')!r})")
+    try:
+        res = model.load_state_dict(state["modules"]["tacotron"], strict=False)
+    except RuntimeError as e:
+        raise ConfigError(f"init_from: {p} does not fit this model: {str(e).splitlines()[1].strip()}") from e
+    if res.unexpected_keys:
+        raise ConfigError(f"init_from: {p} has weights this model lacks ({res.unexpected_keys[0]}, ...)")
 
 
 def train(config: TTSTrainConfig | str | os.PathLike | None, data: str | os.PathLike, run_dir: str | os.PathLike,
