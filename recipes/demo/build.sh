@@ -3,7 +3,8 @@
 #   speech corpus -> motion corpus -> prepare -> train TTS + gesture -> export -> evaluate.
 # Every stage is resumable: rerun the same command after any interruption.
 #
-#   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-gesture export calibrate
+#   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-tts-pitch train-gesture
+#                                               export calibrate
 #                                               evaluate
 #                                               (and train-tts-80, train-tts-attention: earlier default TTSs, for comparison;
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours;
@@ -41,6 +42,7 @@ TEACHER=${TEACHER:-}   # empty: the recipe default (teachers.DEFAULT_TEACHER)
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 SLT_DATA=${SLT_DATA:-data/slt}  # voice-slt: the second voice's corpus and run
 SLT_RUN=${SLT_RUN:-runs/slt/tts-fine}
+SLT_PITCH_RUN=${SLT_PITCH_RUN:-runs/slt/tts-pitch}
 
 stage_speech()  {
   case "${TEACHER:-rhvoice-bdl}" in rhvoice-*) make -s rhvoice ;; esac  # Debian non-free: installed on demand
@@ -74,13 +76,15 @@ stage_train_tts_pitch() {
 stage_voice_slt() {
   make -s rhvoice
   $PY recipes/demo/make_speech.py --out "$SLT_DATA/speech" --hours "$HOURS" --seed 0 --jobs 1 --teacher rhvoice-slt
-  [ -f "$SLT_DATA/tts-prep-$N_MELS/manifest.jsonl" ] || \
-    $T2B prepare tts "$SLT_DATA/speech" -o "$SLT_DATA/tts-prep-$N_MELS" --n-mels "$N_MELS"
+  $T2B prepare tts "$SLT_DATA/speech" -o "$SLT_DATA/tts-prep-$N_MELS" --n-mels "$N_MELS"  # resumable
   OMP_NUM_THREADS=$THREADS $T2B train tts --config "$TTS_CONFIG" --data "$SLT_DATA/tts-prep-$N_MELS" --run "$SLT_RUN" \
     --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS" --set loss.adv_weight="$ADV_WEIGHT" \
     --set name="'tts-demo-slt'" --set voice="'slt'"
+  OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$SLT_DATA/tts-prep-$N_MELS" \
+    --run "$SLT_PITCH_RUN" --set train.max_steps="$PITCH_STEPS" --set train.num_threads="$THREADS" \
+    --set name="'tts-demo-slt'" --set voice="'slt'" --set init_from="'$SLT_RUN/$(printf 'ckpt-%08d.pt' "$TTS_STEPS")'"
   mkdir -p "$MODELS"
-  $T2B export "$SLT_RUN" -o "$MODELS/tts-demo-slt.safetensors"
+  $T2B export "$SLT_PITCH_RUN" -o "$MODELS/tts-demo-slt.safetensors"
 }
 # The previous shipped TTS (80 bands, tts_durations.toml), for comparison.
 stage_train_tts_80() {
@@ -132,7 +136,7 @@ stage_finetune_vocoder() {
 stage_export_vocoder() { mkdir -p "$MODELS"; $T2B export "$VOCODER_RUN" -o "$MODELS/vocoder-demo.safetensors"; }
 stage_export() {
   mkdir -p "$MODELS"
-  $T2B export "$TTS_RUN" -o "$MODELS/tts-demo.safetensors" --voice bdl
+  $T2B export "$PITCH_RUN" -o "$MODELS/tts-demo.safetensors" --voice bdl  # train-tts-pitch's model
   $T2B export "$RUNS/gesture" -o "$MODELS/gesture-demo.safetensors"
 }
 # The style calibration map, fitted on training-side speech (never the held-out utterances the
@@ -148,7 +152,7 @@ stage_calibrate() {
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
 
 stages=("$@")
-[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-gesture export calibrate evaluate)
+[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-gesture export calibrate evaluate)
 for s in "${stages[@]}"; do
   echo "== $s"
   "stage_${s//-/_}"

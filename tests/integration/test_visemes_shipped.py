@@ -112,7 +112,10 @@ def test_synth_lipsync_arkit_at_the_motion_rate(tmp_path):
     closed = [w[min(len(w) - 1, round((t["start"] + t["end"]) / 2 * 30))] for t in rec["tokens"]
               if t["symbol"] in BILABIALS]
     assert len(closed) >= 8 and max(f[jaw] for f in closed) < 0.3 and np.mean([f[press] for f in closed]) > 0.2
-    assert w[:, jaw].max() > 0.5  # and open on the vowels
+    # and open on the vowels: well above the bilabials' 0.3 (this sentence's widest vowel, a short
+    # "aa" of target 0.65 smoothed by the 30 ms co-articulation Gaussian, peaks at 0.49-0.55
+    # depending on the TTS's durations)
+    assert w[:, jaw].max() > 0.45
     assert np.abs(np.diff(w[:, jaw])).max() < 0.35  # ramps, never a jump from shut to wide open
     bad = runner.invoke(app, ["synth", "Hi.", "-o", str(tmp_path), "--no-video", "--lipsync", "rhubarb"])
     assert bad.exit_code == 2 and "--lipsync must be arkit, got 'rhubarb'" in bad.output
