@@ -10,7 +10,6 @@ is >= 0.1 s. Issue 29's realistic filler lengths: uh 0.2-0.5 s, um 0.3-0.7 s.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
