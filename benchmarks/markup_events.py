@@ -77,7 +77,8 @@ def main() -> None:
         name, _, path = spec.partition("=")
         rows[name] = measure(path or None)
         r = rows[name]
-        f = "; ".join(f"{k} {v['realised']}/{v['n']} {v['min_s']:.2f}-{v['max_s']:.2f} s" for k, v in r["fillers"].items())
+        f = "; ".join(f"{k} {v['realised']}/{v['n']} {v['min_s']:.2f}-{v['max_s']:.2f} s"
+                      for k, v in r["fillers"].items())
         print(f"{name}: breaths {r['breaths_realised']}/{r['breaths']} (median {r['breath_median_s']:.2f} s, "
               f"{r['breath_median_db_re_speech']:.1f} dB re speech); fillers {f}", flush=True)
     if a.json:
