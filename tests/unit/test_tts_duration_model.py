@@ -9,7 +9,7 @@ import torch
 from text2behaviour.core.features import MelSpec
 from text2behaviour.tts.inference import TTS
 from text2behaviour.tts.layers import AlignmentLearner, expand_by_durations, monotonic_alignment
-from text2behaviour.tts.losses import LossConfig, alignment_log_prior, duration_model_loss
+from text2behaviour.tts.losses import LossConfig, alignment_log_prior, anchor_log_prior, duration_model_loss
 from text2behaviour.tts.model import DurationTacotron, DurationTacotronConfig
 from text2behaviour.tts.text.symbols import default_symbols
 
@@ -96,6 +96,23 @@ def test_aligner_prior_moves_the_hard_alignment():
         cuts = 30 * (np.array(centres[:-1]) + np.array(centres[1:])) / 2
         expect = np.diff(np.concatenate([[0], cuts, [30]]))
         assert d.tolist() == pytest.approx(expect.tolist(), abs=1)
+
+
+def test_anchors_hold_annotated_tokens_to_their_frames_and_leave_the_rest_to_the_aligner():
+    """Random aligner scores; token 2 anchored to frames 12..19 of item 0 (item 1 has no anchor):
+    the hard alignment gives token 2 exactly those frames, and item 1 is as without anchors."""
+    torch.manual_seed(1)
+    logp = torch.randn(2, 30, 5) * 3
+    lens, toks = torch.tensor([30, 30]), torch.tensor([5, 5])
+    free = monotonic_alignment(logp, lens, toks)
+    prior = anchor_log_prior([[(2, 12, 20)], []], 30, 5, penalty=50.0)
+    hard = monotonic_alignment(logp + prior, lens, toks)
+    frames = hard[0, :, 2].nonzero().flatten().tolist()
+    assert frames == list(range(12, 20))
+    assert free[0, :, 2].nonzero().flatten().tolist() != frames  # the scores alone put it elsewhere
+    assert torch.equal(hard[1], free[1])
+    # inside the span only token 2 is free of the penalty; outside it only token 2 carries it
+    assert prior[0, 15].tolist() == [-50.0, -50.0, 0.0, -50.0, -50.0] and prior[0, 5].tolist() == [0, 0, -50, 0, 0]
 
 
 def test_batched_inference_equals_single_items_and_every_token_is_spoken():

@@ -78,11 +78,14 @@ def _attention_forward(task, model, b: dict) -> dict:
 
 
 def _durations_forward(task, model, b: dict) -> dict:
-    from text2behaviour.tts.losses import alignment_log_prior
+    from text2behaviour.tts.losses import alignment_log_prior, anchor_log_prior
 
-    sigma = task.cfg.loss.align_prior_sigma
+    sigma, anchor = task.cfg.loss.align_prior_sigma, task.cfg.loss.align_anchor
     prior = (alignment_log_prior(b["token_pos"], b["mel_lens"], b["mels"].shape[2], sigma)
              if sigma > 0 else None)
+    if anchor > 0 and any(b.get("anchors") or []):
+        a = anchor_log_prior(b["anchors"], b["mels"].shape[2], b["ids"].shape[1], anchor, b["mels"].device)
+        prior = a if prior is None else prior + a
     return model(b["ids"], b["token_lens"], b["mels"], b["mel_lens"], log_prior=prior, pitch=b.get("pitch"),
                  voiced=b.get("voiced"))
 

@@ -3,6 +3,7 @@
 `prepare(corpus, out)` reads an LJSpeech-style corpus (metadata.csv with id|text[|text...] and
 wavs/<id>.wav), runs the front end once and writes:
   out/manifest.jsonl   one line per utterance: id, text, normalized, tokens (symbols), mel, frames
+                       (and pitch, and anchors when the corpus has annotations.jsonl: event_anchors)
   out/mels/<id>.npy    (n_mels, T) float32 natural-log mel (core MelSpec)
   out/pitch/<id>.npy   (T,) float32 log F0 per mel frame, NaN unvoiced (tts/pitch.py; unless pitch=False)
   out/stats.json       per-band mel mean/std, voiced log-F0 mean/std, counts, hours, MelSpec, front end
@@ -28,7 +29,8 @@ from text2behaviour.core.io import ensure_dir, write_json_atomic, write_npy_atom
 from text2behaviour.tts.text.frontend import FrontendConfig, analyze, warm_cache
 from text2behaviour.tts.text.symbols import SymbolTable, default_symbols
 
-__all__ = ["prepare", "read_metadata", "write_prepared", "TTSDataset", "expected_durations", "duration_class"]
+__all__ = ["prepare", "read_metadata", "write_prepared", "TTSDataset", "expected_durations", "duration_class",
+           "read_annotations", "event_anchors"]
 
 _ID_RE = re.compile(r"^[\w.\-]+$")
 
@@ -75,6 +77,8 @@ class _Writer:
         self.frames += frames
         rec = {"id": it["id"], "text": it["text"], "normalized": it.get("normalized", it["text"]),
                "tokens": list(it["tokens"]), "mel": f"mels/{it['id']}.npy", "frames": int(frames)}
+        if it.get("anchors"):
+            rec["anchors"] = it["anchors"]
         if pitch is not None:
             self.pitch += pitch
             self.pitched += 1
@@ -130,6 +134,47 @@ def write_prepared(out: str | os.PathLike, items: Iterable[dict], melspec: MelSp
             p = _pitch_stats(lf0)
         w.add(it, *_band_stats(mel), p)
     return w.finish(frontend, symbols, skipped or [])
+
+
+_EVENT_TOKENS = {"breath": lambda s: s == "[breath]", "pause": lambda s: s.startswith("[pause"),
+                 "filler": lambda s: s in ("[uh]", "[um]")}
+
+
+def read_annotations(corpus: Path) -> dict[str, list[dict]]:
+    """corpus/annotations.jsonl (the demo recipe's: per utterance, its breath, filler and pause
+    spans in seconds) -> {id: events}; {} when the corpus has none."""
+    p = corpus / "annotations.jsonl"
+    if not p.is_file():
+        return {}
+    out = {}
+    for n, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1):
+        if line.strip():
+            try:
+                rec = json.loads(line)
+                out[rec["id"]] = rec.get("events", [])
+            except (ValueError, KeyError, TypeError) as e:
+                raise InputError(f"{p}:{n}: not an annotation record ({e})") from None
+    return out
+
+
+def event_anchors(tokens: list[str], events: list[dict], fps: float) -> list[list[int]] | None:
+    """[[token index, first frame, end frame], ...] for the breath, filler and pause tokens, matched
+    in order to the annotated events of the same type (a filler's word too); None when the two
+    sequences disagree (the utterance then trains without anchors)."""
+    idx = [i for i, s in enumerate(tokens) if any(f(s) for f in _EVENT_TOKENS.values())]
+    evs = [e for e in events if e.get("type") in _EVENT_TOKENS]
+    if len(idx) != len(evs):
+        return None
+    out = []
+    for i, e in zip(idx, evs, strict=True):
+        if not _EVENT_TOKENS[e["type"]](tokens[i]):
+            return None
+        if e["type"] == "filler" and e.get("token") and tokens[i] != f"[{e['token']}]":
+            return None
+        a, b = int(round(float(e["start"]) * fps)), int(round(float(e["end"]) * fps))
+        if b > a:
+            out.append([i, a, b])
+    return out
 
 
 def _mel_job(job: tuple[str, str, str | None, dict, bool]) -> tuple | str:
@@ -196,6 +241,7 @@ def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int 
     fe = FrontendConfig(breaths=breaths, fillers=fillers, voice=voice)
     rows = read_metadata(corpus / "metadata.csv", text_column)[: limit or None]
     symbols = default_symbols()
+    notes = read_annotations(corpus)
     w = _Writer(Path(out), melspec)
     if pitch:
         ensure_dir(w.out / "pitch")
@@ -221,6 +267,8 @@ def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int 
             skipped.append(f"{uid}: {e}")
             continue
         it = {"id": uid, "text": text, "normalized": utt.normalized, "tokens": utt.symbols}
+        if uid in notes:
+            it["anchors"] = event_anchors(utt.symbols, notes[uid], melspec.fps)
         dest = w.out / "mels" / f"{uid}.npy"
         pdest = w.out / "pitch" / f"{uid}.npy" if pitch else None
         cached = _cached_mel(dest, melspec.n_mels) if reuse else None
@@ -347,7 +395,8 @@ class TTSDataset:
 
     def collate(self, idx: list[int], r: int) -> dict:
         """ids (B, N), token_lens (B,), mels (B, n_mels, T) (T multiple of r), mel_lens (B,), gate (B, T/r);
-        with pitch files, pitch and voiced (B, T) (`pitch`)."""
+        with pitch files, pitch and voiced (B, T) (`pitch`); anchors: per item, the manifest's
+        [token, first frame, end frame] of its annotated events ([] without)."""
         import torch
 
         mels = [self.mel(i) for i in idx]
@@ -367,7 +416,7 @@ class TTSDataset:
             gate[k, (m.shape[1] - 1) // r :] = 1.0  # the step holding the last frame, and after
         out = {"ids": out_ids, "token_lens": torch.tensor([len(x) for x in ids]), "mels": out_mel,
                "mel_lens": torch.tensor([m.shape[1] for m in mels]), "gate": gate, "token_pos": pos,
-               "idx": list(idx)}
+               "idx": list(idx), "anchors": [self.items[i].get("anchors") or [] for i in idx]}
         if self.has_pitch:
             out["pitch"], out["voiced"] = torch.zeros(len(idx), t), torch.zeros(len(idx), t)
             for k, i in enumerate(idx):

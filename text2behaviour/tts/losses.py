@@ -32,6 +32,9 @@ class LossConfig:
     align_bin_weight: float = 1.0  # hard-vs-soft alignment agreement, from align_bin_start
     align_bin_start: int = 1000
     align_prior_sigma: float = 0.1  # Gaussian prior around the expected token positions; 0 = none
+    # hold breath, filler and pause tokens to their annotated frames (prepare tts reads the corpus's
+    # annotations.jsonl into the manifest's "anchors"): the prior's penalty in log units; 0 = off
+    align_anchor: float = 0.0
     align_lr_scale: float = 3.0  # aligner lr / train.lr (demo corpus: forward-sum 2.2 at step 600, vs 4.8 at 1x)
     # mel patch discriminator (tts/adversarial.py), arch "durations": 0 = none
     adv_weight: float = 0.0
@@ -83,6 +86,24 @@ def alignment_log_prior(token_pos: torch.Tensor, mel_lens: torch.Tensor, t_max: 
     fractions of the utterance, from TTSDataset.positions)."""
     t = (torch.arange(t_max, device=token_pos.device).view(1, -1, 1).float() + 0.5) / mel_lens.view(-1, 1, 1).float()
     return -((token_pos.unsqueeze(1) - t) ** 2) / (2 * sigma**2)
+
+
+def anchor_log_prior(anchors: list[list[tuple[int, int, int]]], t_max: int, n_max: int, penalty: float,
+                     device=None) -> torch.Tensor:
+    """(B, T, N) log prior holding annotated tokens to their frames: for each (token n, first
+    frame a, end frame b) of an item, -penalty on token n outside frames [a, b) and on every
+    other token inside them (soft, so an annotation a frame off never makes the alignment
+    impossible). anchors: per item, from TTSDataset.collate's "anchors"."""
+    out = torch.zeros(len(anchors), t_max, n_max, device=device)
+    for k, item in enumerate(anchors):
+        for n, a, b in item:
+            a, b = max(0, min(a, t_max)), max(0, min(b, t_max))
+            if b <= a or n >= n_max:
+                continue
+            out[k, :, n] -= penalty
+            out[k, a:b, :] -= penalty
+            out[k, a:b, n] += 2 * penalty
+    return out
 
 
 def duration_model_loss(out: dict, batch: dict, cfg: LossConfig, step: int) -> dict[str, torch.Tensor]:
