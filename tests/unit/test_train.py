@@ -85,6 +85,9 @@ def test_checkpoint_rotation_and_contents(tmp_path):
     assert {"modules", "optimizers", "schedulers", "rng", "step", "kind"} <= set(state)
     assert state["step"] == 20
     assert not list(tmp_path.glob("*.tmp"))
+    # milestones survive the rotation
+    Trainer(TinyTask(), _cfg(keep_last=1, keep_every=10), tmp_path / "m", progress=False).fit()
+    assert [s for s, _ in list_checkpoints(tmp_path / "m")] == [10, 20]
 
 
 def test_wrong_kind_checkpoint_is_refused(tmp_path):

@@ -65,12 +65,13 @@ def checkpoint_path(run_dir: str | os.PathLike, step: int) -> Path:
     return Path(run_dir) / f"ckpt-{step:08d}.pt"
 
 
-def rotate_checkpoints(run_dir: str | os.PathLike, keep_last: int) -> list[Path]:
-    """Delete all but the newest `keep_last` checkpoints; return the deleted paths."""
+def rotate_checkpoints(run_dir: str | os.PathLike, keep_last: int, keep_every: int = 0) -> list[Path]:
+    """Delete all but the newest `keep_last` checkpoints, keeping every one whose step is a
+    multiple of `keep_every` (> 0: milestones to compare later); return the deleted paths."""
     if keep_last <= 0:
         return []
     cks = list_checkpoints(run_dir)
-    gone = [p for _, p in cks[:-keep_last]]
+    gone = [p for step, p in cks[:-keep_last] if not (keep_every > 0 and step % keep_every == 0)]
     for p in gone:
         p.unlink(missing_ok=True)
     return gone

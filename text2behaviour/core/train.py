@@ -66,6 +66,7 @@ class TrainConfig:
     eval_every: int = 500
     ckpt_every: int = 500
     keep_last: int = 3
+    keep_every: int = 0  # also keep the checkpoints at multiples of this step (0: none), e.g. to compare them
     seed: int = 1234
     num_threads: int | None = None
     device: str = "cpu"
@@ -341,7 +342,7 @@ class Trainer:
         if not self.is_main:
             return None
         path = save_checkpoint(checkpoint_path(self.run_dir, self.step), self.state_dict())
-        rotate_checkpoints(self.run_dir, self.cfg.keep_last)
+        rotate_checkpoints(self.run_dir, self.cfg.keep_last, self.cfg.keep_every)
         return path
 
     def resume(self) -> bool:
