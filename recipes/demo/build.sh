@@ -43,6 +43,9 @@ THREADS=${THREADS:-1}   # per training job; the two trainings can run side by si
 SLT_DATA=${SLT_DATA:-data/slt}  # voice-slt: the second voice's corpus and run
 SLT_RUN=${SLT_RUN:-runs/slt/tts-fine}
 SLT_PITCH_RUN=${SLT_PITCH_RUN:-runs/slt/tts-pitch}
+SLT_ANCHOR_RUN=${SLT_ANCHOR_RUN:-runs/slt/tts-anchor}
+SLT_PITCH_STEPS=${SLT_PITCH_STEPS:-2500}  # voice-slt: its pitch run's steps
+ANCHOR_STEPS=${ANCHOR_STEPS:-1200}  # voice-slt: steps with the alignment anchors after its pitch run
 
 stage_speech()  {
   case "${TEACHER:-rhvoice-bdl}" in rhvoice-*) make -s rhvoice ;; esac  # Debian non-free: installed on demand
@@ -81,10 +84,16 @@ stage_voice_slt() {
     --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS" --set loss.adv_weight="$ADV_WEIGHT" \
     --set name="'tts-demo-slt'" --set voice="'slt'"
   OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$SLT_DATA/tts-prep-$N_MELS" \
-    --run "$SLT_PITCH_RUN" --set train.max_steps="$PITCH_STEPS" --set train.num_threads="$THREADS" \
+    --run "$SLT_PITCH_RUN" --set train.max_steps="$SLT_PITCH_STEPS" --set train.num_threads="$THREADS" \
     --set name="'tts-demo-slt'" --set voice="'slt'" --set init_from="'$SLT_RUN/$(printf 'ckpt-%08d.pt' "$TTS_STEPS")'"
+  # then the annotated breaths, fillers and pauses as alignment anchors: slt's aligner had given its
+  # quiet breaths to the pauses beside them (docs/tts.md "Anchors")
+  OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$SLT_DATA/tts-prep-$N_MELS" \
+    --run "$SLT_ANCHOR_RUN" --set train.max_steps="$ANCHOR_STEPS" --set train.num_threads="$THREADS" \
+    --set loss.align_anchor=10 --set name="'tts-demo-slt'" --set voice="'slt'" \
+    --set init_from="'$SLT_PITCH_RUN/$(printf 'ckpt-%08d.pt' "$SLT_PITCH_STEPS")'"
   mkdir -p "$MODELS"
-  $T2B export "$SLT_PITCH_RUN" -o "$MODELS/tts-demo-slt.safetensors"
+  $T2B export "$SLT_ANCHOR_RUN" -o "$MODELS/tts-demo-slt.safetensors"
 }
 # The previous shipped TTS (80 bands, tts_durations.toml), for comparison.
 stage_train_tts_80() {

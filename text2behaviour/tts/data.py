@@ -171,7 +171,10 @@ def event_anchors(tokens: list[str], events: list[dict], fps: float) -> list[lis
             return None
         if e["type"] == "filler" and e.get("token") and tokens[i] != f"[{e['token']}]":
             return None
-        a, b = int(round(float(e["start"]) * fps)), int(round(float(e["end"]) * fps))
+        try:
+            a, b = int(round(float(e["start"]) * fps)), int(round(float(e["end"]) * fps))
+        except (KeyError, TypeError, ValueError):  # a malformed event: no anchors rather than wrong ones
+            return None
         if b > a:
             out.append([i, a, b])
     return out

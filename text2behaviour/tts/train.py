@@ -247,7 +247,7 @@ def _load_init(model, path: str) -> None:
     try:
         res = model.load_state_dict(state["modules"]["tacotron"], strict=False)
     except RuntimeError as e:
-        raise ConfigError(f"init_from: {p} does not fit this model: {str(e).splitlines()[1].strip()}") from e
+        raise ConfigError(f"init_from: {p} does not fit this model: {str(e).strip().splitlines()[-1].strip()}") from e
     if res.unexpected_keys:
         raise ConfigError(f"init_from: {p} has weights this model lacks ({res.unexpected_keys[0]}, ...)")
 
