@@ -3,8 +3,8 @@
 #   speech corpus -> motion corpus -> prepare -> train TTS + gesture -> export -> evaluate.
 # Every stage is resumable: rerun the same command after any interruption.
 #
-#   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-tts-pitch train-gesture
-#                                               export calibrate
+#   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-tts-pitch
+#                                               train-tts-anchor train-gesture export calibrate
 #                                               evaluate
 #                                               (and train-tts-80, train-tts-attention: earlier default TTSs, for comparison;
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours;
@@ -26,7 +26,10 @@ TTS_PREP=${TTS_PREP:-$DATA/tts-prep-$N_MELS}
 TTS_RUN=${TTS_RUN:-$RUNS/tts-fine}
 TTS_STEPS=${TTS_STEPS:-5000}  # train-tts's last step (the pitch model starts from it)
 PITCH_RUN=${PITCH_RUN:-$RUNS/tts-pitch}
-PITCH_STEPS=${PITCH_STEPS:-2500}  # train-tts-pitch: steps after the warm start
+PITCH_STEPS=${PITCH_STEPS:-3000}  # train-tts-pitch: steps after the warm start
+ANCHOR_RUN=${ANCHOR_RUN:-$RUNS/tts-anchor}
+ANCHOR_STEPS=${ANCHOR_STEPS:-1000}  # train-tts-anchor (and voice-slt's): steps with the alignment anchors
+ANCHOR=${ANCHOR:-1000}  # their penalty (loss.align_anchor; 10 was too weak to move slt's breaths)
 ADV_WEIGHT=${ADV_WEIGHT:-0}  # the mel patch discriminator's weight (0: none)
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
 ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
@@ -45,7 +48,6 @@ SLT_RUN=${SLT_RUN:-runs/slt/tts-fine}
 SLT_PITCH_RUN=${SLT_PITCH_RUN:-runs/slt/tts-pitch}
 SLT_ANCHOR_RUN=${SLT_ANCHOR_RUN:-runs/slt/tts-anchor}
 SLT_PITCH_STEPS=${SLT_PITCH_STEPS:-2500}  # voice-slt: its pitch run's steps
-ANCHOR_STEPS=${ANCHOR_STEPS:-1200}  # voice-slt: steps with the alignment anchors after its pitch run
 
 stage_speech()  {
   case "${TEACHER:-rhvoice-bdl}" in rhvoice-*) make -s rhvoice ;; esac  # Debian non-free: installed on demand
@@ -73,6 +75,12 @@ stage_train_tts_pitch() {
     --set train.max_steps="$PITCH_STEPS" --set train.num_threads="$THREADS" --set voice="'bdl'" \
     --set init_from="'$TTS_RUN/$(printf 'ckpt-%08d.pt' "$TTS_STEPS")'"
 }
+# Then the annotated breaths, fillers and pauses as alignment anchors (docs/tts.md "Anchors"), from the pitch run
+stage_train_tts_anchor() {
+  OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$TTS_PREP" --run "$ANCHOR_RUN" \
+    --set train.max_steps="$ANCHOR_STEPS" --set train.num_threads="$THREADS" --set voice="'bdl'" \
+    --set loss.align_anchor="$ANCHOR" --set init_from="'$PITCH_RUN/$(printf 'ckpt-%08d.pt' "$PITCH_STEPS")'"
+}
 # The second voice (issue 29): RHVoice slt's corpus (breaths, fillers and pauses as bdl's), the
 # same TTS recipe, its own artifact tts-demo-slt.safetensors (one model per voice: docs/DECISIONS.md).
 # tts-demo-slt sorts before tts-demo, so the default voice stays bdl.
@@ -90,7 +98,7 @@ stage_voice_slt() {
   # quiet breaths to the pauses beside them (docs/tts.md "Anchors")
   OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$SLT_DATA/tts-prep-$N_MELS" \
     --run "$SLT_ANCHOR_RUN" --set train.max_steps="$ANCHOR_STEPS" --set train.num_threads="$THREADS" \
-    --set loss.align_anchor=10 --set name="'tts-demo-slt'" --set voice="'slt'" \
+    --set loss.align_anchor="$ANCHOR" --set name="'tts-demo-slt'" --set voice="'slt'" \
     --set init_from="'$SLT_PITCH_RUN/$(printf 'ckpt-%08d.pt' "$SLT_PITCH_STEPS")'"
   mkdir -p "$MODELS"
   $T2B export "$SLT_ANCHOR_RUN" -o "$MODELS/tts-demo-slt.safetensors"
@@ -145,7 +153,7 @@ stage_finetune_vocoder() {
 stage_export_vocoder() { mkdir -p "$MODELS"; $T2B export "$VOCODER_RUN" -o "$MODELS/vocoder-demo.safetensors"; }
 stage_export() {
   mkdir -p "$MODELS"
-  $T2B export "$PITCH_RUN" -o "$MODELS/tts-demo.safetensors" --voice bdl  # train-tts-pitch's model
+  $T2B export "$ANCHOR_RUN" -o "$MODELS/tts-demo.safetensors" --voice bdl  # train-tts-anchor's model
   $T2B export "$RUNS/gesture" -o "$MODELS/gesture-demo.safetensors"
 }
 # The style calibration map, fitted on training-side speech (never the held-out utterances the
@@ -161,7 +169,7 @@ stage_calibrate() {
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
 
 stages=("$@")
-[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-gesture export calibrate evaluate)
+[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-tts-anchor train-gesture export calibrate evaluate)
 for s in "${stages[@]}"; do
   echo "== $s"
   "stage_${s//-/_}"

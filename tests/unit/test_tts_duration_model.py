@@ -113,6 +113,11 @@ def test_anchors_hold_annotated_tokens_to_their_frames_and_leave_the_rest_to_the
     assert torch.equal(hard[1], free[1])
     # inside the span only token 2 is free of the penalty; outside it only token 2 carries it
     assert prior[0, 15].tolist() == [-50.0, -50.0, 0.0, -50.0, -50.0] and prior[0, 5].tolist() == [0, 0, -50, 0, 0]
+    # an anchored first token (a breath that opens the utterance) also owns the lead-in before it
+    lead = anchor_log_prior([[(0, 4, 9)]], 30, 5, penalty=50.0)
+    assert (lead[0, :9, 0] == 0).all() and (lead[0, 9:, 0] == -50).all() and (lead[0, :9, 1:] == -50).all()
+    d = monotonic_alignment(logp[:1] + lead, lens[:1], toks[:1])[0, :, 0].nonzero().flatten().tolist()
+    assert d == list(range(9))
 
 
 def test_batched_inference_equals_single_items_and_every_token_is_spoken():

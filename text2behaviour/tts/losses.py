@@ -93,11 +93,12 @@ def anchor_log_prior(anchors: list[list[tuple[int, int, int]]], t_max: int, n_ma
     """(B, T, N) log prior holding annotated tokens to their frames: for each (token n, first
     frame a, end frame b) of an item, -penalty on token n outside frames [a, b) and on every
     other token inside them (soft, so an annotation a frame off never makes the alignment
-    impossible). anchors: per item, from TTSDataset.collate's "anchors"."""
+    impossible; an anchored first token also owns the frames before its span, which no other
+    token can take). anchors: per item, from TTSDataset.collate's "anchors"."""
     out = torch.zeros(len(anchors), t_max, n_max, device=device)
     for k, item in enumerate(anchors):
         for n, a, b in item:
-            a, b = max(0, min(a, t_max)), max(0, min(b, t_max))
+            a, b = (0 if n == 0 else max(0, min(a, t_max))), max(0, min(b, t_max))  # token 0 takes the lead-in
             if b <= a or n >= n_max:
                 continue
             out[k, :, n] -= penalty
