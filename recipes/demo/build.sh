@@ -4,7 +4,7 @@
 # Every stage is resumable: rerun the same command after any interruption.
 #
 #   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-tts-pitch
-#                                               train-tts-anchor train-gesture export calibrate
+#                                               train-gesture export calibrate (train-tts-anchor: optional)
 #                                               evaluate
 #                                               (and train-tts-80, train-tts-attention: earlier default TTSs, for comparison;
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours;
@@ -26,9 +26,9 @@ TTS_PREP=${TTS_PREP:-$DATA/tts-prep-$N_MELS}
 TTS_RUN=${TTS_RUN:-$RUNS/tts-fine}
 TTS_STEPS=${TTS_STEPS:-5000}  # train-tts's last step (the pitch model starts from it)
 PITCH_RUN=${PITCH_RUN:-$RUNS/tts-pitch}
-PITCH_STEPS=${PITCH_STEPS:-3000}  # train-tts-pitch: steps after the warm start
+PITCH_STEPS=${PITCH_STEPS:-2500}  # train-tts-pitch: steps after the warm start (the shipped bdl model's)
 ANCHOR_RUN=${ANCHOR_RUN:-$RUNS/tts-anchor}
-ANCHOR_STEPS=${ANCHOR_STEPS:-1000}  # train-tts-anchor (and voice-slt's): steps with the alignment anchors
+ANCHOR_STEPS=${ANCHOR_STEPS:-1000}  # voice-slt's (and train-tts-anchor's) steps with the alignment anchors
 ANCHOR=${ANCHOR:-1000}  # their penalty (loss.align_anchor; 10 was too weak to move slt's breaths)
 ADV_WEIGHT=${ADV_WEIGHT:-0}  # the mel patch discriminator's weight (0: none)
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
@@ -75,7 +75,8 @@ stage_train_tts_pitch() {
     --set train.max_steps="$PITCH_STEPS" --set train.num_threads="$THREADS" --set voice="'bdl'" \
     --set init_from="'$TTS_RUN/$(printf 'ckpt-%08d.pt' "$TTS_STEPS")'"
 }
-# Then the annotated breaths, fillers and pauses as alignment anchors (docs/tts.md "Anchors"), from the pitch run
+# Optional, not shipped for bdl: the annotated breaths, fillers and pauses as alignment anchors (docs/tts.md
+# "Anchors"), from the pitch run (measured: realistic fillers, Distill-MOS 2.92 vs 2.99: docs/MODEL_CARD.md)
 stage_train_tts_anchor() {
   OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$TTS_PREP" --run "$ANCHOR_RUN" \
     --set train.max_steps="$ANCHOR_STEPS" --set train.num_threads="$THREADS" --set voice="'bdl'" \
@@ -153,7 +154,7 @@ stage_finetune_vocoder() {
 stage_export_vocoder() { mkdir -p "$MODELS"; $T2B export "$VOCODER_RUN" -o "$MODELS/vocoder-demo.safetensors"; }
 stage_export() {
   mkdir -p "$MODELS"
-  $T2B export "$ANCHOR_RUN" -o "$MODELS/tts-demo.safetensors" --voice bdl  # train-tts-anchor's model
+  $T2B export "$PITCH_RUN" -o "$MODELS/tts-demo.safetensors" --voice bdl  # train-tts-pitch's model
   $T2B export "$RUNS/gesture" -o "$MODELS/gesture-demo.safetensors"
 }
 # The style calibration map, fitted on training-side speech (never the held-out utterances the
@@ -169,7 +170,7 @@ stage_calibrate() {
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
 
 stages=("$@")
-[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-tts-anchor train-gesture export calibrate evaluate)
+[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-gesture export calibrate evaluate)
 for s in "${stages[@]}"; do
   echo "== $s"
   "stage_${s//-/_}"
