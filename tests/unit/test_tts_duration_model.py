@@ -152,6 +152,8 @@ def test_config_validates():
         DurationTacotronConfig(dec_dilations=[])
     with pytest.raises(ValueError, match="arch"):
         DurationTacotronConfig(arch="attention")
+    with pytest.raises(ValueError, match="pitch_kernel must be an odd"):
+        DurationTacotronConfig(pitch=True, pitch_kernel=4)  # an even kernel would lengthen the token axis
     assert DurationTacotronConfig().r == 1
 
 

@@ -105,6 +105,9 @@ class DurationTacotronConfig:
     def __post_init__(self) -> None:
         if self.arch != "durations":
             raise ValueError(f"model.arch must be 'durations' for this model, got {self.arch!r}")
+        if self.pitch_kernel < 1 or self.pitch_kernel % 2 == 0:
+            raise ValueError(f"model.pitch_kernel must be an odd integer >= 1 (length-preserving), "
+                             f"got {self.pitch_kernel}")
         if not self.dec_dilations or min(self.dec_dilations) < 1:
             raise ValueError(f"model.dec_dilations must be a non-empty list of integers >= 1, got {self.dec_dilations}")
 
