@@ -1,8 +1,9 @@
 """Are breaths and fillers realised? Each TTS voice speaks 10 prompts with written [breath], uh
-and um; for each event token: its span (s), and for breaths the RMS level of the span against
-the utterance's speech (dB). A breath counts as realised when its span is >= 0.1 s and its level
-sits between digital silence and the speech (-45 .. -6 dB re the speech); a filler when its span
-is >= 0.1 s. Issue 29's realistic filler lengths: uh 0.2-0.5 s, um 0.3-0.7 s.
+and um. Counts follow evaluation/tts_metrics.realisation (the project's rule: a breath realised
+when its span is >= 0.1 s and its level lies between -65 dBFS and 6 dB under the utterance's
+phones, a filler when >= 0.1 s and no more than 12 dB under them); beside them each breath's
+span and level against the phones (dB) and each filler's span. Issue 29's realistic filler
+lengths: uh 0.2-0.5 s, um 0.3-0.7 s.
 
     .venv/bin/python benchmarks/markup_events.py [--tts NAME=ARTIFACT ...] [--json FILE]
 """
@@ -34,34 +35,29 @@ PROMPTS = [
 ]
 
 
-def _db(x: np.ndarray) -> float:
-    return float(20 * np.log10(np.sqrt(np.mean(np.square(x, dtype=np.float64))) + 1e-12))
-
-
 def measure(path: str | None) -> dict:
+    from text2behaviour.evaluation.tts_metrics import level_db, realisation
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     synth = Synthesizer.load(tts=path, need=("tts", "vocoder"))
+    counts = {"breaths": 0, "breaths_realised": 0, "fillers": 0, "fillers_realised": 0}
     breaths, fillers = [], {"uh": [], "um": []}
     for text in PROMPTS:
         sp = synth.speak(text)
         sr, w = sp.sample_rate, sp.wav
-        speech = np.concatenate([w[int(t["start"] * sr): int(t["end"] * sr)] for t in sp.tokens
-                                 if t["kind"] == "word"] or [w])
-        ref = _db(speech)
+        r = realisation(w, sr, sp.tokens)
+        for k in counts:
+            counts[k] += r[k]
         for t in sp.tokens:
-            span = t["end"] - t["start"]
             if t["kind"] == "breath":
                 seg = w[int(t["start"] * sr): int(t["end"] * sr)]
-                breaths.append({"s": span, "db_re_speech": _db(seg) - ref if len(seg) else float("-inf")})
+                breaths.append({"s": t["end"] - t["start"], "db_re_speech": level_db(seg) - r["speech_level_db"]})
             elif t["kind"] == "filler":
-                fillers.setdefault(t["symbol"].strip("[]").lower(), []).append(span)
-    ok = [b for b in breaths if b["s"] >= 0.1 and -45 <= b["db_re_speech"] <= -6]
-    return {"breaths": len(breaths), "breaths_realised": len(ok),
+                fillers.setdefault(t["symbol"].strip("[]").lower(), []).append(t["end"] - t["start"])
+    return {**counts,
             "breath_median_s": float(np.median([b["s"] for b in breaths])) if breaths else None,
             "breath_median_db_re_speech": float(np.median([b["db_re_speech"] for b in breaths])) if breaths else None,
-            "fillers": {k: {"n": len(v), "realised": sum(x >= 0.1 for x in v),
-                            "min_s": min(v), "max_s": max(v)} for k, v in fillers.items() if v}}
+            "fillers_by_word": {k: {"n": len(v), "min_s": min(v), "max_s": max(v)} for k, v in fillers.items() if v}}
 
 
 def main() -> None:
@@ -77,10 +73,10 @@ def main() -> None:
         name, _, path = spec.partition("=")
         rows[name] = measure(path or None)
         r = rows[name]
-        f = "; ".join(f"{k} {v['realised']}/{v['n']} {v['min_s']:.2f}-{v['max_s']:.2f} s"
-                      for k, v in r["fillers"].items())
-        print(f"{name}: breaths {r['breaths_realised']}/{r['breaths']} (median {r['breath_median_s']:.2f} s, "
-              f"{r['breath_median_db_re_speech']:.1f} dB re speech); fillers {f}", flush=True)
+        f = "; ".join(f"{k} {v['n']}: {v['min_s']:.2f}-{v['max_s']:.2f} s" for k, v in r["fillers_by_word"].items())
+        print(f"{name}: breaths {r['breaths_realised']}/{r['breaths']} realised (median {r['breath_median_s']:.2f} s, "
+              f"{r['breath_median_db_re_speech']:.1f} dB re the phones); fillers {r['fillers_realised']}/"
+              f"{r['fillers']} realised ({f})", flush=True)
     if a.json:
         write_json_atomic(a.json, {"prompts": PROMPTS, "rows": rows})
 
