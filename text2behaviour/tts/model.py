@@ -191,6 +191,23 @@ class Tacotron(_MelModel):
                 "alignment": torch.stack(aligns, 1)}
 
 
+def _token_predictor(cfg: DurationTacotronConfig, dm: int) -> tuple[nn.Sequential, nn.Linear]:
+    """A per-token scalar predictor over the encoder memory: dur_layers x (Conv1d + BN + ReLU) -> linear."""
+    chans = [dm] + [cfg.dur_channels] * cfg.dur_layers
+    convs = nn.Sequential(*[ConvBlock(a, b, cfg.dur_kernel, "relu", cfg.dur_dropout)
+                            for a, b in zip(chans[:-1], chans[1:], strict=False)])
+    return convs, nn.Linear(chans[-1], 1)
+
+
+def _per_token(convs: nn.Sequential, out: nn.Linear, memory: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """(B, N, Dm) memory through a _token_predictor, padding zeroed after every block -> (B, N)."""
+    m = mask.unsqueeze(1).float()
+    x = memory.transpose(1, 2)
+    for blk in convs:
+        x = blk(x) * m
+    return out(x.transpose(1, 2)).squeeze(-1)
+
+
 class DurationTacotron(_MelModel):
     """Non-attentive Tacotron: encoder -> durations -> length regulation -> parallel decoder."""
 
@@ -199,16 +216,11 @@ class DurationTacotron(_MelModel):
         self.cfg = cfg
         dm = 2 * cfg.enc_lstm
         self.encoder = Encoder(cfg)
-        chans = [dm] + [cfg.dur_channels] * cfg.dur_layers
-        self.duration = nn.Sequential(*[ConvBlock(a, b, cfg.dur_kernel, "relu", cfg.dur_dropout)
-                                        for a, b in zip(chans[:-1], chans[1:], strict=False)])
-        self.duration_out = nn.Linear(chans[-1], 1)
+        self.duration, self.duration_out = _token_predictor(cfg, dm)
         self.aligner = AlignmentLearner(cfg.n_mels, cfg.embed_dim, cfg.align_dim, cfg.align_temperature,
                                         cfg.align_channels or None)
-        if cfg.pitch:
-            self.pitch = nn.Sequential(*[ConvBlock(a, b, cfg.dur_kernel, "relu", cfg.dur_dropout)
-                                         for a, b in zip(chans[:-1], chans[1:], strict=False)])
-            self.pitch_out = nn.Linear(chans[-1], 1)
+        if cfg.pitch:  # the duration predictor's shape (built after the aligner: other models' seeded init unchanged)
+            self.pitch, self.pitch_out = _token_predictor(cfg, dm)
             self.pitch_embed = nn.Conv1d(1, dm, cfg.pitch_kernel, padding=cfg.pitch_kernel // 2)
             nn.init.zeros_(self.pitch_embed.weight)  # starts as the model without it (a warm start keeps its output)
             nn.init.zeros_(self.pitch_embed.bias)
@@ -224,19 +236,11 @@ class DurationTacotron(_MelModel):
 
     def log_durations(self, memory: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """(B, N, Dm) memory, (B, N) bool mask -> (B, N) predicted log(1 + frames) per token."""
-        m = mask.unsqueeze(1).float()
-        x = memory.transpose(1, 2)
-        for blk in self.duration:
-            x = blk(x) * m
-        return self.duration_out(x.transpose(1, 2)).squeeze(-1)
+        return _per_token(self.duration, self.duration_out, memory, mask)
 
     def predict_pitch(self, memory: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """(B, N, Dm) memory, (B, N) bool mask -> (B, N) predicted normalised log F0 per token."""
-        m = mask.unsqueeze(1).float()
-        x = memory.transpose(1, 2)
-        for blk in self.pitch:
-            x = blk(x) * m
-        return self.pitch_out(x.transpose(1, 2)).squeeze(-1) * mask
+        return _per_token(self.pitch, self.pitch_out, memory, mask) * mask
 
     def add_pitch(self, memory: torch.Tensor, pitch: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """memory (B, N, Dm) + the embedding of each token's pitch (B, N) (padding zeroed)."""

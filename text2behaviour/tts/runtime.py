@@ -44,14 +44,9 @@ class DurationRuntime:
             h4 = 4 * c.enc_lstm
             self.lstm.append(LSTM(g("weight_ih", h4, chans[-1]), g("weight_hh", h4, c.enc_lstm),
                                   g("bias_ih", h4) + g("bias_hh", h4), bool(sfx)))
-        chans = [dm] + [c.dur_channels] * c.dur_layers
-        self.dur = [Conv1d.block(w, f"duration.{i}", a, b, c.dur_kernel)
-                    for i, (a, b) in enumerate(zip(chans[:-1], chans[1:], strict=True))]
-        self.dur_out = linear(w, "duration_out", chans[-1], 1)
+        self.dur = _token_predictor(w, "duration", c, dm)
         if c.pitch:
-            self.pitch = [Conv1d.block(w, f"pitch.{i}", a, b, c.dur_kernel)
-                          for i, (a, b) in enumerate(zip(chans[:-1], chans[1:], strict=True))]
-            self.pitch_out = linear(w, "pitch_out", chans[-1], 1)
+            self.pitch = _token_predictor(w, "pitch", c, dm)
             self.pitch_embed = Conv1d(w("pitch_embed.weight", dm, 1, c.pitch_kernel), w("pitch_embed.bias", dm))
         self.dec_in = linear(w, "dec_in", dm + 2, c.dec_channels)
         self.dec = [Conv1d.block(w, f"dec_blocks.{i}", c.dec_channels, c.dec_channels, c.dec_kernel, d)
@@ -88,10 +83,7 @@ class DurationRuntime:
 
     def durations(self, memory: np.ndarray, pace: float = 1.0) -> np.ndarray:
         """(N, Dm) memory -> (N,) int64 frames per token, >= 1 (DurationTacotron.infer's rule)."""
-        x = memory
-        for conv in self.dur:
-            x = np.maximum(conv(x), 0)
-        log_d = (x @ self.dur_out[0] + self.dur_out[1])[:, 0]
+        log_d = _per_token(self.dur, memory)
         d = np.maximum(np.expm1(log_d), np.float32(1.0))
         return np.maximum(np.round(d / np.float32(pace)), np.float32(1.0)).astype(np.int64)
 
@@ -100,11 +92,7 @@ class DurationRuntime:
         unchanged without one)."""
         if not self.cfg.pitch:
             return memory
-        x = memory
-        for conv in self.pitch:
-            x = np.maximum(conv(x), 0)
-        p = x @ self.pitch_out[0] + self.pitch_out[1]  # (N, 1)
-        return memory + self.pitch_embed(p)
+        return memory + self.pitch_embed(_per_token(self.pitch, memory)[:, None])
 
     def decode(self, memory: np.ndarray, d: np.ndarray, t_max: int | None = None) -> np.ndarray:
         """memory (N, Dm), durations (N,) -> (n_mels, T) model-space mel after the postnet; T is
@@ -137,3 +125,20 @@ class DurationRuntime:
         memory = self.encode(ids)
         d = self.durations(memory, pace)
         return self.decode(self.with_pitch(memory), d, t_max), d
+
+
+def _token_predictor(w: Weights, prefix: str, c: DurationTacotronConfig, dm: int) -> tuple[list[Conv1d], tuple]:
+    """tts.model._token_predictor `prefix` (`prefix.i` conv blocks, `prefix_out` linear)."""
+    chans = [dm] + [c.dur_channels] * c.dur_layers
+    convs = [Conv1d.block(w, f"{prefix}.{i}", a, b, c.dur_kernel)
+             for i, (a, b) in enumerate(zip(chans[:-1], chans[1:], strict=True))]
+    return convs, linear(w, f"{prefix}_out", chans[-1], 1)
+
+
+def _per_token(predictor: tuple[list[Conv1d], tuple], memory: np.ndarray) -> np.ndarray:
+    """(N, Dm) memory through a _token_predictor -> (N,)."""
+    convs, (wt, b) = predictor
+    x = memory
+    for conv in convs:
+        x = np.maximum(conv(x), 0)
+    return (x @ wt + b)[:, 0]
