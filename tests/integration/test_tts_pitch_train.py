@@ -12,7 +12,7 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from tts_synthetic import pitched_items, write_pitched, write_synthetic  # noqa: E402
+from tts_synthetic import MANY, pitched_items, write_pitched, write_synthetic  # noqa: E402
 
 from text2behaviour.core.checkpoints import load_checkpoint  # noqa: E402
 from text2behaviour.core.errors import ConfigError, InputError  # noqa: E402
@@ -21,11 +21,6 @@ from text2behaviour.tts.inference import TTS  # noqa: E402
 from text2behaviour.tts.model import DurationTacotron  # noqa: E402
 from text2behaviour.tts.train import export_checkpoint, train  # noqa: E402
 
-MANY = [f"{a} {b} {c}." for a, b, c in zip(
-    ["The cat", "A dog", "My friend", "Her brother", "This town", "Our teacher", "That bird", "Some people"],
-    ["saw", "found", "liked", "painted", "moved", "heard", "needed", "carried"],
-    ["the red box", "a green hat", "seven apples", "the quiet house", "my small boat", "the long road",
-     "a warm coat", "two brown shoes"], strict=True)]
 ARGS = ["arch='durations'", "preset='tiny'", "train.batch_size=8", "train.lr=5e-3", "train.log_every=10",
         "data.eval_items=1", "data.griffin_lim_iters=0", "loss.align_bin_start=100"]
 STEPS = 250

@@ -8,7 +8,7 @@ import soundfile as sf
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from tts_synthetic import TEXTS, write_synthetic  # noqa: E402
+from tts_synthetic import MANY, TEXTS, write_synthetic  # noqa: E402
 
 from text2behaviour.core.artifacts import read_artifact_metadata  # noqa: E402
 from text2behaviour.core.checkpoints import latest_checkpoint, load_checkpoint  # noqa: E402
@@ -161,15 +161,6 @@ def test_unknown_config_key_is_rejected(tmp_path):
         train(None, tmp_path / "data", tmp_path / "run", ["arch='durations'", "model.dec_dilations=[]"], progress=False)
     with pytest.raises(ConfigError, match="model.r"):  # an attention-model key is unknown to the durations model
         train(None, tmp_path / "data", tmp_path / "run", ["arch='durations'", "model.r=2"], progress=False)
-
-
-MANY = [f"{a} {b} {c}." for a, b, c in zip(
-    ["The cat", "A dog", "My friend", "Her brother", "This town", "Our teacher", "That bird", "Some people",
-     "The river", "His car", "An old man", "The children"],
-    ["saw", "found", "liked", "painted", "moved", "heard", "needed", "carried", "washed", "followed", "lost", "kept"],
-    ["the red box", "a green hat", "seven apples", "the quiet house", "my small boat", "the long road",
-     "a warm coat", "two brown shoes", "the big window", "some fresh bread", "a blue kite", "the heavy stone"],
-    strict=True)]
 
 
 def test_tiny_durations_model_learns_the_true_durations(tmp_path):

@@ -16,6 +16,15 @@ TEXTS = [
     "It is a fine day today!",
 ]
 
+# twelve sentences: with four, a labelling shifted by whole tokens explains the data as well
+MANY = [f"{a} {b} {c}." for a, b, c in zip(
+    ["The cat", "A dog", "My friend", "Her brother", "This town", "Our teacher", "That bird", "Some people",
+     "The river", "His car", "An old man", "The children"],
+    ["saw", "found", "liked", "painted", "moved", "heard", "needed", "carried", "washed", "followed", "lost", "kept"],
+    ["the red box", "a green hat", "seven apples", "the quiet house", "my small boat", "the long road",
+     "a warm coat", "two brown shoes", "the big window", "some fresh bread", "a blue kite", "the heavy stone"],
+    strict=True)]
+
 
 def synthetic_items(texts=TEXTS, n_mels=80):
     table = default_symbols()
