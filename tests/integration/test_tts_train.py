@@ -120,6 +120,13 @@ def test_prepare_resumes_and_parallel_matches_serial(tmp_path):
         assert other["frames"] == serial["frames"]
         np.testing.assert_allclose(other["mel_mean"], serial["mel_mean"], atol=1e-6)
     assert (tmp_path / "a" / "manifest.jsonl").read_text() == (tmp_path / "b" / "manifest.jsonl").read_text()
+    # a folder prepared without pitch gains it on a rerun, its mels reused as they are
+    prepare(corpus, tmp_path / "c", pitch=False)
+    mel_c = tmp_path / "c" / "mels" / "LJ001.npy"
+    before = mel_c.stat().st_mtime_ns
+    added = prepare(corpus, tmp_path / "c")
+    assert mel_c.stat().st_mtime_ns == before and added["pitch"] == serial["pitch"]
+    assert (tmp_path / "c" / "manifest.jsonl").read_text() == (tmp_path / "a" / "manifest.jsonl").read_text()
 
 
 def test_cli_prepare_train_resume_export(tmp_path):

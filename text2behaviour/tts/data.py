@@ -180,14 +180,14 @@ def event_anchors(tokens: list[str], events: list[dict], fps: float) -> list[lis
     return out
 
 
-def _mel_job(job: tuple[str, str, str | None, dict, bool]) -> tuple | str:
-    """(wav path, mel path, pitch path or None, MelSpec dict, whether the mel is to be made) ->
-    (frames, band sum, band sum of squares, pitch statistics or None) of what it wrote or
-    reused, or an error."""
+def _mel_job(job: tuple[str, str, str | None, dict, tuple | None]) -> tuple | str:
+    """(wav path, mel path, pitch path or None, MelSpec dict, the cached mel's band statistics
+    or None to make the mel) -> (frames, band sum, band sum of squares, pitch statistics or
+    None) of what it wrote or reused, or an error."""
     from text2behaviour.core.audio import read_audio
     from text2behaviour.tts.pitch import frame_log_f0
 
-    wav, dest, pitch_dest, spec, make_mel = job
+    wav, dest, pitch_dest, spec, stats = job
     melspec = MelSpec.from_dict(spec)
     try:
         audio, _ = read_audio(wav, sample_rate=melspec.sample_rate)
@@ -195,12 +195,10 @@ def _mel_job(job: tuple[str, str, str | None, dict, bool]) -> tuple | str:
         return str(e)
     if len(audio) < melspec.n_fft:
         return "audio too short"
-    if make_mel:
+    if stats is None:
         mel = melspec.mel_numpy(audio)
         write_npy_atomic(Path(dest), mel)
         stats = _band_stats(mel)
-    else:
-        stats = _cached_mel(Path(dest), melspec.n_mels)
     if pitch_dest is None:
         return (*stats, None)
     lf0 = frame_log_f0(audio, melspec)[: stats[0]]
@@ -280,7 +278,7 @@ def prepare(corpus: str | os.PathLike, out: str | os.PathLike, text_column: int 
             if pdest is None or p is not None:
                 entries.append((it, (*cached, p), None))
                 continue
-        entries.append((it, None, (str(wav), str(dest), str(pdest) if pdest else None, spec, cached is None)))
+        entries.append((it, None, (str(wav), str(dest), str(pdest) if pdest else None, spec, cached)))
     jobs_todo = [j for _, _, j in entries if j]
     if log and len(jobs_todo) < len(entries):
         log(f"resuming: {len(entries) - len(jobs_todo)} of {len(entries)} utterances already written")
