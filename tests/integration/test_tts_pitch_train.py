@@ -16,6 +16,7 @@ from tts_synthetic import MANY, pitched_items, write_pitched, write_synthetic  #
 
 from text2behaviour.core.checkpoints import load_checkpoint  # noqa: E402
 from text2behaviour.core.errors import ConfigError, InputError  # noqa: E402
+from text2behaviour.tts.configs import DurationTacotronConfig  # noqa: E402
 from text2behaviour.tts.data import TTSDataset  # noqa: E402
 from text2behaviour.tts.inference import TTS  # noqa: E402
 from text2behaviour.tts.model import DurationTacotron  # noqa: E402
@@ -56,13 +57,36 @@ def test_the_decoder_uses_the_pitch_it_is_given(tmp_path):
     with torch.no_grad():
         memory = model.encode(ids, lens)
         d = torch.expm1(model.log_durations(memory, mask)).clamp_min(1).round()
-        mels = [model.postnet_residual(*model.decode(model.add_pitch(memory, torch.full(ids.shape, v), mask), d))
+        mels = [model.postnet_residual(*model.decode(model.add_pitch(memory, torch.full(ids.shape, v), mask), d)[:2])
                 for v in (-1.0, 1.0)]
     # model-space (normalised) mel: the direction, per band, in units of the band's spread
     dirn = torch.from_numpy(direction / ds.std[:, 0])
     shift = ((mels[1] - mels[0])[0] * dirn[:, None]).sum(0) / dirn.norm() ** 2  # per frame
     n_voiced = int(d[0, :-1].sum())
     assert float(shift[:n_voiced].mean()) > 0.5, float(shift[:n_voiced].mean())
+
+
+def test_the_decoder_uses_the_contour_within_tokens(tmp_path):
+    """The spectrum follows a pitch that also glides within each token: with the contour path
+    (model.pitch_frames) the mel loss falls well below the per-token pitch path's, its frame
+    predictor is trained beside it, and the numpy engine speaks the model as torch does."""
+    write_pitched(tmp_path / "data", MANY[:4] * 4, glide=1.0)
+    _, token = _run(tmp_path / "data", tmp_path / "token", ["model.pitch=true"])
+    res, frames = _run(tmp_path / "data", tmp_path / "frames", ["model.pitch=true", "model.pitch_frames=true"])
+    tail = lambda rows, k: float(np.mean([x[k] for x in rows[-5:]]))  # noqa: E731
+    with_contour, without = tail(frames, "mel_post"), tail(token, "mel_post")
+    assert with_contour < 0.8 * without, (with_contour, without)
+    assert "pitch_frames" not in token[-1] and np.isfinite(tail(frames, "pitch_frames"))
+    art = export_checkpoint(load_checkpoint(res.checkpoint), tmp_path / "tts.safetensors")
+    a, b = TTS.from_artifact(art, engine="torch"), TTS.from_artifact(art)
+    assert getattr(b.model, "numpy", False)
+    x, y = a.synthesize(MANY[0]).mel, b.synthesize(MANY[0]).mel
+    assert x.shape == y.shape and float(np.abs(x - y).max()) < 1e-3
+
+
+def test_contour_path_needs_the_pitch_path():
+    with pytest.raises(ValueError, match="pitch_frames needs model.pitch"):
+        DurationTacotronConfig(pitch_frames=True)
 
 
 def test_numpy_engine_speaks_the_pitch_model_as_torch_does(tmp_path):

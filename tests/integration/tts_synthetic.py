@@ -49,10 +49,12 @@ def write_synthetic(out, texts=TEXTS):
     return write_prepared(out, synthetic_items(texts), MelSpec(), FrontendConfig())
 
 
-def pitched_items(texts=TEXTS, n_mels=80, seed=1):
+def pitched_items(texts=TEXTS, n_mels=80, seed=1, glide=0.0):
     """synthetic_items whose every token also has a pitch drawn at random (so the text cannot
     tell it) that shifts its spectrum along one fixed direction: pitch[t] = log(120 Hz) + 0.3 * u,
-    mel[:, t] += 1.5 * u * direction, u ~ N(0, 1) per token; the end symbol is unvoiced (NaN)."""
+    mel[:, t] += 1.5 * u * direction, u ~ N(0, 1) per token; the end symbol is unvoiced (NaN).
+    With `glide`, u also moves within each token: u + glide * v * (-1 .. 1 over its frames),
+    v ~ N(0, 1) per token (a contour no per-token value describes)."""
     table = default_symbols()
     rng = np.random.default_rng(seed)
     direction = rng.normal(0.0, 1.0, size=n_mels).astype(np.float32)
@@ -60,13 +62,15 @@ def pitched_items(texts=TEXTS, n_mels=80, seed=1):
     for it in items:
         frames = [2 + table.id(s) % 3 for s in it["tokens"]]
         u = rng.normal(0.0, 1.0, size=len(frames)).astype(np.float32)
-        per_frame = np.repeat(u, frames)
+        v = rng.normal(0.0, 1.0, size=len(frames)).astype(np.float32)
+        per_frame = np.concatenate([ui + glide * vi * np.linspace(-1.0, 1.0, f, dtype=np.float32)
+                                    for ui, vi, f in zip(u, v, frames, strict=True)])
         it["mel"][:, : len(per_frame)] += 1.5 * direction[:, None] * per_frame[None, :]
         it["pitch"] = np.concatenate([np.log(120.0) + 0.3 * per_frame, np.full(2, np.nan)]).astype(np.float32)
     return items, direction
 
 
-def write_pitched(out, texts=TEXTS):
-    items, direction = pitched_items(texts)
+def write_pitched(out, texts=TEXTS, glide=0.0):
+    items, direction = pitched_items(texts, glide=glide)
     write_prepared(out, items, MelSpec(), FrontendConfig())
     return direction

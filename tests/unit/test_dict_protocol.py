@@ -101,7 +101,7 @@ def test_shipped_tts_metadata_reads_and_writes_back_unchanged():
     assert to_dict(from_dict(FrontendConfig, art.meta["frontend"])) == art.meta["frontend"]
     back = to_dict(from_dict(arch_of(art.config).config_cls, art.config))
     # fields added after the artifact was written come back at their defaults, nothing else changes
-    newer = {"align_channels": 0}
+    newer = {"align_channels": 0, "pitch_frames": False, "pitch_frame_kernel": 5}
     assert {k: v for k, v in back.items() if k not in art.config} == {k: v for k, v in newer.items()
                                                                      if k not in art.config}
     assert {k: back[k] for k in art.config} == art.config

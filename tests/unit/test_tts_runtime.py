@@ -18,7 +18,8 @@ SHIPPED = SHIPPED_MODELS / "tts-demo.safetensors"
 TINY = [dict(DURATION_PRESETS["tiny"]),
         dict(DURATION_PRESETS["tiny"], enc_conv_layers=2, enc_kernel=3, dur_layers=2, dec_kernel=3,
              dec_dilations=[1, 3, 2], postnet_layers=3, postnet_kernel=3),
-        dict(DURATION_PRESETS["tiny"], pitch=True, pitch_kernel=3)]  # the explicit F0 path
+        dict(DURATION_PRESETS["tiny"], pitch=True, pitch_kernel=3),  # the explicit F0 path
+        dict(DURATION_PRESETS["tiny"], pitch=True, pitch_frames=True, pitch_frame_kernel=5)]  # ... and its contour
 
 
 def _random_model(cfg: DurationTacotronConfig, seed: int) -> DurationTacotron:

@@ -101,10 +101,19 @@ class DurationTacotronConfig:
     # predictor, its value embedded into the decoder's input (tts/pitch.py; docs/tts.md)
     pitch: bool = False
     pitch_kernel: int = 3  # width of the pitch embedding's convolution over tokens
+    # ... and the pitch contour frame by frame (needs `pitch`): a predictor over the decoder's
+    # input frames, its value embedded into them; trained on the measured contour (docs/tts.md)
+    pitch_frames: bool = False
+    pitch_frame_kernel: int = 5  # width of the frame predictor's and the frame embedding's convolutions
 
     def __post_init__(self) -> None:
         if self.arch != "durations":
             raise ValueError(f"model.arch must be 'durations' for this model, got {self.arch!r}")
+        if self.pitch_frames and not self.pitch:
+            raise ValueError("model.pitch_frames needs model.pitch = true (the per-token pitch path it refines)")
+        if self.pitch_frame_kernel < 1 or self.pitch_frame_kernel % 2 == 0:
+            raise ValueError(f"model.pitch_frame_kernel must be an odd integer >= 1 (length-preserving), "
+                             f"got {self.pitch_frame_kernel}")
         if self.pitch_kernel < 1 or self.pitch_kernel % 2 == 0:
             raise ValueError(f"model.pitch_kernel must be an odd integer >= 1 (length-preserving), "
                              f"got {self.pitch_kernel}")

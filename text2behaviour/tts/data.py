@@ -371,11 +371,18 @@ class TTSDataset:
         return (np.asarray(m, dtype=np.float32) - self.mean) / self.std
 
     def pitch(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """(T,) normalised log F0 of item i (0 where unvoiced) and its (T,) voiced 0/1 mask."""
+        """(T,) normalised log F0 of item i and its (T,) voiced 0/1 mask. Unvoiced frames carry
+        the contour linearly interpolated between the voiced frames beside them (held flat
+        before the first and after the last; 0 with none voiced): a continuous contour for
+        `model.pitch_frames`, which per-token pitch ignores (it averages voiced frames only)."""
         lf0 = np.load(self.root / self.items[i]["pitch"])
         voiced = np.isfinite(lf0)
         mu, sd = self.pitch_stats
-        return np.where(voiced, (lf0 - mu) / sd, 0.0).astype(np.float32), voiced.astype(np.float32)
+        norm = np.zeros(len(lf0), np.float32)
+        if voiced.any():
+            at = np.flatnonzero(voiced)
+            norm[:] = np.interp(np.arange(len(lf0)), at, (lf0[at] - mu) / sd)
+        return norm, voiced.astype(np.float32)
 
     def sample(self, generator, batch_size: int) -> list[int]:
         """Indices of a length-bucketed batch: consecutive items in frame order from a random start."""

@@ -109,7 +109,7 @@ def anchor_log_prior(anchors: list[list[tuple[int, int, int]]], t_max: int, n_ma
 
 def duration_model_loss(out: dict, batch: dict, cfg: LossConfig, step: int) -> dict[str, torch.Tensor]:
     """DurationTacotron: masked mel loss before/after the postnet, log-duration MSE (and, with
-    the pitch path, per-token pitch MSE), the
+    the pitch path, per-token pitch MSE, and per-frame with model.pitch_frames), the
     aligner's forward-sum loss (CTC over the soft alignment with a blank) and, from
     `align_bin_start`, the binarisation loss pulling the soft alignment onto the hard one."""
     mel_pre, mel_post = _masked_mel_losses(out, batch, cfg)
@@ -133,6 +133,12 @@ def duration_model_loss(out: dict, batch: dict, cfg: LossConfig, step: int) -> d
         pitch = (((out["pitch_pred"] - out["pitch_target"]) ** 2) * tmask).sum() / tmask.sum()
         loss = loss + cfg.pitch_weight * pitch
         extra["pitch"] = pitch.detach()
+    if "frame_pitch_pred" in out:  # the contour within tokens (model.pitch_frames): MSE over the frames
+        fmask = sequence_mask(mel_lens, out["frame_pitch_pred"].shape[1]).float()
+        err = (out["frame_pitch_pred"] - out["frame_pitch_target"][:, : fmask.shape[1]]) ** 2
+        contour = (err * fmask).sum() / fmask.sum()
+        loss = loss + cfg.pitch_weight * contour
+        extra["pitch_frames"] = contour.detach()
     return {"loss": loss, "mel_pre": mel_pre.detach(), "mel_post": mel_post.detach(), "duration": dur.detach(),
             "align": ctc.detach(), "align_bin": binl.detach(), **extra}
 

@@ -191,10 +191,12 @@ class Tacotron(_MelModel):
                 "alignment": torch.stack(aligns, 1)}
 
 
-def _token_predictor(cfg: DurationTacotronConfig, dm: int) -> tuple[nn.Sequential, nn.Linear]:
-    """A per-token scalar predictor over the encoder memory: dur_layers x (Conv1d + BN + ReLU) -> linear."""
+def _token_predictor(cfg: DurationTacotronConfig, dm: int,
+                     kernel: int | None = None) -> tuple[nn.Sequential, nn.Linear]:
+    """A per-token (or per-frame) scalar predictor over dm-channel inputs: dur_layers x (Conv1d +
+    BN + ReLU, width `kernel`, default dur_kernel) -> linear."""
     chans = [dm] + [cfg.dur_channels] * cfg.dur_layers
-    convs = nn.Sequential(*[ConvBlock(a, b, cfg.dur_kernel, "relu", cfg.dur_dropout)
+    convs = nn.Sequential(*[ConvBlock(a, b, kernel or cfg.dur_kernel, "relu", cfg.dur_dropout)
                             for a, b in zip(chans[:-1], chans[1:], strict=False)])
     return convs, nn.Linear(chans[-1], 1)
 
@@ -224,6 +226,12 @@ class DurationTacotron(_MelModel):
             self.pitch_embed = nn.Conv1d(1, dm, cfg.pitch_kernel, padding=cfg.pitch_kernel // 2)
             nn.init.zeros_(self.pitch_embed.weight)  # starts as the model without it (a warm start keeps its output)
             nn.init.zeros_(self.pitch_embed.bias)
+        if cfg.pitch_frames:  # the contour within tokens: predicted from the decoder's input frames
+            k = cfg.pitch_frame_kernel
+            self.frame_pitch, self.frame_pitch_out = _token_predictor(cfg, cfg.dec_channels, k)
+            self.frame_pitch_embed = nn.Conv1d(1, cfg.dec_channels, k, padding=k // 2)
+            nn.init.zeros_(self.frame_pitch_embed.weight)  # a warm start from a model without it speaks as it did
+            nn.init.zeros_(self.frame_pitch_embed.bias)
         self.dec_in = nn.Linear(dm + 2, cfg.dec_channels)
         self.dec_blocks = nn.ModuleList(ConvBlock(cfg.dec_channels, cfg.dec_channels, cfg.dec_kernel, "relu",
                                                   cfg.dec_dropout, dilation=d) for d in cfg.dec_dilations)
@@ -247,17 +255,24 @@ class DurationTacotron(_MelModel):
         e = self.pitch_embed((pitch * mask).unsqueeze(1)).transpose(1, 2)
         return memory + e * mask.unsqueeze(-1)
 
-    def decode(self, memory: torch.Tensor, durations: torch.Tensor, t_max: int | None = None
-               ) -> tuple[torch.Tensor, torch.Tensor]:
-        """memory (B, N, Dm), durations (B, N) frames -> mel before the postnet (B, n_mels, T) and
-        the (B, 1, T) float mask of frames within each utterance. Activations past an
-        utterance's end are zeroed after every layer, so a batch decodes as its items alone."""
+    def decode(self, memory: torch.Tensor, durations: torch.Tensor, t_max: int | None = None,
+               frame_pitch: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """memory (B, N, Dm), durations (B, N) frames -> mel before the postnet (B, n_mels, T),
+        the (B, 1, T) float mask of frames within each utterance, and with `cfg.pitch_frames`
+        the (B, T) predicted pitch contour (else None). Activations past an utterance's end are
+        zeroed after every layer, so a batch decodes as its items alone. frame_pitch (B, T): the
+        contour to embed instead of the predicted one (training's teacher forcing)."""
         frames, pos, valid = expand_by_durations(memory, durations, t_max)
         m = valid.unsqueeze(1).float()
         x = self.dec_in(torch.cat([frames, pos], -1)).transpose(1, 2) * m
+        contour = None
+        if self.cfg.pitch_frames:
+            contour = _per_token(self.frame_pitch, self.frame_pitch_out, x.transpose(1, 2), valid) * valid
+            p = contour if frame_pitch is None else frame_pitch[:, : x.shape[2]] * valid
+            x = x + self.frame_pitch_embed(p.unsqueeze(1)) * m
         for blk in self.dec_blocks:
             x = (x + blk(x)) * m
-        return self.dec_out(x.transpose(1, 2)).transpose(1, 2) * m, m
+        return self.dec_out(x.transpose(1, 2)).transpose(1, 2) * m, m, contour
 
     def forward(self, tokens: torch.Tensor, token_lens: torch.Tensor, mels: torch.Tensor, mel_lens: torch.Tensor,
                 log_prior: torch.Tensor | None = None, pitch: torch.Tensor | None = None,
@@ -285,7 +300,9 @@ class DurationTacotron(_MelModel):
             target = token_pitch(pitch, voiced, hard) * mask
             extra = {"pitch_pred": self.predict_pitch(memory, mask), "pitch_target": target}
             memory = self.add_pitch(memory, target, mask)
-        mel, m = self.decode(memory, durations, mels.shape[2])
+        mel, m, contour = self.decode(memory, durations, mels.shape[2], pitch if self.cfg.pitch_frames else None)
+        if contour is not None:
+            extra["frame_pitch_pred"], extra["frame_pitch_target"] = contour, pitch
         return {"mel": mel, "mel_post": self.postnet_residual(mel, m), "log_dur": log_dur,
                 "durations": durations, "align_logp": logp, "alignment": hard, **extra}
 
@@ -301,11 +318,12 @@ class DurationTacotron(_MelModel):
         d = torch.round(d / pace).clamp_min(1.0) * mask
         if self.cfg.pitch:
             memory = self.add_pitch(memory, self.predict_pitch(memory, mask), mask)
-        mel = self.postnet_residual(*self.decode(memory, d, t_max))
+        mel = self.postnet_residual(*self.decode(memory, d, t_max)[:2])
         return {"mel_post": mel, "durations": d, "mel_lens": d.sum(1).long()}
 
     @property
     def receptive_field(self) -> int:
         """Frames each side that one output frame of the decoder + postnet depends on."""
         c = self.cfg
-        return (c.dec_kernel // 2) * sum(c.dec_dilations) + (c.postnet_kernel // 2) * c.postnet_layers
+        contour = (c.pitch_frame_kernel // 2) * (c.dur_layers + 1) if c.pitch_frames else 0
+        return contour + (c.dec_kernel // 2) * sum(c.dec_dilations) + (c.postnet_kernel // 2) * c.postnet_layers

@@ -48,6 +48,10 @@ class DurationRuntime:
         if c.pitch:
             self.pitch = _token_predictor(w, "pitch", c, dm)
             self.pitch_embed = Conv1d(w("pitch_embed.weight", dm, 1, c.pitch_kernel), w("pitch_embed.bias", dm))
+        if c.pitch_frames:
+            k, dc = c.pitch_frame_kernel, c.dec_channels
+            self.frame_pitch = _token_predictor(w, "frame_pitch", c, dc, k)
+            self.frame_pitch_embed = Conv1d(w("frame_pitch_embed.weight", dc, 1, k), w("frame_pitch_embed.bias", dc))
         self.dec_in = linear(w, "dec_in", dm + 2, c.dec_channels)
         self.dec = [Conv1d.block(w, f"dec_blocks.{i}", c.dec_channels, c.dec_channels, c.dec_kernel, d)
                     for i, d in enumerate(c.dec_dilations)]
@@ -72,7 +76,8 @@ class DurationRuntime:
     def receptive_field(self) -> int:
         """Frames each side that one output frame of the decoder + postnet depends on."""
         c = self.cfg
-        return (c.dec_kernel // 2) * sum(c.dec_dilations) + (c.postnet_kernel // 2) * c.postnet_layers
+        contour = (c.pitch_frame_kernel // 2) * (c.dur_layers + 1) if c.pitch_frames else 0
+        return contour + (c.dec_kernel // 2) * sum(c.dec_dilations) + (c.postnet_kernel // 2) * c.postnet_layers
 
     def encode(self, ids: np.ndarray) -> np.ndarray:
         """(N,) ids -> (N, 2 * enc_lstm) memory."""
@@ -111,6 +116,8 @@ class DurationRuntime:
         mask = None if n == t else (np.arange(t) < n).astype(np.float32)[:, None]
         keep = (lambda a: a) if mask is None else (lambda a: np.multiply(a, mask, out=a))
         x = keep(x @ self.dec_in[0] + self.dec_in[1])
+        if self.cfg.pitch_frames:  # the predicted contour, embedded into the decoder's input frames
+            x = keep(x + self.frame_pitch_embed(keep(_per_token(self.frame_pitch, x, keep)[:, None])))
         for conv in self.dec:
             x = keep(x + np.maximum(conv(x), 0))
         mel = keep(x @ self.dec_out[0] + self.dec_out[1])
@@ -127,18 +134,22 @@ class DurationRuntime:
         return self.decode(self.with_pitch(memory), d, t_max), d
 
 
-def _token_predictor(w: Weights, prefix: str, c: DurationTacotronConfig, dm: int) -> tuple[list[Conv1d], tuple]:
+def _token_predictor(w: Weights, prefix: str, c: DurationTacotronConfig, dm: int,
+                     kernel: int | None = None) -> tuple[list[Conv1d], tuple]:
     """tts.model._token_predictor `prefix` (`prefix.i` conv blocks, `prefix_out` linear)."""
     chans = [dm] + [c.dur_channels] * c.dur_layers
-    convs = [Conv1d.block(w, f"{prefix}.{i}", a, b, c.dur_kernel)
+    convs = [Conv1d.block(w, f"{prefix}.{i}", a, b, kernel or c.dur_kernel)
              for i, (a, b) in enumerate(zip(chans[:-1], chans[1:], strict=True))]
     return convs, linear(w, f"{prefix}_out", chans[-1], 1)
 
 
-def _per_token(predictor: tuple[list[Conv1d], tuple], memory: np.ndarray) -> np.ndarray:
-    """(N, Dm) memory through a _token_predictor -> (N,)."""
+def _per_token(predictor: tuple[list[Conv1d], tuple], memory: np.ndarray, keep=None) -> np.ndarray:
+    """(N, Dm) memory through a _token_predictor -> (N,); `keep` masks rows after each block (the
+    decoder's frames past an utterance's end)."""
     convs, (wt, b) = predictor
     x = memory
     for conv in convs:
         x = np.maximum(conv(x), 0)
+        if keep is not None:
+            x = keep(x)
     return (x @ wt + b)[:, 0]
