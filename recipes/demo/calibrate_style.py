@@ -125,18 +125,24 @@ def response(g: GestureModel, wavs, name: str, grid, samples: int, kw: dict, max
 
 def write_calibration(src: Path, dst: Path, cal: StyleCalibration) -> str:
     """Copy src to dst with `style_calibration` set; the tensors' digest (identical, checked)."""
+    return write_meta_field(src, dst, "style_calibration", cal.to_dict())
+
+
+def write_meta_field(src: Path, dst: Path, key: str, value: dict) -> str:
+    """Copy src to dst with metadata field `key` set to `value`, every other field and tensor
+    as it was; the tensors' digest (identical, checked). The result must load."""
     from safetensors.torch import load_file
 
     before = tensor_digest(src)
     meta = read_artifact_metadata(src, kind="gesture")
     tensors = load_file(str(src))
     rest = {k: v for k, v in meta.items() if k not in ("kind", "config")}
-    rest["style_calibration"] = cal.to_dict()
+    rest[key] = value
     save_artifact(dst, tensors, meta["kind"], meta["config"], **rest)
     after = tensor_digest(dst)
     if after != before:
         raise RuntimeError(f"{dst}: tensors changed while rewriting the metadata ({before} -> {after})")
-    GestureModel.from_artifact(dst)  # loads, map validated
+    GestureModel.from_artifact(dst)  # loads, the field validated
     return after
 
 

@@ -113,6 +113,7 @@ class GestureModel:
         self.pose_stats, self.control_cfg, self.control_stats = p.pose_stats, p.control, p.control_stats
         self.quantiles, self.root_position = p.quantiles, p.root_position
         self.calibration = p.calibration  # StyleCalibration or None (gesture/calibration.py)
+        self.timing = p.timing  # SpeechTiming or None (gesture/timing.py)
         self.style_names: list[str] = p.style_names
         if not (math.isfinite(self.fps) and 0 < self.fps <= 1000):
             raise ArtifactError(f"gesture metadata: fps must be in (0, 1000], got {meta['fps']!r}")
@@ -205,9 +206,20 @@ class GestureModel:
                       curve: dict[str, np.ndarray] | None) -> np.ndarray:
         return self._style_plan(n, style, units, curve)[0]
 
+    def timing_offsets(self, wav: np.ndarray, sr: int, n: int, gain: float | None = None) -> np.ndarray | None:
+        """(n,) the speech timing's offsets of its control's requested quantile for this audio
+        (gesture/timing.py), or None when the model has none or the gain is 0. gain: instead of
+        the artifact's (0: off)."""
+        t = self.timing
+        if t is None or (t.gain if gain is None else gain) == 0:
+            return None
+        return t.offsets(wav, sr, self.fps, n, gain)
+
     def _style_plan(self, n: int, style: dict[str, float] | None, units: str,
-                    curve: dict[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray | None]:
-        """((n, S) model style inputs, (n,) temperature factors or None for 1 everywhere)."""
+                    curve: dict[str, np.ndarray] | None,
+                    offsets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """((n, S) model style inputs, (n,) temperature factors or None for 1 everywhere).
+        offsets (n,): added to the speech timing control's requested quantile (clipped to 0..1)."""
         if units not in ("quantile", "physical"):
             raise InputError(f"style units must be 'quantile' or 'physical', got {units!r}")
         valid = ", ".join(self.style_names) or "(none)"
@@ -229,6 +241,9 @@ class GestureModel:
                     raise InputError(f"style {name!r}: quantiles must lie in 0..1, "
                                      f"got {arr.min():.3g}..{arr.max():.3g}")
                 requested[name] = arr
+        if offsets is not None:  # the speech moves its control (given or not) over time
+            name = self.timing.control
+            requested[name] = np.clip(requested.get(name, 0.5) + offsets, 0.0, 1.0)
         # a given control goes through the artifact's calibration map; one not given stays at the
         # neutral input (0.5 -> 0) and factor 1, so unstyled output does not depend on the map
         cal, factor = self.calibration, None
@@ -252,7 +267,8 @@ class GestureModel:
     def sample(self, wav: np.ndarray, sr: int, style: dict[str, float] | None = None,
                style_units: str = "quantile", style_curve: dict[str, np.ndarray] | None = None,
                temperature: float = DEFAULT_TEMPERATURE, seed: int = 0, n_samples: int = 1,
-               num_threads: int | None = 1, smoothing: float = DEFAULT_SMOOTHING) -> np.ndarray:
+               num_threads: int | None = 1, smoothing: float = DEFAULT_SMOOTHING,
+               timing: float | None = None) -> np.ndarray:
         """Waveform -> (n_samples, round(len(wav)/sr*fps), D) float32 representation features
         (pass one sample to to_bvh). temperature scales the latent (0: the zero latent), times
         the calibration map's factor for the given style (gesture/calibration.py);
@@ -262,7 +278,9 @@ class GestureModel:
         num_threads: torch CPU threads for the streaming loop, restored afterwards. Per-frame
         ops are tiny, so more threads gain nothing and, on a loaded machine, cost up to 50x
         (measured, docs/gesture.md); None leaves torch's setting alone. The numpy engine runs
-        on one thread of its own."""
+        on one thread of its own.
+
+        timing: the speech timing's gain (gesture/timing.py): None the artifact's, 0 off."""
         if self.engine == "torch" and num_threads is not None and self.device.type == "cpu":
             import torch
 
@@ -271,7 +289,7 @@ class GestureModel:
                 torch.set_num_threads(num_threads)
                 try:
                     return self.sample(wav, sr, style, style_units, style_curve, temperature, seed, n_samples, None,
-                                       smoothing)
+                                       smoothing, timing)
                 finally:
                     torch.set_num_threads(old)
 
@@ -281,11 +299,13 @@ class GestureModel:
             raise InputError(f"temperature must be >= 0, got {temperature}")
         if not smoothing >= 0:
             raise InputError(f"smoothing must be >= 0 frames, got {smoothing}")
+        if timing is not None and not (np.isfinite(timing) and timing >= 0):
+            raise InputError(f"speech timing gain must be a number >= 0, got {timing}")
         wav = np.asarray(wav, dtype=np.float32)
         if not sr > 0:
             raise InputError(f"sample rate must be positive, got {sr}")
         n = num_frames(len(wav) / sr, self.fps)
-        st, factor = self._style_plan(n, style, style_units, style_curve)
+        st, factor = self._style_plan(n, style, style_units, style_curve, self.timing_offsets(wav, sr, n, timing))
         c = self.model.cfg
         if n == 0:
             return np.zeros((n_samples, 0, self.representation.dim), np.float32)

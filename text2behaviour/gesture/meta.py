@@ -3,7 +3,8 @@ artifact) and by default_meta (untrained models), read by GestureModel.
 
 Each part is the dict form of its own typed class (Skeleton, RepresentationConfig via
 MotionRepresentation, FeatureStats, ControlConfig, StyleQuantiles, StyleCalibration);
-`parts()` rebuilds them. `style_calibration` is optional (artifacts before it: the identity).
+`parts()` rebuilds them. `style_calibration` is optional (artifacts before it: the identity), and
+so is `speech_timing` (gesture/timing.py; artifacts before it: none).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from text2behaviour.gesture.control import ControlConfig
 from text2behaviour.gesture.representation import FeatureStats, MotionRepresentation
 from text2behaviour.gesture.skeleton import Skeleton
 from text2behaviour.gesture.style import StyleQuantiles
+from text2behaviour.gesture.timing import SpeechTiming
 
 __all__ = ["GestureMeta", "GestureParts"]
 
@@ -38,6 +40,7 @@ class GestureParts:
     style_names: list[str]
     root_position: np.ndarray
     calibration: StyleCalibration | None = None  # None: requested quantiles go to the model as they are
+    timing: SpeechTiming | None = None  # None: the style does not move with the speech
 
 
 @dataclass
@@ -54,6 +57,7 @@ class GestureMeta:
     root_position: list[float] | None = None
     train: dict[str, Any] | None = None  # window, frames, clips of the training run
     style_calibration: dict[str, Any] | None = None  # StyleCalibration (recipes/demo/calibrate_style.py)
+    speech_timing: dict[str, Any] | None = None  # SpeechTiming (recipes/demo/calibrate_timing.py)
     extra: dict[str, Any] = field(default_factory=dict)  # artifact fields (format_version, ...)
 
     REQUIRED = ("config", "fps", "skeleton", "representation", "pose_stats", "control", "control_stats",
@@ -61,7 +65,7 @@ class GestureMeta:
 
     def to_dict(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "extra"}
-        for k in ("train", "style_calibration"):
+        for k in ("train", "style_calibration", "speech_timing"):
             if d[k] is None:
                 del d[k]
         return {**self.extra, **d}
@@ -88,6 +92,11 @@ class GestureMeta:
                 unknown = [n for n in cal.names if n not in names]
                 if unknown:
                     raise ArtifactError(f"style calibration names unknown style {unknown[0]!r}")
+            timing = None
+            if self.speech_timing is not None:
+                timing = SpeechTiming.from_dict(self.speech_timing)
+                if timing.control not in names:
+                    raise ArtifactError(f"speech timing drives unknown style {timing.control!r}")
             return GestureParts(
                 fps=float(self.fps),
                 skeleton=skeleton,
@@ -99,6 +108,7 @@ class GestureMeta:
                 style_names=names,
                 root_position=np.asarray(root, dtype=np.float64),
                 calibration=cal,
+                timing=timing,
             )
         except ArtifactError as e:
             raise ArtifactError(f"gesture metadata is invalid ({e})") from e

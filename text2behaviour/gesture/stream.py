@@ -11,6 +11,8 @@ with a constant style the concatenated frames equal GestureModel.sample on the w
 (tests/unit/test_gesture_stream.py). A frame is generated only once the audio under the
 *future* end of its control window has arrived (control_future frames, 1 s at 20 fps, plus the
 analysis half-window and a resampler margin): streaming adds no approximation, only that wait.
+The model's speech timing (gesture/timing.py) reaches less far ahead than that window, so it is
+computed from the same prefix and matches offline sampling too.
 """
 
 from __future__ import annotations
@@ -31,13 +33,20 @@ class MotionStream:
     """Incremental sampler for one motion sample (see module docstring)."""
 
     def __init__(self, gesture, sample_rate: int, temperature: float = DEFAULT_TEMPERATURE, seed: int = 0,
-                 style: dict[str, float] | None = None, style_units: str = "quantile") -> None:
+                 style: dict[str, float] | None = None, style_units: str = "quantile",
+                 timing: float | None = None) -> None:
         if not sample_rate > 0:
             raise InputError(f"sample rate must be positive, got {sample_rate}")
         if not temperature >= 0:
             raise InputError(f"temperature must be >= 0, got {temperature}")
+        if timing is not None and not (np.isfinite(timing) and timing >= 0):
+            raise InputError(f"speech timing gain must be a number >= 0, got {timing}")
         self.g, self.sr, self.temperature = gesture, int(sample_rate), float(temperature)
         self.cfg = gesture.model.cfg
+        self.timing = timing  # the speech timing's gain: None the model's, 0 off
+        if gesture.timing is not None and gesture.timing.reach > self.cfg.control_future:
+            raise InputError(f"the model's speech timing reaches {gesture.timing.reach} frames ahead, beyond its "
+                             f"control window's {self.cfg.control_future}: it cannot stream")
         self._rng = np.random.default_rng(seed)  # sample 0 of GestureModel.sample(seed=seed)
         self._pieces: list[np.ndarray] = []
         self._n_audio = 0
@@ -55,6 +64,7 @@ class MotionStream:
     # ------------------------------------------------------------------ inputs
     def _style_row(self, style, units) -> tuple[np.ndarray, float]:
         """(model style input row, temperature factor of the calibration map)."""
+        self._style_given = (style, units)
         st, factor = self.g._style_plan(1, style, units, None)
         return st[0], 1.0 if factor is None else float(factor[0])
 
@@ -122,33 +132,39 @@ class MotionStream:
                                np.broadcast_to(pad, (after, pad.size))]).astype(np.float32)
         k = stop - self.frame
         shape = (k, c.pose_dim)
+        style = np.broadcast_to(np.asarray(self._style, np.float32), (k, c.style_dim))
+        factor: np.ndarray | float = self._factor
+        offsets = g.timing_offsets(wav, self.sr, n_feat, self.timing)
+        if offsets is not None:  # the speech moves the style frame by frame
+            st, f = g._style_plan(k, *self._style_given, None, offsets[self.frame : stop])
+            style, factor = st.astype(np.float32), (1.0 if f is None else f.astype(np.float32)[:, None])
         if self.temperature > 0:
             e = (self._rng.standard_t(c.student_df, shape) if c.prior == "student_t"
                  else self._rng.standard_normal(shape))
             z = (e * self.temperature).astype(np.float32)
-            if self._factor != 1.0:
-                z *= np.float32(self._factor)
+            if np.any(np.asarray(factor) != 1.0):
+                z *= np.asarray(factor, np.float32)
         else:
             z = np.zeros(shape, np.float32)
         if getattr(g.model, "numpy", False):
             windows = np.lib.stride_tricks.sliding_window_view(full, c.control_window, axis=0)[:k].transpose(0, 2, 1)
-            style = np.broadcast_to(np.asarray(self._style, np.float32), (k, c.style_dim)) if c.style_dim else None
-            out = self._sampler.run(z[None], windows, style)[0]
+            out = self._sampler.run(z[None], windows, style if c.style_dim else None)[0]
         else:
-            out = self._generate_torch(z, full, k)
+            out = self._generate_torch(z, full, k, style)
         self.frame = stop
         return g.pose_stats.denormalize(out).astype(np.float32)
 
-    def _generate_torch(self, z: np.ndarray, full: np.ndarray, k: int) -> np.ndarray:
-        """The torch engine's frames: FrameSampler steps over the (k + W - 1, C) features."""
+    def _generate_torch(self, z: np.ndarray, full: np.ndarray, k: int, style: np.ndarray) -> np.ndarray:
+        """The torch engine's frames: FrameSampler steps over the (k + W - 1, C) features and
+        the (k, S) style rows."""
         import torch
 
         c, g = self.cfg, self.g
-        style = torch.from_numpy(np.ascontiguousarray(self._style, np.float32)) if c.style_dim else None
+        st = torch.from_numpy(np.array(style, np.float32)).to(g.device) if c.style_dim else None
         out = np.empty(z.shape, np.float32)
         with torch.no_grad():
             ctrl, zt = torch.from_numpy(np.ascontiguousarray(full)).to(g.device), torch.from_numpy(z).to(g.device)
-            style = style.to(g.device) if style is not None else None
             for i in range(k):
-                out[i] = self._sampler.step(zt[i : i + 1], ctrl[i : i + c.control_window], style)[0].cpu().numpy()
+                row = st[i] if st is not None else None
+                out[i] = self._sampler.step(zt[i : i + 1], ctrl[i : i + c.control_window], row)[0].cpu().numpy()
         return out

@@ -1,0 +1,92 @@
+"""Fit a gesture artifact's speech timing (gesture/timing.py) and write it into its metadata.
+
+    nice -n 10 env OMP_NUM_THREADS=1 .venv/bin/python recipes/demo/calibrate_timing.py \
+        --model text2behaviour/assets/models/gesture-demo.safetensors --corpus DATA/gesture \
+        [--clips 40] [--gains 0,0.6,...] [--lead 2 --sigma 3] [--out OTHER.safetensors] [--json fit.json]
+
+The training motion of the first --clips corpus clips (NAME.bvh on NAME.wav: speech the model was
+trained on, never the held-out utterances the evaluation uses) and the model sampled on the same
+audio (one sample each at its default temperature and smoothing, seeds 0..) are measured alike by
+evaluation/timing_report.py (independent forward kinematics, RMS loudness): the correlation of the
+1 s loudness with the 1 s hand speed at lag 0 and the speech / pause hand-speed ratio. For each
+gain of the grid the model samples with that timing; the chosen gain brings both closest to the
+training motion's, in units of issue 30's tolerances (0.1 in r, 20 % in the ratio). `center` is
+the mean speech activity over the clips' frames, so the mean request stays the user's. `lead`
+and `sigma` are fixed by the caller (docs/gesture.md has the sweep that chose them). The tensors
+are copied unchanged (their SHA-256 is checked before and after).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from calibrate_style import write_meta_field  # noqa: E402
+
+from text2behaviour.core.audio import read_audio  # noqa: E402
+from text2behaviour.evaluation.timing_report import set_timing  # noqa: E402
+from text2behaviour.gesture.bvh import read_bvh  # noqa: E402
+from text2behaviour.gesture.inference import GestureModel, num_frames  # noqa: E402
+from text2behaviour.gesture.timing import SpeechTiming, speech_activity  # noqa: E402
+
+GAINS = (0.0, 0.6, 0.9, 1.2, 1.4, 1.6, 1.8, 2.1)
+
+
+def score(model: dict, train: dict) -> float:
+    """Distance of a set's (r0, speech/pause ratio) from the training motion's, in tolerances."""
+    ratio = model["speech_pause_ratio"] / train["speech_pause_ratio"]
+    return abs(model["r0"] - train["r0"]) / 0.1 + abs(ratio - 1) / 0.2
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--model", type=Path, required=True)
+    ap.add_argument("--corpus", type=Path, required=True, help="a motion corpus folder (NAME.bvh + NAME.wav)")
+    ap.add_argument("--clips", type=int, default=40)
+    ap.add_argument("--gains", default=",".join(f"{g:g}" for g in GAINS))
+    ap.add_argument("--lead", type=int, default=2)
+    ap.add_argument("--sigma", type=float, default=3.0)
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--json", type=Path, default=None)
+    a = ap.parse_args(argv)
+    bvhs = sorted(a.corpus.glob("*.bvh"))[: a.clips]
+    if not bvhs:
+        print(f"error: {a.corpus}: no NAME.bvh + NAME.wav clips", file=sys.stderr)
+        return 2
+    clips = [(read_bvh(b), *read_audio(b.with_suffix(".wav"))) for b in bvhs]
+    g = GestureModel.from_artifact(a.model)
+    acts = [speech_activity(w, sr, g.fps, num_frames(len(w) / sr, g.fps)) for _, w, sr in clips]
+    center = float(np.concatenate(acts).mean())
+    train = set_timing(clips)
+    print(f"{len(clips)} clips, mean speech activity {center:.3f}; training motion r0 {train['r0']:+.3f} "
+          f"speech/pause {train['speech_pause_ratio']:.2f}", flush=True)
+    rows = []
+    for gain in (float(x) for x in a.gains.split(",")):
+        g.timing = SpeechTiming(gain=gain, center=center, lead=a.lead, sigma=a.sigma)
+        pairs = [(g.to_bvh(g.sample(w, sr, seed=k)[0]), w, sr) for k, (_, w, sr) in enumerate(clips)]
+        s = set_timing(pairs)
+        rows.append({"gain": gain, "r0": s["r0"], "speech_pause_ratio": s["speech_pause_ratio"],
+                     "best_lag_s": s["best_lag_s"], "score": score(s, train)})
+        print(f"gain {gain:.2f}: r0 {s['r0']:+.3f} speech/pause {s['speech_pause_ratio']:.2f} "
+              f"best lag {s['best_lag_s']:+.2f} s, score {rows[-1]['score']:.2f}", flush=True)
+    best = min(rows, key=lambda r: r["score"])
+    info = {"command": "recipes/demo/calibrate_timing.py " + " ".join(shlex.quote(x) for x in (argv or sys.argv[1:])),
+            "clips": [b.stem for b in bvhs], "training_motion": {"r0": train["r0"],
+            "speech_pause_ratio": train["speech_pause_ratio"], "best_lag_s": train["best_lag_s"]}, "grid": rows}
+    timing = SpeechTiming(gain=best["gain"], center=round(center, 4), lead=a.lead, sigma=a.sigma, info=info)
+    out = a.out or a.model
+    digest = write_meta_field(a.model, out, "speech_timing", timing.to_dict())
+    print(f"gain {best['gain']:g} chosen; wrote {out} (tensors unchanged, sha256 {digest})")
+    if a.json:
+        a.json.write_text(json.dumps({**timing.to_dict(), "tensor_sha256": digest}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
