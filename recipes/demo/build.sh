@@ -4,7 +4,8 @@
 # Every stage is resumable: rerun the same command after any interruption.
 #
 #   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-tts-pitch
-#                                               train-gesture export calibrate (train-tts-anchor: optional)
+#                                               train-gesture export calibrate calibrate-timing
+#                                               (train-tts-anchor, train-tts-contour: optional)
 #                                               evaluate
 #                                               (and train-tts-80, train-tts-attention: earlier default TTSs, for comparison;
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours;
@@ -28,6 +29,8 @@ TTS_STEPS=${TTS_STEPS:-5000}  # train-tts's last step (the pitch model starts fr
 PITCH_RUN=${PITCH_RUN:-$RUNS/tts-pitch}
 PITCH_STEPS=${PITCH_STEPS:-2500}  # train-tts-pitch: steps after the warm start (the shipped bdl model's)
 ANCHOR_RUN=${ANCHOR_RUN:-$RUNS/tts-anchor}
+CONTOUR_RUN=${CONTOUR_RUN:-$RUNS/tts-contour}
+CONTOUR_STEPS=${CONTOUR_STEPS:-3000}  # train-tts-contour: steps after the warm start
 ANCHOR_STEPS=${ANCHOR_STEPS:-1000}  # voice-slt's (and train-tts-anchor's) steps with the alignment anchors
 ANCHOR=${ANCHOR:-1000}  # their penalty (loss.align_anchor; 10 was too weak to move slt's breaths)
 ADV_WEIGHT=${ADV_WEIGHT:-0}  # the mel patch discriminator's weight (0: none)
@@ -81,6 +84,13 @@ stage_train_tts_anchor() {
   OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$TTS_PREP" --run "$ANCHOR_RUN" \
     --set train.max_steps="$ANCHOR_STEPS" --set train.num_threads="$THREADS" --set voice="'bdl'" \
     --set loss.align_anchor="$ANCHOR" --set init_from="'$PITCH_RUN/$(printf 'ckpt-%08d.pt' "$PITCH_STEPS")'"
+}
+# Optional, being measured (issue 29): the pitch contour within tokens (docs/tts.md "Pitch contour"),
+# warm-started from the pitch run
+stage_train_tts_contour() {
+  OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_contour.toml --data "$TTS_PREP" --run "$CONTOUR_RUN" \
+    --set train.max_steps="$CONTOUR_STEPS" --set train.num_threads="$THREADS" --set voice="'bdl'" \
+    --set train.keep_every=500 --set init_from="'$PITCH_RUN/$(printf 'ckpt-%08d.pt' "$PITCH_STEPS")'"
 }
 # The second voice (issue 29): RHVoice slt's corpus (breaths, fillers and pauses as bdl's), the
 # same TTS recipe, its own artifact tts-demo-slt.safetensors (one model per voice: docs/DECISIONS.md).
@@ -167,10 +177,19 @@ stage_calibrate() {
     --grid=-1,-0.75,-0.5,-0.25,0,0.25,0.5,0.75,1,1.25,1.5,1.75,2,2.25,2.5,2.75,3,3.25,3.5,3.75,4 \
     --temperature-factors 1,0.833,0.667,0.5,0.4,0.33 --max-jerk-ratio 1.25 --json docs/figures/style_calibration_demo.json
 }
+# The speech timing (gesture/timing.py): the gain and lead by which the speech's activity moves
+# the speed control, fitted on 40 training clips against their own motion's timing; written into
+# the gesture artifact's metadata, its tensors unchanged. After `calibrate`: the timing's requests
+# go through the style map.
+stage_calibrate_timing() {
+  $PY recipes/demo/calibrate_timing.py --model "$MODELS/gesture-demo.safetensors" --corpus "$DATA/gesture" \
+    --clips 40 --leads 0,2 --gains 0,0.9,1.2,1.4,1.6,1.8 --json docs/figures/speech_timing_demo.json
+}
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
 
 stages=("$@")
-[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-gesture export calibrate evaluate)
+[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-gesture export calibrate calibrate-timing
+                                   evaluate)
 for s in "${stages[@]}"; do
   echo "== $s"
   "stage_${s//-/_}"

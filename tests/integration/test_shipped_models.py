@@ -119,3 +119,39 @@ def test_shipped_gesture_model_carries_a_fitted_style_calibration():
 
     d = describe_file(path)
     assert d["style_temperature_factors"] is True and "with temperature factors" in format_description(d)
+
+
+def test_shipped_gesture_model_moves_with_the_speech():
+    """The shipped speech timing (recipes/demo/calibrate_timing.py, fitted on training clips) makes
+    the hands faster in speech than in pauses and their speed follow the loudness, on the five
+    LibriVox readings and four `t2b tts` sentences no training saw; the same model with the timing
+    off (timing=0) does so far less."""
+    from pathlib import Path
+
+    from text2behaviour.core.audio import read_audio
+    from text2behaviour.evaluation import mos
+    from text2behaviour.evaluation.timing_report import set_timing
+    from text2behaviour.gesture.inference import GestureModel
+
+    path = Path(__file__).resolve().parents[2] / "text2behaviour" / "assets" / "models" / "gesture-demo.safetensors"
+    clips = mos.librivox_clips()
+    if not path.is_file() or not clips:
+        pytest.skip("no shipped gesture model or no LibriVox clips in this checkout")
+    g = GestureModel.from_artifact(path)
+    t = g.timing
+    assert t is not None and t.control == "speed" and t.gain > 0 and 0 < t.center < 1
+    assert t.info["command"].startswith("recipes/demo/calibrate_timing.py")
+    from text2behaviour.pipeline.synthesizer import Synthesizer
+
+    sents = [x.strip() for x in (path.parents[3] / "recipes/demo/everyday.txt").read_text().splitlines() if x.strip()]
+    s = Synthesizer.load(need=("tts", "vocoder"))
+    recs = [read_audio(p) for p, _ in clips] + [((sp := s.speak(x)).wav, sp.sample_rate) for x in sents[:4]]
+    stats = {}
+    for gain in (None, 0.0):
+        pairs = [(g.to_bvh(x), w, sr) for k, (w, sr) in enumerate(recs)
+                 for x in g.sample(w, sr, seed=3 * k, n_samples=3, timing=gain)]
+        stats[gain] = set_timing(pairs)
+    on, off = stats[None], stats[0.0]
+    assert on["speech_pause_ratio"] >= 1.2 and on["speech_pause_ratio"] > off["speech_pause_ratio"] + 0.2, (on, off)
+    # short clips (3-8 s: their edges weigh in r) and 27 files: measured +0.16 against +0.03
+    assert on["r0"] > off["r0"] + 0.1, (on["r0"], off["r0"])
