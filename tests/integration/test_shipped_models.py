@@ -155,3 +155,31 @@ def test_shipped_gesture_model_moves_with_the_speech():
     assert on["speech_pause_ratio"] >= 1.2 and on["speech_pause_ratio"] > off["speech_pause_ratio"] + 0.2, (on, off)
     # short clips (3-8 s: their edges weigh in r) and 27 files: measured +0.16 against +0.03
     assert on["r0"] > off["r0"] + 0.1, (on["r0"], off["r0"])
+
+
+def test_speech_timing_flag_reaches_the_shipped_gesture_model(tmp_path):
+    """`t2b synth --speech-timing 0` is the model without the timing (another motion than the
+    default's, recorded in NAME.json); a bad gain is one line, exit 2."""
+    import json
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from text2behaviour.cli import app
+    from text2behaviour.gesture.bvh import read_bvh
+
+    if not (Path(__file__).resolve().parents[2] / "text2behaviour/assets/models/gesture-demo.safetensors").is_file():
+        pytest.skip("no shipped gesture model in this checkout")
+    runner, text = CliRunner(), "Well, hello there. [pause=1] It is a fine day."
+    motions = {}
+    for gain in (None, "0"):
+        out = tmp_path / f"g{gain}"
+        r = runner.invoke(app, ["synth", text, "-o", str(out), "--no-video", "--seed", "4"]
+                          + ([] if gain is None else ["--speech-timing", gain]))
+        assert r.exit_code == 0, r.output
+        motions[gain] = read_bvh(out / "utt.bvh").motion
+        assert json.loads((out / "utt.json").read_text())["options"]["speech_timing"] == (
+            None if gain is None else 0.0)
+    assert motions[None].shape == motions["0"].shape and np.abs(motions[None] - motions["0"]).max() > 1.0
+    r = runner.invoke(app, ["synth", text, "-o", str(tmp_path / "bad"), "--speech-timing", "-1"])
+    assert r.exit_code == 2 and "--speech-timing" in r.output and "Traceback" not in r.output

@@ -123,3 +123,16 @@ def test_stream_equals_offline_sampling_with_timing(gm, cuts):
 def test_a_timing_reaching_past_the_look_ahead_cannot_stream(gm):
     with pytest.raises(InputError, match="cannot stream"):
         MotionStream(_timed(gm, lead=2, sigma=3.0), SR)
+
+
+def test_synthesis_options_and_prompt_items_carry_the_speech_timing():
+    from text2behaviour.pipeline.options import SynthesisOptions, item_options
+
+    assert SynthesisOptions().speech_timing is None  # the model's own
+    assert SynthesisOptions(speech_timing=0.0).speech_timing == 0.0
+    for bad in (-0.5, float("nan"), 99.0):
+        with pytest.raises(InputError, match="--speech-timing"):
+            SynthesisOptions(speech_timing=bad)
+    assert item_options({"speech_timing": "0"}, "line 3") == {"speech_timing": 0.0}
+    with pytest.raises(InputError, match="line 3: option 'speech_timing' has a bad value"):
+        item_options({"speech_timing": "fast"}, "line 3")

@@ -28,6 +28,9 @@ Temperature = Annotated[Optional[float], typer.Option(
 Smoothing = Annotated[Optional[float], typer.Option(
     "--smoothing", help="Gesture output smoothing: standard deviation in frames of a Gaussian over time "
     "(0 = none; default: the measured default, docs/gesture.md).")]
+SpeechTiming = Annotated[Optional[float], typer.Option(
+    "--speech-timing", help="How far the speech's activity moves the gesture's speed over time (0 = off; default: "
+    "the model's fitted gain, docs/gesture.md \"Speech timing\").")]
 Seed = Annotated[int, typer.Option("--seed", help="Random seed (sample i uses seed + i).")]
 Samples = Annotated[int, typer.Option("--samples", help="Number of gesture samples for the one speech.")]
 Breaths = Annotated[str, typer.Option("--breaths", help="marked | auto | none")]

@@ -52,6 +52,7 @@ def synth(
     style_curve: params.StyleCurve = None,
     temperature: params.Temperature = None,
     smoothing: params.Smoothing = None,
+    speech_timing: params.SpeechTiming = None,
     seed: params.Seed = 0,
     samples: params.Samples = 1,
     breaths: params.Breaths = "marked",
@@ -80,6 +81,7 @@ def synth(
     text = read_text(params.stdin_text(text), text_file)
     opts = params.synthesis_options(
         style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, smoothing=smoothing,
+        speech_timing=speech_timing,
         seed=seed, samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video,
         video_size=video_size, fps=fps, lipsync=lipsync, voice=voice, glb=glb, rig=to, rig_map=rig_map)
     run_synth(text, output, name, opts, models, quiet, text_file)
@@ -154,6 +156,7 @@ def gesture_cmd(
     style_curve: params.StyleCurve = None,
     temperature: params.Temperature = None,
     smoothing: params.Smoothing = None,
+    speech_timing: params.SpeechTiming = None,
     seed: params.Seed = 0,
     samples: params.Samples = 1,
     models: params.Models = None,
@@ -176,7 +179,8 @@ def gesture_cmd(
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     opts = params.synthesis_options(style=style, style_units=style_units, style_curve=style_curve,
-                                    temperature=temperature, smoothing=smoothing, seed=seed, samples=samples,
+                                    temperature=temperature, smoothing=smoothing,
+                                    speech_timing=speech_timing, seed=seed, samples=samples,
                                     no_video=no_video, video_size=video_size, fps=fps, lipsync=lipsync, glb=glb,
                                     rig=to, rig_map=rig_map)
     many = is_many(speech)
@@ -240,6 +244,7 @@ def batch(
     style_curve: params.StyleCurve = None,
     temperature: params.Temperature = None,
     smoothing: params.Smoothing = None,
+    speech_timing: params.SpeechTiming = None,
     seed: int = typer.Option(0, "--seed", help="Base of the per-item seeds: an item without its own seed uses "
                                                "(seed + CRC-32 of its id) mod 2^31."),
     samples: params.Samples = 1,
@@ -293,6 +298,7 @@ def batch(
     items = parse_prompts(sys.stdin.read(), ".jsonl", "<stdin>") if str(prompts) == "-" else read_prompts(prompts)
     opts = params.synthesis_options(
         style=style, style_units=style_units, style_curve=style_curve, temperature=temperature, smoothing=smoothing,
+        speech_timing=speech_timing,
         seed=seed, samples=samples, breaths=breaths, fillers=fillers, vocoder=vocoder, pace=pace, no_video=no_video,
         video_size=video_size, fps=fps, lipsync=lipsync, voice=voice, glb=glb, rig=to, rig_map=rig_map)
     if opts.voice is not None and ray is None:  # as with --jobs 1: an unknown voice is one line before any worker

@@ -32,6 +32,7 @@ from text2behaviour.pipeline.options import (
     MAX_SAMPLES,
     MAX_SEED,
     MAX_SMOOTHING,
+    MAX_SPEECH_TIMING,
     MAX_TEMPERATURE,
     PACE_RANGE,
     SynthesisOptions,
@@ -55,7 +56,8 @@ MAX_DIGITS = 120  # the longest whole number a prompt item's field is read as (a
 _NUMBERS = {"seed": f"a whole number in 0..{MAX_SEED}", "samples": f"a whole number in 1..{MAX_SAMPLES}",
             "pace": f"a number in {PACE_RANGE[0]:g}..{PACE_RANGE[1]:g}",
             "temperature": f"a number in 0..{MAX_TEMPERATURE:g}", "smoothing": f"a number in 0..{MAX_SMOOTHING:g}",
-            "fps": "a frame rate (frames per second, at most 1000)"}
+            "fps": "a frame rate (frames per second, at most 1000)",
+            "speech_timing": f"a number in 0..{MAX_SPEECH_TIMING:g}"}
 
 
 def _shown(v: Any) -> str:

@@ -40,7 +40,8 @@ FPS_RANGE = (1 / 60, 1000.0)
 
 # options a batch prompt item may set (the other fields come from the command line)
 ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "style_curve", "temperature", "smoothing",
-                "seed", "samples", "fps", "lipsync", "voice")
+                "seed", "samples", "fps", "lipsync", "voice", "speech_timing")
+MAX_SPEECH_TIMING = 5.0  # the speech timing's gain (gesture/timing.py): the shipped fit is 1.4
 LIPSYNC = ("arkit",)  # --lipsync: per-frame mouth weights in NAME.json (tts.visemes.lipsync_record)
 
 
@@ -59,6 +60,7 @@ class SynthesisOptions:
     style_curve: Path | None = None
     temperature: float = DEFAULT_TEMPERATURE  # gesture sampling temperature (0 = zero latent)
     smoothing: float = DEFAULT_SMOOTHING  # gesture output smoothing, Gaussian sd in frames (0 = none)
+    speech_timing: float | None = None  # how far the speech moves the gesture's speed (None: the model's; 0: off)
     seed: int = 0
     samples: int = 1  # gesture samples for the one speech
     vocoder: str = "griffinlim"  # griffinlim | hifigan | vocos | PATH
@@ -90,6 +92,8 @@ class SynthesisOptions:
         _whole("--seed", self.seed, 0, MAX_SEED - self.samples + 1)
         _real("--temperature", self.temperature, 0.0, MAX_TEMPERATURE)
         _real("--smoothing", self.smoothing, 0.0, MAX_SMOOTHING)
+        if self.speech_timing is not None:
+            _real("--speech-timing", self.speech_timing, 0.0, MAX_SPEECH_TIMING)
         _real("--pace", self.pace, *PACE_RANGE)
         check_video_size(self.video_size)
         if self.lipsync is not None and self.lipsync not in LIPSYNC:
@@ -237,7 +241,8 @@ def item_options(options: dict[str, Any], where: str = "item") -> dict[str, Any]
     """A prompt item's options with names checked against ITEM_OPTIONS and values converted
     strictly to the field's type; InputError naming `where` otherwise. Values are checked by
     SynthesisOptions (batch reads check them per item, so one bad item fails alone)."""
-    types = {"pace": float, "temperature": float, "smoothing": float, "seed": int, "samples": int, "fps": float}
+    types = {"pace": float, "temperature": float, "smoothing": float, "seed": int, "samples": int, "fps": float,
+             "speech_timing": float}
     from text2behaviour.pipeline.style import parse_style
 
     out = {}

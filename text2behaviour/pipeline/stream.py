@@ -179,7 +179,7 @@ class BehaviourStream:
         self.changes: list[dict[str, Any]] = []
         self.units = o.style_units
         self.motion = MotionStream(self.g, self.sr, temperature=o.temperature, seed=o.seed,
-                                   style=o.style or None, style_units=o.style_units)
+                                   style=o.style or None, style_units=o.style_units, timing=o.speech_timing)
         self.smoother = StreamSmoother(DEFAULT_SMOOTHING)  # as GestureModel.sample smooths
         self._planter = None  # the take's FootPlanter (False: the model does not move the legs)
         # the first motion block: FIRST_MOTION frames, which need `lookahead` more frames sampled;

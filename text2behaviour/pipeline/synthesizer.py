@@ -264,6 +264,7 @@ class Synthesizer:
         motions = g.sample(
             wav, sample_rate, style=o.style or None, style_units=o.style_units, style_curve=curve,
             temperature=o.temperature, smoothing=o.smoothing, seed=o.seed, n_samples=o.samples,
+            timing=o.speech_timing,
         )
         if motions.shape[1] != expected:  # the contract every output relies on
             raise IncompatibleError(f"gesture model returned {motions.shape[1]} frames, expected {expected}")
