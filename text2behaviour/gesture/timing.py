@@ -27,11 +27,12 @@ import numpy as np
 
 from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import ArtifactError
+from text2behaviour.gesture.smoothing import gaussian_smooth
 
 __all__ = ["SpeechTiming", "speech_activity", "ABSOLUTE_FLOOR_DB"]
 
 ABSOLUTE_FLOOR_DB = -60.0  # frames quieter than this (RMS, dBFS) are never speech
-_TRUNCATE = 4.0  # the Gaussian's reach in standard deviations
+_TRUNCATE = 4.0  # the Gaussian's reach in standard deviations (gaussian_smooth's)
 
 
 def frame_db(wav: np.ndarray, sr: int, fps: float, n: int) -> np.ndarray:
@@ -57,9 +58,7 @@ def speech_activity(wav: np.ndarray, sr: int, fps: float, n: int, floor_db: floa
 def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
     if sigma <= 0 or len(x) < 2:
         return x.copy()
-    from scipy.ndimage import gaussian_filter1d
-
-    return gaussian_filter1d(x, sigma, mode="nearest", truncate=_TRUNCATE)
+    return gaussian_smooth(x, sigma)  # scipy's gaussian_filter1d(mode="nearest", truncate=4) in numpy
 
 
 @dataclass
