@@ -40,6 +40,7 @@ from text2behaviour.gesture.representation import (
 from text2behaviour.gesture.skeleton import Skeleton
 from text2behaviour.gesture.smoothing import gaussian_smooth
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
+from text2behaviour.gesture.timing import check_gain
 
 __all__ = ["GestureModel", "default_meta", "latents", "DEFAULT_TEMPERATURE"]
 
@@ -287,8 +288,7 @@ class GestureModel:
             raise InputError(f"temperature must be >= 0, got {temperature}")
         if not smoothing >= 0:
             raise InputError(f"smoothing must be >= 0 frames, got {smoothing}")
-        if timing is not None and not (np.isfinite(timing) and timing >= 0):
-            raise InputError(f"speech timing gain must be a number >= 0, got {timing}")
+        check_gain(timing)
         wav = np.asarray(wav, dtype=np.float32)
         if not sr > 0:
             raise InputError(f"sample rate must be positive, got {sr}")

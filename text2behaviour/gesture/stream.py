@@ -23,6 +23,7 @@ from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import num_frames
 from text2behaviour.gesture.control import silence_features, speech_features
 from text2behaviour.gesture.defaults import DEFAULT_TEMPERATURE
+from text2behaviour.gesture.timing import check_gain
 
 __all__ = ["MotionStream"]
 
@@ -39,8 +40,7 @@ class MotionStream:
             raise InputError(f"sample rate must be positive, got {sample_rate}")
         if not temperature >= 0:
             raise InputError(f"temperature must be >= 0, got {temperature}")
-        if timing is not None and not (np.isfinite(timing) and timing >= 0):
-            raise InputError(f"speech timing gain must be a number >= 0, got {timing}")
+        check_gain(timing)
         self.g, self.sr, self.temperature = gesture, int(sample_rate), float(temperature)
         self.cfg = gesture.model.cfg
         self.timing = timing  # the speech timing's gain: None the model's, 0 off

@@ -26,13 +26,19 @@ from typing import Any
 import numpy as np
 
 from text2behaviour.core.config import DictMixin
-from text2behaviour.core.errors import ArtifactError
+from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.gesture.smoothing import gaussian_smooth
 
-__all__ = ["SpeechTiming", "speech_activity", "ABSOLUTE_FLOOR_DB"]
+__all__ = ["SpeechTiming", "speech_activity", "check_gain", "ABSOLUTE_FLOOR_DB"]
 
 ABSOLUTE_FLOOR_DB = -60.0  # frames quieter than this (RMS, dBFS) are never speech
 _TRUNCATE = 4.0  # the Gaussian's reach in standard deviations (gaussian_smooth's)
+
+
+def check_gain(gain: float | None) -> None:
+    """InputError unless `gain` (a caller's speech timing gain) is None or a number >= 0."""
+    if gain is not None and not (np.isfinite(gain) and gain >= 0):
+        raise InputError(f"speech timing gain must be a number >= 0, got {gain}")
 
 
 def frame_db(wav: np.ndarray, sr: int, fps: float, n: int) -> np.ndarray:
