@@ -60,6 +60,11 @@ def test_inspect_of_a_damaged_style_table_still_describes_the_rest(tmp_path):
     d = {"type": "artifact", "path": "m.safetensors", "kind": "gesture", "name": "m", "size_mb": 1,
          "package_version": "0", "style_controls": None}
     assert "style calibration map: none (identity)" in format_description(d)
+    assert "speech timing: none" in format_description(d)  # a damaged or older artifact: no timing
+    from text2behaviour.gesture.describe import _timing
+
+    assert _timing({"speech_timing": {"control": "speed", "gain": "1"}}) is None
+    assert _timing({"speech_timing": [1]}) is None
 
 
 def test_gesture_help_and_guide_name_the_json():

@@ -141,6 +141,11 @@ def test_shipped_gesture_model_moves_with_the_speech():
     t = g.timing
     assert t is not None and t.control == "speed" and t.gain > 0 and 0 < t.center < 1
     assert t.info["command"].startswith("recipes/demo/calibrate_timing.py")
+    from text2behaviour.gesture.describe import describe_file, format_description
+
+    d = describe_file(path)
+    assert d["speech_timing"]["gain"] == t.gain and f"speech timing: speed moved by the speech, gain {t.gain:g}" in (
+        format_description(d))
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     sents = [x.strip() for x in (path.parents[3] / "recipes/demo/everyday.txt").read_text().splitlines() if x.strip()]

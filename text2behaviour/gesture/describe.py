@@ -52,12 +52,23 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
                      root=_field(meta, "representation", "root"), step=artifact_step(meta),
                      style_calibration=_names(_field(meta, "style_calibration", "names")),
                      style_temperature_factors=_field(meta, "style_calibration", "temperature") is not None,
-                     style_controls=_style_controls(meta))
+                     style_controls=_style_controls(meta), speech_timing=_timing(meta))
         return d
     raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
 
 
 _SHOWN_Q = (0.1, 0.5, 0.9)
+
+
+def _timing(meta: dict) -> dict[str, Any] | None:
+    """The speech timing's control, gain, lead, sigma and center as stored (numbers only), or None."""
+    t = meta.get("speech_timing")
+    if not isinstance(t, dict):
+        return None
+    keep = {k: t.get(k) for k in ("control", "gain", "lead", "sigma", "center")}
+    ok = isinstance(keep["control"], str) and all(isinstance(keep[k], (int, float)) and not isinstance(keep[k], bool)
+                                                   for k in ("gain", "lead", "sigma", "center"))
+    return keep if ok else None
 
 
 def _style_controls(meta: dict) -> list[dict[str, Any]] | None:
@@ -140,8 +151,12 @@ def format_description(d: dict[str, Any]) -> str:
             cal = ", ".join(d.get("style_calibration") or []) or "none (identity)"
             if d.get("style_temperature_factors"):
                 cal += " (with temperature factors)"
+            t = d.get("speech_timing")
+            timing = (f"{t['control']} moved by the speech, gain {t['gain']:g}, lead {t['lead']:g} frames, "
+                      f"smoothing {t['sigma']:g} frames" if t else "none")
             extra = [f"  fps {d.get('fps')}, styles {styles}, root {d.get('root')}",
                      f"  style calibration map: {cal}",
+                     f"  speech timing: {timing}",
                      *_format_controls(d.get("style_controls") or []),
                      f"  joints: {', '.join(d.get('joints') or [])}"]
         return "\n".join([head, *extra])
