@@ -106,11 +106,16 @@ def _cmdline(pid: int) -> str:
 
 @pytest.fixture
 def cluster(tmp_path):
-    """`ray start --head` and a second node on 127.0.0.1, one CPU each; every process of it is
-    stopped (by its pid: no `ray stop`, which would end other users' Ray too) at the end."""
+    """`ray start --head` and a second node on 127.0.0.1, one CPU each, with token authentication
+    (what `ray start` asks for since Ray 2.59: the token in RAY_AUTH_TOKEN of every node and of the
+    driver, the environment the test gets); every process of it is stopped (by its pid: no `ray
+    stop`, which would end other users' Ray too) at the end."""
     pytest.importorskip("ray", reason="Ray is not installed (pip install 'text2behaviour[ray]'; the dev extra has it)")
+    import secrets
+
     marker = f"T2B_TEST_CLUSTER={uuid.uuid4().hex}"
-    env = {**ENV, marker.split("=")[0]: marker.split("=")[1]}
+    auth = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
+    env = {**ENV, **auth, marker.split("=")[0]: marker.split("=")[1]}
     port, temp = _free_port(), Path("/tmp") / f"ray-t2b-{uuid.uuid4().hex[:8]}"
     common = ["--num-cpus", "1", "--node-ip-address", "127.0.0.1", "--disable-usage-stats"]
     try:
@@ -118,7 +123,7 @@ def cluster(tmp_path):
                         "--temp-dir", str(temp), *common], env=env, check=True, capture_output=True, timeout=120)
         subprocess.run([str(BIN / "ray"), "start", "--address", f"127.0.0.1:{port}", *common], env=env, check=True,
                        capture_output=True, timeout=120)
-        yield f"127.0.0.1:{port}", marker
+        yield f"127.0.0.1:{port}", marker, {**ENV, **auth}
     finally:
         started = _with_descendants(_ours(marker))  # while they still have their parents
         for sig in (signal.SIGTERM, signal.SIGKILL):
@@ -134,15 +139,20 @@ def cluster(tmp_path):
 
 
 def test_a_worker_killed_mid_run_loses_no_item_on_a_two_node_cluster(tmp_path, cluster):
-    address, marker = cluster
+    address, marker, env = cluster
     prompts = _prompts(tmp_path)
+    no_token = {k: v for k, v in ENV.items() if not k.startswith("RAY_AUTH")}
+    r = subprocess.run([str(BIN / "t2b"), "batch", str(prompts), "-o", str(tmp_path / "nt"), "--no-video", "--ray",
+                        address], env=no_token, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr  # a driver without the cluster's token
+    assert r.stderr.strip().splitlines()[-1].startswith(f"error: --ray {address}: cannot connect to Ray"), r.stderr
     ref = tmp_path / "ref"
     r = CliRunner().invoke(app, ["batch", str(prompts), "-o", str(ref), "--no-video"])
     assert r.exit_code == 0, r.output
 
     out = tmp_path / "ray"
     proc = subprocess.Popen([str(BIN / "t2b"), "batch", str(prompts), "-o", str(out), "--no-video", "--ray", address,
-                             "--jobs", "2"], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--jobs", "2"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     inodes: dict[str, int] = {}  # each NAME.json as first seen: a second write would replace it
     killed = None
     deadline = time.monotonic() + 240
