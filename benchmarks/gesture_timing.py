@@ -11,7 +11,10 @@ and librosa onsets, never the model's control features):
 - training motion: the first --train corpus clips (NAME.bvh on NAME.wav);
 - model, unseen natural recordings: the five LibriVox clips (pocketsphinx-testdata) and the first
   --unseen held-out corpus utterances (speech no gesture training saw, data/demo/gesture-heldout.txt);
-- model, t2b's own speech: `t2b tts` of 10 everyday sentences (recipes/demo/everyday.txt).
+- model, t2b's own speech: `t2b tts` of 8 texts of three everyday sentences each
+  (recipes/demo/everyday.txt), so that the set has pauses (between sentences): one sentence alone
+  has almost none of 0.25 s or more (10 single sentences gave 44 pause frames in 40 samples);
+- model, teacher speech (--teacher NAME): that voice speaking the same texts (recipes/demo/teachers.py).
 The model samples each recording --samples times (seeds from samples * k; its default
 temperature and smoothing, or --temperature / --smoothing); each sample is a file of the set.
 """
@@ -53,12 +56,25 @@ def _recordings(speech: Path, heldout: Path, n: int) -> list[tuple[str, np.ndarr
     return out
 
 
-def _own_speech(n: int = 10) -> list[tuple[str, np.ndarray, int]]:
+def _texts(n: int = 8, per_text: int = 3) -> list[str]:
+    lines = (ROOT / "recipes/demo/everyday.txt").read_text().splitlines()
+    sents = [s.strip() for s in lines if s.strip() and not s.startswith("#")]
+    return [" ".join(sents[i:i + per_text]) for i in range(0, n * per_text, per_text)]
+
+
+def _own_speech() -> list[tuple[str, np.ndarray, int]]:
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    sents = [s.strip() for s in (ROOT / "recipes/demo/everyday.txt").read_text().splitlines() if s.strip()][:n]
     s = Synthesizer.load(need=("tts", "vocoder"))
-    return [(f"t2b_{k}", (sp := s.speak(t)).wav, sp.sample_rate) for k, t in enumerate(sents)]
+    return [(f"t2b_{k}", (sp := s.speak(t)).wav, sp.sample_rate) for k, t in enumerate(_texts())]
+
+
+def _teacher_speech(name: str) -> list[tuple[str, np.ndarray, int]]:
+    from teachers import Teacher, missing
+
+    if why := missing(name):
+        sys.exit(f"error: --teacher {name}: {why}")
+    return [(f"{name}_{k}", w, sr) for k, (w, sr) in enumerate(Teacher(name).synth(_texts()))]
 
 
 def _model_pairs(g, recs, temperature=None, smoothing=None, samples=1):
@@ -97,6 +113,8 @@ def main() -> None:
     ap.add_argument("--unseen", type=int, default=20)
     ap.add_argument("--train", type=int, default=40)
     ap.add_argument("--no-tts", action="store_true")
+    ap.add_argument("--teacher", default=None, help="also the model on this teacher voice speaking t2b's texts "
+                    "(recipes/demo/teachers.py, e.g. rhvoice-bdl)")
     ap.add_argument("--temperature", type=float, default=None, help="sampling temperature (default: the model's)")
     ap.add_argument("--smoothing", type=float, default=None, help="output smoothing, frames (default: the model's)")
     ap.add_argument("--samples", type=int, default=1, help="samples per recording (each its own file in the set)")
@@ -114,6 +132,9 @@ def main() -> None:
     sets["model, unseen recordings"] = set_timing(_model_pairs(g, recs, a.temperature, a.smoothing, a.samples))
     if not a.no_tts:
         sets["model, t2b speech"] = set_timing(_model_pairs(g, _own_speech(), a.temperature, a.smoothing, a.samples))
+    if a.teacher:
+        sets[f"model, {a.teacher} speech of the same texts"] = set_timing(
+            _model_pairs(g, _teacher_speech(a.teacher), a.temperature, a.smoothing, a.samples))
     print(f"model {model}; {len(recs)} unseen recordings; {time.perf_counter() - t0:.0f} s")
     print("\n".join(format_timing(sets)))
     checks = {n: targets(sets["training motion"], s) for n, s in sets.items() if n != "training motion"}

@@ -181,9 +181,10 @@ stage_calibrate() {
 # the speed control, fitted on 40 training clips against their own motion's timing; written into
 # the gesture artifact's metadata, its tensors unchanged. After `calibrate`: the timing's requests
 # go through the style map.
+# voicing 0.5: a breath or noise in a pause is not speech, as the corpus motion has it (docs/gesture.md)
 stage_calibrate_timing() {
   $PY recipes/demo/calibrate_timing.py --model "$MODELS/gesture-demo.safetensors" --corpus "$DATA/gesture" \
-    --clips 40 --leads 0,2 --gains 0,0.9,1.2,1.4,1.6,1.8 --json docs/figures/speech_timing_demo.json
+    --clips 40 --leads 0,2 --gains 0,0.45,0.6,0.75,0.9,1.2 --voicings 0.5 --json docs/figures/speech_timing_demo.json
 }
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
 

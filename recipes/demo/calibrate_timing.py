@@ -2,17 +2,18 @@
 
     nice -n 10 env OMP_NUM_THREADS=1 .venv/bin/python recipes/demo/calibrate_timing.py \
         --model text2behaviour/assets/models/gesture-demo.safetensors --corpus DATA/gesture \
-        [--clips 40] [--gains 0,0.6,...] [--leads 0,1,2,3] [--sigma 3] [--out OTHER.safetensors] [--json fit.json]
+        [--clips 40] [--gains 0,0.6,...] [--leads 0,1,2,3] [--floor-dbs 35] [--voicings 0,0.5] [--sigma 3] \
+        [--out OTHER.safetensors] [--json fit.json]
 
 The training motion of the first --clips corpus clips (NAME.bvh on NAME.wav: speech the model was
 trained on, never the held-out utterances the evaluation uses) and the model sampled on the same
 audio (one sample each at its default temperature and smoothing, seeds 0..) are measured alike by
 evaluation/timing_report.py (independent forward kinematics, RMS loudness): the correlation of the
 1 s loudness with the 1 s hand speed at lag 0, the lag where it peaks and the speech / pause
-hand-speed ratio. For each (lead, gain) of the grid the model samples with that timing; the
-chosen pair brings the three closest to the training motion's, in units of issue 30's tolerances
-(0.1 in r, 0.3 s in the lag, 20 % in the ratio). `center` is the mean speech activity over the
-clips' frames, so the mean request stays the user's; `sigma` is fixed by the caller
+hand-speed ratio. For each (floor_db, voicing, lead, gain) of the grid the model samples with that timing;
+the chosen one brings the three closest to the training motion's, in units of issue 30's tolerances
+(0.1 in r, 0.3 s in the lag, 20 % in the ratio). `center` is the mean speech activity (at that
+floor_db and voicing) over the clips' frames, so the mean request stays the user's; `sigma` is fixed by the caller
 (docs/gesture.md has the sweep that chose it). The tensors are copied unchanged (their SHA-256 is
 checked before and after).
 """
@@ -53,6 +54,8 @@ def main(argv=None) -> int:
     ap.add_argument("--clips", type=int, default=40)
     ap.add_argument("--gains", default=",".join(f"{g:g}" for g in GAINS))
     ap.add_argument("--leads", default="0,1,2,3", help="frames the control runs ahead of the speech")
+    ap.add_argument("--floor-dbs", default="35", help="speech activity floors: dB under the loudest frame so far")
+    ap.add_argument("--voicings", default="0", help="speech activity voicing thresholds (0: loudness alone)")
     ap.add_argument("--sigma", type=float, default=3.0)
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
@@ -63,31 +66,39 @@ def main(argv=None) -> int:
         return 2
     clips = [(read_bvh(b), *read_audio(b.with_suffix(".wav"))) for b in bvhs]
     g = GestureModel.from_artifact(a.model)
-    acts = [speech_activity(w, sr, g.fps, num_frames(len(w) / sr, g.fps)) for _, w, sr in clips]
-    center = float(np.concatenate(acts).mean())
+    kinds = [(float(f), float(v)) for f in a.floor_dbs.split(",") for v in a.voicings.split(",")]
+    centers = {(f, v): float(np.concatenate([speech_activity(w, sr, g.fps, num_frames(len(w) / sr, g.fps), f, v)
+                                             for _, w, sr in clips]).mean()) for f, v in kinds}
     train = set_timing(clips)
-    print(f"{len(clips)} clips, mean speech activity {center:.3f}; training motion r0 {train['r0']:+.3f} "
-          f"speech/pause {train['speech_pause_ratio']:.2f}", flush=True)
+    print(f"{len(clips)} clips, mean speech activity "
+          + ", ".join(f"{c:.3f} ({f:g} dB, voicing {v:g})" for (f, v), c in centers.items())
+          + f"; training motion r0 {train['r0']:+.3f} speech/pause {train['speech_pause_ratio']:.2f}", flush=True)
     rows = []
-    grid = [(int(lead), float(gain)) for lead in a.leads.split(",") for gain in a.gains.split(",")]
-    for lead, gain in grid:
+    grid = [(*fv, int(lead), float(gain)) for fv in kinds for lead in a.leads.split(",") for gain in a.gains.split(",")]
+    for floor, voicing, lead, gain in grid:
         if gain == 0 and any(r["gain"] == 0 for r in rows):
-            continue  # gain 0 is the model without timing whatever the lead
-        g.timing = SpeechTiming(gain=gain, center=center, lead=lead, sigma=a.sigma)
+            continue  # gain 0 is the model without timing whatever the rest
+        g.timing = SpeechTiming(gain=gain, center=centers[floor, voicing], lead=lead, sigma=a.sigma, floor_db=floor,
+                                voicing=voicing)
         pairs = [(g.to_bvh(g.sample(w, sr, seed=k)[0]), w, sr) for k, (_, w, sr) in enumerate(clips)]
         s = set_timing(pairs)
-        rows.append({"lead": lead, "gain": gain, "r0": s["r0"], "speech_pause_ratio": s["speech_pause_ratio"],
-                     "best_lag_s": s["best_lag_s"], "score": score(s, train)})
-        print(f"lead {lead} gain {gain:.2f}: r0 {s['r0']:+.3f} speech/pause {s['speech_pause_ratio']:.2f} "
-              f"best lag {s['best_lag_s']:+.2f} s, score {rows[-1]['score']:.2f}", flush=True)
+        rows.append({"floor_db": floor, "voicing": voicing, "lead": lead, "gain": gain, "r0": s["r0"],
+                     "speech_pause_ratio": s["speech_pause_ratio"], "best_lag_s": s["best_lag_s"],
+                     "score": score(s, train)})
+        print(f"floor {floor:g} dB voicing {voicing:g} lead {lead} gain {gain:.2f}: r0 {s['r0']:+.3f} speech/pause "
+              f"{s['speech_pause_ratio']:.2f} best lag {s['best_lag_s']:+.2f} s, score {rows[-1]['score']:.2f}",
+              flush=True)
     best = min(rows, key=lambda r: r["score"])
     info = {"command": "recipes/demo/calibrate_timing.py " + " ".join(shlex.quote(x) for x in (argv or sys.argv[1:])),
             "clips": [b.stem for b in bvhs], "training_motion": {"r0": train["r0"],
             "speech_pause_ratio": train["speech_pause_ratio"], "best_lag_s": train["best_lag_s"]}, "grid": rows}
-    timing = SpeechTiming(gain=best["gain"], center=round(center, 4), lead=best["lead"], sigma=a.sigma, info=info)
+    kind = best["floor_db"], best["voicing"]
+    timing = SpeechTiming(gain=best["gain"], center=round(centers[kind], 4), lead=best["lead"], sigma=a.sigma,
+                          floor_db=kind[0], voicing=kind[1], info=info)
     out = a.out or a.model
     digest = write_meta_field(a.model, out, "speech_timing", timing.to_dict())
-    print(f"lead {best['lead']} gain {best['gain']:g} chosen; wrote {out} (tensors unchanged, sha256 {digest})")
+    print(f"floor {kind[0]:g} dB voicing {kind[1]:g} lead {best['lead']} gain {best['gain']:g} chosen; wrote {out} "
+          f"(tensors unchanged, sha256 {digest})")
     if a.json:
         a.json.write_text(json.dumps({**timing.to_dict(), "tensor_sha256": digest}, indent=1))
     return 0

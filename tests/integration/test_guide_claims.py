@@ -65,6 +65,12 @@ def test_inspect_of_a_damaged_style_table_still_describes_the_rest(tmp_path):
 
     assert _timing({"speech_timing": {"control": "speed", "gain": "1"}}) is None
     assert _timing({"speech_timing": [1]}) is None
+    old = {"control": "speed", "gain": 1.4, "lead": 0, "sigma": 3.0, "center": 0.8}  # fitted before the voicing
+    assert _timing({"speech_timing": old})["voicing"] == 0.0
+    assert _timing({"speech_timing": {**old, "voicing": "x"}}) is None
+    line = format_description({**d, "speech_timing": _timing({"speech_timing": {**old, "voicing": 0.5}})})
+    assert "gain 1.4, lead 0 frames, smoothing 3 frames, voiced frames only (voicing 0.5)" in line
+    assert "voiced" not in format_description({**d, "speech_timing": _timing({"speech_timing": old})})
 
 
 def test_gesture_help_and_guide_name_the_json():

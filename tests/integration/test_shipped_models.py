@@ -124,7 +124,7 @@ def test_shipped_gesture_model_carries_a_fitted_style_calibration():
 def test_shipped_gesture_model_moves_with_the_speech():
     """The shipped speech timing (recipes/demo/calibrate_timing.py, fitted on training clips) makes
     the hands faster in speech than in pauses and their speed follow the loudness, on the five
-    LibriVox readings and four `t2b tts` sentences no training saw; the same model with the timing
+    LibriVox readings and two `t2b tts` texts of three sentences no training saw; the same model with the timing
     off (timing=0) does so far less."""
     from pathlib import Path
 
@@ -148,9 +148,12 @@ def test_shipped_gesture_model_moves_with_the_speech():
         format_description(d))
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
-    sents = [x.strip() for x in (path.parents[3] / "recipes/demo/everyday.txt").read_text().splitlines() if x.strip()]
+    lines = (path.parents[3] / "recipes/demo/everyday.txt").read_text().splitlines()
+    sents = [x.strip() for x in lines if x.strip() and not x.startswith("#")]
     s = Synthesizer.load(need=("tts", "vocoder"))
-    recs = [read_audio(p) for p, _ in clips] + [((sp := s.speak(x)).wav, sp.sample_rate) for x in sents[:4]]
+    # texts of three sentences: their pauses (between sentences) are what a single sentence lacks
+    texts = [" ".join(sents[i:i + 3]) for i in (0, 3)]
+    recs = [read_audio(p) for p, _ in clips] + [((sp := s.speak(x)).wav, sp.sample_rate) for x in texts]
     stats = {}
     for gain in (None, 0.0):
         pairs = [(g.to_bvh(x), w, sr) for k, (w, sr) in enumerate(recs)

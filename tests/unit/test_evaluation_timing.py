@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from text2behaviour.evaluation.speech_timing import pauses
 from text2behaviour.evaluation.timing_report import beat_align, kinematic_beats, lower_body, set_timing
@@ -73,6 +74,22 @@ def test_set_timing_tells_a_motion_that_follows_the_speech_from_one_that_does_no
     assert f["r0"] > 0.5 and f["speech_pause_ratio"] > 3
     assert r["r0"] < f["r0"] - 0.4 and r["speech_pause_ratio"] < f["speech_pause_ratio"] / 2
     assert len(f["corr"]) == len(f["lags_s"]) and abs(f["best_lag_s"]) <= 0.25
+
+
+def test_the_shuffled_pairing_never_pairs_a_motion_with_its_own_recording():
+    """Several samples of one recording share its audio: the shuffled baseline pairs each motion
+    only with the other recordings' audio, so doubling every file leaves it unchanged (with the
+    copies counted as other files, each motion would meet its own audio once in five)."""
+    sk = humanoid_skeleton()
+    pairs = []
+    for k in range(3):
+        wav, times = _speech(k)
+        pairs.append((_moving(sk, int(len(wav) / SR * FPS), times, True, k), wav, SR))
+    one = set_timing(pairs)
+    two = set_timing([p for p in pairs for _ in range(2)])
+    assert one["beat_align_shuffled"] == pytest.approx(two["beat_align_shuffled"], abs=1e-12)
+    assert one["beat_align"] == pytest.approx(two["beat_align"], abs=1e-12)
+    assert one["beat_align"] > one["beat_align_shuffled"]
 
 
 def test_lower_body_sees_hips_sway_and_foot_sliding():

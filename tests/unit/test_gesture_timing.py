@@ -9,7 +9,7 @@ import pytest
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.gesture.meta import GestureMeta
 from text2behaviour.gesture.stream import MotionStream
-from text2behaviour.gesture.timing import SpeechTiming, frame_db, speech_activity
+from text2behaviour.gesture.timing import SpeechTiming, frame_db, frame_voicing, speech_activity
 
 SR, FPS = 16000, 20.0
 
@@ -39,6 +39,35 @@ def test_frame_levels_and_activity():
     assert np.array_equal(speech_activity(quiet[:SR], SR, FPS, 20), a[:20])
 
 
+def _voice(seconds, level_db, sr=SR, f0=120.0):
+    """A voiced sound: a pulse-train-like sum of harmonics of f0 up to 4 kHz."""
+    t = np.arange(int(round(seconds * sr))) / sr
+    x = sum(np.sin(2 * np.pi * k * f0 * t) / k for k in range(1, int(4000 / f0)))
+    return (10 ** (level_db / 20) * x / np.sqrt(np.mean(x * x))).astype(np.float32)
+
+
+def _breathy(sr=SR):
+    """1 s of voice, 0.6 s of breath-like noise 15 dB under it, 1 s of voice: frames 0-19, 20-31, 32-51."""
+    noise = np.random.default_rng(0).standard_normal(int(0.6 * sr)) * 10 ** (-35 / 20)
+    return np.concatenate([_voice(1, -20, sr), noise.astype(np.float32), _voice(1, -20, sr)])
+
+
+@pytest.mark.parametrize("sr", [16000, 22050, 44100])
+def test_voicing_tells_a_voice_from_a_breath(sr):
+    wav = _breathy(sr)
+    v = frame_voicing(wav, sr, FPS, 55)
+    assert v[1:19].min() > 0.8 and v[21:31].max() < 0.4 and np.all(v[52:] == 0)  # (past the audio: 0)
+    loud = speech_activity(wav, sr, FPS, 52)
+    assert loud.all()  # by loudness alone the breath is speech
+    a = speech_activity(wav, sr, FPS, 52, voicing=0.5, voicing_frames=2)
+    assert a[:22].all() and not a[22:30].any() and a[30:].all()  # within 2 frames of the voice: speech
+    # a frame's voicing never depends on later audio (the stream's reach counts voicing_frames only)
+    assert np.array_equal(frame_voicing(wav[: len(wav) // 2], sr, FPS, 25), v[:25])
+    # frames shorter than two periods of 65 Hz look back, not ahead
+    v60 = frame_voicing(wav, sr, 60.0, 150)
+    assert v60[10:55].min() > 0.8 and v60[66:90].max() < 0.4
+
+
 def test_offsets_lead_gain_and_center():
     wav = _talk()
     t = SpeechTiming(gain=1.0, center=0.5, lead=3, sigma=0.0)
@@ -53,10 +82,12 @@ def test_offsets_lead_gain_and_center():
     assert smooth[10] == pytest.approx(0.5) and smooth[30] == pytest.approx(-0.5)
     assert -0.5 < smooth[20] < 0.5 and np.all(np.diff(smooth[15:25]) <= 1e-12)  # a ramp, not a step
     assert t.reach == 3 and SpeechTiming(lead=2, sigma=3.0).reach == 14
+    assert SpeechTiming(lead=2, sigma=3.0, voicing=0.5, voicing_frames=2).reach == 16
 
 
 @pytest.mark.parametrize("bad", [dict(gain=-1.0), dict(center=1.5), dict(lead=-1), dict(sigma=float("nan")),
-                                 dict(floor_db=0.0), dict(lead=1.5)])
+                                 dict(floor_db=0.0), dict(lead=1.5), dict(voicing=1.0), dict(voicing=-0.1),
+                                 dict(voicing_frames=-1), dict(voicing_frames=0.5)])
 def test_bad_timing_values_are_artifact_errors(bad):
     with pytest.raises(ArtifactError, match="speech timing"):
         SpeechTiming(**bad)
@@ -101,10 +132,13 @@ def test_the_speed_input_follows_the_speech(gm):
         g.sample(wav, SR, timing=-1.0)
 
 
-@pytest.mark.parametrize("cuts", [[9000, 20000, 41000], [100, 30000]])
-def test_stream_equals_offline_sampling_with_timing(gm, cuts):
-    g = _timed(gm)
-    wav = _talk()
+@pytest.mark.parametrize("cuts,voicing", [([9000, 20000, 41000], 0.0), ([100, 30000], 0.0),
+                                         ([9000, 20000, 41000], 0.5), ([7777, 17001, 30000], 0.5)])
+def test_stream_equals_offline_sampling_with_timing(gm, cuts, voicing):
+    g = _timed(gm, voicing=voicing, lead=0 if voicing else 1)  # (reach 6 with voicing: the tiny model's window)
+    wav = _talk() if voicing == 0 else _breathy()
+    if voicing:  # the breath is what the voicing changes
+        assert np.abs(g.timing_offsets(wav, SR, 52) - _timed(gm, lead=0).timing_offsets(wav, SR, 52)).max() > 0.5
     offline = g.sample(wav, SR, seed=5, temperature=0.8, style={"height": 0.7}, smoothing=0)[0]
     ms = MotionStream(g, SR, seed=5, temperature=0.8, style={"height": 0.7})
     parts = []

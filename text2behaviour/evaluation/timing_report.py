@@ -11,7 +11,8 @@ Per set of (BVH, audio) pairs:
 - beat alignment (Li et al. 2021's BeatAlign, as BEAT uses it for gesture): each kinematic beat
   (a local minimum of hand speed, the end of a stroke) scores exp(-d^2 / (2 sigma^2)) with d its
   distance to the nearest speech onset, sigma 0.1 s; the file's score is the mean. Against the
-  same motion paired with the other files' audio (the shuffled-pairing baseline), with a
+  same motion paired with the other files' audio (the shuffled-pairing baseline; never a file
+  with the same audio, as the other samples of one recording are), with a
   bootstrap 95 % interval over files of the difference;
 - lower body: sd over each file of the hips' position (cm, the per-axis sds' norm) and of the
   rotation angle of the hips and of each leg joint about its mean (degrees); foot sliding (the
@@ -22,6 +23,7 @@ Per set of (BVH, audio) pairs:
 
 from __future__ import annotations
 
+import hashlib
 import math
 from typing import Any
 
@@ -111,6 +113,10 @@ def lower_body(bvh: BVH) -> dict[str, Any]:
     return out
 
 
+def _digest(wav: np.ndarray, sr: int) -> bytes:
+    return hashlib.blake2b(np.ascontiguousarray(wav).tobytes() + str(sr).encode(), digest_size=16).digest()
+
+
 def set_timing(pairs: list[tuple[BVH, np.ndarray, int]], n_boot: int = 1000, seed: int = 0) -> dict[str, Any]:
     """The timing and lower-body figures of one set of (bvh, wav, sr) pairs (module docstring)."""
     stats = [timing_stats(b, w, sr) for b, w, sr in pairs]
@@ -124,10 +130,11 @@ def set_timing(pairs: list[tuple[BVH, np.ndarray, int]], n_boot: int = 1000, see
     ba = np.array([beat_align(b, o) for b, o in zip(beats, onsets, strict=True)])
     n = len(pairs)
     shuffled = np.full(n, math.nan)
-    if n > 1:  # each motion against every other file's audio, cut to the motion's length
-        for i in range(n):
-            dur = len(stats[i]["hand"]) / pairs[i][0].fps
-            shuffled[i] = np.nanmean([beat_align(beats[i], onsets[j][onsets[j] < dur]) for j in range(n) if j != i])
+    audio = [_digest(w, sr) for _, w, sr in pairs]  # several samples of one recording share its audio
+    for i in range(n):  # each motion against every other recording's audio, cut to the motion's length
+        dur = len(stats[i]["hand"]) / pairs[i][0].fps
+        other = [beat_align(beats[i], onsets[j][onsets[j] < dur]) for j in range(n) if audio[j] != audio[i]]
+        shuffled[i] = np.nanmean(other) if other else math.nan
     diff = ba - shuffled
     ok = np.isfinite(diff)
     ci = [math.nan, math.nan]

@@ -61,13 +61,15 @@ _SHOWN_Q = (0.1, 0.5, 0.9)
 
 
 def _timing(meta: dict) -> dict[str, Any] | None:
-    """The speech timing's control, gain, lead, sigma and center as stored (numbers only), or None."""
+    """The speech timing's control, gain, lead, sigma, center and voicing (0 when not stored: an
+    artifact fitted before it) as stored (numbers only), or None."""
     t = meta.get("speech_timing")
     if not isinstance(t, dict):
         return None
     keep = {k: t.get(k) for k in ("control", "gain", "lead", "sigma", "center")}
+    keep["voicing"] = t.get("voicing", 0.0)
     ok = isinstance(keep["control"], str) and all(isinstance(keep[k], (int, float)) and not isinstance(keep[k], bool)
-                                                   for k in ("gain", "lead", "sigma", "center"))
+                                                   for k in ("gain", "lead", "sigma", "center", "voicing"))
     return keep if ok else None
 
 
@@ -153,7 +155,8 @@ def format_description(d: dict[str, Any]) -> str:
                 cal += " (with temperature factors)"
             t = d.get("speech_timing")
             timing = (f"{t['control']} moved by the speech, gain {t['gain']:g}, lead {t['lead']:g} frames, "
-                      f"smoothing {t['sigma']:g} frames" if t else "none")
+                      f"smoothing {t['sigma']:g} frames"
+                      + (f", voiced frames only (voicing {t['voicing']:g})" if t["voicing"] else "") if t else "none")
             extra = [f"  fps {d.get('fps')}, styles {styles}, root {d.get('root')}",
                      f"  style calibration map: {cal}",
                      f"  speech timing: {timing}",

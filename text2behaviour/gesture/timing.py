@@ -8,8 +8,11 @@ on training recordings (recipes/demo/calibrate_timing.py), that moves the reques
 quantile frame by frame with the speech:
 
     activity a_t   1 where frame t's RMS is within `floor_db` of the loudest frame so far and
-                   above ABSOLUTE_FLOOR_DB dBFS, else 0; smoothed by a Gaussian of `sigma`
-                   frames and taken `lead` frames ahead (the motion prepares before the stroke)
+                   above ABSOLUTE_FLOOR_DB dBFS (and, when `voicing` > 0, a frame within
+                   `voicing_frames` of t is voiced: its normalised autocorrelation peaks above
+                   `voicing` at a pitch of 65-400 Hz; so a breath or noise in a pause is not
+                   speech), else 0; smoothed by a Gaussian of `sigma` frames and taken `lead`
+                   frames ahead (the motion prepares before the stroke)
     requested q_t  = clip(q + gain * (a_t - center), 0, 1)  (q: the user's speed, 0.5 if none)
 
 `center` is the training recordings' mean activity, so over a take as talkative as the corpus the
@@ -29,9 +32,11 @@ from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.gesture.smoothing import gaussian_smooth
 
-__all__ = ["SpeechTiming", "speech_activity", "check_gain", "ABSOLUTE_FLOOR_DB"]
+__all__ = ["SpeechTiming", "speech_activity", "frame_voicing", "check_gain", "ABSOLUTE_FLOOR_DB"]
 
 ABSOLUTE_FLOOR_DB = -60.0  # frames quieter than this (RMS, dBFS) are never speech
+PITCH_HZ = (65.0, 400.0)  # the voicing's pitch range (lags of its autocorrelation)
+VOICING_SR = 8000  # the voicing analyses block means down to at least this rate
 _TRUNCATE = 4.0  # the Gaussian's reach in standard deviations (gaussian_smooth's)
 
 
@@ -52,13 +57,58 @@ def frame_db(wav: np.ndarray, sr: int, fps: float, n: int) -> np.ndarray:
     return 10.0 * np.log10(ms + 1e-12)
 
 
-def speech_activity(wav: np.ndarray, sr: int, fps: float, n: int, floor_db: float = 35.0) -> np.ndarray:
+def frame_voicing(wav: np.ndarray, sr: int, fps: float, n: int) -> np.ndarray:
+    """(n,) the voicing of the audio under each motion frame: the largest normalised
+    autocorrelation (each lag's product over the two overlapping parts' energies) at a lag of one
+    period of PITCH_HZ; about 0.7-1 on vowels, under 0.4 on breaths and noise. The window is
+    frame_db's samples of the frame, or (frames shorter than two of the longest periods) as many
+    samples ending where the frame ends: never audio after the frame. 0 past the audio. At
+    sample rates of 16 kHz and more the audio is first reduced by block means (VOICING_SR).
+    """
+    w = np.asarray(wav, dtype=np.float64).reshape(-1)
+    q = max(1, int(sr // VOICING_SR))  # the pitch range needs no more: block means of q samples
+    w = w[: len(w) // q * q].reshape(-1, q).mean(axis=1)
+    edges = np.minimum(np.round(np.arange(n + 1) * (sr / fps)).astype(np.int64) // q, len(w))
+    lo, hi = int(sr / q / PITCH_HZ[1]), int(sr / q / PITCH_HZ[0])
+    ends = edges[1:]
+    starts = np.maximum(0, ends - np.maximum(np.diff(edges), 2 * hi))
+    starts = np.where(ends > edges[:-1], starts, ends)  # a frame past the audio has no window
+    lens = ends - starts
+    out = np.zeros(n)
+    ok = np.flatnonzero(lens >= 2 * hi)
+    if not len(ok):
+        return out
+    width = int(lens[ok].max())
+    idx = starts[ok, None] + np.arange(width)[None, :]
+    valid = np.arange(width)[None, :] < lens[ok, None]
+    x = np.where(valid, w[np.minimum(idx, len(w) - 1)], 0.0)
+    x = np.where(valid, x - x.sum(1, keepdims=True) / lens[ok, None], 0.0)
+    nfft = 1 << int(np.ceil(np.log2(2 * width)))
+    r = np.fft.irfft(np.abs(np.fft.rfft(x, nfft, axis=1)) ** 2, nfft, axis=1)[:, lo:hi + 1]
+    c = np.cumsum(x * x, axis=1)
+    k = np.arange(lo, hi + 1)[None, :]
+    m = lens[ok, None]
+    head = np.take_along_axis(c, m - k - 1, axis=1)  # energy of x[0 : m-k]
+    tail = np.take_along_axis(c, m - 1 + 0 * k, axis=1) - np.take_along_axis(c, k - 1 + 0 * m, axis=1)
+    out[ok] = np.max(r / np.sqrt(np.maximum(head * tail, 1e-30)), axis=1)
+    return out
+
+
+def speech_activity(wav: np.ndarray, sr: int, fps: float, n: int, floor_db: float = 35.0, voicing: float = 0.0,
+                    voicing_frames: int = 2) -> np.ndarray:
     """(n,) 0/1: frame t is speech when its RMS is within floor_db of the loudest frame up to t
-    and above ABSOLUTE_FLOOR_DB."""
+    and above ABSOLUTE_FLOOR_DB, and (voicing > 0) a frame within voicing_frames of t has a
+    frame_voicing above `voicing`."""
     db = frame_db(wav, sr, fps, n)
     if n == 0:
         return np.zeros(0)
-    return ((db > np.maximum.accumulate(db) - floor_db) & (db > ABSOLUTE_FLOOR_DB)).astype(np.float64)
+    loud = (db > np.maximum.accumulate(db) - floor_db) & (db > ABSOLUTE_FLOOR_DB)
+    if voicing > 0:
+        v = np.concatenate([np.zeros(voicing_frames), frame_voicing(wav, sr, fps, n) > voicing,
+                            np.zeros(voicing_frames)])
+        near = np.lib.stride_tricks.sliding_window_view(v, 2 * voicing_frames + 1).any(axis=1)
+        loud &= near
+    return loud.astype(np.float64)
 
 
 def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
@@ -79,26 +129,30 @@ class SpeechTiming(DictMixin):
     lead: int = 2  # frames the control runs ahead of the speech
     sigma: float = 3.0  # Gaussian smoothing of the activity, frames
     floor_db: float = 35.0
+    voicing: float = 0.0  # a loud frame is speech only near a frame voiced above this (0: loudness alone)
+    voicing_frames: int = 2  # how near, frames either side
     info: dict[str, Any] = field(default_factory=dict)  # how it was fitted
 
     def __post_init__(self) -> None:
         ok = (np.isfinite([self.gain, self.center, self.sigma, self.floor_db]).all() and self.gain >= 0
               and 0 <= self.center <= 1 and self.sigma >= 0 and self.floor_db > 0 and int(self.lead) == self.lead
-              and self.lead >= 0)
+              and self.lead >= 0 and np.isfinite(self.voicing) and 0 <= self.voicing < 1
+              and int(self.voicing_frames) == self.voicing_frames and self.voicing_frames >= 0)
         if not ok:
             raise ArtifactError(f"speech timing: bad values (gain {self.gain!r}, center {self.center!r}, lead "
-                                f"{self.lead!r}, sigma {self.sigma!r}, floor_db {self.floor_db!r})")
-        self.lead = int(self.lead)
+                                f"{self.lead!r}, sigma {self.sigma!r}, floor_db {self.floor_db!r}, voicing "
+                                f"{self.voicing!r}, voicing_frames {self.voicing_frames!r})")
+        self.lead, self.voicing_frames = int(self.lead), int(self.voicing_frames)
 
     @property
     def reach(self) -> int:
         """Frames after t whose audio the offset at frame t depends on."""
-        return self.lead + int(_TRUNCATE * self.sigma + 0.5)
+        return self.lead + int(_TRUNCATE * self.sigma + 0.5) + (self.voicing_frames if self.voicing > 0 else 0)
 
     def offsets(self, wav: np.ndarray, sr: int, fps: float, n: int, gain: float | None = None) -> np.ndarray:
         """(n,) gain * (smoothed activity `lead` frames ahead - center): what the requested
         quantile of `control` moves by at each frame."""
-        a = _smooth(speech_activity(wav, sr, fps, n, self.floor_db), self.sigma)
+        a = _smooth(speech_activity(wav, sr, fps, n, self.floor_db, self.voicing, self.voicing_frames), self.sigma)
         if self.lead and n:
             a = np.concatenate([a[self.lead:], np.repeat(a[-1:], min(self.lead, n))])
         return (self.gain if gain is None else gain) * (a - self.center)
