@@ -10,7 +10,8 @@ the teacher), filler and breath durations, and the synthesis real-time factor (o
         [--tts NAME=ARTIFACT ...] [--teachers rhvoice-bdl,piper-joe] [--json out.json] [--wavs DIR]
 
 --tts defaults to the shipped TTS; each is paired with Griffin-Lim at its own MelSpec (the
-product's default vocoder, numpy engine). Teachers that are not installed are skipped with the
+product's default vocoder, numpy engine; `;harmonics=off` after the artifact: without its
+harmonic sharpening, core/harmonics.py). Teachers that are not installed are skipped with the
 command that installs them (recipes/demo/teachers.py).
 """
 
@@ -42,10 +43,14 @@ def read_sentences(path: str) -> list[str]:
         return [ln.strip() for ln in f if ln.strip() and not ln.startswith("#")]
 
 
-def ours(path: str | None, sents: list[str]) -> tuple[list[tuple[np.ndarray, int]], float, list[dict]]:
+def ours(path: str | None, sents: list[str], harmonics: bool = True
+         ) -> tuple[list[tuple[np.ndarray, int]], float, list[dict]]:
+    from dataclasses import replace
+
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     synth = Synthesizer.load(tts=path, need=("tts", "vocoder"))
+    synth.vocoder.config = replace(synth.vocoder.config, harmonics=harmonics)
     synth.speak(sents[0])  # warm
     t0 = time.process_time()
     out = [synth.speak(s) for s in sents]
@@ -91,7 +96,9 @@ def event_stats(events: list[dict]) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--tts", action="append", default=None, help="NAME=ARTIFACT (repeatable; default: shipped)")
+    ap.add_argument("--tts", action="append", default=None,
+                    help="NAME=ARTIFACT, or NAME=ARTIFACT;harmonics=off for Griffin-Lim without the harmonic "
+                    "sharpening (repeatable; default: shipped)")
     ap.add_argument("--teachers", default="rhvoice-bdl,piper-joe", help="the first is the sharpness reference")
     ap.add_argument("--sentences", default=SENTENCES)
     ap.add_argument("--json", default=None)
@@ -117,7 +124,10 @@ def main() -> None:
         print(json.dumps(row), flush=True)
     for spec in a.tts or ["shipped="]:
         name, _, path = spec.partition("=")
-        audio, cpu, events = ours(path or None, sents)
+        path, _, opt = path.partition(";")
+        if opt not in ("", "harmonics=off"):
+            sys.exit(f"error: --tts {spec}: the only option is ;harmonics=off")
+        audio, cpu, events = ours(path or None, sents, harmonics=opt != "harmonics=off")
         row = measure(f"t2b tts {name}", audio, sents, cpu, ref)
         row["events"] = event_stats(events)
         if a.wavs:

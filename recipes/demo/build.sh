@@ -4,7 +4,7 @@
 # Every stage is resumable: rerun the same command after any interruption.
 #
 #   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-tts-pitch
-#                                               train-gesture export calibrate calibrate-timing
+#                                               train-gesture export harmonics calibrate calibrate-timing
 #                                               (train-tts-anchor, train-tts-contour: optional)
 #                                               evaluate
 #                                               (and train-tts-80, train-tts-attention: earlier default TTSs, for comparison;
@@ -167,6 +167,12 @@ stage_export() {
   $T2B export "$PITCH_RUN" -o "$MODELS/tts-demo.safetensors" --voice bdl  # train-tts-pitch's model
   $T2B export "$RUNS/gesture" -o "$MODELS/gesture-demo.safetensors"
 }
+# Griffin-Lim's harmonic sharpening per voice, by measurement (benchmarks/voice_quality.py with and
+# without it, docs/vocoder.md "Harmonic sharpening"): bdl gains (Distill-MOS 2.99 -> 3.20, WER
+# unchanged), slt does not (3.04 -> 2.95), so only bdl's artifact asks for it. After export.
+stage_harmonics() {
+  $PY recipes/demo/tts_harmonics.py --model "$MODELS/tts-demo.safetensors" --harmonics on
+}
 # The style calibration map, fitted on training-side speech (never the held-out utterances the
 # evaluation uses), with a lower sampling temperature where the default one cannot realise a level
 # within 1.25x the neutral setting's hand jerk; written into the gesture artifact's metadata, its
@@ -189,8 +195,8 @@ stage_calibrate_timing() {
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
 
 stages=("$@")
-[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-gesture export calibrate calibrate-timing
-                                   evaluate)
+[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-gesture export harmonics calibrate
+                                   calibrate-timing evaluate)
 for s in "${stages[@]}"; do
   echo "== $s"
   "stage_${s//-/_}"

@@ -128,13 +128,14 @@ def write_calibration(src: Path, dst: Path, cal: StyleCalibration) -> str:
     return write_meta_field(src, dst, "style_calibration", cal.to_dict())
 
 
-def write_meta_field(src: Path, dst: Path, key: str, value: dict) -> str:
+def write_meta_field(src: Path, dst: Path, key: str, value: dict, kind: str = "gesture") -> str:
     """Copy src to dst with metadata field `key` set to `value`, every other field and tensor
-    as it was; the tensors' digest (identical, checked). The result must load."""
+    as it was; the tensors' digest (identical, checked). The result must load (as a `kind`
+    artifact: gesture or tts)."""
     from safetensors.torch import load_file
 
     before = tensor_digest(src)
-    meta = read_artifact_metadata(src, kind="gesture")
+    meta = read_artifact_metadata(src, kind=kind)
     tensors = load_file(str(src))
     rest = {k: v for k, v in meta.items() if k not in ("kind", "config")}
     rest[key] = value
@@ -142,7 +143,12 @@ def write_meta_field(src: Path, dst: Path, key: str, value: dict) -> str:
     after = tensor_digest(dst)
     if after != before:
         raise RuntimeError(f"{dst}: tensors changed while rewriting the metadata ({before} -> {after})")
-    GestureModel.from_artifact(dst)  # loads, the field validated
+    if kind == "tts":
+        from text2behaviour.tts.inference import TTS
+
+        TTS.from_artifact(dst)  # loads, the field validated
+    else:
+        GestureModel.from_artifact(dst)
     return after
 
 

@@ -115,7 +115,7 @@ def _compute(engine: str = "numpy", tts_path: Path | None = None, gesture_path: 
         out[f"visemes{i}"] = np.array([[v["start"], v["end"], VISEMES.index(v["viseme"])]
                                        for v in visemes(marks, o.duration_s)], np.float64)
     opts = {} if n_iter is None else {"n_iter": n_iter}
-    voc = load_vocoder("griffinlim", melspec=tts.melspec, **opts)
+    voc = load_vocoder("griffinlim", melspec=tts.melspec, harmonics=tts.harmonics, **opts)  # as the Synthesizer
     if engine == "numpy":
         out["wav0"] = voc.vocode_numpy(out["mel0"]).astype(np.float32)  # the Synthesizer's path (numpy)
     else:

@@ -72,6 +72,8 @@ class GriffinLimConfig:
     # 14 % less CPU than 1024 on a 3217-frame mel, measured interleaved: fewer context frames recomputed)
     floor_db: float | None = -90.0  # frames whose every bin is below a sine of this level (dBFS) are silence
     # (magnitude 0), which the numpy engine skips (docs/vocoder.md); None keeps every frame
+    harmonics: bool = False  # give voiced frames their harmonics back before Griffin-Lim (core/harmonics.py;
+    # for a TTS's smoothed mel, set by the TTS artifact's griffinlim.harmonics: an exact mel would lose by it)
 
     def __post_init__(self) -> None:
         if isinstance(self.n_iter, bool) or not isinstance(self.n_iter, int) or not 0 <= self.n_iter <= MAX_ITERS:
@@ -87,6 +89,8 @@ class GriffinLimConfig:
             raise InputError(f"griffinlim: init must be 'random' or 'zeros', got {self.init!r}")
         if self.block < 1:
             raise InputError(f"griffinlim: block must be >= 1, got {self.block}")
+        if not isinstance(self.harmonics, bool):
+            raise InputError(f"griffinlim: harmonics must be true or false, got {self.harmonics!r}")
         if self.nnls_iters < 0:
             raise InputError(f"griffinlim: nnls_iters must be >= 0, got {self.nnls_iters}")
         if self.floor_db is not None and (isinstance(self.floor_db, bool) or not isinstance(self.floor_db, (int, float))
@@ -340,6 +344,12 @@ def mel_to_wav(mel, spec: MelSpec, config: GriffinLimConfig | None = None):
             return mel_to_wav(x, spec, cfg)[0].numpy().astype(np.float32)
     gen = torch.Generator().manual_seed(cfg.seed)
     mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters, cfg.floor_db)
+    if cfg.harmonics:  # the numpy sharpening, item by item (core/harmonics.py)
+        from text2behaviour.core.harmonics import sharpen
+
+        m = mel.detach().cpu().numpy()
+        mag = torch.stack([torch.from_numpy(sharpen(a.T, b, spec).T.copy()) for a, b in
+                           zip(mag.detach().cpu().numpy(), m, strict=True)]).to(mag.device, mag.dtype)
     return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, gen, cfg.block)
 
 

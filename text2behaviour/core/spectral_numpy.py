@@ -17,6 +17,7 @@ import numpy as np
 
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import MelSpec
+from text2behaviour.core.harmonics import sharpen
 from text2behaviour.core.spectral import GriffinLimConfig, block_context, silence_threshold
 
 __all__ = ["torch_uniform", "window", "window_envelope", "stft", "istft", "log_mel", "mel_to_linear", "griffin_lim",
@@ -318,4 +319,6 @@ def mel_to_wav(mel: np.ndarray, spec: MelSpec, config: GriffinLimConfig | None =
     """(n_mels, T) log-mel -> (T * hop,) float32 waveform: core.spectral.mel_to_wav in numpy."""
     cfg = config or GriffinLimConfig()
     mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters, cfg.floor_db)
+    if cfg.harmonics:
+        mag = sharpen(mag, mel, spec)
     return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, cfg.seed, cfg.block).astype(np.float32)

@@ -53,6 +53,10 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
                      style_calibration=_names(_field(meta, "style_calibration", "names")),
                      style_temperature_factors=_field(meta, "style_calibration", "temperature") is not None,
                      style_controls=_style_controls(meta), speech_timing=_timing(meta))
+        elif meta["kind"] == "tts":
+            h = _field(meta, "griffinlim", "harmonics")
+            d.update(voice=meta.get("voice") if isinstance(meta.get("voice"), str) else None,
+                     griffinlim_harmonics=h if isinstance(h, bool) else False)
         return d
     raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
 
@@ -148,6 +152,9 @@ def format_description(d: dict[str, Any]) -> str:
     if d["type"] == "artifact":
         head = f"{d['path']}: {d['kind']} artifact '{d.get('name')}', {d['size_mb']} MB, package {d['package_version']}"
         extra = []
+        if d["kind"] == "tts":
+            on = "on" if d.get("griffinlim_harmonics") else "off"
+            extra = [f"  voice {d.get('voice') or '-'}; griffinlim harmonics: {on}"]
         if d["kind"] == "gesture":
             styles = ", ".join(d.get("style_names") or []) or "-"
             cal = ", ".join(d.get("style_calibration") or []) or "none (identity)"

@@ -4,7 +4,7 @@
     out = sm.push(frames)               # the frames whose look-ahead is complete (maybe none)
     out = sm.push(more, final=True)     # the rest
 
-The offline filter (gaussian_smooth, here: zero-phase Gaussian, kernel cut at
+The offline filter (core.filters.gaussian_smooth, re-exported here: zero-phase Gaussian, kernel cut at
 4 sigma, end frames repeated) needs `lookahead` = round(4 sigma) frames after a frame before
 that frame is final, so the smoother holds back that many frames. The concatenated output
 equals gaussian_smooth of the concatenated input (tests/unit/test_gesture_smoothing.py).
@@ -15,21 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from text2behaviour.core.errors import InputError
+from text2behaviour.core.filters import gaussian_smooth
 
 __all__ = ["StreamSmoother", "gaussian_smooth"]
-
-
-def gaussian_smooth(x: np.ndarray, sigma: float, axis: int = 0) -> np.ndarray:
-    """Zero-phase Gaussian filter of `x` along `axis` (standard deviation `sigma` samples, kernel
-    cut at 4 sigma, edges repeated): scipy.ndimage.gaussian_filter1d(mode="nearest") in numpy,
-    so inference does not import scipy (tests/unit/test_gesture_smoothing.py compares them)."""
-    r = int(4.0 * sigma + 0.5)
-    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
-    k /= k.sum()
-    x = np.moveaxis(np.asarray(x), axis, -1)
-    pad = np.concatenate([np.repeat(x[..., :1], r, -1), x, np.repeat(x[..., -1:], r, -1)], -1)
-    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * r + 1, axis=-1)
-    return np.moveaxis(win @ k[::-1], -1, axis)
 
 
 class StreamSmoother:

@@ -124,7 +124,8 @@ class Synthesizer:
         """This Synthesizer speaking with `voice` (None, or the loaded TTS's own voice: itself).
         The voice's TTS is found among the installed models (core.model_lookup.find_tts: an
         unknown voice is an InputError listing the voices), loaded once and kept; the gesture
-        model is shared, and so is the vocoder (Griffin-Lim: one for that TTS's MelSpec)."""
+        model is shared, and so is the vocoder (Griffin-Lim: one for that TTS's MelSpec and
+        harmonics setting)."""
         if voice is None or voice == self.voice:
             return self
         self._need("tts")
@@ -136,8 +137,9 @@ class Synthesizer:
             t = TTS.from_artifact(path, device=self.device)
             t.path = str(path)
             v = self.vocoder
-            if v is not None and is_griffin_lim(v.name) and v.melspec != t.melspec:
-                v = load_vocoder("griffinlim", device=self.device, melspec=t.melspec)
+            if v is not None and is_griffin_lim(v.name) and (v.melspec != t.melspec
+                                                           or v.config.harmonics != t.harmonics):
+                v = load_vocoder("griffinlim", device=self.device, melspec=t.melspec, harmonics=t.harmonics)
             other = Synthesizer(t, v, self.gesture_model, self.models, self.device)
             other._voices = self._voices  # one cache for all voices
             self._voices[voice] = other
@@ -171,8 +173,9 @@ class Synthesizer:
             from text2behaviour.vocoder import load_vocoder
 
             if is_griffin_lim(vocoder):
-                # Griffin-Lim inverts any MelSpec: use the TTS model's own.
-                v = load_vocoder("griffinlim", device=device, **({"melspec": t.melspec} if t is not None else {}))
+                # Griffin-Lim inverts any MelSpec: use the TTS model's own, and its harmonics setting
+                v = load_vocoder("griffinlim", device=device,
+                                 **({"melspec": t.melspec, "harmonics": t.harmonics} if t is not None else {}))
             else:
                 spec = vocoder
                 if vocoder == "hifigan" and models is not None:

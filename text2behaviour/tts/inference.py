@@ -34,6 +34,12 @@ from text2behaviour.tts.text.symbols import SymbolTable
 __all__ = ["TTS", "TTSOutput", "ChunkAttention", "InferenceConfig"]
 
 
+def _check_harmonics(meta: dict) -> None:
+    g = meta.get("griffinlim", {})
+    if not isinstance(g, dict) or not isinstance(g.get("harmonics", False), bool):
+        raise ValueError(f"griffinlim must be an object with a true/false harmonics, got {g!r}")
+
+
 def _check_stats(stats: dict | None, n_mels: int) -> dict | None:
     """mel_mean / mel_std: n_mels finite numbers each (std positive), or no statistics."""
     if stats is None:
@@ -102,6 +108,7 @@ class TTS:
             melspec = MelSpec.from_dict(art.meta["melspec"])
             fe = from_dict(FrontendConfig, art.meta.get("frontend", {}))
             stats = _check_stats(art.meta.get("stats"), cfg.n_mels)
+            _check_harmonics(art.meta)
         except (T2BError, TypeError, ValueError) as e:
             raise ArtifactError(f"{path}: invalid TTS metadata ({str(e).splitlines()[0]})") from e
         if len(symbols) != cfg.n_symbols or melspec.n_mels != cfg.n_mels:
@@ -116,6 +123,12 @@ class TTS:
         return cls(model, cfg, symbols, melspec, stats, fe, art.meta, device)
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def harmonics(self) -> bool:
+        """Whether Griffin-Lim should sharpen this model's voiced frames (core/harmonics.py): the
+        artifact's `griffinlim.harmonics`, set per voice by measurement (False when absent)."""
+        return bool((self.meta.get("griffinlim") or {}).get("harmonics", False))
+
     def denormalize(self, mel):
         """(B, n_mels, T) or (n_mels, T) model-space mel (numpy or torch) -> natural-log mel."""
         if self._mean is None:

@@ -13,6 +13,7 @@ import numpy as np
 
 from text2behaviour.core import spectral_numpy
 from text2behaviour.core.features import MelSpec
+from text2behaviour.core.harmonics import sharpen
 from text2behaviour.core.memory import release_memory
 from text2behaviour.core.spectral import GriffinLimConfig, block_context, mel_to_linear, mel_to_wav
 from text2behaviour.vocoder.base import BLOCK_FRAMES, Vocoder, block_bounds
@@ -58,6 +59,7 @@ class GriffinLimVocoder(Vocoder):
             momentum=self.config.momentum,
             inversion=self.config.inversion,
             floor_db=self.config.floor_db,
+            harmonics=self.config.harmonics,
         )
         return d
 
@@ -100,6 +102,8 @@ class GriffinLimVocoder(Vocoder):
         # float64: blocks of any extent agree frame for frame
         mag = spectral_numpy.mel_to_linear(m, self.melspec, self.config.inversion, self.config.nnls_iters,
                                            self.config.floor_db, dtype=np.float64)
+        if self.config.harmonics:
+            mag = sharpen(mag, m, self.melspec)
         t = mag.shape[0]
         if self.config.init == "zeros":
             c0 = np.ones(mag.shape, np.complex64)
