@@ -37,7 +37,7 @@ __all__ = ["frame_f0", "sharpen", "F0_CANDIDATES"]
 
 F0_CANDIDATES = np.geomspace(60.0, 400.0, 192)
 SIEVE_HZ = 2500.0  # harmonics the sieve sums (resolved by a 256-band mel)
-KEEP = 0.85
+KEEP = 0.85  # the lowest candidate scoring at least this share of the best is the pitch
 VOICED_SCORE = 0.35  # mean peak-to-valley contrast, natural-log magnitude units
 CONTINUITY = 0.05  # natural-log F0: a neighbour frame's pick within 5 %
 COMB_SIGMA_BINS = 1.2
@@ -88,9 +88,9 @@ def frame_f0(mag: np.ndarray, spec: MelSpec) -> np.ndarray:
 
 def sharpen(mag: np.ndarray, mel: np.ndarray, spec: MelSpec, f0: np.ndarray | None = None) -> np.ndarray:
     """(T, F) magnitude of the (n_mels, T) natural-log mel -> (T, F) magnitude (float32, or float64
-    for a float64 magnitude) with the
-    voiced frames' harmonics at f0 (Hz per frame, NaN unvoiced; default frame_f0), each band's
-    level the mel's (module docstring). Unvoiced frames are returned unchanged."""
+    for a float64 magnitude) with the voiced frames' harmonics at f0 (Hz per frame, NaN unvoiced;
+    default frame_f0), each band's level the mel's (module docstring). Unvoiced frames are
+    returned unchanged."""
     x = np.asarray(mag, np.float32)
     f0 = frame_f0(x, spec) if f0 is None else np.asarray(f0, np.float64)
     v = np.flatnonzero(np.isfinite(f0))

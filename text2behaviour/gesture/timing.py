@@ -37,6 +37,7 @@ __all__ = ["SpeechTiming", "speech_activity", "frame_voicing", "check_gain", "AB
 ABSOLUTE_FLOOR_DB = -60.0  # frames quieter than this (RMS, dBFS) are never speech
 PITCH_HZ = (65.0, 400.0)  # the voicing's pitch range (lags of its autocorrelation)
 VOICING_SR = 8000  # the voicing analyses block means down to at least this rate
+VOICING_CHUNK = 512  # frames per FFT batch of the voicing
 _TRUNCATE = 4.0  # the Gaussian's reach in standard deviations (gaussian_smooth's)
 
 
@@ -79,18 +80,18 @@ def frame_voicing(wav: np.ndarray, sr: int, fps: float, n: int) -> np.ndarray:
     if not len(ok):
         return out
     width = int(lens[ok].max())
-    idx = starts[ok, None] + np.arange(width)[None, :]
-    valid = np.arange(width)[None, :] < lens[ok, None]
-    x = np.where(valid, w[np.minimum(idx, len(w) - 1)], 0.0)
-    x = np.where(valid, x - x.sum(1, keepdims=True) / lens[ok, None], 0.0)
     nfft = 1 << int(np.ceil(np.log2(2 * width)))
-    r = np.fft.irfft(np.abs(np.fft.rfft(x, nfft, axis=1)) ** 2, nfft, axis=1)[:, lo:hi + 1]
-    c = np.cumsum(x * x, axis=1)
     k = np.arange(lo, hi + 1)[None, :]
-    m = lens[ok, None]
-    head = np.take_along_axis(c, m - k - 1, axis=1)  # energy of x[0 : m-k]
-    tail = np.take_along_axis(c, m - 1 + 0 * k, axis=1) - np.take_along_axis(c, k - 1 + 0 * m, axis=1)
-    out[ok] = np.max(r / np.sqrt(np.maximum(head * tail, 1e-30)), axis=1)
+    for part in np.array_split(ok, -(-len(ok) // VOICING_CHUNK)):  # bounded memory on long takes
+        m = lens[part, None]
+        valid = np.arange(width)[None, :] < m
+        x = np.where(valid, w[np.minimum(starts[part, None] + np.arange(width)[None, :], len(w) - 1)], 0.0)
+        x = np.where(valid, x - x.sum(1, keepdims=True) / m, 0.0)
+        r = np.fft.irfft(np.abs(np.fft.rfft(x, nfft, axis=1)) ** 2, nfft, axis=1)[:, lo:hi + 1]
+        c = np.cumsum(x * x, axis=1)
+        head = np.take_along_axis(c, m - k - 1, axis=1)  # energy of x[0 : m-k]
+        tail = np.take_along_axis(c, m - 1 + 0 * k, axis=1) - np.take_along_axis(c, k - 1 + 0 * m, axis=1)
+        out[part] = np.max(r / np.sqrt(np.maximum(head * tail, 1e-30)), axis=1)
     return out
 
 
