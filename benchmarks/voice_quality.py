@@ -10,9 +10,10 @@ the teacher), filler and breath durations, and the synthesis real-time factor (o
         [--tts NAME=ARTIFACT ...] [--teachers rhvoice-bdl,piper-joe] [--json out.json] [--wavs DIR]
 
 --tts defaults to the shipped TTS; each is paired with Griffin-Lim at its own MelSpec (the
-product's default vocoder, numpy engine; `;harmonics=off` after the artifact: without its
-harmonic sharpening, core/harmonics.py). Teachers that are not installed are skipped with the
-command that installs them (recipes/demo/teachers.py).
+product's default vocoder, numpy engine, as the artifact asks; `;harmonics=on|off` and
+`;n_iter=N` after the artifact override it: core/harmonics.py's sharpening, the iterations).
+Teachers that are not installed are skipped with the command that installs them
+(recipes/demo/teachers.py).
 """
 
 from __future__ import annotations
@@ -43,20 +44,35 @@ def read_sentences(path: str) -> list[str]:
         return [ln.strip() for ln in f if ln.strip() and not ln.startswith("#")]
 
 
-def ours(path: str | None, sents: list[str], harmonics: bool = True
+def ours(path: str | None, sents: list[str], gl: dict | None = None
          ) -> tuple[list[tuple[np.ndarray, int]], float, list[dict]]:
+    """`t2b tts` of each sentence; gl: Griffin-Lim options replacing the ones the Synthesizer chose."""
     from dataclasses import replace
 
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     synth = Synthesizer.load(tts=path, need=("tts", "vocoder"))
-    synth.vocoder.config = replace(synth.vocoder.config, harmonics=harmonics)
+    synth.vocoder.config = replace(synth.vocoder.config, **(gl or {}))
     synth.speak(sents[0])  # warm
     t0 = time.process_time()
     out = [synth.speak(s) for s in sents]
     cpu = time.process_time() - t0
     events = [t for sp in out for t in sp.tokens if t["kind"] in ("filler", "breath")]
     return [(sp.wav, sp.sample_rate) for sp in out], cpu, events
+
+
+def gl_options(spec: str, opts: list[str]) -> dict:
+    """--tts's ;key=value options -> GriffinLimConfig fields (harmonics on/off, n_iter)."""
+    out: dict = {}
+    for o in opts:
+        k, _, v = o.partition("=")
+        if k == "harmonics" and v in ("on", "off"):
+            out[k] = v == "on"
+        elif k == "n_iter" and v.isdigit():
+            out[k] = int(v)
+        else:
+            sys.exit(f"error: --tts {spec}: unknown option {o!r} (harmonics=on|off, n_iter=N)")
+    return out
 
 
 def teacher(name: str, sents: list[str]) -> tuple[list[tuple[np.ndarray, int]] | None, float, str]:
@@ -97,8 +113,8 @@ def event_stats(events: list[dict]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tts", action="append", default=None,
-                    help="NAME=ARTIFACT, or NAME=ARTIFACT;harmonics=off for Griffin-Lim without the harmonic "
-                    "sharpening (repeatable; default: shipped)")
+                    help="NAME=ARTIFACT[;harmonics=on|off][;n_iter=N]: Griffin-Lim with or without the harmonic "
+                    "sharpening, N iterations (default: the artifact's; repeatable; default: shipped)")
     ap.add_argument("--teachers", default="rhvoice-bdl,piper-joe", help="the first is the sharpness reference")
     ap.add_argument("--sentences", default=SENTENCES)
     ap.add_argument("--json", default=None)
@@ -124,10 +140,8 @@ def main() -> None:
         print(json.dumps(row), flush=True)
     for spec in a.tts or ["shipped="]:
         name, _, path = spec.partition("=")
-        path, _, opt = path.partition(";")
-        if opt not in ("", "harmonics=off"):
-            sys.exit(f"error: --tts {spec}: the only option is ;harmonics=off")
-        audio, cpu, events = ours(path or None, sents, harmonics=opt != "harmonics=off")
+        path, *opts = path.split(";")
+        audio, cpu, events = ours(path or None, sents, gl_options(spec, opts))
         row = measure(f"t2b tts {name}", audio, sents, cpu, ref)
         row["events"] = event_stats(events)
         if a.wavs:

@@ -171,7 +171,7 @@ stage_export() {
 # without it, docs/vocoder.md "Harmonic sharpening"): bdl gains (Distill-MOS 2.99 -> 3.20, WER
 # unchanged), slt does not (3.04 -> 2.95), so only bdl's artifact asks for it. After export.
 stage_harmonics() {
-  $PY recipes/demo/tts_harmonics.py --model "$MODELS/tts-demo.safetensors" --harmonics on
+  $PY recipes/demo/tts_griffinlim.py --model "$MODELS/tts-demo.safetensors" --harmonics on
 }
 # The style calibration map, fitted on training-side speech (never the held-out utterances the
 # evaluation uses), with a lower sampling temperature where the default one cannot realise a level

@@ -114,8 +114,8 @@ def _compute(engine: str = "numpy", tts_path: Path | None = None, gesture_path: 
         out[f"marks{i}"] = np.array([[t["start"], t["end"], t.get("stress", 0)] for t in marks], np.float64)
         out[f"visemes{i}"] = np.array([[v["start"], v["end"], VISEMES.index(v["viseme"])]
                                        for v in visemes(marks, o.duration_s)], np.float64)
-    opts = {} if n_iter is None else {"n_iter": n_iter}
-    voc = load_vocoder("griffinlim", melspec=tts.melspec, harmonics=tts.harmonics, **opts)  # as the Synthesizer
+    opts = {**tts.griffinlim, **({} if n_iter is None else {"n_iter": n_iter})}  # as the Synthesizer
+    voc = load_vocoder("griffinlim", melspec=tts.melspec, **opts)
     if engine == "numpy":
         out["wav0"] = voc.vocode_numpy(out["mel0"]).astype(np.float32)  # the Synthesizer's path (numpy)
     else:

@@ -129,13 +129,13 @@ def test_griffin_lim_with_harmonics_numpy_equals_torch_and_blocks_equal_the_whol
 
 
 def test_the_setting_is_the_tts_artifacts_and_bad_values_are_one_line(tmp_path):
-    from text2behaviour.tts.inference import _check_harmonics
+    from text2behaviour.tts.inference import _check_griffinlim
 
-    _check_harmonics({})
-    _check_harmonics({"griffinlim": {"harmonics": True}})
-    for bad in ({"griffinlim": {"harmonics": "yes"}}, {"griffinlim": [1]}):
+    assert _check_griffinlim({}) == {}
+    assert _check_griffinlim({"griffinlim": {"harmonics": True, "n_iter": 48}}) == {"harmonics": True, "n_iter": 48}
+    for bad in ({"harmonics": "yes"}, [1], {"n_iter": 0}, {"n_iter": True}, {"n_iter": 2.5}, {"momentum": 0.5}):
         with pytest.raises(ValueError, match="griffinlim"):
-            _check_harmonics(bad)
+            _check_griffinlim({"griffinlim": bad})
     with pytest.raises(InputError, match="harmonics must be true or false"):
         GriffinLimConfig(harmonics=1)
     assert not GriffinLimConfig().harmonics  # a plain vocoder (t2b vocode of a recording) stays exact
@@ -151,10 +151,11 @@ def test_the_synthesizer_follows_each_voices_setting():
     if not (models / "tts-demo.safetensors").is_file() or not (models / "tts-demo-slt.safetensors").is_file():
         pytest.skip("no shipped TTS voices in this checkout")
     s = Synthesizer.load(need=("tts", "vocoder"))
-    assert s.vocoder.config.harmonics == s.tts.harmonics
+    assert s.vocoder.config == GriffinLimConfig(**s.tts.griffinlim)
     other = s.for_voice("slt" if s.voice != "slt" else "bdl")
-    assert other.vocoder.config.harmonics == other.tts.harmonics
+    assert other.vocoder.config == GriffinLimConfig(**other.tts.griffinlim)
     assert other.vocoder.describe()["harmonics"] == other.tts.harmonics
+    assert s.tts.griffinlim != other.tts.griffinlim  # (the shipped voices differ: so the swap is tested)
     from text2behaviour.gesture.describe import describe_file, format_description
 
     for syn in (s, other):

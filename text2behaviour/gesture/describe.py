@@ -54,9 +54,10 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
                      style_temperature_factors=_field(meta, "style_calibration", "temperature") is not None,
                      style_controls=_style_controls(meta), speech_timing=_timing(meta))
         elif meta["kind"] == "tts":
-            h = _field(meta, "griffinlim", "harmonics")
+            h, n = _field(meta, "griffinlim", "harmonics"), _field(meta, "griffinlim", "n_iter")
             d.update(voice=meta.get("voice") if isinstance(meta.get("voice"), str) else None,
-                     griffinlim_harmonics=h if isinstance(h, bool) else False)
+                     griffinlim_harmonics=h if isinstance(h, bool) else False,
+                     griffinlim_iterations=n if isinstance(n, int) and not isinstance(n, bool) else None)
         return d
     raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
 
@@ -154,7 +155,8 @@ def format_description(d: dict[str, Any]) -> str:
         extra = []
         if d["kind"] == "tts":
             on = "on" if d.get("griffinlim_harmonics") else "off"
-            extra = [f"  voice {d.get('voice') or '-'}; griffinlim harmonics: {on}"]
+            iters = d.get("griffinlim_iterations") or "the default"
+            extra = [f"  voice {d.get('voice') or '-'}; griffinlim harmonics: {on}, iterations: {iters}"]
         if d["kind"] == "gesture":
             styles = ", ".join(d.get("style_names") or []) or "-"
             cal = ", ".join(d.get("style_calibration") or []) or "none (identity)"

@@ -20,7 +20,7 @@ from text2behaviour.core.errors import ArtifactError, IncompatibleError, InputEr
 from text2behaviour.core.features import num_frames
 from text2behaviour.core.memory import release_memory
 from text2behaviour.core.model_lookup import artifact_voice, check_models_dir, find_model, find_tts
-from text2behaviour.core.spectral import is_griffin_lim
+from text2behaviour.core.spectral import GriffinLimConfig, is_griffin_lim
 from text2behaviour.pipeline.options import SynthesisOptions
 
 __all__ = ["Synthesizer", "SpeechResult", "SynthesisResult", "find_model"]
@@ -125,7 +125,7 @@ class Synthesizer:
         The voice's TTS is found among the installed models (core.model_lookup.find_tts: an
         unknown voice is an InputError listing the voices), loaded once and kept; the gesture
         model is shared, and so is the vocoder (Griffin-Lim: one for that TTS's MelSpec and
-        harmonics setting)."""
+        Griffin-Lim options)."""
         if voice is None or voice == self.voice:
             return self
         self._need("tts")
@@ -138,8 +138,8 @@ class Synthesizer:
             t.path = str(path)
             v = self.vocoder
             if v is not None and is_griffin_lim(v.name) and (v.melspec != t.melspec
-                                                           or v.config.harmonics != t.harmonics):
-                v = load_vocoder("griffinlim", device=self.device, melspec=t.melspec, harmonics=t.harmonics)
+                                                           or v.config != GriffinLimConfig(**t.griffinlim)):
+                v = load_vocoder("griffinlim", device=self.device, melspec=t.melspec, **t.griffinlim)
             other = Synthesizer(t, v, self.gesture_model, self.models, self.device)
             other._voices = self._voices  # one cache for all voices
             self._voices[voice] = other
@@ -173,9 +173,9 @@ class Synthesizer:
             from text2behaviour.vocoder import load_vocoder
 
             if is_griffin_lim(vocoder):
-                # Griffin-Lim inverts any MelSpec: use the TTS model's own, and its harmonics setting
+                # Griffin-Lim inverts any MelSpec: use the TTS model's own, and the options it asks for
                 v = load_vocoder("griffinlim", device=device,
-                                 **({"melspec": t.melspec, "harmonics": t.harmonics} if t is not None else {}))
+                                 **({"melspec": t.melspec, **t.griffinlim} if t is not None else {}))
             else:
                 spec = vocoder
                 if vocoder == "hifigan" and models is not None:

@@ -34,10 +34,18 @@ from text2behaviour.tts.text.symbols import SymbolTable
 __all__ = ["TTS", "TTSOutput", "ChunkAttention", "InferenceConfig"]
 
 
-def _check_harmonics(meta: dict) -> None:
+def _check_griffinlim(meta: dict) -> dict:
+    """The artifact's Griffin-Lim options for this voice (`griffinlim`: harmonics true/false,
+    n_iter 1..MAX_ITERS; each optional), or ValueError naming what is wrong."""
+    from text2behaviour.core.spectral import MAX_ITERS
+
     g = meta.get("griffinlim", {})
-    if not isinstance(g, dict) or not isinstance(g.get("harmonics", False), bool):
-        raise ValueError(f"griffinlim must be an object with a true/false harmonics, got {g!r}")
+    ok = isinstance(g, dict) and set(g) <= {"harmonics", "n_iter"} and isinstance(g.get("harmonics", False), bool)
+    n = g.get("n_iter", 1) if isinstance(g, dict) else None
+    if not ok or isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_ITERS:
+        raise ValueError(f"griffinlim must be an object with a true/false harmonics and n_iter 1..{MAX_ITERS}, "
+                         f"got {g!r}")
+    return dict(g)
 
 
 def _check_stats(stats: dict | None, n_mels: int) -> dict | None:
@@ -108,7 +116,7 @@ class TTS:
             melspec = MelSpec.from_dict(art.meta["melspec"])
             fe = from_dict(FrontendConfig, art.meta.get("frontend", {}))
             stats = _check_stats(art.meta.get("stats"), cfg.n_mels)
-            _check_harmonics(art.meta)
+            _check_griffinlim(art.meta)
         except (T2BError, TypeError, ValueError) as e:
             raise ArtifactError(f"{path}: invalid TTS metadata ({str(e).splitlines()[0]})") from e
         if len(symbols) != cfg.n_symbols or melspec.n_mels != cfg.n_mels:
@@ -124,10 +132,15 @@ class TTS:
 
     # ------------------------------------------------------------------ helpers
     @property
+    def griffinlim(self) -> dict:
+        """The Griffin-Lim options this voice asks for (the artifact's `griffinlim`, set per voice by
+        measurement: harmonics, core/harmonics.py's sharpening, and n_iter; {} when absent)."""
+        return dict(self.meta.get("griffinlim") or {})
+
+    @property
     def harmonics(self) -> bool:
-        """Whether Griffin-Lim should sharpen this model's voiced frames (core/harmonics.py): the
-        artifact's `griffinlim.harmonics`, set per voice by measurement (False when absent)."""
-        return bool((self.meta.get("griffinlim") or {}).get("harmonics", False))
+        """Whether Griffin-Lim should sharpen this model's voiced frames (False when not asked)."""
+        return bool(self.griffinlim.get("harmonics", False))
 
     def denormalize(self, mel):
         """(B, n_mels, T) or (n_mels, T) model-space mel (numpy or torch) -> natural-log mel."""
