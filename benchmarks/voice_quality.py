@@ -10,8 +10,9 @@ the teacher), filler and breath durations, and the synthesis real-time factor (o
         [--tts NAME=ARTIFACT ...] [--teachers rhvoice-bdl,piper-joe] [--json out.json] [--wavs DIR]
 
 --tts defaults to the shipped TTS; each is paired with Griffin-Lim at its own MelSpec (the
-product's default vocoder, numpy engine, as the artifact asks; `;harmonics=on|off` and
-`;n_iter=N` after the artifact override it: core/harmonics.py's sharpening, the iterations).
+product's default vocoder, numpy engine, as the artifact asks; `;harmonics=on|off`,
+`;n_iter=N` and `;init=random|harmonic` after the artifact override it: core/harmonics.py's
+sharpening, the iterations, the initial phase).
 Teachers that are not installed are skipped with the command that installs them
 (recipes/demo/teachers.py).
 """
@@ -62,7 +63,7 @@ def ours(path: str | None, sents: list[str], gl: dict | None = None
 
 
 def gl_options(spec: str, opts: list[str]) -> dict:
-    """--tts's ;key=value options -> GriffinLimConfig fields (harmonics on/off, n_iter)."""
+    """--tts's ;key=value options -> GriffinLimConfig fields (harmonics on/off, n_iter, init)."""
     out: dict = {}
     for o in opts:
         k, _, v = o.partition("=")
@@ -70,8 +71,10 @@ def gl_options(spec: str, opts: list[str]) -> dict:
             out[k] = v == "on"
         elif k == "n_iter" and v.isdigit():
             out[k] = int(v)
+        elif k == "init" and v in ("random", "harmonic"):
+            out[k] = v
         else:
-            sys.exit(f"error: --tts {spec}: unknown option {o!r} (harmonics=on|off, n_iter=N)")
+            sys.exit(f"error: --tts {spec}: unknown option {o!r} (harmonics=on|off, n_iter=N, init=random|harmonic)")
     return out
 
 
@@ -113,8 +116,9 @@ def event_stats(events: list[dict]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tts", action="append", default=None,
-                    help="NAME=ARTIFACT[;harmonics=on|off][;n_iter=N]: Griffin-Lim with or without the harmonic "
-                    "sharpening, N iterations (default: the artifact's; repeatable; default: shipped)")
+                    help="NAME=ARTIFACT[;harmonics=on|off][;n_iter=N][;init=random|harmonic]: Griffin-Lim with or "
+                    "without the harmonic sharpening, N iterations, its initial phase (default: the artifact's; "
+                    "repeatable; default: shipped)")
     ap.add_argument("--teachers", default="rhvoice-bdl,piper-joe", help="the first is the sharpness reference")
     ap.add_argument("--sentences", default=SENTENCES)
     ap.add_argument("--json", default=None)

@@ -163,3 +163,42 @@ def test_the_synthesizer_follows_each_voices_setting():
         d = describe_file(t.path)
         assert d["griffinlim_harmonics"] is t.harmonics and d["voice"] == syn.voice
         assert f"griffinlim harmonics: {'on' if t.harmonics else 'off'}" in format_description(d)
+
+
+def test_harmonic_phase_runs_each_harmonic_on_from_frame_to_frame():
+    from text2behaviour.core.harmonics import harmonic_phase
+
+    t, nb = 12, 513
+    base = np.random.default_rng(0).uniform(0, 2 * np.pi, (t, nb))
+    f0 = np.full(t, 150.0)
+    f0[:3] = np.nan  # unvoiced: the random phase kept
+    ph = harmonic_phase(base, f0, SPEC)
+    np.testing.assert_array_equal(ph[:3], base[:3])
+    bin_hz = SR / SPEC.n_fft
+    step = 2 * np.pi * 150.0 * SPEC.hop_length / SR
+    for k in (1, 4, 10):
+        j = int(round(k * 150.0 / bin_hz))
+        d = np.angle(np.exp(1j * (ph[4:, j] - ph[3:-1, j])))  # frame-to-frame advance of that bin
+        np.testing.assert_allclose(d, np.angle(np.exp(1j * k * step)), atol=1e-9)
+        # the Hann window's alternation between a harmonic's neighbouring bins
+        assert abs(np.angle(np.exp(1j * (ph[5, j + 1] - ph[5, j] - np.pi)))) < 1e-9
+
+
+def test_griffin_lim_harmonic_init_numpy_equals_torch_and_leaves_unvoiced_input_as_random():
+    import torch
+
+    from text2behaviour.vocoder.griffinlim import GriffinLimVocoder
+
+    wav, _ = _vowel(130.0, seconds=0.8, vibrato=4.0)
+    mel = gaussian_smooth(sn.log_mel(wav, SPEC), 1.0, axis=0).astype(np.float32)
+    h = GriffinLimVocoder(SPEC, GriffinLimConfig(n_iter=4, harmonics=True, init="harmonic"))
+    r = GriffinLimVocoder(SPEC, GriffinLimConfig(n_iter=4, harmonics=True))
+    y = h.vocode_numpy(mel)
+    yt = h(torch.from_numpy(mel)[None])[0].numpy()
+    assert np.abs(y - yt).max() <= 1e-3 * np.abs(yt).max()
+    assert np.abs(y - r.vocode_numpy(mel)).max() > 0.05 * np.abs(y).max()
+    flat = np.linspace(-2.0, -6.0, 256, dtype=np.float32)[:, None].repeat(30, axis=1)  # a smooth, pitchless spectrum
+    assert np.isnan(frame_f0(_mag(flat), SPEC)).all()
+    np.testing.assert_array_equal(h.vocode_numpy(flat), r.vocode_numpy(flat))  # nothing voiced: the random init
+    with pytest.raises(InputError, match="init must be"):
+        GriffinLimConfig(init="phase")

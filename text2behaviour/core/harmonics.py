@@ -19,9 +19,12 @@ harmonics back:
    band ratios smoothed over RATIO_SIGMA_BANDS bands (a ratio matched band by band would
    flatten the comb again where a band is narrower than a harmonic's spacing).
 
-Each frame depends only on the frames within two of it (the continuity and the median), so blocks with context
-agree with the whole signal. Frames with no harmonic structure (80-band mels, unvoiced sounds,
-silence) come out unchanged. Measured in docs/vocoder.md ("Harmonic sharpening").
+Each frame depends only on the frames within two of it (the continuity and the median), so
+blocks with context agree with the whole signal. Frames with no harmonic structure (80-band
+mels, unvoiced sounds, silence) come out unchanged. `harmonic_phase` (Griffin-Lim's init
+"harmonic") starts the phase retrieval from harmonics that run on from frame to frame; that
+phase is integrated from the first frame, so it is for a whole signal (offline), not for blocks
+that must agree. Measured in docs/vocoder.md ("Harmonic sharpening").
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ import numpy as np
 from text2behaviour.core.features import MelSpec
 from text2behaviour.core.filters import gaussian_smooth
 
-__all__ = ["frame_f0", "sharpen", "F0_CANDIDATES"]
+__all__ = ["frame_f0", "sharpen", "harmonic_phase", "F0_CANDIDATES"]
 
 F0_CANDIDATES = np.geomspace(60.0, 400.0, 192)
 SIEVE_HZ = 2500.0  # harmonics the sieve sums (resolved by a 256-band mel)
@@ -115,4 +118,22 @@ def sharpen(mag: np.ndarray, mel: np.ndarray, spec: MelSpec, f0: np.ndarray | No
         ratio = np.exp(gaussian_smooth(ratio, RATIO_SIGMA_BANDS, axis=1)).astype(np.float32)  # over bands
         y *= (ratio @ basis) / weight
     out[v] = y
+    return out
+
+
+def harmonic_phase(phase: np.ndarray, f0: np.ndarray, spec: MelSpec) -> np.ndarray:
+    """(T, F) initial phases for Griffin-Lim (radians; the random init) -> the same with each voiced
+    frame's bins given the phase of their nearest harmonic k: k Phi(t) - pi j, Phi the fundamental's
+    phase integrated over the frames from the first (2 pi f0 hop / sr per voiced frame) and pi j
+    the Hann window's alternation from bin to bin. Griffin-Lim then starts from a signal whose
+    harmonics already run continuously from frame to frame instead of from random phases."""
+    out = np.array(phase, copy=True)  # its dtype kept: unvoiced frames exactly the random init
+    f = np.where(np.isfinite(f0), f0, 0.0)[: out.shape[0]]
+    v = np.flatnonzero(f > 0)
+    if not len(v):
+        return out
+    fund = np.cumsum(2 * np.pi * f * spec.hop_length / spec.sample_rate)
+    bins = np.arange(out.shape[1])
+    k = np.maximum(np.round(bins[None, :] * (spec.sample_rate / spec.n_fft) / f[v, None]), 1)
+    out[v] = np.mod(k * fund[v, None] - np.pi * bins[None, :], 2 * np.pi)
     return out

@@ -66,7 +66,8 @@ class GriffinLimConfig:
     momentum: float = 0.99  # 0 = plain Griffin-Lim
     inversion: Literal["nnls", "pinv"] = "nnls"
     nnls_iters: int = 8
-    init: Literal["random", "zeros"] = "random"
+    init: Literal["random", "zeros", "harmonic"] = "random"  # harmonic: voiced frames from core/harmonics.py's
+    # harmonic_phase (offline; a stream's blocks start from the seeded per-frame random phase)
     seed: int = 0
     block: int = 2048  # frames per Griffin-Lim block (plus context); the result does not depend on it (2048: about
     # 14 % less CPU than 1024 on a 3217-frame mel, measured interleaved: fewer context frames recomputed)
@@ -85,8 +86,8 @@ class GriffinLimConfig:
             raise InputError(
                 f"griffinlim: inversion must be 'nnls' or 'pinv', got {self.inversion!r}"
             )
-        if self.init not in ("random", "zeros"):
-            raise InputError(f"griffinlim: init must be 'random' or 'zeros', got {self.init!r}")
+        if self.init not in ("random", "zeros", "harmonic"):
+            raise InputError(f"griffinlim: init must be 'random', 'zeros' or 'harmonic', got {self.init!r}")
         if self.block < 1:
             raise InputError(f"griffinlim: block must be >= 1, got {self.block}")
         if not isinstance(self.harmonics, bool):
@@ -251,6 +252,7 @@ def griffin_lim(
     init: str = "random",
     generator: torch.Generator | None = None,
     block: int | None = 2048,
+    f0: list | None = None,
 ) -> torch.Tensor:
     """(B, F, T) target STFT magnitude -> (B, T * hop) waveform whose STFT magnitude approaches it.
 
@@ -263,9 +265,15 @@ def griffin_lim(
 
     if block is not None and block < 1:
         raise InputError(f"griffinlim: block must be positive, got {block}")
-    if init == "random":
+    if init in ("random", "harmonic"):
         # one draw for the whole signal, so the result does not depend on the block size
         ph = torch.rand(mag.shape, generator=generator, dtype=mag.dtype).to(mag.device) * (2 * math.pi)
+        if init == "harmonic":  # voiced frames: core/harmonics.harmonic_phase (f0: per item, Hz, NaN unvoiced)
+            from text2behaviour.core.harmonics import frame_f0, harmonic_phase
+
+            f0 = f0 if f0 is not None else [frame_f0(m.T, spec) for m in mag.detach().cpu().numpy()]
+            ph = torch.stack([torch.from_numpy(harmonic_phase(p.T, f, spec).T.copy()) for p, f in
+                              zip(ph.detach().cpu().numpy(), f0, strict=True)]).to(mag.device, mag.dtype)
         c0 = torch.polar(torch.ones_like(mag), ph)
     else:
         cdtype = torch.complex64 if mag.dtype == torch.float32 else torch.complex128
@@ -344,13 +352,16 @@ def mel_to_wav(mel, spec: MelSpec, config: GriffinLimConfig | None = None):
             return mel_to_wav(x, spec, cfg)[0].numpy().astype(np.float32)
     gen = torch.Generator().manual_seed(cfg.seed)
     mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters, cfg.floor_db)
-    if cfg.harmonics:  # the numpy sharpening, item by item (core/harmonics.py)
-        from text2behaviour.core.harmonics import sharpen
+    f0 = None
+    if cfg.harmonics or cfg.init == "harmonic":  # the numpy pitch and sharpening, item by item (core/harmonics.py)
+        from text2behaviour.core.harmonics import frame_f0, sharpen
 
-        m = mel.detach().cpu().numpy()
-        mag = torch.stack([torch.from_numpy(sharpen(a.T, b, spec).T.copy()) for a, b in
-                           zip(mag.detach().cpu().numpy(), m, strict=True)]).to(mag.device, mag.dtype)
-    return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, gen, cfg.block)
+        mags, mels = mag.detach().cpu().numpy(), mel.detach().cpu().numpy()
+        f0 = [frame_f0(a.T, spec) for a in mags]
+        if cfg.harmonics:
+            mag = torch.stack([torch.from_numpy(sharpen(a.T, b, spec, f).T.copy()) for a, b, f in
+                               zip(mags, mels, f0, strict=True)]).to(mag.device, mag.dtype)
+    return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, gen, cfg.block, f0)
 
 
 def spectral_convergence(target: torch.Tensor, estimate: torch.Tensor) -> torch.Tensor:

@@ -17,7 +17,7 @@ import numpy as np
 
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import MelSpec
-from text2behaviour.core.harmonics import sharpen
+from text2behaviour.core.harmonics import frame_f0, harmonic_phase, sharpen
 from text2behaviour.core.spectral import GriffinLimConfig, block_context, silence_threshold
 
 __all__ = ["torch_uniform", "window", "window_envelope", "stft", "istft", "log_mel", "mel_to_linear", "griffin_lim",
@@ -292,14 +292,16 @@ def _griffin_lim_block_plain(mag: np.ndarray, ph: np.ndarray, spec: MelSpec, n_i
 
 
 def griffin_lim(mag: np.ndarray, spec: MelSpec, n_iter: int = 32, momentum: float = 0.99, init: str = "random",
-                seed: int = 0, block: int | None = 2048) -> np.ndarray:
+                seed: int = 0, block: int | None = 2048, f0: np.ndarray | None = None) -> np.ndarray:
     """(T, F) target magnitude -> (T * hop,) float32 waveform (core.spectral.griffin_lim: blocks
     of `block` frames with block_context frames of context each side, no seam)."""
     if block is not None and block < 1:
         raise InputError(f"griffinlim: block must be positive, got {block}")
     t, f = mag.shape
-    if init == "random":  # one (F, T) draw for the whole signal, as torch.rand(mag.shape) in core.spectral
+    if init in ("random", "harmonic"):  # one (F, T) draw for the whole signal, as torch.rand(mag.shape) there
         ang = torch_uniform(seed, f * t).reshape(f, t).T * np.float32(2 * math.pi)
+        if init == "harmonic":  # voiced frames: harmonics running on from frame to frame (f0: Hz, NaN unvoiced)
+            ang = harmonic_phase(ang, frame_f0(mag, spec) if f0 is None else f0, spec)
         c0 = np.ascontiguousarray(np.cos(ang) + 1j * np.sin(ang), dtype=np.complex64)
     else:
         c0 = np.ones((t, f), np.complex64)
@@ -319,6 +321,7 @@ def mel_to_wav(mel: np.ndarray, spec: MelSpec, config: GriffinLimConfig | None =
     """(n_mels, T) log-mel -> (T * hop,) float32 waveform: core.spectral.mel_to_wav in numpy."""
     cfg = config or GriffinLimConfig()
     mag = mel_to_linear(mel, spec, cfg.inversion, cfg.nnls_iters, cfg.floor_db)
+    f0 = frame_f0(mag, spec) if cfg.harmonics or cfg.init == "harmonic" else None
     if cfg.harmonics:
-        mag = sharpen(mag, mel, spec)
-    return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, cfg.seed, cfg.block).astype(np.float32)
+        mag = sharpen(mag, mel, spec, f0)
+    return griffin_lim(mag, spec, cfg.n_iter, cfg.momentum, cfg.init, cfg.seed, cfg.block, f0).astype(np.float32)

@@ -36,15 +36,16 @@ __all__ = ["TTS", "TTSOutput", "ChunkAttention", "InferenceConfig"]
 
 def _check_griffinlim(meta: dict) -> dict:
     """The artifact's Griffin-Lim options for this voice (`griffinlim`: harmonics true/false,
-    n_iter 1..MAX_ITERS; each optional), or ValueError naming what is wrong."""
+    n_iter 1..MAX_ITERS, init random/harmonic; each optional), or ValueError naming what is wrong."""
     from text2behaviour.core.spectral import MAX_ITERS
 
     g = meta.get("griffinlim", {})
-    ok = isinstance(g, dict) and set(g) <= {"harmonics", "n_iter"} and isinstance(g.get("harmonics", False), bool)
+    ok = (isinstance(g, dict) and set(g) <= {"harmonics", "n_iter", "init"}
+          and isinstance(g.get("harmonics", False), bool) and g.get("init", "random") in ("random", "harmonic"))
     n = g.get("n_iter", 1) if isinstance(g, dict) else None
     if not ok or isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_ITERS:
-        raise ValueError(f"griffinlim must be an object with a true/false harmonics and n_iter 1..{MAX_ITERS}, "
-                         f"got {g!r}")
+        raise ValueError(f"griffinlim must be an object with a true/false harmonics, n_iter 1..{MAX_ITERS} and "
+                         f"init random or harmonic, got {g!r}")
     return dict(g)
 
 
