@@ -38,7 +38,7 @@ SEEN_ACROSS_MACHINES = {"mel0": 3e-5, "mel1": 3e-5, "timings0": 3e-5, "timings1"
 # The real changes each tolerance must catch, with the keys they move (fraction of peak measured
 # 2026-12-24): a gesture seed 8 for 7 (0.57), 31 Griffin-Lim iterations for 32 (3.4e-2), every
 # TTS weight moved by +-1e-5 (the 256-band TTS: mels 9.2e-4, wav 5.2e-2; the 80-band one before
-# it 2.7e-4 / 6.3e-4, 0.32), every gesture weight by +-1e-5 (9.4e-3), every TTS weight by +-2e-3
+# it 2.7e-4 / 6.3e-4, 0.32), every gesture weight by +-1e-5 (9.4e-3), every TTS weight by +-4e-3
 # (token boundaries move by a frame: timings 7.2e-3 / 5.0e-3 on the 2026-12-25 TTS, the mels change length).
 CHANGES = {
     "gesture seed": ({"gesture_seed": 8}, ["motion", "bvh"]),
@@ -46,8 +46,9 @@ CHANGES = {
     "TTS weights +-1e-5": ({"tts_step": 1e-5}, ["mel0", "mel1", "wav0"]),
     "gesture weights +-1e-5": ({"gesture_step": 1e-5}, ["motion", "bvh"]),
     # large enough to move a rounded duration in both sentences (1e-3 moved sentence 0's only on
-    # the 2026-12-25 TTS)
-    "TTS weights +-2e-3": ({"tts_step": 2e-3}, ["mel0", "mel1", "timings0", "timings1", "marks0", "marks1",
+    # the 2026-12-25 TTS; 2e-3 no longer moved sentence 1's once its "um" lasts its minimum,
+    # InferenceConfig.min_token_s)
+    "TTS weights +-4e-3": ({"tts_step": 4e-3}, ["mel0", "mel1", "timings0", "timings1", "marks0", "marks1",
                                                 "visemes0", "visemes1", "wav0"]),
 }
 

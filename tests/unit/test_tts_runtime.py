@@ -77,6 +77,41 @@ def test_prefix_decode_matches_torch_before_and_past_the_end():
         assert np.abs(got - want).max() <= 2e-5 * np.abs(want).max()
 
 
+def test_minimum_frames_hold_in_both_engines_before_the_pace():
+    cfg = DurationTacotronConfig(n_symbols=20, n_mels=12, **TINY[0])
+    model = _random_model(cfg, 7)
+    rt = DurationRuntime.from_state_dict(model.state_dict(), cfg)
+    ids = list(np.random.default_rng(4).integers(1, 20, 8))
+    free = rt.infer(ids)[1]
+    floor = np.ones(len(ids), np.float32)
+    floor[3] = float(free[3]) + 9  # token 3 must last 9 frames longer than it would
+    for pace in (1.0, 2.0):
+        _, d = rt.infer(ids, pace, min_frames=floor)
+        with torch.no_grad():
+            out = model.infer(torch.tensor([ids]), torch.tensor([len(ids)]), pace,
+                              min_frames=torch.from_numpy(floor)[None])
+        assert np.array_equal(d, out["durations"][0].long().numpy())
+        assert d[3] == round((free[3] + 9) / pace)  # the floor, then the pace
+        others = np.arange(len(ids)) != 3
+        assert np.array_equal(d[others], rt.infer(ids, pace)[1][others])
+
+
+def test_fillers_last_as_long_as_natural_ones_on_the_shipped_model():
+    """InferenceConfig.min_token_s: the shipped bdl model predicted um at 0.24-0.28 s (issue 29: um
+    0.3-0.7 s, uh 0.2-0.5 s); every filler now lasts its minimum at least, in both engines."""
+    for engine in ("numpy", "torch"):
+        t = TTS.from_artifact(SHIPPED, engine=engine)
+        out = t.synthesize("Um, well, uh, I think so. And then, um, the lights went out.")
+        fill = [x for x in out.tokens if x["kind"] == "filler"]
+        assert len(fill) == 3
+        for x in fill:
+            assert x["end"] - x["start"] >= t.inference.min_token_s[x["symbol"]] - 1e-6, (engine, x)
+    seq = t.symbols.encode(["[um]", "a"])
+    rate = t.melspec.sample_rate / t.melspec.hop_length
+    assert t.min_frames(seq).tolist() == [np.ceil(0.32 * rate), 1.0, 1.0]
+    assert t.min_frames(t.symbols.encode(["a"])) is None
+
+
 def test_the_tolerance_catches_a_wrong_bias():
     """A 1e-3 change of one folded conv bias is far outside the tolerance the tests use."""
     cfg = DurationTacotronConfig(n_symbols=20, n_mels=12, **TINY[0])

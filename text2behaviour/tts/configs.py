@@ -155,4 +155,7 @@ class InferenceConfig:
     min_chunk_tokens: int = 20  # do not split at a breath before this many tokens
     batch_size: int = 8
     sentence_pause_s: float = 0.25
+    # the shortest a duration model may make these tokens, seconds (before pace): fillers as long
+    # as natural ones (issue 29: uh 0.2-0.5 s, um 0.3-0.7 s; bdl predicted um at 0.24-0.28 s)
+    min_token_s: dict[str, float] = field(default_factory=lambda: {"[uh]": 0.22, "[um]": 0.32})
     attend_min: float = 0.2  # a token counts as attended with this much total attention (or as argmax once)

@@ -44,16 +44,30 @@ def _ids(tts, seqs: list[list[int]]):
     return ids.to(tts.device), lens
 
 
+def _min_frames(tts, seqs: list[list[int]], ids):
+    """(B, N) tensor of each token's minimum frames (TTS.min_frames; 1 where none, and padding), or None."""
+    import torch
+
+    per = [tts.min_frames(s) for s in seqs]
+    if all(m is None for m in per):
+        return None
+    out = torch.ones(ids.shape, dtype=torch.float32)
+    for i, m in enumerate(per):
+        if m is not None:
+            out[i, : len(m)] = torch.from_numpy(m)
+    return out.to(ids.device)
+
+
 def decode_durations(tts, seqs: list[list[int]], pace: float = 1.0) -> list[DecodedChunk]:
     """Duration-driven model: every token lasts its predicted frames (scaled by 1 / pace);
     the alignment is those durations and the chunk always stops. The numpy engine
     (tts/runtime.py) decodes the sequences one by one, the torch model as one padded batch."""
     if getattr(tts.model, "numpy", False):
-        parts = [tts.model.infer(s, pace) for s in seqs]
+        parts = [tts.model.infer(s, pace, min_frames=tts.min_frames(s)) for s in seqs]
         mels, durs = [tts.denormalize(m) for m, _ in parts], [d for _, d in parts]
     else:
         ids, lens = _ids(tts, seqs)
-        out = tts.model.infer(ids, lens.to(tts.device), pace)
+        out = tts.model.infer(ids, lens.to(tts.device), pace, min_frames=_min_frames(tts, seqs, ids))
         mel = tts.denormalize(out["mel_post"]).cpu().numpy()
         durs = [out["durations"][i, : len(s)].long().cpu().numpy() for i, s in enumerate(seqs)]
         mels = [mel[i, :, : int(d.sum())] for i, d in enumerate(durs)]
@@ -72,11 +86,11 @@ def decode_durations_prefix(tts, seq: list[int], t_max: int, pace: float = 1.0) 
     """Duration-driven model, one sequence: its first t_max mel frames (n_mels, <= t_max), natural
     log, decoded alone (DurationTacotron.infer's t_max), and the sequence's full frame count."""
     if getattr(tts.model, "numpy", False):
-        mel, d = tts.model.infer(seq, pace, t_max=t_max)
+        mel, d = tts.model.infer(seq, pace, t_max=t_max, min_frames=tts.min_frames(seq))
         total = int(d.sum())
         return tts.denormalize(mel)[:, : min(t_max, total)].astype(np.float32), total
     ids, lens = _ids(tts, [seq])
-    out = tts.model.infer(ids, lens.to(tts.device), pace, t_max=t_max)
+    out = tts.model.infer(ids, lens.to(tts.device), pace, t_max=t_max, min_frames=_min_frames(tts, [seq], ids))
     total = int(out["mel_lens"][0])
     return tts.denormalize(out["mel_post"])[0, :, : min(t_max, total)].cpu().numpy().astype(np.float32), total
 

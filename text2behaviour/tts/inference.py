@@ -91,6 +91,7 @@ class TTS:
         else:
             self._mean = self._std = None
         self._stats_t = None  # the statistics as torch tensors, made on first use
+        self._min_by_id: dict[int, float] | None = None  # min_frames' table, made on first use
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -132,6 +133,17 @@ class TTS:
         return cls(model, cfg, symbols, melspec, stats, fe, art.meta, device)
 
     # ------------------------------------------------------------------ helpers
+    def min_frames(self, seq: list[int]) -> np.ndarray | None:
+        """(N,) float32 the fewest frames each id of `seq` may last (InferenceConfig.min_token_s at
+        this MelSpec's frame rate; 1 for the others), or None when none of them has a minimum."""
+        if self._min_by_id is None:
+            rate = self.melspec.sample_rate / self.melspec.hop_length
+            self._min_by_id = {self.symbols.id(s): float(np.ceil(sec * rate))
+                               for s, sec in self.inference.min_token_s.items() if s in self.symbols}
+        if not any(i in self._min_by_id for i in seq):
+            return None
+        return np.array([self._min_by_id.get(i, 1.0) for i in seq], np.float32)
+
     @property
     def griffinlim(self) -> dict:
         """The Griffin-Lim options this voice asks for (the artifact's `griffinlim`, set per voice by

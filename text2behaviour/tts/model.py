@@ -308,13 +308,16 @@ class DurationTacotron(_MelModel):
 
     @torch.no_grad()
     def infer(self, tokens: torch.Tensor, token_lens: torch.Tensor, pace: float = 1.0,
-              t_max: int | None = None) -> dict[str, torch.Tensor]:
+              t_max: int | None = None, min_frames: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """tokens (B, N), token_lens (B,) -> mel_post (B, n_mels, T), durations (B, N) frames
-        (>= 1 for every real token, so every token is spoken), mel_lens (B,). t_max decodes only
-        the first t_max frames: all but the last `receptive_field` of them equal the full decode's."""
+        (>= 1 for every real token, so every token is spoken, and >= min_frames (B, N) before the
+        pace), mel_lens (B,). t_max decodes only the first t_max frames: all but the last
+        `receptive_field` of them equal the full decode's."""
         memory = self.encode(tokens, token_lens)
         mask = sequence_mask(token_lens, tokens.shape[1])
         d = torch.expm1(self.log_durations(memory, mask)).clamp_min(1.0)
+        if min_frames is not None:
+            d = torch.maximum(d, min_frames.to(d.dtype))
         d = torch.round(d / pace).clamp_min(1.0) * mask
         if self.cfg.pitch:
             memory = self.add_pitch(memory, self.predict_pitch(memory, mask), mask)

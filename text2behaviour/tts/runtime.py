@@ -86,10 +86,13 @@ class DurationRuntime:
             x = np.maximum(conv(x), 0)
         return np.concatenate([direction(x) for direction in self.lstm], axis=1)
 
-    def durations(self, memory: np.ndarray, pace: float = 1.0) -> np.ndarray:
-        """(N, Dm) memory -> (N,) int64 frames per token, >= 1 (DurationTacotron.infer's rule)."""
+    def durations(self, memory: np.ndarray, pace: float = 1.0, min_frames: np.ndarray | None = None) -> np.ndarray:
+        """(N, Dm) memory -> (N,) int64 frames per token, >= 1 and >= min_frames (N,) before the
+        pace (DurationTacotron.infer's rule)."""
         log_d = _per_token(self.dur, memory)
         d = np.maximum(np.expm1(log_d), np.float32(1.0))
+        if min_frames is not None:
+            d = np.maximum(d, np.asarray(min_frames, np.float32))
         return np.maximum(np.round(d / np.float32(pace)), np.float32(1.0)).astype(np.int64)
 
     def with_pitch(self, memory: np.ndarray) -> np.ndarray:
@@ -126,11 +129,12 @@ class DurationRuntime:
             y = keep(act(conv(y)))
         return np.ascontiguousarray((mel + y).T)
 
-    def infer(self, ids, pace: float = 1.0, t_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def infer(self, ids, pace: float = 1.0, t_max: int | None = None,
+              min_frames: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(N,) ids of one sequence -> (n_mels, T) model-space mel (T = the durations' sum, or
-        t_max) and the (N,) int64 durations."""
+        t_max) and the (N,) int64 durations (each >= min_frames (N,) before the pace)."""
         memory = self.encode(ids)
-        d = self.durations(memory, pace)
+        d = self.durations(memory, pace, min_frames)
         return self.decode(self.with_pitch(memory), d, t_max), d
 
 
