@@ -33,7 +33,7 @@ def main() -> None:
     a = ap.parse_args()
     tts = Synthesizer.load(need=("tts",)).tts
     mel = tts.synthesize(TEXT, seed=0).mel
-    v = GriffinLimVocoder(tts.melspec, GriffinLimConfig(n_iter=a.iters))
+    v = GriffinLimVocoder(tts.melspec, GriffinLimConfig(**{**tts.griffinlim, "n_iter": a.iters}))  # as the voice asks
     hop, t = v.hop_length, mel.shape[-1]
     whole = v.generate_at_numpy(mel, 0)
     worst = {}
