@@ -113,14 +113,15 @@ def main() -> None:
     ap.add_argument("--models", default=None)
     ap.add_argument("--compare-torch", action="store_true", help="also time the torch engines, interleaved")
     a = ap.parse_args()
-    import numpy as np
+    from text2behaviour.pipeline.threads import use_threads
+
+    use_threads(a.threads)  # before numpy loads its BLAS: its pool reads OMP_NUM_THREADS once, then
+    import numpy as np  # (imported after use_threads, the BLAS ran 2 threads and the CPU time doubled)
     import torch
 
     from text2behaviour.core.spectral import block_context
     from text2behaviour.pipeline.synthesizer import Synthesizer
-    from text2behaviour.pipeline.threads import use_threads
 
-    use_threads(a.threads)
     torch.set_num_threads(a.threads)
     s = Synthesizer.load(a.models)
     voc = s.vocoder
