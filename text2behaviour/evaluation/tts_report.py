@@ -94,7 +94,8 @@ def evaluate_tts(models_dir: str | os.PathLike, prompts_file: str | os.PathLike,
     for tp in tts_paths:
         tts = TTS.from_artifact(tp)
         spec = vocoder or (str(voc_path) if voc_path else "griffinlim")
-        voc = load_vocoder(spec, melspec=tts.melspec) if is_griffin_lim(spec) else load_vocoder(spec)
+        # Griffin-Lim as the product speaks this voice (its artifact's options: the harmonic sharpening)
+        voc = load_vocoder(spec, melspec=tts.melspec, **tts.griffinlim) if is_griffin_lim(spec) else load_vocoder(spec)
         voc.melspec.check_compatible(tts.melspec, f"vocoder {voc.name}", f"TTS {tp.name}")
         items = []
         for i, text in enumerate(prompts):
