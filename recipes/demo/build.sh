@@ -13,6 +13,8 @@
 #                                               voice-slt: the second voice, RHVoice slt, corpus to artifact)
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
 #   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
+#   DEC_CHANNELS=288 TTS_RUN=runs/demo/tts-w288 PITCH_RUN=runs/demo/tts-pitch-w288 bash recipes/demo/build.sh \
+#       train-tts train-tts-pitch          a wider decoder (issue 29's next lever, docs/tts.md)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 PY=.venv/bin/python
@@ -34,6 +36,7 @@ CONTOUR_STEPS=${CONTOUR_STEPS:-3000}  # train-tts-contour: steps after the warm 
 ANCHOR_STEPS=${ANCHOR_STEPS:-1000}  # voice-slt's (and train-tts-anchor's) steps with the alignment anchors
 ANCHOR=${ANCHOR:-1000}  # their penalty (loss.align_anchor; 10 was too weak to move slt's breaths)
 ADV_WEIGHT=${ADV_WEIGHT:-0}  # the mel patch discriminator's weight (0: none)
+DEC_CHANNELS=${DEC_CHANNELS:-192}  # the TTS decoder's width (train-tts, train-tts-pitch; 288 measured better early, docs/tts.md)
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
 ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
 GESTURE_STEPS=${GESTURE_STEPS:-10000}  # the shipped gesture model's step (about 90 min on one thread)
@@ -70,13 +73,13 @@ stage_prepare() {
 stage_train_tts() {
   OMP_NUM_THREADS=$THREADS $T2B train tts --config "$TTS_CONFIG" --data "$TTS_PREP" --run "$TTS_RUN" \
     --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS" --set loss.adv_weight="$ADV_WEIGHT" \
-    --set voice="'bdl'"
+    --set voice="'bdl'" --set model.dec_channels="$DEC_CHANNELS"
 }
 # The explicit F0 path (tts_pitch.toml): train-tts's model warm-started with a per-token pitch predictor
 stage_train_tts_pitch() {
   OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$TTS_PREP" --run "$PITCH_RUN" \
     --set train.max_steps="$PITCH_STEPS" --set train.num_threads="$THREADS" --set voice="'bdl'" \
-    --set init_from="'$TTS_RUN/$(printf 'ckpt-%08d.pt' "$TTS_STEPS")'"
+    --set model.dec_channels="$DEC_CHANNELS" --set init_from="'$TTS_RUN/$(printf 'ckpt-%08d.pt' "$TTS_STEPS")'"
 }
 # Optional, not shipped for bdl: the annotated breaths, fillers and pauses as alignment anchors (docs/tts.md
 # "Anchors"), from the pitch run (measured: realistic fillers, Distill-MOS 2.92 vs 2.99: docs/MODEL_CARD.md)
