@@ -82,3 +82,14 @@ def summary(rows: list[dict]) -> None:
     """Print the machine-readable line benchmarks/summary.py collects. Each row: name, value,
     unit, target (text), met (bool or None), note."""
     print("SUMMARY " + json.dumps({"machine": machine(), "rows": rows}))
+
+
+def add_gesture_data_args(ap) -> None:
+    """The demo gesture data a gesture benchmark reads: --model (default: the installed one),
+    --corpus, --speech, --heldout and --unseen (held-out utterances used)."""
+    ap.add_argument("--model", default=None)
+    ap.add_argument("--corpus", default="data/demo/gesture")
+    ap.add_argument("--speech", default="data/demo/speech")
+    ap.add_argument("--heldout", default="data/demo/gesture-heldout.txt")
+    ap.add_argument("--unseen", type=int, default=20)
+

@@ -26,6 +26,9 @@ from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _common import add_gesture_data_args  # noqa: E402
+
 T2B = str(Path(sys.executable).with_name("t2b"))
 
 
@@ -43,11 +46,7 @@ def _variant(base, spec: str):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--model", default=None)
-    ap.add_argument("--corpus", default="data/demo/gesture")
-    ap.add_argument("--speech", default="data/demo/speech")
-    ap.add_argument("--heldout", default="data/demo/gesture-heldout.txt")
-    ap.add_argument("--unseen", type=int, default=20)
+    add_gesture_data_args(ap)
     ap.add_argument("--seeds", default="0,101", help="seed offsets: one sample set each")
     ap.add_argument("--timing", action="append", default=[], help="NAME=GAIN[,voicing=V][,center=C]")
     ap.add_argument("--work", default="/tmp/t2b-fgd")

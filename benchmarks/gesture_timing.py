@@ -34,6 +34,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "recipes" / "demo"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _common import add_gesture_data_args  # noqa: E402
 
 
 def _pairs_corpus(corpus: Path, n: int):
@@ -106,11 +108,7 @@ def targets(train: dict, model: dict) -> dict[str, bool]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--model", default=None)
-    ap.add_argument("--corpus", default="data/demo/gesture")
-    ap.add_argument("--speech", default="data/demo/speech")
-    ap.add_argument("--heldout", default="data/demo/gesture-heldout.txt")
-    ap.add_argument("--unseen", type=int, default=20)
+    add_gesture_data_args(ap)
     ap.add_argument("--train", type=int, default=40)
     ap.add_argument("--no-tts", action="store_true")
     ap.add_argument("--teacher", default=None, help="also the model on this teacher voice speaking t2b's texts "
