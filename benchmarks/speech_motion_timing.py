@@ -26,10 +26,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from text2behaviour.core.audio import read_audio  # noqa: E402
+from text2behaviour.core.filters import gaussian_smooth  # noqa: E402
 from text2behaviour.evaluation import style_measure as sm  # noqa: E402
 from text2behaviour.evaluation.tts_metrics import level_db  # noqa: E402
 from text2behaviour.gesture.bvh import BVH, read_bvh  # noqa: E402
-from text2behaviour.gesture.inference import GestureModel, gaussian_smooth  # noqa: E402
+from text2behaviour.gesture.inference import GestureModel  # noqa: E402
 
 LAGS_S = np.round(np.arange(-2.0, 2.01, 0.25), 2)
 PAUSE_DB = 35.0

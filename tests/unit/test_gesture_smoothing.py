@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.ndimage import gaussian_filter1d
 
-from text2behaviour.gesture.smoothing import gaussian_smooth
+from text2behaviour.core.filters import gaussian_smooth
 
 
 @pytest.mark.parametrize("sigma", [0.5, 1.0, 2.7])

@@ -22,6 +22,7 @@ import numpy as np
 from text2behaviour.core.config import from_dict
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.features import num_frames
+from text2behaviour.core.filters import gaussian_smooth
 from text2behaviour.gesture.bvh import BVH
 from text2behaviour.gesture.configs import MoGlowConfig
 from text2behaviour.gesture.control import (
@@ -38,7 +39,6 @@ from text2behaviour.gesture.representation import (
     RepresentationConfig,
 )
 from text2behaviour.gesture.skeleton import Skeleton
-from text2behaviour.gesture.smoothing import gaussian_smooth
 from text2behaviour.gesture.style import StyleQuantiles, style_to_input
 from text2behaviour.gesture.timing import check_gain
 

@@ -4,7 +4,7 @@
     out = sm.push(frames)               # the frames whose look-ahead is complete (maybe none)
     out = sm.push(more, final=True)     # the rest
 
-The offline filter (core.filters.gaussian_smooth, re-exported here: zero-phase Gaussian, kernel cut at
+The offline filter (core.filters.gaussian_smooth: zero-phase Gaussian, kernel cut at
 4 sigma, end frames repeated) needs `lookahead` = round(4 sigma) frames after a frame before
 that frame is final, so the smoother holds back that many frames. The concatenated output
 equals gaussian_smooth of the concatenated input (tests/unit/test_gesture_smoothing.py).
@@ -17,7 +17,7 @@ import numpy as np
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.filters import gaussian_smooth
 
-__all__ = ["StreamSmoother", "gaussian_smooth"]
+__all__ = ["StreamSmoother"]
 
 
 class StreamSmoother:

@@ -30,7 +30,7 @@ import numpy as np
 
 from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import ArtifactError, InputError
-from text2behaviour.gesture.smoothing import gaussian_smooth
+from text2behaviour.core.filters import gaussian_smooth
 
 __all__ = ["SpeechTiming", "speech_activity", "frame_voicing", "check_gain", "ABSOLUTE_FLOOR_DB"]
 

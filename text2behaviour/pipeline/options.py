@@ -41,7 +41,7 @@ FPS_RANGE = (1 / 60, 1000.0)
 # options a batch prompt item may set (the other fields come from the command line)
 ITEM_OPTIONS = ("breaths", "fillers", "pace", "style", "style_units", "style_curve", "temperature", "smoothing",
                 "seed", "samples", "fps", "lipsync", "voice", "speech_timing")
-MAX_SPEECH_TIMING = 5.0  # the speech timing's gain (gesture/timing.py): the shipped fit is 1.4
+MAX_SPEECH_TIMING = 5.0  # the speech timing's gain (gesture/timing.py): the shipped fit is 0.6
 LIPSYNC = ("arkit",)  # --lipsync: per-frame mouth weights in NAME.json (tts.visemes.lipsync_record)
 
 

@@ -106,6 +106,14 @@ class DurationTacotronConfig:
     pitch_frames: bool = False
     pitch_frame_kernel: int = 5  # width of the frame predictor's and the frame embedding's convolutions
 
+    @property
+    def receptive_field(self) -> int:
+        """Frames each side that one output frame of the decoder + postnet (and the contour path)
+        depends on: what chunked synthesis must decode past a cut (torch and numpy engines alike)."""
+        contour = (self.pitch_frame_kernel // 2) * (self.dur_layers + 1) if self.pitch_frames else 0
+        decoder = (self.dec_kernel // 2) * sum(self.dec_dilations)
+        return contour + decoder + (self.postnet_kernel // 2) * self.postnet_layers
+
     def __post_init__(self) -> None:
         if self.arch != "durations":
             raise ValueError(f"model.arch must be 'durations' for this model, got {self.arch!r}")

@@ -75,9 +75,7 @@ class DurationRuntime:
     @property
     def receptive_field(self) -> int:
         """Frames each side that one output frame of the decoder + postnet depends on."""
-        c = self.cfg
-        contour = (c.pitch_frame_kernel // 2) * (c.dur_layers + 1) if c.pitch_frames else 0
-        return contour + (c.dec_kernel // 2) * sum(c.dec_dilations) + (c.postnet_kernel // 2) * c.postnet_layers
+        return self.cfg.receptive_field
 
     def encode(self, ids: np.ndarray) -> np.ndarray:
         """(N,) ids -> (N, 2 * enc_lstm) memory."""
