@@ -5,6 +5,7 @@ from text2behaviour.core.errors import AudioError
 from text2behaviour.gesture.control import (
     ControlConfig,
     context_windows,
+    resample_period,
     silence_features,
     speech_features,
 )
@@ -51,6 +52,29 @@ def test_offset_and_explicit_length():
     assert speech_features(wav, sr, fps=20, n_frames=55).shape[0] == 55  # padded past the end
     with pytest.raises(AudioError, match="NaN"):
         speech_features(np.array([0.0, np.nan]), sr)
+
+
+@pytest.mark.parametrize("sr", [16000, 22050, 24000, 44100])
+def test_a_part_of_a_take_gives_the_whole_takes_features(sr):
+    """A stream analyses only the audio near its new frames (gesture/stream.py): frames first.. of
+    the part from sample `start` (a multiple of the resampling period, 0.05 s + half a window
+    before the first frame's centre) equal the whole take's."""
+    rng = np.random.default_rng(sr)
+    wav = (rng.normal(0, 0.1, int(3.3 * sr)) * np.repeat(rng.random(33) > 0.4, -(-int(3.3 * sr) // 33))[
+        : int(3.3 * sr)]).astype(np.float32)
+    whole = speech_features(wav, sr, fps=20, n_frames=70)
+    p = resample_period(sr, ControlConfig())
+    assert p == {16000: 1, 22050: 441, 24000: 3, 44100: 441}[sr]
+    for first in (7, 31, 52):
+        start = int((first / 20 - 0.032 - 0.05) * sr) // p * p
+        part = speech_features(wav[start:], sr, fps=20, n_frames=70 - first, first=first, start=start)
+        assert np.abs(part - whole[first:]).max() < 1e-4
+        if sr != 16000:  # a part that starts off the resampling grid would be shifted: refused
+            with pytest.raises(AudioError, match="cannot be analysed alone"):
+                speech_features(wav[start + 1:], sr, fps=20, first=first, start=start + 1)
+    # too little lead-in before the first frame: the part's own edge shows (so the margin matters)
+    late = int((31 / 20) * sr) // p * p
+    assert np.abs(speech_features(wav[late:], sr, 20, n_frames=39, first=31, start=late) - whole[31:]).max() > 0.1
 
 
 def test_context_windows_pad_at_both_ends():

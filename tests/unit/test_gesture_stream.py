@@ -39,6 +39,24 @@ def test_stream_equals_offline_sampling(gm, sr, cuts):
     assert np.cumsum(sizes).tolist() == expect
 
 
+def test_a_long_stream_keeps_only_the_audio_it_still_reads(gm):
+    """Each call analyses the audio near its new frames only: over a 20 s take fed in 0.25 s
+    pieces the stream holds at most ~a second of audio (so time and memory grow linearly with the
+    take), and still gives offline sampling's frames."""
+    sr = 22050
+    wav = _speechlike(20.0, sr, seed=3)
+    ms = MotionStream(gm, sr, seed=2, temperature=0.8)
+    parts, held = [], []
+    for a in range(0, len(wav), sr // 4):
+        ms.add_audio(wav[a : a + sr // 4])
+        parts.append(ms.generate())
+        held.append(ms.kept_s)
+    parts.append(ms.generate(final=True))
+    offline = gm.sample(wav, sr, seed=2, temperature=0.8, smoothing=0)[0]
+    assert np.abs(np.concatenate(parts) - offline).max() < 1e-4
+    assert max(held) < 1.0 and held[-1] > 0.25  # what the look-ahead and the window still need
+
+
 def test_style_change_applies_from_the_next_frame(gm):
     sr = 16000
     wav = _speechlike(3.0, sr)

@@ -9,7 +9,7 @@ import pytest
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.gesture.meta import GestureMeta
 from text2behaviour.gesture.stream import MotionStream
-from text2behaviour.gesture.timing import SpeechTiming, frame_db, frame_voicing, speech_activity
+from text2behaviour.gesture.timing import SpeechTiming, TimingStream, frame_db, frame_voicing, speech_activity
 
 SR, FPS = 16000, 20.0
 
@@ -152,6 +152,34 @@ def test_stream_equals_offline_sampling_with_timing(gm, cuts, voicing):
     off = MotionStream(g, SR, seed=5, temperature=0.8, style={"height": 0.7}, timing=0.0)
     off.add_audio(wav)
     assert np.abs(off.generate(final=True) - offline).max() > 1e-3
+
+
+@pytest.mark.parametrize("sr", [16000, 22050, 44100])
+@pytest.mark.parametrize("kw", [{"voicing": 0.5, "lead": 0, "sigma": 3.0}, {"voicing": 0.0, "lead": 2, "sigma": 2.0},
+                                {"voicing": 0.4, "voicing_frames": 0, "lead": 1, "sigma": 0.0}])
+def test_a_timing_stream_gives_the_whole_takes_offsets_and_lets_the_audio_go(sr, kw):
+    wav = np.concatenate([_breathy(sr), _talk(sr), _breathy(sr)])
+    st = SpeechTiming(gain=0.8, center=0.6, **kw)
+    n = int(round(len(wav) / sr * FPS))
+    whole = st.offsets(wav, sr, FPS, n)
+    ts = TimingStream(st, sr, FPS)
+    cuts = [*sorted(np.random.default_rng(sr).integers(1, len(wav), 9).tolist()), len(wav)]
+    got, done, lowest, prev = [], 0, 0, 0
+    for c in cuts:
+        final = c == len(wav)
+        s = ts.first_sample()
+        assert s >= lowest  # never asks again for audio it let go,
+        assert s >= prev - 0.3 * sr  # and needs only the last frames' audio (a stream keeps no more)
+        lowest, prev = s, c
+        ts.update(wav[s:c], s, n if final else None)
+        m = ts.analysed
+        stop = n if final else max(done, m - st.reach)
+        got.append(ts.offsets(done, stop, n if final else m))
+        done = stop
+    assert np.abs(np.concatenate(got) - whole).max() < 1e-12
+    assert np.ptp(whole) > 0.5  # the take's speech and pauses move it
+    with pytest.raises(ValueError, match="needs"):
+        TimingStream(st, sr, FPS).update(wav[10:], 10)
 
 
 def test_a_timing_reaching_past_the_look_ahead_cannot_stream(gm):

@@ -14,6 +14,7 @@ always a frame for every motion frame). Features per frame:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import AudioError, ConfigError
 from text2behaviour.core.features import mel_filterbank
 
-__all__ = ["ControlConfig", "speech_features", "silence_features", "context_windows"]
+__all__ = ["ControlConfig", "speech_features", "resample_period", "silence_features", "context_windows"]
 
 _CHUNK = 2048  # frames analysed at once: bounds memory for long recordings
 
@@ -76,10 +77,17 @@ def speech_features(
     cfg: ControlConfig | None = None,
     n_frames: int | None = None,
     offset_s: float = 0.0,
+    first: int = 0,
+    start: int = 0,
 ) -> np.ndarray:
     """(samples,) waveform at `sr` Hz -> (n_frames, cfg.n_features) float32 at `fps`.
 
     n_frames defaults to round(len(wav) / sr * fps) (the motion length for that audio).
+    first, start: the frames are frames first.. of a take of which `wav` is the part from sample
+    `start` on (a multiple of resample_period(sr, cfg)), so a stream analyses only the audio near
+    its new frames and gets what analysing the whole take gives, up to the resampler's float
+    rounding, away from the part's start (RESAMPLE_MARGIN_S in gesture/stream.py). Not for a
+    pitch feature (its tracker frames the whole signal).
     """
     cfg = cfg or ControlConfig()
     x = np.asarray(wav, dtype=np.float32)
@@ -93,6 +101,9 @@ def speech_features(
         raise AudioError(f"sample rate and fps must be positive (sr={sr}, fps={fps})")
     if n_frames is None:
         n_frames = int(round(len(x) / sr * fps))
+    if start % resample_period(sr, cfg) or (start and cfg.pitch):
+        raise AudioError(f"a part from sample {start} cannot be analysed alone (resampling period "
+                         f"{resample_period(sr, cfg)}{', pitch feature' if cfg.pitch else ''})")
     if sr != cfg.sample_rate and len(x):
         import soxr
 
@@ -101,7 +112,7 @@ def speech_features(
     half = cfg.n_fft // 2
     win = np.hanning(cfg.n_fft + 1)[:-1].astype(np.float32)
     basis = _mel_basis(cfg)
-    centres = np.rint((offset_s + np.arange(n_frames) / fps) * sra).astype(np.int64)
+    centres = np.rint((offset_s + (first + np.arange(n_frames)) / fps) * sra).astype(np.int64) - start * sra // sr
     out = np.empty((n_frames, cfg.n_features), dtype=np.float32)
     rms_all = np.empty(n_frames, dtype=np.float32)
     ar = np.arange(cfg.n_fft) - half
@@ -120,6 +131,12 @@ def speech_features(
     if cfg.pitch:
         out[:, k] = _pitch(x, sra, centres, rms_all, cfg)
     return out
+
+
+def resample_period(sr: int, cfg: ControlConfig) -> int:
+    """Input samples per whole number of resampled ones (a part of a take that starts at a
+    multiple of it resamples onto the same grid as the whole take)."""
+    return sr // math.gcd(int(sr), int(cfg.sample_rate))
 
 
 def _pitch(x: np.ndarray, sr: int, centres: np.ndarray, rms: np.ndarray, cfg: ControlConfig) -> np.ndarray:

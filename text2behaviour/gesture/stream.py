@@ -11,8 +11,12 @@ with a constant style the concatenated frames equal GestureModel.sample on the w
 (tests/unit/test_gesture_stream.py). A frame is generated only once the audio under the
 *future* end of its control window has arrived (control_future frames, 1 s at 20 fps, plus the
 analysis half-window and a resampler margin): streaming adds no approximation, only that wait.
-The model's speech timing (gesture/timing.py) reaches less far ahead than that window, so it is
-computed from the same prefix and matches offline sampling too.
+The model's speech timing (gesture/timing.py) reaches less far ahead than that window, so it
+matches offline sampling too. Each call analyses only the audio near its new frames (the speech
+features from RESAMPLE_MARGIN_S before the first frame its windows read; the timing's frames once
+each, TimingStream) and keeps only that audio, so a stream of any length costs time and memory
+linear in it (a model with a pitch feature, whose tracker frames the whole signal, keeps and
+analyses the whole prefix).
 """
 
 from __future__ import annotations
@@ -21,13 +25,13 @@ import numpy as np
 
 from text2behaviour.core.errors import InputError
 from text2behaviour.core.features import num_frames
-from text2behaviour.gesture.control import silence_features, speech_features
+from text2behaviour.gesture.control import resample_period, silence_features, speech_features
 from text2behaviour.gesture.defaults import DEFAULT_TEMPERATURE
-from text2behaviour.gesture.timing import check_gain
+from text2behaviour.gesture.timing import TimingStream, check_gain
 
 __all__ = ["MotionStream"]
 
-RESAMPLE_MARGIN_S = 0.05  # the resampler's filter reaches this far back from a prefix's end
+RESAMPLE_MARGIN_S = 0.05  # the resampler's filter reaches this far from either end of a part (measured: 11 ms)
 
 
 class MotionStream:
@@ -50,6 +54,10 @@ class MotionStream:
         self._rng = np.random.default_rng(seed)  # sample 0 of GestureModel.sample(seed=seed)
         self._pieces: list[np.ndarray] = []
         self._n_audio = 0
+        self._buf, self._buf_start = np.zeros(0, np.float32), 0  # the audio kept: samples from _buf_start on
+        t = gesture.timing
+        self._timing = (TimingStream(t, self.sr, gesture.fps)
+                        if t is not None and (t.gain if timing is None else timing) != 0 else None)
         self.frame = 0  # frames generated so far
         self.finished = False
         # previous poses and recurrent state, carried between calls
@@ -89,6 +97,11 @@ class MotionStream:
     def audio_s(self) -> float:
         return self._n_audio / self.sr
 
+    @property
+    def kept_s(self) -> float:
+        """Seconds of audio the stream holds (what later frames' analysis still reads)."""
+        return (len(self._buf) + sum(len(p) for p in self._pieces)) / self.sr
+
     def reach_s(self, frame: int) -> float:
         """Seconds of audio needed before `frame` can be generated (before the end of the stream)."""
         ctrl = self.g.control_cfg
@@ -118,13 +131,14 @@ class MotionStream:
         if stop <= self.frame:
             return np.zeros((0, self.g.representation.dim), np.float32)
         c, g = self.cfg, self.g
-        wav = np.concatenate(self._pieces) if self._pieces else np.zeros(0, np.float32)
-        self._pieces = [wav]
-        # features of the whole prefix (cheap: 10 s of audio in milliseconds), so frame u gets
-        # exactly the values offline analysis of the full waveform gives it
+        self._buf = np.concatenate([self._buf, *self._pieces]) if self._pieces else self._buf
+        self._pieces = []
+        # the features of the frames the windows read, from the audio around them, so frame u gets
+        # the values offline analysis of the full waveform gives it (speech_features' first/start)
         lo = max(0, self.frame - c.control_past)
-        feats = g.control_stats.normalize(
-            speech_features(wav, self.sr, g.fps, g.control_cfg, n_frames=n_feat)[lo:])
+        fs = self._feature_start(lo)
+        feats = g.control_stats.normalize(speech_features(self._buf[fs - self._buf_start:], self.sr, g.fps,
+                                                          g.control_cfg, n_frames=n_feat - lo, first=lo, start=fs))
         pad = g.control_stats.normalize(silence_features(g.control_cfg))
         before = max(0, c.control_past - self.frame)
         after = max(0, stop + c.control_future - n_feat)
@@ -134,9 +148,11 @@ class MotionStream:
         shape = (k, c.pose_dim)
         style = np.broadcast_to(np.asarray(self._style, np.float32), (k, c.style_dim))
         factor: np.ndarray | float = self._factor
-        offsets = g.timing_offsets(wav, self.sr, n_feat, self.timing)
-        if offsets is not None:  # the speech moves the style frame by frame
-            st, f = g._style_plan(k, *self._style_given, None, offsets[self.frame : stop])
+        if self._timing is not None:  # the speech moves the style frame by frame
+            ts = self._timing
+            ts.update(self._buf[ts.first_sample() - self._buf_start:], ts.first_sample(), n_feat if final else None)
+            offsets = ts.offsets(self.frame, stop, n_feat, self.timing)
+            st, f = g._style_plan(k, *self._style_given, None, offsets)
             style, factor = st.astype(np.float32), (1.0 if f is None else f.astype(np.float32)[:, None])
         if self.temperature > 0:
             e = (self._rng.standard_t(c.student_df, shape) if c.prior == "student_t"
@@ -152,7 +168,26 @@ class MotionStream:
         else:
             out = self._generate_torch(z, full, k, style)
         self.frame = stop
+        self._trim()
         return g.pose_stats.denormalize(out).astype(np.float32)
+
+    def _feature_start(self, frame: int) -> int:
+        """The first sample the features of `frame` on need (0 for a pitch feature)."""
+        ctrl = self.g.control_cfg
+        if ctrl.pitch:
+            return 0
+        s = int(np.floor((frame / self.g.fps - ctrl.n_fft / 2 / ctrl.sample_rate - RESAMPLE_MARGIN_S) * self.sr))
+        p = resample_period(self.sr, ctrl)
+        return max(0, s // p * p)
+
+    def _trim(self) -> None:
+        """Drop the audio no later call reads."""
+        keep = self._feature_start(max(0, self.frame - self.cfg.control_past))
+        if self._timing is not None:
+            keep = min(keep, self._timing.first_sample())
+        if keep > self._buf_start:
+            self._buf = self._buf[keep - self._buf_start:].copy()
+            self._buf_start = keep
 
     def _generate_torch(self, z: np.ndarray, full: np.ndarray, k: int, style: np.ndarray) -> np.ndarray:
         """The torch engine's frames: FrameSampler steps over the (k + W - 1, C) features and

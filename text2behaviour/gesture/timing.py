@@ -32,7 +32,7 @@ from text2behaviour.core.config import DictMixin
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.filters import gaussian_smooth
 
-__all__ = ["SpeechTiming", "speech_activity", "frame_voicing", "check_gain", "ABSOLUTE_FLOOR_DB"]
+__all__ = ["SpeechTiming", "TimingStream", "speech_activity", "frame_voicing", "check_gain", "ABSOLUTE_FLOOR_DB"]
 
 ABSOLUTE_FLOOR_DB = -60.0  # frames quieter than this (RMS, dBFS) are never speech
 PITCH_HZ = (65.0, 400.0)  # the voicing's pitch range (lags of its autocorrelation)
@@ -47,29 +47,37 @@ def check_gain(gain: float | None) -> None:
         raise InputError(f"speech timing gain must be a number >= 0, got {gain}")
 
 
-def frame_db(wav: np.ndarray, sr: int, fps: float, n: int) -> np.ndarray:
+def frame_db(wav: np.ndarray, sr: int, fps: float, n: int, first: int = 0, start: int = 0) -> np.ndarray:
     """(n,) RMS in dBFS of the audio under each motion frame [t / fps, (t + 1) / fps) (past the
-    audio: silence)."""
+    audio: silence). first, start: frames first.. of a take of which `wav` is the part from sample
+    `start` on (at or before frame first's first sample)."""
     w = np.asarray(wav, dtype=np.float64).reshape(-1)
-    edges = np.round(np.arange(n + 1) * (sr / fps)).astype(np.int64)
+    edges = _edges(sr, fps, first, n) - start
     c = np.concatenate([[0.0], np.cumsum(w * w)])
     lo, hi = np.minimum(edges[:-1], len(w)), np.minimum(edges[1:], len(w))
     ms = np.where(hi > lo, (c[hi] - c[lo]) / np.maximum(hi - lo, 1), 0.0)
     return 10.0 * np.log10(ms + 1e-12)
 
 
-def frame_voicing(wav: np.ndarray, sr: int, fps: float, n: int) -> np.ndarray:
+def _edges(sr: int, fps: float, first: int, n: int) -> np.ndarray:
+    """(n + 1,) the first samples of frames first .. first + n (the last: the end of the last)."""
+    return np.round((first + np.arange(n + 1)) * (sr / fps)).astype(np.int64)
+
+
+def frame_voicing(wav: np.ndarray, sr: int, fps: float, n: int, first: int = 0, start: int = 0) -> np.ndarray:
     """(n,) the voicing of the audio under each motion frame: the largest normalised
     autocorrelation (each lag's product over the two overlapping parts' energies) at a lag of one
     period of PITCH_HZ; about 0.7-1 on vowels, under 0.4 on breaths and noise. The window is
     frame_db's samples of the frame, or (frames shorter than two of the longest periods) as many
     samples ending where the frame ends: never audio after the frame. 0 past the audio. At
     sample rates of 16 kHz and more the audio is first reduced by block means (VOICING_SR).
+    first, start: frames first.. of a take of which `wav` is the part from sample `start` on (a
+    multiple of voicing_block(sr), at or before the windows' first samples: TimingStream).
     """
     w = np.asarray(wav, dtype=np.float64).reshape(-1)
-    q = max(1, int(sr // VOICING_SR))  # the pitch range needs no more: block means of q samples
+    q = voicing_block(sr)  # the pitch range needs no more: block means of q samples
     w = w[: len(w) // q * q].reshape(-1, q).mean(axis=1)
-    edges = np.minimum(np.round(np.arange(n + 1) * (sr / fps)).astype(np.int64) // q, len(w))
+    edges = np.minimum((_edges(sr, fps, first, n) - start) // q, len(w))
     lo, hi = int(sr / q / PITCH_HZ[1]), int(sr / q / PITCH_HZ[0])
     ends = edges[1:]
     starts = np.maximum(0, ends - np.maximum(np.diff(edges), 2 * hi))
@@ -95,6 +103,17 @@ def frame_voicing(wav: np.ndarray, sr: int, fps: float, n: int) -> np.ndarray:
     return out
 
 
+def voicing_block(sr: int) -> int:
+    """Samples per block mean of frame_voicing at this sample rate."""
+    return max(1, int(sr // VOICING_SR))
+
+
+def voicing_reach(sr: int) -> int:
+    """Samples before a frame's first sample that its voicing window may read."""
+    q = voicing_block(sr)
+    return 2 * int(sr / q / PITCH_HZ[0]) * q + q
+
+
 def speech_activity(wav: np.ndarray, sr: int, fps: float, n: int, floor_db: float = 35.0, voicing: float = 0.0,
                     voicing_frames: int = 2) -> np.ndarray:
     """(n,) 0/1: frame t is speech when its RMS is within floor_db of the loudest frame up to t
@@ -103,13 +122,20 @@ def speech_activity(wav: np.ndarray, sr: int, fps: float, n: int, floor_db: floa
     db = frame_db(wav, sr, fps, n)
     if n == 0:
         return np.zeros(0)
-    loud = (db > np.maximum.accumulate(db) - floor_db) & (db > ABSOLUTE_FLOOR_DB)
+    loud = _loud(db, np.maximum.accumulate(db), floor_db)
     if voicing > 0:
-        v = np.concatenate([np.zeros(voicing_frames), frame_voicing(wav, sr, fps, n) > voicing,
-                            np.zeros(voicing_frames)])
-        near = np.lib.stride_tricks.sliding_window_view(v, 2 * voicing_frames + 1).any(axis=1)
-        loud &= near
+        pad = np.zeros(voicing_frames, bool)
+        loud &= _near(np.concatenate([pad, frame_voicing(wav, sr, fps, n) > voicing, pad]), voicing_frames)
     return loud.astype(np.float64)
+
+
+def _loud(db: np.ndarray, loudest: np.ndarray, floor_db: float) -> np.ndarray:
+    return (db > loudest - floor_db) & (db > ABSOLUTE_FLOOR_DB)
+
+
+def _near(voiced: np.ndarray, k: int) -> np.ndarray:
+    """(len - 2k,) whether a frame within k of each of voiced[k:-k] is voiced."""
+    return np.lib.stride_tricks.sliding_window_view(voiced, 2 * k + 1).any(axis=1)
 
 
 def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
@@ -157,3 +183,74 @@ class SpeechTiming(DictMixin):
         if self.lead and n:
             a = np.concatenate([a[self.lead:], np.repeat(a[-1:], min(self.lead, n))])
         return (self.gain if gain is None else gain) * (a - self.center)
+
+
+class TimingStream:
+    """SpeechTiming.offsets of a take that arrives piece by piece (gesture/stream.py): each frame's
+    loudness, voicing and activity is computed once, from the audio around it, when the audio
+    under it is complete, so a stream of any length costs time linear in it (the whole-take
+    function on every prefix is quadratic). The offsets equal SpeechTiming.offsets of the whole
+    take wherever the offline ones are final (tests/unit/test_gesture_timing.py)."""
+
+    def __init__(self, timing: SpeechTiming, sr: int, fps: float) -> None:
+        self.t, self.sr, self.fps = timing, int(sr), float(fps)
+        self.q = voicing_block(self.sr)
+        self.vf = timing.voicing_frames if timing.voicing > 0 else 0
+        self._voiced = np.zeros(0, bool)  # frame_voicing > voicing of the frames analysed
+        self._act = np.zeros(0)  # activity of the frames analysed
+        self._loudest = -np.inf  # the loudest of their frame_db
+
+    @property
+    def analysed(self) -> int:
+        """Frames whose activity is known (offsets can be asked up to analysed - reach)."""
+        return len(self._act)
+
+    def first_sample(self) -> int:
+        """The first sample of the take that the next update reads."""
+        s = int(_edges(self.sr, self.fps, len(self._act), 0)[0])  # the voicing analysed is ahead of the activity
+        s -= voicing_reach(self.sr) if self.t.voicing > 0 else 0
+        return max(0, s // self.q * self.q)
+
+    def update(self, wav: np.ndarray, start: int, n_total: int | None = None) -> None:
+        """Analyse the frames whose audio has all arrived. wav: the take's samples from `start` (at
+        most first_sample()) to what has arrived; n_total: the take's frame count once it has
+        ended (every frame is then analysed, the voicing past it 0 as offline)."""
+        if start > self.first_sample():
+            raise ValueError(f"TimingStream.update: audio from sample {start}, needs {self.first_sample()}")
+        end = start + len(wav)
+        if n_total is None:
+            k = int(end * self.fps / self.sr) + 2
+            while k > 0 and _edges(self.sr, self.fps, k, 0)[0] > end:
+                k -= 1
+            n_voiced, n_act = k, max(0, k - self.vf)  # a frame's activity needs the voicing vf frames on
+        else:
+            n_voiced = n_act = n_total
+        v0, a0 = len(self._voiced), len(self._act)
+        if self.t.voicing > 0 and n_voiced > v0:
+            s = self.first_sample()
+            new = frame_voicing(wav[s - start:], self.sr, self.fps, n_voiced - v0, first=v0, start=s) > self.t.voicing
+            self._voiced = np.concatenate([self._voiced, new])
+        if n_act <= a0:
+            return
+        db = frame_db(wav, self.sr, self.fps, n_act - a0, first=a0, start=start)
+        loudest = np.maximum(self._loudest, np.maximum.accumulate(db))
+        self._loudest = float(loudest[-1])
+        loud = _loud(db, loudest, self.t.floor_db)
+        if self.t.voicing > 0:
+            lo = a0 - self.vf
+            v = np.concatenate([np.zeros(max(0, -lo), bool), self._voiced[max(0, lo): n_act + self.vf],
+                                np.zeros(max(0, n_act + self.vf - len(self._voiced)), bool)])
+            loud &= _near(v, self.vf)
+        self._act = np.concatenate([self._act, loud.astype(np.float64)])
+
+    def offsets(self, a: int, b: int, n: int, gain: float | None = None) -> np.ndarray:
+        """(b - a,) SpeechTiming.offsets(take, ..., n)[a:b] for the frames analysed so far (n: the
+        offline analysis's frame count; its last frame's value is held past it)."""
+        t = self.t
+        r = int(_TRUNCATE * t.sigma + 0.5) if t.sigma > 0 else 0
+        lo, hi = max(0, a + t.lead - r), min(n, b + t.lead + r)
+        if hi > len(self._act):
+            raise ValueError(f"TimingStream.offsets: frames up to {hi} needed, {len(self._act)} analysed")
+        sm = _smooth(self._act[lo:hi], t.sigma)
+        idx = np.minimum(np.arange(a, b) + t.lead, n - 1) - lo
+        return (t.gain if gain is None else gain) * (sm[idx] - t.center)
