@@ -3,6 +3,7 @@
 import pytest
 
 from text2behaviour.core.errors import InputError
+from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING
 from text2behaviour.pipeline.options import SynthesisOptions, item_options
 
 
@@ -47,7 +48,7 @@ def test_batch_item_options_are_converted_then_validated():
     base = SynthesisOptions(seed=5, vocoder="gl")
     o = base.with_item(item_options({"seed": "4", "pace": "1.5", "style": "radius=0.9"}))
     assert (o.seed, o.pace, o.style, o.vocoder) == (4, 1.5, {"radius": 0.9}, "gl")
-    assert base.with_item(item_options({"smoothing": "0"})).smoothing == 0.0 and base.smoothing == 1.0
+    assert base.with_item(item_options({"smoothing": "0"})).smoothing == 0.0 and base.smoothing == DEFAULT_SMOOTHING
     with pytest.raises(InputError, match="item 7: unknown option 'volume'"):
         item_options({"volume": 3}, "item 7")
     with pytest.raises(InputError, match="option 'samples' has a bad value 'two'"):

@@ -9,7 +9,7 @@ __all__ = ["DEFAULT_TEMPERATURE", "DEFAULT_SMOOTHING"]
 DEFAULT_TEMPERATURE = 1.2
 # Output smoothing: the standard deviation (in frames) of a zero-phase Gaussian over time applied
 # to the sampled pose features (0: none); removes the frame-to-frame jitter of free-running flows.
-# No temperature alone meets the 15 % target (the jerk stays 5-8x the training motion's); the
-# shipped model at T = 1.2 with 1 frame of smoothing does: hand speed 1.06x, jerk 0.99x
-# (docs/gesture.md, "Default temperature and smoothing")
-DEFAULT_SMOOTHING = 1.0
+# No temperature alone meets the 15 % target (the jerk stays 5-8x the training motion's). 1 frame
+# met it until the speech timing (gesture/timing.py) sped the hands up in speech: then hand speed
+# 1.05x, jerk 1.42x; 1.1 frames: 0.98x / 1.10x (docs/gesture.md, "Default temperature and smoothing")
+DEFAULT_SMOOTHING = 1.1
