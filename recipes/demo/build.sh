@@ -179,10 +179,13 @@ stage_harmonics() {
 # The style calibration map, fitted on training-side speech (never the held-out utterances the
 # evaluation uses), with a lower sampling temperature where the default one cannot realise a level
 # within 1.25x the neutral setting's hand jerk; written into the gesture artifact's metadata, its
-# tensors unchanged.
+# tensors unchanged. Both fits sample at 1 frame of output smoothing, as they were fitted for the
+# shipped artifact: the default is 1.1 since the speech timing, and maps refitted at 1.1 measured
+# worse (symmetry's extremes 1.47x the median's jerk; docs/gesture.md "Default temperature and smoothing").
+FIT_SMOOTHING=${FIT_SMOOTHING:-1.0}
 stage_calibrate() {
   $PY recipes/demo/calibrate_style.py --model "$MODELS/gesture-demo.safetensors" --recordings "$DATA/speech/wavs" \
-    --exclude "$DATA/gesture-heldout.txt" --clips 4 --samples 2 \
+    --exclude "$DATA/gesture-heldout.txt" --clips 4 --samples 2 --smoothing "$FIT_SMOOTHING" \
     --grid=-1,-0.75,-0.5,-0.25,0,0.25,0.5,0.75,1,1.25,1.5,1.75,2,2.25,2.5,2.75,3,3.25,3.5,3.75,4 \
     --temperature-factors 1,0.833,0.667,0.5,0.4,0.33 --max-jerk-ratio 1.25 --json docs/figures/style_calibration_demo.json
 }
@@ -193,7 +196,8 @@ stage_calibrate() {
 # voicing 0.5: a breath or noise in a pause is not speech, as the corpus motion has it (docs/gesture.md)
 stage_calibrate_timing() {
   $PY recipes/demo/calibrate_timing.py --model "$MODELS/gesture-demo.safetensors" --corpus "$DATA/gesture" \
-    --clips 40 --leads 0,2 --gains 0,0.45,0.6,0.75,0.9,1.2 --voicings 0.5 --json docs/figures/speech_timing_demo.json
+    --clips 40 --leads 0,2 --gains 0,0.45,0.6,0.75,0.9,1.2 --voicings 0.5 --smoothing "$FIT_SMOOTHING" \
+    --json docs/figures/speech_timing_demo.json
 }
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
 

@@ -167,6 +167,7 @@ def main(argv=None) -> int:
                     help="keep grid points whose hand jerk is at most this x the neutral's (issue 14: 1.25)")
     ap.add_argument("--temperature-factors", default="1",
                     help="fractions of the default temperature to measure, e.g. 1,0.833,0.667,0.5 (first: 1)")
+    ap.add_argument("--smoothing", type=float, default=DEFAULT_SMOOTHING, help="output smoothing the fit samples at")
     ap.add_argument("--json", type=Path, default=None, help="also write the measured responses here")
     a = ap.parse_args(argv)
     grid = sorted(float(x) for x in a.grid.split(","))
@@ -179,7 +180,7 @@ def main(argv=None) -> int:
     paths = pick_recordings(a.recordings, a.clips, exclude) + list(a.wav)
     wavs = [read_audio(p) for p in paths]
     g = GestureModel.from_artifact(a.model)
-    kw = {"temperature": DEFAULT_TEMPERATURE, "smoothing": DEFAULT_SMOOTHING}
+    kw = {"temperature": DEFAULT_TEMPERATURE, "smoothing": a.smoothing}
     print(f"fitting on {len(wavs)} recordings ({sum(w.size / sr for w, sr in wavs):.1f} s), "
           f"{a.samples} samples, grid {grid}", flush=True)
     rows, temps, report = [], [], {}

@@ -7,7 +7,7 @@
 
 The training motion of the first --clips corpus clips (NAME.bvh on NAME.wav: speech the model was
 trained on, never the held-out utterances the evaluation uses) and the model sampled on the same
-audio (one sample each at its default temperature and smoothing, seeds 0..) are measured alike by
+audio (one sample each at its default temperature and --smoothing, seeds 0..) are measured alike by
 evaluation/timing_report.py (independent forward kinematics, RMS loudness): the correlation of the
 1 s loudness with the 1 s hand speed at lag 0, the lag where it peaks and the speech / pause
 hand-speed ratio. For each (floor_db, voicing, lead, gain) of the grid the model samples with that timing;
@@ -34,6 +34,7 @@ from calibrate_style import write_meta_field  # noqa: E402
 from text2behaviour.core.audio import read_audio  # noqa: E402
 from text2behaviour.evaluation.timing_report import set_timing  # noqa: E402
 from text2behaviour.gesture.bvh import read_bvh  # noqa: E402
+from text2behaviour.gesture.defaults import DEFAULT_SMOOTHING  # noqa: E402
 from text2behaviour.gesture.inference import GestureModel, num_frames  # noqa: E402
 from text2behaviour.gesture.timing import SpeechTiming, speech_activity  # noqa: E402
 
@@ -57,6 +58,7 @@ def main(argv=None) -> int:
     ap.add_argument("--floor-dbs", default="35", help="speech activity floors: dB under the loudest frame so far")
     ap.add_argument("--voicings", default="0", help="speech activity voicing thresholds (0: loudness alone)")
     ap.add_argument("--sigma", type=float, default=3.0)
+    ap.add_argument("--smoothing", type=float, default=DEFAULT_SMOOTHING, help="output smoothing the fit samples at")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
@@ -80,7 +82,8 @@ def main(argv=None) -> int:
             continue  # gain 0 is the model without timing whatever the rest
         g.timing = SpeechTiming(gain=gain, center=centers[floor, voicing], lead=lead, sigma=a.sigma, floor_db=floor,
                                 voicing=voicing)
-        pairs = [(g.to_bvh(g.sample(w, sr, seed=k)[0]), w, sr) for k, (_, w, sr) in enumerate(clips)]
+        pairs = [(g.to_bvh(g.sample(w, sr, seed=k, smoothing=a.smoothing)[0]), w, sr)
+                 for k, (_, w, sr) in enumerate(clips)]
         s = set_timing(pairs)
         rows.append({"floor_db": floor, "voicing": voicing, "lead": lead, "gain": gain, "r0": s["r0"],
                      "speech_pause_ratio": s["speech_pause_ratio"], "best_lag_s": s["best_lag_s"],

@@ -188,26 +188,24 @@ class SpeechTiming(DictMixin):
 class TimingStream:
     """SpeechTiming.offsets of a take that arrives piece by piece (gesture/stream.py): each frame's
     loudness, voicing and activity is computed once, from the audio around it, when the audio
-    under it is complete, so a stream of any length costs time linear in it (the whole-take
-    function on every prefix is quadratic). The offsets equal SpeechTiming.offsets of the whole
-    take wherever the offline ones are final (tests/unit/test_gesture_timing.py)."""
+    under it is complete, and only the frames later calls need are kept, so a stream of any length
+    costs time linear in it and bounded memory (the whole-take function on every prefix is
+    quadratic). The offsets equal SpeechTiming.offsets of the whole take wherever the offline ones
+    are final (tests/unit/test_gesture_timing.py). Offsets are asked for in order (a never
+    decreases)."""
 
     def __init__(self, timing: SpeechTiming, sr: int, fps: float) -> None:
         self.t, self.sr, self.fps = timing, int(sr), float(fps)
         self.q = voicing_block(self.sr)
         self.vf = timing.voicing_frames if timing.voicing > 0 else 0
-        self._voiced = np.zeros(0, bool)  # frame_voicing > voicing of the frames analysed
-        self._act = np.zeros(0)  # activity of the frames analysed
-        self._loudest = -np.inf  # the loudest of their frame_db
-
-    @property
-    def analysed(self) -> int:
-        """Frames whose activity is known (offsets can be asked up to analysed - reach)."""
-        return len(self._act)
+        self.analysed = 0  # frames whose activity is known (offsets can be asked up to analysed - reach)
+        self._voiced, self._n_voiced = np.zeros(0, bool), 0  # frame_voicing > voicing: the last frames up to _n_voiced
+        self._act = np.zeros(0)  # activity of the last frames up to `analysed`
+        self._loudest = -np.inf  # the loudest frame_db so far
 
     def first_sample(self) -> int:
         """The first sample of the take that the next update reads."""
-        s = int(_edges(self.sr, self.fps, len(self._act), 0)[0])  # the voicing analysed is ahead of the activity
+        s = int(_edges(self.sr, self.fps, self.analysed, 0)[0])  # the voicing analysed is ahead of the activity
         s -= voicing_reach(self.sr) if self.t.voicing > 0 else 0
         return max(0, s // self.q * self.q)
 
@@ -225,23 +223,26 @@ class TimingStream:
             n_voiced, n_act = k, max(0, k - self.vf)  # a frame's activity needs the voicing vf frames on
         else:
             n_voiced = n_act = n_total
-        v0, a0 = len(self._voiced), len(self._act)
+        v0, a0 = self._n_voiced, self.analysed
         if self.t.voicing > 0 and n_voiced > v0:
             s = self.first_sample()
             new = frame_voicing(wav[s - start:], self.sr, self.fps, n_voiced - v0, first=v0, start=s) > self.t.voicing
-            self._voiced = np.concatenate([self._voiced, new])
+            self._voiced, self._n_voiced = np.concatenate([self._voiced, new]), n_voiced
         if n_act <= a0:
             return
         db = frame_db(wav, self.sr, self.fps, n_act - a0, first=a0, start=start)
         loudest = np.maximum(self._loudest, np.maximum.accumulate(db))
         self._loudest = float(loudest[-1])
         loud = _loud(db, loudest, self.t.floor_db)
-        if self.t.voicing > 0:
-            lo = a0 - self.vf
-            v = np.concatenate([np.zeros(max(0, -lo), bool), self._voiced[max(0, lo): n_act + self.vf],
-                                np.zeros(max(0, n_act + self.vf - len(self._voiced)), bool)])
+        if self.t.voicing > 0:  # the voicing of frames a0 - vf .. n_act + vf (none before 0 or past the take)
+            kept = self._n_voiced - len(self._voiced)  # the first frame kept
+            lo, hi = a0 - self.vf, n_act + self.vf
+            v = np.concatenate([np.zeros(max(0, -lo), bool), self._voiced[max(0, lo) - kept: hi - kept],
+                                np.zeros(max(0, hi - self._n_voiced), bool)])
             loud &= _near(v, self.vf)
+            self._voiced = self._voiced[max(0, n_act - self.vf - kept):]  # later frames read none before
         self._act = np.concatenate([self._act, loud.astype(np.float64)])
+        self.analysed = n_act
 
     def offsets(self, a: int, b: int, n: int, gain: float | None = None) -> np.ndarray:
         """(b - a,) SpeechTiming.offsets(take, ..., n)[a:b] for the frames analysed so far (n: the
@@ -249,8 +250,10 @@ class TimingStream:
         t = self.t
         r = int(_TRUNCATE * t.sigma + 0.5) if t.sigma > 0 else 0
         lo, hi = max(0, a + t.lead - r), min(n, b + t.lead + r)
-        if hi > len(self._act):
-            raise ValueError(f"TimingStream.offsets: frames up to {hi} needed, {len(self._act)} analysed")
-        sm = _smooth(self._act[lo:hi], t.sigma)
+        first = self.analysed - len(self._act)  # the first frame kept
+        if hi > self.analysed or lo < first:
+            raise ValueError(f"TimingStream.offsets: frames {lo}..{hi} needed, {first}..{self.analysed} kept")
+        sm = _smooth(self._act[lo - first: hi - first], t.sigma)
         idx = np.minimum(np.arange(a, b) + t.lead, n - 1) - lo
+        self._act = self._act[lo - first:]  # a later call starts at or after a
         return (t.gain if gain is None else gain) * (sm[idx] - t.center)
