@@ -170,3 +170,32 @@ def test_weights_that_do_not_fit_fail_at_load_with_one_line(tmp_path):
                   melspec=MelSpec(n_mels=12).to_dict())
     with pytest.raises(InputError, match="numpy TTS engine does not run this model"):
         TTS.from_artifact(q2, engine="numpy")
+
+
+def test_half_precision_weights_load_as_float32_in_both_engines(tmp_path):
+    """`t2b export --half` (core.artifacts.halve_artifact): the file is about half, the metadata kept,
+    both engines read float32 weights equal to the float16 rounding of the originals, and speak
+    within the rounding of the full-precision model."""
+    from text2behaviour.core.artifacts import halve_artifact, load_artifact, read_artifact_metadata
+
+    cfg = DurationTacotronConfig(n_symbols=len(SYMS), n_mels=12, **TINY[2])
+    m = _random_model(cfg, 3)
+    p = _artifact(tmp_path, cfg, m.state_dict())
+    full = p.read_bytes()
+    h = tmp_path / "half.safetensors"
+    h.write_bytes(full)
+    halve_artifact(h)
+    assert 0.45 < h.stat().st_size / len(full) < 0.6
+    assert read_artifact_metadata(h) == read_artifact_metadata(p)
+    for numpy in (True, False):
+        a, b = load_artifact(p, numpy=numpy).tensors, load_artifact(h, numpy=numpy).tensors
+        for k, v in a.items():
+            w = np.asarray(b[k])
+            assert w.dtype == np.asarray(v).dtype  # float32 (and the BatchNorm counter's int64) back
+            if w.dtype == np.float32:
+                assert np.array_equal(w, np.asarray(v).astype(np.float16).astype(np.float32))
+    ids = SYMS.encode(list("hello world, this is a test."))
+    fa, fb = TTS.from_artifact(p), TTS.from_artifact(h)
+    for ta, tb in ((fa, fb), (TTS.from_artifact(p, engine="torch"), TTS.from_artifact(h, engine="torch"))):
+        da, db = ta.decode([ids])[0].mel, tb.decode([ids])[0].mel
+        assert da.shape == db.shape and 0 < np.abs(da - db).max() < 0.05

@@ -76,9 +76,11 @@ def export(
     checkpoint: Path = typer.Argument(..., help="Training checkpoint (ckpt-*.pt) or run folder."),
     output: Path = typer.Option(..., "-o", "--output", help="Release artifact to write (.safetensors)."),
     voice: str | None = typer.Option(None, "--voice", help="A TTS model's voice name (default: its config's)."),
+    half: bool = typer.Option(False, "--half", help="Store the float weights as float16 (half the file; "
+                              "loaded as float32)."),
 ) -> None:
     """Turn a training checkpoint into a self-describing release artifact."""
     from text2behaviour.pipeline.registry import export_checkpoint
 
-    out = export_checkpoint(checkpoint, output, voice=voice)
+    out = export_checkpoint(checkpoint, output, voice=voice, half=half)
     typer.echo(f"wrote {out}")

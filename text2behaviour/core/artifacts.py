@@ -233,16 +233,33 @@ def load_artifact(path: str | os.PathLike, kind: str | None = None, device: str 
     meta = read_artifact_metadata(path, kind)
     try:
         if numpy:
+            import numpy as np
             from safetensors.numpy import load_file as load_numpy
 
             tensors = load_numpy(str(path))
+            tensors = {k: v.astype(np.float32) if v.dtype == np.float16 else v for k, v in tensors.items()}
         else:
+            import torch
             from safetensors.torch import load_file
 
             tensors = load_file(str(path), device=device)
+            tensors = {k: v.float() if v.dtype == torch.float16 else v for k, v in tensors.items()}
     except (SafetensorError, OSError, ValueError, MemoryError) as e:
         raise ArtifactError(f"{path}: cannot read tensors ({_first_line(e)})") from e
     return Artifact(path=Path(path), kind=meta["kind"], meta=meta, tensors=tensors)
+
+
+def halve_artifact(path: str | os.PathLike) -> Path:
+    """Rewrite an artifact (atomically) with its float32 tensors stored as float16: half the file.
+    load_artifact reads them back as float32, so a model computes in float32 as before, from
+    weights rounded to 11 significant bits (`t2b export --half`)."""
+    import torch
+    from safetensors.torch import load_file
+
+    meta = read_artifact_metadata(path)
+    tensors = {k: v.half() if v.dtype == torch.float32 else v for k, v in load_file(str(path)).items()}
+    rest = {k: v for k, v in meta.items() if k not in ("kind", "config")}
+    return save_artifact(path, tensors, meta["kind"], meta["config"], **rest)
 
 
 # The training step an artifact was exported at. Artifacts of every kind write "train_step";

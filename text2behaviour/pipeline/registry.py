@@ -71,9 +71,20 @@ def _resolve(spec: str):
     return getattr(importlib.import_module(mod), fn)
 
 
-def export_checkpoint(checkpoint: str | os.PathLike, output: str | os.PathLike, voice: str | None = None) -> Path:
+def export_checkpoint(checkpoint: str | os.PathLike, output: str | os.PathLike, voice: str | None = None,
+                      half: bool = False) -> Path:
     """Checkpoint file (or a run folder: its newest checkpoint) -> release artifact. `voice` names
-    a TTS artifact's voice (`--voice NAME`), instead of the one its training config gave."""
+    a TTS artifact's voice (`--voice NAME`), instead of the one its training config gave; `half`
+    stores its float weights as float16 (core.artifacts.halve_artifact)."""
+    out = _export(checkpoint, output, voice)
+    if half:
+        from text2behaviour.core.artifacts import halve_artifact
+
+        halve_artifact(out)
+    return out
+
+
+def _export(checkpoint: str | os.PathLike, output: str | os.PathLike, voice: str | None) -> Path:
     ck = Path(checkpoint)
     if ck.is_dir():
         found = latest_checkpoint(ck)
