@@ -14,7 +14,8 @@
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
 #   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
 #   DEC_CHANNELS=288 TTS_RUN=runs/demo/tts-w288 PITCH_RUN=runs/demo/tts-pitch-w288 bash recipes/demo/build.sh \
-#       train-tts train-tts-pitch          a wider decoder (issue 29's next lever, docs/tts.md)
+#       train-tts train-tts-pitch          a wider decoder, warm-started as the shipped model was
+#   bash recipes/demo/build.sh train-tts-wide   the wider decoder in one run (tts_wide.toml, docs/tts.md)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 PY=.venv/bin/python
@@ -37,6 +38,7 @@ ANCHOR_STEPS=${ANCHOR_STEPS:-1000}  # voice-slt's (and train-tts-anchor's) steps
 ANCHOR=${ANCHOR:-1000}  # their penalty (loss.align_anchor; 10 was too weak to move slt's breaths)
 ADV_WEIGHT=${ADV_WEIGHT:-0}  # the mel patch discriminator's weight (0: none)
 DEC_CHANNELS=${DEC_CHANNELS:-192}  # the TTS decoder's width (train-tts, train-tts-pitch; 288 measured better early, docs/tts.md)
+WIDE_RUN=${WIDE_RUN:-$RUNS/tts-w288}  # train-tts-wide (tts_wide.toml: 288 channels, the pitch path, 7 500 steps)
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
 ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
 GESTURE_STEPS=${GESTURE_STEPS:-10000}  # the shipped gesture model's step (about 90 min on one thread)
@@ -74,6 +76,10 @@ stage_train_tts() {
   OMP_NUM_THREADS=$THREADS $T2B train tts --config "$TTS_CONFIG" --data "$TTS_PREP" --run "$TTS_RUN" \
     --set train.max_steps="$TTS_STEPS" --set train.num_threads="$THREADS" --set loss.adv_weight="$ADV_WEIGHT" \
     --set voice="'bdl'" --set model.dec_channels="$DEC_CHANNELS"
+}
+stage_train_tts_wide() {
+  OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_wide.toml --data "$TTS_PREP" --run "$WIDE_RUN" \
+    --set train.num_threads="$THREADS"
 }
 # The explicit F0 path (tts_pitch.toml): train-tts's model warm-started with a per-token pitch predictor
 stage_train_tts_pitch() {
