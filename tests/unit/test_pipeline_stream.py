@@ -64,6 +64,8 @@ def test_griffin_lim_blocks_with_exact_context_equal_the_whole_mel():
     # before its cut (the crossfade), the first piece as soon as frame 60 + ctx had arrived
     assert len(pieces[0]) == (60 - BlockVocoder.FADE) * HOP
     assert np.abs(out - whole).max() < 1e-5
+    # it holds only the frames later blocks read (the last block, its context, what has not been cut)
+    assert bv.kept_frames <= mel.shape[1] - 260 + ctx < mel.shape[1] / 2
 
 
 def test_griffin_lim_blocks_over_silence_equal_the_whole_mel():

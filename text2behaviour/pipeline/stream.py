@@ -97,10 +97,16 @@ class BlockVocoder:
                              f"(got fade {fade}, ctx {ctx}, first_frames {first_frames})")
         self.v, self.hop = vocoder, vocoder.melspec.hop_length
         self.first, self.block, self.ctx, self.fade = first_frames, max(block_frames, first_frames), ctx, fade
-        self._mel: list[np.ndarray] = []
+        self._mel: list[np.ndarray] = []  # the mel from frame _m0 on (earlier frames are never read again)
+        self._m0 = 0
         self._n = 0
         self._a = 0  # first frame not yet vocoded (the last cut)
         self._tail: np.ndarray | None = None  # the previous block's audio of the 2 * fade frames around _a
+
+    @property
+    def kept_frames(self) -> int:
+        """Mel frames held (from the last block's context on: a long stream holds no more)."""
+        return self._n - self._m0
 
     def add(self, mel: np.ndarray) -> None:
         """Append (n_mels, k) natural-log mel frames."""
@@ -109,12 +115,13 @@ class BlockVocoder:
 
     def _vocode(self, lo: int, hi: int) -> np.ndarray:
         mel = np.concatenate(self._mel, axis=1) if len(self._mel) > 1 else self._mel[0]
-        self._mel = [mel]
+        mel = mel[:, lo - self._m0:]  # later blocks start at or after lo (a stream keeps what it still reads)
+        self._mel, self._m0 = [mel], lo
         if hasattr(self.v, "generate_at_numpy"):  # Griffin-Lim: numpy, no torch
-            return self.v.generate_at_numpy(mel[:, lo:hi], lo)
+            return self.v.generate_at_numpy(mel[:, : hi - lo], lo)
         import torch
 
-        x = torch.from_numpy(np.ascontiguousarray(mel[:, lo:hi]))[None]
+        x = torch.from_numpy(np.ascontiguousarray(mel[:, : hi - lo]))[None]
         with torch.no_grad():
             wav = self.v(x)  # neural vocoders (Griffin-Lim took the numpy path above)
         return np.asarray(wav[0].cpu().numpy(), np.float32)
