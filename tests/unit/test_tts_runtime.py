@@ -173,10 +173,10 @@ def test_weights_that_do_not_fit_fail_at_load_with_one_line(tmp_path):
 
 
 def test_half_precision_weights_load_as_float32_in_both_engines(tmp_path):
-    """`t2b export --half` (core.artifacts.halve_artifact): the file is about half, the metadata kept,
+    """`t2b export --half` (core.artifacts.rewrite_artifact(half=True)): the file is about half, the metadata kept,
     both engines read float32 weights equal to the float16 rounding of the originals, and speak
     within the rounding of the full-precision model."""
-    from text2behaviour.core.artifacts import halve_artifact, load_artifact, read_artifact_metadata
+    from text2behaviour.core.artifacts import load_artifact, read_artifact_metadata, rewrite_artifact
 
     cfg = DurationTacotronConfig(n_symbols=len(SYMS), n_mels=12, **TINY[2])
     m = _random_model(cfg, 3)
@@ -184,7 +184,7 @@ def test_half_precision_weights_load_as_float32_in_both_engines(tmp_path):
     full = p.read_bytes()
     h = tmp_path / "half.safetensors"
     h.write_bytes(full)
-    halve_artifact(h)
+    rewrite_artifact(h, half=True)
     assert 0.45 < h.stat().st_size / len(full) < 0.6
     assert read_artifact_metadata(h) == read_artifact_metadata(p)
     for numpy in (True, False):
@@ -199,3 +199,47 @@ def test_half_precision_weights_load_as_float32_in_both_engines(tmp_path):
     for ta, tb in ((fa, fb), (TTS.from_artifact(p, engine="torch"), TTS.from_artifact(h, engine="torch"))):
         da, db = ta.decode([ids])[0].mel, tb.decode([ids])[0].mel
         assert da.shape == db.shape and 0 < np.abs(da - db).max() < 0.05
+
+
+def test_export_averages_the_last_checkpoints_of_a_run(tmp_path):
+    """`t2b export --average N`: the artifact's weights are the mean of the chosen checkpoint's and
+    the N - 1 before it (BatchNorm statistics too; counters the last one's), its steps recorded;
+    too few checkpoints, or checkpoints of another model, are one-line errors."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from text2behaviour.cli import app
+    from text2behaviour.core.artifacts import load_artifact, read_artifact_metadata
+    from text2behaviour.core.checkpoints import save_checkpoint
+
+    cfg = DurationTacotronConfig(n_symbols=len(SYMS), n_mels=12, **TINY[0])
+    meta = {"config": {"arch": "durations", **{k: v for k, v in vars(cfg).items() if k != "arch"}},
+            "symbols": SYMS.symbols, "melspec": MelSpec(n_mels=12).to_dict(), "voice": "v",
+            "stats": {"mel_mean": [0.0] * 12, "mel_std": [1.0] * 12}}
+    run = tmp_path / "run"
+    models = {}
+    for step in (100, 200, 300, 400):
+        models[step] = _random_model(cfg, step).state_dict()
+        save_checkpoint(run / f"ckpt-{step:08d}.pt", {"kind": "tts", "step": step, "meta": json.dumps(meta),
+                                                       "modules": {"tacotron": models[step]}})
+    cli = CliRunner()
+    r = cli.invoke(app, ["export", str(run), "-o", str(tmp_path / "a.safetensors"), "--average", "3"])
+    assert r.exit_code == 0, r.output
+    w = load_artifact(tmp_path / "a.safetensors", numpy=True).tensors
+    for k, v in models[400].items():
+        if v.is_floating_point():
+            mean = sum(models[s][k].double() for s in (200, 300, 400)).float().numpy() / 3
+            assert np.abs(w[k] - mean).max() < 1e-6, k
+        else:
+            assert np.array_equal(w[k], v.numpy())
+    assert read_artifact_metadata(tmp_path / "a.safetensors")["averaged_steps"] == [200, 300, 400]
+    assert TTS.from_artifact(tmp_path / "a.safetensors").engine == "numpy"
+    r = cli.invoke(app, ["export", str(run / "ckpt-00000200.pt"), "-o", str(tmp_path / "b.safetensors"),
+                         "--average", "3"])
+    assert r.exit_code == 2 and "needs 2 earlier checkpoints" in r.output and r.output.strip().count("\n") == 0
+    other = dict(meta, config={**meta["config"], "dec_channels": cfg.dec_channels * 2})
+    save_checkpoint(run / "ckpt-00000500.pt", {"kind": "tts", "step": 500, "meta": json.dumps(other),
+                                               "modules": {"tacotron": models[400]}})
+    r = cli.invoke(app, ["export", str(run), "-o", str(tmp_path / "c.safetensors"), "--average", "2"])
+    assert r.exit_code == 2 and "not of one model" in r.output

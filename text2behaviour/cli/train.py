@@ -78,9 +78,11 @@ def export(
     voice: str | None = typer.Option(None, "--voice", help="A TTS model's voice name (default: its config's)."),
     half: bool = typer.Option(False, "--half", help="Store the float weights as float16 (half the file; "
                               "loaded as float32)."),
+    average: int = typer.Option(1, "--average", help="Export the mean weights of this checkpoint and the N - 1 "
+                                "before it in its run folder."),
 ) -> None:
     """Turn a training checkpoint into a self-describing release artifact."""
     from text2behaviour.pipeline.registry import export_checkpoint
 
-    out = export_checkpoint(checkpoint, output, voice=voice, half=half)
+    out = export_checkpoint(checkpoint, output, voice=voice, half=half, average=average)
     typer.echo(f"wrote {out}")

@@ -249,17 +249,20 @@ def load_artifact(path: str | os.PathLike, kind: str | None = None, device: str 
     return Artifact(path=Path(path), kind=meta["kind"], meta=meta, tensors=tensors)
 
 
-def halve_artifact(path: str | os.PathLike) -> Path:
-    """Rewrite an artifact (atomically) with its float32 tensors stored as float16: half the file.
-    load_artifact reads them back as float32, so a model computes in float32 as before, from
-    weights rounded to 11 significant bits (`t2b export --half`)."""
+def rewrite_artifact(path: str | os.PathLike, half: bool = False, **extra: Any) -> Path:
+    """Rewrite an artifact (atomically) with metadata fields `extra` added and, with `half`, its
+    float32 tensors stored as float16: half the file. load_artifact reads them back as float32,
+    so a model computes in float32 as before, from weights rounded to 11 significant bits
+    (`t2b export --half`)."""
     import torch
     from safetensors.torch import load_file
 
     meta = read_artifact_metadata(path)
-    tensors = {k: v.half() if v.dtype == torch.float32 else v for k, v in load_file(str(path)).items()}
+    tensors = load_file(str(path))
+    if half:
+        tensors = {k: v.half() if v.dtype == torch.float32 else v for k, v in tensors.items()}
     rest = {k: v for k, v in meta.items() if k not in ("kind", "config")}
-    return save_artifact(path, tensors, meta["kind"], meta["config"], **rest)
+    return save_artifact(path, tensors, meta["kind"], meta["config"], **{**rest, **extra})
 
 
 # The training step an artifact was exported at. Artifacts of every kind write "train_step";

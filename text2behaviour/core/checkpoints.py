@@ -76,3 +76,17 @@ def rotate_checkpoints(run_dir: str | os.PathLike, keep_last: int, keep_every: i
         p.unlink(missing_ok=True)
     return gone
 
+
+
+def average_states(states: list[dict[str, Any]]) -> dict[str, Any]:
+    """The last of several checkpoints of one run with every floating-point weight of its modules
+    replaced by the mean over all of them (Polyak averaging: `t2b export --average N`); counters
+    and optimiser state are the last one's."""
+    import torch
+
+    out = dict(states[-1])
+    out["modules"] = {}
+    for name, mod in states[-1]["modules"].items():
+        out["modules"][name] = {k: (sum(s["modules"][name][k].double() for s in states) / len(states)).to(v.dtype)
+                                if torch.is_tensor(v) and v.is_floating_point() else v for k, v in mod.items()}
+    return out

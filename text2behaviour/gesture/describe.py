@@ -46,6 +46,9 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
         d: dict[str, Any] = {"type": "artifact", "path": str(p), "kind": meta["kind"], "name": meta.get("name"),
                              "format_version": meta["format_version"], "package_version": meta["package_version"],
                              "size_mb": round(p.stat().st_size / 1e6, 3), "config": meta["config"]}
+        avg = meta.get("averaged_steps")  # `t2b export --average`: shown only when it is a list of steps
+        if isinstance(avg, list) and avg and all(isinstance(x, int) and not isinstance(x, bool) for x in avg):
+            d["averaged_steps"] = avg
         if meta["kind"] == "gesture":  # shown as stored; a hostile file may hold any JSON type here
             d.update(fps=meta.get("fps"), style_names=_names(_field(meta, "style", "names")),
                      joints=_names(_field(meta, "representation", "joints")),
@@ -171,6 +174,9 @@ def format_description(d: dict[str, Any]) -> str:
                      f"  speech timing: {timing}",
                      *_format_controls(d.get("style_controls") or []),
                      f"  joints: {', '.join(d.get('joints') or [])}"]
+        if d.get("averaged_steps"):
+            a = d["averaged_steps"]
+            extra.append(f"  weights: the mean of {len(a)} checkpoints, steps {a[0]}-{a[-1]}")
         return "\n".join([head, *extra])
     skip = {"type", "path"}
     return f"{d['path']}: audio, " + ", ".join(f"{k} {v}" for k, v in d.items() if k not in skip)

@@ -4,11 +4,12 @@ each checkpoint kind."""
 from __future__ import annotations
 
 import importlib
+import json
 import os
 from pathlib import Path
 
 from text2behaviour.core.artifacts import artifact_step, read_artifact_metadata
-from text2behaviour.core.checkpoints import latest_checkpoint, load_checkpoint
+from text2behaviour.core.checkpoints import latest_checkpoint, list_checkpoints, load_checkpoint
 from text2behaviour.core.errors import ArtifactError, InputError
 from text2behaviour.core.io import refuse_overwrite
 from text2behaviour.core.model_lookup import artifact_voice, check_models_dir, check_voice_name, find_model, model_dirs
@@ -72,19 +73,23 @@ def _resolve(spec: str):
 
 
 def export_checkpoint(checkpoint: str | os.PathLike, output: str | os.PathLike, voice: str | None = None,
-                      half: bool = False) -> Path:
+                      half: bool = False, average: int = 1) -> Path:
     """Checkpoint file (or a run folder: its newest checkpoint) -> release artifact. `voice` names
     a TTS artifact's voice (`--voice NAME`), instead of the one its training config gave; `half`
-    stores its float weights as float16 (core.artifacts.halve_artifact)."""
-    out = _export(checkpoint, output, voice)
-    if half:
-        from text2behaviour.core.artifacts import halve_artifact
+    stores its float weights as float16; `average` N > 1 exports the mean of the weights of that
+    checkpoint and the N - 1 before it in its folder (their steps recorded as `averaged_steps`)."""
+    out, steps = _export(checkpoint, output, voice, average)
+    if half or len(steps) > 1:
+        from text2behaviour.core.artifacts import rewrite_artifact
 
-        halve_artifact(out)
+        rewrite_artifact(out, half=half, **({"averaged_steps": steps} if len(steps) > 1 else {}))
     return out
 
 
-def _export(checkpoint: str | os.PathLike, output: str | os.PathLike, voice: str | None) -> Path:
+def _export(checkpoint: str | os.PathLike, output: str | os.PathLike, voice: str | None,
+            average: int) -> tuple[Path, list[int]]:
+    if type(average) is not int or average < 1:
+        raise InputError(f"--average must be a whole number >= 1, got {average!r}")
     ck = Path(checkpoint)
     if ck.is_dir():
         found = latest_checkpoint(ck)
@@ -96,12 +101,27 @@ def _export(checkpoint: str | os.PathLike, output: str | os.PathLike, voice: str
         raise InputError(f"{out}: release artifacts must end in .safetensors")
     refuse_overwrite([out], {"checkpoint": ck})
     state = load_checkpoint(ck)
+    step = int(state.get("step", 0))
+    before = [p for s, p in list_checkpoints(ck.parent) if s < step][-(average - 1):] if average > 1 else []
+    if len(before) < average - 1:
+        raise InputError(f"{ck}: --average {average} needs {average - 1} earlier checkpoints in "
+                         f"{ck.parent}, found {len(before)}")
+    steps = [step]
+    if before:
+        from text2behaviour.core.checkpoints import average_states
+
+        states = [load_checkpoint(p) for p in before] + [state]
+        if len({(s.get("kind"), json.dumps(json.loads(s.get("meta") or "{}").get("config"), sort_keys=True))
+                for s in states}) > 1:
+            raise InputError(f"{ck}: --average: the checkpoints in {ck.parent} are not of one model")
+        steps = [int(s.get("step", 0)) for s in states]
+        state = average_states(states)
     kind = state.get("kind")
     if kind not in EXPORTERS:
         raise ArtifactError(f"{ck}: checkpoint of unknown kind {kind!r}")
     if voice is None:
-        return _resolve(EXPORTERS[kind])(state, out)
+        return _resolve(EXPORTERS[kind])(state, out), steps
     if kind != "tts":
         raise InputError(f"{ck}: --voice names a TTS model's voice; this is a {kind!r} checkpoint")
     check_voice_name(voice)
-    return _resolve(EXPORTERS[kind])(state, out, voice=voice)
+    return _resolve(EXPORTERS[kind])(state, out, voice=voice), steps
