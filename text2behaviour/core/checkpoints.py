@@ -77,7 +77,6 @@ def rotate_checkpoints(run_dir: str | os.PathLike, keep_last: int, keep_every: i
     return gone
 
 
-
 def average_states(states: list[dict[str, Any]]) -> dict[str, Any]:
     """The last of several checkpoints of one run with every floating-point weight of its modules
     replaced by the mean over all of them (Polyak averaging: `t2b export --average N`); counters

@@ -56,7 +56,7 @@ class MotionStream:
         self._n_audio = 0
         self._buf, self._buf_start = np.zeros(0, np.float32), 0  # the audio kept: samples from _buf_start on
         t = gesture.timing
-        self._timing = (TimingStream(t, self.sr, gesture.fps)
+        self._timing_stream = (TimingStream(t, self.sr, gesture.fps)
                         if t is not None and (t.gain if timing is None else timing) != 0 else None)
         self.frame = 0  # frames generated so far
         self.finished = False
@@ -148,8 +148,8 @@ class MotionStream:
         shape = (k, c.pose_dim)
         style = np.broadcast_to(np.asarray(self._style, np.float32), (k, c.style_dim))
         factor: np.ndarray | float = self._factor
-        if self._timing is not None:  # the speech moves the style frame by frame
-            ts = self._timing
+        if self._timing_stream is not None:  # the speech moves the style frame by frame
+            ts = self._timing_stream
             ts.update(self._buf[ts.first_sample() - self._buf_start:], ts.first_sample(), n_feat if final else None)
             offsets = ts.offsets(self.frame, stop, n_feat, self.timing)
             st, f = g._style_plan(k, *self._style_given, None, offsets)
@@ -183,8 +183,8 @@ class MotionStream:
     def _trim(self) -> None:
         """Drop the audio no later call reads."""
         keep = self._feature_start(max(0, self.frame - self.cfg.control_past))
-        if self._timing is not None:
-            keep = min(keep, self._timing.first_sample())
+        if self._timing_stream is not None:
+            keep = min(keep, self._timing_stream.first_sample())
         if keep > self._buf_start:
             self._buf = self._buf[keep - self._buf_start:].copy()
             self._buf_start = keep
