@@ -1,6 +1,6 @@
 """GestureModel.sample's output smoothing, for frames that arrive block by block.
 
-    sm = StreamSmoother(sigma=1.0)      # DEFAULT_SMOOTHING; 0: frames pass through unchanged
+    sm = StreamSmoother(sigma=1.1)      # DEFAULT_SMOOTHING; 0: frames pass through unchanged
     out = sm.push(frames)               # the frames whose look-ahead is complete (maybe none)
     out = sm.push(more, final=True)     # the rest
 
