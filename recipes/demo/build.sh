@@ -15,7 +15,7 @@
 #   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
 #   DEC_CHANNELS=288 TTS_RUN=runs/demo/tts-w288 PITCH_RUN=runs/demo/tts-pitch-w288 bash recipes/demo/build.sh \
 #       train-tts train-tts-pitch          a wider decoder, warm-started as the shipped model was
-#   bash recipes/demo/build.sh train-tts-wide   the wider decoder in one run (tts_wide.toml, docs/tts.md)
+#   bash recipes/demo/build.sh train-tts-wide   the wider decoder in one run (tts_wide.toml; measured no better, docs/tts.md)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 PY=.venv/bin/python
@@ -37,7 +37,7 @@ CONTOUR_STEPS=${CONTOUR_STEPS:-3000}  # train-tts-contour: steps after the warm 
 ANCHOR_STEPS=${ANCHOR_STEPS:-1000}  # voice-slt's (and train-tts-anchor's) steps with the alignment anchors
 ANCHOR=${ANCHOR:-1000}  # their penalty (loss.align_anchor; 10 was too weak to move slt's breaths)
 ADV_WEIGHT=${ADV_WEIGHT:-0}  # the mel patch discriminator's weight (0: none)
-DEC_CHANNELS=${DEC_CHANNELS:-192}  # the TTS decoder's width (train-tts, train-tts-pitch; 288 measured better early, docs/tts.md)
+DEC_CHANNELS=${DEC_CHANNELS:-192}  # the TTS decoder's width (train-tts, train-tts-pitch; 288: better early, equal at 7 500 steps, docs/tts.md)
 WIDE_RUN=${WIDE_RUN:-$RUNS/tts-w288}  # train-tts-wide (tts_wide.toml: 288 channels, the pitch path, 7 500 steps)
 ATT_STEPS=${ATT_STEPS:-10000}  # train-tts-attention: the previous default (attention) model
 ATT_PHASE1_STEPS=${ATT_PHASE1_STEPS:-5548}  # its diagonal-guided phase; then the durations-guided phase
