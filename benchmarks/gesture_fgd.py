@@ -4,7 +4,7 @@ as shipped, with other timings, and without one: issue 30's "FGD no worse than t
     nice -n 5 env OMP_NUM_THREADS=1 .venv/bin/python benchmarks/gesture_fgd.py \
         [--model gesture.safetensors] [--corpus data/demo/gesture] [--speech data/demo/speech] \
         [--heldout data/demo/gesture-heldout.txt] [--unseen 20] [--seeds 0,101] \
-        [--timing NAME=GAIN[,voicing=V][,center=C] ...] [--work /tmp/t2b-fgd] [--json out.json]
+        [--timing NAME=GAIN[,voicing=V][,center=C] ...] [--smoothing S] [--work /tmp/t2b-fgd] [--json out.json]
 
 An FGD autoencoder (`t2b train fgd`, 3 000 steps) is trained on the first 200 corpus clips and the
 next 60 are the reference; the model samples the first --unseen held-out utterances (speech no
@@ -49,6 +49,7 @@ def main() -> None:
     add_gesture_data_args(ap)
     ap.add_argument("--seeds", default="0,101", help="seed offsets: one sample set each")
     ap.add_argument("--timing", action="append", default=[], help="NAME=GAIN[,voicing=V][,center=C]")
+    ap.add_argument("--smoothing", type=float, default=None, help="output smoothing, frames (default: the package's)")
     ap.add_argument("--work", default="/tmp/t2b-fgd")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
@@ -79,6 +80,7 @@ def main() -> None:
     ids = [ln.strip() for ln in Path(a.heldout).read_text().splitlines() if ln.strip()][: a.unseen]
     recs = [read_audio(Path(a.speech) / "wavs" / f"{i}.wav") for i in ids]
     out: dict[str, list[float]] = {}
+    smooth = {} if a.smoothing is None else {"smoothing": a.smoothing}
     for off in (int(s) for s in a.seeds.split(",")):
         dirs = []
         for name, timing in variants.items():
@@ -87,7 +89,7 @@ def main() -> None:
             d.mkdir(parents=True)
             g.timing = timing
             for k, (w, sr) in enumerate(recs):
-                for s, x in enumerate(g.sample(w, sr, seed=2 * k + off, n_samples=2)):
+                for s, x in enumerate(g.sample(w, sr, seed=2 * k + off, n_samples=2, **smooth)):
                     write_bvh(d / f"{ids[k]}_{s}.bvh", g.to_bvh(x))
             dirs.append(d)
         rep = work / f"report-{off}"

@@ -243,3 +243,11 @@ def test_export_averages_the_last_checkpoints_of_a_run(tmp_path):
                                                "modules": {"tacotron": models[400]}})
     r = cli.invoke(app, ["export", str(run), "-o", str(tmp_path / "c.safetensors"), "--average", "2"])
     assert r.exit_code == 2 and "not of one model" in r.output
+    # a checkpoint without mel statistics exports to an artifact that loads (no `stats: null`)
+    bare = {k: v for k, v in meta.items() if k != "stats"}
+    save_checkpoint(tmp_path / "bare" / "ckpt-00000001.pt", {"kind": "tts", "step": 1, "meta": json.dumps(bare),
+                                                             "modules": {"tacotron": models[100]}})
+    r = cli.invoke(app, ["export", str(tmp_path / "bare"), "-o", str(tmp_path / "d.safetensors")])
+    assert r.exit_code == 0, r.output
+    assert "stats" not in read_artifact_metadata(tmp_path / "d.safetensors")
+    assert TTS.from_artifact(tmp_path / "d.safetensors").engine == "numpy"

@@ -273,6 +273,7 @@ def export_checkpoint(state: dict, out: str | os.PathLike, voice: str | None = N
     tensors = state["modules"]["tacotron"]
     # BatchNorm's num_batches_tracked is a training counter: not needed for inference but harmless.
     return save_artifact(out, dict(tensors), kind="tts", config=meta["config"], symbols=meta["symbols"],
-                         melspec=meta["melspec"], stats=meta.get("stats"), frontend=meta.get("frontend", {}),
+                         melspec=meta["melspec"], **({"stats": meta["stats"]} if meta.get("stats") else {}),
+                         frontend=meta.get("frontend", {}),
                          name=meta.get("name", Path(out).stem), voice=voice or meta.get("voice") or "",
                          train_step=int(state["step"]))
