@@ -199,10 +199,12 @@ class GestureModel:
         """(n,) the speech timing's offsets of its control's requested quantile for this audio
         (gesture/timing.py), or None when the model has none or the gain is 0. gain: instead of
         the artifact's (0: off)."""
-        t = self.timing
-        if t is None or (t.gain if gain is None else gain) == 0:
-            return None
-        return t.offsets(wav, sr, self.fps, n, gain)
+        return self.timing.offsets(wav, sr, self.fps, n, gain) if self.timing_on(gain) else None
+
+    def timing_on(self, gain: float | None = None) -> bool:
+        """Whether the speech moves the style: the model has a speech timing and the gain (None:
+        the artifact's) is not 0."""
+        return self.timing is not None and (self.timing.gain if gain is None else gain) != 0
 
     def _style_plan(self, n: int, style: dict[str, float] | None, units: str,
                     curve: dict[str, np.ndarray] | None,

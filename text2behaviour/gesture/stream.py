@@ -55,9 +55,7 @@ class MotionStream:
         self._pieces: list[np.ndarray] = []
         self._n_audio = 0
         self._buf, self._buf_start = np.zeros(0, np.float32), 0  # the audio kept: samples from _buf_start on
-        t = gesture.timing
-        self._timing_stream = (TimingStream(t, self.sr, gesture.fps)
-                        if t is not None and (t.gain if timing is None else timing) != 0 else None)
+        self._timing_stream = TimingStream(gesture.timing, self.sr, gesture.fps) if gesture.timing_on(timing) else None
         self.frame = 0  # frames generated so far
         self.finished = False
         # previous poses and recurrent state, carried between calls
@@ -149,8 +147,8 @@ class MotionStream:
         style = np.broadcast_to(np.asarray(self._style, np.float32), (k, c.style_dim))
         factor: np.ndarray | float = self._factor
         if self._timing_stream is not None:  # the speech moves the style frame by frame
-            ts = self._timing_stream
-            ts.update(self._buf[ts.first_sample() - self._buf_start:], ts.first_sample(), n_feat if final else None)
+            ts, s0 = self._timing_stream, self._timing_stream.first_sample()
+            ts.update(self._buf[s0 - self._buf_start:], s0, n_feat if final else None)
             offsets = ts.offsets(self.frame, stop, n_feat, self.timing)
             st, f = g._style_plan(k, *self._style_given, None, offsets)
             style, factor = st.astype(np.float32), (1.0 if f is None else f.astype(np.float32)[:, None])

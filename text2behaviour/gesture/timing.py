@@ -172,17 +172,27 @@ class SpeechTiming(DictMixin):
         self.lead, self.voicing_frames = int(self.lead), int(self.voicing_frames)
 
     @property
+    def smooth_frames(self) -> int:
+        """Frames either side that the activity's smoothing reads (the Gaussian's cut)."""
+        return int(_TRUNCATE * self.sigma + 0.5)
+
+    @property
     def reach(self) -> int:
         """Frames after t whose audio the offset at frame t depends on."""
-        return self.lead + int(_TRUNCATE * self.sigma + 0.5) + (self.voicing_frames if self.voicing > 0 else 0)
+        return self.lead + self.smooth_frames + (self.voicing_frames if self.voicing > 0 else 0)
 
     def offsets(self, wav: np.ndarray, sr: int, fps: float, n: int, gain: float | None = None) -> np.ndarray:
         """(n,) gain * (smoothed activity `lead` frames ahead - center): what the requested
         quantile of `control` moves by at each frame."""
         a = _smooth(speech_activity(wav, sr, fps, n, self.floor_db, self.voicing, self.voicing_frames), self.sigma)
-        if self.lead and n:
-            a = np.concatenate([a[self.lead:], np.repeat(a[-1:], min(self.lead, n))])
-        return (self.gain if gain is None else gain) * (a - self.center)
+        return self.offsets_at(a, np.arange(n), n, 0, gain)
+
+    def offsets_at(self, smoothed: np.ndarray, frames: np.ndarray, n: int, first: int = 0,
+                   gain: float | None = None) -> np.ndarray:
+        """gain * (smoothed activity `lead` frames ahead - center) at `frames` of a take of n frames
+        (past its last frame, the last frame's value), `smoothed` holding frames first.. ."""
+        idx = np.minimum(frames + self.lead, n - 1) - first
+        return (self.gain if gain is None else gain) * (smoothed[idx] - self.center)
 
 
 class TimingStream:
@@ -248,12 +258,10 @@ class TimingStream:
         """(b - a,) SpeechTiming.offsets(take, ..., n)[a:b] for the frames analysed so far (n: the
         offline analysis's frame count; its last frame's value is held past it)."""
         t = self.t
-        r = int(_TRUNCATE * t.sigma + 0.5) if t.sigma > 0 else 0
-        lo, hi = max(0, a + t.lead - r), min(n, b + t.lead + r)
+        lo, hi = max(0, a + t.lead - t.smooth_frames), min(n, b + t.lead + t.smooth_frames)
         first = self.analysed - len(self._act)  # the first frame kept
         if hi > self.analysed or lo < first:
             raise ValueError(f"TimingStream.offsets: frames {lo}..{hi} needed, {first}..{self.analysed} kept")
         sm = _smooth(self._act[lo - first: hi - first], t.sigma)
-        idx = np.minimum(np.arange(a, b) + t.lead, n - 1) - lo
         self._act = self._act[lo - first:]  # a later call starts at or after a
-        return (t.gain if gain is None else gain) * (sm[idx] - t.center)
+        return t.offsets_at(sm, np.arange(a, b), n, lo, gain)

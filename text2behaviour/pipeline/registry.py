@@ -101,6 +101,9 @@ def _export(checkpoint: str | os.PathLike, output: str | os.PathLike, voice: str
         raise InputError(f"{out}: release artifacts must end in .safetensors")
     refuse_overwrite([out], {"checkpoint": ck})
     state = load_checkpoint(ck)
+    kind = state.get("kind")
+    if kind not in EXPORTERS:
+        raise ArtifactError(f"{ck}: checkpoint of unknown kind {kind!r}")
     step = int(state.get("step", 0))
     before = [p for s, p in list_checkpoints(ck.parent) if s < step][-(average - 1):] if average > 1 else []
     if len(before) < average - 1:
@@ -116,9 +119,6 @@ def _export(checkpoint: str | os.PathLike, output: str | os.PathLike, voice: str
             raise InputError(f"{ck}: --average: the checkpoints in {ck.parent} are not of one model")
         steps = [int(s.get("step", 0)) for s in states]
         state = average_states(states)
-    kind = state.get("kind")
-    if kind not in EXPORTERS:
-        raise ArtifactError(f"{ck}: checkpoint of unknown kind {kind!r}")
     if voice is None:
         return _resolve(EXPORTERS[kind])(state, out), steps
     if kind != "tts":
