@@ -116,3 +116,44 @@ def test_cli_writes_pairs(tmp_path):
     assert res.exit_code == 0, res.output
     assert "wrote 2 pairs" in res.output
     assert len(list((tmp_path / "p").glob("*.npy"))) == 2
+
+
+def test_pairs_of_a_pitch_model_use_the_measured_pitch(tmp_path):
+    """A TTS given the pitch (model.pitch) is teacher-forced with each frame's measured pitch, as
+    in training; a prepared folder without pitch is a one-line error before any work."""
+    from tts_synthetic import write_pitched
+
+    prep = tmp_path / "prep"
+    write_pitched(prep)
+    ds = TTSDataset(prep)
+    corpus = tmp_path / "corpus" / "wavs"
+    corpus.mkdir(parents=True)
+    for it in ds.items:
+        sf.write(corpus / f"{it['id']}.wav", np.zeros(it["frames"] * 256, np.float32), 22050)
+    syms = default_symbols()
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(DurationTacotronConfig.preset("tiny", n_symbols=len(syms)), pitch=True)
+    model = DurationTacotron(cfg).eval()
+    torch.nn.init.normal_(model.pitch_embed.weight, std=1.0)  # zero at init: make the pitch matter
+    tts = TTS.from_model(model, cfg, syms, MelSpec(), stats=ds.stats)
+    out = tmp_path / "pairs"
+    write_vocoder_pairs(tts, prep, corpus.parent, out, batch_size=3)
+    for i, it in enumerate(ds.items):
+        b = ds.collate([i], tts.config.r)
+        prior = alignment_log_prior(b["token_pos"], b["mel_lens"], b["mels"].shape[2], 0.1)
+        x = (b["mels"] * torch.from_numpy(ds.std) + torch.from_numpy(ds.mean) - torch.from_numpy(tts._mean)) \
+            / torch.from_numpy(tts._std)
+        with torch.no_grad():
+            want = tts.model(b["ids"], b["token_lens"], x, b["mel_lens"], log_prior=prior, pitch=b["pitch"],
+                             voiced=b["voiced"])["mel_post"]
+            flat = tts.model(b["ids"], b["token_lens"], x, b["mel_lens"], log_prior=prior,
+                             pitch=torch.zeros_like(b["pitch"]), voiced=b["voiced"])["mel_post"]
+        want = tts.denormalize(want)[0, :, : it["frames"]].numpy()
+        flat = tts.denormalize(flat)[0, :, : it["frames"]].numpy()
+        got = np.load(out / f"{it['id']}.npy")
+        np.testing.assert_allclose(got, want, atol=1e-4)
+        assert np.abs(got - flat).mean() > 1e-2  # the pitch given changes the mel
+    bare = tmp_path / "bare"
+    write_synthetic(bare)
+    with pytest.raises(InputError, match="given the pitch"):
+        write_vocoder_pairs(tts, bare, corpus.parent, tmp_path / "out2")

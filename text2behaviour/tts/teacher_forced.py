@@ -68,6 +68,9 @@ def write_vocoder_pairs(tts, prepared: str | os.PathLike, corpus: str | os.PathL
         raise InputError("teacher forcing runs the torch model: load it with TTS.from_artifact(path, engine='torch')")
     ds = TTSDataset(prepared, max_frames=10**9, max_tokens=10**9)
     ds.melspec.check_compatible(tts.melspec, str(prepared), "TTS model")
+    if getattr(tts.model.cfg, "pitch", False) and not ds.has_pitch:
+        raise InputError(f"{prepared}: the TTS model is given the pitch; prepare the folder with pitch "
+                         "(`t2b prepare tts` without --no-pitch writes pitch/)")
     corpus, out = Path(corpus), ensure_dir(out)
     order = ds.order if limit is None else sorted(range(min(limit, len(ds))), key=lambda i: ds.items[i]["frames"])
     todo = [i for i in order if not ((out / f"{ds.items[i]['id']}.npy").is_file()
@@ -95,6 +98,13 @@ def write_vocoder_pairs(tts, prepared: str | os.PathLike, corpus: str | os.PathL
             tok[k, : len(x)] = torch.tensor(x)
             mels[k, :, : m.shape[1]] = torch.from_numpy(m)
             pos[k, : len(x)] = torch.from_numpy(ds.positions[idx[k]])
+        pitch = voiced = None
+        if getattr(tts.model.cfg, "pitch", False):  # the measured pitch, as in training (TTSDataset.collate)
+            pitch, voiced = torch.zeros(len(idx), t), torch.zeros(len(idx), t)
+            for k, i in enumerate(idx):
+                p, v = ds.pitch(i)
+                pitch[k, : len(p)], voiced[k, : len(v)] = torch.from_numpy(p), torch.from_numpy(v)
+            pitch, voiced = pitch.to(dev), voiced.to(dev)
         tok_lens = torch.tensor([len(x) for x in ids])
         mel_lens = torch.tensor([m.shape[1] for m in real])
         tok, tok_lens, mel_lens = tok.to(dev), tok_lens.to(dev), mel_lens.to(dev)
@@ -102,7 +112,7 @@ def write_vocoder_pairs(tts, prepared: str | os.PathLike, corpus: str | os.PathL
         with torch.no_grad():
             if durations:
                 prior = (alignment_log_prior(pos.to(dev), mel_lens, t, prior_sigma) if prior_sigma > 0 else None)
-                pred = tts.model(tok, tok_lens, x, mel_lens, log_prior=prior)["mel_post"]
+                pred = tts.model(tok, tok_lens, x, mel_lens, log_prior=prior, pitch=pitch, voiced=voiced)["mel_post"]
             else:
                 pred = tts.model(tok, tok_lens, x)["mel_post"]
         pred = tts.denormalize(pred).cpu().numpy()
