@@ -202,7 +202,7 @@ stage_calibrate() {
 # voicing 0.5: a breath or noise in a pause is not speech, as the corpus motion has it (docs/gesture.md)
 stage_calibrate_timing() {
   $PY recipes/demo/calibrate_timing.py --model "$MODELS/gesture-demo.safetensors" --corpus "$DATA/gesture" \
-    --clips 40 --leads 0,2 --gains 0,0.45,0.6,0.75,0.9,1.2 --voicings 0.5 --smoothing "$FIT_SMOOTHING" \
+    --clips 40 --leads 0,2 --gains 0,0.45,0.6,0.65,0.7,0.75,0.9,1.2 --voicings 0.5 --smoothing "$FIT_SMOOTHING" \
     --json docs/figures/speech_timing_demo.json
 }
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }

@@ -11,8 +11,9 @@ audio (one sample each at its default temperature and --smoothing, seeds 0..) ar
 evaluation/timing_report.py (independent forward kinematics, RMS loudness): the correlation of the
 1 s loudness with the 1 s hand speed at lag 0, the lag where it peaks and the speech / pause
 hand-speed ratio. For each (floor_db, voicing, lead, gain) of the grid the model samples with that timing;
-the chosen one brings the three closest to the training motion's, in units of issue 30's tolerances
-(0.1 in r, 0.3 s in the lag, 20 % in the ratio). `center` is the mean speech activity (at that
+the chosen one brings the three closest to the training motion's: the largest of the three
+deviations, each in units of issue 30's tolerance (0.1 in r, 0.3 s in the lag, 20 % in the
+ratio), is the smallest (ties: their sum). `center` is the mean speech activity (at that
 floor_db and voicing) over the clips' frames, so the mean request stays the user's; `sigma` is fixed by the caller
 (docs/gesture.md has the sweep that chose it). The tensors are copied unchanged (their SHA-256 is
 checked before and after).
@@ -41,11 +42,20 @@ from text2behaviour.gesture.timing import SpeechTiming, speech_activity  # noqa:
 GAINS = (0.0, 0.6, 0.9, 1.2, 1.4, 1.6, 1.8, 2.1)
 
 
-def score(model: dict, train: dict) -> float:
-    """Distance of a set's (r0, best lag, speech/pause ratio) from the training motion's, in tolerances."""
+def deviations(model: dict, train: dict) -> tuple[float, float, float]:
+    """A set's (r0, best lag, speech/pause ratio) distances from the training motion's, each in
+    units of issue 30's tolerance for it (0.1 in r, 0.3 s, 20 % of the ratio)."""
     ratio = model["speech_pause_ratio"] / train["speech_pause_ratio"]
     lag = abs(model["best_lag_s"] - train["best_lag_s"])
-    return abs(model["r0"] - train["r0"]) / 0.1 + lag / 0.3 + abs(ratio - 1) / 0.2
+    return abs(model["r0"] - train["r0"]) / 0.1, lag / 0.3, abs(ratio - 1) / 0.2
+
+
+def score(model: dict, train: dict) -> float:
+    """The worst of the three deviations: each is a target of its own, so the fit keeps the
+    largest margin on the one nearest its tolerance (a sum would trade one target's margin for
+    another's: the previous rule chose gain 0.6, r 0.065 inside its tolerance on these clips and
+    0.004 outside it on unseen speech)."""
+    return max(deviations(model, train))
 
 
 def main(argv=None) -> int:
@@ -87,11 +97,11 @@ def main(argv=None) -> int:
         s = set_timing(pairs)
         rows.append({"floor_db": floor, "voicing": voicing, "lead": lead, "gain": gain, "r0": s["r0"],
                      "speech_pause_ratio": s["speech_pause_ratio"], "best_lag_s": s["best_lag_s"],
-                     "score": score(s, train)})
+                     "score": score(s, train), "sum": sum(deviations(s, train))})
         print(f"floor {floor:g} dB voicing {voicing:g} lead {lead} gain {gain:.2f}: r0 {s['r0']:+.3f} speech/pause "
               f"{s['speech_pause_ratio']:.2f} best lag {s['best_lag_s']:+.2f} s, score {rows[-1]['score']:.2f}",
               flush=True)
-    best = min(rows, key=lambda r: r["score"])
+    best = min(rows, key=lambda r: (r["score"], r["sum"]))  # ties (the lag alone at its limit): the sum
     info = {"command": "recipes/demo/calibrate_timing.py " + " ".join(shlex.quote(x) for x in (argv or sys.argv[1:])),
             "clips": [b.stem for b in bvhs], "training_motion": {"r0": train["r0"],
             "speech_pause_ratio": train["speech_pause_ratio"], "best_lag_s": train["best_lag_s"]}, "grid": rows}
