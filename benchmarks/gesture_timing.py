@@ -11,10 +11,16 @@ and librosa onsets, never the model's control features):
 - training motion: the first --train corpus clips (NAME.bvh on NAME.wav);
 - model, unseen natural recordings: the five LibriVox clips (pocketsphinx-testdata) and the first
   --unseen held-out corpus utterances (speech no gesture training saw, data/demo/gesture-heldout.txt);
-- model, t2b's own speech: `t2b tts` of 8 texts of three everyday sentences each
+- model, t2b's own spontaneous speech: `t2b tts --breaths auto --fillers auto` of 24 texts of two
+  sentences each from the speech corpus's held-out sentences (--speech DIR/heldout.txt: split off
+  before the corpus was built, so neither the TTS nor the gesture model trained on them), the
+  product's spontaneous mode: pauses, breaths and fillers as a user gets them;
+- model, t2b's plain speech: `t2b tts` of 8 texts of three everyday sentences each
   (recipes/demo/everyday.txt), so that the set has pauses (between sentences): one sentence alone
-  has almost none of 0.25 s or more (10 single sentences gave 44 pause frames in 40 samples);
-- model, teacher speech (--teacher NAME): that voice speaking the same texts (recipes/demo/teachers.py).
+  has almost none of 0.25 s or more (10 single sentences gave 44 pause frames in 40 samples).
+  Evenly paced, alike in shape and few: any text's onsets fall near any motion's beats about as
+  often as its own's, so beat alignment has little power here (docs/gesture.md);
+- model, teacher speech (--teacher NAME): that voice speaking the plain texts (recipes/demo/teachers.py).
 The model samples each recording --samples times (seeds from samples * k; its default
 temperature and smoothing, or --temperature / --smoothing); each sample is a file of the set.
 """
@@ -64,11 +70,24 @@ def _texts(n: int = 8, per_text: int = 3) -> list[str]:
     return [" ".join(sents[i:i + per_text]) for i in range(0, n * per_text, per_text)]
 
 
-def _own_speech() -> list[tuple[str, np.ndarray, int]]:
+def _spontaneous_texts(speech: Path, n: int = 24, per_text: int = 2) -> list[str]:
+    """n texts of per_text consecutive held-out sentences of the speech corpus (its heldout.txt)."""
+    path = speech / "heldout.txt"
+    sents = [ln.strip() for ln in path.read_text().splitlines() if ln.strip()] if path.is_file() else []
+    if len(sents) < n * per_text:
+        sys.exit(f"error: {path}: {len(sents)} held-out sentences, {n * per_text} needed (recipes/demo/make_speech.py "
+                 "writes them)")
+    return [" ".join(sents[i:i + per_text]) for i in range(0, n * per_text, per_text)]
+
+
+def _own_speech(texts: list[str], auto: bool = False) -> list[tuple[str, np.ndarray, int]]:
+    """`t2b tts` of each text; auto: breaths and fillers placed by the TTS (--breaths/--fillers auto)."""
+    from text2behaviour.pipeline.options import SynthesisOptions
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     s = Synthesizer.load(need=("tts", "vocoder"))
-    return [(f"t2b_{k}", (sp := s.speak(t)).wav, sp.sample_rate) for k, t in enumerate(_texts())]
+    o = SynthesisOptions(breaths="auto", fillers="auto") if auto else None
+    return [(f"t2b_{k}", (sp := s.speak(t, o)).wav, sp.sample_rate) for k, t in enumerate(texts)]
 
 
 def _teacher_speech(name: str) -> list[tuple[str, np.ndarray, int]]:
@@ -111,7 +130,7 @@ def main() -> None:
     add_gesture_data_args(ap)
     ap.add_argument("--train", type=int, default=40)
     ap.add_argument("--no-tts", action="store_true")
-    ap.add_argument("--teacher", default=None, help="also the model on this teacher voice speaking t2b's texts "
+    ap.add_argument("--teacher", default=None, help="also the model on this teacher voice speaking t2b's plain texts "
                     "(recipes/demo/teachers.py, e.g. rhvoice-bdl)")
     ap.add_argument("--temperature", type=float, default=None, help="sampling temperature (default: the model's)")
     ap.add_argument("--smoothing", type=float, default=None, help="output smoothing, frames (default: the model's)")
@@ -129,9 +148,12 @@ def main() -> None:
     recs = _recordings(Path(a.speech), Path(a.heldout), a.unseen)
     sets["model, unseen recordings"] = set_timing(_model_pairs(g, recs, a.temperature, a.smoothing, a.samples))
     if not a.no_tts:
-        sets["model, t2b speech"] = set_timing(_model_pairs(g, _own_speech(), a.temperature, a.smoothing, a.samples))
+        sets["model, t2b spontaneous speech"] = set_timing(_model_pairs(
+            g, _own_speech(_spontaneous_texts(Path(a.speech)), auto=True), a.temperature, a.smoothing, a.samples))
+        sets["model, t2b plain speech"] = set_timing(_model_pairs(g, _own_speech(_texts()), a.temperature, a.smoothing,
+                                                                  a.samples))
     if a.teacher:
-        sets[f"model, {a.teacher} speech of the same texts"] = set_timing(
+        sets[f"model, {a.teacher} speech of the plain texts"] = set_timing(
             _model_pairs(g, _teacher_speech(a.teacher), a.temperature, a.smoothing, a.samples))
     print(f"model {model}; {len(recs)} unseen recordings; {time.perf_counter() - t0:.0f} s")
     print("\n".join(format_timing(sets)))
