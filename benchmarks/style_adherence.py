@@ -64,8 +64,7 @@ class Reference:
     """Per-frame style values, hand speeds and jerk of the training motion (a subset of clips)."""
 
     def __init__(self, folder: Path, limit: int) -> None:
-        files = sorted(folder.glob("*.bvh"))
-        files = files[:: max(1, len(files) // limit)][:limit]
+        files = sm.reference_clips(folder, limit)
         vals, spd, jrk, frame_jerk = [], [], [], []
         for p in files:
             b = read_bvh(p)

@@ -2,7 +2,8 @@
 
     nice -n 10 .venv/bin/python recipes/demo/calibrate_style.py \
         --model text2behaviour/assets/models/gesture-demo.safetensors --recordings DATA/gesture \
-        --exclude DATA/gesture-heldout.txt [--clips 8 --samples 2] [--out OTHER.safetensors] [--json fit.json]
+        --exclude DATA/gesture-heldout.txt [--clips 8 --samples 2] [--out OTHER.safetensors] [--json fit.json] \
+        [--measure independent --reference DATA/gesture] [--controls speed]
 
 For each control alone (the others not given: neutral), the model is sampled at a grid of
 conditioning quantiles u (model input 2u - 1, u beyond 0..1 extrapolates) on `--clips`
@@ -17,7 +18,10 @@ default temperature) are dropped (extrapolation only as far as the motion stays 
 a requested level the default temperature cannot realise cleanly takes the highest factor that
 can (gesture/calibration.py, compose_map). The map is the inverse of the monotone (isotonic)
 response at 21 requested levels, stored as the metadata field `style_calibration`; tensors are
-copied unchanged (their SHA-256 is checked before and after).
+copied unchanged (their SHA-256 is checked before and after). `--measure independent` measures the
+realised quantile as the evaluation does (evaluation/style_measure.py over --reference training
+clips) instead of by the model's own definition; `--controls` refits only the controls listed,
+keeping the artifact's map of the others.
 """
 
 from __future__ import annotations
@@ -67,18 +71,51 @@ def pick_recordings(folder: Path, n: int, exclude: set[str]) -> list[Path]:
     return sorted(wavs, key=lambda p: (-sf.info(str(p)).frames, p.name))[:n]
 
 
-def realised(g: GestureModel, m: np.ndarray, ci: int, cfg: StyleConfig) -> tuple[float, float]:
-    """(mean realised training quantile of control ci, mean hand jerk in cm/s^3) of one sample."""
+class IndependentMeasure:
+    """The evaluation's definition of each style quantity (evaluation/style_measure.py: the
+    BVH's own forward kinematics, central differences, 4 s windows) in quantiles of a reference
+    table of training motion, as benchmarks/style_adherence.py measures it. Its hand speed is
+    less moved by frame-to-frame jitter than gesture/style.py's backward differences, so a model
+    whose output is jerkier than its training motion scores lower in it (0.06-0.08 quantile of
+    speed at every input on the demo model, docs/gesture.md)."""
+
+    def __init__(self, corpus: Path, clips: int = 200) -> None:
+        from text2behaviour.evaluation import style_measure as sm
+        from text2behaviour.gesture.bvh import read_bvh
+
+        self.sm = sm
+        files = sm.reference_clips(corpus, clips)
+        if not files:
+            raise InputError(f"{corpus}: no .bvh clips for the reference of --measure independent")
+        vals = []
+        for p in files:
+            b = read_bvh(p)
+            vals.append(sm.measure(b.positions(), b.skeleton.names, b.fps))
+        self.q = sm.Quantiles(np.concatenate(vals))
+        self.clips = len(files)
+
+    def quantile(self, b, name: str) -> float:
+        j = self.sm.NAMES.index(name)
+        return float(np.mean(self.q.to_quantile(j, self.sm.measure(b.positions(), b.skeleton.names, b.fps)[:, j])))
+
+
+def realised(g: GestureModel, m: np.ndarray, ci: int, cfg: StyleConfig,
+             measure: IndependentMeasure | None = None) -> tuple[float, float]:
+    """(mean realised training quantile of control ci, mean hand jerk in cm/s^3) of one sample;
+    the quantile by the model's own definition (gesture/style.py, the artifact's table), or by
+    `measure`."""
     b = g.to_bvh(m)
-    f = style_features(b, cfg)[:, ci]
-    q = float(np.mean(g.quantiles.to_quantile(g.style_names[ci], f)))
+    if measure is None:
+        q = float(np.mean(g.quantiles.to_quantile(g.style_names[ci], style_features(b, cfg)[:, ci])))
+    else:
+        q = measure.quantile(b, g.style_names[ci])
     h = body_frame_hands(b, cfg)
     jerk = float(np.linalg.norm(np.diff(h, 3, axis=0), axis=-1).mean() * b.fps**3) if len(h) > 3 else 0.0
     return q, jerk
 
 
 def response(g: GestureModel, wavs, name: str, grid, samples: int, kw: dict, max_ratio: float,
-             reach: float = 0.05, ref_jerk: float | None = None) -> dict:
+             reach: float = 0.05, ref_jerk: float | None = None, independent: IndependentMeasure | None = None) -> dict:
     """Measure control `name` alone outward from the neutral input u = 0.5, each way until a grid
     point's hand jerk exceeds max_ratio x ref_jerk (default: the neutral's at these settings; that
     point is measured, not kept), the
@@ -92,7 +129,7 @@ def response(g: GestureModel, wavs, name: str, grid, samples: int, kw: dict, max
 
     def measure(u: float) -> tuple[float, float]:
         g.calibration = StyleCalibration([name], [0.0, 1.0], [[u, u]])  # any request -> u
-        vals = [realised(g, m, ci, cfg) for k, (wav, sr) in enumerate(wavs)
+        vals = [realised(g, m, ci, cfg, independent) for k, (wav, sr) in enumerate(wavs)
                 for m in g.sample(wav, sr, style={name: 0.5}, seed=1000 + 10 * k, n_samples=samples, **kw)]
         r, j = float(np.mean([v[0] for v in vals])), float(np.mean([v[1] for v in vals]))
         print(f"  {name} u={u:+.2f}: realised quantile {r:.3f}, jerk {j:.0f}", flush=True)
@@ -168,6 +205,13 @@ def main(argv=None) -> int:
     ap.add_argument("--temperature-factors", default="1",
                     help="fractions of the default temperature to measure, e.g. 1,0.833,0.667,0.5 (first: 1)")
     ap.add_argument("--smoothing", type=float, default=DEFAULT_SMOOTHING, help="output smoothing the fit samples at")
+    ap.add_argument("--measure", choices=("model", "independent"), default="model",
+                    help="the realised quantile by the model's own style definition, or by the evaluation's "
+                    "(evaluation/style_measure.py) over --reference clips")
+    ap.add_argument("--reference", type=Path, default=None,
+                    help="--measure independent: the motion corpus folder its quantile table comes from")
+    ap.add_argument("--controls", default=None,
+                    help="refit only these controls (comma list); the others keep the artifact's map")
     ap.add_argument("--json", type=Path, default=None, help="also write the measured responses here")
     a = ap.parse_args(argv)
     grid = sorted(float(x) for x in a.grid.split(","))
@@ -180,16 +224,30 @@ def main(argv=None) -> int:
     paths = pick_recordings(a.recordings, a.clips, exclude) + list(a.wav)
     wavs = [read_audio(p) for p in paths]
     g = GestureModel.from_artifact(a.model)
+    controls = list(g.style_names) if a.controls is None else [c.strip() for c in a.controls.split(",")]
+    if unknown := [c for c in controls if c not in g.style_names]:
+        raise SystemExit(f"--controls: {unknown[0]!r} is not a control of {a.model} ({', '.join(g.style_names)})")
+    old = g.calibration
+    if len(controls) < len(g.style_names) and (old is None or list(old.names) != list(g.style_names)
+                                               or not np.allclose(old.levels, LEVELS)):
+        raise SystemExit(f"--controls: {a.model} has no map of every control at {len(LEVELS)} levels to keep")
+    if a.measure == "independent" and a.reference is None:
+        raise SystemExit("--measure independent needs --reference (a motion corpus folder)")
+    measure = IndependentMeasure(a.reference) if a.measure == "independent" else None
     kw = {"temperature": DEFAULT_TEMPERATURE, "smoothing": a.smoothing}
     print(f"fitting on {len(wavs)} recordings ({sum(w.size / sr for w, sr in wavs):.1f} s), "
           f"{a.samples} samples, grid {grid}", flush=True)
     rows, temps, report = [], [], {}
-    for name in g.style_names:
+    for ci, name in enumerate(g.style_names):
+        if name not in controls:  # kept as the artifact has it
+            rows.append(np.asarray(old.inputs[ci]))
+            temps.append(np.ones(len(LEVELS)) if old.temperature is None else np.asarray(old.temperature[ci]))
+            continue
         curves, per = [], {}
         ref = None
         for f in factors:
             res = response(g, wavs, name, grid, a.samples, {**kw, "temperature": kw["temperature"] * f},
-                           a.max_jerk_ratio, ref_jerk=ref)
+                           a.max_jerk_ratio, ref_jerk=ref, independent=measure)
             ref = res["neutral_jerk"] if ref is None else ref  # the limit stays the default's neutral jerk
             keep = np.asarray(res["kept"])
             curves.append((f, np.asarray(res["grid"])[keep], np.asarray(res["realised_quantile"])[keep]))
@@ -203,7 +261,9 @@ def main(argv=None) -> int:
             f"{np.interp(q, LEVELS, u):.2f} (x{np.interp(q, LEVELS, t):.2f})" for q in (0.1, 0.3, 0.5, 0.7, 0.9)),
             flush=True)
     info = {"command": "recipes/demo/calibrate_style.py " + " ".join(shlex.quote(x) for x in (argv or sys.argv[1:])),
-            "measurement": "gesture/style.py features, quantiles of the artifact's training table",
+            "measurement": ("gesture/style.py features, quantiles of the artifact's training table" if measure is None
+                            else f"evaluation/style_measure.py, quantiles of {measure.clips} clips of {a.reference}"),
+            **({"refitted": controls, "kept_from": old.info} if len(controls) < len(g.style_names) else {}),
             "recordings": [p.stem for p in paths], "samples": a.samples, **kw, "grid": grid,
             "max_jerk_ratio": a.max_jerk_ratio, "temperature_factors": factors}
     temp = np.stack(temps)

@@ -150,3 +150,35 @@ def test_clips_shorter_than_the_window_are_used_whole(prepared, tmp_path):
     assert float(b["x"][:, 80:].abs().max()) == 0.0
     res = train_gesture(cfg, prepared / "prep", tmp_path / "run", progress=False)
     assert res.status == "finished" and np.isfinite(res.last_losses["loss"])
+
+
+def test_calibrate_style_refits_only_the_controls_asked_in_the_evaluations_measure(prepared, tmp_path):
+    """recipes/demo/calibrate_style.py --controls speed --measure independent: the speed row is
+    refitted with evaluation/style_measure.py's quantities, every other row and factor is kept."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "recipes" / "demo"))
+    from calibrate_style import main as calibrate
+
+    cfg = GestureTrainConfig(window=20, model=TINY, train=TrainConfig(max_steps=3, batch_size=4, ckpt_every=3))
+    res = train_gesture(cfg, prepared / "prep", tmp_path / "run", progress=False)
+    art = export_checkpoint(load_checkpoint(res.checkpoint), tmp_path / "g.safetensors")
+    corpus = prepared / "corpus"
+    common = ["--recordings", str(corpus), "--clips", "1", "--samples", "1", "--grid=-0.5,0.5,1.5"]
+    assert calibrate(["--model", str(art), "--out", str(tmp_path / "a.safetensors"), *common]) == 0
+    a = GestureModel.from_artifact(tmp_path / "a.safetensors").calibration
+    assert calibrate(["--model", str(tmp_path / "a.safetensors"), "--out", str(tmp_path / "b.safetensors"), *common,
+                      "--controls", "speed", "--measure", "independent", "--reference", str(corpus)]) == 0
+    b = GestureModel.from_artifact(tmp_path / "b.safetensors").calibration
+    si = b.names.index("speed")
+    for i in range(len(b.names)):
+        if i != si:
+            np.testing.assert_array_equal(b.inputs[i], a.inputs[i])
+    assert not np.array_equal(b.inputs[si], a.inputs[si])  # another measure, another map
+    assert b.info["refitted"] == ["speed"] and "style_measure" in b.info["measurement"]
+    assert b.info["kept_from"]["command"] == a.info["command"]
+    with pytest.raises(SystemExit, match="not a control"):
+        calibrate(["--model", str(art), *common, "--controls", "tempo"])
+    with pytest.raises(SystemExit, match="no map"):
+        calibrate(["--model", str(art), *common, "--controls", "speed"])  # nothing to keep the others from

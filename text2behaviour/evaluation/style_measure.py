@@ -26,7 +26,8 @@ import numpy as np
 
 from text2behaviour.core.errors import MotionError
 
-__all__ = ["NAMES", "joint_index", "body_frame", "measure", "hand_kinematics", "window_mean", "Quantiles"]
+__all__ = ["NAMES", "joint_index", "body_frame", "measure", "hand_kinematics", "window_mean", "Quantiles",
+           "reference_clips"]
 
 NAMES = ("height", "speed", "radius", "symmetry")
 
@@ -106,3 +107,12 @@ class Quantiles:
 
     def to_value(self, j: int, q) -> np.ndarray:
         return np.quantile(self.sorted[:, j], q)
+
+
+def reference_clips(folder, limit: int) -> list:
+    """The BVH files of a motion corpus folder a style reference is built from: every k-th of
+    them in name order, at most `limit` (benchmarks/style_adherence.py, recipes/demo/calibrate_style.py)."""
+    from pathlib import Path
+
+    files = sorted(Path(folder).glob("*.bvh"))
+    return files[:: max(1, len(files) // limit)][:limit]
