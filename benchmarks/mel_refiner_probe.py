@@ -13,7 +13,7 @@ flow-matching mel refiner").
     nice -n 5 env OMP_NUM_THREADS=1 .venv/bin/python benchmarks/mel_refiner_probe.py train \\
         --run runs/exp/refiner2 --steps 10000 --sigma 0.3           # resumes from RUN/last.pt
     nice -n 5 env OMP_NUM_THREADS=1 .venv/bin/python benchmarks/mel_refiner_probe.py eval \\
-        --checkpoint runs/exp/refiner2/last.pt --euler 1,2 [--sigma 0.1] [--json out.json]
+        --checkpoint runs/exp/refiner2/last.pt --euler 2,4 [--sigma 0] [--json out.json]
 
 `eval` speaks benchmarks/voice_quality.py's 24 everyday sentences with the shipped TTS, refines each
 mel (N = 0: unrefined, in the same run), inverts it by the artifact's Griffin-Lim and reports
@@ -151,7 +151,7 @@ def evaluate(a) -> None:
     net = build(channels=d["cfg"]["C"], blocks=d["cfg"]["NB"])
     net.load_state_dict(d["net"])
     net.eval()
-    sigma = d["cfg"]["SIGMA"] if a.sigma is None else a.sigma
+    sigma = a.sigma
     synth = Synthesizer.load(tts=a.tts, need=("tts", "vocoder"))
     sents = vq.read_sentences(vq.SENTENCES)
     mels = [synth.tts.synthesize(s).mel for s in sents]
@@ -194,7 +194,7 @@ def main() -> None:
     e = sub.add_parser("eval")
     e.add_argument("--checkpoint", required=True)
     e.add_argument("--euler", default="1,2", help="Euler step counts to compare with the unrefined mel")
-    e.add_argument("--sigma", type=float, default=None, help="sampling noise (default: the training's)")
+    e.add_argument("--sigma", type=float, default=0.0, help="sampling noise (0: deterministic, the best measured)")
     e.add_argument("--tts", default=None, help="TTS artifact (default: the shipped one)")
     e.add_argument("--json", default=None)
     for p in (t, e):
