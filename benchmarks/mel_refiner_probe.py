@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import glob
 import json
-import math
 import os
 import sys
 import time
@@ -39,42 +38,11 @@ sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
 CROP, BATCH = 128, 16
 
 
-def build(n_mels: int = 256, channels: int = 192, blocks: int = 8):
-    import torch
-    from torch import nn
+def build(channels: int = 192, blocks: int = 8):
+    from text2behaviour.tts.refiner import RefinerConfig
+    from text2behaviour.tts.refiner_model import MelRefiner
 
-    class Block(nn.Module):  # gated dilated conv, the step's embedding added before the gate
-        def __init__(self, c: int, d: int) -> None:
-            super().__init__()
-            self.conv = nn.Conv1d(c, 2 * c, 3, padding=d, dilation=d)
-            self.temb = nn.Linear(c, 2 * c)
-            self.out = nn.Conv1d(c, c, 1)
-
-        def forward(self, x, e, m):
-            a, b = (self.conv(x) + self.temb(e)[:, :, None]).chunk(2, 1)
-            return (x + self.out(torch.tanh(a) * torch.sigmoid(b))) * m
-
-    class Refiner(nn.Module):
-        """(x_t, TTS mel, t, mask) -> the clean mel's residual over the TTS mel."""
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.inp = nn.Conv1d(2 * n_mels, channels, 1)
-            self.t1, self.t2 = nn.Linear(64, channels), nn.Linear(channels, channels)
-            self.blocks = nn.ModuleList([Block(channels, 2 ** (i % 4)) for i in range(blocks)])
-            self.outp = nn.Conv1d(channels, n_mels, 1)
-            nn.init.zeros_(self.outp.weight)
-            nn.init.zeros_(self.outp.bias)
-
-        def forward(self, x, c, t, m):
-            a = t[:, None] * 1000.0 * torch.exp(-math.log(1000.0) * torch.arange(32) / 32)[None]
-            e = self.t2(nn.functional.silu(self.t1(torch.cat([a.sin(), a.cos()], 1))))
-            h = self.inp(torch.cat([x, c], 1)) * m
-            for blk in self.blocks:
-                h = blk(h, e, m)
-            return self.outp(h) * m
-
-    return Refiner()
+    return MelRefiner(RefinerConfig(channels=channels, blocks=blocks))
 
 
 def band_stats(path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -143,6 +111,7 @@ def evaluate(a) -> None:
     from text2behaviour.core.io import write_json_atomic
     from text2behaviour.evaluation import mos
     from text2behaviour.pipeline.synthesizer import Synthesizer
+    from text2behaviour.tts.refiner_model import refine as refine_mel
 
     torch.set_num_threads(1)
     mos.require("mel_refiner_probe.py")
@@ -153,16 +122,12 @@ def evaluate(a) -> None:
     net.eval()
     sigma = a.sigma
     synth = Synthesizer.load(tts=a.tts, need=("tts", "vocoder"))
-    sents = vq.read_sentences(vq.SENTENCES)
+    sents = vq.read_sentences(a.sentences or vq.SENTENCES)
     mels = [synth.tts.synthesize(s).mel for s in sents]
 
     def refine(mel: np.ndarray, n: int, seed: int) -> np.ndarray:
         c = torch.from_numpy(((mel - mean) / std).astype(np.float32))[None]
-        x = c + sigma * torch.randn(c.shape, generator=torch.Generator().manual_seed(seed))
-        m = torch.ones(1, 1, c.shape[2])
-        with torch.no_grad():
-            for k in range(n):  # Euler on v = (x1_hat - x) / (1 - t), dt = 1 / n
-                x = x + (c + net(x, c, torch.full((1,), k / n), m) - x) / (n - k)
+        x = refine_mel(net, c, n, sigma, torch.Generator().manual_seed(seed))
         return x[0].numpy() * std + mean
 
     rows = []
@@ -177,7 +142,8 @@ def evaluate(a) -> None:
         print(f"N = {n}: MOS {row['mos']:.3f} (raw {row['mos_raw']:.3f}), WER {100 * row['wer']:.1f} %, "
               f"refiner RTF {row['rtf']:.4f}", flush=True)
     if a.json:
-        write_json_atomic(a.json, {"checkpoint": a.checkpoint, "step": d["step"], "sigma": sigma, "rows": rows})
+        write_json_atomic(a.json, {"checkpoint": a.checkpoint, "step": d["step"], "sigma": sigma, "sentences": sents,
+                                   "rows": rows})
 
 
 def main() -> None:
@@ -196,6 +162,7 @@ def main() -> None:
     e.add_argument("--euler", default="1,2", help="Euler step counts to compare with the unrefined mel")
     e.add_argument("--sigma", type=float, default=0.0, help="sampling noise (0: deterministic, the best measured)")
     e.add_argument("--tts", default=None, help="TTS artifact (default: the shipped one)")
+    e.add_argument("--sentences", default=None, help="one per line (default: voice_quality.py's everyday ones)")
     e.add_argument("--json", default=None)
     for p in (t, e):
         p.add_argument("--stats", default="data/demo/tts-prep-256/stats.json", help="the corpus's band statistics")

@@ -191,7 +191,7 @@ def test_serve_imports_pipeline_and_core_and_nothing_but_the_cli_imports_serve()
     assert not bad, "\n".join(bad)
 
 
-NUMPY_RUNTIME = ("core/numpy_nn.py", "core/spectral_numpy.py", "tts/runtime.py", "tts/configs.py",
+NUMPY_RUNTIME = ("core/numpy_nn.py", "core/spectral_numpy.py", "tts/runtime.py", "tts/configs.py", "tts/refiner.py",
                  "tts/chunks.py", "tts/join.py", "tts/visemes.py", "gesture/runtime.py", "gesture/configs.py")
 
 

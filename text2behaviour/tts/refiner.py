@@ -1,0 +1,92 @@
+"""A learnt mel refiner in numpy (issue 29): the TTS's normalised log-mel -> a sharper one.
+
+The network (tts/refiner_model.py, trained by benchmarks/mel_refiner_probe.py) is a conditional
+flow from the TTS's mel to a recording's: given x_t, the TTS mel c and t it predicts the clean
+mel as c + f(x_t, c, t). Refining runs N Euler steps of v = (x1_hat - x) / (1 - t) from x_0 = c
+(no noise: the deterministic sampling measured best, docs/tts.md "A flow-matching mel
+refiner"), so the result depends only on the mel, and a chunk refined alone is refined as
+it would be anywhere. One output frame depends on N x `reach` frames each side.
+
+    rt = RefinerRuntime.from_state_dict(state, RefinerConfig())   # torch state dict or arrays
+    sharp = rt.refine(mel)                                         # (n_mels, T) -> (n_mels, T)
+
+Not yet part of the shipped TTS (docs/tts.md lists what shipping it needs); held to the torch
+module within float32 rounding by tests/unit/test_tts_refiner.py.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from text2behaviour.core.numpy_nn import Conv1d, Weights, sigmoid
+
+__all__ = ["RefinerConfig", "RefinerRuntime", "step_embedding"]
+
+
+@dataclass(frozen=True)
+class RefinerConfig:
+    n_mels: int = 256
+    channels: int = 192
+    blocks: int = 8  # gated dilated Conv1d blocks, dilations 1 2 4 8 repeating
+    steps: int = 4  # Euler steps at inference
+
+    @property
+    def dilations(self) -> list[int]:
+        return [2 ** (i % 4) for i in range(self.blocks)]
+
+    @property
+    def reach(self) -> int:
+        """Frames each side one step's output frame depends on (kernel 3)."""
+        return sum(self.dilations)
+
+
+def step_embedding(t: float) -> np.ndarray:
+    """(64,) sinusoidal embedding of the flow time t (32 frequencies from 1 to 1000 x t)."""
+    a = t * 1000.0 * np.exp(-math.log(1000.0) * np.arange(32, dtype=np.float64) / 32)
+    return np.concatenate([np.sin(a), np.cos(a)]).astype(np.float32)
+
+
+class RefinerRuntime:
+    """The refiner's weights, prepared for numpy (time-major)."""
+
+    def __init__(self, cfg: RefinerConfig, w: Weights) -> None:
+        self.cfg = c = cfg
+        n, ch = c.n_mels, c.channels
+        self.inp = Conv1d(w("inp.weight", ch, 2 * n, 1), w("inp.bias", ch))
+        self.t1 = (w("t1.weight", ch, 64).T.copy(), w("t1.bias", ch))
+        self.t2 = (w("t2.weight", ch, ch).T.copy(), w("t2.bias", ch))
+        self.blocks = [(Conv1d(w(f"blocks.{i}.conv.weight", 2 * ch, ch, 3), w(f"blocks.{i}.conv.bias", 2 * ch), d),
+                        (w(f"blocks.{i}.temb.weight", 2 * ch, ch).T.copy(), w(f"blocks.{i}.temb.bias", 2 * ch)),
+                        Conv1d(w(f"blocks.{i}.out.weight", ch, ch, 1), w(f"blocks.{i}.out.bias", ch)))
+                       for i, d in enumerate(c.dilations)]
+        self.outp = Conv1d(w("outp.weight", n, ch, 1), w("outp.bias", n))
+        w.finish()
+
+    @classmethod
+    def from_state_dict(cls, state: dict, cfg: RefinerConfig, name: str = "<state dict>") -> RefinerRuntime:
+        return cls(cfg, Weights.from_state_dict(state, "tts", "mel refiner", name))
+
+    def residual(self, x: np.ndarray, c: np.ndarray, t: float) -> np.ndarray:
+        """(T, n_mels) x_t and TTS mel -> (T, n_mels) f(x_t, c, t) (the clean mel is c + f)."""
+        e = step_embedding(t) @ self.t1[0] + self.t1[1]
+        e = e / (1 + np.exp(-e))  # SiLU
+        e = e @ self.t2[0] + self.t2[1]
+        h = self.inp(np.concatenate([x, c], axis=1))
+        for conv, (tw, tb), out in self.blocks:
+            g = conv(h)
+            g += e @ tw + tb
+            a, b = np.split(g, 2, axis=1)
+            h = h + out(np.tanh(a) * sigmoid(b))
+        return self.outp(h)
+
+    def refine(self, mel: np.ndarray, steps: int | None = None) -> np.ndarray:
+        """(n_mels, T) normalised log-mel (the TTS's model space) -> the refined (n_mels, T)."""
+        n = self.cfg.steps if steps is None else int(steps)
+        c = np.ascontiguousarray(np.asarray(mel, np.float32).T)
+        x = c.copy()
+        for k in range(n):
+            x += (c + self.residual(x, c, k / n) - x) / np.float32(n - k)
+        return np.ascontiguousarray(x.T)
