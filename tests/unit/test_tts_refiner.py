@@ -60,3 +60,99 @@ def test_weights_of_another_shape_or_extra_are_refused():
         RefinerRuntime.from_state_dict(state, RefinerConfig(n_mels=16, channels=12, blocks=4))
     with pytest.raises(ArtifactError, match="unexpected"):
         RefinerRuntime.from_state_dict({**state, "extra.weight": torch.zeros(2)}, CFG)
+
+
+# ---- a TTS artifact that carries a refiner (recipes/demo/attach_refiner.py; TTS.from_artifact)
+
+def _tts_with_refiner(tmp_path, steps=2):
+    import sys
+    from pathlib import Path
+
+    from text2behaviour.core.artifacts import save_artifact
+    from text2behaviour.core.features import MelSpec
+    from text2behaviour.tts.configs import DURATION_PRESETS, DurationTacotronConfig
+    from text2behaviour.tts.model import DurationTacotron
+    from text2behaviour.tts.text.symbols import default_symbols
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "recipes" / "demo"))
+    from attach_refiner import attach
+
+    syms = default_symbols()
+    torch.manual_seed(0)
+    cfg = DurationTacotronConfig(n_symbols=len(syms), n_mels=16, **dict(DURATION_PRESETS["tiny"]))
+    base = tmp_path / "tts.safetensors"
+    save_artifact(base, DurationTacotron(cfg).state_dict(), "tts",
+                  {"arch": "durations", **{k: v for k, v in vars(cfg).items() if k != "arch"}},
+                  symbols=syms.symbols, melspec=MelSpec(n_mels=16).to_dict(),
+                  stats={"mel_mean": [-5.0] * 16, "mel_std": [2.0] * 16})
+    net = _trained_like(3)
+    ck = tmp_path / "refiner.pt"
+    torch.save({"net": net.state_dict(), "step": 7, "cfg": {"C": CFG.channels, "NB": CFG.blocks, "SIGMA": 0.3}}, ck)
+    out = tmp_path / "tts-refined.safetensors"
+    attach(base, ck, out, steps=steps)
+    return base, out, net
+
+
+TEXT = "Hello there. [breath] This is the second sentence, and it goes on."
+
+
+def test_a_tts_artifact_with_a_refiner_refines_every_chunk_alone(tmp_path):
+    from text2behaviour.tts.inference import TTS
+
+    base, out, net = _tts_with_refiner(tmp_path)
+    plain, refined = TTS.from_artifact(base), TTS.from_artifact(out)
+    assert plain.refiner is None and refined.refiner is not None and refined.refiner.cfg.steps == 2
+    a, b = plain.synthesize(TEXT), refined.synthesize(TEXT)
+    assert a.mel.shape == b.mel.shape and [t["start"] for t in a.tokens] == [t["start"] for t in b.tokens]
+    assert np.abs(a.mel - b.mel).mean() > 1e-3  # the refiner acts
+    # by hand: each decoded chunk's model-space mel refined alone (the torch module), then denormalised
+    utt_chunks = [c for c in plain.stream(TEXT)]
+    got = np.concatenate([c.mel for c in refined.stream(TEXT)], axis=1)
+    np.testing.assert_allclose(got, b.mel, atol=1e-5)  # streamed chunk by chunk = offline
+    assert len(utt_chunks) >= 2
+    seqs = [s for s in _chunk_seqs(plain, TEXT)]
+    for seq in seqs:
+        m, _ = plain.model.infer(seq, 1.0, min_frames=plain.min_frames(seq))
+        want = plain.denormalize(refine(net, torch.from_numpy(m)[None], 2)[0].numpy())
+        assert any(np.abs(b.mel[:, i:i + want.shape[1]] - want).max() < 1e-4
+                   for i in range(b.mel.shape[1] - want.shape[1] + 1))
+    # the torch engine refines the same way
+    np.testing.assert_allclose(TTS.from_artifact(out, engine="torch").synthesize(TEXT).mel, b.mel, atol=1e-3)
+    assert refined.first_frames(TEXT, 5) is None  # a stream's first chunk is refined whole
+
+
+def _chunk_seqs(tts, text):
+    from text2behaviour.tts.chunks import plan_chunks
+
+    utt, chunks, _ = plan_chunks(text, tts.frontend, tts.inference, "marked", "marked", 1.0, 0)
+    return [tts.symbols.encode([utt.tokens[i].symbol for i in c.tokens]) for c in chunks if c.tokens]
+
+
+def test_a_broken_refiner_in_an_artifact_is_a_one_line_error(tmp_path):
+    from safetensors.torch import load_file
+
+    from text2behaviour.core.artifacts import read_artifact_metadata, save_artifact
+    from text2behaviour.tts.inference import TTS
+
+    _, out, _ = _tts_with_refiner(tmp_path)
+    meta = read_artifact_metadata(out)
+    tensors = load_file(str(out))
+    rest = {k: v for k, v in meta.items() if k not in ("kind", "config")}
+
+    def variant(name, tensors=tensors, **changes):
+        p = tmp_path / f"{name}.safetensors"
+        save_artifact(p, tensors, "tts", meta["config"], **{**rest, **changes})
+        return p
+
+    cases = [
+        (variant("nometa", refiner=None), "refiner tensors without"),
+        (variant("steps", refiner={**rest["refiner"], "steps": 0}), r"refiner.steps' must be a whole number"),
+        (variant("field", refiner={**rest["refiner"], "speed": 1}), "unknown field 'speed'"),
+        (variant("bands", refiner={**rest["refiner"], "n_mels": 80}), "80 mel bands, the TTS on 16"),
+        (variant("shape", refiner={**rest["refiner"], "channels": 6}), "mel refiner weights do not fit"),
+        (variant("notensors", tensors={k: v for k, v in tensors.items() if not k.startswith("refiner.")}),
+         "without its tensors"),
+    ]
+    for p, msg in cases:
+        with pytest.raises(ArtifactError, match=msg):
+            TTS.from_artifact(p)

@@ -64,13 +64,18 @@ def decode_durations(tts, seqs: list[list[int]], pace: float = 1.0) -> list[Deco
     (tts/runtime.py) decodes the sequences one by one, the torch model as one padded batch."""
     if getattr(tts.model, "numpy", False):
         parts = [tts.model.infer(s, pace, min_frames=tts.min_frames(s)) for s in seqs]
-        mels, durs = [tts.denormalize(m) for m, _ in parts], [d for _, d in parts]
+        mels, durs = [tts.denormalize(tts.refine(m)) for m, _ in parts], [d for _, d in parts]
     else:
         ids, lens = _ids(tts, seqs)
         out = tts.model.infer(ids, lens.to(tts.device), pace, min_frames=_min_frames(tts, seqs, ids))
-        mel = tts.denormalize(out["mel_post"]).cpu().numpy()
         durs = [out["durations"][i, : len(s)].long().cpu().numpy() for i, s in enumerate(seqs)]
-        mels = [mel[i, :, : int(d.sum())] for i, d in enumerate(durs)]
+        if tts.refiner is None:
+            mel = tts.denormalize(out["mel_post"]).cpu().numpy()
+            mels = [mel[i, :, : int(d.sum())] for i, d in enumerate(durs)]
+        else:  # each chunk's own frames refined alone, in numpy, as the numpy engine does
+            mel = out["mel_post"].cpu().numpy()
+            mels = [tts.denormalize(tts.refine(np.ascontiguousarray(mel[i, :, : int(d.sum())])))
+                    for i, d in enumerate(durs)]
     res = []
     for s, m, d in zip(seqs, mels, durs, strict=True):
         t = int(d.sum())

@@ -69,7 +69,7 @@ class TTS:
 
     def __init__(self, model, config, symbols: SymbolTable, melspec: MelSpec, stats: dict | None = None,
                  frontend: FrontendConfig | None = None, meta: dict | None = None, device: str = "cpu",
-                 inference: InferenceConfig | None = None) -> None:
+                 inference: InferenceConfig | None = None, refiner=None) -> None:
         self.engine = "numpy" if getattr(model, "numpy", False) else "torch"
         if self.engine == "torch":
             import torch
@@ -85,6 +85,7 @@ class TTS:
         self.frontend = frontend or FrontendConfig()
         self.meta = meta or {}
         self.inference = inference or InferenceConfig()
+        self.refiner = refiner  # tts/refiner.RefinerRuntime: each decoded chunk's model-space mel refined
         if stats is not None:
             self._mean = np.asarray(stats["mel_mean"], dtype=np.float32).reshape(-1, 1)
             self._std = np.asarray(stats["mel_std"], dtype=np.float32).reshape(-1, 1)
@@ -124,13 +125,18 @@ class TTS:
         if len(symbols) != cfg.n_symbols or melspec.n_mels != cfg.n_mels:
             raise ArtifactError(f"{path}: the config ({cfg.n_symbols} symbols, {cfg.n_mels} mels) does not match the "
                                 f"symbol table ({len(symbols)}) or MelSpec ({melspec.n_mels} mels)")
+        from text2behaviour.tts.refiner import refiner_from_artifact
+
+        refiner = refiner_from_artifact(art, cfg.n_mels)  # its tensors leave art: the model never sees them
+        if refiner is not None and not arch.paces_itself:
+            raise ArtifactError(f"{path}: a mel refiner needs the duration model (arch 'durations')")
         if engine == "numpy":
             from text2behaviour.tts.runtime import DurationRuntime
 
             model = DurationRuntime.from_artifact(art, cfg)
         else:
             model = build_model(art, lambda: arch.model_cls(cfg), "TTS model")
-        return cls(model, cfg, symbols, melspec, stats, fe, art.meta, device)
+        return cls(model, cfg, symbols, melspec, stats, fe, art.meta, device, refiner=refiner)
 
     # ------------------------------------------------------------------ helpers
     def min_frames(self, seq: list[int]) -> np.ndarray | None:
@@ -154,6 +160,11 @@ class TTS:
     def harmonics(self) -> bool:
         """Whether Griffin-Lim should sharpen this model's voiced frames (False when not asked)."""
         return bool(self.griffinlim.get("harmonics", False))
+
+    def refine(self, mel: np.ndarray) -> np.ndarray:
+        """(n_mels, T) model-space mel of one decoded chunk -> refined by the artifact's mel refiner
+        (unchanged without one)."""
+        return mel if self.refiner is None else self.refiner.refine(mel)
 
     def denormalize(self, mel):
         """(B, n_mels, T) or (n_mels, T) model-space mel (numpy or torch) -> natural-log mel."""
@@ -264,7 +275,7 @@ class TTS:
         frames as they need, so a stream's first audio comes early; None when that saves
         nothing (a model without durations, a first chunk that is silent or not longer)."""
         rf = getattr(self.model, "receptive_field", None)
-        if not self.arch.paces_itself or rf is None:
+        if not self.arch.paces_itself or rf is None or self.refiner is not None:  # a refined chunk: whole
             return None
         utt, chunks, pace = plan_chunks(text, self.frontend, self.inference, breaths, fillers, pace, seed)
         if not chunks or not chunks[0].tokens:

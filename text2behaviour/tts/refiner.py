@@ -10,7 +10,10 @@ it would be anywhere. One output frame depends on N x `reach` frames each side.
     rt = RefinerRuntime.from_state_dict(state, RefinerConfig())   # torch state dict or arrays
     sharp = rt.refine(mel)                                         # (n_mels, T) -> (n_mels, T)
 
-Not yet part of the shipped TTS (docs/tts.md lists what shipping it needs); held to the torch
+A TTS artifact may carry one (`refiner_from_artifact`: tensors under `refiner.`, metadata field
+`refiner` with this config; recipes/demo/attach_refiner.py writes them): TTS.from_artifact loads
+it and every decoded chunk is refined alone, in the TTS's model space, in either engine. No
+shipped artifact carries one yet (docs/tts.md lists what shipping it needs). Held to the torch
 module within float32 rounding by tests/unit/test_tts_refiner.py.
 """
 
@@ -21,9 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from text2behaviour.core.artifacts import Artifact
+from text2behaviour.core.errors import ArtifactError
 from text2behaviour.core.numpy_nn import Conv1d, Weights, sigmoid
 
-__all__ = ["RefinerConfig", "RefinerRuntime", "step_embedding"]
+__all__ = ["RefinerConfig", "RefinerRuntime", "step_embedding", "refiner_from_artifact", "PREFIX"]
+
+PREFIX = "refiner."  # the refiner's tensors in a TTS artifact
 
 
 @dataclass(frozen=True)
@@ -32,6 +39,25 @@ class RefinerConfig:
     channels: int = 192
     blocks: int = 8  # gated dilated Conv1d blocks, dilations 1 2 4 8 repeating
     steps: int = 4  # Euler steps at inference
+
+    def to_meta(self, **info) -> dict:
+        """The artifact's `refiner` metadata field (the config, plus `info` on how it was made)."""
+        return {"n_mels": self.n_mels, "channels": self.channels, "blocks": self.blocks, "steps": self.steps,
+                **({"info": info} if info else {})}
+
+    @classmethod
+    def from_meta(cls, meta, where: str) -> RefinerConfig:
+        """The config of a `refiner` metadata field; ArtifactError naming `where` and the field."""
+        if not isinstance(meta, dict):
+            raise ArtifactError(f"{where}: metadata 'refiner' must be an object, got {type(meta).__name__}")
+        fields = ("n_mels", "channels", "blocks", "steps")
+        if extra := sorted(set(meta) - set(fields) - {"info"}):
+            raise ArtifactError(f"{where}: metadata 'refiner' has unknown field {extra[0]!r}")
+        for k in fields:
+            v = meta.get(k, getattr(cls, k))
+            if type(v) is not int or v < 1:
+                raise ArtifactError(f"{where}: metadata 'refiner.{k}' must be a whole number >= 1, got {v!r}")
+        return cls(**{k: meta.get(k, getattr(cls, k)) for k in fields})
 
     @property
     def dilations(self) -> list[int]:
@@ -90,3 +116,20 @@ class RefinerRuntime:
         for k in range(n):
             x += (c + self.residual(x, c, k / n) - x) / np.float32(n - k)
         return np.ascontiguousarray(x.T)
+
+
+def refiner_from_artifact(art: Artifact, n_mels: int) -> RefinerRuntime | None:
+    """The refiner a TTS artifact carries (its `refiner.` tensors, taken out of art.tensors so that
+    the acoustic model never sees them, and its `refiner` metadata), or None without one."""
+    names = [k for k in art.tensors if k.startswith(PREFIX)]
+    tensors = {k[len(PREFIX):]: art.tensors.pop(k) for k in names}
+    meta = art.meta.get("refiner")
+    if meta is None and not tensors:
+        return None
+    if meta is None or not tensors:
+        raise ArtifactError(f"{art.path}: " + ("refiner tensors without the 'refiner' metadata field" if tensors
+                                               else "metadata 'refiner' without its tensors (refiner.*)"))
+    cfg = RefinerConfig.from_meta(meta, str(art.path))
+    if cfg.n_mels != n_mels:
+        raise ArtifactError(f"{art.path}: the refiner works on {cfg.n_mels} mel bands, the TTS on {n_mels}")
+    return RefinerRuntime(cfg, Weights(Artifact(art.path, art.kind, {}, tensors), "mel refiner"))
