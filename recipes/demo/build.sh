@@ -10,6 +10,8 @@
 #                                               (and train-tts-80, train-tts-attention: earlier default TTSs, for comparison;
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours;
 #                                               tts-mels + finetune-vocoder: fine-tune it on the TTS's own mels;
+#                                               tts-mels + train-refiner + attach-refiner: the learnt mel refiner,
+#                                               measured +0.2 Distill-MOS on bdl, not shipped yet (docs/tts.md);
 #                                               voice-slt: the second voice, RHVoice slt, corpus to artifact)
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
 #   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
@@ -49,6 +51,10 @@ VOCODER_DATA=${VOCODER_DATA:-$DATA/speech/wavs}  # a folder of wavs, or of NAME.
 VOCODER_RUN=${VOCODER_RUN:-$RUNS/vocoder}
 VOCODER_FT_STEPS=${VOCODER_FT_STEPS:-20000}  # finetune-vocoder: steps on the TTS's teacher-forced mels
 TTS_MODEL=${TTS_MODEL:-$MODELS/tts-demo.safetensors}  # tts-mels: the TTS whose mels the vocoder will meet
+REFINER_RUN=${REFINER_RUN:-$RUNS/refiner}  # train-refiner (benchmarks/mel_refiner_probe.py train; resumable)
+REFINER_STEPS=${REFINER_STEPS:-10000}
+REFINER_CHANNELS=${REFINER_CHANNELS:-192}
+REFINER_OUT=${REFINER_OUT:-$RUNS/tts-demo-refined.safetensors}  # attach-refiner's artifact (the shipped one is untouched)
 TEACHER=${TEACHER:-}   # empty: the recipe default (teachers.DEFAULT_TEACHER)
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 SLT_DATA=${SLT_DATA:-data/slt}  # voice-slt: the second voice's corpus and run
@@ -158,6 +164,17 @@ stage_train_vocoder() {
 stage_tts_mels() {
   stage_prepare
   $T2B prepare vocoder-pairs "$TTS_PREP" --corpus "$DATA/speech" --model "$TTS_MODEL" -o "$DATA/vocoder-pairs"
+}
+# The learnt mel refiner (tts/refiner.py, docs/tts.md "A flow-matching mel refiner"): trained on
+# tts-mels' teacher-forced pairs, then attached to a copy of the TTS artifact (its tensors unchanged).
+stage_train_refiner() {
+  OMP_NUM_THREADS=$THREADS $PY benchmarks/mel_refiner_probe.py train --pairs "$DATA/vocoder-pairs" \
+    --mels "$TTS_PREP/mels" --stats "$TTS_PREP/stats.json" --run "$REFINER_RUN" --steps "$REFINER_STEPS" \
+    --sigma 0.3 --channels "$REFINER_CHANNELS"
+}
+stage_attach_refiner() {
+  $PY recipes/demo/attach_refiner.py --tts "$TTS_MODEL" --checkpoint "$REFINER_RUN/last.pt" --steps 4 --half \
+    --out "$REFINER_OUT"
 }
 # Fine-tunes the trained vocoder (VOCODER_RUN's latest checkpoint, exported once so that a resumed
 # run starts from the same weights) to map the TTS's mels to the real audio.

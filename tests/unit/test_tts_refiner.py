@@ -156,3 +156,13 @@ def test_a_broken_refiner_in_an_artifact_is_a_one_line_error(tmp_path):
     for p, msg in cases:
         with pytest.raises(ArtifactError, match=msg):
             TTS.from_artifact(p)
+
+
+def test_inspect_shows_the_refiner(tmp_path):
+    from text2behaviour.gesture.describe import describe_file, format_description
+
+    base, out, _ = _tts_with_refiner(tmp_path, steps=3)
+    d = describe_file(out)
+    assert d["refiner"] == {"channels": CFG.channels, "blocks": CFG.blocks, "steps": 3}
+    assert "mel refiner: 8 channels x 4 blocks, 3 steps" in format_description(d)
+    assert describe_file(base)["refiner"] is None and "mel refiner: none" in format_description(describe_file(base))

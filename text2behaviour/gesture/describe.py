@@ -60,7 +60,9 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
             h, n = _field(meta, "griffinlim", "harmonics"), _field(meta, "griffinlim", "n_iter")
             d.update(voice=meta.get("voice") if isinstance(meta.get("voice"), str) else None,
                      griffinlim_harmonics=h if isinstance(h, bool) else False,
-                     griffinlim_iterations=n if isinstance(n, int) and not isinstance(n, bool) else None)
+                     griffinlim_iterations=n if isinstance(n, int) and not isinstance(n, bool) else None,
+                     refiner={k: _field(meta, "refiner", k) for k in ("channels", "blocks", "steps")}
+                     if isinstance(meta.get("refiner"), dict) else None)
         return d
     raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
 
@@ -159,7 +161,10 @@ def format_description(d: dict[str, Any]) -> str:
         if d["kind"] == "tts":
             on = "on" if d.get("griffinlim_harmonics") else "off"
             iters = d.get("griffinlim_iterations") or "the default"
-            extra = [f"  voice {d.get('voice') or '-'}; griffinlim harmonics: {on}, iterations: {iters}"]
+            r = d.get("refiner")
+            refiner = (f"{r['channels']} channels x {r['blocks']} blocks, {r['steps']} steps" if r else "none")
+            extra = [f"  voice {d.get('voice') or '-'}; griffinlim harmonics: {on}, iterations: {iters}",
+                     f"  mel refiner: {refiner}"]
         if d["kind"] == "gesture":
             styles = ", ".join(d.get("style_names") or []) or "-"
             cal = ", ".join(d.get("style_calibration") or []) or "none (identity)"
