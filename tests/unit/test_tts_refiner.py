@@ -118,7 +118,22 @@ def test_a_tts_artifact_with_a_refiner_refines_every_chunk_alone(tmp_path):
                    for i in range(b.mel.shape[1] - want.shape[1] + 1))
     # the torch engine refines the same way
     np.testing.assert_allclose(TTS.from_artifact(out, engine="torch").synthesize(TEXT).mel, b.mel, atol=1e-3)
-    assert refined.first_frames(TEXT, 5) is None  # a stream's first chunk is refined whole
+    # a stream's first audio: the first chunk's prefix, decoded and refined alone, equals its start
+    long = "This first sentence goes on for a good while so that its start can be decoded alone. Then more."
+    full = refined.synthesize(long).mel
+    for engine in ("numpy", "torch"):
+        tts = refined if engine == "numpy" else TTS.from_artifact(out, engine="torch")
+        head = tts.first_frames(long, 5)
+        assert head is not None and head.shape == (16, 5)
+        np.testing.assert_allclose(head, full[:, :5], atol=1e-3 if engine == "torch" else 1e-5)
+    from text2behaviour.tts.decoding import decode_durations_prefix
+
+    _, total = decode_durations_prefix(refined, _chunk_seqs(refined, long)[0], 1)
+    need = refined.model.receptive_field + refined.refiner.cfg.steps * refined.refiner.cfg.reach
+    assert refined.first_frames(long, total - need) is None  # the refiner's reach counts: nothing saved
+    edge = refined.first_frames(long, total - need - 1)
+    assert edge is not None
+    np.testing.assert_allclose(edge, full[:, : edge.shape[1]], atol=1e-5)  # exact up to the reach's edge
 
 
 def _chunk_seqs(tts, text):

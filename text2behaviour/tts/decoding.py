@@ -93,10 +93,15 @@ def decode_durations_prefix(tts, seq: list[int], t_max: int, pace: float = 1.0) 
     if getattr(tts.model, "numpy", False):
         mel, d = tts.model.infer(seq, pace, t_max=t_max, min_frames=tts.min_frames(seq))
         total = int(d.sum())
+        if tts.refiner is not None:
+            mel = tts.refine(np.ascontiguousarray(mel[:, : min(t_max, total)]))
         return tts.denormalize(mel)[:, : min(t_max, total)].astype(np.float32), total
     ids, lens = _ids(tts, [seq])
     out = tts.model.infer(ids, lens.to(tts.device), pace, t_max=t_max, min_frames=_min_frames(tts, [seq], ids))
     total = int(out["mel_lens"][0])
+    if tts.refiner is not None:  # as decode_durations: refined in numpy, then denormalised
+        mel = tts.refine(np.ascontiguousarray(out["mel_post"][0, :, : min(t_max, total)].cpu().numpy()))
+        return tts.denormalize(mel).astype(np.float32), total
     return tts.denormalize(out["mel_post"])[0, :, : min(t_max, total)].cpu().numpy().astype(np.float32), total
 
 

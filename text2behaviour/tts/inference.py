@@ -275,8 +275,10 @@ class TTS:
         frames as they need, so a stream's first audio comes early; None when that saves
         nothing (a model without durations, a first chunk that is silent or not longer)."""
         rf = getattr(self.model, "receptive_field", None)
-        if not self.arch.paces_itself or rf is None or self.refiner is not None:  # a refined chunk: whole
+        if not self.arch.paces_itself or rf is None:
             return None
+        if self.refiner is not None:  # the refined frames depend on the refiner's reach too
+            rf += self.refiner.cfg.steps * self.refiner.cfg.reach
         utt, chunks, pace = plan_chunks(text, self.frontend, self.inference, breaths, fillers, pace, seed)
         if not chunks or not chunks[0].tokens:
             return None
