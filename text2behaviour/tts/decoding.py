@@ -69,13 +69,8 @@ def decode_durations(tts, seqs: list[list[int]], pace: float = 1.0) -> list[Deco
         ids, lens = _ids(tts, seqs)
         out = tts.model.infer(ids, lens.to(tts.device), pace, min_frames=_min_frames(tts, seqs, ids))
         durs = [out["durations"][i, : len(s)].long().cpu().numpy() for i, s in enumerate(seqs)]
-        if tts.refiner is None:
-            mel = tts.denormalize(out["mel_post"]).cpu().numpy()
-            mels = [mel[i, :, : int(d.sum())] for i, d in enumerate(durs)]
-        else:  # each chunk's own frames refined alone, in numpy, as the numpy engine does
-            mel = out["mel_post"].cpu().numpy()
-            mels = [tts.denormalize(tts.refine(np.ascontiguousarray(mel[i, :, : int(d.sum())])))
-                    for i, d in enumerate(durs)]
+        mel = out["mel_post"].cpu().numpy()  # each chunk's own frames refined alone, as the numpy engine does
+        mels = [tts.denormalize(tts.refine(mel[i, :, : int(d.sum())])) for i, d in enumerate(durs)]
     res = []
     for s, m, d in zip(seqs, mels, durs, strict=True):
         t = int(d.sum())
@@ -93,16 +88,11 @@ def decode_durations_prefix(tts, seq: list[int], t_max: int, pace: float = 1.0) 
     if getattr(tts.model, "numpy", False):
         mel, d = tts.model.infer(seq, pace, t_max=t_max, min_frames=tts.min_frames(seq))
         total = int(d.sum())
-        if tts.refiner is not None:
-            mel = tts.refine(np.ascontiguousarray(mel[:, : min(t_max, total)]))
-        return tts.denormalize(mel)[:, : min(t_max, total)].astype(np.float32), total
-    ids, lens = _ids(tts, [seq])
-    out = tts.model.infer(ids, lens.to(tts.device), pace, t_max=t_max, min_frames=_min_frames(tts, [seq], ids))
-    total = int(out["mel_lens"][0])
-    if tts.refiner is not None:  # as decode_durations: refined in numpy, then denormalised
-        mel = tts.refine(np.ascontiguousarray(out["mel_post"][0, :, : min(t_max, total)].cpu().numpy()))
-        return tts.denormalize(mel).astype(np.float32), total
-    return tts.denormalize(out["mel_post"])[0, :, : min(t_max, total)].cpu().numpy().astype(np.float32), total
+    else:
+        ids, lens = _ids(tts, [seq])
+        out = tts.model.infer(ids, lens.to(tts.device), pace, t_max=t_max, min_frames=_min_frames(tts, [seq], ids))
+        mel, total = out["mel_post"][0].cpu().numpy(), int(out["mel_lens"][0])
+    return tts.denormalize(tts.refine(mel[:, : min(t_max, total)])).astype(np.float32), total
 
 
 def decode_attention(tts, seqs: list[list[int]], pace: float = 1.0) -> list[DecodedChunk]:
