@@ -3,7 +3,7 @@ its FLOP bound, measured in one run.
 
     .venv/bin/python benchmarks/rtf_flops.py [--reps 3] [--threads 1] [--models DIR] [--compare-torch]
 
-Stages: tts (frontend + acoustic model), vocoder (Griffin-Lim: mel inversion + phase
+Stages: tts (frontend + acoustic model + the artifact's mel refiner, if any), vocoder (Griffin-Lim: mel inversion + phase
 retrieval), gesture (control features + MoGlow sampling), timed as the default Synthesizer runs
 them (the numpy engines); --compare-torch also times the torch engines (TTS.from_artifact and
 GestureModel.from_artifact with engine="torch", Griffin-Lim on torch tensors), interleaved, and
@@ -74,6 +74,15 @@ def lstm_flops(torch, model, fn):
         for h in hooks:
             h.remove()
     return fc.get_total_flops() + extra[0], out
+
+
+def refiner_flops(cfg, frames: int) -> float:
+    """The mel refiner's (tts/refiner.py; numpy in both engines, so FlopCounterMode does not see it)
+    matrix products: per frame and Euler step the input 1x1 conv over [x, c], each block's kernel-3
+    conv to 2C and 1x1 conv back, the output 1x1 conv."""
+    n, ch = cfg.n_mels, cfg.channels
+    macs = 2 * n * ch + cfg.blocks * (3 * ch * 2 * ch + ch * ch) + ch * n
+    return 2.0 * macs * frames * cfg.steps
 
 
 def griffin_lim_flops(frames: int, n_fft: int, n_iter: int, context_overhead: float) -> tuple[float, float]:
@@ -170,6 +179,8 @@ def main() -> None:
         mel_t = frames_of[k]
         with torch.no_grad():
             f_tts, out = lstm_flops(torch, tts_t.model, lambda text=text: tts_t.synthesize(text))
+            if tts_t.refiner is not None:
+                f_tts += refiner_flops(tts_t.refiner.cfg, out.mel.shape[1])
             mel = torch.from_numpy(np.ascontiguousarray(out.mel))[None]
             f_inv, mag = lstm_flops(torch, tts_t.model, lambda mel=mel: voc.magnitude(mel))
             cfg = voc.config

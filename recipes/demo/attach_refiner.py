@@ -4,10 +4,12 @@ benchmarks/mel_refiner_probe.py train on that TTS's `t2b prepare vocoder-pairs`)
     .venv/bin/python recipes/demo/attach_refiner.py --tts text2behaviour/assets/models/tts-demo.safetensors \
         --checkpoint runs/exp/refiner2/last.pt [--steps 4] [--half] [--out OTHER.safetensors]
 
-The refiner's weights go in under `refiner.` (float16 with --half; read back as float32), its
-config and how it was made into the metadata field `refiner`; the TTS's own tensors and every
-other field are copied unchanged (their SHA-256 is checked before and after) and the result is
-loaded once as a TTS. The refiner must have been trained on this TTS's mels: its normalisation
+The refiner's weights go in under `refiner.`, its config and how it was made into the metadata
+field `refiner`; the TTS's own tensors and every other field are copied unchanged (checked after
+writing) and the result is loaded once as a TTS. --half stores every float32 tensor, the TTS's
+and the refiner's, as float16 (read back as float32: half the file; measured no loss on bdl,
+docs/tts.md); the TTS's tensors are then checked equal to their float16 rounding. The refiner
+must have been trained on this TTS's mels: its normalisation
 is the TTS corpus's band statistics.
 """
 
@@ -33,10 +35,13 @@ def attach(tts: Path, checkpoint: Path, out: Path, steps: int = 4, half: bool = 
     d = torch.load(checkpoint, map_location="cpu")
     n_mels = int(meta["config"]["n_mels"])
     cfg = RefinerConfig(n_mels=n_mels, channels=int(d["cfg"]["C"]), blocks=int(d["cfg"]["NB"]), steps=steps)
-    own = {k: v for k, v in load_file(str(tts)).items() if not k.startswith(PREFIX)}  # a refiner replaces one
+    def stored(v):
+        return v.half() if half and v.dtype == torch.float32 else v.contiguous()
+
+    # a refiner replaces one
+    own = {k: stored(v) for k, v in load_file(str(tts)).items() if not k.startswith(PREFIX)}
     tensors = dict(own)
-    for k, v in d["net"].items():
-        tensors[PREFIX + k] = v.half() if half and v.dtype == torch.float32 else v.contiguous()
+    tensors.update({PREFIX + k: stored(v) for k, v in d["net"].items()})
     rest = {k: v for k, v in meta.items() if k not in ("kind", "config", "refiner")}
     rest["refiner"] = cfg.to_meta(command=command, checkpoint=str(checkpoint), train_step=int(d["step"]),
                                   train_sigma=float(d["cfg"]["SIGMA"]), float16=half)
@@ -53,7 +58,8 @@ def main(argv=None) -> int:
     ap.add_argument("--tts", type=Path, required=True)
     ap.add_argument("--checkpoint", type=Path, required=True, help="benchmarks/mel_refiner_probe.py's RUN/last.pt")
     ap.add_argument("--steps", type=int, default=4, help="Euler steps at synthesis (4 measured best)")
-    ap.add_argument("--half", action="store_true", help="store the refiner's weights as float16")
+    ap.add_argument("--half", action="store_true",
+                    help="store every float weight (the TTS's and the refiner's) as float16")
     ap.add_argument("--out", type=Path, default=None, help="default: rewrite --tts in place (atomically)")
     a = ap.parse_args(argv)
     if a.steps < 1:

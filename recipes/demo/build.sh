@@ -4,14 +4,13 @@
 # Every stage is resumable: rerun the same command after any interruption.
 #
 #   bash recipes/demo/build.sh [stage ...]      stages: speech motion prepare train-tts train-tts-pitch
-#                                               train-gesture export harmonics calibrate calibrate-timing
+#                                               train-gesture export harmonics tts-mels train-refiner
+#                                               attach-refiner calibrate calibrate-timing
 #                                               (train-tts-anchor, train-tts-contour: optional)
 #                                               evaluate
 #                                               (and train-tts-80, train-tts-attention: earlier default TTSs, for comparison;
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours;
 #                                               tts-mels + finetune-vocoder: fine-tune it on the TTS's own mels;
-#                                               tts-mels + train-refiner + attach-refiner: the learnt mel refiner,
-#                                               measured +0.2 Distill-MOS on bdl, not shipped yet (docs/tts.md);
 #                                               voice-slt: the second voice, RHVoice slt, corpus to artifact)
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
 #   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
@@ -54,7 +53,9 @@ TTS_MODEL=${TTS_MODEL:-$MODELS/tts-demo.safetensors}  # tts-mels: the TTS whose 
 REFINER_RUN=${REFINER_RUN:-$RUNS/refiner}  # train-refiner (benchmarks/mel_refiner_probe.py train; resumable)
 REFINER_STEPS=${REFINER_STEPS:-10000}
 REFINER_CHANNELS=${REFINER_CHANNELS:-192}  # 96 and 128 measured no better than none (docs/tts.md)
-REFINER_OUT=${REFINER_OUT:-$RUNS/tts-demo-refined.safetensors}  # attach-refiner's artifact (the shipped one is untouched)
+REFINER_EULER=${REFINER_EULER:-2}  # its Euler steps at synthesis: 4 scores 0.05 higher but breaks warm RTF <= 0.05 (docs/tts.md)
+REFINER_OUT=${REFINER_OUT:-$TTS_MODEL}  # attach-refiner's artifact: the TTS's own, rewritten in float16 with the refiner
+SLT_REFINER_RUN=${SLT_REFINER_RUN:-runs/slt/refiner}
 TEACHER=${TEACHER:-}   # empty: the recipe default (teachers.DEFAULT_TEACHER)
 THREADS=${THREADS:-1}   # per training job; the two trainings can run side by side on 2 cores
 SLT_DATA=${SLT_DATA:-data/slt}  # voice-slt: the second voice's corpus and run
@@ -70,9 +71,10 @@ stage_speech()  {
 # the last GESTURE_HOLDOUT utterances get no motion: unseen natural speech for evaluate-gesture
 stage_motion()  { $PY recipes/demo/make_motion.py --speech "$DATA/speech" --out "$DATA/gesture" --fps 20 --seed 0 \
   --holdout "$GESTURE_HOLDOUT"; }
+prepare_tts() { $T2B prepare tts "$DATA/speech" -o "$TTS_PREP" --n-mels "$N_MELS"; }  # resumable: adds what is missing (pitch/)
 stage_prepare() {
   [ -f "$DATA/tts-prep/manifest.jsonl" ] || $T2B prepare tts "$DATA/speech" -o "$DATA/tts-prep"
-  $T2B prepare tts "$DATA/speech" -o "$TTS_PREP" --n-mels "$N_MELS"  # resumable: adds what is missing (pitch/)
+  prepare_tts
   [ -f "$DATA/gesture-prep/manifest.jsonl" ] || $T2B prepare gesture "$DATA/gesture" -o "$DATA/gesture-prep" \
     --config recipes/demo/gesture_data.toml
 }
@@ -128,6 +130,10 @@ stage_voice_slt() {
     --set init_from="'$SLT_PITCH_RUN/$(printf 'ckpt-%08d.pt' "$SLT_PITCH_STEPS")'"
   mkdir -p "$MODELS"
   $T2B export "$SLT_ANCHOR_RUN" -o "$MODELS/tts-demo-slt.safetensors"
+  # and its own mel refiner, trained on its own teacher-forced mels, as bdl's
+  (DATA=$SLT_DATA TTS_PREP=$SLT_DATA/tts-prep-$N_MELS TTS_MODEL=$MODELS/tts-demo-slt.safetensors
+   REFINER_RUN=$SLT_REFINER_RUN REFINER_OUT=$MODELS/tts-demo-slt.safetensors
+   stage_tts_mels; stage_train_refiner; stage_attach_refiner)
 }
 # The previous shipped TTS (80 bands, tts_durations.toml), for comparison.
 stage_train_tts_80() {
@@ -162,19 +168,20 @@ stage_train_vocoder() {
 # Ground-truth-aligned TTS mels: the TTS teacher-forced on every corpus recording, written as
 # NAME.npy (its predicted mel) beside NAME.wav: the pairs layout finetune-vocoder trains on.
 stage_tts_mels() {
-  stage_prepare
+  prepare_tts
   $T2B prepare vocoder-pairs "$TTS_PREP" --corpus "$DATA/speech" --model "$TTS_MODEL" -o "$DATA/vocoder-pairs"
 }
 # The learnt mel refiner (tts/refiner.py, docs/tts.md "A flow-matching mel refiner"): trained on
-# tts-mels' teacher-forced pairs, then attached to a copy of the TTS artifact (its tensors unchanged).
+# tts-mels' teacher-forced pairs of the exported TTS, then attached to it (its tensors unchanged up to
+# float16: the artifact is stored in half precision, measured no loss).
 stage_train_refiner() {
   OMP_NUM_THREADS=$THREADS $PY benchmarks/mel_refiner_probe.py train --pairs "$DATA/vocoder-pairs" \
     --mels "$TTS_PREP/mels" --stats "$TTS_PREP/stats.json" --run "$REFINER_RUN" --steps "$REFINER_STEPS" \
     --sigma 0.3 --channels "$REFINER_CHANNELS"
 }
 stage_attach_refiner() {
-  $PY recipes/demo/attach_refiner.py --tts "$TTS_MODEL" --checkpoint "$REFINER_RUN/last.pt" --steps 4 --half \
-    --out "$REFINER_OUT"
+  $PY recipes/demo/attach_refiner.py --tts "$TTS_MODEL" --checkpoint "$REFINER_RUN/last.pt" --steps "$REFINER_EULER" \
+    --half --out "$REFINER_OUT"
 }
 # Fine-tunes the trained vocoder (VOCODER_RUN's latest checkpoint, exported once so that a resumed
 # run starts from the same weights) to map the TTS's mels to the real audio.
@@ -225,8 +232,8 @@ stage_calibrate_timing() {
 stage_evaluate() { $PY recipes/demo/evaluate.py --data "$DATA" --models "$MODELS" --out docs/model_card_figures.json; }
 
 stages=("$@")
-[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-gesture export harmonics calibrate
-                                   calibrate-timing evaluate)
+[ ${#stages[@]} -gt 0 ] || stages=(speech motion prepare train-tts train-tts-pitch train-gesture export harmonics tts-mels
+                                   train-refiner attach-refiner calibrate calibrate-timing evaluate)
 for s in "${stages[@]}"; do
   echo "== $s"
   "stage_${s//-/_}"

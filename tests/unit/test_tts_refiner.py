@@ -181,3 +181,28 @@ def test_inspect_shows_the_refiner(tmp_path):
     assert d["refiner"] == {"channels": CFG.channels, "blocks": CFG.blocks, "steps": 3}
     assert "mel refiner: 8 channels x 4 blocks, 3 steps" in format_description(d)
     assert describe_file(base)["refiner"] is None and "mel refiner: none" in format_description(describe_file(base))
+
+
+def test_attaching_in_half_precision_rounds_every_float_weight_and_keeps_the_voice(tmp_path):
+    """attach(half=True), as the recipe ships the TTS: every float tensor, the TTS's and the
+    refiner's, stored as float16 (their float16 rounding exactly), the file about half, and the
+    mel within float16's rounding of the float32 artifact's."""
+    from safetensors.torch import load_file
+
+    from text2behaviour.tts.inference import TTS
+
+    base, full, _ = _tts_with_refiner(tmp_path)
+    half = tmp_path / "half.safetensors"
+    import attach_refiner
+
+    attach_refiner.attach(base, tmp_path / "refiner.pt", half, steps=2, half=True)
+    a, b = load_file(str(full)), load_file(str(half))
+    assert set(a) == set(b)
+    floats = [k for k, v in a.items() if v.dtype == torch.float32]
+    assert floats and all(b[k].dtype == torch.float16 and torch.equal(b[k], a[k].half()) for k in floats)
+    assert all(torch.equal(b[k], a[k]) for k in a if k not in floats)  # integer tensors untouched
+    assert half.stat().st_size < 0.6 * full.stat().st_size
+    m32, m16 = TTS.from_artifact(full).synthesize(TEXT).mel, TTS.from_artifact(half).synthesize(TEXT).mel
+    assert m32.shape == m16.shape
+    err = np.abs(m32 - m16).mean()  # 1.8e-4 against a spread of 2.6 on this tiny model
+    assert 0 < err < 1e-3 * np.abs(m32 - m32.mean()).mean()
