@@ -12,7 +12,8 @@ the teacher), filler and breath durations, and the synthesis real-time factor (o
 --tts defaults to the shipped TTS; each is paired with Griffin-Lim at its own MelSpec (the
 product's default vocoder, numpy engine, as the artifact asks; `;harmonics=on|off`,
 `;n_iter=N` and `;init=random|harmonic` after the artifact override it: core/harmonics.py's
-sharpening, the iterations, the initial phase).
+sharpening, the iterations, the initial phase; `;refiner=off` or `;refiner=T1,T2,..` the
+artifact's mel refiner left out or run at those flow times, tts/refiner.py).
 Teachers that are not installed are skipped with the command that installs them
 (recipes/demo/teachers.py).
 """
@@ -45,15 +46,22 @@ def read_sentences(path: str) -> list[str]:
         return [ln.strip() for ln in f if ln.strip() and not ln.startswith("#")]
 
 
-def ours(path: str | None, sents: list[str], gl: dict | None = None
+def ours(path: str | None, sents: list[str], gl: dict | None = None, refiner: str | tuple | None = None
          ) -> tuple[list[tuple[np.ndarray, int]], float, list[dict]]:
-    """`t2b tts` of each sentence; gl: Griffin-Lim options replacing the ones the Synthesizer chose."""
+    """`t2b tts` of each sentence; gl: Griffin-Lim options replacing the ones the Synthesizer chose;
+    refiner: "off" (the artifact's mel refiner left out) or its Euler steps' flow times."""
     from dataclasses import replace
 
     from text2behaviour.pipeline.synthesizer import Synthesizer
 
     synth = Synthesizer.load(tts=path, need=("tts", "vocoder"))
     synth.vocoder.config = replace(synth.vocoder.config, **(gl or {}))
+    if refiner is not None and synth.tts.refiner is None:
+        sys.exit(f"error: {path}: refiner={refiner!r} asked of a TTS without a mel refiner")
+    if refiner == "off":
+        synth.tts.refiner = None
+    elif refiner is not None:
+        synth.tts.refiner.cfg = replace(synth.tts.refiner.cfg, steps=len(refiner), times=refiner)
     synth.speak(sents[0])  # warm
     t0 = time.process_time()
     out = [synth.speak(s) for s in sents]
@@ -62,20 +70,32 @@ def ours(path: str | None, sents: list[str], gl: dict | None = None
     return [(sp.wav, sp.sample_rate) for sp in out], cpu, events
 
 
-def gl_options(spec: str, opts: list[str]) -> dict:
-    """--tts's ;key=value options -> GriffinLimConfig fields (harmonics on/off, n_iter, init)."""
+def tts_options(spec: str, opts: list[str]) -> tuple[dict, str | tuple | None]:
+    """--tts's ;key=value options -> (GriffinLimConfig fields: harmonics on/off, n_iter, init;
+    the refiner: None (the artifact's), "off" or its flow times)."""
     out: dict = {}
+    refiner = None
     for o in opts:
         k, _, v = o.partition("=")
-        if k == "harmonics" and v in ("on", "off"):
+        if k == "refiner":
+            try:
+                refiner = v if v == "off" else tuple(float(t) for t in v.split(","))
+                if refiner != "off":
+                    from text2behaviour.tts.refiner import RefinerConfig
+
+                    RefinerConfig(steps=len(refiner), times=refiner)
+            except ValueError as e:
+                sys.exit(f"error: --tts {spec}: refiner={v!r}: {e}")
+        elif k == "harmonics" and v in ("on", "off"):
             out[k] = v == "on"
         elif k == "n_iter" and v.isdigit():
             out[k] = int(v)
         elif k == "init" and v in ("random", "harmonic"):
             out[k] = v
         else:
-            sys.exit(f"error: --tts {spec}: unknown option {o!r} (harmonics=on|off, n_iter=N, init=random|harmonic)")
-    return out
+            sys.exit(f"error: --tts {spec}: unknown option {o!r} (harmonics=on|off, n_iter=N, init=random|harmonic, "
+                     "refiner=off|T1,T2,..)")
+    return out, refiner
 
 
 def teacher(name: str, sents: list[str]) -> tuple[list[tuple[np.ndarray, int]] | None, float, str]:
@@ -116,9 +136,9 @@ def event_stats(events: list[dict]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tts", action="append", default=None,
-                    help="NAME=ARTIFACT[;harmonics=on|off][;n_iter=N][;init=random|harmonic]: Griffin-Lim with or "
-                    "without the harmonic sharpening, N iterations, its initial phase (default: the artifact's; "
-                    "repeatable; default: shipped)")
+                    help="NAME=ARTIFACT[;harmonics=on|off][;n_iter=N][;init=random|harmonic][;refiner=off|T1,..]: "
+                    "Griffin-Lim with or without the harmonic sharpening, N iterations, its initial phase; the mel "
+                    "refiner off or at these flow times (default: the artifact's; repeatable; default: shipped)")
     ap.add_argument("--teachers", default="rhvoice-bdl,piper-joe", help="the first is the sharpness reference")
     ap.add_argument("--sentences", default=SENTENCES)
     ap.add_argument("--json", default=None)
@@ -145,7 +165,7 @@ def main() -> None:
     for spec in a.tts or ["shipped="]:
         name, _, path = spec.partition("=")
         path, *opts = path.split(";")
-        audio, cpu, events = ours(path or None, sents, gl_options(spec, opts))
+        audio, cpu, events = ours(path or None, sents, *tts_options(spec, opts))
         row = measure(f"t2b tts {name}", audio, sents, cpu, ref)
         row["events"] = event_stats(events)
         if a.wavs:

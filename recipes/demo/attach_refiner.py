@@ -2,7 +2,7 @@
 benchmarks/mel_refiner_probe.py train on that TTS's `t2b prepare vocoder-pairs`).
 
     .venv/bin/python recipes/demo/attach_refiner.py --tts text2behaviour/assets/models/tts-demo.safetensors \
-        --checkpoint runs/exp/refiner2/last.pt [--steps 4] [--half] [--out OTHER.safetensors]
+        --checkpoint runs/exp/refiner2/last.pt [--steps 4 | --times 0,0.25] [--half] [--out OTHER.safetensors]
 
 The refiner's weights go in under `refiner.`, its config and how it was made into the metadata
 field `refiner`; the TTS's own tensors and every other field are copied unchanged (checked after
@@ -24,7 +24,8 @@ from text2behaviour.core.artifacts import read_artifact_metadata, save_artifact
 from text2behaviour.tts.refiner import PREFIX, RefinerConfig
 
 
-def attach(tts: Path, checkpoint: Path, out: Path, steps: int = 4, half: bool = False, command: str = "") -> None:
+def attach(tts: Path, checkpoint: Path, out: Path, steps: int = 4, half: bool = False, command: str = "",
+           times: tuple[float, ...] | None = None) -> None:
     """Write `out` = `tts` + the refiner of `checkpoint` (the TTS's tensors checked unchanged)."""
     import torch
     from safetensors.torch import load_file
@@ -34,7 +35,8 @@ def attach(tts: Path, checkpoint: Path, out: Path, steps: int = 4, half: bool = 
     meta = read_artifact_metadata(tts, kind="tts")
     d = torch.load(checkpoint, map_location="cpu")
     n_mels = int(meta["config"]["n_mels"])
-    cfg = RefinerConfig(n_mels=n_mels, channels=int(d["cfg"]["C"]), blocks=int(d["cfg"]["NB"]), steps=steps)
+    cfg = RefinerConfig(n_mels=n_mels, channels=int(d["cfg"]["C"]), blocks=int(d["cfg"]["NB"]),
+                        steps=len(times) if times else steps, times=times)
     def stored(v):
         return v.half() if half and v.dtype == torch.float32 else v.contiguous()
 
@@ -57,7 +59,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tts", type=Path, required=True)
     ap.add_argument("--checkpoint", type=Path, required=True, help="benchmarks/mel_refiner_probe.py's RUN/last.pt")
-    ap.add_argument("--steps", type=int, default=4, help="Euler steps at synthesis (4 measured best)")
+    ap.add_argument("--steps", type=int, default=4, help="uniform Euler steps at synthesis")
+    ap.add_argument("--times", default=None,
+                    help="the Euler steps' flow times instead, comma-separated (0,0.25: the shipped voices')")
     ap.add_argument("--half", action="store_true",
                     help="store every float weight (the TTS's and the refiner's) as float16")
     ap.add_argument("--out", type=Path, default=None, help="default: rewrite --tts in place (atomically)")
@@ -65,8 +69,15 @@ def main(argv=None) -> int:
     if a.steps < 1:
         print(f"error: --steps must be >= 1, got {a.steps}", file=sys.stderr)
         return 2
+    try:
+        times = tuple(float(v) for v in a.times.split(",")) if a.times else None
+        if times:
+            RefinerConfig(steps=len(times), times=times)
+    except ValueError as e:
+        print(f"error: --times {a.times!r}: {e}", file=sys.stderr)
+        return 2
     cmd = "recipes/demo/attach_refiner.py " + " ".join(shlex.quote(x) for x in (argv or sys.argv[1:]))
-    attach(a.tts, a.checkpoint, a.out or a.tts, a.steps, a.half, cmd)
+    attach(a.tts, a.checkpoint, a.out or a.tts, a.steps, a.half, cmd, times)
     print(f"wrote {a.out or a.tts} (the TTS's tensors unchanged, the refiner's under {PREFIX})")
     return 0
 

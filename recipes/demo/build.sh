@@ -53,7 +53,7 @@ TTS_MODEL=${TTS_MODEL:-$MODELS/tts-demo.safetensors}  # tts-mels: the TTS whose 
 REFINER_RUN=${REFINER_RUN:-$RUNS/refiner}  # train-refiner (benchmarks/mel_refiner_probe.py train; resumable)
 REFINER_STEPS=${REFINER_STEPS:-10000}
 REFINER_CHANNELS=${REFINER_CHANNELS:-192}  # 96 and 128 measured no better than none (docs/tts.md)
-REFINER_EULER=${REFINER_EULER:-2}  # its Euler steps at synthesis: 4 scores 0.05 higher but breaks warm RTF <= 0.05 (docs/tts.md)
+REFINER_TIMES=${REFINER_TIMES:-0.1,0.3}  # its Euler steps' flow times (2 steps: above 4 uniform ones at half the cost; docs/tts.md)
 REFINER_OUT=${REFINER_OUT:-$TTS_MODEL}  # attach-refiner's artifact: the TTS's own, rewritten in float16 with the refiner
 SLT_REFINER_RUN=${SLT_REFINER_RUN:-runs/slt/refiner}
 TEACHER=${TEACHER:-}   # empty: the recipe default (teachers.DEFAULT_TEACHER)
@@ -180,7 +180,7 @@ stage_train_refiner() {
     --sigma 0.3 --channels "$REFINER_CHANNELS"
 }
 stage_attach_refiner() {
-  $PY recipes/demo/attach_refiner.py --tts "$TTS_MODEL" --checkpoint "$REFINER_RUN/last.pt" --steps "$REFINER_EULER" \
+  $PY recipes/demo/attach_refiner.py --tts "$TTS_MODEL" --checkpoint "$REFINER_RUN/last.pt" --times "$REFINER_TIMES" \
     --half --out "$REFINER_OUT"
 }
 # Fine-tunes the trained vocoder (VOCODER_RUN's latest checkpoint, exported once so that a resumed

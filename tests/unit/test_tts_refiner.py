@@ -33,6 +33,38 @@ def test_numpy_runtime_equals_the_torch_module(frames, steps):
     assert np.abs(got - mel[0].numpy()).mean() > 1e-2  # it does change the mel
 
 
+def test_a_schedule_of_flow_times_is_followed_in_both_engines():
+    """times (0, 0.25): x_0.25 = c + 0.25 (x1_hat(c, 0) - c), then the output is x1_hat(x_0.25, 0.25),
+    by hand from the module; the numpy runtime equal; a uniform schedule is `steps`' refinement."""
+    net = _trained_like(2)
+    mel = torch.randn(1, CFG.n_mels, 23, generator=torch.Generator().manual_seed(3))
+    m = torch.ones(1, 1, 23)
+    with torch.no_grad():
+        x = mel + 0.25 * net(mel, mel, torch.zeros(1), m)
+        want = (mel + net(x, mel, torch.full((1,), 0.25), m))[0].numpy()
+    cfg = RefinerConfig(n_mels=16, channels=8, blocks=4, steps=2, times=(0, 0.25))
+    np.testing.assert_allclose(refine(net, mel, times=cfg.schedule)[0].numpy(), want, atol=1e-5)
+    got = RefinerRuntime.from_state_dict(net.state_dict(), cfg).refine(mel[0].numpy())
+    np.testing.assert_allclose(got, want, atol=2e-5)
+    uniform = RefinerRuntime.from_state_dict(net.state_dict(), CFG)
+    assert CFG.schedule == (0, 1 / 3, 2 / 3)
+    np.testing.assert_allclose(uniform.refine(mel[0].numpy()), refine(net, mel, 3)[0].numpy(), atol=2e-5)
+    assert np.abs(got - uniform.refine(mel[0].numpy(), 2)).mean() > 1e-3  # not the uniform 2 steps
+
+
+def test_a_schedule_must_be_steps_increasing_times_in_0_1():
+    for times in [(0.5, 0.25), (0, 1.0), (-0.1, 0.5), (0,)]:
+        with pytest.raises(ValueError, match="increasing values"):
+            RefinerConfig(steps=2, times=times)
+    meta = RefinerConfig(steps=2, times=(0, 0.25)).to_meta()
+    assert meta["times"] == [0.0, 0.25] and RefinerConfig.from_meta(meta, "x").schedule == (0.0, 0.25)
+    assert "times" not in RefinerConfig().to_meta()
+    for bad, msg in [({**meta, "times": "0,0.25"}, "must be a list of numbers"),
+                     ({**meta, "times": [0, 0.25, 0.5]}, "2 increasing values")]:
+        with pytest.raises(ArtifactError, match=msg):
+            RefinerConfig.from_meta(bad, "x")
+
+
 def test_an_untrained_refiner_is_the_identity():
     rt = RefinerRuntime.from_state_dict(MelRefiner(CFG).state_dict(), CFG)
     mel = np.random.default_rng(0).normal(size=(CFG.n_mels, 30)).astype(np.float32)
@@ -178,8 +210,8 @@ def test_inspect_shows_the_refiner(tmp_path):
 
     base, out, _ = _tts_with_refiner(tmp_path, steps=3)
     d = describe_file(out)
-    assert d["refiner"] == {"channels": CFG.channels, "blocks": CFG.blocks, "steps": 3}
-    assert "mel refiner: 8 channels x 4 blocks, 3 steps" in format_description(d)
+    assert d["refiner"] == {"channels": CFG.channels, "blocks": CFG.blocks, "steps": 3, "times": None}
+    assert "mel refiner: 8 channels x 4 blocks, 3 steps\n" in format_description(d) + "\n"
     assert describe_file(base)["refiner"] is None and "mel refiner: none" in format_description(describe_file(base))
 
 

@@ -61,7 +61,7 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
             d.update(voice=meta.get("voice") if isinstance(meta.get("voice"), str) else None,
                      griffinlim_harmonics=h if isinstance(h, bool) else False,
                      griffinlim_iterations=n if isinstance(n, int) and not isinstance(n, bool) else None,
-                     refiner={k: _field(meta, "refiner", k) for k in ("channels", "blocks", "steps")}
+                     refiner={k: _field(meta, "refiner", k) for k in ("channels", "blocks", "steps", "times")}
                      if isinstance(meta.get("refiner"), dict) else None)
         return d
     raise InputError(f"{p}: cannot inspect {suf or 'extension-less'} files (expected .bvh, audio or .safetensors)")
@@ -163,6 +163,8 @@ def format_description(d: dict[str, Any]) -> str:
             iters = d.get("griffinlim_iterations") or "the default"
             r = d.get("refiner")
             refiner = (f"{r['channels']} channels x {r['blocks']} blocks, {r['steps']} steps" if r else "none")
+            if r and isinstance(r.get("times"), list):
+                refiner += " at flow times " + ", ".join(f"{t:g}" for t in r["times"])
             extra = [f"  voice {d.get('voice') or '-'}; griffinlim harmonics: {on}, iterations: {iters}",
                      f"  mel refiner: {refiner}"]
         if d["kind"] == "gesture":

@@ -4,7 +4,8 @@ The network (tts/refiner_model.py, trained by benchmarks/mel_refiner_probe.py) i
 flow from the TTS's mel to a recording's: given x_t, the TTS mel c and t it predicts the clean
 mel as c + f(x_t, c, t). Refining runs N Euler steps of v = (x1_hat - x) / (1 - t) from x_0 = c
 (no noise: the deterministic sampling measured best, docs/tts.md "A flow-matching mel
-refiner"), so the result depends only on the mel, and a chunk refined alone is refined as
+refiner"), at the flow times `times` (default k / N; the shipped voice's 0, 0.25 scores above a
+uniform 4 steps at half their cost), so the result depends only on the mel, and a chunk refined alone is refined as
 it would be anywhere. One output frame depends on N x `reach` frames each side.
 
     rt = RefinerRuntime.from_state_dict(state, RefinerConfig())   # torch state dict or arrays
@@ -12,9 +13,9 @@ it would be anywhere. One output frame depends on N x `reach` frames each side.
 
 A TTS artifact may carry one (`refiner_from_artifact`: tensors under `refiner.`, metadata field
 `refiner` with this config; recipes/demo/attach_refiner.py writes them): TTS.from_artifact loads
-it and every decoded chunk is refined alone, in the TTS's model space, in either engine. No
-shipped artifact carries one yet (docs/tts.md lists what shipping it needs). Held to the torch
-module within float32 rounding by tests/unit/test_tts_refiner.py.
+it and every decoded chunk is refined alone, in the TTS's model space, in either engine. The
+shipped bdl voice carries one (2 steps: docs/tts.md). Held to the torch module within float32
+rounding by tests/unit/test_tts_refiner.py.
 """
 
 from __future__ import annotations
@@ -39,11 +40,24 @@ class RefinerConfig:
     channels: int = 192
     blocks: int = 8  # gated dilated Conv1d blocks, dilations 1 2 4 8 repeating
     steps: int = 4  # Euler steps at inference
+    times: tuple[float, ...] | None = None  # each step's flow time, increasing in [0, 1); None: k / steps
+
+    def __post_init__(self) -> None:
+        if self.times is not None:
+            t = tuple(float(v) for v in self.times)
+            if len(t) != self.steps or not all(0 <= a < b for a, b in zip(t, t[1:] + (1.0,))):
+                raise ValueError(f"refiner times must be {self.steps} increasing values in [0, 1), got {list(t)}")
+            object.__setattr__(self, "times", t)
+
+    @property
+    def schedule(self) -> tuple[float, ...]:
+        """Each Euler step's flow time."""
+        return self.times if self.times is not None else tuple(k / self.steps for k in range(self.steps))
 
     def to_meta(self, **info) -> dict:
         """The artifact's `refiner` metadata field (the config, plus `info` on how it was made)."""
         return {"n_mels": self.n_mels, "channels": self.channels, "blocks": self.blocks, "steps": self.steps,
-                **({"info": info} if info else {})}
+                **({} if self.times is None else {"times": list(self.times)}), **({"info": info} if info else {})}
 
     @classmethod
     def from_meta(cls, meta, where: str) -> RefinerConfig:
@@ -51,13 +65,20 @@ class RefinerConfig:
         if not isinstance(meta, dict):
             raise ArtifactError(f"{where}: metadata 'refiner' must be an object, got {type(meta).__name__}")
         fields = ("n_mels", "channels", "blocks", "steps")
-        if extra := sorted(set(meta) - set(fields) - {"info"}):
+        if extra := sorted(set(meta) - set(fields) - {"info", "times"}):
             raise ArtifactError(f"{where}: metadata 'refiner' has unknown field {extra[0]!r}")
         for k in fields:
             v = meta.get(k, getattr(cls, k))
             if type(v) is not int or v < 1:
                 raise ArtifactError(f"{where}: metadata 'refiner.{k}' must be a whole number >= 1, got {v!r}")
-        return cls(**{k: meta.get(k, getattr(cls, k)) for k in fields})
+        times = meta.get("times")
+        if times is not None and (not isinstance(times, list) or not all(
+                type(v) in (int, float) for v in times)):
+            raise ArtifactError(f"{where}: metadata 'refiner.times' must be a list of numbers, got {times!r}")
+        try:
+            return cls(**{k: meta.get(k, getattr(cls, k)) for k in fields}, times=times)
+        except ValueError as e:
+            raise ArtifactError(f"{where}: metadata {e}") from None
 
     @property
     def dilations(self) -> list[int]:
@@ -109,12 +130,13 @@ class RefinerRuntime:
         return self.outp(h)
 
     def refine(self, mel: np.ndarray, steps: int | None = None) -> np.ndarray:
-        """(n_mels, T) normalised log-mel (the TTS's model space) -> the refined (n_mels, T)."""
-        n = self.cfg.steps if steps is None else int(steps)
+        """(n_mels, T) normalised log-mel (the TTS's model space) -> the refined (n_mels, T), by the
+        config's schedule (`steps`: N uniform steps instead)."""
+        times = self.cfg.schedule if steps is None else tuple(k / int(steps) for k in range(int(steps)))
         c = np.ascontiguousarray(np.asarray(mel, np.float32).T)
         x = c.copy()
-        for k in range(n):
-            x += (c + self.residual(x, c, k / n) - x) / np.float32(n - k)
+        for t, nxt in zip(times, times[1:] + (1.0,)):  # v = (x1_hat - x) / (1 - t), dt = nxt - t
+            x += (c + self.residual(x, c, t) - x) * np.float32((nxt - t) / (1 - t))
         return np.ascontiguousarray(x.T)
 
 

@@ -51,11 +51,13 @@ class MelRefiner(nn.Module):
 
 @torch.no_grad()
 def refine(net: MelRefiner, mel: torch.Tensor, steps: int | None = None, sigma: float = 0.0,
-           generator: torch.Generator | None = None) -> torch.Tensor:
-    """(B, n_mels, T) normalised mels -> refined, by N Euler steps from mel + sigma * noise."""
-    n = net.cfg.steps if steps is None else int(steps)
+           generator: torch.Generator | None = None, times: tuple[float, ...] | None = None) -> torch.Tensor:
+    """(B, n_mels, T) normalised mels -> refined, by Euler steps from mel + sigma * noise at the
+    flow times `times` (default: N = `steps` uniform ones, or the config's schedule)."""
+    if times is None:
+        times = net.cfg.schedule if steps is None else tuple(k / int(steps) for k in range(int(steps)))
     x = mel if sigma == 0 else mel + sigma * torch.randn(mel.shape, generator=generator)
     m = torch.ones(mel.shape[0], 1, mel.shape[2])
-    for k in range(n):  # v = (x1_hat - x) / (1 - t), dt = 1 / n
-        x = x + (mel + net(x, mel, torch.full((mel.shape[0],), k / n), m) - x) / (n - k)
+    for t, nxt in zip(times, tuple(times[1:]) + (1.0,)):  # v = (x1_hat - x) / (1 - t), dt = nxt - t
+        x = x + (mel + net(x, mel, torch.full((mel.shape[0],), float(t)), m) - x) * ((nxt - t) / (1 - t))
     return x
