@@ -45,7 +45,7 @@ class RefinerConfig:
     def __post_init__(self) -> None:
         if self.times is not None:
             t = tuple(float(v) for v in self.times)
-            if len(t) != self.steps or not all(0 <= a < b for a, b in zip(t, t[1:] + (1.0,))):
+            if len(t) != self.steps or not all(0 <= a < b for a, b in zip(t, t[1:] + (1.0,), strict=True)):
                 raise ValueError(f"refiner times must be {self.steps} increasing values in [0, 1), got {list(t)}")
             object.__setattr__(self, "times", t)
 
@@ -135,7 +135,7 @@ class RefinerRuntime:
         times = self.cfg.schedule if steps is None else tuple(k / int(steps) for k in range(int(steps)))
         c = np.ascontiguousarray(np.asarray(mel, np.float32).T)
         x = c.copy()
-        for t, nxt in zip(times, times[1:] + (1.0,)):  # v = (x1_hat - x) / (1 - t), dt = nxt - t
+        for t, nxt in zip(times, times[1:] + (1.0,), strict=True):  # v = (x1_hat - x) / (1 - t), dt = nxt - t
             x += (c + self.residual(x, c, t) - x) * np.float32((nxt - t) / (1 - t))
         return np.ascontiguousarray(x.T)
 

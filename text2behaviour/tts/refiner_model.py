@@ -58,6 +58,6 @@ def refine(net: MelRefiner, mel: torch.Tensor, steps: int | None = None, sigma: 
         times = net.cfg.schedule if steps is None else tuple(k / int(steps) for k in range(int(steps)))
     x = mel if sigma == 0 else mel + sigma * torch.randn(mel.shape, generator=generator)
     m = torch.ones(mel.shape[0], 1, mel.shape[2])
-    for t, nxt in zip(times, tuple(times[1:]) + (1.0,)):  # v = (x1_hat - x) / (1 - t), dt = nxt - t
+    for t, nxt in zip(times, tuple(times[1:]) + (1.0,), strict=True):  # v = (x1_hat - x) / (1 - t), dt = nxt - t
         x = x + (mel + net(x, mel, torch.full((mel.shape[0],), float(t)), m) - x) * ((nxt - t) / (1 - t))
     return x
