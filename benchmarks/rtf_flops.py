@@ -9,9 +9,9 @@ timed as the default Synthesizer runs them (the numpy engines); --compare-torch 
 torch engines (TTS.from_artifact and GestureModel.from_artifact with engine="torch", Griffin-Lim
 on torch tensors), interleaved, and prints the ratio. FLOPs: torch's FlopCounterMode on the torch
 engines (the same arithmetic) for the matrix products of the models and the mel inversion, plus
-counted-by-hand terms for what it does not see (the mel refiner, numpy in both engines; LSTM layers: 8 H (I + H) per step and direction; Griffin-Lim's FFTs at
-2.5 N log2 N per real transform of N points, and its per-bin elementwise work; the control
-features' FFTs). The bound of a stage is FLOPs / peak, where peak is this process's measured
+counted-by-hand terms for what it does not see (the mel refiner, numpy in both engines; LSTM
+layers: 8 H (I + H) per step and direction; Griffin-Lim's FFTs at 2.5 N log2 N per real
+transform of N points, and its per-bin elementwise work; the control features' FFTs). The bound of a stage is FLOPs / peak, where peak is this process's measured
 single-thread float32 matrix-product rate (the CPU's practical limit, taken in the same run so
 that machine load affects both).
 
