@@ -7,13 +7,14 @@ Stages: tts (frontend + acoustic model + the artifact's mel refiner, if any), vo
 (Griffin-Lim: mel inversion + phase retrieval), gesture (control features + MoGlow sampling),
 timed as the default Synthesizer runs them (the numpy engines); --compare-torch also times the
 torch engines (TTS.from_artifact and GestureModel.from_artifact with engine="torch", Griffin-Lim
-on torch tensors), interleaved, and prints the ratio. FLOPs: torch's FlopCounterMode on the torch
-engines (the same arithmetic) for the matrix products of the models and the mel inversion, plus
-counted-by-hand terms for what it does not see (the mel refiner, numpy in both engines; LSTM
-layers: 8 H (I + H) per step and direction; Griffin-Lim's FFTs at 2.5 N log2 N per real
-transform of N points, and its per-bin elementwise work; the control features' FFTs). The bound of a stage is FLOPs / peak, where peak is this process's measured
-single-thread float32 matrix-product rate (the CPU's practical limit, taken in the same run so
-that machine load affects both).
+on torch tensors), interleaved, and prints the ratio. FLOPs: torch's FlopCounterMode on the
+torch engines (the same arithmetic) for the matrix products of the models and the mel inversion,
+plus counted-by-hand terms for what it does not see (the mel refiner, numpy in both engines;
+LSTM layers: 8 H (I + H) per step and direction; Griffin-Lim's FFTs at 2.5 N log2 N per real
+transform of N points, and its per-bin elementwise work; the control features' FFTs). The bound
+of a stage is FLOPs / peak, where peak is this process's measured single-thread float32
+matrix-product rate (the CPU's practical limit, taken in the same run so that machine load
+affects both).
 
 A second bound sets the same FLOPs against the rate this CPU reaches for the shapes the stage
 runs (benchmarks/_kernel_rates.py): MoGlow's batch-1 matrix-vector products over its own
