@@ -2,15 +2,14 @@
 benchmarks/mel_refiner_probe.py train on that TTS's `t2b prepare vocoder-pairs`).
 
     .venv/bin/python recipes/demo/attach_refiner.py --tts text2behaviour/assets/models/tts-demo.safetensors \
-        --checkpoint runs/exp/refiner2/last.pt [--steps 4 | --times 0,0.25] [--half] [--out OTHER.safetensors]
+        --checkpoint runs/exp/refiner2/last.pt [--steps 4 | --times 0.1,0.3] [--half] [--out OTHER.safetensors]
 
 The refiner's weights go in under `refiner.`, its config and how it was made into the metadata
 field `refiner`; the TTS's own tensors and every other field are copied unchanged (checked after
 writing) and the result is loaded once as a TTS. --half stores every float32 tensor, the TTS's
 and the refiner's, as float16 (read back as float32: half the file; measured no loss on bdl,
 docs/tts.md); the TTS's tensors are then checked equal to their float16 rounding. The refiner
-must have been trained on this TTS's mels: its normalisation
-is the TTS corpus's band statistics.
+must have been trained on this TTS's mels: its normalisation is the TTS corpus's band statistics.
 """
 
 from __future__ import annotations
@@ -37,6 +36,7 @@ def attach(tts: Path, checkpoint: Path, out: Path, steps: int = 4, half: bool = 
     n_mels = int(meta["config"]["n_mels"])
     cfg = RefinerConfig(n_mels=n_mels, channels=int(d["cfg"]["C"]), blocks=int(d["cfg"]["NB"]),
                         steps=len(times) if times else steps, times=times)
+
     def stored(v):
         return v.half() if half and v.dtype == torch.float32 else v.contiguous()
 
@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     ap.add_argument("--checkpoint", type=Path, required=True, help="benchmarks/mel_refiner_probe.py's RUN/last.pt")
     ap.add_argument("--steps", type=int, default=4, help="uniform Euler steps at synthesis")
     ap.add_argument("--times", default=None,
-                    help="the Euler steps' flow times instead, comma-separated (0,0.25: the shipped voices')")
+                    help="the Euler steps' flow times instead, comma-separated (0.1,0.3: bdl's)")
     ap.add_argument("--half", action="store_true",
                     help="store every float weight (the TTS's and the refiner's) as float16")
     ap.add_argument("--out", type=Path, default=None, help="default: rewrite --tts in place (atomically)")

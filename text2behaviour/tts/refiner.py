@@ -4,9 +4,9 @@ The network (tts/refiner_model.py, trained by benchmarks/mel_refiner_probe.py) i
 flow from the TTS's mel to a recording's: given x_t, the TTS mel c and t it predicts the clean
 mel as c + f(x_t, c, t). Refining runs N Euler steps of v = (x1_hat - x) / (1 - t) from x_0 = c
 (no noise: the deterministic sampling measured best, docs/tts.md "A flow-matching mel
-refiner"), at the flow times `times` (default k / N; the shipped voice's 0, 0.25 scores above a
-uniform 4 steps at half their cost), so the result depends only on the mel, and a chunk refined alone is refined as
-it would be anywhere. One output frame depends on N x `reach` frames each side.
+refiner"), at the flow times `times` (default k / N; bdl's 0.1, 0.3 scores above 4 uniform
+steps at half their cost), so the result depends only on the mel, and a chunk refined alone is
+refined as it would be anywhere. One output frame depends on N x `reach` frames each side.
 
     rt = RefinerRuntime.from_state_dict(state, RefinerConfig())   # torch state dict or arrays
     sharp = rt.refine(mel)                                         # (n_mels, T) -> (n_mels, T)
