@@ -11,7 +11,8 @@
 #                                               (and train-tts-80, train-tts-attention: earlier default TTSs, for comparison;
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours;
 #                                               tts-mels + finetune-vocoder: fine-tune it on the TTS's own mels;
-#                                               voice-slt: the second voice, RHVoice slt, corpus to artifact)
+#                                               voice-slt: the second voice, RHVoice slt, corpus to artifact;
+#                                               slt-refiner: its mel refiner, measured worse, to a copy)
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
 #   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
 #   DEC_CHANNELS=288 TTS_RUN=runs/demo/tts-w288 PITCH_RUN=runs/demo/tts-pitch-w288 bash recipes/demo/build.sh \
@@ -129,10 +130,13 @@ stage_voice_slt() {
     --set loss.align_anchor="$ANCHOR" --set name="'tts-demo-slt'" --set voice="'slt'" \
     --set init_from="'$SLT_PITCH_RUN/$(printf 'ckpt-%08d.pt' "$SLT_PITCH_STEPS")'"
   mkdir -p "$MODELS"
-  $T2B export "$SLT_ANCHOR_RUN" -o "$MODELS/tts-demo-slt.safetensors"
-  # and its own mel refiner, trained on its own teacher-forced mels, as bdl's
+  $T2B export "$SLT_ANCHOR_RUN" -o "$MODELS/tts-demo-slt.safetensors" --half  # float16: measured no loss
+}
+# slt's own mel refiner, trained as bdl's on its own teacher-forced mels: measured worse (Distill-MOS
+# 3.04 -> 2.93, WER 13.1 -> 9.7 %; docs/tts.md), so not part of voice-slt; written to a copy.
+stage_slt_refiner() {
   (DATA=$SLT_DATA TTS_PREP=$SLT_DATA/tts-prep-$N_MELS TTS_MODEL=$MODELS/tts-demo-slt.safetensors
-   REFINER_RUN=$SLT_REFINER_RUN REFINER_OUT=$MODELS/tts-demo-slt.safetensors
+   REFINER_RUN=$SLT_REFINER_RUN REFINER_OUT=$RUNS/tts-demo-slt-refined.safetensors
    stage_tts_mels; stage_train_refiner; stage_attach_refiner)
 }
 # The previous shipped TTS (80 bands, tts_durations.toml), for comparison.
