@@ -213,6 +213,8 @@ def test_inspect_shows_the_refiner(tmp_path):
     assert d["refiner"] == {"channels": CFG.channels, "blocks": CFG.blocks, "steps": 3, "times": None}
     assert "mel refiner: 8 channels x 4 blocks, 3 steps\n" in format_description(d) + "\n"
     assert describe_file(base)["refiner"] is None and "mel refiner: none" in format_description(describe_file(base))
+    one = format_description({**d, "refiner": {**d["refiner"], "steps": 1, "times": [0.1]}})
+    assert "mel refiner: 8 channels x 4 blocks, 1 step at flow times 0.1\n" in one + "\n"
 
 
 def test_attaching_in_half_precision_rounds_every_float_weight_and_keeps_the_voice(tmp_path):

@@ -162,7 +162,8 @@ def format_description(d: dict[str, Any]) -> str:
             on = "on" if d.get("griffinlim_harmonics") else "off"
             iters = d.get("griffinlim_iterations") or "the default"
             r = d.get("refiner")
-            refiner = (f"{r['channels']} channels x {r['blocks']} blocks, {r['steps']} steps" if r else "none")
+            refiner = (f"{r['channels']} channels x {r['blocks']} blocks, {r['steps']} step"
+                       + ("" if r["steps"] == 1 else "s") if r else "none")
             if r and isinstance(r.get("times"), list):
                 refiner += " at flow times " + ", ".join(f"{t:g}" for t in r["times"])
             extra = [f"  voice {d.get('voice') or '-'}; griffinlim harmonics: {on}, iterations: {iters}",
