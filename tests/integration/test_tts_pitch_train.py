@@ -142,3 +142,41 @@ def test_pitched_items_voice_every_token_but_the_end():
     items, _ = pitched_items(MANY[:2])
     for it in items:
         assert np.isnan(it["pitch"][-2:]).all() and np.isfinite(it["pitch"][:-2]).all()
+
+
+def test_init_from_an_exported_artifact_starts_from_its_weights(tmp_path):
+    """init_from may name a TTS artifact (another voice's shipped model, float16 included): the
+    model starts with its tensors as float32, and an artifact of another symbol table or mel
+    analysis is one clear error."""
+    from types import SimpleNamespace
+
+    from text2behaviour.pipeline.registry import export_checkpoint as export
+    from text2behaviour.tts.text.symbols import SymbolTable
+    from text2behaviour.tts.train import _load_init, load_train_config
+
+    write_pitched(tmp_path / "data", MANY[:4])
+    base = train(None, tmp_path / "data", tmp_path / "base", ARGS + ["model.pitch=true", "train.max_steps=5",
+                 "train.eval_every=100", "train.ckpt_every=5"], progress=False)
+    ds = TTSDataset(tmp_path / "data")
+    mcfg = load_train_config(None, ARGS + ["model.pitch=true"]).model_config(len(ds.symbols), ds.melspec.n_mels)
+    b0 = load_checkpoint(base.checkpoint)["modules"]["tacotron"]
+    for half in (False, True):
+        art = export(base.checkpoint, tmp_path / f"tts-{half}.safetensors", half=half)
+        model = DurationTacotron(mcfg)
+        _load_init(model, str(art), ds)
+        got = model.state_dict()
+        for k, v in b0.items():
+            if v.is_floating_point():
+                want = v.half().float() if half else v
+                assert got[k].dtype == torch.float32 and torch.equal(got[k], want), k
+    other = SimpleNamespace(root="other", symbols=SymbolTable(ds.symbols.to_list()[:1] + ds.symbols.to_list()[:0:-1]),
+                            melspec=ds.melspec)
+    with pytest.raises(ConfigError, match="symbol table is not the one of other"):
+        _load_init(DurationTacotron(mcfg), str(art), other)
+    other = SimpleNamespace(root="other", symbols=ds.symbols,
+                            melspec=dataclasses.replace(ds.melspec, sample_rate=ds.melspec.sample_rate * 2))
+    with pytest.raises(ConfigError, match="mel analysis .* is not the one of other"):
+        _load_init(DurationTacotron(mcfg), str(art), other)
+    res = train(None, tmp_path / "data", tmp_path / "warm", ARGS + ["model.pitch=true", "train.max_steps=2",
+                f"init_from='{art}'", "train.eval_every=100", "train.ckpt_every=2"], progress=False)
+    assert res.status == "finished"

@@ -64,8 +64,9 @@ class TTSTrainConfig:
     name: str = "tts"
     # the voice's name in `--voice NAME` (t2b models lists it); empty: the artifact's name
     voice: str = ""
-    # a TTS checkpoint (.pt) whose weights a fresh run starts from (a resumed run ignores it);
-    # modules the checkpoint lacks (e.g. the pitch path added to a trained model) start as built
+    # a TTS checkpoint (.pt) or exported TTS artifact (.safetensors: e.g. another voice's shipped
+    # model, float16 read as float32) whose weights a fresh run starts from (a resumed run ignores
+    # it); modules it lacks (e.g. the pitch path added to a trained model) start as built
     init_from: str = ""
     arch: str = "attention"
     preset: str = "small"
@@ -110,7 +111,7 @@ class TTSTask(TrainTask):
             raise InputError(f"{data.root}: model.pitch needs each utterance's pitch (pitch/ and stats.json "
                              "'pitch'); rerun `t2b prepare tts` on the corpus (it adds them, reusing the mels)")
         if cfg.init_from:
-            _load_init(self.modules["tacotron"], cfg.init_from)
+            _load_init(self.modules["tacotron"], cfg.init_from, data)
         self._outputs: dict | None = None
         if cfg.loss.adv_weight > 0:  # a mel patch discriminator beside it (tts/adversarial.py)
             from text2behaviour.tts.adversarial import MelPatchDiscriminator
@@ -234,18 +235,35 @@ def load_train_config(config: TTSTrainConfig | str | os.PathLike | None = None,
     return load_config(TTSTrainConfig, config, overrides)
 
 
-def _load_init(model, path: str) -> None:
-    """Weights of a TTS checkpoint into `model`; only modules the checkpoint lacks stay as built."""
+def _load_init(model, path: str, data: TTSDataset | None = None) -> None:
+    """Weights of a TTS checkpoint, or of an exported TTS artifact (its own tensors, not a mel
+    refiner's; the artifact's symbol table and MelSpec must be the data's), into `model`; only
+    modules the source lacks stay as built."""
     from text2behaviour.core.checkpoints import load_checkpoint
 
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"init_from: {p} not found")
-    state = load_checkpoint(p)
-    if state.get("kind") != "tts" or "tacotron" not in state.get("modules", {}):
-        raise ConfigError(f"init_from: {p} is not a TTS training checkpoint (kind {state.get('kind')!r})")
+    if p.suffix == ".safetensors":
+        import torch
+
+        from text2behaviour.core.artifacts import load_artifact
+        from text2behaviour.tts.refiner import PREFIX
+
+        art = load_artifact(p, kind="tts")
+        if data is not None and art.meta.get("symbols") != data.symbols.to_list():
+            raise ConfigError(f"init_from: {p}'s symbol table is not the one of {data.root}")
+        if data is not None and art.meta.get("melspec") != data.melspec.to_dict():
+            raise ConfigError(f"init_from: {p}'s mel analysis (melspec) is not the one of {data.root}")
+        weights = {k: v.to(torch.float32) if v.is_floating_point() else v
+                   for k, v in art.tensors.items() if not k.startswith(PREFIX)}
+    else:
+        state = load_checkpoint(p)
+        if state.get("kind") != "tts" or "tacotron" not in state.get("modules", {}):
+            raise ConfigError(f"init_from: {p} is not a TTS training checkpoint (kind {state.get('kind')!r})")
+        weights = state["modules"]["tacotron"]
     try:
-        res = model.load_state_dict(state["modules"]["tacotron"], strict=False)
+        res = model.load_state_dict(weights, strict=False)
     except RuntimeError as e:
         raise ConfigError(f"init_from: {p} does not fit this model: {str(e).strip().splitlines()[-1].strip()}") from e
     if res.unexpected_keys:
