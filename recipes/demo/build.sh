@@ -12,7 +12,8 @@
 #                                               train-vocoder + export-vocoder: the Vocos-style neural vocoder, hours;
 #                                               tts-mels + finetune-vocoder: fine-tune it on the TTS's own mels;
 #                                               voice-slt: the second voice, RHVoice slt, corpus to artifact;
-#                                               slt-refiner: its mel refiner, measured worse, to a copy)
+#                                               slt-refiner: its mel refiner, measured worse, to a copy;
+#                                               slt-from-bdl: slt trained from the bdl artifact's weights, to a copy)
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
 #   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
 #   DEC_CHANNELS=288 TTS_RUN=runs/demo/tts-w288 PITCH_RUN=runs/demo/tts-pitch-w288 bash recipes/demo/build.sh \
@@ -64,6 +65,9 @@ SLT_RUN=${SLT_RUN:-runs/slt/tts-fine}
 SLT_PITCH_RUN=${SLT_PITCH_RUN:-runs/slt/tts-pitch}
 SLT_ANCHOR_RUN=${SLT_ANCHOR_RUN:-runs/slt/tts-anchor}
 SLT_PITCH_STEPS=${SLT_PITCH_STEPS:-2500}  # voice-slt: its pitch run's steps
+SLT_ADAPT_RUN=${SLT_ADAPT_RUN:-runs/slt/tts-from-bdl}  # slt-from-bdl: slt trained from the bdl artifact's weights
+SLT_ADAPT_STEPS=${SLT_ADAPT_STEPS:-5000}
+SLT_ADAPT_OUT=${SLT_ADAPT_OUT:-$RUNS/tts-demo-slt-from-bdl.safetensors}
 
 stage_speech()  {
   case "${TEACHER:-rhvoice-bdl}" in rhvoice-*) make -s rhvoice ;; esac  # Debian non-free: installed on demand
@@ -138,6 +142,17 @@ stage_slt_refiner() {
   (DATA=$SLT_DATA TTS_PREP=$SLT_DATA/tts-prep-$N_MELS TTS_MODEL=$MODELS/tts-demo-slt.safetensors
    REFINER_RUN=$SLT_REFINER_RUN REFINER_OUT=$RUNS/tts-demo-slt-refined.safetensors
    stage_tts_mels; stage_train_refiner; stage_attach_refiner)
+}
+# slt adapted from bdl (speaker adaptation): the shipped bdl TTS's weights (init_from an artifact:
+# its refiner left out) trained on slt's corpus with the pitch path and the alignment anchors,
+# SLT_ADAPT_STEPS steps, exported in float16 to a copy (docs/tts.md "slt from bdl"); needs voice-slt's
+# corpus (data/slt) and the bdl artifact.
+stage_slt_from_bdl() {
+  OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$SLT_DATA/tts-prep-$N_MELS" \
+    --run "$SLT_ADAPT_RUN" --set train.max_steps="$SLT_ADAPT_STEPS" --set train.num_threads="$THREADS" \
+    --set train.keep_every=500 --set loss.align_anchor="$ANCHOR" --set name="'tts-demo-slt'" --set voice="'slt'" \
+    --set init_from="'$MODELS/tts-demo.safetensors'"
+  $T2B export "$SLT_ADAPT_RUN" -o "$SLT_ADAPT_OUT" --half
 }
 # The previous shipped TTS (80 bands, tts_durations.toml), for comparison.
 stage_train_tts_80() {
