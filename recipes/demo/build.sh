@@ -13,7 +13,8 @@
 #                                               tts-mels + finetune-vocoder: fine-tune it on the TTS's own mels;
 #                                               voice-slt: the second voice, RHVoice slt, corpus to artifact;
 #                                               slt-refiner: its mel refiner, measured worse, to a copy;
-#                                               slt-from-bdl: slt trained from the bdl artifact's weights, to a copy)
+#                                               slt-from-bdl: slt trained from the bdl artifact's weights, measured
+#                                               no better, to a copy)
 #   TEACHER=piper-joe bash recipes/demo/build.sh speech   the teacher voice (recipes/demo/teachers.py, docs/DECISIONS.md)
 #   TTS_STEPS=20000 GESTURE_STEPS=10000 bash recipes/demo/build.sh train-tts
 #   DEC_CHANNELS=288 TTS_RUN=runs/demo/tts-w288 PITCH_RUN=runs/demo/tts-pitch-w288 bash recipes/demo/build.sh \
@@ -145,8 +146,8 @@ stage_slt_refiner() {
 }
 # slt adapted from bdl (speaker adaptation): the shipped bdl TTS's weights (init_from an artifact:
 # its refiner left out) trained on slt's corpus with the pitch path and the alignment anchors,
-# SLT_ADAPT_STEPS steps, exported in float16 to a copy (docs/tts.md "slt from bdl"); needs voice-slt's
-# corpus (data/slt) and the bdl artifact.
+# SLT_ADAPT_STEPS steps, exported in float16 to a copy: measured no better than voice-slt's model
+# (Distill-MOS 2.92 against 3.04; docs/tts.md "slt from bdl"). Needs voice-slt's corpus and the bdl artifact.
 stage_slt_from_bdl() {
   OMP_NUM_THREADS=$THREADS $T2B train tts --config recipes/demo/tts_pitch.toml --data "$SLT_DATA/tts-prep-$N_MELS" \
     --run "$SLT_ADAPT_RUN" --set train.max_steps="$SLT_ADAPT_STEPS" --set train.num_threads="$THREADS" \
