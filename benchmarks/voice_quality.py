@@ -79,11 +79,9 @@ def tts_options(spec: str, opts: list[str]) -> tuple[dict, str | tuple | None]:
         k, _, v = o.partition("=")
         if k == "refiner":
             try:
-                refiner = v if v == "off" else tuple(float(t) for t in v.split(","))
-                if refiner != "off":
-                    from text2behaviour.tts.refiner import RefinerConfig
+                from text2behaviour.tts.refiner import parse_times
 
-                    RefinerConfig(steps=len(refiner), times=refiner)
+                refiner = v if v == "off" else parse_times(v)
             except ValueError as e:
                 sys.exit(f"error: --tts {spec}: refiner={v!r}: {e}")
         elif k == "harmonics" and v in ("on", "off"):

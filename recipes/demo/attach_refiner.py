@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from text2behaviour.core.artifacts import read_artifact_metadata, save_artifact
-from text2behaviour.tts.refiner import PREFIX, RefinerConfig
+from text2behaviour.tts.refiner import PREFIX, RefinerConfig, parse_times
 
 
 def attach(tts: Path, checkpoint: Path, out: Path, steps: int = 4, half: bool = False, command: str = "",
@@ -70,9 +70,7 @@ def main(argv=None) -> int:
         print(f"error: --steps must be >= 1, got {a.steps}", file=sys.stderr)
         return 2
     try:
-        times = tuple(float(v) for v in a.times.split(",")) if a.times else None
-        if times:
-            RefinerConfig(steps=len(times), times=times)
+        times = parse_times(a.times) if a.times else None
     except ValueError as e:
         print(f"error: --times {a.times!r}: {e}", file=sys.stderr)
         return 2

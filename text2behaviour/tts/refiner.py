@@ -29,9 +29,21 @@ from text2behaviour.core.artifacts import Artifact
 from text2behaviour.core.errors import ArtifactError
 from text2behaviour.core.numpy_nn import Conv1d, Weights, sigmoid
 
-__all__ = ["RefinerConfig", "RefinerRuntime", "step_embedding", "refiner_from_artifact", "PREFIX"]
+__all__ = ["RefinerConfig", "RefinerRuntime", "step_embedding", "refiner_from_artifact", "PREFIX", "uniform_times",
+           "euler_steps", "parse_times"]
 
 PREFIX = "refiner."  # the refiner's tensors in a TTS artifact
+
+
+def uniform_times(steps: int) -> tuple[float, ...]:
+    """N uniform Euler steps' flow times: k / N."""
+    return tuple(k / int(steps) for k in range(int(steps)))
+
+
+def euler_steps(times: tuple[float, ...]) -> list[tuple[float, float]]:
+    """Each step's (flow time t, factor): x += (x1_hat - x) * factor, the velocity (x1_hat - x) /
+    (1 - t) over dt = (next time, or 1) - t."""
+    return [(t, (nxt - t) / (1 - t)) for t, nxt in zip(times, tuple(times[1:]) + (1.0,), strict=True)]
 
 
 @dataclass(frozen=True)
@@ -52,7 +64,7 @@ class RefinerConfig:
     @property
     def schedule(self) -> tuple[float, ...]:
         """Each Euler step's flow time."""
-        return self.times if self.times is not None else tuple(k / self.steps for k in range(self.steps))
+        return self.times if self.times is not None else uniform_times(self.steps)
 
     def to_meta(self, **info) -> dict:
         """The artifact's `refiner` metadata field (the config, plus `info` on how it was made)."""
@@ -132,12 +144,19 @@ class RefinerRuntime:
     def refine(self, mel: np.ndarray, steps: int | None = None) -> np.ndarray:
         """(n_mels, T) normalised log-mel (the TTS's model space) -> the refined (n_mels, T), by the
         config's schedule (`steps`: N uniform steps instead)."""
-        times = self.cfg.schedule if steps is None else tuple(k / int(steps) for k in range(int(steps)))
+        times = self.cfg.schedule if steps is None else uniform_times(steps)
         c = np.ascontiguousarray(np.asarray(mel, np.float32).T)
         x = c.copy()
-        for t, nxt in zip(times, times[1:] + (1.0,), strict=True):  # v = (x1_hat - x) / (1 - t), dt = nxt - t
-            x += (c + self.residual(x, c, t) - x) * np.float32((nxt - t) / (1 - t))
+        for t, factor in euler_steps(times):
+            x += (c + self.residual(x, c, t) - x) * np.float32(factor)
         return np.ascontiguousarray(x.T)
+
+
+def parse_times(text: str) -> tuple[float, ...]:
+    """"0.1,0.3" -> (0.1, 0.3), a valid schedule (ValueError naming what is wrong)."""
+    times = tuple(float(v) for v in text.split(","))
+    RefinerConfig(steps=len(times), times=times)
+    return times
 
 
 def refiner_from_artifact(art: Artifact, n_mels: int) -> RefinerRuntime | None:

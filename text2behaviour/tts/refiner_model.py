@@ -7,7 +7,7 @@ import math
 import torch
 from torch import nn
 
-from text2behaviour.tts.refiner import RefinerConfig
+from text2behaviour.tts.refiner import RefinerConfig, euler_steps, uniform_times
 
 __all__ = ["MelRefiner", "refine"]
 
@@ -55,9 +55,9 @@ def refine(net: MelRefiner, mel: torch.Tensor, steps: int | None = None, sigma: 
     """(B, n_mels, T) normalised mels -> refined, by Euler steps from mel + sigma * noise at the
     flow times `times` (default: N = `steps` uniform ones, or the config's schedule)."""
     if times is None:
-        times = net.cfg.schedule if steps is None else tuple(k / int(steps) for k in range(int(steps)))
+        times = net.cfg.schedule if steps is None else uniform_times(steps)
     x = mel if sigma == 0 else mel + sigma * torch.randn(mel.shape, generator=generator)
     m = torch.ones(mel.shape[0], 1, mel.shape[2])
-    for t, nxt in zip(times, tuple(times[1:]) + (1.0,), strict=True):  # v = (x1_hat - x) / (1 - t), dt = nxt - t
-        x = x + (mel + net(x, mel, torch.full((mel.shape[0],), float(t)), m) - x) * ((nxt - t) / (1 - t))
+    for t, factor in euler_steps(times):
+        x = x + (mel + net(x, mel, torch.full((mel.shape[0],), float(t)), m) - x) * factor
     return x
